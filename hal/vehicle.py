@@ -1,0 +1,44 @@
+"""The `Vehicle` protocol every backend implements (structurally; backends don't inherit)."""
+
+from __future__ import annotations
+
+from collections.abc import AsyncIterator
+from typing import Protocol
+
+from hal.types import FlightPhase, TetherReading, TetherSetpoint
+
+
+class Vehicle(Protocol):
+    """A tethered vehicle missiond can command.
+
+    Call from one event loop only. Every command completes or raises ``hal.errors.VehicleError``
+    (``VehicleTimeout`` when the vehicle does not answer in time, ``VehicleRejected`` with the
+    vehicle's reason, ``LinkLost`` when the link is gone).
+    """
+
+    async def connect(self, *, timeout_s: float) -> None:
+        """Open the link and wait for the first valid reading."""
+
+    async def take_off(self, *, timeout_s: float) -> None:
+        """Take off and hover on a taut tether; returns when airborne."""
+
+    async def command(self, setpoint: TetherSetpoint) -> None:
+        """Fly towards a tether-coordinate setpoint (non-blocking: sets the target)."""
+
+    def readings(self) -> AsyncIterator[TetherReading]:
+        """Stream of sensor readings as they arrive (reel length, elevation, azimuth, t)."""
+
+    def latest(self) -> TetherReading | None:
+        """The newest reading, or None before the first one."""
+
+    def phase(self) -> FlightPhase:
+        """What the vehicle reports it is doing."""
+
+    async def hold(self) -> None:
+        """Stop and hover where it is."""
+
+    async def land(self, *, timeout_s: float) -> None:
+        """Land (reel in on a tethered vehicle); returns when landed."""
+
+    async def close(self) -> None:
+        """Release the link; idempotent."""

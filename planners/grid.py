@@ -1,0 +1,172 @@
+"""3-D occupancy grid with per-axis (anisotropic) voxels, box rasterisation and UAV inflation.
+
+World frame: metres, x/y horizontal, z up. Voxel (i, j, k) spans
+``origin + (i, j, k) * resolution`` to ``origin + (i + 1, j + 1, k + 1) * resolution``;
+its centre is at ``origin + (index + 0.5) * resolution``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+from scipy import ndimage
+
+FloatArray = npt.NDArray[np.float64]
+BoolArray = npt.NDArray[np.bool_]
+IntArray = npt.NDArray[np.int64]
+
+# Voxel-coordinate tolerance: a box face within this many voxels of a voxel boundary counts as
+# lying on it, so that a box given as 0.3 m on a 0.1 m grid occupies exactly three voxels even
+# though 0.3 / 0.1 = 2.9999999999999996 in binary floating point.
+BOUNDARY_EPS_VOXELS = 1e-6
+
+
+@dataclass(frozen=True, slots=True)
+class Box:
+    """An axis-aligned box obstacle in world metres (``min < max`` on every axis)."""
+
+    min_m: tuple[float, float, float]
+    max_m: tuple[float, float, float]
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class OccupancyGrid:
+    """A boolean occupancy grid; ``occupied[i, j, k]`` is True for an obstacle voxel.
+
+    ``boxes`` keeps the obstacle boxes the grid was rasterised from, when known, so that
+    geometry (contact points, tether wrapping) can use exact faces; voxel-only maps (dense
+    ``.npz``) have ``boxes == ()`` and their occupied voxels are the obstacles.
+    """
+
+    occupied: BoolArray
+    origin_m: FloatArray
+    resolution_m: FloatArray
+    name: str = "map"
+    boxes: tuple[Box, ...] = ()
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        s = self.occupied.shape
+        return (int(s[0]), int(s[1]), int(s[2]))
+
+    @property
+    def max_m(self) -> FloatArray:
+        """Upper corner of the grid in world metres."""
+        return self.origin_m + self.resolution_m * np.asarray(self.shape, dtype=np.float64)
+
+    def world_to_voxel(self, points_m: npt.ArrayLike) -> IntArray:
+        """Voxel index of each point (floor); points on a boundary go to the upper voxel.
+
+        Indices may be out of range for points outside the grid; see ``contains``.
+        """
+        p = np.asarray(points_m, dtype=np.float64)
+        u = (p - self.origin_m) / self.resolution_m
+        return np.floor(u).astype(np.int64)
+
+    def voxel_centre(self, index: npt.ArrayLike) -> FloatArray:
+        """World position of voxel centres."""
+        idx = np.asarray(index, dtype=np.float64)
+        return self.origin_m + (idx + 0.5) * self.resolution_m
+
+    def contains(self, points_m: npt.ArrayLike) -> npt.NDArray[np.bool_]:
+        """True where a point lies inside the closed grid bounds."""
+        p = np.asarray(points_m, dtype=np.float64)
+        return np.all((p >= self.origin_m) & (p <= self.max_m), axis=-1)
+
+    def is_occupied_at(self, point_m: npt.ArrayLike) -> bool:
+        """Occupancy of the voxel containing the point; outside the grid counts as occupied."""
+        p = np.asarray(point_m, dtype=np.float64)
+        if not bool(self.contains(p)):
+            return True
+        idx = np.minimum(self.world_to_voxel(p), np.asarray(self.shape) - 1)
+        return bool(self.occupied[idx[0], idx[1], idx[2]])
+
+    def digest(self) -> str:
+        """Content hash (sha256 over shape, origin, resolution and occupancy)."""
+        h = hashlib.sha256()
+        h.update(np.asarray(self.shape, dtype=np.int64).tobytes())
+        h.update(self.origin_m.astype(np.float64).tobytes())
+        h.update(self.resolution_m.astype(np.float64).tobytes())
+        h.update(np.packbits(self.occupied).tobytes())
+        return h.hexdigest()
+
+    def with_occupied(self, occupied: BoolArray, *, name: str | None = None) -> OccupancyGrid:
+        """A grid with the same geometry and another occupancy array (boxes dropped)."""
+        return OccupancyGrid(
+            occupied=occupied,
+            origin_m=self.origin_m,
+            resolution_m=self.resolution_m,
+            name=name or self.name,
+            boxes=(),
+        )
+
+
+def box_voxel_range(
+    box: Box, origin_m: FloatArray, resolution_m: FloatArray, shape: tuple[int, int, int]
+) -> tuple[IntArray, IntArray]:
+    """Half-open voxel index range [lo, hi) of the voxels whose interior the box overlaps.
+
+    Faces within ``BOUNDARY_EPS_VOXELS`` of a voxel boundary snap to it, so a box aligned with
+    voxel boundaries occupies exactly those voxels despite floating-point round-off.
+    """
+    u_min = (np.asarray(box.min_m) - origin_m) / resolution_m
+    u_max = (np.asarray(box.max_m) - origin_m) / resolution_m
+    lo = np.floor(u_min + BOUNDARY_EPS_VOXELS).astype(np.int64)
+    hi = np.ceil(u_max - BOUNDARY_EPS_VOXELS).astype(np.int64)
+    dims = np.asarray(shape, dtype=np.int64)
+    return np.clip(lo, 0, dims), np.clip(hi, 0, dims)
+
+
+def grid_from_boxes(
+    *,
+    bounds_min_m: npt.ArrayLike,
+    bounds_max_m: npt.ArrayLike,
+    resolution_m: npt.ArrayLike,
+    boxes: tuple[Box, ...] | list[Box],
+    name: str = "map",
+) -> OccupancyGrid:
+    """Rasterise boxes into a grid covering the bounds (rounded to whole voxels)."""
+    origin = np.asarray(bounds_min_m, dtype=np.float64)
+    res = np.broadcast_to(np.asarray(resolution_m, dtype=np.float64), (3,)).copy()
+    extent = (np.asarray(bounds_max_m, dtype=np.float64) - origin) / res
+    shape_arr = np.maximum(np.ceil(extent - BOUNDARY_EPS_VOXELS).astype(np.int64), 1)
+    shape = (int(shape_arr[0]), int(shape_arr[1]), int(shape_arr[2]))
+    occupied = np.zeros(shape, dtype=np.bool_)
+    for box in boxes:
+        lo, hi = box_voxel_range(box, origin, res, shape)
+        occupied[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]] = True
+    return OccupancyGrid(
+        occupied=occupied, origin_m=origin, resolution_m=res, name=name, boxes=tuple(boxes)
+    )
+
+
+def inflation_offsets(resolution_m: FloatArray, radius_m: float) -> IntArray:
+    """Voxel offsets k whose cube is within ``radius_m`` of a voxel centre (closed ball).
+
+    The distance from a voxel centre to the cube of the voxel at offset k is
+    ``|max(|k| - 1/2, 0) * resolution|`` per axis, exactly, for anisotropic voxels too.
+    """
+    reach = np.ceil(radius_m / resolution_m + 0.5).astype(np.int64)
+    axes = [np.arange(-int(n), int(n) + 1) for n in reach]
+    kx, ky, kz = np.meshgrid(*axes, indexing="ij")
+    ks = np.stack([kx.ravel(), ky.ravel(), kz.ravel()], axis=1)
+    gap = np.maximum(np.abs(ks) - 0.5, 0.0) * resolution_m
+    dist = np.sqrt(np.sum(gap * gap, axis=1))
+    return ks[dist <= radius_m + 1e-12]
+
+
+def inflate(grid: OccupancyGrid, radius_m: float) -> OccupancyGrid:
+    """The UAV configuration-space grid: a voxel is UAV-free only when its centre is farther
+    than ``radius_m`` from every obstacle voxel (the paper's "inflate original map")."""
+    if radius_m <= 0.0:
+        return grid.with_occupied(grid.occupied.copy(), name=f"{grid.name}+inflated")
+    offsets = inflation_offsets(grid.resolution_m, radius_m)
+    lo = offsets.min(axis=0)
+    size = offsets.max(axis=0) - lo + 1
+    structure = np.zeros(tuple(int(s) for s in size), dtype=np.bool_)
+    structure[tuple((offsets - lo).T)] = True
+    inflated = ndimage.binary_dilation(grid.occupied, structure=structure)
+    return grid.with_occupied(np.asarray(inflated, dtype=np.bool_), name=f"{grid.name}+inflated")
