@@ -1,16 +1,170 @@
-"""`missiond replay-log` (not built yet)."""
+"""`missiond replay-log LOG.txt [--json]`: re-derive a lab flight log's positions from its
+tether readings and contact column (validates ``planners.kinematics`` against real data).
+
+Log format (``oredions/Fotokite`` executor, 2018): space separated, executor frame y-up;
+columns 5-7 the estimated position, 11-13 the tether reading (r incl. static length, theta,
+phi_lab), 14-16 the top contact point (``0.0033 0.0033 0.0033`` is the reel).
+"""
 
 from __future__ import annotations
 
 import argparse
-import sys
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from planners.errors import InputError
+
+LAB_REEL = (0.0033, 0.0033, 0.0033)
+
+
+@dataclass(frozen=True, slots=True)
+class LogRow:
+    line: int
+    position_lab: tuple[float, float, float]
+    tether_lab: tuple[float, float, float]   # r, theta, phi_lab
+    contact_lab: tuple[float, float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class ReplayResult:
+    rows: int
+    worst_residual_m: float
+    mean_residual_m: float
+    worst_line: int
+    pushes: int
+    pops: int
+    max_depth: int
+    contacts_lab: tuple[tuple[float, float, float], ...]
+
+
+def parse_lab_log(text: str, *, source: str = "log") -> list[LogRow]:
+    """Parse the lab's executor log; errors name the line and column."""
+    rows: list[LogRow] = []
+    for n, line in enumerate(text.splitlines(), start=1):
+        cells = line.split()
+        if not cells:
+            continue
+        if len(cells) < 16:
+            raise InputError(f"{source}:{n}: expected at least 16 columns, got {len(cells)}")
+        vals: list[float] = []
+        for col in range(4, 16):
+            try:
+                v = float(cells[col])
+            except ValueError:
+                raise InputError(
+                    f"{source}:{n}: column {col + 1}: not a number: '{cells[col]}'"
+                ) from None
+            if not math.isfinite(v):
+                raise InputError(f"{source}:{n}: column {col + 1}: not finite: '{cells[col]}'")
+            vals.append(v)
+        rows.append(
+            LogRow(
+                line=n,
+                position_lab=(vals[0], vals[1], vals[2]),
+                tether_lab=(vals[6], vals[7], vals[8]),
+                contact_lab=(vals[9], vals[10], vals[11]),
+            )
+        )
+    if not rows:
+        raise InputError(f"{source}: no rows")
+    return rows
+
+
+def replay(rows: list[LogRow], *, tolerance_m: float = 1e-3) -> ReplayResult:
+    """Rebuild the contact stack and static length from the contact column (the lab's push /
+    pop rule) and re-derive every position from the tether reading, in the project frame."""
+    from planners.kinematics import (
+        StackAction,
+        azimuth_from_lab,
+        cartesian_from_tether,
+        static_tether_length_m,
+        update_contact_stack,
+        world_from_lab,
+    )
+
+    reel = tuple(float(v) for v in world_from_lab(LAB_REEL))
+    stack: tuple[tuple[float, float, float], ...] = (reel,)  # type: ignore[assignment]
+    pushes = pops = max_depth = 0
+    residuals = np.empty(len(rows))
+    for i, row in enumerate(rows):
+        cp = world_from_lab(row.contact_lab)
+        stack, action = update_contact_stack(stack, cp, tolerance_m=tolerance_m)
+        pushes += action is StackAction.PUSH
+        pops += action is StackAction.POP
+        max_depth = max(max_depth, len(stack) - 1)
+        r, theta, phi_lab = row.tether_lab
+        if r <= 0.0:  # the executor's first row: no reading yet, position is the reel
+            p = np.asarray(stack[-1])
+        else:
+            p = cartesian_from_tether(
+                r, theta, azimuth_from_lab(phi_lab), stack[-1], static_tether_length_m(stack)
+            )
+        residuals[i] = float(np.linalg.norm(p - world_from_lab(row.position_lab)))
+    worst = int(np.argmax(residuals))
+    contacts: list[tuple[float, float, float]] = []
+    for row in rows:
+        if row.contact_lab not in contacts:
+            contacts.append(row.contact_lab)
+    return ReplayResult(
+        rows=len(rows),
+        worst_residual_m=float(residuals[worst]),
+        mean_residual_m=float(residuals.mean()),
+        worst_line=rows[worst].line,
+        pushes=pushes,
+        pops=pops,
+        max_depth=max_depth,
+        contacts_lab=tuple(contacts),
+    )
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    p = sub.add_parser("replay-log", help="(not built yet)")
+    p = sub.add_parser(
+        "replay-log",
+        help="re-derive a lab flight log's positions from its tether readings",
+        description="Rebuild the contact stack and static tether length from a Fotokite "
+        "executor log (oredions/Fotokite, 2018) and re-derive every position from the tether "
+        "reading; prints the worst and mean residual against the logged positions.",
+    )
+    p.add_argument("logs", nargs="+", metavar="LOG.txt")
+    p.add_argument("--json", action="store_true", help="print one JSON object per log")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    print("missiond replay-log: not built yet", file=sys.stderr)
-    return 1
+    results: list[dict[str, Any]] = []
+    for name in args.logs:
+        path = Path(name)
+        try:
+            text = path.read_text()
+        except OSError as exc:
+            raise InputError(f"{path}: cannot read: {exc.strerror}") from None
+        res = replay(parse_lab_log(text, source=str(path)))
+        results.append(
+            {
+                "log": str(path),
+                "rows": res.rows,
+                "worst_residual_m": res.worst_residual_m,
+                "worst_line": res.worst_line,
+                "mean_residual_m": res.mean_residual_m,
+                "pushes": res.pushes,
+                "pops": res.pops,
+                "max_contact_depth": res.max_depth,
+            }
+        )
+    if args.json:
+        print(json.dumps(results[0] if len(results) == 1 else results, indent=1))
+        return 0
+    print(f"{'log':<52} {'rows':>5} {'worst mm':>9} {'line':>5} {'mean mm':>8} {'push':>4} "
+          f"{'pop':>3} {'depth':>5}")
+    for r in results:
+        print(
+            f"{r['log']:<52} {r['rows']:>5} {r['worst_residual_m'] * 1e3:>9.4f} "
+            f"{r['worst_line']:>5} {r['mean_residual_m'] * 1e3:>8.4f} {r['pushes']:>4} "
+            f"{r['pops']:>3} {r['max_contact_depth']:>5}"
+        )
+    return 0

@@ -1,0 +1,122 @@
+"""Tether kinematics: round trips (hypothesis), the paper's and the lab's formulas, and the lab's
+real flight logs reproducing their own positions."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from missiond.commands.replay_log import parse_lab_log, replay
+from planners.kinematics import (
+    StackAction,
+    azimuth_from_lab,
+    cartesian_from_tether,
+    lab_azimuth_from_azimuth,
+    lab_from_planner_units,
+    lab_from_world,
+    lab_tether_from_cartesian,
+    paper_from_world,
+    paper_tether_from_cartesian,
+    static_tether_length_m,
+    tether_from_cartesian,
+    update_contact_stack,
+    world_from_lab,
+)
+
+DATA = Path(__file__).resolve().parents[1] / "data" / "fotokite-iros2018"
+
+coord = st.floats(-20.0, 20.0, allow_nan=False)
+point = st.tuples(coord, coord, coord)
+
+
+def _far_enough(p: tuple[float, ...], c: tuple[float, ...]) -> bool:
+    return math.dist(p, c) > 1e-3
+
+
+@settings(max_examples=300, deadline=None)
+@given(p=point, c=point, static=st.floats(0.0, 50.0))
+def test_cartesian_to_tether_and_back_is_identity(p, c, static) -> None:
+    if not _far_enough(p, c):
+        return
+    length, el, az = tether_from_cartesian(p, c, static)
+    back = cartesian_from_tether(length, el, az, c, static)
+    assert np.allclose(back, p, atol=1e-9)
+    assert -math.pi / 2 <= float(el) <= math.pi / 2
+    assert -math.pi <= float(az) <= math.pi
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    r_eff=st.floats(0.01, 50.0),
+    el=st.floats(-1.5, 1.5),
+    az=st.floats(-3.14, 3.14),
+    c=point,
+    static=st.floats(0.0, 50.0),
+)
+def test_tether_to_cartesian_and_back_is_identity(r_eff, el, az, c, static) -> None:
+    p = cartesian_from_tether(static + r_eff, el, az, c, static)
+    length, el2, az2 = tether_from_cartesian(p, c, static)
+    assert float(length) == pytest.approx(static + r_eff, abs=1e-9)
+    assert float(el2) == pytest.approx(el, abs=1e-7)
+    assert float(az2) == pytest.approx(az, abs=1e-7)
+
+
+@settings(max_examples=200, deadline=None)
+@given(p=point, c=point, static=st.floats(0.0, 10.0))
+def test_paper_and_lab_formulas_agree_with_the_project_convention(p, c, static) -> None:
+    if not _far_enough(p, c):
+        return
+    length, el, az = tether_from_cartesian(p, c, static)
+    r_p, th_p, ph_p = paper_tether_from_cartesian(paper_from_world(p), paper_from_world(c), static)
+    assert r_p == pytest.approx(float(length), abs=1e-9)
+    assert th_p == pytest.approx(float(el), abs=1e-9)
+    if math.hypot(p[0] - c[0], p[1] - c[1]) < 1e-6:
+        return  # straight above or below the contact: azimuth undefined
+    assert math.cos(ph_p - float(az)) == pytest.approx(1.0, abs=1e-9)
+    r_l, th_l, ph_l = lab_tether_from_cartesian(lab_from_world(p), lab_from_world(c), static)
+    assert r_l == pytest.approx(float(length), abs=1e-9)
+    assert th_l == pytest.approx(float(el), abs=1e-9)
+    assert math.cos(ph_l - float(lab_azimuth_from_azimuth(az))) == pytest.approx(1.0, abs=1e-9)
+    assert math.cos(float(azimuth_from_lab(ph_l)) - float(az)) == pytest.approx(1.0, abs=1e-9)
+    assert np.allclose(world_from_lab(lab_from_world(p)), p)
+
+
+def test_lab_planner_units_map_to_lab_metres_as_the_executor_did() -> None:
+    assert np.allclose(lab_from_planner_units((3.9, 5.1, 3.1833)), (1.683, 1.050489, 1.287))
+
+
+def test_stack_rule_keeps_the_top_pops_the_second_and_pushes_anything_else() -> None:
+    reel = (0.0, 0.0, 0.0)
+    a, b = (1.0, 2.0, 1.0), (2.0, 2.0, 1.5)
+    s, act = update_contact_stack((reel,), (0.0, 0.0, 0.0005))
+    assert act is StackAction.KEEP and s == (reel,)
+    s, act = update_contact_stack(s, a)
+    assert act is StackAction.PUSH and s == (reel, a)
+    s, act = update_contact_stack(s, (1.0, 2.0, 1.0 + 1e-6))
+    assert act is StackAction.KEEP
+    s, act = update_contact_stack(s, b)
+    assert act is StackAction.PUSH and len(s) == 3
+    assert static_tether_length_m(s) == pytest.approx(math.dist(reel, a) + math.dist(a, b))
+    s, act = update_contact_stack(s, a)
+    assert act is StackAction.POP and s == (reel, a)
+
+
+LOGS = sorted((DATA / "logs").glob("*.txt"))
+
+
+def test_all_eleven_lab_logs_are_present() -> None:
+    assert len(LOGS) == 11
+
+
+@pytest.mark.parametrize("log", LOGS, ids=[p.stem for p in LOGS])
+def test_lab_log_positions_follow_from_tether_readings_and_contacts(log: Path) -> None:
+    res = replay(parse_lab_log(log.read_text(), source=str(log)))
+    # the log prints six significant digits, so 0.1 mm is the floor of agreement
+    assert res.worst_residual_m < 1e-4
+    assert res.mean_residual_m < 2e-5
+    assert res.pops <= res.pushes <= 2
