@@ -1,0 +1,450 @@
+"""The mission state machine: a pure function ``step(state, event) -> (state, effects)``.
+
+No clock, no I/O, no event loop: the daemon feeds events in (commands, planning results,
+vehicle progress, failsafe detections) and carries out the effects it gets back, in order.
+
+Phases::
+
+    idle -> loaded -> planned -> taking_off -> executing <-> paused -> landing -> landed
+                                                  |            |
+                                  (any airborne phase) -> aborting -> landed
+                                  (any airborne phase) -> failsafe -> landing | executing
+
+Every phase change comes with an ``Announce`` effect carrying its reason; an illegal event
+yields the unchanged state and a single ``Reject`` effect whose text says why. Events that are
+merely stale (the result of a planning job that was cancelled) yield no effects at all.
+
+Failsafe causes (``FailsafeCause``) accumulate in ``MissionState.failsafe_causes``; ``resume``
+out of ``failsafe`` is legal only once every cause has cleared, so a vehicle never continues on
+its own after a fault: it holds (or lands, per the failsafe config) and continues on command.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, replace
+
+
+class Phase(enum.Enum):
+    IDLE = "idle"
+    LOADED = "loaded"
+    PLANNED = "planned"
+    TAKING_OFF = "taking_off"
+    EXECUTING = "executing"
+    PAUSED = "paused"
+    LANDING = "landing"
+    LANDED = "landed"
+    ABORTING = "aborting"
+    FAILSAFE = "failsafe"
+
+
+AIRBORNE = frozenset(
+    {Phase.TAKING_OFF, Phase.EXECUTING, Phase.PAUSED, Phase.LANDING, Phase.ABORTING, Phase.FAILSAFE}
+)
+ON_GROUND = frozenset({Phase.IDLE, Phase.LOADED, Phase.PLANNED, Phase.LANDED})
+
+
+class FailsafeCause(enum.Enum):
+    STALE_SENSORS = "stale_sensors"
+    TETHER_OVER_LENGTH = "tether_over_length"
+    VEHICLE_LINK_LOST = "vehicle_link_lost"
+    GROUND_LINK_LOST = "ground_link_lost"
+    VEHICLE_ERROR = "vehicle_error"
+
+
+class FailsafeAction(enum.Enum):
+    HOLD = "hold"
+    LAND = "land"
+    WARN = "warn"  # report only, keep flying
+
+
+class PlanPurpose(enum.Enum):
+    MISSION = "mission"  # the loaded mission's goals, from its start
+    GOTO = "goto"        # a new target from the current position and contact stack
+
+
+@dataclass(frozen=True, slots=True)
+class MissionState:
+    phase: Phase = Phase.IDLE
+    has_mission: bool = False
+    has_plan: bool = False
+    planning: PlanPurpose | None = None
+    failsafe_causes: frozenset[FailsafeCause] = frozenset()
+    reason: str = "start-up"  # why the current phase was entered
+
+
+# ------------------------------------------------------------------------------ events
+
+
+@dataclass(frozen=True, slots=True)
+class MissionLoaded:
+    name: str
+    reason: str = "mission loaded"
+
+
+@dataclass(frozen=True, slots=True)
+class PlanRequested:
+    reason: str = "plan requested"
+
+
+@dataclass(frozen=True, slots=True)
+class PlanSucceeded:
+    purpose: PlanPurpose
+    detail: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class PlanFailed:
+    purpose: PlanPurpose
+    detail: str
+
+
+@dataclass(frozen=True, slots=True)
+class StartRequested:
+    reason: str = "start requested"
+
+
+@dataclass(frozen=True, slots=True)
+class TakeOffDone:
+    reason: str = "airborne on a taut tether"
+
+
+@dataclass(frozen=True, slots=True)
+class PauseRequested:
+    reason: str = "pause requested"
+
+
+@dataclass(frozen=True, slots=True)
+class ResumeRequested:
+    reason: str = "resume requested"
+
+
+@dataclass(frozen=True, slots=True)
+class GotoRequested:
+    target_m: tuple[float, float, float]
+    reason: str = "goto requested"
+
+
+@dataclass(frozen=True, slots=True)
+class MissionComplete:
+    then_land: bool = True
+    reason: str = "last waypoint reached"
+
+
+@dataclass(frozen=True, slots=True)
+class LandRequested:
+    reason: str = "land requested"
+
+
+@dataclass(frozen=True, slots=True)
+class AbortRequested:
+    reason: str = "abort requested"
+
+
+@dataclass(frozen=True, slots=True)
+class Landed:
+    reason: str = "vehicle reports landed"
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleFailed:
+    """A vehicle command (take-off, land) raised; ``detail`` is the error text."""
+
+    detail: str
+
+
+@dataclass(frozen=True, slots=True)
+class FailsafeTriggered:
+    cause: FailsafeCause
+    action: FailsafeAction
+    detail: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class FailsafeCleared:
+    cause: FailsafeCause
+    detail: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class Restored:
+    """Start-up from a journal written by an earlier run of the daemon.
+
+    The daemon installs the journaled plan and contact stack before stepping this event.
+    """
+
+    phase: Phase
+    has_mission: bool
+    has_plan: bool
+    reason: str = "restored from journal"
+
+
+Event = (
+    MissionLoaded | PlanRequested | PlanSucceeded | PlanFailed | StartRequested | TakeOffDone
+    | PauseRequested | ResumeRequested | GotoRequested | MissionComplete | LandRequested
+    | AbortRequested | Landed | VehicleFailed | FailsafeTriggered | FailsafeCleared | Restored
+)
+
+# ----------------------------------------------------------------------------- effects
+
+
+@dataclass(frozen=True, slots=True)
+class Announce:
+    """Publish a transition on ``missiond/<id>/events``."""
+
+    from_phase: Phase
+    to_phase: Phase
+    reason: str
+
+
+@dataclass(frozen=True, slots=True)
+class Warn:
+    """Publish a warning (no phase change) on ``missiond/<id>/events``."""
+
+    text: str
+
+
+@dataclass(frozen=True, slots=True)
+class Reject:
+    """The event is illegal in this state; the command gets ``ok: false`` with this text."""
+
+    reason: str
+
+
+@dataclass(frozen=True, slots=True)
+class StartPlanning:
+    purpose: PlanPurpose
+    target_m: tuple[float, float, float] | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class CancelPlanning:
+    pass
+
+
+@dataclass(frozen=True, slots=True)
+class TakeOff:
+    pass
+
+
+@dataclass(frozen=True, slots=True)
+class InstallPlan:
+    """Make the finished plan of ``purpose`` the one the executor follows."""
+
+    purpose: PlanPurpose
+
+
+@dataclass(frozen=True, slots=True)
+class FollowPlan:
+    """Sequence waypoints of the current plan (start, or continue after a hold)."""
+
+
+@dataclass(frozen=True, slots=True)
+class Hold:
+    pass
+
+
+@dataclass(frozen=True, slots=True)
+class Land:
+    pass
+
+
+Effect = (
+    Announce | Warn | Reject | StartPlanning | CancelPlanning | TakeOff | InstallPlan | FollowPlan
+    | Hold | Land
+)
+
+Step = tuple[MissionState, tuple[Effect, ...]]
+
+_FLYING = frozenset({Phase.TAKING_OFF, Phase.EXECUTING, Phase.PAUSED})
+
+
+# -------------------------------------------------------------------------------- step
+
+
+def step(state: MissionState, event: Event) -> Step:  # noqa: C901 - one table, read top-down
+    """Apply one event. Pure: the same (state, event) always gives the same result."""
+    p = state.phase
+    match event:
+        case MissionLoaded(name=name, reason=reason):
+            if p not in ON_GROUND:
+                return _reject(state, f"cannot load a mission while {p.value}; land first")
+            cancel: tuple[Effect, ...] = (CancelPlanning(),) if state.planning else ()
+            new = replace(state, has_mission=True, has_plan=False, planning=None)
+            return _go(new, Phase.LOADED, f"{reason}: {name}", cancel)
+
+        case PlanRequested(reason=reason):
+            if p not in ON_GROUND:
+                return _reject(state, f"cannot plan the mission while {p.value}; use goto")
+            if not state.has_mission:
+                return _reject(state, "no mission loaded; send load first")
+            if state.planning is not None:
+                return _reject(state, f"planning ({state.planning.value}) already running")
+            new = replace(state, planning=PlanPurpose.MISSION)
+            return new, (StartPlanning(PlanPurpose.MISSION), Warn(f"planning started: {reason}"))
+
+        case PlanSucceeded(purpose=purpose, detail=detail):
+            if state.planning is not purpose:
+                return state, ()  # a cancelled job finishing late
+            new = replace(state, planning=None)
+            if purpose is PlanPurpose.MISSION:
+                new = replace(new, has_plan=True)
+                return _go(new, Phase.PLANNED, _join("plan ready", detail), (InstallPlan(purpose),))
+            # goto: installed and followed at once (the hold during replanning ends here)
+            effects: tuple[Effect, ...] = (InstallPlan(purpose), FollowPlan())
+            return _go(new, Phase.EXECUTING, _join("goto plan ready", detail), effects)
+
+        case PlanFailed(purpose=purpose, detail=detail):
+            if state.planning is not purpose:
+                return state, ()
+            new = replace(state, planning=None)
+            if purpose is PlanPurpose.GOTO:
+                return new, (Warn(f"goto planning failed, holding: {detail}"),)
+            return new, (Warn(f"planning failed: {detail}"),)
+
+        case StartRequested(reason=reason):
+            if p in AIRBORNE:
+                return _reject(state, f"cannot start: already flying ({p.value})")
+            if state.planning is not None:
+                return _reject(state, "cannot start: planning still running")
+            if not state.has_plan:
+                what = "no plan; send plan first" if state.has_mission else "no mission loaded"
+                return _reject(state, f"cannot start: {what}")
+            return _go(state, Phase.TAKING_OFF, reason, (TakeOff(),))
+
+        case TakeOffDone(reason=reason):
+            if p is not Phase.TAKING_OFF:
+                return state, ()
+            return _go(state, Phase.EXECUTING, reason, (FollowPlan(),))
+
+        case PauseRequested(reason=reason):
+            if p is Phase.PAUSED:
+                return _reject(state, "already paused")
+            if p is not Phase.EXECUTING:
+                return _reject(state, f"cannot pause while {p.value}")
+            return _go(state, Phase.PAUSED, reason, (Hold(),))
+
+        case ResumeRequested(reason=reason):
+            if p is Phase.FAILSAFE:
+                if state.failsafe_causes:
+                    active = ", ".join(sorted(c.value for c in state.failsafe_causes))
+                    return _reject(state, f"cannot resume: failsafe still active ({active})")
+                return _go(state, Phase.EXECUTING, reason, (FollowPlan(),))
+            if p is not Phase.PAUSED:
+                return _reject(state, f"cannot resume while {p.value}")
+            if state.planning is PlanPurpose.GOTO:
+                return _reject(state, "cannot resume: replanning for goto; it continues when done")
+            return _go(state, Phase.EXECUTING, reason, (FollowPlan(),))
+
+        case GotoRequested(target_m=target, reason=reason):
+            if p not in (Phase.EXECUTING, Phase.PAUSED):
+                return _reject(state, f"cannot goto while {p.value}; needs executing or paused")
+            if state.failsafe_causes:
+                return _reject(state, "cannot goto: failsafe active")
+            cancel = (CancelPlanning(),) if state.planning else ()
+            new = replace(state, planning=PlanPurpose.GOTO)
+            effects = (*cancel, Hold(), StartPlanning(PlanPurpose.GOTO, target))
+            if p is Phase.PAUSED:
+                return new, (*effects, Warn(f"{reason}: replanning to {_fmt(target)}"))
+            return _go(new, Phase.PAUSED, f"{reason}: replanning to {_fmt(target)}", effects)
+
+        case MissionComplete(then_land=then_land, reason=reason):
+            if p is not Phase.EXECUTING:
+                return state, ()
+            if then_land:
+                return _go(state, Phase.LANDING, reason, (Land(),))
+            return _go(state, Phase.PAUSED, f"{reason}; holding", (Hold(),))
+
+        case LandRequested(reason=reason):
+            if p in (Phase.LANDING, Phase.ABORTING):
+                return _reject(state, f"already {p.value}")
+            if p not in AIRBORNE:
+                return _reject(state, f"cannot land while {p.value}: not flying")
+            cancel = (CancelPlanning(),) if state.planning else ()
+            return _go(replace(state, planning=None), Phase.LANDING, reason, (*cancel, Land()))
+
+        case AbortRequested(reason=reason):
+            if p in AIRBORNE:
+                if p is Phase.ABORTING:
+                    return _reject(state, "already aborting")
+                cancel = (CancelPlanning(),) if state.planning else ()
+                new = replace(state, planning=None)
+                return _go(new, Phase.ABORTING, reason, (*cancel, Hold(), Land()))
+            if state.planning is not None:
+                return replace(state, planning=None), (CancelPlanning(), Warn("planning aborted"))
+            return _reject(state, f"nothing to abort while {p.value}")
+
+        case Landed(reason=reason):
+            if p not in AIRBORNE:
+                return state, ()
+            new = replace(state, planning=None)
+            cancel = (CancelPlanning(),) if state.planning else ()
+            return _go(new, Phase.LANDED, reason, cancel)
+
+        case VehicleFailed(detail=detail):
+            if p not in AIRBORNE:
+                return state, (Warn(f"vehicle error on the ground: {detail}"),)
+            causes = state.failsafe_causes | {FailsafeCause.VEHICLE_ERROR}
+            new = replace(state, failsafe_causes=causes)
+            return _go(new, Phase.FAILSAFE, f"vehicle error: {detail}; holding", (Hold(),))
+
+        case FailsafeTriggered(cause=cause, action=action, detail=detail):
+            text = _join(cause.value, detail)
+            if cause in state.failsafe_causes:
+                return state, ()
+            if action is FailsafeAction.WARN or p not in AIRBORNE:
+                return state, (Warn(f"failsafe condition ({action.value}): {text}"),)
+            causes = state.failsafe_causes | {cause}
+            new = replace(state, failsafe_causes=causes)
+            if p in (Phase.LANDING, Phase.ABORTING):
+                return new, (Warn(f"failsafe condition while {p.value}: {text}"),)
+            cancel = (CancelPlanning(),) if state.planning else ()
+            new = replace(new, planning=None)
+            if action is FailsafeAction.LAND:
+                return _go(new, Phase.LANDING, f"failsafe {text}; landing", (*cancel, Land()))
+            return _go(new, Phase.FAILSAFE, f"failsafe {text}; holding", (*cancel, Hold()))
+
+        case FailsafeCleared(cause=cause, detail=detail):
+            if cause not in state.failsafe_causes:
+                return state, ()
+            new = replace(state, failsafe_causes=state.failsafe_causes - {cause})
+            more = "; resume on command" if p is Phase.FAILSAFE and not new.failsafe_causes else ""
+            return new, (Warn(f"failsafe cleared: {_join(cause.value, detail)}{more}"),)
+
+        case Restored(phase=was, has_mission=has_mission, has_plan=has_plan, reason=reason):
+            if p is not Phase.IDLE:
+                return _reject(state, "restore is only legal at start-up")
+            base = replace(state, has_mission=has_mission, has_plan=has_plan and has_mission)
+            if was in AIRBORNE:
+                return _go(base, Phase.PAUSED, f"{reason}; holding, resume on command", (Hold(),))
+            if base.has_plan:
+                return _go(base, Phase.PLANNED, reason, ())
+            if base.has_mission:
+                return _go(base, Phase.LOADED, reason, ())
+            return base, ()
+
+    raise TypeError(f"step: not a mission event: {event!r}")
+
+
+def _go(state: MissionState, to: Phase, reason: str, effects: tuple[Effect, ...]) -> Step:
+    new = replace(state, phase=to, reason=reason)
+    return new, (Announce(state.phase, to, reason), *effects)
+
+
+def _reject(state: MissionState, reason: str) -> Step:
+    return state, (Reject(reason),)
+
+
+def _join(head: str, detail: str) -> str:
+    return f"{head}: {detail}" if detail else head
+
+
+def _fmt(p: tuple[float, float, float]) -> str:
+    return "(" + ", ".join(f"{v:.2f}" for v in p) + ")"
+
+
+__all__ = [
+    "AIRBORNE", "ON_GROUND", "Announce", "CancelPlanning", "Effect", "Event", "FailsafeAction",
+    "FailsafeCause", "FollowPlan", "Hold", "InstallPlan", "Land", "MissionState", "Phase",
+    "PlanPurpose", "Reject", "StartPlanning", "Step", "TakeOff", "Warn", "step",
+]

@@ -1,0 +1,264 @@
+"""Step tables for the mission state machine: pure, no event loop, no daemon."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from missiond import statemachine as sm
+from missiond.statemachine import FailsafeAction as FA
+from missiond.statemachine import FailsafeCause as FC
+from missiond.statemachine import MissionState, Phase, PlanPurpose
+
+IDLE = MissionState()
+LOADED = MissionState(Phase.LOADED, has_mission=True)
+PLANNED = MissionState(Phase.PLANNED, has_mission=True, has_plan=True)
+TAKING_OFF = replace(PLANNED, phase=Phase.TAKING_OFF)
+EXECUTING = replace(PLANNED, phase=Phase.EXECUTING)
+PAUSED = replace(PLANNED, phase=Phase.PAUSED)
+LANDING = replace(PLANNED, phase=Phase.LANDING)
+LANDED = replace(PLANNED, phase=Phase.LANDED)
+ABORTING = replace(PLANNED, phase=Phase.ABORTING)
+FAILSAFE = replace(PLANNED, phase=Phase.FAILSAFE, failsafe_causes=frozenset({FC.STALE_SENSORS}))
+REPLANNING = replace(PAUSED, planning=PlanPurpose.GOTO)
+TARGET = (1.0, 2.0, 3.0)
+
+
+def kinds(effects: tuple[sm.Effect, ...]) -> list[type]:
+    return [type(e) for e in effects]
+
+
+# (state, event, expected phase, expected effect types after the Announce)
+LEGAL = [
+    (IDLE, sm.MissionLoaded("studio"), Phase.LOADED, []),
+    (PLANNED, sm.MissionLoaded("other"), Phase.LOADED, []),
+    (LANDED, sm.MissionLoaded("other"), Phase.LOADED, []),
+    (PLANNED, sm.StartRequested(), Phase.TAKING_OFF, [sm.TakeOff]),
+    (LANDED, sm.StartRequested(), Phase.TAKING_OFF, [sm.TakeOff]),
+    (TAKING_OFF, sm.TakeOffDone(), Phase.EXECUTING, [sm.FollowPlan]),
+    (EXECUTING, sm.PauseRequested(), Phase.PAUSED, [sm.Hold]),
+    (PAUSED, sm.ResumeRequested(), Phase.EXECUTING, [sm.FollowPlan]),
+    (EXECUTING, sm.GotoRequested(TARGET), Phase.PAUSED, [sm.Hold, sm.StartPlanning]),
+    (EXECUTING, sm.MissionComplete(then_land=True), Phase.LANDING, [sm.Land]),
+    (EXECUTING, sm.MissionComplete(then_land=False), Phase.PAUSED, [sm.Hold]),
+    (EXECUTING, sm.LandRequested(), Phase.LANDING, [sm.Land]),
+    (PAUSED, sm.LandRequested(), Phase.LANDING, [sm.Land]),
+    (TAKING_OFF, sm.LandRequested(), Phase.LANDING, [sm.Land]),
+    (FAILSAFE, sm.LandRequested(), Phase.LANDING, [sm.Land]),
+    (LANDING, sm.Landed(), Phase.LANDED, []),
+    (ABORTING, sm.Landed(), Phase.LANDED, []),
+    (FAILSAFE, sm.Landed(), Phase.LANDED, []),
+    (EXECUTING, sm.AbortRequested(), Phase.ABORTING, [sm.Hold, sm.Land]),
+    (PAUSED, sm.AbortRequested(), Phase.ABORTING, [sm.Hold, sm.Land]),
+    (LANDING, sm.AbortRequested(), Phase.ABORTING, [sm.Hold, sm.Land]),
+    (EXECUTING, sm.FailsafeTriggered(FC.STALE_SENSORS, FA.HOLD), Phase.FAILSAFE, [sm.Hold]),
+    (PAUSED, sm.FailsafeTriggered(FC.GROUND_LINK_LOST, FA.HOLD), Phase.FAILSAFE, [sm.Hold]),
+    (EXECUTING, sm.FailsafeTriggered(FC.TETHER_OVER_LENGTH, FA.LAND), Phase.LANDING, [sm.Land]),
+    (TAKING_OFF, sm.VehicleFailed("timeout"), Phase.FAILSAFE, [sm.Hold]),
+    (REPLANNING, sm.PlanSucceeded(PlanPurpose.GOTO), Phase.EXECUTING,
+     [sm.InstallPlan, sm.FollowPlan]),
+    (replace(LOADED, planning=PlanPurpose.MISSION), sm.PlanSucceeded(PlanPurpose.MISSION),
+     Phase.PLANNED, [sm.InstallPlan]),
+    (IDLE, sm.Restored(Phase.EXECUTING, True, True), Phase.PAUSED, [sm.Hold]),
+    (IDLE, sm.Restored(Phase.PLANNED, True, True), Phase.PLANNED, []),
+    (IDLE, sm.Restored(Phase.LOADED, True, False), Phase.LOADED, []),
+]
+
+
+@pytest.mark.parametrize(("state", "event", "phase", "effects"), LEGAL)
+def test_legal_transition_announces_itself_then_carries_out_its_effects(
+    state: MissionState, event: sm.Event, phase: Phase, effects: list[type]
+) -> None:
+    new, out = sm.step(state, event)
+    assert new.phase is phase
+    assert isinstance(out[0], sm.Announce)
+    assert (out[0].from_phase, out[0].to_phase) == (state.phase, phase)
+    assert out[0].reason and new.reason == out[0].reason
+    assert kinds(out[1:]) == effects
+
+
+# (state, event, words the rejection must contain)
+ILLEGAL = [
+    (IDLE, sm.PlanRequested(), "no mission"),
+    (IDLE, sm.StartRequested(), "no mission"),
+    (LOADED, sm.StartRequested(), "no plan"),
+    (EXECUTING, sm.StartRequested(), "already flying"),
+    (PAUSED, sm.StartRequested(), "already flying"),
+    (EXECUTING, sm.MissionLoaded("x"), "land first"),
+    (EXECUTING, sm.PlanRequested(), "use goto"),
+    (PAUSED, sm.PauseRequested(), "already paused"),
+    (PLANNED, sm.PauseRequested(), "cannot pause"),
+    (EXECUTING, sm.ResumeRequested(), "cannot resume"),
+    (FAILSAFE, sm.ResumeRequested(), "stale_sensors"),
+    (REPLANNING, sm.ResumeRequested(), "replanning"),
+    (PLANNED, sm.GotoRequested(TARGET), "cannot goto"),
+    (LANDED, sm.GotoRequested(TARGET), "cannot goto"),
+    (PLANNED, sm.LandRequested(), "not flying"),
+    (LANDING, sm.LandRequested(), "already landing"),
+    (ABORTING, sm.AbortRequested(), "already aborting"),
+    (IDLE, sm.AbortRequested(), "nothing to abort"),
+    (replace(LOADED, planning=PlanPurpose.MISSION), sm.PlanRequested(), "already running"),
+    (replace(LOADED, planning=PlanPurpose.MISSION, has_plan=True), sm.StartRequested(),
+     "planning still running"),
+    (PLANNED, sm.Restored(Phase.PLANNED, True, True), "start-up"),
+]
+
+
+@pytest.mark.parametrize(("state", "event", "words"), ILLEGAL)
+def test_illegal_event_leaves_state_unchanged_and_says_why(
+    state: MissionState, event: sm.Event, words: str
+) -> None:
+    new, out = sm.step(state, event)
+    assert new == state
+    assert len(out) == 1 and isinstance(out[0], sm.Reject)
+    assert words in out[0].reason
+
+
+def test_plan_request_starts_a_planning_job_without_changing_phase() -> None:
+    new, out = sm.step(LOADED, sm.PlanRequested())
+    assert new.phase is Phase.LOADED and new.planning is PlanPurpose.MISSION
+    assert sm.StartPlanning(PlanPurpose.MISSION) in out
+
+
+def test_failed_mission_plan_warns_and_stays_loaded() -> None:
+    s = replace(LOADED, planning=PlanPurpose.MISSION)
+    new, out = sm.step(s, sm.PlanFailed(PlanPurpose.MISSION, "goal in obstacle"))
+    assert new.phase is Phase.LOADED and new.planning is None and not new.has_plan
+    assert kinds(out) == [sm.Warn] and "goal in obstacle" in out[0].text  # type: ignore[union-attr]
+
+
+def test_failed_goto_plan_keeps_holding() -> None:
+    new, out = sm.step(REPLANNING, sm.PlanFailed(PlanPurpose.GOTO, "unreachable"))
+    assert new.phase is Phase.PAUSED and new.planning is None
+    assert kinds(out) == [sm.Warn]
+
+
+def test_result_of_a_cancelled_planning_job_is_ignored() -> None:
+    assert sm.step(PLANNED, sm.PlanSucceeded(PlanPurpose.GOTO)) == (PLANNED, ())
+    assert sm.step(LANDING, sm.PlanFailed(PlanPurpose.GOTO, "x")) == (LANDING, ())
+
+
+def test_goto_while_paused_replans_without_a_second_transition() -> None:
+    new, out = sm.step(PAUSED, sm.GotoRequested(TARGET))
+    assert new.phase is Phase.PAUSED and new.planning is PlanPurpose.GOTO
+    assert sm.StartPlanning(PlanPurpose.GOTO, TARGET) in out
+    assert not any(isinstance(e, sm.Announce) for e in out)
+
+
+def test_second_goto_cancels_the_first_replanning() -> None:
+    new, out = sm.step(REPLANNING, sm.GotoRequested((4.0, 5.0, 6.0)))
+    assert kinds(out)[:3] == [sm.CancelPlanning, sm.Hold, sm.StartPlanning]
+    assert new.planning is PlanPurpose.GOTO
+
+
+def test_landing_cancels_replanning() -> None:
+    new, out = sm.step(REPLANNING, sm.LandRequested())
+    assert new.phase is Phase.LANDING and new.planning is None
+    assert sm.CancelPlanning() in out
+
+
+def test_failsafe_holds_until_cleared_then_resumes_only_on_command() -> None:
+    s, _ = sm.step(EXECUTING, sm.FailsafeTriggered(FC.GROUND_LINK_LOST, FA.HOLD, "token gone"))
+    assert s.phase is Phase.FAILSAFE
+    s, out = sm.step(s, sm.FailsafeCleared(FC.GROUND_LINK_LOST))
+    assert s.phase is Phase.FAILSAFE and not s.failsafe_causes
+    assert "resume on command" in out[0].text  # type: ignore[union-attr]
+    s, out = sm.step(s, sm.ResumeRequested())
+    assert s.phase is Phase.EXECUTING and sm.FollowPlan() in out
+
+
+def test_repeated_failsafe_detection_is_reported_once() -> None:
+    trig = sm.FailsafeTriggered(FC.STALE_SENSORS, FA.HOLD)
+    assert sm.step(FAILSAFE, trig) == (FAILSAFE, ())
+
+
+def test_failsafe_on_the_ground_or_with_warn_action_only_warns() -> None:
+    for state, action in ((PLANNED, FA.HOLD), (EXECUTING, FA.WARN)):
+        new, out = sm.step(state, sm.FailsafeTriggered(FC.GROUND_LINK_LOST, action))
+        assert new.phase is state.phase
+        assert kinds(out) == [sm.Warn]
+
+
+def test_failsafe_while_landing_keeps_landing() -> None:
+    new, out = sm.step(LANDING, sm.FailsafeTriggered(FC.STALE_SENSORS, FA.HOLD))
+    assert new.phase is Phase.LANDING and kinds(out) == [sm.Warn]
+
+
+def test_loading_a_new_mission_drops_the_old_plan() -> None:
+    new, _ = sm.step(PLANNED, sm.MissionLoaded("b"))
+    assert new.has_mission and not new.has_plan
+
+
+def test_a_full_mission_runs_idle_to_landed() -> None:
+    s = IDLE
+    seq: list[sm.Event] = [
+        sm.MissionLoaded("studio"), sm.PlanRequested(), sm.PlanSucceeded(PlanPurpose.MISSION),
+        sm.StartRequested(), sm.TakeOffDone(), sm.PauseRequested(), sm.ResumeRequested(),
+        sm.GotoRequested(TARGET), sm.PlanSucceeded(PlanPurpose.GOTO), sm.MissionComplete(),
+        sm.Landed(),
+    ]
+    phases = []
+    for ev in seq:
+        s, out = sm.step(s, ev)
+        assert not any(isinstance(e, sm.Reject) for e in out), (ev, out)
+        phases.append(s.phase.value)
+    assert phases == [
+        "loaded", "loaded", "planned", "taking_off", "executing", "paused", "executing",
+        "paused", "executing", "landing", "landed",
+    ]
+
+
+def test_step_rejects_things_that_are_not_events() -> None:
+    with pytest.raises(TypeError, match="not a mission event"):
+        sm.step(IDLE, "start")  # type: ignore[arg-type]
+
+
+EVENTS = st.sampled_from([
+    sm.MissionLoaded("m"), sm.PlanRequested(), sm.PlanSucceeded(PlanPurpose.MISSION),
+    sm.PlanSucceeded(PlanPurpose.GOTO), sm.PlanFailed(PlanPurpose.MISSION, "x"),
+    sm.PlanFailed(PlanPurpose.GOTO, "x"), sm.StartRequested(), sm.TakeOffDone(),
+    sm.PauseRequested(), sm.ResumeRequested(), sm.GotoRequested(TARGET), sm.MissionComplete(),
+    sm.MissionComplete(then_land=False), sm.LandRequested(), sm.AbortRequested(), sm.Landed(),
+    sm.VehicleFailed("x"), sm.FailsafeTriggered(FC.STALE_SENSORS, FA.HOLD),
+    sm.FailsafeTriggered(FC.VEHICLE_LINK_LOST, FA.LAND), sm.FailsafeCleared(FC.STALE_SENSORS),
+    sm.FailsafeCleared(FC.VEHICLE_LINK_LOST),
+])
+
+# every phase change the machine may make; anything else is a bug
+ALLOWED = {
+    ("idle", "loaded"), ("loaded", "loaded"), ("planned", "loaded"), ("landed", "loaded"),
+    ("loaded", "planned"), ("planned", "planned"), ("landed", "planned"),
+    ("planned", "taking_off"), ("landed", "taking_off"),
+    ("taking_off", "executing"), ("executing", "paused"), ("paused", "executing"),
+    ("paused", "paused"), ("failsafe", "executing"), ("executing", "landing"),
+    ("paused", "landing"), ("taking_off", "landing"), ("failsafe", "landing"),
+    ("landing", "landed"), ("aborting", "landed"), ("failsafe", "landed"),
+    ("taking_off", "landed"), ("executing", "landed"), ("paused", "landed"),
+    ("taking_off", "aborting"), ("executing", "aborting"), ("paused", "aborting"),
+    ("landing", "aborting"), ("failsafe", "aborting"),
+    ("taking_off", "failsafe"), ("executing", "failsafe"), ("paused", "failsafe"),
+    ("landing", "failsafe"), ("aborting", "failsafe"), ("failsafe", "failsafe"),
+}
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(EVENTS, max_size=40))
+def test_any_event_sequence_makes_only_allowed_transitions_each_announced(
+    events: list[sm.Event],
+) -> None:
+    s = IDLE
+    for ev in events:
+        new, out = sm.step(s, ev)
+        announces = [e for e in out if isinstance(e, sm.Announce)]
+        if new.phase is not s.phase:
+            assert len(announces) == 1
+        for a in announces:
+            assert (a.from_phase.value, a.to_phase.value) in ALLOWED
+        if any(isinstance(e, sm.Reject) for e in out):
+            assert new == s and len(out) == 1
+        if new.phase in (Phase.EXECUTING,):
+            assert new.has_plan
+        s = new
