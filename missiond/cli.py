@@ -66,6 +66,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
     except KeyboardInterrupt:
         return 130
+    except Exception as exc:  # a bug, not bad input: one line unless -v asks for the trace
+        if args.verbose:
+            raise
+        print(f"missiond: internal error: {type(exc).__name__}: {exc} (run with -v for the "
+              "traceback and report it)", file=sys.stderr)
+        return 3
 
 
 def _default_cache_dir() -> str:

@@ -1,0 +1,309 @@
+"""Maps and missions from files, and planning a mission.
+
+Map formats are chosen by file suffix in ``MAP_LOADERS`` (the seam for an OctoMap ``.bt``
+importer: add a loader returning an ``OccupancyGrid``). Every error is an ``InputError``
+whose one-line message names the file, the line, the field and the value.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from missiond.yamlio import Fields, load_yaml
+from planners.errors import InputError
+from planners.grid import Box, OccupancyGrid, grid_from_boxes
+from planners.plan import PlannerSettings, PlanningProblem, PlanResult, PlanStatus, fmt_point
+
+PLANNER_KINDS = ("raycast", "contact")
+RELAXATION_RULES = ("paper", "taut")
+MAX_VOXELS = 200_000_000
+
+StopFlag = Callable[[], bool]
+
+
+@dataclass(frozen=True, slots=True)
+class Mission:
+    """A mission file resolved: its map loaded and its fields typed (metres)."""
+
+    name: str
+    source: str
+    map_path: str
+    obstacles: OccupancyGrid
+    tether_origin_m: tuple[float, float, float]
+    max_tether_length_m: float
+    vehicle_radius_m: float
+    start_m: tuple[float, float, float]
+    goals_m: tuple[tuple[float, float, float], ...]
+    acceptance_radius_m: float
+    planner: PlannerSettings
+    text: str = ""
+
+    def problem(
+        self,
+        *,
+        planner: str | None = None,
+        seed: int | None = None,
+        samples: int | None = None,
+        relaxation: str | None = None,
+    ) -> PlanningProblem:
+        settings = self.planner
+        if planner is not None:
+            settings = replace(settings, kind=planner)
+        if seed is not None:
+            settings = replace(settings, seed=seed)
+        if samples is not None:
+            settings = replace(settings, samples=samples)
+        if relaxation is not None:
+            settings = replace(settings, relaxation=relaxation)
+        return PlanningProblem(
+            obstacles=self.obstacles,
+            tether_origin_m=self.tether_origin_m,
+            max_tether_length_m=self.max_tether_length_m,
+            vehicle_radius_m=self.vehicle_radius_m,
+            start_m=self.start_m,
+            goals_m=self.goals_m,
+            settings=settings,
+        )
+
+
+# ---------------------------------------------------------------- maps
+
+
+def load_yaml_map(path: str) -> OccupancyGrid:
+    text = _read(path, "map")
+    return parse_yaml_map(text, path)
+
+
+def parse_yaml_map(text: str, source: str) -> OccupancyGrid:
+    """Box map: ``resolution`` (m, scalar or per axis), ``bounds {min, max}``, ``obstacles``."""
+    f = Fields(load_yaml(text, source), source)
+    f.reject_unknown(("name", "resolution", "bounds", "obstacles"))
+    name = f.string("name", Path(source).stem)
+    res_raw = f.raw("resolution")
+    if isinstance(res_raw, list):
+        res = f.point("resolution")
+    else:
+        r = f.number("resolution")
+        res = (r, r, r)
+    if any(v <= 0 for v in res):
+        raise f.fail("resolution", f"must be > 0 on every axis, got {list(res)}")
+    b = f.sub("bounds")
+    b.reject_unknown(("min", "max"))
+    lo, hi = b.point("min"), b.point("max")
+    if any(h <= low for low, h in zip(lo, hi, strict=True)):
+        raise b.fail("max", f"must exceed bounds.min {list(lo)} on every axis, got {list(hi)}")
+    voxels = np.prod([(h - low) / r for low, h, r in zip(lo, hi, res, strict=True)])
+    if voxels > MAX_VOXELS:
+        raise f.fail("resolution", f"{res} gives {voxels:.3g} voxels (limit {MAX_VOXELS:.0e})")
+    boxes: list[Box] = []
+    obstacles = f.raw("obstacles", [])
+    if not isinstance(obstacles, list):
+        raise f.fail("obstacles", "expected a list of {box: {min, max}}")
+    for i, item in enumerate(obstacles):
+        o = Fields(item, source, f"obstacles[{i}].", getattr(obstacles, "line", 0))
+        o.reject_unknown(("box", "name"))
+        bx = o.sub("box")
+        bx.reject_unknown(("min", "max"))
+        bmin, bmax = bx.point("min"), bx.point("max")
+        if any(h <= low for low, h in zip(bmin, bmax, strict=True)):
+            raise bx.fail("max", f"must exceed min {list(bmin)} on every axis, got {list(bmax)}")
+        boxes.append(Box(bmin, bmax))
+    return grid_from_boxes(
+        bounds_min_m=lo, bounds_max_m=hi, resolution_m=res, boxes=boxes, name=name
+    )
+
+
+def load_npz_map(path: str) -> OccupancyGrid:
+    """Dense map: ``occupancy`` (3-D bool), ``origin`` (3, m), ``resolution`` (3 or 1, m)."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            missing = [k for k in ("occupancy", "origin", "resolution") if k not in data]
+            if missing:
+                raise InputError(f"{path}: {missing[0]}: missing array (need occupancy, origin, resolution)")
+            occ = np.asarray(data["occupancy"])
+            origin = np.asarray(data["origin"], dtype=np.float64).reshape(-1)
+            res = np.asarray(data["resolution"], dtype=np.float64).reshape(-1)
+    except (OSError, ValueError) as exc:
+        raise InputError(f"{path}: not a readable .npz map ({exc})") from None
+    if occ.ndim != 3 or min(occ.shape) < 1:
+        raise InputError(f"{path}: occupancy: expected a 3-D array, got shape {occ.shape}")
+    if origin.shape != (3,) or not np.all(np.isfinite(origin)):
+        raise InputError(f"{path}: origin: expected 3 finite numbers, got {origin.tolist()}")
+    if res.shape == (1,):
+        res = np.repeat(res, 3)
+    if res.shape != (3,) or not np.all(res > 0):
+        raise InputError(f"{path}: resolution: expected 3 positive numbers, got {res.tolist()}")
+    return OccupancyGrid(
+        occupied=occ.astype(np.bool_), origin_m=origin, resolution_m=res, name=Path(path).stem
+    )
+
+
+def save_npz_map(grid: OccupancyGrid) -> dict[str, np.ndarray]:
+    """Arrays for ``np.savez_compressed`` in the dense map format."""
+    return {"occupancy": grid.occupied, "origin": grid.origin_m, "resolution": grid.resolution_m}
+
+
+MAP_LOADERS: dict[str, Callable[[str], OccupancyGrid]] = {
+    ".yaml": load_yaml_map,
+    ".yml": load_yaml_map,
+    ".npz": load_npz_map,
+    # ".bt": an OctoMap importer goes here (pyoctomap: leaf voxels -> occupancy array)
+}
+
+
+def load_map(path: str) -> OccupancyGrid:
+    suffix = Path(path).suffix.lower()
+    loader = MAP_LOADERS.get(suffix)
+    if loader is None:
+        raise InputError(
+            f"{path}: unknown map format '{suffix}'; expected one of {', '.join(MAP_LOADERS)}"
+        )
+    return loader(path)
+
+
+# ---------------------------------------------------------------- missions
+
+
+def load_mission(path: str | os.PathLike[str]) -> Mission:
+    p = str(path)
+    return load_mission_text(_read(p, "mission"), base_dir=str(Path(p).parent), source=p)
+
+
+def load_mission_text(text: str, base_dir: str, source: str = "<mission>") -> Mission:
+    f = Fields(load_yaml(text, source), source)
+    f.reject_unknown(
+        ("name", "map", "tether", "vehicle", "start", "goals", "acceptance_radius", "planner")
+    )
+    map_rel = f.string("map")
+    map_path = map_rel if os.path.isabs(map_rel) else os.path.join(base_dir, map_rel)
+    if not os.path.exists(map_path):
+        raise f.fail("map", f"no such file '{map_path}'")
+    grid = load_map(map_path)
+    t = f.sub("tether")
+    t.reject_unknown(("origin", "max_length"))
+    origin = t.point("origin")
+    max_len = t.number("max_length", positive=True)
+    v = f.sub("vehicle", {})
+    v.reject_unknown(("radius",))
+    radius = v.number("radius", 0.1, nonneg=True)
+    start = f.point("start")
+    goals = f.points("goals")
+    acc = f.number("acceptance_radius", 0.4, positive=True)
+    pl = f.sub("planner", {})
+    pl.reject_unknown(
+        ("kind", "samples", "seed", "k_nearest", "waypoint_spacing", "relaxation", "timeout_s",
+         "smoothing_attempts")
+    )
+    settings = PlannerSettings(
+        kind=pl.string("kind", "contact", choices=PLANNER_KINDS),
+        samples=pl.integer("samples", 1000, minimum=10),
+        seed=pl.integer("seed", 0, minimum=0),
+        k_nearest=pl.integer("k_nearest", 10, minimum=1),
+        waypoint_spacing_m=pl.number("waypoint_spacing", 0.1, positive=True),
+        relaxation=pl.string("relaxation", "paper", choices=RELAXATION_RULES),
+        timeout_s=pl.number("timeout_s", 30.0, positive=True),
+        smoothing_attempts=pl.integer("smoothing_attempts", 200, minimum=0),
+    )
+    # geometry checks that need the map, each naming its field
+    if not bool(grid.contains(np.asarray(origin))):
+        raise t.fail("origin", f"{fmt_point(origin)} m lies outside the map bounds "
+                     f"{fmt_point(grid.origin_m)}-{fmt_point(grid.max_m)}")
+    why = point_in_map_problem(grid, start)
+    if why:
+        raise f.fail("start", f"{fmt_point(start)} m {why}")
+    for i, g in enumerate(goals):
+        why = point_in_map_problem(grid, g)
+        if why:
+            raise InputError(f"{f.where('goals')}: goals[{i}]: {fmt_point(g)} m {why}")
+    return Mission(
+        name=f.string("name", Path(source).stem),
+        source=source,
+        map_path=map_path,
+        obstacles=grid,
+        tether_origin_m=origin,
+        max_tether_length_m=max_len,
+        vehicle_radius_m=radius,
+        start_m=start,
+        goals_m=tuple(goals),
+        acceptance_radius_m=acc,
+        planner=settings,
+        text=text,
+    )
+
+
+def point_in_map_problem(grid: OccupancyGrid, p: tuple[float, float, float]) -> str | None:
+    """Why a point cannot be a UAV position in this map (None when it can)."""
+    q = np.asarray(p, dtype=np.float64)
+    if not bool(grid.contains(q)):
+        return (f"lies outside the map bounds {fmt_point(grid.origin_m)}-"
+                f"{fmt_point(grid.max_m)}")
+    idx = tuple(int(v) for v in np.minimum(grid.world_to_voxel(q), np.asarray(grid.shape) - 1))
+    if grid.occupied[idx]:
+        return f"lies inside an obstacle (voxel {idx} of map '{grid.name}')"
+    return None
+
+
+def plan_mission(
+    mission: Mission,
+    planner: str | None = None,
+    seed: int | None = None,
+    should_stop: StopFlag | None = None,
+    *,
+    samples: int | None = None,
+    relaxation: str | None = None,
+    initial_contacts_m: tuple[tuple[float, float, float], ...] = (),
+    start_m: tuple[float, float, float] | None = None,
+    goals_m: tuple[tuple[float, float, float], ...] | None = None,
+) -> PlanResult:
+    """Plan a mission with its own planner settings unless overridden. CPU-bound: call it from
+    a worker thread in the daemon, with a ``should_stop`` it polls between stages."""
+    problem = mission.problem(planner=planner, seed=seed, samples=samples, relaxation=relaxation)
+    if initial_contacts_m or start_m is not None or goals_m is not None:
+        problem = replace(
+            problem,
+            initial_contacts_m=initial_contacts_m,
+            start_m=start_m if start_m is not None else problem.start_m,
+            goals_m=goals_m if goals_m is not None else problem.goals_m,
+        )
+    kind = problem.settings.kind
+    if kind == "raycast":
+        from planners.straight import plan_raycast
+
+        return plan_raycast(problem, should_stop)
+    if kind == "contact":
+        try:
+            from planners.contact import plan_contact
+        except ImportError:
+            return PlanResult(PlanStatus.UNREACHABLE, "contact planner: not yet built")
+        return plan_contact(problem, should_stop)
+    raise InputError(f"planner: unknown kind '{kind}'; expected one of {', '.join(PLANNER_KINDS)}")
+
+
+# ---------------------------------------------------------------- bundled files
+
+
+def data_dir() -> Path:
+    return Path(str(resources.files("missiond") / "data"))
+
+
+def default_mission_path() -> Path:
+    """The embedded default: the paper's studio, one contact with relaxation."""
+    return data_dir() / "studio-relaxation.yaml"
+
+
+def _read(path: str, what: str) -> str:
+    try:
+        with open(path, encoding="utf-8") as fh:
+            return fh.read()
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such {what} file") from None
+    except IsADirectoryError:
+        raise InputError(f"{path}: is a directory, expected a {what} file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: cannot read {what} file ({exc})") from None

@@ -1,0 +1,187 @@
+"""YAML loading that remembers line numbers, and typed field readers whose errors name the
+file, the line, the field and the value (``studio.yaml:7: tether.max_length: ...``)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import yaml
+
+from planners.errors import InputError
+
+
+class LineDict(dict[str, Any]):
+    """A mapping from YAML that knows the line of each key (1-based)."""
+
+    line: int = 0
+    key_lines: dict[str, int]
+
+
+class LineList(list[Any]):
+    line: int = 0
+
+
+class _Loader(yaml.SafeLoader):
+    pass
+
+
+def _construct_mapping(loader: _Loader, node: yaml.MappingNode) -> LineDict:
+    loader.flatten_mapping(node)
+    out = LineDict()
+    out.line = node.start_mark.line + 1
+    out.key_lines = {}
+    for key_node, value_node in node.value:
+        key = loader.construct_object(key_node, deep=True)
+        if not isinstance(key, str):
+            raise InputError(
+                f"{loader.name}:{key_node.start_mark.line + 1}: keys must be strings, got {key!r}"
+            )
+        out[key] = loader.construct_object(value_node, deep=True)
+        out.key_lines[key] = value_node.start_mark.line + 1
+    return out
+
+
+def _construct_sequence(loader: _Loader, node: yaml.SequenceNode) -> LineList:
+    out = LineList(loader.construct_object(child, deep=True) for child in node.value)
+    out.line = node.start_mark.line + 1
+    return out
+
+
+_Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)  # type: ignore[arg-type]
+_Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_SEQUENCE_TAG, _construct_sequence)  # type: ignore[arg-type]
+
+
+def load_yaml(text: str, source: str) -> Any:
+    """Parse YAML; syntax errors become one-line ``InputError`` with file and line."""
+    loader = _Loader(text)
+    loader.name = source
+    try:
+        return loader.get_single_data()
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        line = f":{mark.line + 1}" if mark is not None else ""
+        what = (exc.problem or exc.context or "invalid YAML").strip()
+        raise InputError(f"{source}{line}: YAML syntax error: {what}") from None
+    except yaml.YAMLError as exc:
+        raise InputError(f"{source}: YAML error: {exc}") from None
+    finally:
+        loader.dispose()
+
+
+class Fields:
+    """Typed reads from one YAML mapping; every error names source, line, dotted field, value."""
+
+    def __init__(self, data: Any, source: str, prefix: str = "", line: int = 0) -> None:
+        if not isinstance(data, dict):
+            where = f"{source}:{line}" if line else source
+            what = prefix.rstrip(".") or "document"
+            raise InputError(f"{where}: {what}: expected a mapping, got {_show(data)}")
+        self.data = data
+        self.source = source
+        self.prefix = prefix
+        self.line = getattr(data, "line", line)
+        self.used: set[str] = set()
+
+    def where(self, key: str) -> str:
+        lines = getattr(self.data, "key_lines", {})
+        ln = lines.get(key, self.line)
+        return f"{self.source}:{ln}" if ln else self.source
+
+    def fail(self, key: str, message: str) -> InputError:
+        return InputError(f"{self.where(key)}: {self.prefix}{key}: {message}")
+
+    def has(self, key: str) -> bool:
+        return key in self.data
+
+    def raw(self, key: str, default: Any = ..., *, required: bool = True) -> Any:
+        self.used.add(key)
+        if key not in self.data:
+            if default is not ...:
+                return default
+            raise InputError(f"{self.where(key)}: {self.prefix}{key}: missing (required)")
+        return self.data[key]
+
+    def sub(self, key: str, default: Any = ...) -> Fields:
+        value = self.raw(key, default)
+        lines = getattr(self.data, "key_lines", {})
+        return Fields(value, self.source, f"{self.prefix}{key}.", lines.get(key, self.line))
+
+    def number(
+        self, key: str, default: Any = ..., *, positive: bool = False, nonneg: bool = False
+    ) -> float:
+        value = self.raw(key, default)
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise self.fail(key, f"expected a number, got {_show(value)}")
+        v = float(value)
+        if not math.isfinite(v):
+            raise self.fail(key, f"expected a finite number, got {_show(value)}")
+        if positive and v <= 0:
+            raise self.fail(key, f"must be > 0, got {_show(value)}")
+        if nonneg and v < 0:
+            raise self.fail(key, f"must be >= 0, got {_show(value)}")
+        return v
+
+    def integer(self, key: str, default: Any = ..., *, minimum: int | None = None) -> int:
+        value = self.raw(key, default)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.fail(key, f"expected an integer, got {_show(value)}")
+        if minimum is not None and value < minimum:
+            raise self.fail(key, f"must be >= {minimum}, got {value}")
+        return int(value)
+
+    def string(self, key: str, default: Any = ..., *, choices: Sequence[str] = ()) -> str:
+        value = self.raw(key, default)
+        if not isinstance(value, str):
+            raise self.fail(key, f"expected a string, got {_show(value)}")
+        if choices and value not in choices:
+            raise self.fail(key, f"unknown value '{value}'; expected one of {', '.join(choices)}")
+        return value
+
+    def boolean(self, key: str, default: Any = ...) -> bool:
+        value = self.raw(key, default)
+        if not isinstance(value, bool):
+            raise self.fail(key, f"expected true or false, got {_show(value)}")
+        return value
+
+    def point(self, key: str, default: Any = ...) -> tuple[float, float, float]:
+        return point_value(self.raw(key, default), self.where(key), f"{self.prefix}{key}")
+
+    def points(self, key: str) -> list[tuple[float, float, float]]:
+        value = self.raw(key)
+        if not isinstance(value, list) or not value:
+            raise self.fail(key, f"expected a non-empty list of [x, y, z] points, got {_show(value)}")
+        line = getattr(value, "line", 0)
+        where = f"{self.source}:{line}" if line else self.where(key)
+        return [point_value(v, where, f"{self.prefix}{key}[{i}]") for i, v in enumerate(value)]
+
+    def reject_unknown(self, allowed: Sequence[str]) -> None:
+        for key in self.data:
+            if key not in allowed:
+                raise InputError(
+                    f"{self.where(key)}: {self.prefix}{key}: unknown key; expected one of "
+                    f"{', '.join(allowed)}"
+                )
+
+
+def point_value(value: Any, where: str, field: str) -> tuple[float, float, float]:
+    if (
+        not isinstance(value, list | tuple)
+        or len(value) != 3
+        or any(isinstance(v, bool) or not isinstance(v, int | float) for v in value)
+    ):
+        raise InputError(f"{where}: {field}: expected [x, y, z] in metres, got {_show(value)}")
+    out = (float(value[0]), float(value[1]), float(value[2]))
+    if not all(math.isfinite(v) for v in out):
+        raise InputError(f"{where}: {field}: expected finite numbers, got {_show(value)}")
+    return out
+
+
+def _show(value: Any) -> str:
+    if isinstance(value, dict):
+        return "a mapping"
+    if isinstance(value, str):
+        return f"'{value}'" if len(value) < 60 else f"'{value[:57]}...'"
+    text = repr(list(value) if isinstance(value, list) else value)
+    return text if len(text) < 80 else text[:77] + "..."

@@ -1,0 +1,59 @@
+"""Reachability summary of a mission's map: straight tether vs kinked (contact) tether."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from planners.grid import inflate
+from planners.plan import PlanningProblem
+from planners.raycast import straight_reachable
+
+
+def reachability(problem: PlanningProblem) -> dict[str, Any]:
+    """Counts and fractions for ``missiond reach``; fractions are of UAV-free voxels.
+
+    ``straight_*``: UAV-free voxels whose centre sees the reel within the tether length.
+    ``contact_*``: UAV-free voxels connected to the start (26-connectivity) whose shortest
+    obstacle-free distance from the reel is within the tether length (the contact planner's
+    model, ``contact_reachable``).
+    """
+    g = problem.obstacles
+    inflated = inflate(g, problem.vehicle_radius_m)
+    uav_free = ~inflated.occupied
+    reel = np.asarray(problem.tether_origin_m, dtype=np.float64)
+    straight = straight_reachable(g, uav_free, reel, problem.max_tether_length_m)
+    contact = _contact_reachable(problem, uav_free)
+    n_free = int(uav_free.sum())
+    out: dict[str, Any] = {
+        "voxels": int(g.occupied.size),
+        "free_voxels": int((~g.occupied).sum()),
+        "uav_free_voxels": n_free,
+        "straight_reachable": int(straight.sum()),
+        "contact_reachable": int(contact.sum()) if contact is not None else None,
+        "straight_fraction": round(float(straight.sum()) / n_free, 4) if n_free else 0.0,
+        "contact_fraction": (
+            round(float(contact.sum()) / n_free, 4) if (contact is not None and n_free) else None
+        ),
+    }
+    return out
+
+
+def _contact_reachable(problem: PlanningProblem, uav_free: np.ndarray) -> np.ndarray | None:
+    try:
+        from planners.reach_contact import contact_reachable
+    except ImportError:
+        try:
+            from planners.contact import contact_reachable  # type: ignore[attr-defined,no-redef]
+        except ImportError:
+            return None
+    return np.asarray(
+        contact_reachable(
+            problem.obstacles,
+            uav_free,
+            problem.tether_origin_m,
+            problem.max_tether_length_m,
+            problem.start_m,
+        )
+    )
