@@ -1,0 +1,164 @@
+"""Shared fixtures: free ports and a real ``missiond run`` daemon process.
+
+``daemon`` (function-scoped factory) starts the real daemon as a subprocess on a free loopback
+port with a temporary state directory and the simulated vehicle::
+
+    def test_x(daemon):
+        d = daemon(extra_args=["--time-scale", "10"])   # DaemonProcess, already answering
+        with d.client() as c:                             # missiond.bus.Client on d.endpoint
+            assert c.cmd("status")["ok"]
+        d.kill(); d.start()                               # SIGKILL, then restart on the journal
+
+Every wait has a deadline; the daemon's log is printed when a test fails and is kept in
+``d.log_path``.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that was free a moment ago (bind to port 0, read, close)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def free_endpoint() -> str:
+    return f"tcp/127.0.0.1:{free_port()}"
+
+
+def missiond_argv() -> list[str]:
+    """How to start the CLI: the venv's console script next to this interpreter, else -m."""
+    exe = Path(sys.executable).parent / "missiond"
+    if exe.exists():
+        return [str(exe)]
+    return [sys.executable, "-m", "missiond.cli"]
+
+
+class DaemonProcess:
+    """A ``missiond run`` subprocess; ``start`` waits until it answers ``status``."""
+
+    def __init__(self, workdir: Path, *, vehicle_id: str = "uav",
+                 extra_args: list[str] | None = None, env: dict[str, str] | None = None) -> None:
+        self.vehicle_id = vehicle_id
+        self.endpoint = free_endpoint()
+        self.state_dir = workdir / "state"
+        self.log_path = workdir / "daemon.log"
+        self.extra_args = list(extra_args or [])
+        self.env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
+        self.proc: subprocess.Popen[bytes] | None = None
+        self.starts = 0
+
+    @property
+    def argv(self) -> list[str]:
+        return [*missiond_argv(), "run", "--id", self.vehicle_id, "--listen", self.endpoint,
+                "--state-dir", str(self.state_dir), *self.extra_args]
+
+    def start(self, timeout_s: float = 30.0) -> DaemonProcess:
+        if self.proc is not None and self.proc.poll() is None:
+            raise RuntimeError("daemon already running")
+        self.starts += 1
+        log = self.log_path.open("ab")
+        log.write(f"---- start #{self.starts}: {' '.join(self.argv)}\n".encode())
+        log.flush()
+        self.proc = subprocess.Popen(self.argv, stdout=log, stderr=subprocess.STDOUT,
+                                     env=self.env, cwd=REPO)
+        log.close()
+        self.wait_ready(timeout_s)
+        return self
+
+    def wait_ready(self, timeout_s: float = 30.0) -> None:
+        from missiond.bus import Client
+
+        deadline = time.monotonic() + timeout_s
+        with Client(self.vehicle_id, connect=[self.endpoint]) as c:
+            while time.monotonic() < deadline:
+                if self.proc is not None and self.proc.poll() is not None:
+                    raise RuntimeError(f"missiond exited with {self.proc.returncode}:\n"
+                                       f"{self.log()}")
+                try:
+                    if c.cmd("status", timeout_s=1.0).get("ok"):
+                        return
+                except TimeoutError:
+                    pass
+                time.sleep(0.1)  # retry interval while the daemon starts, not synchronisation
+        raise TimeoutError(f"missiond did not answer status within {timeout_s} s:\n{self.log()}")
+
+    def client(self, **kwargs: Any) -> Any:
+        """A ``missiond.bus.Client`` connected to this daemon (use as a context manager)."""
+        from missiond.bus import Client
+
+        return Client(self.vehicle_id, connect=[self.endpoint], **kwargs)
+
+    def alive(self) -> bool:
+        return self.proc is not None and self.proc.poll() is None
+
+    def kill(self) -> None:
+        """SIGKILL and reap (no clean-up runs in the daemon)."""
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGKILL)
+            self.proc.wait(10)
+
+    def terminate(self, timeout_s: float = 30.0) -> int:
+        """SIGTERM and wait for a clean exit; returns the exit status."""
+        assert self.proc is not None
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+        return self.proc.wait(timeout_s)
+
+    def log(self) -> str:
+        try:
+            return self.log_path.read_text(errors="replace")
+        except FileNotFoundError:
+            return ""
+
+
+@pytest.fixture
+def daemon(tmp_path: Path, request: pytest.FixtureRequest) -> Iterator[
+    Callable[..., DaemonProcess]
+]:
+    """Factory: ``daemon(vehicle_id="uav", extra_args=[...], env={...}, start=True)``."""
+    started: list[DaemonProcess] = []
+
+    def make(*, vehicle_id: str = "uav", extra_args: list[str] | None = None,
+             env: dict[str, str] | None = None, start: bool = True) -> DaemonProcess:
+        work = tmp_path / f"daemon{len(started)}"
+        work.mkdir()
+        d = DaemonProcess(work, vehicle_id=vehicle_id, extra_args=extra_args, env=env)
+        started.append(d)
+        if start:
+            d.start()
+        return d
+
+    yield make
+    for d in started:
+        if d.alive():
+            try:
+                d.terminate(15.0)
+            except subprocess.TimeoutExpired:
+                d.kill()
+    rep = getattr(request.node, "rep_call", None)
+    if rep is not None and rep.failed:
+        for d in started:
+            sys.stderr.write(f"\n==== missiond log ({d.log_path}) ====\n{d.log()}\n")
+
+
+@pytest.hookimpl(tryfirst=True, hookwrapper=True)
+def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]) -> Iterator[None]:
+    outcome = yield
+    rep = outcome.get_result()  # type: ignore[attr-defined]
+    setattr(item, "rep_" + rep.when, rep)

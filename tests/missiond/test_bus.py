@@ -1,0 +1,134 @@
+"""The daemon's Zenoh bus with real peer sessions on loopback (scouting off, free ports)."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import threading
+
+from missiond.bus import COMMAND_QUEUE, Client, Command, DaemonBus, error, ok, telemetry_key
+from missiond.config import ZenohConfig
+from tests.conftest import free_endpoint
+
+
+async def _wait_until(pred, timeout_s: float = 5.0) -> None:  # type: ignore[no-untyped-def]
+    # polls state that Zenoh threads update; the deadline bounds it
+    async with asyncio.timeout(timeout_s):
+        while not pred():  # noqa: ASYNC110
+            await asyncio.sleep(0.01)
+
+
+def test_commands_are_answered_from_the_event_loop_with_json() -> None:
+    ep = free_endpoint()
+
+    async def main() -> None:
+        loop_thread = threading.get_ident()
+        seen: list[tuple[str, int]] = []
+        bus: DaemonBus
+
+        def on_command(cmd: Command) -> None:
+            seen.append((cmd.verb, threading.get_ident()))
+            try:
+                bus.reply(cmd, ok(verb=cmd.verb, args=cmd.args()))
+            except ValueError as exc:
+                bus.reply(cmd, error(str(exc)))
+
+        bus = DaemonBus(ZenohConfig(listen=(ep,)), "t1", on_command=on_command)
+        bus.open()
+        try:
+            client = Client("t1", connect=[ep])
+            try:
+                assert await asyncio.to_thread(client.wait_for_daemon, 5.0)
+                r = await asyncio.to_thread(client.cmd, "goto", {"target": [1, 2, 3]})
+                assert r == {"ok": True, "verb": "goto", "args": {"target": [1, 2, 3]}}
+                r = await asyncio.to_thread(client.raw, "load", b"not json", timeout_s=5.0)
+                assert r["ok"] is False and "not JSON" in r["error"]
+                r = await asyncio.to_thread(client.raw, "load", b"[1]", timeout_s=5.0)
+                assert r["ok"] is False and "JSON object" in r["error"]
+            finally:
+                client.close()
+        finally:
+            bus.close()
+        assert all(tid == loop_thread for _, tid in seen)
+
+    asyncio.run(main())
+
+
+def test_full_command_queue_answers_busy_instead_of_dropping() -> None:
+    ep = free_endpoint()
+
+    async def main() -> None:
+        held: list[Command] = []
+        bus = DaemonBus(ZenohConfig(listen=(ep,)), "t2", on_command=held.append)
+        bus.open()
+        client = Client("t2", connect=[ep])
+        try:
+            assert await asyncio.to_thread(client.wait_for_daemon, 5.0)
+            n = COMMAND_QUEUE + 20
+            session = client.session
+            handlers = [session.get("missiond/t2/cmd/status", timeout=10.0) for _ in range(n)]
+            await _wait_until(lambda: len(held) + bus.busy_replies >= n, 10.0)
+            assert len(held) == COMMAND_QUEUE and bus.busy_replies == 20
+            for cmd in held:
+                bus.reply(cmd, ok())
+
+            def collect() -> list[dict]:  # type: ignore[type-arg]
+                return [json.loads(r.ok.payload.to_bytes()) for h in handlers for r in h if r.ok]
+
+            bodies = await asyncio.to_thread(collect)
+            assert len(bodies) == n
+            assert sum(1 for b in bodies if b.get("error", "").startswith("busy")) == 20
+        finally:
+            client.close()
+            bus.close()
+
+    asyncio.run(main())
+
+
+def test_telemetry_and_events_reach_a_subscriber() -> None:
+    ep = free_endpoint()
+
+    async def main() -> None:
+        bus = DaemonBus(ZenohConfig(listen=(ep,)), "t3", on_command=lambda c: None)
+        bus.open()
+        client = Client("t3", connect=[ep])
+        got: asyncio.Queue[dict] = asyncio.Queue()  # type: ignore[type-arg]
+        loop = asyncio.get_running_loop()
+        try:
+            assert await asyncio.to_thread(client.wait_for_daemon, 5.0)
+            client.subscribe(telemetry_key("t3"),
+                             lambda d: loop.call_soon_threadsafe(got.put_nowait, d))
+            pub = bus._tel_pub
+            async with asyncio.timeout(5.0):  # wait for the subscription to be matched
+                while not pub.matching_status.matching:  # noqa: ASYNC110
+                    await asyncio.sleep(0.01)
+            bus.publish_telemetry({"t": 1.0, "state": "idle"})
+            async with asyncio.timeout(5.0):
+                assert await got.get() == {"t": 1.0, "state": "idle"}
+        finally:
+            client.close()
+            bus.close()
+
+    asyncio.run(main())
+
+
+def test_ground_robot_token_appearing_and_vanishing_is_reported_on_the_loop() -> None:
+    ep = free_endpoint()
+
+    async def main() -> None:
+        changes: list[bool] = []
+        bus = DaemonBus(ZenohConfig(listen=(ep,)), "t4", on_command=lambda c: None,
+                        ground_token_key="groundrobot/t4/alive", on_ground_link=changes.append)
+        bus.open()
+        client = Client("t4", connect=[ep])
+        try:
+            assert await asyncio.to_thread(client.wait_for_daemon, 5.0)
+            tok = client.session.liveliness().declare_token("groundrobot/t4/alive")
+            await _wait_until(lambda: changes == [True])
+            tok.undeclare()
+            await _wait_until(lambda: changes == [True, False])
+        finally:
+            client.close()
+            bus.close()
+
+    asyncio.run(main())
