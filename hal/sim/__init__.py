@@ -1,0 +1,1 @@
+"""The in-process simulated world (``SimWorld``) and the ``SimVehicle`` backend over it."""

@@ -1,0 +1,195 @@
+"""``SimVehicle``: the ``hal.vehicle.Vehicle`` backend over the in-process ``SimWorld``.
+
+Two clocks:
+* real time (``realtime=True``, the daemon): a task on the running loop steps the world every
+  ``step_s`` of loop time (times ``time_scale``); reading time stamps are loop time
+  (``loop.time()``), so staleness is judged against the loop's clock;
+* simulated (``realtime=False``): nothing runs by itself; ``await advance(dt_s)`` steps the
+  world and time stamps are the world's clock (``clock()``). ``fly``, ``experiment`` and the
+  benchmarks use ``missiond.executor.fly_simulated`` on ``.world`` directly, which is faster
+  still.
+
+Call from one event loop only.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+from collections.abc import AsyncIterator
+from dataclasses import replace
+
+from hal.errors import VehicleRejected, VehicleTimeout
+from hal.sim.world import SimConfig, SimWorld
+from hal.types import FlightPhase, TetherRates, TetherReading, TetherSetpoint
+from planners.grid import OccupancyGrid
+
+# A subscriber that falls behind loses the oldest readings (telemetry semantics: the newest
+# reading matters, a stalled consumer must not stall the world).
+_QUEUE_DEPTH = 64
+
+
+class SimVehicle:
+    """A simulated tethered UAV. ``world`` is exposed for scoring (true position) and tests."""
+
+    def __init__(
+        self,
+        world: SimWorld | None = None,
+        *,
+        grid: OccupancyGrid | None = None,
+        config: SimConfig | None = None,
+        seed: int = 0,
+        realtime: bool = True,
+        time_scale: float = 1.0,
+        step_s: float = 0.01,
+    ) -> None:
+        self.world = world or SimWorld(grid, config=config, seed=seed)
+        self.realtime = realtime
+        self.time_scale = time_scale
+        self.step_s = step_s
+        self._phase = FlightPhase.ON_GROUND
+        self._latest: TetherReading | None = None
+        self._queues: list[asyncio.Queue[TetherReading]] = []
+        self._task: asyncio.Task[None] | None = None
+        self._t0_loop = 0.0
+        self._connected = False
+
+    # ------------------------------------------------------------ clock
+
+    def clock(self) -> float:
+        """The time base of reading time stamps (loop time, or world time when simulated)."""
+        if self.realtime:
+            return asyncio.get_running_loop().time()
+        return self.world.t_s
+
+    def _stamp(self, r: TetherReading) -> TetherReading:
+        if not self.realtime:
+            return r
+        return replace(r, t_s=self._t0_loop + r.t_s / self.time_scale)
+
+    def _publish(self, readings: list[TetherReading]) -> None:
+        for r in readings:
+            r = self._stamp(r)
+            self._latest = r
+            for q in self._queues:
+                if q.full():
+                    q.get_nowait()  # drop the oldest
+                q.put_nowait(r)
+
+    async def advance(self, dt_s: float) -> None:
+        """Simulated mode: step the world by ``dt_s`` of simulated time."""
+        self._publish(self.world.step(dt_s))
+        await asyncio.sleep(0)
+
+    async def _run(self) -> None:
+        loop = asyncio.get_running_loop()
+        last = loop.time()
+        while True:
+            await asyncio.sleep(self.step_s)
+            now = loop.time()
+            self._publish(self.world.step((now - last) * self.time_scale))
+            last = now
+
+    # ------------------------------------------------------------ the Vehicle protocol
+
+    async def connect(self, *, timeout_s: float) -> None:
+        if self._connected:
+            return
+        loop = asyncio.get_running_loop()
+        self._t0_loop = loop.time() - self.world.t_s / self.time_scale
+        self._connected = True
+        if self.realtime:
+            self._task = loop.create_task(self._run())
+            deadline = loop.time() + timeout_s
+            while self._latest is None:
+                if loop.time() > deadline:
+                    raise VehicleTimeout(
+                        f"no reading from the simulated world within {timeout_s} s",
+                        call="connect",
+                    )
+                await asyncio.sleep(0.01)
+        else:
+            while self._latest is None:
+                await self.advance(0.1)
+        self._phase = FlightPhase.FLYING if self.world.uav_m[2] > 0.3 else FlightPhase.ON_GROUND
+
+    async def take_off(self, *, timeout_s: float) -> None:
+        self._require_connected("take_off")
+        self._phase = FlightPhase.TAKING_OFF
+        self.world.command_rates(TetherRates(0.3, 0.2, 0.0))
+        await self._wait(lambda: self.world.tether.length_m() >= 0.7, timeout_s, "take_off")
+        self.world.hold()
+        self._phase = FlightPhase.FLYING
+
+    async def command(self, setpoint: TetherSetpoint) -> None:
+        self._require_flying("command")
+        self.world.command_setpoint(setpoint)
+
+    async def command_rates(self, rates: TetherRates) -> None:
+        """Rate command (the Fotokite ground station's native form)."""
+        self._require_flying("command_rates")
+        self._phase = FlightPhase.FLYING
+        self.world.command_rates(rates)
+
+    async def readings(self) -> AsyncIterator[TetherReading]:
+        q: asyncio.Queue[TetherReading] = asyncio.Queue(_QUEUE_DEPTH)
+        self._queues.append(q)
+        try:
+            while True:
+                yield await q.get()
+        finally:
+            self._queues.remove(q)
+
+    def latest(self) -> TetherReading | None:
+        return self._latest
+
+    def phase(self) -> FlightPhase:
+        return self._phase
+
+    async def hold(self) -> None:
+        self.world.hold()
+        if self._phase is FlightPhase.FLYING:
+            self._phase = FlightPhase.HOLDING
+
+    async def land(self, *, timeout_s: float) -> None:
+        self._phase = FlightPhase.LANDING
+        self.world.command_rates(TetherRates(-0.3, 0.0, 0.0))
+        await self._wait(lambda: self.world.tether.length_m() <= 0.1
+                         or self.world.uav_m[2] <= 0.06, timeout_s, "land")
+        self.world.hold()
+        self._phase = FlightPhase.LANDED
+
+    async def close(self) -> None:
+        if self._task is not None:
+            self._task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._task
+            self._task = None
+        self._connected = False
+
+    # ------------------------------------------------------------ helpers
+
+    def _require_connected(self, call: str) -> None:
+        if not self._connected:
+            raise VehicleRejected("simulated vehicle is not connected", call=call,
+                                  reason="not connected")
+
+    def _require_flying(self, call: str) -> None:
+        self._require_connected(call)
+        if self._phase in (FlightPhase.ON_GROUND, FlightPhase.LANDED, FlightPhase.LANDING):
+            raise VehicleRejected(f"cannot {call} while {self._phase.value}", call=call,
+                                  reason=self._phase.value)
+
+    async def _wait(self, cond: object, timeout_s: float, call: str) -> None:
+        assert callable(cond)
+        waited = 0.0
+        while not cond():
+            if waited > timeout_s:
+                raise VehicleTimeout(f"simulated {call} not done within {timeout_s} s",
+                                     call=call)
+            if self.realtime:
+                await asyncio.sleep(0.05)
+                waited += 0.05
+            else:
+                await self.advance(0.05)
+                waited += 0.05

@@ -1,0 +1,638 @@
+"""The motion executor (reference paper, "Motion Executor"): fly a 6-D plan in tether
+coordinates relative to the top of a contact stack.
+
+``ExecutorCore`` is pure and synchronous: ``update(reading, now_s) -> ExecutorCommand`` holds
+all the logic (waypoint sequencing with the acceptance radius, contact push / pop with the lab's
+rule and a tolerance, static length bookkeeping, PID on r, elevation and azimuth with rate
+clamps, per-waypoint timeout, hold on stale / stuck / spiking sensors). Two shells drive it:
+
+* ``fly_simulated(world, core)``: a fast loop against ``hal.sim.world.SimWorld``'s simulated
+  clock (experiments, tests, benchmarks);
+* ``run_executor(vehicle, core)``: an asyncio loop against any ``hal.vehicle.Vehicle`` at the
+  configured control rate (the daemon).
+
+Frames: world metres, z up; tether coordinates as in ``hal.types``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import enum
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import numpy.typing as npt
+
+from hal.types import Health, TetherRates, TetherReading, TetherSetpoint
+from planners.kinematics import (
+    Point,
+    StackAction,
+    sag_elevation_error_rad,
+    static_tether_length_m,
+    tether_from_cartesian,
+    update_contact_stack,
+    wrap_angle_rad,
+)
+from planners.plan import Plan
+
+if TYPE_CHECKING:
+    from hal.sim.world import SimWorld
+    from hal.vehicle import Vehicle
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True, slots=True)
+class PidGains:
+    kp: float
+    ki: float = 0.0
+    kd: float = 0.0
+    integral_limit: float = 0.2  # bound on ki * integral (same unit as the output rate)
+
+
+@dataclass(frozen=True, slots=True)
+class ExecutorConfig:
+    """Executor parameters. Rates in m/s and rad/s; the defaults are the paper's and the
+    Fotokite Pro's (acceptance radius 0.4 m, elevation 0.25 rad/s, azimuth 0.2 rad/s)."""
+
+    control_rate_hz: float = 20.0
+    acceptance_radius_m: float = 0.4
+    final_acceptance_radius_m: float = 0.4
+    waypoint_timeout_s: float = 30.0
+    stale_after_s: float = 0.5
+    stuck_after_s: float = 1.5
+    contact_tolerance_m: float = 1e-3
+    length_pid: PidGains = PidGains(kp=1.2, ki=0.15, kd=0.05)
+    elevation_pid: PidGains = PidGains(kp=1.5, ki=0.2, kd=0.05)
+    azimuth_pid: PidGains = PidGains(kp=1.5, ki=0.2, kd=0.05)
+    length_rate_max_m_s: float = 0.5
+    elevation_rate_max_rad_s: float = 0.25
+    azimuth_rate_max_rad_s: float = 0.2
+    encoder_spike_m: float = 0.3  # a length jump above reel speed * dt + this is rejected
+    # beyond the paper
+    sag_compensation: bool = False
+    tether_weight_n_per_m: float = 0.06  # nominal catenary model
+    tether_tension_n: float = 2.5
+    contact_correction: bool = False
+    contact_correction_radius_m: float = 0.3
+
+    def __post_init__(self) -> None:
+        if self.control_rate_hz < 10.0:
+            raise ValueError(f"control_rate_hz: {self.control_rate_hz} < 10 Hz")
+
+
+class ExecutorState(enum.Enum):
+    FLYING = "flying"
+    HOLDING = "holding"
+    COMPLETED = "completed"
+    ABORTED = "aborted"
+
+
+@dataclass(frozen=True, slots=True)
+class ExecutorEvent:
+    t_s: float
+    kind: str  # waypoint | push | pop | hold | resume | completed | timeout | rejected
+    detail: str = ""
+    waypoint_index: int = -1
+
+
+@dataclass(frozen=True, slots=True)
+class ExecutorCommand:
+    """What to send: the tether-coordinate target and the PID rate command; ``hold`` means
+    stop where you are (rates are zero then)."""
+
+    setpoint: TetherSetpoint | None
+    rates: TetherRates
+    hold: bool
+    events: tuple[ExecutorEvent, ...] = ()
+
+
+@dataclass(frozen=True, slots=True)
+class ExecutorSnapshot:
+    """Telemetry view; ``to_dict`` gives the JSON the daemon publishes."""
+
+    t_s: float
+    state: str
+    waypoint_index: int
+    waypoint_count: int
+    position_m: tuple[float, float, float]
+    setpoint: dict[str, float]
+    reading: dict[str, float]
+    contacts: tuple[Point, ...]
+    static_length_m: float
+    cross_track_m: float
+    health: tuple[str, ...]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "t_s": self.t_s,
+            "state": self.state,
+            "waypoint_index": self.waypoint_index,
+            "waypoint_count": self.waypoint_count,
+            "position": list(self.position_m),
+            "setpoint": dict(self.setpoint),
+            "reading": dict(self.reading),
+            "contacts": [list(c) for c in self.contacts],
+            "static_length": self.static_length_m,
+            "cross_track": self.cross_track_m,
+            "health": list(self.health),
+        }
+
+
+@dataclass(slots=True)
+class _Pid:
+    gains: PidGains
+    integral: float = 0.0
+    last_meas: float | None = None
+
+    def update(self, error: float, meas: float, dt: float, limit: float) -> float:
+        g = self.gains
+        d = 0.0
+        if self.last_meas is not None and dt > 0.0:
+            d = -(meas - self.last_meas) / dt  # derivative on measurement: no kick
+        self.last_meas = meas
+        if g.ki > 0.0:
+            self.integral += error * dt
+            bound = g.integral_limit / g.ki
+            self.integral = max(-bound, min(bound, self.integral))
+        u = g.kp * error + g.ki * self.integral + g.kd * d
+        return max(-limit, min(limit, u))
+
+    def reset(self) -> None:
+        self.integral = 0.0
+        self.last_meas = None
+
+
+def _closest_on_segment(p: FloatArray, a: FloatArray, b: FloatArray) -> FloatArray:
+    ab = b - a
+    den = float(np.dot(ab, ab))
+    if den <= 0.0:
+        return a
+    u = min(1.0, max(0.0, float(np.dot(p - a, ab)) / den))
+    return np.asarray(a + u * ab, dtype=np.float64)
+
+
+def correct_contact(
+    planned_m: Point,
+    previous_top_m: FloatArray,
+    uav_estimate_m: FloatArray,
+    edge_start_m: FloatArray,
+    edge_end_m: FloatArray,
+    radius_m: float,
+) -> Point:
+    """Contact-position correction (beyond the paper): a tether can only bend on an obstacle
+    edge, and at first touch it lies on the line previous top -> UAV. Among edges within
+    ``radius_m`` of the planned contact, return the edge point closest to that line; the
+    planned contact when no edge qualifies."""
+    best: Point = planned_m
+    best_d = math.inf
+    pl = np.asarray(planned_m, dtype=np.float64)
+    for e0, e1 in zip(edge_start_m, edge_end_m, strict=True):
+        if float(np.linalg.norm(_closest_on_segment(pl, e0, e1) - pl)) > radius_m:
+            continue
+        # closest points between the edge and the segment previous_top -> uav
+        q = _closest_between_segments(e0, e1, previous_top_m, uav_estimate_m)
+        d = float(np.linalg.norm(_closest_on_segment(q, previous_top_m, uav_estimate_m) - q))
+        if d < best_d and float(np.linalg.norm(q - pl)) <= radius_m:
+            best_d = d
+            best = (float(q[0]), float(q[1]), float(q[2]))
+    return best
+
+
+def _closest_between_segments(
+    a0: FloatArray, a1: FloatArray, b0: FloatArray, b1: FloatArray
+) -> FloatArray:
+    """Point on segment a closest to segment b (a few fixed-point iterations suffice here)."""
+    q = _closest_on_segment(b0, a0, a1)
+    for _ in range(8):
+        q = _closest_on_segment(_closest_on_segment(q, b0, b1), a0, a1)
+    return q
+
+
+class ExecutorCore:
+    """The executor's logic, pure and synchronous (no clock, no I/O): the caller passes the
+    newest reading (or None) and the time. One instance flies one plan."""
+
+    def __init__(
+        self,
+        plan: Plan,
+        config: ExecutorConfig | None = None,
+        *,
+        edges_m: tuple[FloatArray, FloatArray] | None = None,
+    ) -> None:
+        self.config = cfg = config or ExecutorConfig()
+        if len(plan.waypoints_m) == 0:
+            raise ValueError("plan has no waypoints")
+        self.plan = plan
+        self.waypoints = np.asarray(plan.waypoints_m, dtype=np.float64)
+        self.planned_tops = [stack[-1] for stack in plan.contact_stacks]
+        self.reel: Point = plan.contact_stacks[0][0]
+        self.stack: tuple[Point, ...] = (self.reel,)
+        self.static_length_m = 0.0
+        self.index = 0
+        self.state = ExecutorState.FLYING
+        self.edges = edges_m
+        self._pids = (_Pid(cfg.length_pid), _Pid(cfg.elevation_pid), _Pid(cfg.azimuth_pid))
+        self._last_reading: TetherReading | None = None
+        self._last_good_t: float | None = None
+        self._stuck_since: float | None = None
+        self._last_values: tuple[float, float, float] | None = None
+        self._waypoint_since: float | None = None
+        self._last_update: float | None = None
+        self._setpoint: tuple[float, float, float] = (0.0, 0.0, 0.0)
+        self._position = np.asarray(self.reel, dtype=np.float64)
+        self._health = Health.OK
+        self._now = 0.0
+        self.pushes = 0
+        self.pops = 0
+        self.events: list[ExecutorEvent] = []
+        self._apply_contact(0, 0.0, [])
+
+    # ------------------------------------------------------------ contacts
+
+    def _apply_contact(self, i: int, now: float, events: list[ExecutorEvent]) -> None:
+        cp = self.planned_tops[i]
+        # compare with the *planned* points: corrected points may have moved off them
+        planned_stack = self._planned_stack
+        new, action = update_contact_stack(
+            planned_stack, cp, tolerance_m=self.config.contact_tolerance_m
+        )
+        if action is StackAction.KEEP:
+            return
+        if len(new) == 1 and action is StackAction.PUSH:
+            return
+        if action is StackAction.PUSH and len(planned_stack) == 1 and _near(cp, self.reel):
+            return
+        self._planned_stack = new
+        if action is StackAction.POP:
+            self.stack = self.stack[:-1]
+            self.pops += 1
+            events.append(ExecutorEvent(now, "pop", f"relaxed to depth {len(self.stack) - 1}", i))
+        else:
+            actual: Point = cp
+            if self.config.contact_correction and self.edges is not None:
+                actual = correct_contact(
+                    cp,
+                    np.asarray(self.stack[-1]),
+                    self._position,
+                    self.edges[0],
+                    self.edges[1],
+                    self.config.contact_correction_radius_m,
+                )
+            self.stack = (*self.stack, actual)
+            self.pushes += 1
+            events.append(
+                ExecutorEvent(now, "push", "contact at " + _fmt(actual), i)
+            )
+        self.static_length_m = static_tether_length_m(self.stack)
+        for pid in self._pids:
+            pid.reset()
+
+    @property
+    def _planned_stack(self) -> tuple[Point, ...]:
+        return getattr(self, "_pstack", (self.reel,))
+
+    @_planned_stack.setter
+    def _planned_stack(self, value: tuple[Point, ...]) -> None:
+        self._pstack = value
+
+    # ------------------------------------------------------------ sensing
+
+    def _accept(self, reading: TetherReading | None, now: float) -> TetherReading | None:
+        """Filter the reading: stale, stuck and encoder-spike readings are rejected."""
+        cfg = self.config
+        self._health = Health.OK
+        if reading is None:
+            self._health |= Health.DROPOUT
+            return None
+        if now - reading.t_s > cfg.stale_after_s:
+            self._health |= Health.STALE
+            return None
+        if reading.health & (Health.DROPOUT | Health.STUCK | Health.STALE | Health.LINK_LOST):
+            self._health |= reading.health
+            return None
+        last = self._last_reading
+        if last is not None and reading.t_s > last.t_s:
+            dt = reading.t_s - last.t_s
+            jump = abs(reading.tether_length_m - last.tether_length_m)
+            if jump > cfg.length_rate_max_m_s * dt + cfg.encoder_spike_m:
+                self._health |= Health.ENCODER_SPIKE
+                return None
+        values = (reading.tether_length_m, reading.elevation_rad, reading.azimuth_rad)
+        commanding = any(abs(v) > 1e-3 for v in self._last_rates())
+        if values == self._last_values and commanding and reading.t_s != (
+            last.t_s if last else None
+        ):
+            if self._stuck_since is None:
+                self._stuck_since = now
+            if now - self._stuck_since > cfg.stuck_after_s:
+                self._health |= Health.STUCK
+                return None
+        else:
+            self._stuck_since = None
+        self._last_values = values
+        self._last_reading = reading
+        return reading
+
+    def _last_rates(self) -> tuple[float, float, float]:
+        return getattr(self, "_rates", (0.0, 0.0, 0.0))
+
+    def _elevation_corrected(self, reading: TetherReading) -> float:
+        cfg = self.config
+        el = reading.elevation_rad
+        if cfg.sag_compensation:
+            span = max(0.0, reading.tether_length_m - self.static_length_m)
+            el += sag_elevation_error_rad(span, el, cfg.tether_weight_n_per_m, cfg.tether_tension_n)
+        return el
+
+    def estimate_position(self, reading: TetherReading) -> FloatArray:
+        """Position from the reading, the stack top and the static length (paper eq. 2-4)."""
+        r_eff = reading.tether_length_m - self.static_length_m
+        el = self._elevation_corrected(reading)
+        az = reading.azimuth_rad
+        ce = math.cos(el)
+        top = self.stack[-1]
+        return np.array(
+            [
+                top[0] + r_eff * ce * math.cos(az),
+                top[1] + r_eff * ce * math.sin(az),
+                top[2] + r_eff * math.sin(el),
+            ]
+        )
+
+    # ------------------------------------------------------------ the step
+
+    def update(self, reading: TetherReading | None, now_s: float) -> ExecutorCommand:
+        """One control step. ``reading`` is the newest sample (the same one may be passed
+        again; its time stamp decides staleness)."""
+        cfg = self.config
+        events: list[ExecutorEvent] = []
+        self._now = now_s
+        dt = 0.0 if self._last_update is None else max(0.0, now_s - self._last_update)
+        self._last_update = now_s
+        if self._waypoint_since is None:
+            self._waypoint_since = now_s
+        if self.state in (ExecutorState.COMPLETED, ExecutorState.ABORTED):
+            return self._hold_command(events)
+        good = self._accept(reading, now_s)
+        if good is None:
+            if self.state is not ExecutorState.HOLDING:
+                self.state = ExecutorState.HOLDING
+                events.append(ExecutorEvent(now_s, "hold", _health_text(self._health),
+                                            self.index))
+            # the timeout clock does not run while holding on bad sensing
+            self._waypoint_since += dt
+            for pid in self._pids:
+                pid.reset()
+            return self._hold_command(events)
+        if self.state is ExecutorState.HOLDING:
+            self.state = ExecutorState.FLYING
+            events.append(ExecutorEvent(now_s, "resume", "", self.index))
+        self._position = self.estimate_position(good)
+        # sequencing: advance through every waypoint already inside the acceptance ball
+        last = len(self.waypoints) - 1
+        while True:
+            radius = cfg.final_acceptance_radius_m if self.index == last else (
+                cfg.acceptance_radius_m
+            )
+            dist = float(np.linalg.norm(self._position - self.waypoints[self.index]))
+            if dist > radius:
+                break
+            if self.index == last:
+                self.state = ExecutorState.COMPLETED
+                events.append(ExecutorEvent(now_s, "completed", "", self.index))
+                return self._hold_command(events)
+            self.index += 1
+            self._waypoint_since = now_s
+            self._apply_contact(self.index, now_s, events)
+        if now_s - self._waypoint_since > cfg.waypoint_timeout_s:
+            self.state = ExecutorState.ABORTED
+            events.append(
+                ExecutorEvent(now_s, "timeout",
+                              f"waypoint {self.index} not reached in {cfg.waypoint_timeout_s} s",
+                              self.index)
+            )
+            return self._hold_command(events)
+        # targets relative to the stack top
+        length_t, el_t, az_t = tether_from_cartesian(
+            self.waypoints[self.index], self.stack[-1], self.static_length_m
+        )
+        target = (float(length_t), float(el_t), float(az_t))
+        self._setpoint = target
+        el_m = self._elevation_corrected(good)
+        e_r = target[0] - good.tether_length_m
+        e_el = target[1] - el_m
+        e_az = wrap_angle_rad(target[2] - good.azimuth_rad)
+        ctl_dt = dt if dt > 0.0 else 1.0 / cfg.control_rate_hz
+        rates = (
+            self._pids[0].update(e_r, good.tether_length_m, ctl_dt, cfg.length_rate_max_m_s),
+            self._pids[1].update(e_el, el_m, ctl_dt, cfg.elevation_rate_max_rad_s),
+            # unwrap the measurement for the derivative across +-pi
+            self._pids[2].update(e_az, target[2] - e_az, ctl_dt, cfg.azimuth_rate_max_rad_s),
+        )
+        self._rates = rates
+        self.events.extend(events)
+        sp = TetherSetpoint(
+            tether_length_m=target[0],
+            elevation_rad=target[1] - (el_m - good.elevation_rad),  # in the sensor's terms
+            azimuth_rad=target[2],
+            static_tether_length_m=self.static_length_m,
+            contact_points=self.stack,
+        )
+        return ExecutorCommand(sp, TetherRates(*rates), False, tuple(events))
+
+    def _hold_command(self, events: list[ExecutorEvent]) -> ExecutorCommand:
+        self._rates = (0.0, 0.0, 0.0)
+        self.events.extend(events)
+        return ExecutorCommand(None, TetherRates(0.0, 0.0, 0.0), True, tuple(events))
+
+    # ------------------------------------------------------------ telemetry
+
+    def cross_track_m(self, p: FloatArray) -> float:
+        """Distance from a point to the planned path polyline."""
+        return cross_track_m(p, self.waypoints)
+
+    def snapshot(self) -> ExecutorSnapshot:
+        r = self._last_reading
+        return ExecutorSnapshot(
+            t_s=self._now,
+            state=self.state.value,
+            waypoint_index=self.index,
+            waypoint_count=len(self.waypoints),
+            position_m=(float(self._position[0]), float(self._position[1]),
+                        float(self._position[2])),
+            setpoint={"r": self._setpoint[0], "elevation": self._setpoint[1],
+                      "azimuth": self._setpoint[2]},
+            reading=(
+                {"r": r.tether_length_m, "elevation": r.elevation_rad, "azimuth": r.azimuth_rad}
+                if r is not None else {"r": math.nan, "elevation": math.nan, "azimuth": math.nan}
+            ),
+            contacts=self.stack,
+            static_length_m=self.static_length_m,
+            cross_track_m=self.cross_track_m(self._position),
+            health=_health_names(self._health),
+        )
+
+    @property
+    def done(self) -> bool:
+        return self.state in (ExecutorState.COMPLETED, ExecutorState.ABORTED)
+
+
+def cross_track_m(p: npt.ArrayLike, path_m: FloatArray) -> float:
+    """Distance from point(s) p to the polyline ``path_m`` (n, 3); vectorised over segments."""
+    pt = np.asarray(p, dtype=np.float64)
+    a = path_m[:-1]
+    b = path_m[1:]
+    if len(a) == 0:
+        return float(np.linalg.norm(pt - path_m[0]))
+    ab = b - a
+    den = np.maximum(np.sum(ab * ab, axis=1), 1e-300)
+    u = np.clip(np.sum((pt - a) * ab, axis=1) / den, 0.0, 1.0)
+    q = a + u[:, None] * ab
+    return float(np.sqrt(np.min(np.sum((q - pt) ** 2, axis=1))))
+
+
+def _near(a: Point, b: Point, tol: float = 1e-3) -> bool:
+    return math.dist(a, b) <= tol
+
+
+def _fmt(p: Point) -> str:
+    return "(" + ", ".join(f"{v:.3f}" for v in p) + ")"
+
+
+def _health_names(h: Health) -> tuple[str, ...]:
+    if h == Health.OK:
+        return ("ok",)
+    return tuple(m.name.lower() for m in Health if m.value and (h & m) == m and m.name)
+
+
+def _health_text(h: Health) -> str:
+    return ", ".join(_health_names(h))
+
+
+# ---------------------------------------------------------------- shells
+
+
+@dataclass(slots=True)
+class FlightSample:
+    t_s: float
+    true_m: FloatArray
+    estimate_m: FloatArray
+    setpoint: tuple[float, float, float]
+    reading: tuple[float, float, float]
+    depth: int
+    true_depth: int
+    waypoint_index: int
+
+
+@dataclass(slots=True)
+class FlightResult:
+    completed: bool
+    duration_s: float
+    samples: list[FlightSample] = field(default_factory=list)
+    events: list[ExecutorEvent] = field(default_factory=list)
+    contacts_formed: int = 0      # pushes by the executor
+    contacts_relaxed: int = 0     # pops by the executor
+    true_contacts_formed: int = 0  # wraps of the physical tether
+    true_contacts_relaxed: int = 0
+
+    def cross_track(self, path_m: FloatArray) -> FloatArray:
+        return np.asarray([cross_track_m(s.true_m, path_m) for s in self.samples])
+
+
+def fly_simulated(
+    world: SimWorld,
+    core: ExecutorCore,
+    *,
+    max_duration_s: float = 1800.0,
+    sample_every: int = 2,
+    on_sample: Callable[[FlightSample], None] | None = None,
+) -> FlightResult:
+    """Fly ``core``'s plan in ``world`` on the simulated clock (as fast as the CPU allows).
+
+    The executor runs at its control rate; the world integrates physics in between and
+    delivers its 10 Hz readings; every ``sample_every``-th control step is recorded."""
+    dt = 1.0 / core.config.control_rate_hz
+    latest: TetherReading | None = None
+    result = FlightResult(completed=False, duration_s=0.0)
+    t0 = world.t_s
+    # let the first reading arrive
+    for r in world.step(0.15):
+        latest = r
+    n = 0
+    while not core.done and world.t_s - t0 < max_duration_s:
+        cmd = core.update(latest, world.t_s)
+        if cmd.hold:
+            world.hold()
+        else:
+            world.command_rates(cmd.rates)
+        if n % sample_every == 0:
+            sp = core._setpoint
+            rd = latest
+            s = FlightSample(
+                t_s=world.t_s,
+                true_m=world.uav_m.copy(),
+                estimate_m=core._position.copy(),
+                setpoint=sp,
+                reading=(rd.tether_length_m, rd.elevation_rad, rd.azimuth_rad) if rd else
+                (math.nan, math.nan, math.nan),
+                depth=len(core.stack) - 1,
+                true_depth=len(world.tether.wraps),
+                waypoint_index=core.index,
+            )
+            result.samples.append(s)
+            if on_sample is not None:
+                on_sample(s)
+        n += 1
+        for r in world.step(dt):
+            latest = r
+    result.completed = core.state is ExecutorState.COMPLETED
+    result.duration_s = world.t_s - t0
+    result.events = list(core.events)
+    result.contacts_formed = core.pushes
+    result.contacts_relaxed = core.pops
+    result.true_contacts_formed = world.tether.formed
+    result.true_contacts_relaxed = world.tether.relaxed
+    return result
+
+
+async def run_executor(
+    vehicle: Vehicle,
+    core: ExecutorCore,
+    *,
+    clock: Callable[[], float] | None = None,
+    on_snapshot: Callable[[ExecutorSnapshot], None] | None = None,
+) -> ExecutorState:
+    """Fly ``core``'s plan on any ``Vehicle`` inside asyncio at the configured control rate.
+
+    Sends the PID rate command when the vehicle offers ``command_rates`` (the Fotokite ground
+    station and ``SimVehicle`` do), else the tether setpoint; calls ``hold()`` once on entering
+    a hold. The vehicle clock must match ``clock`` (default: the loop's monotonic time), since
+    reading staleness is judged by time stamp. Returns the final state; cancel to stop."""
+    loop = asyncio.get_running_loop()
+    now = clock or loop.time
+    period = 1.0 / core.config.control_rate_hz
+    command_rates = getattr(vehicle, "command_rates", None)
+    holding = False
+    next_t = now()
+    while not core.done:
+        cmd = core.update(vehicle.latest(), now())
+        if cmd.hold:
+            if not holding:
+                await vehicle.hold()
+                holding = True
+        else:
+            holding = False
+            if command_rates is not None:
+                await command_rates(cmd.rates)
+            elif cmd.setpoint is not None:
+                await vehicle.command(cmd.setpoint)
+        if on_snapshot is not None:
+            on_snapshot(core.snapshot())
+        next_t += period
+        await asyncio.sleep(max(0.0, next_t - now()))
+    await vehicle.hold()
+    return core.state
