@@ -1,0 +1,459 @@
+"""Exact tether-triangle geometry on a voxel grid for the contact planner (numba kernels).
+
+Everything here works in *voxel coordinates* ``u = (p - origin) / resolution``: voxel
+(i, j, k) is the unit cube [i, i+1] x [j, j+1] x [k, k+1]. The map from world metres is affine,
+so planes, triangles, segment parameters and "farther along a ray" are preserved; only lengths
+change, and no kernel here measures one.
+
+Collision semantics are those of ``planners.raycast``: a segment is blocked when it crosses the
+interior of an occupied voxel or leaves the grid; touching a face, edge or corner is allowed.
+
+Three questions, one kernel each:
+
+``sweep_first_block(occ, c, p, w)``
+    The tether pivots at ``c`` while its far end moves along ``p -> w``: the first parameter
+    t in [0, 1] from which the segment ``c -> p + t (w - p)`` is blocked (-1 when it never is),
+    and where it first wraps. Exact: the blocked state of the moving segment can only change
+    at *events* (a voxel edge of the occupied region crossing the triangle (c, p, w), a face
+    plane through the pivot, or the far end crossing a grid plane), so testing one segment
+    strictly between consecutive events decides the whole interval. Thin triangles need no
+    sampling.
+
+``is_obstacle_confined(occ, csum, a, b, c)``
+    The paper's ObstacleConfined: some occupied voxel is inside the triangle (a, b, c) in all
+    three projections xy, yz, xz. "Inside" means the open square of the voxel's projection
+    overlaps the closed projected triangle (exact 2-D separating-axis tests), so a voxel the
+    triangle only touches at a vertex or along an edge (the obstacle a contact point rests on)
+    is not confined, and a thin triangle crossing a voxel is.
+
+``last_exit(occ, a, b)``
+    The segment parameter where ``a -> b`` last leaves an occupied voxel interior.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+import numpy.typing as npt
+
+from planners.grid import BoolArray, FloatArray
+
+IntPrefix = npt.NDArray[np.int32]
+
+# segment-parameter gap below which two events are the same
+_T_EPS = 1e-12
+# voxel-coordinate distance to a grid plane below which a point lies on it (as in raycast)
+_PLANE_EPS = 1e-9
+# voxel-coordinate margin by which a projected voxel must overlap a projected triangle to be
+# confined: far below any real overlap, far above the round-off of a snapped contact point
+_CONFINE_EPS = 1e-7
+
+
+@numba.njit(cache=True, nogil=True)
+def segment_blocked(occ: BoolArray, a: FloatArray, b: FloatArray) -> bool:
+    """True when the voxel-coordinate segment a-b crosses an occupied voxel interior or leaves
+    the grid (same semantics as ``planners.raycast``; endpoints canonicalised for symmetry)."""
+    return _last_exit(occ, a, b, True) >= 0.0
+
+
+@numba.njit(cache=True, nogil=True)
+def last_exit(occ: BoolArray, a: FloatArray, b: FloatArray) -> float:
+    """Largest parameter t in [0, 1] at which a + t (b - a) leaves an occupied interior (or the
+    grid); -1 when the segment is free."""
+    return _last_exit(occ, a, b, False)
+
+
+@numba.njit(cache=True, nogil=True)
+def _last_exit(occ: BoolArray, a: FloatArray, b: FloatArray, first_only: bool) -> float:
+    n0, n1, n2 = occ.shape
+    ua = a
+    ub = b
+    if first_only:
+        # canonical order for exact symmetry of the yes/no answer
+        swap = False
+        if b[0] < a[0]:
+            swap = True
+        elif b[0] == a[0]:
+            if b[1] < a[1]:
+                swap = True
+            elif b[1] == a[1] and b[2] < a[2]:
+                swap = True
+        if swap:
+            ua = b
+            ub = a
+    d0 = ub[0] - ua[0]
+    d1 = ub[1] - ua[1]
+    d2 = ub[2] - ua[2]
+    t_next = np.empty(3)
+    t_delta = np.empty(3)
+    for ax in range(3):
+        dd = ub[ax] - ua[ax]
+        if dd > 0.0:
+            t_next[ax] = (np.floor(ua[ax]) + 1.0 - ua[ax]) / dd
+            t_delta[ax] = 1.0 / dd
+        elif dd < 0.0:
+            t_next[ax] = (np.ceil(ua[ax]) - 1.0 - ua[ax]) / dd
+            t_delta[ax] = -1.0 / dd
+        else:
+            t_next[ax] = np.inf
+            t_delta[ax] = np.inf
+    t = 0.0
+    out = -1.0
+    while t < 1.0:
+        t1 = min(t_next[0], t_next[1], t_next[2], 1.0)
+        if t1 - t > _T_EPS:
+            tm = 0.5 * (t + t1)
+            m0 = ua[0] + d0 * tm
+            m1 = ua[1] + d1 * tm
+            m2 = ua[2] + d2 * tm
+            on_plane = (
+                abs(m0 - np.round(m0)) < _PLANE_EPS
+                or abs(m1 - np.round(m1)) < _PLANE_EPS
+                or abs(m2 - np.round(m2)) < _PLANE_EPS
+            )
+            hit = False
+            if not on_plane:
+                i = int(np.floor(m0))
+                j = int(np.floor(m1))
+                k = int(np.floor(m2))
+                if i < 0 or j < 0 or k < 0 or i >= n0 or j >= n1 or k >= n2:
+                    hit = True
+                elif occ[i, j, k]:
+                    hit = True
+            else:
+                if m0 < -_PLANE_EPS or m1 < -_PLANE_EPS or m2 < -_PLANE_EPS:
+                    hit = True
+                elif m0 > n0 + _PLANE_EPS or m1 > n1 + _PLANE_EPS or m2 > n2 + _PLANE_EPS:
+                    hit = True
+            if hit:
+                if first_only:
+                    return 1.0
+                out = t1
+        t = t1
+        for ax in range(3):
+            while t_next[ax] <= t1 + _T_EPS:
+                t_next[ax] += t_delta[ax]
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _edge_occupied(occ: BoolArray, ax: int, xa: float, ib: int, ic: int) -> bool:
+    """Is the grid line along axis ``ax`` at (ib, ic) in the other two axes, near coordinate
+    ``xa`` on ``ax``, an edge of some occupied voxel?"""
+    n = occ.shape
+    bx = (ax + 1) % 3
+    cx = (ax + 2) % 3
+    ka = int(np.floor(xa))
+    lo_a = ka
+    if abs(xa - np.round(xa)) < _PLANE_EPS:
+        ka = int(np.round(xa))
+        lo_a = ka - 1
+    idx = np.empty(3, dtype=np.int64)
+    for va in range(lo_a, ka + 1):
+        if va < 0 or va >= n[ax]:
+            continue
+        for vb in range(ib - 1, ib + 1):
+            if vb < 0 or vb >= n[bx]:
+                continue
+            for vc in range(ic - 1, ic + 1):
+                if vc < 0 or vc >= n[cx]:
+                    continue
+                idx[ax] = va
+                idx[bx] = vb
+                idx[cx] = vc
+                if occ[idx[0], idx[1], idx[2]]:
+                    return True
+    return False
+
+
+@numba.njit(cache=True, nogil=True)
+def sweep_events(
+    occ: BoolArray, c: FloatArray, p: FloatArray, w: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Events of the sweep of segment c -> p + t (w - p): (t values, wrap candidates).
+
+    ``cand`` rows are (t, u, x, y, z): a point on an occupied-voxel edge inside the triangle at
+    ray parameter u from the pivot; events without a point (face planes through the pivot, the
+    far end crossing a grid plane, t = 0 and 1) have u = -1.
+    """
+    e1 = p - c
+    e2 = w - c
+    nrm = np.empty(3)
+    nrm[0] = e1[1] * e2[2] - e1[2] * e2[1]
+    nrm[1] = e1[2] * e2[0] - e1[0] * e2[2]
+    nrm[2] = e1[0] * e2[1] - e1[1] * e2[0]
+    scale = max(np.abs(e1).max(), np.abs(e2).max(), 1e-300)
+    # bound the number of events to size the buffers
+    cap = 8
+    for ax in range(3):
+        cap += int(abs(w[ax] - p[ax])) + 2
+        bx = (ax + 1) % 3
+        cx = (ax + 2) % 3
+        lo_b = np.ceil(min(c[bx], p[bx], w[bx]) - 1e-9)
+        hi_b = np.floor(max(c[bx], p[bx], w[bx]) + 1e-9)
+        lo_c = np.ceil(min(c[cx], p[cx], w[cx]) - 1e-9)
+        hi_c = np.floor(max(c[cx], p[cx], w[cx]) + 1e-9)
+        if hi_b >= lo_b and hi_c >= lo_c:
+            cap += int((hi_b - lo_b + 1) * (hi_c - lo_c + 1))
+    ts = np.empty(cap)
+    cand = np.empty((cap, 5))
+    nt = 0
+    nc = 0
+    ts[nt] = 0.0
+    nt += 1
+    ts[nt] = 1.0
+    nt += 1
+    for ax in range(3):
+        dpw = w[ax] - p[ax]
+        # face plane through the pivot (the pivot's own obstacle turns the segment into it)
+        if abs(dpw) > 1e-15:
+            t = (c[ax] - p[ax]) / dpw
+            if 0.0 < t < 1.0:
+                ts[nt] = t
+                nt += 1
+            # the far end crossing grid planes
+            lo = np.floor(min(p[ax], w[ax])) + 1.0
+            hi = np.ceil(max(p[ax], w[ax])) - 1.0
+            v = lo
+            while v <= hi:
+                t = (v - p[ax]) / dpw
+                if 0.0 < t < 1.0:
+                    ts[nt] = t
+                    nt += 1
+                v += 1.0
+    for ax in range(3):
+        # grid lines along ax crossing the triangle's plane inside the triangle
+        if abs(nrm[ax]) <= 1e-12 * scale * scale:
+            continue  # plane parallel to ax: such edges miss it or lie in it
+        bx = (ax + 1) % 3
+        cx = (ax + 2) % 3
+        det = e1[bx] * e2[cx] - e1[cx] * e2[bx]
+        lo_b = int(np.ceil(min(c[bx], p[bx], w[bx]) - 1e-9))
+        hi_b = int(np.floor(max(c[bx], p[bx], w[bx]) + 1e-9))
+        lo_c = int(np.ceil(min(c[cx], p[cx], w[cx]) - 1e-9))
+        hi_c = int(np.floor(max(c[cx], p[cx], w[cx]) + 1e-9))
+        for ib in range(lo_b, hi_b + 1):
+            xb = ib - c[bx]
+            for ic in range(lo_c, hi_c + 1):
+                xc = ic - c[cx]
+                al = (xb * e2[cx] - xc * e2[bx]) / det
+                be = (e1[bx] * xc - e1[cx] * xb) / det
+                tol = 1e-12
+                if al < -tol or be < -tol or al + be > 1.0 + tol:
+                    continue
+                s = al + be
+                if s <= 1e-12:
+                    continue  # the pivot itself
+                xa = c[ax] + al * e1[ax] + be * e2[ax]
+                if not _edge_occupied(occ, ax, xa, ib, ic):
+                    continue
+                t = min(max(be / s, 0.0), 1.0)
+                ts[nt] = t
+                nt += 1
+                cand[nc, 0] = t
+                cand[nc, 1] = s
+                cand[nc, 2 + ax] = xa
+                cand[nc, 2 + bx] = float(ib)
+                cand[nc, 2 + cx] = float(ic)
+                nc += 1
+    return ts[:nt], cand[:nc]
+
+
+@numba.njit(cache=True, nogil=True)
+def sweep_first_block(
+    occ: BoolArray, c: FloatArray, p: FloatArray, w: FloatArray
+) -> tuple[float, FloatArray]:
+    """First t at which the sweep of c -> p + t (w - p) becomes blocked, and the wrap point.
+
+    Returns (-1, nan) when every segment of the sweep is free (the triangle (c, p, w) crosses
+    no occupied interior), (t, x) otherwise, where x is the point of the obstacle's boundary on
+    the segment at t that the tether wraps: the farthest point from the pivot where the
+    obstacle blocking the segment just after t touches it. x lies exactly on an occupied-voxel
+    edge (two coordinates are whole numbers). If the segment at t = 0 is already blocked the
+    sweep's precondition is broken and (0, nan) is returned.
+    """
+    nan3 = np.full(3, np.nan)
+    ts, cand = sweep_events(occ, c, p, w)
+    ts = np.sort(ts)
+    d = w - p
+    q = np.empty(3)
+    n = ts.shape[0]
+    i = 0
+    t_lo = 0.0
+    while i < n - 1:
+        t_lo = ts[i]
+        j = i + 1
+        while j < n and ts[j] - t_lo <= _T_EPS:
+            j += 1
+        if j >= n:
+            break
+        t_hi = ts[j]
+        tm = 0.5 * (t_lo + t_hi)
+        for ax in range(3):
+            q[ax] = p[ax] + tm * d[ax]
+        if segment_blocked(occ, c, q):
+            return t_lo, _wrap_point(occ, c, p, d, t_lo, t_hi, cand)
+        i = j
+    return -1.0, nan3
+
+
+@numba.njit(cache=True, nogil=True)
+def _wrap_point(
+    occ: BoolArray, c: FloatArray, p: FloatArray, d: FloatArray,
+    t_lo: float, t_hi: float, cand: FloatArray,
+) -> FloatArray:
+    # Just after t_lo the segment enters the wrapping obstacle; where it last leaves it tends
+    # to the farthest touch point of that obstacle as the step shrinks. The wrap point is the
+    # event candidate on the ray at t_lo nearest to that exit.
+    q = np.empty(3)
+    step = min(1e-6, 0.5 * (t_hi - t_lo))
+    u_exit = -1.0
+    for _ in range(8):
+        for ax in range(3):
+            q[ax] = p[ax] + (t_lo + step) * d[ax]
+        u_exit = last_exit(occ, c, q)
+        if u_exit >= 0.0:
+            break
+        step *= 4.0
+    best = -1
+    best_gap = np.inf
+    tol = 1e-9 + 1e-6 * abs(t_lo)
+    for r in range(cand.shape[0]):
+        if abs(cand[r, 0] - t_lo) > tol:
+            continue
+        gap = abs(cand[r, 1] - u_exit)
+        if gap < best_gap:
+            best_gap = gap
+            best = r
+    out = np.full(3, np.nan)
+    if best >= 0:
+        out[0] = cand[best, 2]
+        out[1] = cand[best, 3]
+        out[2] = cand[best, 4]
+    return out
+
+
+# ---------------------------------------------------------------- ObstacleConfined
+
+
+@numba.njit(cache=True, nogil=True)
+def _square_meets_triangle(
+    x0: float, y0: float, x1: float, y1: float,
+    ax: float, ay: float, bx: float, by: float, cx: float, cy: float,
+    eps: float,
+) -> bool:
+    """Does the open square (x0, x1) x (y0, y1), shrunk by eps, meet the closed triangle
+    (possibly degenerate: a segment or a point)? Separating-axis test: the square's two axes
+    and the triangle's edge normals."""
+    x0 += eps
+    y0 += eps
+    x1 -= eps
+    y1 -= eps
+    if max(ax, bx, cx) <= x0 or min(ax, bx, cx) >= x1:
+        return False
+    if max(ay, by, cy) <= y0 or min(ay, by, cy) >= y1:
+        return False
+    vx = (ax, bx, cx)
+    vy = (ay, by, cy)
+    for e in range(3):
+        px = vx[e]
+        py = vy[e]
+        qx = vx[(e + 1) % 3]
+        qy = vy[(e + 1) % 3]
+        nx = -(qy - py)
+        ny = qx - px
+        if nx == 0.0 and ny == 0.0:
+            continue
+        # triangle's extent along the normal
+        tmin = np.inf
+        tmax = -np.inf
+        for v in range(3):
+            s = nx * vx[v] + ny * vy[v]
+            tmin = min(tmin, s)
+            tmax = max(tmax, s)
+        smin = np.inf
+        smax = -np.inf
+        for sx in (x0, x1):
+            for sy in (y0, y1):
+                s = nx * sx + ny * sy
+                smin = min(smin, s)
+                smax = max(smax, s)
+        if smax <= tmin or smin >= tmax:
+            return False
+    return True
+
+
+@numba.njit(cache=True, nogil=True)
+def is_obstacle_confined(
+    occ: BoolArray, csum: IntPrefix, a: FloatArray, b: FloatArray, c: FloatArray
+) -> bool:
+    """The paper's ObstacleConfined(a, b, c) over occupied voxels (see module docstring).
+
+    ``csum[i, j, k]`` counts occupied voxels (i, j, 0..k-1) (``occupancy_prefix``), so each
+    column's candidate range is tested in O(1).
+    """
+    n0, n1, n2 = occ.shape
+    eps = _CONFINE_EPS
+    lo = np.empty(3, dtype=np.int64)
+    hi = np.empty(3, dtype=np.int64)
+    n = (n0, n1, n2)
+    for ax in range(3):
+        mn = min(a[ax], b[ax], c[ax])
+        mx = max(a[ax], b[ax], c[ax])
+        lo[ax] = max(int(np.floor(mn + eps)), 0)
+        hi[ax] = min(int(np.ceil(mx - eps)), n[ax])  # exclusive
+        if hi[ax] <= lo[ax]:
+            return False
+    # per-column k ranges from the yz and xz projections (convex: each is one interval)
+    kz_lo_j = np.full(hi[1] - lo[1], n2, dtype=np.int64)
+    kz_hi_j = np.full(hi[1] - lo[1], -1, dtype=np.int64)
+    for j in range(lo[1], hi[1]):
+        for k in range(lo[2], hi[2]):
+            if _square_meets_triangle(
+                j, k, j + 1, k + 1, a[1], a[2], b[1], b[2], c[1], c[2], eps
+            ):
+                jj = j - lo[1]
+                kz_lo_j[jj] = min(kz_lo_j[jj], k)
+                kz_hi_j[jj] = max(kz_hi_j[jj], k)
+    kz_lo_i = np.full(hi[0] - lo[0], n2, dtype=np.int64)
+    kz_hi_i = np.full(hi[0] - lo[0], -1, dtype=np.int64)
+    for i in range(lo[0], hi[0]):
+        for k in range(lo[2], hi[2]):
+            if _square_meets_triangle(
+                i, k, i + 1, k + 1, a[0], a[2], b[0], b[2], c[0], c[2], eps
+            ):
+                ii = i - lo[0]
+                kz_lo_i[ii] = min(kz_lo_i[ii], k)
+                kz_hi_i[ii] = max(kz_hi_i[ii], k)
+    for i in range(lo[0], hi[0]):
+        ii = i - lo[0]
+        if kz_hi_i[ii] < 0:
+            continue
+        for j in range(lo[1], hi[1]):
+            jj = j - lo[1]
+            k0 = max(kz_lo_i[ii], kz_lo_j[jj])
+            k1 = min(kz_hi_i[ii], kz_hi_j[jj])
+            if k1 < k0:
+                continue
+            if csum[i, j, k1 + 1] - csum[i, j, k0] == 0:
+                continue
+            if _square_meets_triangle(
+                i, j, i + 1, j + 1, a[0], a[1], b[0], b[1], c[0], c[1], eps
+            ):
+                return True
+    return False
+
+
+@numba.njit(cache=True, parallel=True)
+def occupancy_prefix(occ: BoolArray) -> IntPrefix:
+    """``out[i, j, k]`` = number of occupied voxels (i, j, 0..k-1); int32."""
+    n0, n1, n2 = occ.shape
+    out = np.zeros((n0, n1, n2 + 1), dtype=np.int32)
+    for i in numba.prange(n0):
+        for j in range(n1):
+            s = 0
+            for k in range(n2):
+                if occ[i, j, k]:
+                    s += 1
+                out[i, j, k + 1] = s
+    return out

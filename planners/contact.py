@@ -1,0 +1,437 @@
+"""Contact point(s) planning and relaxation: Algorithm 1 of the reference paper (Xiao, Dufek,
+Suhail and Murphy, "Motion Planning for a UAV with a Straight or Kinked Tether"), with
+physically placed contacts and an optional taut-string relaxation.
+
+Pipeline (the paper's, shared with ``planners.straight``): inflate the map by the vehicle
+radius, PRM (Kavraki et al. 1996) in the UAV-free voxels, query and shortcut a path through
+every goal in order, densify it to ``settings.waypoint_spacing_m``, then walk the waypoints
+with a stack of contact points (``contact_points``: reel first, top is current) initialised
+with the tether origin, or with ``problem.initial_contacts_m`` when replanning mid-flight.
+
+At each waypoint WP, with ``current_contact`` the top of the stack and ``last_contact`` the one
+below it (``relaxation="paper"``, Algorithm 1 lines 7-29):
+
+* relax (pop, at most one per waypoint) when ``CheckCollision(last_contact, WP)`` finds the
+  segment free and ``ObstacleConfined(current_contact, last_contact, WP)`` is false: no
+  occupied voxel of the *original* map lies inside the triangle in all three projections xy,
+  yz, xz (``planners.confined.is_obstacle_confined``, exact for thin triangles);
+* otherwise, when ``CheckCollision(current_contact, WP)`` finds the segment blocked, push new
+  contacts (contact planning).
+
+Where a contact goes (beyond the paper, which does not say): where the tether first touches an
+obstacle as the UAV moves from the previous waypoint to this one. The segment from the current
+contact to the UAV sweeps the triangle (current contact, previous WP, WP); the first blocked
+position of the sweep is found exactly (``planners.confined.sweep_first_block``) and the
+contact is the point of the blocking obstacle's boundary the segment touches there, farthest
+from the pivot: a point on an edge of the occupied region, never a voxel centre. The sweep
+then continues around the new contact, so one step that wraps several edges pushes them all.
+
+``relaxation="taut"`` (beyond the paper, measured in ``bench/bench_contact.py``): after the
+pushes, pop while the tether can be shortened without crossing an obstacle: the top contact
+goes when the triangle (last contact, current contact, WP) crosses no occupied interior, so
+sliding the tether straight keeps its homotopy class (a taut string that only loses vertices).
+
+Invariants of every returned plan, for every waypoint: each segment reel -> CP1 -> ... -> CPn
+-> UAV crosses no occupied voxel interior of the original map (touching allowed), and the chain
+is no longer than ``max_tether_length_m`` (otherwise the result is UNREACHABLE and says where).
+
+Obstacles are the occupied voxels of ``problem.obstacles``; for a map rasterised from boxes
+aligned with the voxel grid, their surfaces are the boxes' faces.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+from scipy import ndimage
+
+from planners.confined import (
+    is_obstacle_confined,
+    occupancy_prefix,
+    segment_blocked,
+    sweep_first_block,
+)
+from planners.grid import (
+    BoolArray,
+    FloatArray,
+    IntArray,
+    OccupancyGrid,
+    box_voxel_range,
+    inflation_offsets,
+)
+from planners.plan import (
+    Plan,
+    PlanningProblem,
+    PlanResult,
+    PlanStatus,
+    Point,
+    fmt_point,
+)
+from planners.prm import GridMotionValidator, path_length_m
+from planners.straight import multi_leg_path, point_problem
+
+StopFlag = Callable[[], bool]
+
+RELAXATIONS = ("paper", "taut")
+# a single waypoint step wrapping more edges than this is treated as a placement failure
+MAX_WRAPS_PER_STEP = 64
+# how often the walk polls should_stop (waypoints)
+_STOP_POLL = 256
+
+
+def _never() -> bool:
+    return False
+
+
+# ---------------------------------------------------------------- inflation
+
+
+def offset_boxes(offsets: IntArray) -> list[tuple[int, int, int]]:
+    """Half-widths (a, b, h) of symmetric boxes whose union is the offset set of
+    ``planners.grid.inflation_offsets`` (symmetric and monotone in |k| per axis, so the box
+    [-a, a] x [-b, b] x [-h(a, b), h(a, b)] with h the column height at (a, b) lies inside it,
+    and every offset lies in the box of its own |kx|, |ky|). Dominated boxes are dropped."""
+    heights: dict[tuple[int, int], int] = {}
+    for kx, ky, kz in np.abs(offsets):
+        key = (int(kx), int(ky))
+        heights[key] = max(heights.get(key, -1), int(kz))
+    boxes = [(a, b, h) for (a, b), h in heights.items()]
+    keep = [
+        bx for bx in boxes
+        if not any(o != bx and o[0] >= bx[0] and o[1] >= bx[1] and o[2] >= bx[2] for o in boxes)
+    ]
+    return sorted(keep)
+
+
+def inflate_fast(grid: OccupancyGrid, radius_m: float) -> OccupancyGrid:
+    """Same result as ``planners.grid.inflate`` (tested), faster on large maps.
+
+    The ball of offsets is a union of a few boxes (``offset_boxes``). A map rasterised from
+    boxes is inflated by writing each obstacle box grown by each offset box (Minkowski sums of
+    boxes are boxes): O(boxes) slice writes instead of a 3-D dilation. A voxel-only map is
+    dilated box by box with separable 1-D maximum filters (O(voxels) per pass).
+    """
+    name = f"{grid.name}+inflated"
+    if radius_m <= 0.0:
+        return grid.with_occupied(grid.occupied.copy(), name=name)
+    boxes = offset_boxes(inflation_offsets(grid.resolution_m, radius_m))
+    shape = grid.shape
+    out = np.zeros(shape, dtype=np.bool_)
+    if grid.boxes:
+        dims = np.asarray(shape, dtype=np.int64)
+        raster = np.zeros(shape, dtype=np.bool_)
+        ranges = [box_voxel_range(b, grid.origin_m, grid.resolution_m, shape) for b in grid.boxes]
+        for lo, hi in ranges:
+            raster[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]] = True
+        if np.array_equal(raster, grid.occupied):
+            for lo, hi in ranges:
+                if np.any(hi <= lo):
+                    continue
+                for a, b, h in boxes:
+                    g = np.asarray((a, b, h), dtype=np.int64)
+                    l2 = np.maximum(lo - g, 0)
+                    h2 = np.minimum(hi + g, dims)
+                    out[l2[0] : h2[0], l2[1] : h2[1], l2[2] : h2[2]] = True
+            return grid.with_occupied(out, name=name)
+    occ = grid.occupied.view(np.uint8)
+    cache: dict[tuple[int, int], npt.NDArray[np.uint8]] = {}
+    for a, b, h in boxes:
+        xy = cache.get((a, b))
+        if xy is None:
+            xy = ndimage.maximum_filter1d(occ, 2 * a + 1, axis=0, mode="constant")
+            xy = ndimage.maximum_filter1d(xy, 2 * b + 1, axis=1, mode="constant")
+            cache[(a, b)] = xy
+        out |= ndimage.maximum_filter1d(xy, 2 * h + 1, axis=2, mode="constant").astype(bool)
+    return grid.with_occupied(out, name=name)
+
+
+# ---------------------------------------------------------------- the contact walk
+
+
+@dataclass(slots=True)
+class ContactWalk:
+    """Per-waypoint contact stacks of a walk (world metres, reel first) and its counters."""
+
+    stacks: list[tuple[Point, ...]] = field(default_factory=list)
+    formed: int = 0
+    relaxed: int = 0
+    failure: str = ""
+    failed_at: int = -1
+    confined_checks: int = 0
+    sweeps: int = 0
+
+
+def _to_point(p: FloatArray) -> Point:
+    return (float(p[0]), float(p[1]), float(p[2]))
+
+
+def walk_contacts(
+    obstacles: OccupancyGrid,
+    waypoints_m: FloatArray,
+    initial_stack_m: Sequence[Sequence[float]],
+    *,
+    relaxation: str = "paper",
+    should_stop: StopFlag | None = None,
+    prefix: npt.NDArray[np.int32] | None = None,
+) -> ContactWalk:
+    """Algorithm 1's loop over the waypoints (lines 4-29) with physical contact placement.
+
+    ``initial_stack_m`` is the stack at the first waypoint (reel first); its top must see the
+    first waypoint. The walk stops early with ``failure`` set when a contact cannot be placed
+    (it never should; the message says where) or when ``should_stop`` returns True.
+    """
+    if relaxation not in RELAXATIONS:
+        raise ValueError(f"relaxation: expected one of {RELAXATIONS}, got '{relaxation}'")
+    stop = should_stop or _never
+    occ = obstacles.occupied
+    origin = obstacles.origin_m
+    res = obstacles.resolution_m
+    csum = occupancy_prefix(occ) if (prefix is None and relaxation == "paper") else prefix
+    wps_u = np.ascontiguousarray((np.asarray(waypoints_m, dtype=np.float64) - origin) / res)
+    stack_u: list[FloatArray] = [
+        np.ascontiguousarray((np.asarray(c, dtype=np.float64) - origin) / res)
+        for c in initial_stack_m
+    ]
+    stack_w: list[Point] = [_to_point(np.asarray(c, dtype=np.float64)) for c in initial_stack_m]
+    walk = ContactWalk()
+    current: tuple[Point, ...] = tuple(stack_w)
+    prev: FloatArray | None = None
+    for n in range(len(wps_u)):
+        w = wps_u[n]
+        if n % _STOP_POLL == 0 and n and stop():
+            walk.failure = f"stopped at waypoint {n} of {len(wps_u)}"
+            walk.failed_at = n
+            return walk
+        changed = False
+        if prev is not None:
+            relaxed_now = False
+            if relaxation == "paper" and len(stack_u) > 1:
+                cur, last = stack_u[-1], stack_u[-2]
+                if not segment_blocked(occ, last, w):
+                    walk.confined_checks += 1
+                    assert csum is not None
+                    if not is_obstacle_confined(occ, csum, cur, last, w):
+                        stack_u.pop()
+                        stack_w.pop()
+                        walk.relaxed += 1
+                        relaxed_now = changed = True
+            if not relaxed_now and segment_blocked(occ, stack_u[-1], w):
+                why = _wrap(occ, origin, res, stack_u, stack_w, prev, w, walk)
+                if why:
+                    walk.failure = f"waypoint {n} {fmt_point(_to_point(waypoints_m[n]))} m: {why}"
+                    walk.failed_at = n
+                    return walk
+                changed = True
+            if relaxation == "taut":
+                while len(stack_u) > 1:
+                    cur, last = stack_u[-1], stack_u[-2]
+                    if segment_blocked(occ, last, w):
+                        break
+                    walk.sweeps += 1
+                    t, _ = sweep_first_block(occ, last, cur, w)
+                    if t >= 0.0:
+                        break
+                    stack_u.pop()
+                    stack_w.pop()
+                    walk.relaxed += 1
+                    changed = True
+        if changed:
+            current = tuple(stack_w)
+        walk.stacks.append(current)
+        prev = w
+    return walk
+
+
+def _wrap(
+    occ: BoolArray,
+    origin: FloatArray,
+    res: FloatArray,
+    stack_u: list[FloatArray],
+    stack_w: list[Point],
+    prev: FloatArray,
+    w: FloatArray,
+    walk: ContactWalk,
+) -> str:
+    """Push every contact the tether forms while its far end moves prev -> w (voxel coords).
+    Precondition: the top contact sees ``prev``. Returns '' or why it failed."""
+    a = prev
+    for _ in range(MAX_WRAPS_PER_STEP):
+        pivot = stack_u[-1]
+        walk.sweeps += 1
+        t, x = sweep_first_block(occ, pivot, a, w)
+        if t < 0.0:
+            return ""  # the sweep is free: the pivot sees w after all
+        if not np.all(np.isfinite(x)):
+            return f"no wrap point found sweeping from contact {fmt_point(stack_w[-1])} m"
+        a_new = a + t * (w - a)
+        if np.max(np.abs(x - pivot)) < 1e-9 or segment_blocked(occ, pivot, x) or (
+            segment_blocked(occ, x, a_new)
+        ):
+            return (
+                f"wrap point {fmt_point(_to_point(origin + x * res))} m from contact "
+                f"{fmt_point(stack_w[-1])} m is not a valid tether vertex"
+            )
+        stack_u.append(x)
+        stack_w.append(_to_point(origin + x * res))
+        walk.formed += 1
+        if not segment_blocked(occ, x, w):
+            return ""
+        a = a_new
+    return f"more than {MAX_WRAPS_PER_STEP} contacts needed in one step"
+
+
+# ---------------------------------------------------------------- the planner
+
+
+def _initial_stack(problem: PlanningProblem) -> list[Point]:
+    reel = _to_point(np.asarray(problem.tether_origin_m, dtype=np.float64))
+    given = [_to_point(np.asarray(c, dtype=np.float64)) for c in problem.initial_contacts_m]
+    if given and np.linalg.norm(np.asarray(given[0]) - np.asarray(reel)) <= 1e-6:
+        given = given[1:]
+    return [reel, *given]
+
+
+def _chain_problem(problem: PlanningProblem, stack: list[Point]) -> str | None:
+    g = problem.obstacles
+    reel = np.asarray(stack[0])
+    if not bool(g.contains(reel)):
+        return f"tether origin {fmt_point(stack[0])} m lies outside the map '{g.name}'"
+    pts = [*stack, _to_point(np.asarray(problem.start_m, dtype=np.float64))]
+    for a, b in zip(pts[:-1], pts[1:], strict=True):
+        au = (np.asarray(a) - g.origin_m) / g.resolution_m
+        bu = (np.asarray(b) - g.origin_m) / g.resolution_m
+        if segment_blocked(g.occupied, au, bu):
+            what = "start" if b is pts[-1] else "contact"
+            return (
+                f"the tether from {fmt_point(a)} m to the {what} {fmt_point(b)} m crosses an "
+                f"obstacle of map '{g.name}'; give the contacts the tether rests on at the start "
+                "(initial contacts)"
+            )
+    return None
+
+
+def plan_contact(problem: PlanningProblem, should_stop: StopFlag | None = None) -> PlanResult:
+    """Plan with a tether that may touch obstacles and kink (Algorithm 1; module docstring).
+
+    Returns a PlanResult: EXACT with per-waypoint contact stacks, INVALID_START /
+    INVALID_GOAL for points outside the map, in an obstacle or its inflation (or a start whose
+    tether chain crosses an obstacle), UNREACHABLE when the roadmap does not connect a goal or
+    the tether is too short (the detail names the waypoint), TIMEOUT when ``should_stop``
+    returns True. Pure: no I/O; randomness from ``settings.seed`` only. CPU-bound: run it in a
+    worker thread.
+    """
+    stop = should_stop or _never
+    s = problem.settings
+    if s.relaxation not in RELAXATIONS:
+        raise ValueError(f"relaxation: expected one of {RELAXATIONS}, got '{s.relaxation}'")
+    timings: dict[str, float] = {}
+    t_all = time.perf_counter()
+    g = problem.obstacles
+    reel = np.asarray(problem.tether_origin_m, dtype=np.float64)
+    t = time.perf_counter()
+    inflated = inflate_fast(g, problem.vehicle_radius_m)
+    timings["inflate_s"] = time.perf_counter() - t
+    points = [("start", problem.start_m, PlanStatus.INVALID_START)] + [
+        (f"goal {i + 1}", q, PlanStatus.INVALID_GOAL) for i, q in enumerate(problem.goals_m)
+    ]
+    for name, p, status in points:
+        why = point_problem(name, p, g, inflated)
+        if why:
+            return PlanResult(status, why, timings_s=timings)
+    stack0 = _initial_stack(problem)
+    why = _chain_problem(problem, stack0)
+    if why:
+        return PlanResult(PlanStatus.INVALID_START, why, timings_s=timings)
+    max_len = problem.max_tether_length_m
+    start_len = _stack_length(stack0, problem.start_m)
+    if start_len > max_len:
+        return PlanResult(
+            PlanStatus.INVALID_START,
+            f"start {fmt_point(problem.start_m)} m needs {start_len:.2f} m of tether, beyond "
+            f"tether.max_length {max_len:.2f} m",
+            timings_s=timings,
+        )
+    for i, q in enumerate(problem.goals_m):
+        d = float(np.linalg.norm(np.asarray(q) - reel))
+        if d > max_len:
+            return PlanResult(
+                PlanStatus.UNREACHABLE,
+                f"goal {i + 1} {fmt_point(q)} m is {d:.2f} m from the reel, beyond "
+                f"tether.max_length {max_len:.2f} m",
+                timings_s=timings,
+            )
+    validator = GridMotionValidator(inflated)
+    rng = np.random.default_rng(s.seed)
+    status, detail, dense, goal_idx = multi_leg_path(validator, problem, rng, stop, timings)
+    if dense is None:
+        return PlanResult(status, detail, timings_s=timings)
+    if stop():
+        return PlanResult(PlanStatus.TIMEOUT, "stopped before the contact walk", timings_s=timings)
+    t = time.perf_counter()
+    prefix = occupancy_prefix(g.occupied) if s.relaxation == "paper" else None
+    walk = walk_contacts(
+        g, dense, stack0, relaxation=s.relaxation, should_stop=stop, prefix=prefix
+    )
+    timings["contacts_s"] = time.perf_counter() - t
+    if walk.failure:
+        status = PlanStatus.TIMEOUT if walk.failure.startswith("stopped") else (
+            PlanStatus.UNREACHABLE
+        )
+        return PlanResult(status, f"contact walk: {walk.failure}", timings_s=timings)
+    lengths = np.asarray(
+        [_stack_length(st, wp) for st, wp in zip(walk.stacks, dense, strict=True)]
+    )
+    over = np.flatnonzero(lengths > max_len + 1e-9)
+    if len(over):
+        n = int(over[0])
+        leg = int(np.searchsorted(np.asarray(goal_idx), n))
+        stack = walk.stacks[n]
+        via = " -> ".join(fmt_point(c) for c in stack[1:]) or "none"
+        return PlanResult(
+            PlanStatus.UNREACHABLE,
+            f"goal {leg + 1} {fmt_point(problem.goals_m[leg])} m: at waypoint {n} "
+            f"{fmt_point(_to_point(dense[n]))} m the tether needs {lengths[n]:.2f} m "
+            f"(contacts {via}), beyond tether.max_length {max_len:.2f} m",
+            timings_s=timings,
+        )
+    plan = Plan(
+        waypoints_m=dense,
+        contact_stacks=tuple(walk.stacks),
+        goal_indices=tuple(goal_idx),
+        contacts_formed=walk.formed,
+        contacts_relaxed=walk.relaxed,
+    )
+    timings["total_s"] = time.perf_counter() - t_all
+    stats = {
+        "uav_free_voxels": int((~inflated.occupied).sum()),
+        "path_length_m": round(path_length_m(dense), 4),
+        "relaxation": s.relaxation,
+        "max_contact_depth": plan.max_contact_depth(),
+        "max_tether_length_m": round(float(lengths.max()), 4),
+        "final_tether_length_m": round(float(lengths[-1]), 4),
+        "confined_checks": walk.confined_checks,
+        "sweeps": walk.sweeps,
+    }
+    return PlanResult(PlanStatus.EXACT, "", plan, timings_s=timings, stats=stats)
+
+
+def _stack_length(stack: Sequence[Sequence[float]], uav_m: Sequence[float]) -> float:
+    pts = np.asarray([*stack, uav_m], dtype=np.float64)
+    return float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
+
+
+def contact_reachable(
+    obstacles: OccupancyGrid,
+    uav_free: BoolArray,
+    tether_origin_m: Sequence[float],
+    max_tether_length_m: float,
+    start_m: Sequence[float],
+) -> BoolArray:
+    """See ``planners.reach_contact.contact_reachable`` (re-exported here)."""
+    from planners.reach_contact import contact_reachable as impl
+
+    return impl(obstacles, uav_free, tether_origin_m, max_tether_length_m, start_m)
