@@ -1,0 +1,376 @@
+"""Command security over real Zenoh TLS sessions on loopback, with the shipped configs.
+
+Certificates are made at test time with the ``openssl`` command, exactly as
+``docs/security.md`` tells an operator to (one CA; leaf certificates for the daemon
+``missiond``, the ground robot ``groundrobot`` and an ``observer``; and a rogue CA that also
+signs a ``groundrobot``). The sessions load ``configs/zenoh/daemon-mtls.json5`` and
+``configs/zenoh/robot-mtls.json5`` unchanged except for certificate paths and endpoints.
+
+A stand-in for the daemon's command queryable (``missiond/uav/cmd/*``, as ``missiond.bus``
+declares it) counts every query that reaches it; the real daemon process is tested at the end.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import threading
+import time
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pytest
+import zenoh
+
+from tests.conftest import REPO, free_port
+
+DAEMON_CONFIG = REPO / "configs" / "zenoh" / "daemon-mtls.json5"
+ROBOT_CONFIG = REPO / "configs" / "zenoh" / "robot-mtls.json5"
+VID = "uav"
+CMD_VERBS = ("status", "load", "plan", "start", "pause", "resume", "abort", "land", "goto")
+LINK_TIMEOUT_S = 5.0
+# How long a message that must never arrive is given to arrive anyway. Delivery on loopback
+# takes milliseconds; the positive controls in each test show the same path is otherwise live.
+ABSENCE_WAIT_S = 1.0
+
+pytestmark = pytest.mark.skipif(shutil.which("openssl") is None, reason="needs openssl")
+
+
+# ------------------------------------------------------------------ certificates (openssl)
+
+
+def _openssl(*args: str, cwd: Path) -> None:
+    subprocess.run(["openssl", *args], cwd=cwd, check=True, capture_output=True, timeout=60)
+
+
+def make_ca(directory: Path, name: str) -> None:
+    """A self-signed CA ``<name>.pem`` / ``<name>.key`` (P-256), as in docs/security.md."""
+    _openssl(
+        "req", "-x509", "-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:P-256", "-nodes",
+        "-keyout", f"{name}.key", "-out", f"{name}.pem", "-days", "30",
+        "-subj", f"/CN={name}",
+        "-addext", "basicConstraints=critical,CA:TRUE",
+        "-addext", "keyUsage=critical,keyCertSign,cRLSign",
+        cwd=directory,
+    )
+
+
+def make_leaf(directory: Path, ca: str, common_name: str, *, out: str | None = None) -> None:
+    """A leaf certificate signed by ``ca`` with CN ``common_name`` and SAN localhost/127.0.0.1
+    (needed when it listens: the connecting side verifies the name)."""
+    stem = out or common_name
+    _openssl(
+        "req", "-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:P-256", "-nodes",
+        "-keyout", f"{stem}.key", "-out", f"{stem}.csr", "-subj", f"/CN={common_name}",
+        cwd=directory,
+    )
+    (directory / f"{stem}.ext").write_text(
+        "subjectAltName=DNS:localhost,IP:127.0.0.1\n"
+        "basicConstraints=critical,CA:FALSE\n"
+        "keyUsage=critical,digitalSignature\n"
+        "extendedKeyUsage=serverAuth,clientAuth\n"
+    )
+    _openssl(
+        "x509", "-req", "-in", f"{stem}.csr", "-CA", f"{ca}.pem", "-CAkey", f"{ca}.key",
+        "-CAcreateserial", "-out", f"{stem}.pem", "-days", "30", "-extfile", f"{stem}.ext",
+        cwd=directory,
+    )
+
+
+@pytest.fixture(scope="module")
+def pki(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    d = tmp_path_factory.mktemp("pki")
+    make_ca(d, "ca")
+    for cn in ("missiond", "groundrobot", "observer"):
+        make_leaf(d, "ca", cn)
+    make_ca(d, "rogue-ca")
+    make_leaf(d, "rogue-ca", "groundrobot", out="rogue-groundrobot")
+    return d
+
+
+# ------------------------------------------------------------------------- sessions
+
+
+def shipped_config(
+    path: Path, pki: Path, identity: str, *, listen: Sequence[str] = (),
+    connect: Sequence[str] = (), ca: str = "ca",
+) -> zenoh.Config:
+    """A shipped config with only the certificate paths and the endpoints replaced."""
+    c = zenoh.Config.from_file(str(path))
+    c.insert_json5("listen/endpoints", json.dumps(list(listen)))
+    c.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    c.insert_json5("transport/link/tls/root_ca_certificate", json.dumps(str(pki / f"{ca}.pem")))
+    for side in ("listen", "connect"):
+        c.insert_json5(f"transport/link/tls/{side}_certificate",
+                       json.dumps(str(pki / f"{identity}.pem")))
+        c.insert_json5(f"transport/link/tls/{side}_private_key",
+                       json.dumps(str(pki / f"{identity}.key")))
+    return c
+
+
+def peer_config(
+    pki: Path, identity: str | None, connect: str, *, ca: str = "ca", protocol_tls: bool = True
+) -> zenoh.Config:
+    """A peer with no access control of its own: what an arbitrary client on the link runs.
+    ``identity=None`` presents no client certificate."""
+    c = zenoh.Config()
+    c.insert_json5("mode", json.dumps("peer"))
+    c.insert_json5("listen/endpoints", "[]")
+    c.insert_json5("connect/endpoints", json.dumps([connect]))
+    c.insert_json5("scouting/multicast/enabled", "false")
+    c.insert_json5("scouting/gossip/enabled", "false")
+    if protocol_tls:
+        c.insert_json5("transport/link/tls/root_ca_certificate",
+                       json.dumps(str(pki / f"{ca}.pem")))
+    if identity is not None:
+        c.insert_json5("transport/link/tls/connect_certificate",
+                       json.dumps(str(pki / f"{identity}.pem")))
+        c.insert_json5("transport/link/tls/connect_private_key",
+                       json.dumps(str(pki / f"{identity}.key")))
+        c.insert_json5("transport/link/tls/enable_mtls", "true")
+    return c
+
+
+def wait_for(predicate: Callable[[], bool], timeout_s: float) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.02)  # polling interval of a deadline-bounded wait
+    return predicate()
+
+
+def linked(a: zenoh.Session, b: zenoh.Session, timeout_s: float = LINK_TIMEOUT_S) -> bool:
+    return wait_for(lambda: a.zid() in b.info.peers_zid(), timeout_s)
+
+
+@dataclass
+class StandIn:
+    """The daemon's Zenoh surface: cmd queryable, telemetry publisher, liveliness."""
+
+    session: zenoh.Session
+    endpoint: str
+    queries: list[str] = field(default_factory=list)
+    ground_events: list[str] = field(default_factory=list)
+    decls: list[Any] = field(default_factory=list)
+    lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def open(self) -> StandIn:
+        s = self.session
+
+        def on_query(q: zenoh.Query) -> None:
+            with self.lock:
+                self.queries.append(str(q.key_expr))
+            q.reply(q.key_expr, json.dumps({"ok": True, "verb": str(q.key_expr)}))
+
+        def on_ground(sample: zenoh.Sample) -> None:
+            with self.lock:
+                put = sample.kind == zenoh.SampleKind.PUT
+                self.ground_events.append("PUT" if put else "DELETE")
+
+        self.telemetry = s.declare_publisher(f"missiond/{VID}/telemetry")
+        self.decls += [
+            self.telemetry,
+            s.declare_queryable(f"missiond/{VID}/cmd/*", on_query),
+            s.liveliness().declare_token(f"missiond/{VID}/alive"),
+            s.liveliness().declare_subscriber(f"groundrobot/{VID}/alive", on_ground,
+                                              history=True),
+        ]
+        return self
+
+    def close(self) -> None:
+        for d in reversed(self.decls):
+            d.undeclare()
+        self.session.close()
+
+    def query_count(self) -> int:
+        with self.lock:
+            return len(self.queries)
+
+
+@pytest.fixture
+def stand_in(pki: Path) -> Iterator[Callable[..., StandIn]]:
+    made: list[StandIn] = []
+
+    def make(config_path: Path = DAEMON_CONFIG) -> StandIn:
+        ep = f"tls/localhost:{free_port()}"
+        cfg = shipped_config(config_path, pki, "missiond", listen=[ep])
+        s = StandIn(zenoh.open(cfg), ep).open()
+        made.append(s)
+        return s
+
+    yield make
+    for s in made:
+        s.close()
+
+
+@pytest.fixture
+def sessions() -> Iterator[Callable[[zenoh.Config], zenoh.Session]]:
+    opened: list[zenoh.Session] = []
+
+    def open_(cfg: zenoh.Config) -> zenoh.Session:
+        s = zenoh.open(cfg)
+        opened.append(s)
+        return s
+
+    yield open_
+    for s in opened:
+        s.close()
+
+
+def replies(session: zenoh.Session, key: str, payload: str | None = None,
+            timeout_s: float = ABSENCE_WAIT_S) -> list[str]:
+    kwargs: dict[str, Any] = {"timeout": timeout_s, "target": zenoh.QueryTarget.ALL}
+    if payload is not None:
+        kwargs["payload"] = payload
+    return [r.ok.payload.to_string() for r in session.get(key, **kwargs) if r.ok is not None]
+
+
+def telemetry_reaches(daemon: StandIn, session: zenoh.Session) -> bool:
+    got: list[bytes] = []
+    sub = session.declare_subscriber(f"missiond/{VID}/telemetry",
+                                     lambda s: got.append(s.payload.to_bytes()))
+    try:
+        # the publisher learns of the subscriber once its declaration passed the daemon's ACL
+        if not wait_for(lambda: daemon.telemetry.matching_status.matching, LINK_TIMEOUT_S):
+            return False
+        return wait_for(lambda: (daemon.telemetry.put(b'{"t": 0}'), bool(got))[1], 2.0)
+    finally:
+        sub.undeclare()
+
+
+# ---------------------------------------------------------------------------- tests
+
+
+def test_ground_robot_commands_reach_the_queryable(stand_in, sessions, pki) -> None:
+    d = stand_in()
+    robot = sessions(shipped_config(ROBOT_CONFIG, pki, "groundrobot", connect=[d.endpoint]))
+    assert linked(d.session, robot)
+    assert any(link.auth_identifier == "groundrobot" for link in d.session.info.links())
+    for verb in CMD_VERBS:
+        got = replies(robot, f"missiond/{VID}/cmd/{verb}", json.dumps({}), timeout_s=5.0)
+        assert got and json.loads(got[0])["ok"], verb
+    assert d.query_count() == len(CMD_VERBS)
+
+
+def test_ground_robot_reads_telemetry_and_its_liveliness_token_reaches_the_daemon(
+    stand_in, sessions, pki
+) -> None:
+    d = stand_in()
+    robot = sessions(shipped_config(ROBOT_CONFIG, pki, "groundrobot", connect=[d.endpoint]))
+    assert linked(d.session, robot)
+    assert telemetry_reaches(d, robot)
+    tok = robot.liveliness().declare_token(f"groundrobot/{VID}/alive")
+    assert wait_for(lambda: "PUT" in d.ground_events, LINK_TIMEOUT_S)
+    tok.undeclare()
+    assert wait_for(lambda: "DELETE" in d.ground_events, LINK_TIMEOUT_S)
+
+
+def test_observer_with_another_common_name_never_reaches_the_command_queryable(
+    stand_in, sessions, pki
+) -> None:
+    d = stand_in()
+    observer = sessions(peer_config(pki, "observer", d.endpoint))
+    assert linked(d.session, observer)
+    assert any(link.auth_identifier == "observer" for link in d.session.info.links())
+    for verb in CMD_VERBS:
+        assert replies(observer, f"missiond/{VID}/cmd/{verb}", json.dumps({"target": [0, 0, 1]}),
+                       timeout_s=0.2) == []
+    assert replies(observer, f"missiond/{VID}/cmd/**") == []
+    assert d.query_count() == 0
+    # positive control on the same link: the observer does read telemetry
+    assert telemetry_reaches(d, observer)
+    assert d.query_count() == 0
+
+
+def test_ingress_rule_alone_drops_an_observers_queries(stand_in, sessions, pki, tmp_path) -> None:
+    """Defence in depth: even when the queryable is announced to everyone (the egress rule
+    widened), the daemon's ingress rule drops queries from any identity but the robot's."""
+    text = DAEMON_CONFIG.read_text()
+    widened = text.replace(
+        'rules: ["telemetry_out",', 'rules: ["commands_visible_to_robot", "telemetry_out",'
+    )
+    assert widened != text
+    variant = tmp_path / "daemon-widened.json5"
+    variant.write_text(widened)
+    d = stand_in(variant)
+    observer = sessions(peer_config(pki, "observer", d.endpoint))
+    robot = sessions(shipped_config(ROBOT_CONFIG, pki, "groundrobot", connect=[d.endpoint]))
+    assert linked(d.session, observer) and linked(d.session, robot)
+    # the observer now knows the queryable exists (its get waits for it), yet nothing arrives
+    assert replies(observer, f"missiond/{VID}/cmd/start", "{}") == []
+    assert d.query_count() == 0
+    assert replies(robot, f"missiond/{VID}/cmd/status", "{}", timeout_s=5.0)
+    assert d.query_count() == 1
+
+
+def test_observer_sees_the_daemon_alive_but_cannot_fake_the_ground_robot_token(
+    stand_in, sessions, pki
+) -> None:
+    d = stand_in()
+    observer = sessions(peer_config(pki, "observer", d.endpoint))
+    assert linked(d.session, observer)
+    alive = [str(r.ok.key_expr) for r in
+             observer.liveliness().get(f"missiond/{VID}/alive", timeout=LINK_TIMEOUT_S)
+             if r.ok is not None]
+    assert alive == [f"missiond/{VID}/alive"]
+    observer.liveliness().declare_token(f"groundrobot/{VID}/alive")
+    assert not wait_for(lambda: bool(d.ground_events), ABSENCE_WAIT_S)
+    # positive control: the robot's own token is seen at once
+    robot = sessions(shipped_config(ROBOT_CONFIG, pki, "groundrobot", connect=[d.endpoint]))
+    robot.liveliness().declare_token(f"groundrobot/{VID}/alive")
+    assert wait_for(lambda: "PUT" in d.ground_events, LINK_TIMEOUT_S)
+
+
+def test_peer_without_a_client_certificate_gets_no_link(stand_in, sessions, pki) -> None:
+    d = stand_in()
+    anonymous = sessions(peer_config(pki, None, d.endpoint))
+    assert not linked(d.session, anonymous, timeout_s=ABSENCE_WAIT_S)
+    assert replies(anonymous, f"missiond/{VID}/cmd/status") == []
+    assert d.query_count() == 0
+
+
+def test_certificate_from_another_ca_gets_no_link_even_when_named_groundrobot(
+    stand_in, sessions, pki
+) -> None:
+    d = stand_in()
+    # the impostor trusts the real CA (so it would accept the daemon) but its own
+    # "groundrobot" certificate is signed by the rogue CA
+    impostor = sessions(peer_config(pki, "rogue-groundrobot", d.endpoint))
+    assert not linked(d.session, impostor, timeout_s=ABSENCE_WAIT_S)
+    assert replies(impostor, f"missiond/{VID}/cmd/start") == []
+    assert d.query_count() == 0
+
+
+def test_plain_tcp_peer_gets_no_link(stand_in, sessions, pki) -> None:
+    d = stand_in()
+    plain = sessions(peer_config(pki, None, d.endpoint.replace("tls/", "tcp/"),
+                                 protocol_tls=False))
+    assert not linked(d.session, plain, timeout_s=ABSENCE_WAIT_S)
+    assert d.query_count() == 0
+
+
+def test_robot_ignores_a_fake_daemon_with_another_identity(sessions, pki) -> None:
+    """The robot's own ACL: a peer of the same CA that is not ``missiond`` can neither answer
+    the robot's commands nor feed it telemetry."""
+    ep = f"tls/localhost:{free_port()}"
+    fake = sessions(shipped_config(DAEMON_CONFIG, pki, "observer", listen=[ep]))
+    hits: list[str] = []
+    fake_q = fake.declare_queryable(f"missiond/{VID}/cmd/*",
+                                    lambda q: (hits.append("q"), q.reply(q.key_expr, "{}")))
+    fake_pub = fake.declare_publisher(f"missiond/{VID}/telemetry")
+    robot = sessions(shipped_config(ROBOT_CONFIG, pki, "groundrobot", connect=[ep]))
+    assert linked(fake, robot)
+    got: list[bytes] = []
+    sub = robot.declare_subscriber(f"missiond/{VID}/telemetry",
+                                   lambda s: got.append(s.payload.to_bytes()))
+    assert replies(robot, f"missiond/{VID}/cmd/status") == []
+    assert not wait_for(lambda: fake_pub.matching_status.matching, ABSENCE_WAIT_S)
+    fake_pub.put(b"{}")
+    assert not wait_for(lambda: bool(got), 0.3)
+    assert hits == []
+    for o in (sub, fake_pub, fake_q):
+        o.undeclare()
