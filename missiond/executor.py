@@ -166,6 +166,14 @@ class _Pid:
         self.last_meas = None
 
 
+@dataclass(slots=True)
+class _Pending:
+    kind: str       # "push" | "pop"
+    contact: Point  # the planned contact
+    edge: int       # map edge index
+    side: float     # push: sign of the wrapped side of the wrap plane
+
+
 def _closest_on_segment(p: FloatArray, a: FloatArray, b: FloatArray) -> FloatArray:
     ab = b - a
     den = float(np.dot(ab, ab))
@@ -249,55 +257,111 @@ class ExecutorCore:
         self.pushes = 0
         self.pops = 0
         self.events: list[ExecutorEvent] = []
+        self._planned_stack: tuple[Point, ...] = (self.reel,)
+        self._top_edge: tuple[int, ...] = (-1,)
+        self._top_side: tuple[float, ...] = (0.0,)
+        self._pending: list[_Pending] = []
         self._apply_contact(0, 0.0, [])
 
     # ------------------------------------------------------------ contacts
 
     def _apply_contact(self, i: int, now: float, events: list[ExecutorEvent]) -> None:
+        """Apply waypoint i's planned top contact to the stack (the lab's rule). With contact
+        correction on, the change is queued and carried out when the estimated tether really
+        wraps on / leaves the map edge (``_track_pending``)."""
         cp = self.planned_tops[i]
-        # compare with the *planned* points: corrected points may have moved off them
-        planned_stack = self._planned_stack
         new, action = update_contact_stack(
-            planned_stack, cp, tolerance_m=self.config.contact_tolerance_m
+            self._planned_stack, cp, tolerance_m=self.config.contact_tolerance_m
         )
         if action is StackAction.KEEP:
             return
-        if len(new) == 1 and action is StackAction.PUSH:
-            return
-        if action is StackAction.PUSH and len(planned_stack) == 1 and _near(cp, self.reel):
-            return
         self._planned_stack = new
+        if action is StackAction.PUSH and len(new) == 2 and _near(cp, self.reel):
+            return
+        if self.config.contact_correction and self.edges is not None:
+            if action is StackAction.PUSH:
+                k = self._nearest_edge(cp)
+                if k >= 0:
+                    self._pending.append(_Pending("push", cp, k, self._wrapped_side(i, k)))
+                    return
+            elif self._pending and self._pending[-1].kind == "push":
+                self._pending.pop()  # planned contact relaxed before it ever formed
+                return
+            elif self._top_edge[-1] >= 0:
+                self._pending.append(_Pending("pop", cp, self._top_edge[-1], 0.0))
+                return
+        self._do(action, cp, -1, now, i, events)
+
+    def _do(self, action: StackAction, cp: Point, edge: int, now: float, i: int,
+            events: list[ExecutorEvent], *, side: float = 0.0) -> None:
         if action is StackAction.POP:
             self.stack = self.stack[:-1]
+            self._top_edge = self._top_edge[:-1]
+            self._top_side = self._top_side[:-1]
             self.pops += 1
             events.append(ExecutorEvent(now, "pop", f"relaxed to depth {len(self.stack) - 1}", i))
         else:
-            actual: Point = cp
-            if self.config.contact_correction and self.edges is not None:
-                actual = correct_contact(
-                    cp,
-                    np.asarray(self.stack[-1]),
-                    self._position,
-                    self.edges[0],
-                    self.edges[1],
-                    self.config.contact_correction_radius_m,
-                )
-            self.stack = (*self.stack, actual)
+            self.stack = (*self.stack, cp)
+            self._top_edge = (*self._top_edge, edge)
+            self._top_side = (*self._top_side, side)
             self.pushes += 1
-            events.append(
-                ExecutorEvent(now, "push", "contact at " + _fmt(actual), i)
-            )
+            events.append(ExecutorEvent(now, "push", "contact at " + _fmt(cp), i))
         self.static_length_m = static_tether_length_m(self.stack)
         for pid in self._pids:
             pid.reset()
 
-    @property
-    def _planned_stack(self) -> tuple[Point, ...]:
-        return getattr(self, "_pstack", (self.reel,))
+    def _nearest_edge(self, cp: Point) -> int:
+        assert self.edges is not None
+        e0, e1 = self.edges
+        pl = np.asarray(cp, dtype=np.float64)
+        best, best_d = -1, self.config.contact_correction_radius_m
+        for k in range(len(e0)):
+            d = float(np.linalg.norm(_closest_on_segment(pl, e0[k], e1[k]) - pl))
+            if d <= best_d:
+                best, best_d = k, d
+        return best
 
-    @_planned_stack.setter
-    def _planned_stack(self, value: tuple[Point, ...]) -> None:
-        self._pstack = value
+    def _edge_plane_side(self, base: Point, k: int, p: FloatArray) -> float:
+        """Side of p relative to the plane through ``base`` and edge k's line."""
+        assert self.edges is not None
+        e0, e1 = self.edges[0][k], self.edges[1][k]
+        n = np.cross(e1 - e0, e0 - np.asarray(base))
+        return float(np.dot(n, p - np.asarray(base)))
+
+    def _wrapped_side(self, i: int, k: int) -> float:
+        """Side of the wrap plane the plan flies on while this contact holds: that of the last
+        waypoint planned with it."""
+        j = i
+        top = self.planned_tops[i]
+        while j + 1 < len(self.planned_tops) and _near(self.planned_tops[j + 1], top):
+            j += 1
+        side = self._edge_plane_side(self.stack[-1], k, self.waypoints[j])
+        return math.copysign(1.0, side) if side != 0.0 else 1.0
+
+    def _track_pending(self, now: float, events: list[ExecutorEvent]) -> None:
+        """Contact-position correction: carry out queued stack changes when the estimated
+        straight tether (top -> position estimate) sweeps onto or off the map edge."""
+        assert self.edges is not None
+        while self._pending:
+            op = self._pending[0]
+            if op.kind == "push":
+                top = self.stack[-1]
+                side = self._edge_plane_side(top, op.edge, self._position)
+                if side * op.side <= 0.0:
+                    return
+                e0, e1 = self.edges[0][op.edge], self.edges[1][op.edge]
+                q = _closest_between_segments(e0, e1, np.asarray(top), self._position)
+                self._pending.pop(0)
+                self._do(StackAction.PUSH, (float(q[0]), float(q[1]), float(q[2])), op.edge,
+                         now, self.index, events, side=op.side)
+            else:
+                side = self._edge_plane_side(self.stack[-2], op.edge, self._position)
+                if side * self._top_side[-1] > 0.0:
+                    return
+                self._pending.pop(0)
+                self._do(StackAction.POP, op.contact, -1, now, self.index, events)
+            if self._last_reading is not None:
+                self._position = self.estimate_position(self._last_reading)
 
     # ------------------------------------------------------------ sensing
 
@@ -392,6 +456,8 @@ class ExecutorCore:
             self.state = ExecutorState.FLYING
             events.append(ExecutorEvent(now_s, "resume", "", self.index))
         self._position = self.estimate_position(good)
+        if self._pending:
+            self._track_pending(now_s, events)
         # sequencing: advance through every waypoint already inside the acceptance ball
         last = len(self.waypoints) - 1
         while True:

@@ -1,16 +1,111 @@
-"""`missiond fly` (not built yet)."""
+"""`missiond fly`: plan a mission (or read a plan) and fly it in the simulated world on the
+simulated clock, faster than real time; print a summary and optionally write the run log."""
 
 from __future__ import annotations
 
 import argparse
-import sys
+from pathlib import Path
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    p = sub.add_parser("fly", help="(not built yet)")
+    p = sub.add_parser(
+        "fly",
+        help="fly a mission or plan in the simulated world",
+        description="Plan MISSION.yaml (or read --plan PLAN: plan JSON, 6-D CSV or the lab's "
+        "legacy waypoint files, auto-detected) and fly it in the simulated world faster than "
+        "real time. Prints completed, duration, mean / max cross-track error (true position "
+        "against the planned path) and the error per contact count.",
+    )
+    p.add_argument("mission", nargs="?", metavar="MISSION.yaml",
+                   help="mission file (default: the bundled studio relaxation mission)")
+    p.add_argument("--plan", metavar="PLAN", help="fly this plan file instead of planning")
+    p.add_argument("--map", metavar="MAP", help="map for --plan (default: the mission's, else "
+                   "the bundled studio)")
+    p.add_argument("--planner", choices=("raycast", "contact"), help="override the planner")
+    p.add_argument("--seed", type=int, default=0, help="planner and world seed (default 0)")
+    p.add_argument("--log", metavar="RUN.csv", help="write the run log here")
+    p.add_argument("--rate-hz", type=float, default=20.0, help="control rate (>= 10, default 20)")
+    p.add_argument("--sag-compensation", action="store_true",
+                   help="correct the sensed elevation with the catenary model")
+    p.add_argument("--contact-correction", action="store_true",
+                   help="place contacts on the map edge where the estimated tether wraps")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    print("missiond fly: not built yet", file=sys.stderr)
-    return 1
+    from missiond.executor import ExecutorConfig
+    from missiond.mission import default_mission_path, load_map, load_mission, plan_mission
+    from missiond.runlog import parse_plan_text, simulate_plan, summarize, to_json
+    from planners.errors import InputError
+
+    if args.rate_hz < 10.0:
+        raise InputError(f"--rate-hz: {args.rate_hz}: the control rate must be at least 10 Hz")
+    mission = None
+    if args.mission or not args.plan:
+        mission = load_mission(args.mission or default_mission_path())
+    acceptance = mission.acceptance_radius_m if mission is not None else 0.4
+    if args.plan:
+        path = Path(args.plan)
+        try:
+            text = path.read_text()
+        except OSError as exc:
+            raise InputError(f"{path}: cannot read plan: {exc.strerror}") from None
+        plan = parse_plan_text(text, source=str(path))
+        if args.map:
+            grid = load_map(args.map)
+        elif mission is not None:
+            grid = mission.obstacles
+        else:
+            from missiond.mission import data_dir
+
+            grid = load_map(str(data_dir() / "studio-map.yaml"))
+        planned_by = str(path)
+    else:
+        assert mission is not None
+        result = plan_mission(mission, planner=args.planner, seed=args.seed)
+        if not result.ok or result.plan is None:
+            print(f"missiond fly: planning failed: {result.status.value}: {result.detail}")
+            return 1
+        plan = result.plan
+        grid = mission.obstacles
+        planned_by = f"{mission.name} ({args.planner or mission.planner.kind} planner)"
+    cfg = ExecutorConfig(
+        control_rate_hz=args.rate_hz,
+        acceptance_radius_m=acceptance,
+        final_acceptance_radius_m=acceptance,
+        sag_compensation=args.sag_compensation,
+        contact_correction=args.contact_correction,
+    )
+    flight = simulate_plan(plan, grid, seed=args.seed, executor=cfg)
+    summary = summarize(flight)
+    summary["plan"] = planned_by
+    summary["seed"] = args.seed
+    if args.log:
+        from missiond.runlog import run_log_csv
+
+        try:
+            Path(args.log).write_text(run_log_csv(flight))
+        except OSError as exc:
+            raise InputError(f"{args.log}: cannot write run log: {exc.strerror}") from None
+    if args.json:
+        print(to_json(summary))
+        return 0 if summary["completed"] else 1
+    print(f"plan:          {planned_by}, {summary['waypoints']} waypoints, "
+          f"{plan.contacts_formed} contacts planned, {plan.contacts_relaxed} relaxed")
+    print(f"completed:     {'yes' if summary['completed'] else 'NO'} in "
+          f"{summary['duration_s']:.1f} s simulated (seed {args.seed})")
+    print(f"cross-track:   mean {summary['mean_cross_track_m']:.3f} m, "
+          f"max {summary['max_cross_track_m']:.3f} m (true position vs planned path)")
+    for depth, err in summary["cross_track_by_contacts_m"].items():
+        print(f"  {depth} contact{'s' if depth != 1 else ''}:    mean {err:.3f} m")
+    print(f"contacts:      executor pushed {summary['contacts_formed']}, popped "
+          f"{summary['contacts_relaxed']}; physical tether wrapped "
+          f"{summary['tether_wraps_formed']},"
+          f" released {summary['tether_wraps_released']}")
+    for e in summary["events"]:
+        if e["kind"] in ("push", "pop", "hold", "resume", "timeout"):
+            print(f"  t={e['t_s']:7.2f} s  {e['kind']:<7} {e['detail']}")
+    if args.log:
+        print(f"run log:       {args.log}")
+    return 0 if summary["completed"] else 1
