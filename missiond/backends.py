@@ -7,7 +7,7 @@ and a branch to ``make_vehicle``.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from missiond.config import ConfigError, VehicleConfig
 
@@ -15,18 +15,25 @@ if TYPE_CHECKING:
     from hal.vehicle import Vehicle
     from missiond.mission import Mission
 
+Point = tuple[float, float, float]
+
 BACKENDS = ("sim", "fotokite", "mavlink", "mavsdk")
 DEFAULT_BACKEND = "sim"
 
 
-def make_vehicle(cfg: VehicleConfig, mission: Mission) -> Vehicle:
+def make_vehicle(
+    cfg: VehicleConfig, mission: Mission, *, resume_at_m: Point | None = None
+) -> Vehicle:
     """The vehicle named by ``cfg.backend``; ``mission`` gives the sim its world.
 
-    Raises ``ConfigError`` for an unknown backend or one that cannot be imported here.
+    ``resume_at_m`` is where a restarted daemon's journal says the vehicle is; a real vehicle
+    is simply there, the simulated one is created airborne at that point (on the ground at the
+    reel otherwise). Raises ``ConfigError`` for an unknown backend or one that cannot be
+    imported here.
     """
     name = cfg.backend
     if name == "sim":
-        return _make_sim(cfg, mission)
+        return _make_sim(cfg, mission, resume_at_m)
     if name not in BACKENDS:
         raise ConfigError(
             f"vehicle.backend: unknown backend '{name}'; expected one of {', '.join(BACKENDS)}"
@@ -37,7 +44,50 @@ def make_vehicle(cfg: VehicleConfig, mission: Mission) -> Vehicle:
     )
 
 
-def _make_sim(cfg: VehicleConfig, mission: Mission) -> Vehicle:
-    from hal.sim import SimVehicle  # lazy: pulls in the simulated world
+SIM_SETTINGS = ("time_scale", "seed", "step_s")
 
-    raise NotImplementedError(SimVehicle)
+
+def _make_sim(cfg: VehicleConfig, mission: Mission, resume_at_m: Point | None) -> Vehicle:
+    # lazy: the simulated world pulls in its tether model
+    import dataclasses
+
+    from hal.sim.vehicle import SimVehicle
+    from hal.sim.world import SimConfig
+
+    settings = dict(cfg.settings)
+    sim_fields = {f.name for f in dataclasses.fields(SimConfig)}
+    overrides: dict[str, Any] = {}
+    for key in list(settings):
+        if key in SIM_SETTINGS:
+            continue
+        if key not in sim_fields or key in ("tether_origin_m", "start_m", "max_tether_length_m"):
+            raise ConfigError(
+                f"vehicle.settings.{key}: unknown sim setting; expected one of "
+                f"{', '.join(SIM_SETTINGS)} or a hal.sim.world.SimConfig field"
+            )
+        overrides[key] = settings.pop(key)
+    time_scale = _positive(settings.get("time_scale", 1.0), "time_scale")
+    step_s = _positive(settings.get("step_s", 0.01), "step_s")
+    seed = settings.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ConfigError(f"vehicle.settings.seed: expected an integer >= 0, got {seed!r}")
+    origin = mission.tether_origin_m
+    # on the ground: a few centimetres above the reel (below the sim's 0.3 m airborne line)
+    start = resume_at_m if resume_at_m is not None else (origin[0], origin[1], origin[2] + 0.06)
+    try:
+        sim_cfg = SimConfig(
+            tether_origin_m=origin,
+            start_m=start,
+            max_tether_length_m=mission.max_tether_length_m,
+            **overrides,
+        )
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"vehicle.settings: {exc}") from None
+    return SimVehicle(grid=mission.obstacles, config=sim_cfg, seed=seed, realtime=True,
+                      time_scale=time_scale, step_s=step_s)
+
+
+def _positive(value: Any, key: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
+        raise ConfigError(f"vehicle.settings.{key}: expected a positive number, got {value!r}")
+    return float(value)

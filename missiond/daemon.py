@@ -1,0 +1,1053 @@
+"""The missiond daemon: one asyncio process that owns the vehicle, the mission and the bus.
+
+It is the imperative shell around the pure parts: ``missiond.statemachine.step`` decides,
+this module carries out the effects (plan in a worker thread, take off, follow the plan with
+``missiond.executor.ExecutorCore``, hold, land), publishes every transition and telemetry on
+Zenoh (``missiond.bus``), journals what a restart needs (``missiond.journal``) and speaks
+systemd's notify protocol (``missiond.sdnotify``).
+
+Loop affinity: everything here runs on the one event loop, except the planner (a worker
+thread polling a stop flag), the journal writes (a worker thread, in order) and the Zenoh
+sends (the bus writer thread).
+
+Restart safety: if the journal says the vehicle was airborne, the daemon comes back ``paused``
+(holding) with the journaled plan, waypoint index and contact stack; it continues only on
+``resume`` (or ``goto``).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import collections
+import contextlib
+import logging
+import math
+import signal
+import threading
+import time
+from collections.abc import Callable, Coroutine
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field, replace
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hal.errors import LinkLost, VehicleError
+from hal.types import Health, TetherReading
+from hal.vehicle import Vehicle
+from missiond import statemachine as sm
+from missiond.bus import Command, DaemonBus, error, ok
+from missiond.config import DaemonConfig
+from missiond.executor import ExecutorConfig, ExecutorCore, cross_track_m
+from missiond.journal import Journal, MissionRecord, PlanRecord, Progress
+from missiond.mission import (
+    Mission,
+    default_mission_path,
+    load_mission,
+    load_mission_text,
+    plan_mission,
+    point_in_map_problem,
+)
+from missiond.sdnotify import Notifier, watchdog_period_s
+from missiond.statemachine import FailsafeCause, MissionState, Phase, PlanPurpose
+from planners.errors import InputError
+from planners.kinematics import cartesian_from_tether, static_tether_length_m
+from planners.plan import Plan, PlanResult, fmt_point
+
+log = logging.getLogger("missiond.daemon")
+
+Point = tuple[float, float, float]
+VehicleFactory = Callable[..., Vehicle]
+VERBS = ("status", "load", "plan", "start", "pause", "resume", "abort", "land", "goto")
+# loop is unhealthy (no WATCHDOG=1) when its last tick ended longer ago than this many periods
+_HEALTHY_PERIODS = 5
+_MAX_TICK_ERRORS = 5
+
+
+@dataclass(slots=True)
+class _PlanJob:
+    id: int
+    purpose: PlanPurpose
+    stop: threading.Event
+    done: asyncio.Event = field(default_factory=asyncio.Event)
+    result: PlanResult | None = None
+
+
+@dataclass(slots=True)
+class LoopStats:
+    """Control-loop timing: periods between tick starts (s) and tick durations (s)."""
+
+    periods_s: collections.deque[float] = field(
+        default_factory=lambda: collections.deque(maxlen=4000)
+    )
+    durations_s: collections.deque[float] = field(
+        default_factory=lambda: collections.deque(maxlen=4000)
+    )
+    ticks: int = 0
+    overruns: int = 0
+    errors: int = 0
+
+    def summary(self, period_s: float) -> dict[str, Any]:
+        per = np.asarray(self.periods_s, dtype=np.float64)
+        dur = np.asarray(self.durations_s, dtype=np.float64)
+        out: dict[str, Any] = {"ticks": self.ticks, "overruns": self.overruns,
+                               "errors": self.errors, "period_ms": period_s * 1e3}
+        if len(per):
+            jitter = np.abs(per - period_s)
+            out.update(
+                period_ms_p50=round(float(np.percentile(per, 50)) * 1e3, 3),
+                jitter_ms_p50=round(float(np.percentile(jitter, 50)) * 1e3, 3),
+                jitter_ms_p99=round(float(np.percentile(jitter, 99)) * 1e3, 3),
+                jitter_ms_max=round(float(jitter.max()) * 1e3, 3),
+                samples=len(per),
+            )
+        if len(dur):
+            out["tick_ms_p99"] = round(float(np.percentile(dur, 99)) * 1e3, 3)
+        return out
+
+
+class Daemon:
+    """One vehicle's mission controller. ``await Daemon(cfg).run()`` until SIGTERM/SIGINT."""
+
+    def __init__(
+        self,
+        cfg: DaemonConfig,
+        *,
+        vehicle_factory: VehicleFactory | None = None,
+        notifier: Notifier | None = None,
+    ) -> None:
+        self.cfg = cfg
+        self.state = MissionState()
+        self.notifier = notifier or Notifier()
+        self._vehicle_factory = vehicle_factory
+        self.vehicle: Vehicle | None = None
+        self.mission: Mission | None = None
+        self.mission_rec: MissionRecord | None = None
+        self.plan: Plan | None = None
+        self.plan_purpose: PlanPurpose | None = None
+        self.core: ExecutorCore | None = None
+        self.following = False
+        self._pending_plans: dict[PlanPurpose, Plan] = {}
+        self._plan_job: _PlanJob | None = None
+        self._plan_seq = 0
+        self._action_task: asyncio.Task[None] | None = None
+        self._tasks: set[asyncio.Task[Any]] = set()
+        self._stop = asyncio.Event()
+        self._stop_reason = ""
+        self._holding_sent = False
+        self._conditions: dict[FailsafeCause, str] = {}
+        self._warned: set[tuple[FailsafeCause, bool]] = set()
+        self._link_lost_at: float | None = None
+        self._link_detail = "vehicle reports link lost"
+        self._ground_seen = False
+        self._last_reading_change = time.monotonic()
+        self._last_reading_t: float | None = None
+        self._autostart_pending = cfg.autostart
+        self._event_seq = 0
+        self._progress = Progress()
+        self._progress_seq = 0
+        self._last_tick_end = 0.0
+        self._consecutive_errors = 0
+        self.stats = LoopStats()
+        self._status_text = ""
+        self._last_status_sent = 0.0
+        self.journal = Journal(cfg.resolved_state_dir())
+        self._journal_exec = ThreadPoolExecutor(1, thread_name_prefix="missiond-journal")
+        self._plan_exec = ThreadPoolExecutor(1, thread_name_prefix="missiond-planner")
+        self.bus = DaemonBus(
+            cfg.zenoh, cfg.id, on_command=self._on_command,
+            ground_token_key=cfg.ground_token_key, on_ground_link=self._on_ground_link,
+        )
+        self.control_period_s = 1.0 / cfg.control_rate_hz
+        self.executor_config = ExecutorConfig(control_rate_hz=max(10.0, cfg.control_rate_hz),
+                                              stale_after_s=cfg.failsafe.stale_sensors_s)
+
+    # ================================================================ lifecycle
+
+    async def run(self) -> int:
+        """Start up, serve until asked to stop, shut down per ``failsafe.on_sigterm``."""
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            loop.add_signal_handler(sig, self.request_stop, sig.name)
+        try:
+            await self._start_up()
+            self._spawn(self._control_loop(), "control")
+            self._spawn(self._telemetry_loop(), "telemetry")
+            self._spawn(self._watchdog_loop(), "watchdog")
+            self.notifier.ready(self._status_line())
+            log.info("ready: %s, state dir %s", self._status_line(), self.journal.dir)
+            if self._autostart_pending and self.state.phase is Phase.LOADED:
+                self._feed(sm.PlanRequested("autostart"))
+            await self._stop.wait()
+            await self._shut_down()
+        finally:
+            for sig in (signal.SIGTERM, signal.SIGINT):
+                loop.remove_signal_handler(sig)
+            await self._close()
+        return 0
+
+    def request_stop(self, reason: str = "stop requested") -> None:
+        if not self._stop.is_set():
+            log.info("stop: %s received; on_sigterm=%s", reason,
+                     self.cfg.failsafe.on_sigterm.value)
+            self._stop_reason = reason
+            self._stop.set()
+
+    async def _start_up(self) -> None:
+        self.bus.open()
+        restored = self._read_journal()
+        mission = restored[0] if restored else None
+        if mission is None:
+            path = self.cfg.mission or str(default_mission_path())
+            mission = await asyncio.to_thread(load_mission, path)
+            self.mission_rec = MissionRecord(mission.name, mission.source, mission.text,
+                                             str(Path(mission.source).parent))
+        self.mission = mission
+        progress = restored[2] if restored else None
+        airborne = progress is not None and Phase(progress.phase) in sm.AIRBORNE
+        resume_at = progress.position_m if airborne and progress is not None else None
+        self.vehicle = self._make_vehicle(mission, resume_at)
+        await self.vehicle.connect(timeout_s=self.cfg.vehicle.connect_timeout_s)
+        log.info("vehicle: %s connected (%s)", self.cfg.vehicle.backend,
+                 self.vehicle.phase().value)
+        if restored:
+            self._restore(*restored)
+        else:
+            self._feed(sm.MissionLoaded(mission.name, "mission loaded at start-up"))
+            self._journal_mission()
+
+    def _make_vehicle(self, mission: Mission, resume_at: Point | None) -> Vehicle:
+        if self._vehicle_factory is not None:
+            return self._vehicle_factory(self.cfg.vehicle, mission, resume_at_m=resume_at)
+        from missiond.backends import make_vehicle
+
+        return make_vehicle(self.cfg.vehicle, mission, resume_at_m=resume_at)
+
+    async def _shut_down(self) -> None:
+        action = self.cfg.failsafe.on_sigterm
+        phase = self.state.phase
+        self.notifier.stopping(f"stopping ({self._stop_reason}): {phase.value}, "
+                               f"on_sigterm={action.value}")
+        self._cancel_planning()
+        if phase in sm.AIRBORNE and action is sm.FailsafeAction.LAND:
+            if phase not in (Phase.LANDING, Phase.ABORTING):
+                self._feed(sm.LandRequested(f"{self._stop_reason}: landing before exit"))
+            deadline = self.cfg.vehicle.land_timeout_s + 5.0
+            try:
+                async with asyncio.timeout(deadline):
+                    while self.state.phase in sm.AIRBORNE:  # noqa: ASYNC110 - bounded
+                        await asyncio.sleep(0.05)
+            except TimeoutError:
+                log.error("stop: vehicle not landed within %.0f s; exiting holding", deadline)
+        elif phase in sm.AIRBORNE:
+            log.warning("stop: exiting while %s; vehicle holds (on_sigterm=hold), journal "
+                        "resumes on restart", phase.value)
+            await self._vehicle_call("hold", self._vehicle().hold())
+
+    async def _close(self) -> None:
+        for t in list(self._tasks):
+            t.cancel()
+        for t in list(self._tasks):
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await t
+        if self.vehicle is not None:
+            with contextlib.suppress(Exception):
+                await self.vehicle.close()
+        self._write_progress(force=True)
+        self._journal_exec.shutdown(wait=True)
+        self._plan_exec.shutdown(wait=False, cancel_futures=True)
+        self.bus.close()
+        self.notifier.close()
+        log.info("stopped: %s", self.state.phase.value)
+
+    def _spawn(self, coro: Coroutine[Any, Any, Any], name: str) -> asyncio.Task[Any]:
+        task = asyncio.get_running_loop().create_task(coro, name=f"missiond-{name}")
+        self._tasks.add(task)
+        task.add_done_callback(self._task_done)
+        return task
+
+    def _task_done(self, task: asyncio.Task[Any]) -> None:
+        self._tasks.discard(task)
+        if task.cancelled():
+            return
+        exc = task.exception()
+        if exc is not None:
+            log.error("task %s failed: %s: %s", task.get_name(), type(exc).__name__, exc,
+                      exc_info=exc)
+
+    def _vehicle(self) -> Vehicle:
+        if self.vehicle is None:
+            raise RuntimeError("vehicle not connected")
+        return self.vehicle
+
+    # ================================================================ state machine
+
+    def _feed(self, event: sm.Event) -> tuple[sm.Effect, ...]:
+        """Step the machine and carry out its effects; returns them (the caller reads Reject)."""
+        before = self.state
+        self.state, effects = sm.step(self.state, event)
+        for eff in effects:
+            self._apply(eff)
+        if self.state != before:
+            self._write_progress()
+        return effects
+
+    def _apply(self, eff: sm.Effect) -> None:
+        match eff:
+            case sm.Announce(from_phase=a, to_phase=b, reason=reason):
+                log.info("transition: %s -> %s: %s", a.value, b.value, reason)
+                self._publish_event({"kind": "transition", "from": a.value, "to": b.value,
+                                     "reason": reason})
+                self._send_status(force=True)
+            case sm.Warn(text=text):
+                log.warning("mission: %s", text)
+                self._publish_event({"kind": "warning", "text": text})
+            case sm.Reject():
+                pass  # the command handler answers ok:false
+            case sm.StartPlanning(purpose=purpose, target_m=target):
+                self._start_planning(purpose, target)
+            case sm.CancelPlanning():
+                self._cancel_planning()
+            case sm.TakeOff():
+                self._install_core(self.plan)
+                self.following = False
+                self._run_action("take_off", self._take_off())
+            case sm.InstallPlan(purpose=purpose):
+                self._install_plan(purpose)
+            case sm.FollowPlan():
+                self.following = True
+                self._holding_sent = False
+            case sm.Hold():
+                self.following = False
+                self._cancel_action()
+                self._spawn(self._vehicle_call("hold", self._vehicle().hold()), "hold")
+            case sm.Land():
+                self.following = False
+                self._run_action("land", self._land())
+
+    def _publish_event(self, body: dict[str, Any]) -> None:
+        self._event_seq += 1
+        self.bus.publish_event({"t": time.time(), "seq": self._event_seq,
+                                "state": self.state.phase.value, **body})
+
+    # ================================================================ vehicle actions
+
+    def _run_action(self, name: str, coro: Coroutine[Any, Any, None]) -> None:
+        self._cancel_action()
+        self._action_task = self._spawn(coro, name)
+
+    def _cancel_action(self) -> None:
+        if self._action_task is not None and not self._action_task.done():
+            self._action_task.cancel()
+        self._action_task = None
+
+    async def _take_off(self) -> None:
+        try:
+            await self._vehicle().take_off(timeout_s=self.cfg.vehicle.takeoff_timeout_s)
+        except VehicleError as exc:
+            self._feed(sm.VehicleFailed(f"take-off: {exc}"))
+            return
+        self._feed(sm.TakeOffDone())
+
+    async def _land(self) -> None:
+        try:
+            await self._vehicle().land(timeout_s=self.cfg.vehicle.land_timeout_s)
+        except VehicleError as exc:
+            self._feed(sm.VehicleFailed(f"land: {exc}"))
+            return
+        self._feed(sm.Landed())
+
+    async def _vehicle_call(self, what: str, coro: Coroutine[Any, Any, None]) -> None:
+        try:
+            await coro
+        except LinkLost as exc:
+            self._link_lost_at = time.monotonic()
+            self._link_detail = f"{what}: {exc}"
+            self._condition(FailsafeCause.VEHICLE_LINK_LOST, True, self._link_detail)
+        except VehicleError as exc:
+            log.warning("vehicle: %s failed: %s", what, exc)
+            self._publish_event({"kind": "warning", "text": f"vehicle {what} failed: {exc}"})
+
+    # ================================================================ planning
+
+    def _start_planning(self, purpose: PlanPurpose, target: Point | None) -> None:
+        mission = self.mission
+        if mission is None:  # the state machine only plans with a mission loaded
+            raise RuntimeError("planning without a mission")
+        self._cancel_planning()
+        self._plan_seq += 1
+        job = _PlanJob(self._plan_seq, purpose, threading.Event())
+        self._plan_job = job
+        kwargs: dict[str, Any] = {"seed": self.cfg.planner_seed, "should_stop": job.stop.is_set}
+        if purpose is PlanPurpose.GOTO:
+            if target is None:
+                raise RuntimeError("goto planning without a target")
+            kwargs.update(start_m=self._position(), goals_m=(target,),
+                          initial_contacts_m=self._contacts())
+        fn = partial(plan_mission, mission, **kwargs)
+        log.info("planning: job %d (%s) started", job.id, purpose.value)
+        self._spawn(self._planning(job, fn), f"plan-{job.id}")
+
+    async def _planning(self, job: _PlanJob, fn: Callable[[], PlanResult]) -> None:
+        loop = asyncio.get_running_loop()
+        t0 = time.monotonic()
+        try:
+            result = await loop.run_in_executor(self._plan_exec, fn)
+        except InputError as exc:
+            result = PlanResult(sm_status_unreachable(), f"bad planning input: {exc}")
+        except Exception as exc:  # a planner bug must not take the daemon down
+            log.exception("planning: job %d crashed", job.id)
+            result = PlanResult(sm_status_unreachable(), f"planner crashed: {exc}")
+        job.result = result
+        job.done.set()
+        if self._plan_job is not job:
+            log.info("planning: job %d finished after cancellation; dropped", job.id)
+            return
+        self._plan_job = None
+        dt = time.monotonic() - t0
+        if result.ok and result.plan is not None:
+            self._pending_plans[job.purpose] = result.plan
+            n = len(result.plan.waypoints_m)
+            log.info("planning: job %d %s in %.2f s, %d waypoints", job.id,
+                     result.status.value, dt, n)
+            self._feed(sm.PlanSucceeded(job.purpose, f"{n} waypoints in {dt:.2f} s"))
+        else:
+            log.warning("planning: job %d %s: %s", job.id, result.status.value, result.detail)
+            self._feed(sm.PlanFailed(job.purpose, f"{result.status.value}: {result.detail}"))
+
+    def _cancel_planning(self) -> None:
+        job = self._plan_job
+        if job is not None:
+            job.stop.set()
+            self._plan_job = None
+            log.info("planning: job %d cancelled", job.id)
+
+    def _install_plan(self, purpose: PlanPurpose) -> None:
+        plan = self._pending_plans.pop(purpose, None)
+        if plan is None:
+            raise RuntimeError(f"no finished {purpose.value} plan to install")
+        start_stack = self._contacts() if purpose is PlanPurpose.GOTO else None
+        self.plan = plan
+        self.plan_purpose = purpose
+        self._install_core(plan, stack=start_stack)
+        rec = PlanRecord(
+            purpose=purpose.value,
+            waypoints_m=tuple(_pt(w) for w in plan.waypoints_m),
+            contact_stacks=tuple(tuple(_pt(c) for c in s) for s in plan.contact_stacks),
+            goal_indices=tuple(int(i) for i in plan.goal_indices),
+        )
+        self._journal_submit(self.journal.write_plan, rec)
+
+    def _install_core(self, plan: Plan | None, *, stack: tuple[Point, ...] | None = None,
+                      index: int = 0) -> None:
+        if plan is None:
+            self.core = None
+            return
+        edges = None
+        mission = self.mission
+        if mission is not None and mission.obstacles.boxes:
+            from hal.sim.tether import box_edges  # the edge list, for contact correction
+
+            edges = box_edges(mission.obstacles.boxes)
+        core = ExecutorCore(plan, self.executor_config, edges_m=edges)
+        if stack is not None or index:
+            # ExecutorCore has no public "start at waypoint i with stack S" (goto replans and
+            # journal restores need it), so seed its bookkeeping here.
+            i = min(max(0, index), len(plan.waypoints_m) - 1)
+            core.index = i
+            core._planned_stack = tuple(plan.contact_stacks[i])
+            core.stack = tuple(stack) if stack is not None else tuple(plan.contact_stacks[i])
+            core.static_length_m = static_tether_length_m(core.stack)
+        self.core = core
+
+    # ================================================================ journal
+
+    def _read_journal(self) -> tuple[Mission, Plan | None, Progress] | None:
+        rec = self.journal.read_mission()
+        progress = self.journal.read_progress()
+        if rec is None or progress is None or not progress.has_mission:
+            return None
+        try:
+            mission = load_mission_text(rec.text, rec.base_dir, rec.source)
+        except InputError as exc:
+            log.error("journal: mission %s no longer loads (%s); starting fresh", rec.source, exc)
+            return None
+        self.mission_rec = rec
+        plan_rec = self.journal.read_plan() if progress.has_plan else None
+        plan = None
+        if plan_rec is not None and plan_rec.waypoints_m:
+            plan = Plan(
+                waypoints_m=np.asarray(plan_rec.waypoints_m, dtype=np.float64),
+                contact_stacks=plan_rec.contact_stacks,
+                goal_indices=plan_rec.goal_indices,
+            )
+        return mission, plan, progress
+
+    def _restore(self, mission: Mission, plan: Plan | None, progress: Progress) -> None:
+        self._progress = progress
+        self._progress_seq = progress.seq
+        if plan is not None:
+            self.plan = plan
+            self.plan_purpose = PlanPurpose.MISSION
+            stack = progress.contact_points or None
+            self._install_core(plan, stack=stack, index=progress.waypoint_index)
+        log.info("journal: restored %s mission %s at waypoint %d/%d, %d contact(s): %s",
+                 progress.phase, mission.name, progress.waypoint_index, progress.waypoint_count,
+                 max(0, len(progress.contact_points) - 1),
+                 " ".join(fmt_point(c) for c in progress.contact_points))
+        self._feed(sm.Restored(Phase(progress.phase), True, plan is not None,
+                               f"restored from journal (was {progress.phase})"))
+
+    def _journal_mission(self) -> None:
+        self._journal_submit(self.journal.write_mission, self.mission_rec)
+        self._journal_submit(self.journal.write_plan, None)
+        self._write_progress(force=True)
+
+    def _write_progress(self, *, force: bool = False) -> None:
+        core = self.core
+        p = Progress(
+            phase=self.state.phase.value,
+            waypoint_index=core.index if core else 0,
+            waypoint_count=len(core.waypoints) if core else 0,
+            contact_points=tuple(_pt(c) for c in core.stack) if core else self._contacts(),
+            position_m=self._position_or_none(),
+            has_mission=self.state.has_mission,
+            has_plan=self.state.has_plan,
+            seq=self._progress_seq,
+        )
+        if not force and p.same_content(self._progress):
+            return
+        self._progress_seq += 1
+        p = replace(p, seq=self._progress_seq)
+        self._progress = p
+        self._journal_submit(self.journal.write_progress, p)
+
+    def _journal_submit(self, fn: Callable[..., None], *args: Any) -> None:
+        def run() -> None:
+            try:
+                fn(*args)
+            except OSError as exc:
+                log.error("journal: write to %s failed: %s", self.journal.dir, exc)
+
+        try:
+            self._journal_exec.submit(run)
+        except RuntimeError:  # shut down: write synchronously (last progress at exit)
+            run()
+
+    # ================================================================ control loop
+
+    async def _control_loop(self) -> None:
+        loop = asyncio.get_running_loop()
+        period = self.control_period_s
+        next_t = loop.time()
+        last_start: float | None = None
+        while True:
+            start = loop.time()
+            if last_start is not None:
+                self.stats.periods_s.append(start - last_start)
+            last_start = start
+            try:
+                await self._tick()
+                self._consecutive_errors = 0
+            except Exception as exc:
+                self.stats.errors += 1
+                self._consecutive_errors += 1
+                log.exception("control: tick failed (%d in a row): %s",
+                              self._consecutive_errors, exc)
+            end = loop.time()
+            self.stats.ticks += 1
+            self.stats.durations_s.append(end - start)
+            self._last_tick_end = end
+            next_t += period
+            if next_t < end:  # overrun: skip the missed ticks instead of bursting
+                self.stats.overruns += 1
+                next_t = end + period
+            await asyncio.sleep(next_t - loop.time())
+
+    async def _tick(self) -> None:
+        vehicle = self._vehicle()
+        reading = vehicle.latest()
+        now = time.monotonic()
+        if reading is not None and reading.t_s != self._last_reading_t:
+            self._last_reading_t = reading.t_s
+            self._last_reading_change = now
+        self._check_failsafes(reading, now)
+        core = self.core
+        if core is None:
+            return
+        if self.following and self.state.phase is Phase.EXECUTING:
+            cmd = core.update(reading, self._vehicle_clock())
+            if cmd.hold:
+                if not self._holding_sent:
+                    self._holding_sent = True
+                    await self._vehicle_call("hold", vehicle.hold())
+            else:
+                self._holding_sent = False
+                rates_fn = getattr(vehicle, "command_rates", None)
+                if rates_fn is not None:
+                    await self._vehicle_call("command_rates", rates_fn(cmd.rates))
+                elif cmd.setpoint is not None:
+                    await self._vehicle_call("command", vehicle.command(cmd.setpoint))
+            for ev in cmd.events:
+                self._executor_event(ev.kind, ev.detail, ev.waypoint_index)
+        elif reading is not None and _usable(reading):
+            core._position = core.estimate_position(reading)
+            core._last_reading = reading
+        self._write_progress()
+        self._send_status()
+
+    def _executor_event(self, kind: str, detail: str, index: int) -> None:
+        if kind in ("push", "pop"):
+            self._publish_event({"kind": "contact", "action": kind, "detail": detail,
+                                 "waypoint_index": index,
+                                 "contacts": [list(c) for c in self._contacts()]})
+            log.info("contact: %s at waypoint %d: %s", kind, index, detail)
+        elif kind == "completed":
+            then_land = self.cfg.failsafe.on_complete is sm.FailsafeAction.LAND
+            self._feed(sm.MissionComplete(then_land=then_land))
+        elif kind == "timeout":
+            self._feed(sm.VehicleFailed(f"executor: {detail}"))
+        elif kind in ("hold", "resume"):
+            self._publish_event({"kind": "warning", "text": f"executor {kind}: {detail}"})
+
+    def _vehicle_clock(self) -> float:
+        clock = getattr(self.vehicle, "clock", None)
+        if callable(clock):
+            return float(clock())
+        return asyncio.get_running_loop().time()
+
+    # ================================================================ failsafes
+
+    def _check_failsafes(self, reading: TetherReading | None, now: float) -> None:
+        fs = self.cfg.failsafe
+        age = now - self._last_reading_change
+        stale = reading is None or age > fs.stale_sensors_s or bool(
+            reading.health & (Health.STALE | Health.DROPOUT | Health.STUCK))
+        self._condition(FailsafeCause.STALE_SENSORS, stale,
+                        f"no fresh tether reading for {age:.2f} s (limit {fs.stale_sensors_s} s)")
+        if self._link_lost_at is not None and self._last_reading_change > self._link_lost_at:
+            self._link_lost_at = None  # fresh readings again after a LinkLost
+        link = self._link_lost_at is not None or (
+            reading is not None and bool(reading.health & Health.LINK_LOST))
+        self._condition(FailsafeCause.VEHICLE_LINK_LOST, link, self._link_detail)
+        mission = self.mission
+        if mission is not None and reading is not None:
+            limit = mission.max_tether_length_m + fs.tether_margin_m
+            self._condition(
+                FailsafeCause.TETHER_OVER_LENGTH, reading.tether_length_m > limit,
+                f"tether {reading.tether_length_m:.2f} m > {mission.max_tether_length_m:.2f} m "
+                f"+ {fs.tether_margin_m:.2f} m margin",
+            )
+        # re-arm: a condition that started on the ground must still stop a take-off
+        for cause, detail in self._conditions.items():
+            if self.state.phase in sm.AIRBORNE and cause not in self.state.failsafe_causes:
+                self._trigger(cause, detail)
+
+    def _condition(self, cause: FailsafeCause, active: bool, detail: str) -> None:
+        was = cause in self._conditions
+        if active and not was:
+            self._conditions[cause] = detail
+            self._trigger(cause, detail)
+        elif not active and was:
+            del self._conditions[cause]
+            self._warned -= {(cause, True), (cause, False)}
+            self._feed(sm.FailsafeCleared(cause))
+
+    def _trigger(self, cause: FailsafeCause, detail: str) -> None:
+        action = self.cfg.failsafe.action_for(cause)
+        airborne = self.state.phase in sm.AIRBORNE
+        if not airborne or action is sm.FailsafeAction.WARN:
+            # only a warning: once per episode (on the ground, and again once airborne)
+            if (cause, airborne) in self._warned:
+                return
+            self._warned.add((cause, airborne))
+        self._feed(sm.FailsafeTriggered(cause, action, detail))
+
+    def _on_ground_link(self, alive: bool) -> None:
+        key = self.cfg.ground_token_key
+        if alive:
+            self._ground_seen = True
+            log.info("ground link: token %s present", key)
+            self._condition(FailsafeCause.GROUND_LINK_LOST, False, "")
+        elif self._ground_seen:
+            log.warning("ground link: token %s gone", key)
+            self._condition(FailsafeCause.GROUND_LINK_LOST, True, f"liveliness token {key} gone")
+
+    # ================================================================ telemetry, status
+
+    async def _telemetry_loop(self) -> None:
+        loop = asyncio.get_running_loop()
+        period = 1.0 / self.cfg.telemetry_rate_hz
+        next_t = loop.time()
+        while True:
+            try:
+                self.bus.publish_telemetry(self.telemetry())
+            except Exception as exc:
+                log.exception("telemetry: sample failed: %s", exc)
+            next_t += period
+            now = loop.time()
+            if next_t < now:
+                next_t = now + period
+            await asyncio.sleep(next_t - now)
+
+    def telemetry(self) -> dict[str, Any]:
+        """The telemetry sample (also the core of ``status``); JSON-ready, no NaN."""
+        core = self.core
+        reading = self.vehicle.latest() if self.vehicle is not None else None
+        rd = ({"r": reading.tether_length_m, "elevation": reading.elevation_rad,
+               "azimuth": reading.azimuth_rad} if reading is not None else None)
+        contacts = self._contacts()
+        pos = self._position_or_none()
+        if core is not None:
+            snap = core.snapshot()
+            sp: dict[str, Any] | None = dict(snap.setpoint) if self.following else None
+            wi, wc = snap.waypoint_index, snap.waypoint_count
+            xt = snap.cross_track_m if pos is not None else None
+            health = [h for h in snap.health if h != "ok"]
+            executor_state = snap.state
+        else:
+            sp, wi, wc, xt, health, executor_state = None, 0, 0, None, [], None
+            if pos is not None and self.plan is not None:
+                xt = cross_track_m(np.asarray(pos), self.plan.waypoints_m)
+        if reading is not None:
+            health += [m.name.lower() for m in Health
+                       if m.value and m.name and (reading.health & m) == m
+                       and m.name.lower() not in health]
+        health += [c.value for c in self._conditions if c.value not in health]
+        if sp is None and rd is not None:
+            sp = dict(rd) if self.state.phase in sm.AIRBORNE else None
+        return _finite({
+            "t": time.time(),
+            "id": self.cfg.id,
+            "state": self.state.phase.value,
+            "reason": self.state.reason,
+            "waypoint_index": wi,
+            "waypoint_count": wc,
+            "position": list(pos) if pos is not None else None,
+            "setpoint": sp,
+            "reading": rd,
+            "contacts": [list(c) for c in contacts],
+            "static_length": static_tether_length_m(contacts),
+            "cross_track": xt,
+            "health": health or ["ok"],
+            "planning": self.state.planning.value if self.state.planning else None,
+            "failsafe": sorted(c.value for c in self.state.failsafe_causes),
+            "executor": executor_state,
+            "vehicle_phase": self.vehicle.phase().value if self.vehicle is not None else None,
+        })
+
+    def status(self) -> dict[str, Any]:
+        body = self.telemetry()
+        m = self.mission
+        body["mission"] = None if m is None else {
+            "name": m.name, "source": m.source, "map": m.obstacles.name,
+            "tether_origin": list(m.tether_origin_m), "max_tether_length": m.max_tether_length_m,
+            "start": list(m.start_m), "goals": [list(g) for g in m.goals_m],
+            "bounds": [list(map(float, m.obstacles.origin_m)),
+                       list(map(float, m.obstacles.max_m))],
+        }
+        body["plan"] = None if self.plan is None else {
+            "purpose": self.plan_purpose.value if self.plan_purpose else None,
+            "waypoint_count": len(self.plan.waypoints_m),
+            "goal_indices": list(self.plan.goal_indices),
+            "max_contact_depth": self.plan.max_contact_depth(),
+        }
+        body["has_mission"] = self.state.has_mission
+        body["has_plan"] = self.state.has_plan
+        body["loop"] = self.stats.summary(self.control_period_s)
+        body["telemetry_dropped"] = self.bus.dropped_telemetry
+        body["journal_seq"] = self._progress_seq
+        return _finite(body)
+
+    def _status_line(self) -> str:
+        s = self.state
+        parts = [s.phase.value]
+        if self.mission is not None:
+            parts.append(f"mission {self.mission.name}")
+        if self.core is not None:
+            parts.append(f"waypoint {self.core.index}/{len(self.core.waypoints)}")
+            parts.append(f"contacts {len(self.core.stack) - 1}")
+        if s.planning:
+            parts.append(f"planning {s.planning.value}")
+        if s.failsafe_causes:
+            parts.append("failsafe " + ",".join(sorted(c.value for c in s.failsafe_causes)))
+        return ", ".join(parts)
+
+    def _send_status(self, *, force: bool = False) -> None:
+        if not self.notifier.enabled:
+            return
+        now = time.monotonic()
+        if not force and now - self._last_status_sent < 1.0:
+            return
+        text = self._status_line()
+        if text != self._status_text or force:
+            self._status_text = text
+            self._last_status_sent = now
+            self.notifier.status(text)
+
+    async def _watchdog_loop(self) -> None:
+        period = watchdog_period_s()
+        if period is None or not self.notifier.enabled:
+            return
+        loop = asyncio.get_running_loop()
+        log.info("watchdog: WATCHDOG=1 every %.2f s while the control loop is healthy", period)
+        while True:
+            if self.loop_healthy(loop.time()):
+                self.notifier.watchdog()
+            else:
+                log.error("watchdog: control loop unhealthy (last tick %.2f s ago, %d errors in "
+                          "a row); not petting", loop.time() - self._last_tick_end,
+                          self._consecutive_errors)
+            await asyncio.sleep(period)
+
+    def loop_healthy(self, now: float) -> bool:
+        recent = now - self._last_tick_end <= _HEALTHY_PERIODS * self.control_period_s + 0.1
+        return recent and self._consecutive_errors < _MAX_TICK_ERRORS
+
+    # ================================================================ geometry
+
+    def _contacts(self) -> tuple[Point, ...]:
+        if self.core is not None:
+            return tuple(_pt(c) for c in self.core.stack)
+        if self._progress.contact_points:
+            return self._progress.contact_points
+        if self.mission is not None:
+            return (self.mission.tether_origin_m,)
+        return ()
+
+    def _position_or_none(self) -> Point | None:
+        core = self.core
+        reading = self.vehicle.latest() if self.vehicle is not None else None
+        if core is not None and (core._last_reading is not None or reading is None):
+            if core._last_reading is None:
+                return None
+            return _pt(core._position)
+        if reading is None or not _usable(reading):
+            return None
+        contacts = self._contacts()
+        if not contacts:
+            return None
+        p = cartesian_from_tether(reading.tether_length_m, reading.elevation_rad,
+                                  reading.azimuth_rad, contacts[-1],
+                                  static_tether_length_m(contacts))
+        return _pt(p)
+
+    def _position(self) -> Point:
+        p = self._position_or_none()
+        if p is None:
+            raise InputError("no position estimate yet (no tether reading)")
+        return p
+
+    # ================================================================ commands
+
+    def _on_command(self, cmd: Command) -> None:
+        """Called on the loop by the bus for every query; answers exactly once."""
+        self._spawn(self._handle(cmd), f"cmd-{cmd.verb}"[:40])
+
+    async def _handle(self, cmd: Command) -> None:
+        try:
+            body = await self._dispatch(cmd)
+        except InputError as exc:
+            body = error(str(exc))
+        except Exception as exc:  # a bug: answer, log, keep running
+            log.exception("cmd %s: internal error", cmd.verb)
+            body = error(f"internal error: {type(exc).__name__}: {exc}")
+        body.setdefault("state", self.state.phase.value)
+        self.bus.reply(cmd, body)
+
+    async def _dispatch(self, cmd: Command) -> dict[str, Any]:
+        verb = cmd.verb
+        if verb not in VERBS:
+            return error(f"unknown verb '{_short(verb)}'; expected one of {', '.join(VERBS)}")
+        try:
+            args = cmd.args()
+        except ValueError as exc:
+            return error(f"{verb}: {exc}")
+        allowed = {"status": (), "load": ("path", "yaml"), "plan": ("wait_s",),
+                   "start": (), "pause": (), "resume": (), "abort": (), "land": (),
+                   "goto": ("target", "wait_s")}[verb]
+        for k in args:
+            if k not in allowed:
+                what = ", ".join(allowed) if allowed else "no arguments"
+                return error(f"{verb}: unknown argument '{_short(str(k))}'; expected {what}")
+        reason = f"{verb} command"
+        if verb == "status":
+            return ok(**self.status())
+        if verb == "load":
+            return await self._cmd_load(args)
+        if verb == "plan":
+            return await self._cmd_plan(args)
+        if verb == "goto":
+            return await self._cmd_goto(args)
+        events: dict[str, sm.Event] = {
+            "start": sm.StartRequested(reason),
+            "pause": sm.PauseRequested(reason),
+            "resume": sm.ResumeRequested(reason),
+            "abort": sm.AbortRequested(reason),
+            "land": sm.LandRequested(reason),
+        }
+        event = events[verb]
+        return self._answer(verb, self._feed(event))
+
+    def _answer(self, verb: str, effects: tuple[sm.Effect, ...], **extra: Any) -> dict[str, Any]:
+        for e in effects:
+            if isinstance(e, sm.Reject):
+                return error(f"{verb}: {e.reason}")
+        return ok(reason=self.state.reason, **extra)
+
+    async def _cmd_load(self, args: dict[str, Any]) -> dict[str, Any]:
+        if ("path" in args) == ("yaml" in args):
+            return error("load: expected exactly one of {\"path\": FILE} or {\"yaml\": TEXT}")
+        if self.state.phase not in sm.ON_GROUND:
+            return error(f"load: cannot load a mission while {self.state.phase.value}; land first")
+        base = self.cfg.missions_dir or str(Path.cwd())
+        if "path" in args:
+            path = args["path"]
+            if not isinstance(path, str) or not path:
+                return error(f"load: path: expected a file name string, got {_kind(path)}")
+            full = path if Path(path).is_absolute() else str(Path(base) / path)
+            mission = await asyncio.to_thread(load_mission, full)
+            rec = MissionRecord(mission.name, mission.source, mission.text,
+                                str(Path(full).parent))
+        else:
+            text = args["yaml"]
+            if not isinstance(text, str) or not text.strip():
+                return error(f"load: yaml: expected mission YAML text, got {_kind(text)}")
+            mission = await asyncio.to_thread(load_mission_text, text, base, "<load yaml>")
+            rec = MissionRecord(mission.name, mission.source, mission.text, base)
+        cur = self.mission
+        if cur is not None and mission.obstacles.digest() != cur.obstacles.digest() and (
+            self.cfg.vehicle.backend == "sim"
+        ):
+            await self._rebuild_sim(mission)
+        effects = self._feed(sm.MissionLoaded(mission.name, "load command"))
+        for e in effects:
+            if isinstance(e, sm.Reject):
+                return error(f"load: {e.reason}")
+        self.mission = mission
+        self.mission_rec = rec
+        self.plan = None
+        self.core = None
+        self._pending_plans.clear()
+        self._journal_mission()
+        return ok(reason=self.state.reason, mission=mission.name,
+                  goals=[list(g) for g in mission.goals_m])
+
+    async def _rebuild_sim(self, mission: Mission) -> None:
+        # the simulated world is built from the map: a mission on another map needs a new one
+        old = self._vehicle()
+        new = self._make_vehicle(mission, None)
+        await new.connect(timeout_s=self.cfg.vehicle.connect_timeout_s)
+        self.vehicle = new
+        await old.close()
+        log.info("vehicle: simulated world rebuilt for map %s", mission.obstacles.name)
+
+    async def _cmd_plan(self, args: dict[str, Any]) -> dict[str, Any]:
+        wait_s = self._wait_arg(args)
+        effects = self._feed(sm.PlanRequested("plan command"))
+        for e in effects:
+            if isinstance(e, sm.Reject):
+                return error(f"plan: {e.reason}")
+        return await self._await_plan("plan", wait_s)
+
+    async def _cmd_goto(self, args: dict[str, Any]) -> dict[str, Any]:
+        wait_s = self._wait_arg(args)
+        if "target" not in args:
+            return error("goto: missing target; expected {\"target\": [x, y, z]} in metres")
+        target = _point_arg(args["target"], "goto: target")
+        mission = self.mission
+        if mission is None:
+            return error("goto: no mission loaded (the map is needed to check the target)")
+        why = point_in_map_problem(mission.obstacles, target)
+        if why:
+            return error(f"goto: target {fmt_point(target)} m {why}")
+        if self.state.phase in (Phase.EXECUTING, Phase.PAUSED) and (
+            self._position_or_none() is None
+        ):
+            return error("goto: no position estimate yet (no tether reading)")
+        effects = self._feed(sm.GotoRequested(target, "goto command"))
+        for e in effects:
+            if isinstance(e, sm.Reject):
+                return error(f"goto: {e.reason}")
+        return await self._await_plan("goto", wait_s, target=list(target))
+
+    def _wait_arg(self, args: dict[str, Any]) -> float:
+        w = args.get("wait_s", self.cfg.plan_reply_wait_s)
+        if isinstance(w, bool) or not isinstance(w, int | float) or not 0 <= w <= 60:
+            raise InputError(f"wait_s: expected seconds between 0 and 60, got {_kind(w)}")
+        return float(w)
+
+    async def _await_plan(self, verb: str, wait_s: float, **extra: Any) -> dict[str, Any]:
+        job = self._plan_job
+        if job is None:  # finished synchronously, which cannot happen, or cancelled
+            return ok(reason=self.state.reason, planning=False, **extra)
+        try:
+            async with asyncio.timeout(wait_s):
+                await job.done.wait()
+        except TimeoutError:
+            return ok(reason=self.state.reason, planning=True, job=job.id, **extra)
+        res = job.result
+        if res is None or not res.ok:
+            detail = f"{res.status.value}: {res.detail}" if res is not None else "no result"
+            return error(f"{verb}: planning failed: {detail}", planning=False, **extra)
+        n = len(res.plan.waypoints_m) if res.plan is not None else 0
+        return ok(reason=self.state.reason, planning=False, waypoint_count=n, **extra)
+
+
+# ==================================================================== helpers
+
+
+def sm_status_unreachable() -> Any:
+    from planners.plan import PlanStatus
+
+    return PlanStatus.UNREACHABLE
+
+
+def _pt(p: Any) -> Point:
+    return (float(p[0]), float(p[1]), float(p[2]))
+
+
+def _usable(r: TetherReading) -> bool:
+    return math.isfinite(r.tether_length_m) and math.isfinite(r.elevation_rad) and math.isfinite(
+        r.azimuth_rad)
+
+
+def _point_arg(v: Any, what: str) -> Point:
+    if (not isinstance(v, list) or len(v) != 3
+            or any(isinstance(x, bool) or not isinstance(x, int | float) for x in v)):
+        raise InputError(f"{what}: expected [x, y, z] in metres, got {_kind(v)}")
+    p = (float(v[0]), float(v[1]), float(v[2]))
+    if not all(math.isfinite(x) for x in p):
+        raise InputError(f"{what}: expected finite numbers, got {_kind(v)}")
+    return p
+
+
+def _kind(v: Any) -> str:
+    text = repr(v)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _short(s: str) -> str:
+    return s if len(s) <= 40 else s[:37] + "..."
+
+
+def _finite(obj: Any) -> Any:
+    """Replace NaN and infinities by None (JSON has neither)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_finite(v) for v in obj]
+    if isinstance(obj, np.floating):
+        return _finite(float(obj))
+    if isinstance(obj, np.integer):
+        return int(obj)
+    return obj
+
+
+async def run_daemon(cfg: DaemonConfig, **kwargs: Any) -> int:
+    """Entry for ``missiond run``: build the daemon and run it to a clean exit."""
+    return await Daemon(cfg, **kwargs).run()
