@@ -439,3 +439,60 @@ class LineSplitter:
     def pending(self) -> bytes:
         """The partial line waiting for its end."""
         return bytes(self._buf)
+
+
+# ------------------------------------------------------------------ calibration
+
+
+@dataclass(frozen=True, slots=True)
+class Calibration:
+    """How the ground station's numbers map to the project's (``hal.types``) convention.
+
+    * length: ``tether_length_m = reel_offset_m + counts * m_per_tick``. The encoder counts
+      from ground-station power-on, so ``reel_offset_m`` is the tether paid out at power-on
+      (vehicle on its pad). 0.00285 m/tick is the lab's later calibration (0.406 m per 100
+      ticks in an earlier build).
+    * elevation: the ground station's 0 is along gravity (hanging straight down), so
+      ``elevation_rad = pi/2 - raw``: 0 horizontal, +pi/2 straight up.
+    * azimuth: ``azimuth_rad = wrap(azimuth_offset_rad + azimuth_sign * raw)``. The lab compared
+      the raw azimuth with its ``phi_lab = atan2(-(Z - cZ), X - cX) = azimuth - pi/2``
+      (``planners.kinematics.azimuth_from_lab``), hence the default offset of +pi/2.
+    * rates: ``Pos`` elevation rate is taken in the above-horizontal sense (positive climbs),
+      the azimuth rate in the ground station's azimuth sense (times ``azimuth_sign`` here).
+    """
+
+    m_per_tick: float = 0.00285
+    reel_offset_m: float = 0.0
+    azimuth_offset_rad: float = math.pi / 2
+    azimuth_sign: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not (self.m_per_tick > 0.0 and math.isfinite(self.m_per_tick)):
+            raise ValueError(f"m_per_tick must be > 0, got {self.m_per_tick}")
+        if self.azimuth_sign not in (1.0, -1.0):
+            raise ValueError(f"azimuth_sign must be +1 or -1, got {self.azimuth_sign}")
+
+    def length_m(self, counts: float) -> float:
+        return self.reel_offset_m + counts * self.m_per_tick
+
+    def counts(self, length_m: float) -> float:
+        return (length_m - self.reel_offset_m) / self.m_per_tick
+
+    @staticmethod
+    def elevation_rad(raw_rad: float) -> float:
+        return math.pi / 2 - raw_rad
+
+    @staticmethod
+    def raw_elevation_rad(elevation_rad: float) -> float:
+        return math.pi / 2 - elevation_rad
+
+    def azimuth_rad(self, raw_rad: float) -> float:
+        return _wrap(self.azimuth_offset_rad + self.azimuth_sign * raw_rad)
+
+    def raw_azimuth_rad(self, azimuth_rad: float) -> float:
+        return _wrap(self.azimuth_sign * (azimuth_rad - self.azimuth_offset_rad))
+
+
+def _wrap(a: float) -> float:
+    w = math.remainder(a, 2.0 * math.pi)
+    return math.pi if w == -math.pi else w

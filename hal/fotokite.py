@@ -1,0 +1,559 @@
+"""``FotokiteVehicle``: the ``hal.vehicle.Vehicle`` backend for a Fotokite Pro ground station.
+
+The protocol (``hal.fotokite_protocol``) runs over the ground station's USB serial port
+(pyserial-asyncio) or a TCP bridge. URLs (``docs/drivers.md``):
+
+* ``serial:///dev/ttyACM0?baud=115200`` or a bare path (``/dev/ttyACM0``, a pty's
+  ``/dev/pts/7``): serial, 115200 8N1 unless ``baud`` says otherwise;
+* ``tcp://host:port``: the same byte stream over TCP.
+
+Control: on each fresh ``!Pos`` (about 10 Hz) the driver sends one ``Pos`` rate command. With a
+tether setpoint (``command``) it runs the lab's proportional angle control and a proportional,
+step-limited reel; with ``command_rates`` (what ``missiond.executor`` sends) it passes the
+rates through. Rates are clamped to the lab's limits (0.25 rad/s elevation, 0.2 rad/s
+azimuth) and the reel to ``max_length_step_counts`` per command.
+
+Timeouts everywhere (the lab's executor waited forever): the first telemetry, every write,
+take-off, landing; no ``!Pos`` for ``telemetry_timeout_s`` is link loss (readings carry
+``Health.LINK_LOST``, commands raise ``LinkLost``) until telemetry resumes. Malformed or
+truncated lines are counted in ``stats`` and skipped.
+
+Call from one event loop only.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import math
+import time
+import urllib.parse
+from collections.abc import AsyncIterator, Mapping
+from dataclasses import dataclass, field, fields, replace
+from typing import Any
+
+from hal import fotokite_protocol as fp
+from hal.errors import LinkLost, VehicleError, VehicleRejected, VehicleTimeout
+from hal.types import FlightPhase, Health, TetherRates, TetherReading, TetherSetpoint
+
+# A subscriber that falls behind loses the oldest readings: telemetry is only worth its newest
+# sample, and a slow consumer must not stall the serial reader.
+_QUEUE_DEPTH = 64
+
+# Flight modes in which the vehicle will not (or can no longer) fly.
+_REFUSING_MODES = frozenset(
+    {
+        fp.FlightMode.EMERGENCY_LAND,
+        fp.FlightMode.MOTOR_STOP_DISABLE,
+        fp.FlightMode.BATTERY_TOO_LOW_TO_START,
+        fp.FlightMode.NO_TETHER_POWER,
+        fp.FlightMode.HARD_KILL,
+        fp.FlightMode.TIMEOUT,
+    }
+)
+_AIRBORNE_MODES = frozenset({fp.FlightMode.ANGLE, fp.FlightMode.ANGLE_RATE})
+
+
+@dataclass(frozen=True, slots=True)
+class FotokiteSettings:
+    """Driver settings (SI units, radians). ``vehicle.settings`` in the daemon config maps
+    onto these names, and the calibration's (``m_per_tick``, ``reel_offset_m``,
+    ``azimuth_offset_rad``, ``azimuth_sign``)."""
+
+    calibration: fp.Calibration = field(default_factory=fp.Calibration)
+    telemetry_rate_hz: float = 10.0
+    telemetry_timeout_s: float = 1.0      # no !Pos for this long: link lost
+    write_timeout_s: float = 1.0
+    startup_line_interval_s: float = 0.005
+    # lab clamps
+    max_elevation_rate_rad_s: float = 0.25
+    max_azimuth_rate_rad_s: float = 0.2
+    max_length_step_counts: int = 10      # per Pos command (the lab bang-banged +-3)
+    # setpoint control (the lab used Kp 0.25 / 0.2; these converge in seconds, not tens)
+    kp_elevation_per_s: float = 1.0
+    kp_azimuth_per_s: float = 1.0
+    kp_length_per_s: float = 2.0
+    # take-off and landing
+    takeoff_refusal_wait_s: float = 0.5   # a refusing vehicle shows it within this time
+    land_length_m: float = 0.3            # reel in to this length, then stop the motors
+    motor_stop_repeats: int = 10          # the lab sent MotorStop 50 times at 50 ms
+    motor_stop_interval_s: float = 0.05
+
+
+def settings_from_mapping(values: Mapping[str, Any]) -> FotokiteSettings:
+    """``FotokiteSettings`` from a flat mapping (the daemon's ``vehicle.settings``); unknown
+    names raise ``ValueError`` naming the known ones."""
+    cal_names = {f.name for f in fields(fp.Calibration)}
+    own_names = {f.name for f in fields(FotokiteSettings)} - {"calibration"}
+    unknown = set(values) - cal_names - own_names
+    if unknown:
+        raise ValueError(
+            f"unknown fotokite setting(s) {', '.join(sorted(unknown))}; "
+            f"expected some of {', '.join(sorted(cal_names | own_names))}"
+        )
+    cal = fp.Calibration(**{k: float(v) for k, v in values.items() if k in cal_names})
+    own = {k: v for k, v in values.items() if k in own_names}
+    return replace(FotokiteSettings(calibration=cal), **own)
+
+
+@dataclass(frozen=True, slots=True)
+class Endpoint:
+    kind: str        # "serial" | "tcp"
+    target: str      # device path or host
+    port: int = 0
+    baud: int = 115200
+
+    def __str__(self) -> str:
+        return f"{self.target}:{self.port}" if self.kind == "tcp" else self.target
+
+
+def parse_url(url: str) -> Endpoint:
+    """``tcp://host:port``, ``serial:///dev/ttyX?baud=N`` or a bare device path."""
+    if url.startswith("/"):
+        return Endpoint("serial", url)
+    u = urllib.parse.urlsplit(url)
+    if u.scheme == "tcp":
+        if not u.hostname or u.port is None:
+            raise ValueError(f"fotokite url {url!r}: expected tcp://host:port")
+        return Endpoint("tcp", u.hostname, u.port)
+    if u.scheme == "serial":
+        if not u.path:
+            raise ValueError(f"fotokite url {url!r}: expected serial:///dev/ttyACM0?baud=115200")
+        q = urllib.parse.parse_qs(u.query)
+        try:
+            baud = int(q.get("baud", ["115200"])[0])
+        except ValueError:
+            raise ValueError(f"fotokite url {url!r}: baud must be an integer") from None
+        return Endpoint("serial", u.path, baud=baud)
+    raise ValueError(
+        f"fotokite url {url!r}: expected tcp://host:port, serial:///dev/ttyACM0?baud=115200 "
+        "or a device path"
+    )
+
+
+class FotokiteVehicle:
+    """A Fotokite Pro through its ground station. ``stats`` counts lines by kind
+    (``malformed`` lines and ``overlong`` runs included)."""
+
+    def __init__(self, url: str, settings: FotokiteSettings | None = None) -> None:
+        self.url = url
+        self.endpoint = parse_url(url)
+        self.settings = settings or FotokiteSettings()
+        self.cal = self.settings.calibration
+        self.stats: dict[str, int] = {"lines": 0, "malformed": 0, "text": 0, "pos": 0}
+        self.last_malformed: fp.Malformed | None = None
+        self.gs_status: fp.GSStatus | None = None
+        self.flight_status: fp.FlightStatus | None = None
+        self.attitude: fp.Attitude | None = None
+        self.gimbal: fp.Gimbal | None = None
+        self._reader: asyncio.StreamReader | None = None
+        self._writer: asyncio.StreamWriter | None = None
+        self._tasks: list[asyncio.Task[None]] = []
+        self._splitter = fp.LineSplitter()
+        self._queues: list[asyncio.Queue[TetherReading]] = []
+        self._latest: TetherReading | None = None
+        self._last_pos_t = -math.inf
+        self._last_gs_t = -math.inf
+        self._pos_event = asyncio.Event()
+        self._phase = FlightPhase.ON_GROUND
+        self._link_lost: str | None = None
+        self._target: TetherSetpoint | None = None
+        self._length_residual_counts = 0.0
+        self._last_rates_t: float | None = None
+        self._landing = False
+        self._closed = False
+
+    # ------------------------------------------------------------ the Vehicle protocol
+
+    async def connect(self, *, timeout_s: float) -> None:
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + timeout_s
+        try:
+            async with asyncio.timeout(timeout_s):
+                self._reader, self._writer = await self._open()
+        except TimeoutError:
+            raise VehicleTimeout(
+                f"could not open {self.endpoint} within {timeout_s} s", call="connect"
+            ) from None
+        except OSError as exc:
+            raise LinkLost(f"cannot open {self.endpoint}: {exc}", call="connect",
+                           reason=str(exc)) from exc
+        self._tasks.append(loop.create_task(self._read_loop(), name="fotokite-reader"))
+        for cmd in fp.startup_sequence(self.settings.telemetry_rate_hz):
+            await self._send(cmd, call="connect")
+            await asyncio.sleep(self.settings.startup_line_interval_s)
+        try:
+            async with asyncio.timeout(max(0.0, deadline - loop.time())):
+                while self._latest is None or self.flight_status is None:
+                    self._pos_event.clear()
+                    await self._pos_event.wait()
+        except TimeoutError:
+            what = "!Pos" if self._latest is None else "!FlightStatus"
+            raise VehicleTimeout(
+                f"no {what} telemetry from {self.endpoint} within {timeout_s} s; is the ground "
+                f"station in remote-control mode? ({self.stats['lines']} lines received, "
+                f"{self.stats['malformed']} malformed)",
+                call="connect",
+            ) from None
+        self._tasks.append(loop.create_task(self._watchdog(), name="fotokite-watchdog"))
+        mode = self.flight_status.flight_mode
+        self._phase = (
+            FlightPhase.FLYING if mode in _AIRBORNE_MODES else FlightPhase.ON_GROUND
+        )
+
+    async def take_off(self, *, timeout_s: float) -> None:
+        self._require_link("take_off")
+        self._refuse_if_refusing("take_off")
+        if self._phase in (FlightPhase.FLYING, FlightPhase.HOLDING):
+            return
+        loop = asyncio.get_running_loop()
+        t0 = loop.time()
+        # the ground station's own tether controller flies the take-off
+        await self._send(fp.pset(fp.PARAM_GS_TETHER_CONTROLLER, 1.0), call="take_off")
+        await self._send(fp.Command("Pcommit"), call="take_off")
+        await self._send(fp.Command("StartTakeoff"), call="take_off")
+        self._phase = FlightPhase.TAKING_OFF
+        try:
+            async with asyncio.timeout(timeout_s):
+                while True:
+                    await self._next_pos("take_off")
+                    mode = self._mode()
+                    if mode in _REFUSING_MODES:
+                        self._phase = FlightPhase.ON_GROUND
+                        self._refuse_if_refusing("take_off")
+                    if mode == fp.FlightMode.ANGLE_RATE:
+                        break
+                    if (
+                        mode == fp.FlightMode.IDLE
+                        and loop.time() - t0 > self.settings.takeoff_refusal_wait_s
+                        and loop.time() - t0 > 3 * self.settings.telemetry_timeout_s
+                    ):
+                        self._phase = FlightPhase.ON_GROUND
+                        raise VehicleRejected(
+                            f"{self.endpoint} stayed in flight mode IDLE after StartTakeoff",
+                            call="take_off", reason=fp.flight_mode_name(mode),
+                        )
+        except TimeoutError:
+            self._phase = FlightPhase.ON_GROUND if self._mode() == 1 else self._phase
+            raise VehicleTimeout(
+                f"take-off not complete within {timeout_s} s (flight mode "
+                f"{fp.flight_mode_name(self._mode())})",
+                call="take_off",
+            ) from None
+        await self._send(fp.pset(fp.PARAM_GS_TETHER_CONTROLLER, 0.0), call="take_off")
+        await self._send(fp.Command("Pcommit"), call="take_off")
+        self._phase = FlightPhase.HOLDING
+
+    async def command(self, setpoint: TetherSetpoint) -> None:
+        self._require_flying("command")
+        self._target = setpoint
+        self._phase = FlightPhase.FLYING
+
+    async def command_rates(self, rates: TetherRates) -> None:
+        """Send one ``Pos`` now: rates clamped to the lab's limits; the reel rate becomes a
+        length step in counts over the time since the previous rate command."""
+        self._require_flying("command_rates")
+        self._target = None
+        self._phase = FlightPhase.FLYING
+        now = asyncio.get_running_loop().time()
+        dt = 0.1 if self._last_rates_t is None else min(0.25, max(0.0, now - self._last_rates_t))
+        self._last_rates_t = now
+        await self._send_rates(
+            rates.elevation_rate_rad_s, rates.azimuth_rate_rad_s, rates.length_rate_m_s * dt,
+            call="command_rates",
+        )
+
+    def readings(self) -> AsyncIterator[TetherReading]:
+        return self._readings()
+
+    async def _readings(self) -> AsyncIterator[TetherReading]:
+        q: asyncio.Queue[TetherReading] = asyncio.Queue(_QUEUE_DEPTH)
+        self._queues.append(q)
+        try:
+            while True:
+                yield await q.get()
+        finally:
+            self._queues.remove(q)
+
+    def latest(self) -> TetherReading | None:
+        return self._latest
+
+    def phase(self) -> FlightPhase:
+        return self._phase
+
+    async def hold(self) -> None:
+        self._target = None
+        self._last_rates_t = None
+        if self._phase in (FlightPhase.FLYING, FlightPhase.TAKING_OFF):
+            self._phase = FlightPhase.HOLDING
+        if self._writer is not None and self._link_lost is None:
+            await self._send(fp.pos(0.0, 0.0, 0), call="hold")
+
+    async def land(self, *, timeout_s: float) -> None:
+        self._require_link("land")
+        if self._phase in (FlightPhase.ON_GROUND, FlightPhase.LANDED):
+            return
+        self._target = None
+        self._landing = True
+        self._phase = FlightPhase.LANDING
+        s = self.settings
+        try:
+            async with asyncio.timeout(timeout_s):
+                await self._send(fp.pset(fp.PARAM_GS_TETHER_CONTROLLER, 1.0), call="land")
+                await self._send(fp.Command("Pcommit"), call="land")
+                while True:
+                    r = await self._next_pos("land")
+                    if r.tether_length_m <= s.land_length_m or self._mode() == 1:
+                        break
+                    await self._send(fp.pos(0.0, 0.0, -s.max_length_step_counts), call="land")
+                for _ in range(s.motor_stop_repeats):
+                    await self._send(fp.Command("MotorStop"), call="land")
+                    await asyncio.sleep(s.motor_stop_interval_s)
+                while self._mode() != fp.FlightMode.IDLE:
+                    await self._next_pos("land")
+        except TimeoutError:
+            raise VehicleTimeout(
+                f"landing not complete within {timeout_s} s (tether "
+                f"{self._latest.tether_length_m if self._latest else math.nan:.2f} m, flight "
+                f"mode {fp.flight_mode_name(self._mode())})",
+                call="land",
+            ) from None
+        finally:
+            self._landing = False
+        self._phase = FlightPhase.LANDED
+
+    async def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        w = self._writer
+        if w is not None and not w.is_closing():
+            with contextlib.suppress(Exception):
+                w.write(fp.encode_command(fp.Command("stop")))
+                async with asyncio.timeout(self.settings.write_timeout_s):
+                    await w.drain()
+        for t in self._tasks:
+            t.cancel()
+        for t in self._tasks:
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await t
+        self._tasks.clear()
+        if w is not None:
+            w.close()
+            with contextlib.suppress(Exception):
+                async with asyncio.timeout(self.settings.write_timeout_s):
+                    await w.wait_closed()
+        self._writer = self._reader = None
+
+    # ------------------------------------------------------------ I/O
+
+    async def _open(self) -> tuple[asyncio.StreamReader, asyncio.StreamWriter]:
+        ep = self.endpoint
+        if ep.kind == "tcp":
+            return await asyncio.open_connection(ep.target, ep.port)
+        import serial_asyncio  # lazy: only serial users need it
+
+        r, w = await serial_asyncio.open_serial_connection(url=ep.target, baudrate=ep.baud)
+        return r, w
+
+    async def _send(self, cmd: fp.Command, *, call: str) -> None:
+        w = self._writer
+        if w is None or w.is_closing():
+            raise LinkLost(f"{self.endpoint} is not open", call=call, reason="not connected")
+        w.write(fp.encode_command(cmd))
+        try:
+            async with asyncio.timeout(self.settings.write_timeout_s):
+                await w.drain()
+        except TimeoutError:
+            raise VehicleTimeout(
+                f"write to {self.endpoint} blocked for {self.settings.write_timeout_s} s",
+                call=call,
+            ) from None
+        except (ConnectionError, OSError) as exc:
+            self._lose_link(f"write failed: {exc}")
+            raise LinkLost(f"write to {self.endpoint} failed: {exc}", call=call,
+                           reason=str(exc)) from exc
+
+    async def _send_rates(
+        self, elevation_rate: float, azimuth_rate: float, length_delta_m: float, *, call: str
+    ) -> None:
+        s = self.settings
+        er = max(-s.max_elevation_rate_rad_s, min(s.max_elevation_rate_rad_s, elevation_rate))
+        ar = max(-s.max_azimuth_rate_rad_s, min(s.max_azimuth_rate_rad_s, azimuth_rate))
+        counts = length_delta_m / self.cal.m_per_tick + self._length_residual_counts
+        step = max(-s.max_length_step_counts, min(s.max_length_step_counts, round(counts)))
+        # keep the sub-count remainder so slow reel rates still move the reel
+        self._length_residual_counts = (counts - step) if abs(counts) < 1.0 else 0.0
+        if not (math.isfinite(er) and math.isfinite(ar)):
+            raise VehicleRejected(f"non-finite rate command ({elevation_rate}, {azimuth_rate})",
+                                  call=call, reason="non-finite rate")
+        await self._send(
+            fp.pos(round(er, 4), round(self.cal.azimuth_sign * ar, 4), step), call=call
+        )
+
+    async def _read_loop(self) -> None:
+        assert self._reader is not None
+        reader = self._reader
+        try:
+            while True:
+                data = await reader.read(4096)
+                if not data:
+                    self._lose_link("the ground station closed the connection")
+                    return
+                before = self._splitter.overlong
+                for line in self._splitter.feed(data):
+                    await self._line(line)
+                self.stats["malformed"] += self._splitter.overlong - before
+        except (ConnectionError, OSError) as exc:
+            self._lose_link(f"read failed: {exc}")
+
+    async def _line(self, line: bytes) -> None:
+        self.stats["lines"] += 1
+        msg = fp.decode_telemetry(line)
+        loop = asyncio.get_running_loop()
+        if isinstance(msg, fp.Malformed):
+            self.stats["malformed"] += 1
+            self.last_malformed = msg
+        elif isinstance(msg, fp.Text):
+            self.stats["text"] += 1
+        elif isinstance(msg, fp.GSStatus):
+            self.gs_status = msg
+            self._last_gs_t = loop.time()
+        elif isinstance(msg, fp.FlightStatus):
+            self.flight_status = msg
+            self._reconcile_phase(msg.flight_mode)
+            self._pos_event.set()
+        elif isinstance(msg, fp.Attitude):
+            self.attitude = msg
+        elif isinstance(msg, fp.Gimbal):
+            self.gimbal = msg
+        elif isinstance(msg, fp.Pos):
+            self.stats["pos"] += 1
+            await self._on_pos(msg, loop.time())
+
+    async def _on_pos(self, msg: fp.Pos, now: float) -> None:
+        if self.gs_status is None:
+            return  # no length yet: not a reading
+        self._last_pos_t = now
+        if self._link_lost is not None:
+            self._link_lost = None
+        health = self._health(now)
+        r = TetherReading(
+            t_s=now,
+            tether_length_m=self.cal.length_m(self.gs_status.tether_length_counts),
+            elevation_rad=self.cal.elevation_rad(msg.elevation_rad),
+            azimuth_rad=self.cal.azimuth_rad(msg.azimuth_rad),
+            health=health,
+        )
+        self._publish(r)
+        self._pos_event.set()
+        if self._target is not None and not self._landing:
+            try:
+                await self._control(r, self._target)
+            except VehicleError:
+                pass  # the watchdog reports a dead link; the next !Pos retries
+
+    async def _control(self, r: TetherReading, sp: TetherSetpoint) -> None:
+        s = self.settings
+        dt = 1.0 / max(1.0, s.telemetry_rate_hz)
+        e_el = sp.elevation_rad - r.elevation_rad
+        e_az = math.remainder(sp.azimuth_rad - r.azimuth_rad, 2 * math.pi)
+        e_len = sp.tether_length_m - r.tether_length_m
+        await self._send_rates(
+            s.kp_elevation_per_s * e_el, s.kp_azimuth_per_s * e_az,
+            s.kp_length_per_s * e_len * dt, call="command",
+        )
+
+    def _health(self, now: float) -> Health:
+        h = Health.OK
+        if now - self._last_gs_t > self.settings.telemetry_timeout_s:
+            h |= Health.STALE  # the length is old even though the angles are fresh
+        fs = self.flight_status
+        if fs is not None:
+            flags = fs.flags
+            if flags & (fp.FlightFlag.LOW_BATT | fp.FlightFlag.CRIT_LOW_BATT):
+                h |= Health.LOW_BATTERY
+            if flags & fp.FlightFlag.NO_TETHER_DETECTED:
+                h |= Health.NO_TETHER
+            if flags & fp.FlightFlag.EMERGENCY_LAND or fs.flight_mode == 48:
+                h |= Health.EMERGENCY_LAND
+        return h
+
+    def _publish(self, r: TetherReading) -> None:
+        self._latest = r
+        for q in self._queues:
+            if q.full():
+                q.get_nowait()  # drop the oldest (see _QUEUE_DEPTH)
+            q.put_nowait(r)
+
+    async def _watchdog(self) -> None:
+        period = min(0.05, self.settings.telemetry_timeout_s / 4)
+        loop = asyncio.get_running_loop()
+        while True:
+            await asyncio.sleep(period)
+            silent_s = loop.time() - self._last_pos_t
+            if self._link_lost is None and silent_s > self.settings.telemetry_timeout_s:
+                self._lose_link(
+                    f"no !Pos telemetry from {self.endpoint} for "
+                    f"{self.settings.telemetry_timeout_s} s"
+                )
+
+    def _lose_link(self, why: str) -> None:
+        if self._link_lost is not None:
+            return
+        self._link_lost = why
+        now = time.monotonic()
+        try:
+            now = asyncio.get_running_loop().time()
+        except RuntimeError:
+            pass
+        last = self._latest
+        if last is not None:
+            self._publish(replace(last, t_s=now, health=last.health | Health.LINK_LOST))
+        self._pos_event.set()
+
+    def _reconcile_phase(self, mode: int) -> None:
+        if mode == fp.FlightMode.IDLE and self._phase in (
+            FlightPhase.FLYING, FlightPhase.HOLDING
+        ):
+            self._phase = FlightPhase.LANDED  # the motors stopped under us
+
+    # ------------------------------------------------------------ helpers
+
+    def _mode(self) -> int:
+        return self.flight_status.flight_mode if self.flight_status is not None else 0
+
+    async def _next_pos(self, call: str) -> TetherReading:
+        self._pos_event.clear()
+        await self._pos_event.wait()
+        self._require_link(call)
+        assert self._latest is not None
+        return self._latest
+
+    def _require_link(self, call: str) -> None:
+        if self._writer is None:
+            raise LinkLost(f"{call}: {self.endpoint} is not connected", call=call,
+                           reason="not connected")
+        if self._link_lost is not None:
+            raise LinkLost(f"{call}: link to {self.endpoint} lost: {self._link_lost}",
+                           call=call, reason=self._link_lost)
+
+    def _refuse_if_refusing(self, call: str) -> None:
+        mode = self._mode()
+        if mode in _REFUSING_MODES:
+            name = fp.flight_mode_name(mode)
+            raise VehicleRejected(
+                f"{call} refused by {self.endpoint}: flight mode {name}", call=call, reason=name
+            )
+
+    def _require_flying(self, call: str) -> None:
+        self._require_link(call)
+        if self._phase not in (FlightPhase.FLYING, FlightPhase.HOLDING):
+            raise VehicleRejected(
+                f"cannot {call} while {self._phase.value}", call=call, reason=self._phase.value
+            )
+
+
+def from_config(url: str, settings: Mapping[str, Any] | None = None) -> FotokiteVehicle:
+    """The composition root's entry: ``vehicle.url`` and ``vehicle.settings``."""
+    return FotokiteVehicle(url, settings_from_mapping(settings or {}))

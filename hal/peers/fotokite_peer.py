@@ -1,0 +1,426 @@
+"""A simulated Fotokite Pro ground station: the simulated world behind the ASCII protocol of
+``hal.fotokite_protocol``, on a pty (as a USB serial port appears) or a TCP port (as the lab's
+bridge did).
+
+What it does, as the lab's executor found the real one:
+
+* it answers nothing until the client sends ``RemoteControl start`` (ground mode goes to
+  REMOTE_CONTROLLED, 10); ``stop`` ends remote control and all streams;
+* each ``Get_*`` starts its stream; ``Pset 117,rate`` sets its rate (0 stops all streams);
+  telemetry lines go out as ``!Header v1,...\\r\\n`` on each fresh sensor sample of the world
+  (10 Hz), several lines per write;
+* ``Pos`` / ``PosV`` / ``PosH`` / ``PosL`` / ``Pos2`` set rates and reel the tether; a rate
+  command older than ``command_timeout_s`` is dropped (the vehicle holds and the
+  NO_SYNC_CMDS flag is raised);
+* ``StartTakeoff`` from IDLE takes off (flight mode ANGLE during the climb, then ANGLE_RATE);
+  a refused take-off shows as the flight mode of the reason (``refuse_takeoff``);
+  ``MotorStop`` stops the propellers (IDLE).
+
+Faults for tests (thread-safe): ``set_silent`` (the port stays open, nothing is sent),
+``inject`` (raw bytes, e.g. garbage), ``drop_mid_line`` (the next line is cut in half, then
+silence), ``set_flags`` (``!FlightStatus`` flag bits), ``refuse_takeoff``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import select
+import socket
+import threading
+import time
+import tty
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from hal import fotokite_protocol as fp
+from hal.peers.model import FlightModel
+from hal.types import FlightPhase, TetherRates, TetherReading
+
+
+@dataclass(frozen=True, slots=True)
+class PeerConfig:
+    calibration: fp.Calibration = fp.Calibration()
+    command_timeout_s: float = 0.5
+    step_s: float = 0.01
+    # the ground station's own reel loop on a PosL target: m/s per m of error
+    reel_gain_per_s: float = 4.0
+    ground_battery_v: float = 24.0
+    backup_battery_v: float = 4.1
+    time_scale: float = 1.0
+
+
+class FotokitePeer:
+    """One simulated ground station; serves one client at a time. Use as a context manager or
+    ``start()`` / ``stop()``; ``stop()`` re-raises an exception of the peer thread."""
+
+    def __init__(self, model: FlightModel, config: PeerConfig | None = None) -> None:
+        self.model = model
+        self.config = config or PeerConfig()
+        self.cal = self.config.calibration
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._error: BaseException | None = None
+        # transport
+        self._listener: socket.socket | None = None
+        self._client: socket.socket | None = None
+        self._pty_master: int | None = None
+        self._pty_slave: int | None = None
+        self.url = ""
+        # protocol state
+        self._splitter = fp.LineSplitter()
+        self.remote_controlled = False
+        self.streams: set[str] = set()
+        self.telemetry_rate_hz = 10.0
+        self.gs_tether_controller = True
+        self.received: list[fp.Command] = []
+        self.malformed_commands = 0
+        # rates as last commanded (GS frame) and the reel target
+        self._elev_rate = 0.0
+        self._azim_rate = 0.0
+        self._reel_velocity_m_s: float | None = None
+        self._reel_target_m: float | None = None
+        self._last_rate_cmd_s = -math.inf
+        self._started_s = time.monotonic()
+        # faults
+        self._silent = False
+        self._cut_next = False
+        self._inject: list[bytes] = []
+        self._flags = 0
+        self._refuse_mode: int | None = None
+
+    # ------------------------------------------------------------ transports
+
+    def listen_tcp(self, host: str = "127.0.0.1", port: int = 0) -> str:
+        """Listen on TCP (port 0: ephemeral); returns ``tcp://host:port``."""
+        s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        s.bind((host, port))
+        s.listen(1)
+        s.setblocking(False)
+        self._listener = s
+        self.url = f"tcp://{host}:{s.getsockname()[1]}"
+        return self.url
+
+    def open_pty(self) -> str:
+        """Open a pseudo-terminal in raw mode; returns the path a client opens as its serial
+        port (``/dev/pts/N``)."""
+        master, slave = os.openpty()
+        tty.setraw(slave)
+        tty.setraw(master)
+        os.set_blocking(master, False)
+        self._pty_master, self._pty_slave = master, slave
+        self.url = os.ttyname(slave)
+        return self.url
+
+    # ------------------------------------------------------------ lifecycle
+
+    def start(self) -> FotokitePeer:
+        if not self.url:
+            self.listen_tcp()
+        self._thread = threading.Thread(target=self._run, name="fotokite-peer", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+            self._thread = None
+        for s in (self._client, self._listener):
+            if s is not None:
+                with contextlib.suppress(OSError):
+                    s.close()
+        for fd in (self._pty_master, self._pty_slave):
+            if fd is not None:
+                with contextlib.suppress(OSError):
+                    os.close(fd)
+        self._client = self._listener = None
+        self._pty_master = self._pty_slave = None
+        self.raise_if_failed()
+
+    def raise_if_failed(self) -> None:
+        if self._error is not None:
+            err, self._error = self._error, None
+            raise RuntimeError(f"fotokite peer failed: {err!r}") from err
+
+    def __enter__(self) -> FotokitePeer:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def wait_until(self, cond: Callable[[], bool], timeout_s: float) -> bool:
+        """Poll ``cond`` under the peer's lock until true or the deadline passes."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            with self._lock:
+                if cond():
+                    return True
+            time.sleep(0.01)
+        return False
+
+    # ------------------------------------------------------------ faults
+
+    def set_silent(self, silent: bool = True) -> None:
+        with self._lock:
+            self._silent = silent
+
+    def inject(self, data: bytes) -> None:
+        with self._lock:
+            self._inject.append(data)
+
+    def drop_mid_line(self) -> None:
+        """Send the first half of the next telemetry line, then fall silent."""
+        with self._lock:
+            self._cut_next = True
+
+    def set_flags(self, flags: int) -> None:
+        with self._lock:
+            self._flags = int(flags)
+
+    def refuse_takeoff(self, mode: fp.FlightMode | None) -> None:
+        """Refuse ``StartTakeoff`` showing flight mode ``mode`` (None: accept again)."""
+        with self._lock:
+            self._refuse_mode = None if mode is None else int(mode)
+            self.model.refuse_takeoff = None if mode is None else fp.flight_mode_name(mode)
+
+    # ------------------------------------------------------------ the thread
+
+    def _run(self) -> None:
+        try:
+            last = time.monotonic()
+            while not self._stop.is_set():
+                self._io(self.config.step_s)
+                now = time.monotonic()
+                with self._lock:
+                    self._step((now - last) * self.config.time_scale, now)
+                last = now
+        except BaseException as exc:  # kept and re-raised by stop() in the test's thread
+            self._error = exc
+
+    def _fds(self) -> list[int]:
+        fds = []
+        if self._pty_master is not None:
+            fds.append(self._pty_master)
+        if self._listener is not None:
+            fds.append(self._listener.fileno())
+        if self._client is not None:
+            fds.append(self._client.fileno())
+        return fds
+
+    def _io(self, timeout_s: float) -> None:
+        readable, _, _ = select.select(self._fds(), [], [], timeout_s)
+        for fd in readable:
+            if self._listener is not None and fd == self._listener.fileno():
+                conn, _ = self._listener.accept()
+                conn.setblocking(False)
+                conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+                if self._client is not None:
+                    self._client.close()
+                self._client = conn
+                with self._lock:
+                    self._new_session()
+            elif self._client is not None and fd == self._client.fileno():
+                try:
+                    data = self._client.recv(4096)
+                except (BlockingIOError, InterruptedError):
+                    continue
+                except OSError:
+                    data = b""
+                if not data:
+                    self._client.close()
+                    self._client = None
+                    with self._lock:
+                        self._new_session()
+                    continue
+                with self._lock:
+                    self._received(data)
+            elif fd == self._pty_master:
+                try:
+                    data = os.read(fd, 4096)
+                except (BlockingIOError, InterruptedError):
+                    continue
+                except OSError:  # no client has the slave open
+                    time.sleep(timeout_s)
+                    continue
+                with self._lock:
+                    self._received(data)
+
+    def _send(self, data: bytes) -> None:
+        if not data:
+            return
+        try:
+            if self._client is not None:
+                self._client.sendall(data)
+            elif self._pty_master is not None:
+                os.write(self._pty_master, data)
+        except (BlockingIOError, BrokenPipeError, ConnectionResetError, OSError):
+            pass  # a client that does not read loses telemetry, as on a real serial port
+
+    # ------------------------------------------------------------ protocol (under the lock)
+
+    def _new_session(self) -> None:
+        self._splitter = fp.LineSplitter()
+        self.remote_controlled = False
+        self.streams = set()
+        self._silent = False
+        self._cut_next = False
+        self._zero_rates()
+
+    def _received(self, data: bytes) -> None:
+        for line in self._splitter.feed(data):
+            cmd = fp.decode_command(line)
+            if isinstance(cmd, fp.Malformed):
+                self.malformed_commands += 1
+                continue
+            self.received.append(cmd)
+            self._handle(cmd)
+
+    def _zero_rates(self) -> None:
+        self._elev_rate = self._azim_rate = 0.0
+        self._reel_velocity_m_s = None
+        self._reel_target_m = None
+
+    def _handle(self, cmd: fp.Command) -> None:
+        v, a = cmd.verb, cmd.args
+        now = time.monotonic()
+        if v == "RemoteControl" and cmd.words[:1] == ("start",):
+            self.remote_controlled = True
+        elif v == "stop":
+            self.remote_controlled = False
+            self.streams = set()
+            self._zero_rates()
+            self.model.hold()
+        elif not self.remote_controlled:
+            return  # the real ground station ignores the client outside remote control
+        elif v.startswith("Get_"):
+            self.streams.add(v)
+        elif v == "Pset":
+            if int(a[0]) == fp.PARAM_TELEMETRY_RATE_HZ:
+                self.telemetry_rate_hz = float(a[1])
+            elif int(a[0]) == fp.PARAM_GS_TETHER_CONTROLLER:
+                self.gs_tether_controller = float(a[1]) != 0.0
+        elif v in ("Pos", "PosV", "PosH", "PosL", "Pos2"):
+            self._rate_command(v, a, now)
+        elif v == "StartTakeoff":
+            self.model.take_off()
+        elif v == "MotorStop":
+            self._zero_rates()
+            self.model.motor_stop()
+
+    def _rate_command(self, verb: str, a: tuple[float | int, ...], now: float) -> None:
+        length = self.model.latest.tether_length_m if self.model.latest else 0.0
+        if verb == "Pos":
+            self._elev_rate, self._azim_rate = float(a[0]), float(a[1])
+            self._reel_by(int(a[2]), length)
+        elif verb == "PosV":
+            self._elev_rate = float(a[0])
+        elif verb == "PosH":
+            self._azim_rate = float(a[0])
+        elif verb == "PosL":
+            self._reel_by(int(a[0]), length)
+        elif verb == "Pos2":
+            self._elev_rate, self._azim_rate = float(a[0]), float(a[1])
+            # the reel's zero speed sits at -160 counts/s with an 80-count dead zone
+            c = float(a[2]) + 160.0
+            c = 0.0 if abs(c) <= 80.0 else c - math.copysign(80.0, c)
+            self._reel_velocity_m_s = c * self.cal.m_per_tick
+            self._reel_target_m = None
+        self._last_rate_cmd_s = now
+        if self.model.phase in (FlightPhase.FLYING, FlightPhase.HOLDING):
+            self._apply_rates()
+
+    def _reel_by(self, delta_counts: int, length_m: float) -> None:
+        if delta_counts == 0 and self._reel_target_m is None:
+            return
+        base = self._reel_target_m if self._reel_target_m is not None else length_m
+        self._reel_target_m = base + delta_counts * self.cal.m_per_tick
+        self._reel_velocity_m_s = None
+
+    def _apply_rates(self) -> None:
+        length = self.model.latest.tether_length_m if self.model.latest else 0.0
+        if self._reel_velocity_m_s is not None:
+            length_rate = self._reel_velocity_m_s
+        elif self._reel_target_m is not None:
+            length_rate = self.config.reel_gain_per_s * (self._reel_target_m - length)
+        else:
+            length_rate = 0.0
+        self.model.command_rates(
+            TetherRates(length_rate, self._elev_rate, self.cal.azimuth_sign * self._azim_rate)
+        )
+
+    def _step(self, dt_s: float, now: float) -> None:
+        readings = self.model.step(dt_s)
+        flying = self.model.phase in (FlightPhase.FLYING, FlightPhase.HOLDING)
+        if flying and self._last_rate_cmd_s > -math.inf:
+            if now - self._last_rate_cmd_s > self.config.command_timeout_s:
+                self._zero_rates()
+                self._last_rate_cmd_s = -math.inf
+                self.model.hold()
+            else:
+                self._apply_rates()
+        for data in self._inject:
+            self._send(data)
+        self._inject.clear()
+        if readings and self.remote_controlled and self.telemetry_rate_hz > 0:
+            self._telemetry(readings[-1], now)
+
+    def flight_mode(self) -> int:
+        if self._refuse_mode is not None and self.model.phase in (
+            FlightPhase.ON_GROUND,
+            FlightPhase.LANDED,
+        ):
+            return self._refuse_mode
+        return {
+            FlightPhase.ON_GROUND: fp.FlightMode.IDLE,
+            FlightPhase.LANDED: fp.FlightMode.IDLE,
+            FlightPhase.TAKING_OFF: fp.FlightMode.ANGLE,
+            FlightPhase.LANDING: fp.FlightMode.ANGLE,
+            FlightPhase.FLYING: fp.FlightMode.ANGLE_RATE,
+            FlightPhase.HOLDING: fp.FlightMode.ANGLE_RATE,
+        }[self.model.phase]
+
+    def _telemetry(self, r: TetherReading, now: float) -> None:
+        if self._silent:
+            return
+        cal = self.cal
+        runtime = round(now - self._started_s, 2)
+        flags = self._flags
+        if self._last_rate_cmd_s == -math.inf and self.model.phase is FlightPhase.HOLDING:
+            flags |= fp.FlightFlag.NO_SYNC_CMDS
+        out: list[fp.Telemetry] = []
+        if "Get_GroundStatus" in self.streams:
+            counts = round(cal.counts(r.tether_length_m))
+            out.append(
+                fp.GSStatus(
+                    int(fp.GroundMode.REMOTE_CONTROLLED), runtime,
+                    self.config.ground_battery_v, float(counts),
+                )
+            )
+        if "Get_Pos" in self.streams:
+            out.append(
+                fp.Pos(
+                    round(cal.raw_elevation_rad(r.elevation_rad), 4),
+                    round(cal.raw_azimuth_rad(r.azimuth_rad), 4),
+                    round(self.model.position_m()[2], 3),
+                )
+            )
+        if "Get_Att" in self.streams:
+            half = 0.5 * r.azimuth_rad
+            out.append(fp.Attitude(round(math.cos(half), 4), 0.0, 0.0, round(math.sin(half), 4)))
+        if "Get_Gimbal" in self.streams:
+            out.append(fp.Gimbal(1.0, 0.0, 0.0, 0.0))
+        if "Get_FlightStatus" in self.streams:
+            out.append(
+                fp.FlightStatus(self.flight_mode(), runtime, self.config.backup_battery_v, flags)
+            )
+        data = b"".join(fp.encode_telemetry(m) for m in out)
+        if self._cut_next and data:
+            self._send(data[: max(1, len(data) // 2 - 3)])
+            self._cut_next = False
+            self._silent = True
+            return
+        self._send(data)
