@@ -5,8 +5,11 @@ Everything here works in *voxel coordinates* ``u = (p - origin) / resolution``: 
 so planes, triangles, segment parameters and "farther along a ray" are preserved; only lengths
 change, and no kernel here measures one.
 
-Collision semantics are those of ``planners.raycast``: a segment is blocked when it crosses the
-interior of an occupied voxel or leaves the grid; touching a face, edge or corner is allowed.
+Collision semantics are those of ``planners.raycast`` (a segment is blocked when it crosses the
+interior of an occupied voxel or leaves the grid; touching a face, edge or corner is allowed)
+with one correction: a segment running *along* a face or edge shared only by occupied voxels
+is inside the obstacle, so it is blocked here (``raycast`` counts it as touching). Tether
+segments between contacts on voxel edges do run along grid planes, so this matters.
 
 Three questions, one kernel each:
 
@@ -125,6 +128,8 @@ def _last_exit(occ: BoolArray, a: FloatArray, b: FloatArray, first_only: bool) -
                     hit = True
                 elif m0 > n0 + _PLANE_EPS or m1 > n1 + _PLANE_EPS or m2 > n2 + _PLANE_EPS:
                     hit = True
+                else:
+                    hit = _inside_union(occ, m0, m1, m2)
             if hit:
                 if first_only:
                     return 1.0
@@ -134,6 +139,33 @@ def _last_exit(occ: BoolArray, a: FloatArray, b: FloatArray, first_only: bool) -
             while t_next[ax] <= t1 + _T_EPS:
                 t_next[ax] += t_delta[ax]
     return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _inside_union(occ: BoolArray, m0: float, m1: float, m2: float) -> bool:
+    """Is a point on a grid plane (face, edge or corner between voxels) interior to the union
+    of occupied voxels, i.e. are all voxels whose closed cube holds it occupied? Voxels
+    outside the grid count as free (the grid's walls may be touched)."""
+    n = occ.shape
+    m = (m0, m1, m2)
+    lo = np.empty(3, dtype=np.int64)
+    hi = np.empty(3, dtype=np.int64)
+    for ax in range(3):
+        r = np.round(m[ax])
+        if abs(m[ax] - r) < _PLANE_EPS:
+            lo[ax] = int(r) - 1
+            hi[ax] = int(r)
+        else:
+            lo[ax] = int(np.floor(m[ax]))
+            hi[ax] = lo[ax]
+    for i in range(lo[0], hi[0] + 1):
+        for j in range(lo[1], hi[1] + 1):
+            for k in range(lo[2], hi[2] + 1):
+                if i < 0 or j < 0 or k < 0 or i >= n[0] or j >= n[1] or k >= n[2]:
+                    return False
+                if not occ[i, j, k]:
+                    return False
+    return True
 
 
 @numba.njit(cache=True, nogil=True)
