@@ -126,7 +126,8 @@ def confined_voxels_reference(grid: OccupancyGrid, a, b, c) -> bool:  # type: ig
 
 
 def to_u(grid: OccupancyGrid, p) -> np.ndarray:  # type: ignore[no-untyped-def]
-    return np.ascontiguousarray((np.asarray(p, dtype=np.float64) - grid.origin_m) / grid.resolution_m)
+    u = (np.asarray(p, dtype=np.float64) - grid.origin_m) / grid.resolution_m
+    return np.ascontiguousarray(u)
 
 
 # ---------------------------------------------------------------- random box maps
@@ -154,7 +155,8 @@ def free_points(grid: OccupancyGrid, inflated: OccupancyGrid, rng: np.random.Gen
     free = np.argwhere(~inflated.occupied)
     pick = free[rng.choice(len(free), size=k, replace=False)]
     jitter = rng.uniform(-0.3, 0.3, size=(k, 3))
-    return [tuple(float(v) for v in grid.voxel_centre(p) + jitter[i] * RES) for i, p in enumerate(pick)]
+    centres = grid.voxel_centre(pick) + jitter * RES
+    return [tuple(float(v) for v in c) for c in centres]
 
 
 def check_physical_plan(problem: PlanningProblem, result) -> None:  # type: ignore[no-untyped-def]
@@ -245,7 +247,9 @@ def test_a_relaxed_contact_leaves_no_obstacle_confined(grid: OccupancyGrid, seed
 
 @settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(grid=box_maps(), seed=st.integers(0, 1000), max_len=st.floats(0.5, 3.0))
-def test_the_tether_never_exceeds_its_length(grid: OccupancyGrid, seed: int, max_len: float) -> None:
+def test_the_tether_never_exceeds_its_length(
+    grid: OccupancyGrid, seed: int, max_len: float
+) -> None:
     problem = make_problem(grid, seed, "paper", max_len=max_len)
     result = plan_contact(problem)
     if result.ok:
@@ -309,7 +313,9 @@ def test_the_sweep_finds_the_first_blocked_tether_position(grid: OccupancyGrid, 
 
 @settings(max_examples=40, deadline=None)
 @given(grid=box_maps(), seed=st.integers(0, 10_000))
-def test_obstacle_confined_matches_a_brute_force_over_voxels(grid: OccupancyGrid, seed: int) -> None:
+def test_obstacle_confined_matches_a_brute_force_over_voxels(
+    grid: OccupancyGrid, seed: int
+) -> None:
     rng = np.random.default_rng(seed)
     tri = rng.uniform(0.0, N * RES, size=(3, 3))
     if seed % 3 == 0:  # thin triangles: two vertices a fraction of a voxel apart
@@ -366,7 +372,10 @@ def test_repeated_form_and_relax_cycles(relaxation: str) -> None:
     front, behind = np.array([3.0, 8.5, 5.0]), np.array([8.5, 6.5, 5.0])
     legs = [front, behind, front, behind, front]
     path = np.concatenate(
-        [a + (b - a) * np.linspace(0, 1, 40)[:, None] for a, b in zip(legs[:-1], legs[1:])]
+        [
+            a + (b - a) * np.linspace(0, 1, 40)[:, None]
+            for a, b in zip(legs[:-1], legs[1:], strict=True)
+        ]
     )
     walk = walk_contacts(grid, path, [reel], relaxation=relaxation)
     assert not walk.failure
