@@ -3,6 +3,8 @@ shares nothing with the planner (slab-method segment-vs-box, 2-D clipping for co
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -132,6 +134,9 @@ def to_u(grid: OccupancyGrid, p) -> np.ndarray:  # type: ignore[no-untyped-def]
 
 # ---------------------------------------------------------------- random box maps
 
+# CI keeps example counts modest; MISSIOND_PROPERTY_SCALE=20 runs a soak
+SCALE = int(os.environ.get("MISSIOND_PROPERTY_SCALE", "1"))
+
 RES = 0.1
 N = 24  # voxels per side: 2.4 m cube
 
@@ -214,7 +219,7 @@ def make_problem(grid: OccupancyGrid, seed: int, relaxation: str, max_len: float
 
 
 PROPS = settings(
-    max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow],
+    max_examples=25 * SCALE, deadline=None, suppress_health_check=[HealthCheck.too_slow],
 )
 
 
@@ -245,7 +250,7 @@ def test_a_relaxed_contact_leaves_no_obstacle_confined(grid: OccupancyGrid, seed
             assert not confined_voxels_reference(grid, plan.waypoints_m[n], last, current)
 
 
-@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=15 * SCALE, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(grid=box_maps(), seed=st.integers(0, 1000), max_len=st.floats(0.5, 3.0))
 def test_the_tether_never_exceeds_its_length(
     grid: OccupancyGrid, seed: int, max_len: float
@@ -259,7 +264,7 @@ def test_the_tether_never_exceeds_its_length(
         assert "tether" in result.detail or "roadmap" in result.detail, result.detail
 
 
-@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=10 * SCALE, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(grid=box_maps(), seed=st.integers(0, 1000))
 def test_straight_tether_plans_carry_only_the_reel(grid: OccupancyGrid, seed: int) -> None:
     problem = make_problem(grid, seed, "paper")
@@ -284,7 +289,7 @@ def test_contact_planner_on_an_empty_map_keeps_only_the_reel() -> None:
 # ---------------------------------------------------------------- the kernels, exactly
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=60 * SCALE, deadline=None)
 @given(grid=box_maps(), seed=st.integers(0, 10_000))
 def test_the_sweep_finds_the_first_blocked_tether_position(grid: OccupancyGrid, seed: int) -> None:
     rng = np.random.default_rng(seed)
@@ -311,7 +316,7 @@ def test_the_sweep_finds_the_first_blocked_tether_position(grid: OccupancyGrid, 
     assert np.linalg.norm(cross) <= 1e-6 * np.linalg.norm(q - c) ** 2
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=40 * SCALE, deadline=None)
 @given(grid=box_maps(), seed=st.integers(0, 10_000))
 def test_obstacle_confined_matches_a_brute_force_over_voxels(
     grid: OccupancyGrid, seed: int
@@ -474,7 +479,7 @@ def test_should_stop_times_out() -> None:
 # ---------------------------------------------------------------- fast inflation
 
 
-@settings(max_examples=30, deadline=None)
+@settings(max_examples=30 * SCALE, deadline=None)
 @given(
     grid=box_maps(),
     radius=st.floats(0.0, 0.35),

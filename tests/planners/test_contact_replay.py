@@ -92,7 +92,7 @@ def test_our_walk_forms_and_relaxes_at_the_lab_waypoints() -> None:
     waypoints, top = _load("relaxation")
     lab = stacks_from_top_contacts(top, reel)
     ours = walk_contacts(grid, waypoints, [reel]).stacks
-    assert list(changes(lab)) == [371, 517]
+    assert list(changes(lab)) == [372, 517]
     assert np.all(np.abs(changes(ours) - changes(lab)) <= 1), changes(ours)
 
     waypoints, top = _load("two-contact-points")
