@@ -1,0 +1,656 @@
+"""``MavlinkVehicle``: the ``hal.vehicle.Vehicle`` backend for a MAVLink (PX4) autopilot with a
+reel, in pure pymavlink; and ``MavlinkLink``, the asyncio MAVLink endpoint it and
+``hal.mavsdk_backend`` share for what MAVSDK does not carry.
+
+Conventions (MAVLink has no tether-angle message; ``docs/drivers.md``):
+
+* reel length: ``WINCH_STATUS.line_length`` (m; NaN = unknown), the total length paid out;
+* tether angles: two ``NAMED_VALUE_FLOAT`` per sample with the same ``time_boot_ms``, in this
+  order:
+
+  - ``TETH_EL``: elevation of the free tether segment at its top contact point, rad,
+    0 horizontal, +pi/2 straight up (the project's convention);
+  - ``TETH_AZ``: its azimuth, rad in (-pi, pi], counter-clockwise from East seen from above
+    (``atan2(dNorth, dEast)``: the project's ``atan2(dy, dx)`` with world x = East, y = North);
+
+  a reading is published on each ``TETH_AZ`` whose ``TETH_EL`` came with the same time stamp;
+* frames: the world (x, y, z up) is East-North-Up; local NED is
+  ``(north, east, down) = (y - o_y, x - o_x, -(z - o_z))`` about the local origin ``o`` in world
+  metres (default: the tether reel, where the vehicle's EKF origin is set);
+* PX4 ``custom_mode`` is ``(main << 16) | (sub << 24)``;
+* link loss: no ``HEARTBEAT`` from the autopilot (component 1) for ``heartbeat_timeout_s``.
+  Readings then carry ``Health.LINK_LOST`` and commands raise ``LinkLost`` until heartbeats
+  resume.
+
+URLs: ``udpout://host:port`` (send to the vehicle's MAVLink port, e.g. the simulated vehicle's
+``--listen``; it answers every sender) and ``udpin://host:port`` (bind and answer whoever sends,
+as a GCS listens for PX4 SITL on 14540).
+
+Call from one event loop only.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import collections
+import contextlib
+import math
+import urllib.parse
+from collections.abc import AsyncIterator, Callable, Mapping
+from dataclasses import dataclass, fields, replace
+from typing import Any
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from hal.errors import LinkLost, VehicleRejected, VehicleTimeout
+from hal.types import FlightPhase, Health, TetherReading, TetherSetpoint
+from planners.kinematics import cartesian_from_tether
+
+M = mavlink
+NAME_ELEVATION = "TETH_EL"
+NAME_AZIMUTH = "TETH_AZ"
+
+# PX4 main modes / AUTO sub modes
+PX4_MAIN_POSCTL = 3
+PX4_MAIN_AUTO = 4
+PX4_MAIN_OFFBOARD = 6
+PX4_AUTO_TAKEOFF = 2
+PX4_AUTO_LOITER = 3
+PX4_AUTO_LAND = 6
+
+Point = tuple[float, float, float]
+
+_QUEUE_DEPTH = 64  # a reading subscriber that falls behind loses the oldest readings
+_POSITION_TYPE_MASK = 0x09F8  # position + yaw (ignore velocity, acceleration, yaw rate)
+
+
+def px4_custom_mode(main: int, sub: int = 0) -> int:
+    return (main << 16) | (sub << 24)
+
+
+def px4_mode_parts(custom_mode: int) -> tuple[int, int]:
+    return (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
+
+
+def px4_mode_name(custom_mode: int) -> str:
+    main, sub = px4_mode_parts(custom_mode)
+    mains = {1: "MANUAL", 2: "ALTCTL", 3: "POSCTL", 4: "AUTO", 5: "ACRO", 6: "OFFBOARD",
+             7: "STABILIZED"}
+    subs = {2: "TAKEOFF", 3: "LOITER", 4: "MISSION", 5: "RTL", 6: "LAND"}
+    name = mains.get(main, f"main{main}")
+    if main == PX4_MAIN_AUTO:
+        name += "_" + subs.get(sub, f"sub{sub}")
+    return name
+
+
+OFFBOARD = px4_custom_mode(PX4_MAIN_OFFBOARD)
+AUTO_LOITER = px4_custom_mode(PX4_MAIN_AUTO, PX4_AUTO_LOITER)
+AUTO_TAKEOFF = px4_custom_mode(PX4_MAIN_AUTO, PX4_AUTO_TAKEOFF)
+AUTO_LAND = px4_custom_mode(PX4_MAIN_AUTO, PX4_AUTO_LAND)
+POSCTL = px4_custom_mode(PX4_MAIN_POSCTL)
+
+
+def ned_from_world(p_m: Point, origin_m: Point) -> Point:
+    """World ENU metres -> local NED metres about ``origin_m``."""
+    return (p_m[1] - origin_m[1], p_m[0] - origin_m[0], -(p_m[2] - origin_m[2]))
+
+
+def world_from_ned(ned_m: Point, origin_m: Point) -> Point:
+    """Local NED metres about ``origin_m`` -> world ENU metres."""
+    return (origin_m[0] + ned_m[1], origin_m[1] + ned_m[0], origin_m[2] - ned_m[2])
+
+
+def yaw_deg_from_azimuth(azimuth_rad: float) -> float:
+    """NED yaw (clockwise from North, degrees) facing along a project azimuth (CCW from East)."""
+    return math.degrees(math.remainder(math.pi / 2 - azimuth_rad, 2 * math.pi))
+
+
+def position_from_setpoint(setpoint: TetherSetpoint, tether_origin_m: Point) -> Point:
+    """The world position a tether setpoint names: about the top of its contact stack (the reel
+    when the stack is empty)."""
+    top = setpoint.contact_points[-1] if setpoint.contact_points else tether_origin_m
+    p = cartesian_from_tether(
+        setpoint.tether_length_m, setpoint.elevation_rad, setpoint.azimuth_rad, top,
+        setpoint.static_tether_length_m,
+    )
+    return (float(p[0]), float(p[1]), float(p[2]))
+
+
+def result_name(result: int) -> str:
+    entry = M.enums["MAV_RESULT"].get(result)
+    return entry.name if entry is not None else f"MAV_RESULT {result}"
+
+
+def command_name(command: int) -> str:
+    entry = M.enums["MAV_CMD"].get(command)
+    return entry.name if entry is not None else f"MAV_CMD {command}"
+
+
+# ---------------------------------------------------------------- settings and URLs
+
+
+@dataclass(frozen=True, slots=True)
+class MavlinkSettings:
+    """Settings shared by the ``mavlink`` and ``mavsdk`` backends (SI units). The daemon's
+    ``vehicle.settings`` maps onto these names."""
+
+    tether_origin_m: Point = (0.0, 0.0, 0.0)   # world position of the reel
+    local_origin_m: Point | None = None          # world position of local NED 0 (None: reel)
+    heartbeat_timeout_s: float = 3.0             # PX4 sends 1 Hz; MAVSDK also uses 3 s
+    telemetry_timeout_s: float = 1.0             # no WINCH_STATUS for this long: STALE
+    command_timeout_s: float = 1.0               # per COMMAND_LONG attempt
+    command_retries: int = 3
+    setpoint_rate_hz: float = 20.0               # PX4 needs > 2 Hz in offboard
+    mode_change_timeout_s: float = 3.0           # heartbeat must show the new mode by then
+    takeoff_altitude_m: float = 0.6
+    source_system: int = 245
+    source_component: int = 191                  # MAV_COMP_ID_ONBOARD_COMPUTER
+    target_system: int = 0                       # 0: the first autopilot heard
+
+    @property
+    def origin_m(self) -> Point:
+        return self.local_origin_m if self.local_origin_m is not None else self.tether_origin_m
+
+
+def settings_from_mapping(values: Mapping[str, Any]) -> MavlinkSettings:
+    names = {f.name for f in fields(MavlinkSettings)}
+    unknown = set(values) - names
+    if unknown:
+        raise ValueError(
+            f"unknown mavlink setting(s) {', '.join(sorted(unknown))}; expected some of "
+            f"{', '.join(sorted(names))}"
+        )
+    out: dict[str, Any] = {}
+    for k, v in values.items():
+        if k in ("tether_origin_m", "local_origin_m") and v is not None:
+            out[k] = tuple(float(x) for x in v)
+        else:
+            out[k] = v
+    return replace(MavlinkSettings(), **out)
+
+
+@dataclass(frozen=True, slots=True)
+class UdpEndpoint:
+    mode: str   # "udpout" | "udpin"
+    host: str
+    port: int
+
+    def __str__(self) -> str:
+        return f"{self.mode}://{self.host}:{self.port}"
+
+
+def parse_udp_url(url: str) -> UdpEndpoint:
+    u = urllib.parse.urlsplit(url)
+    if u.scheme not in ("udpout", "udpin") or u.port is None:
+        raise ValueError(
+            f"mavlink url {url!r}: expected udpout://host:port (the vehicle listens there, e.g. "
+            "`missiond simulate mavlink --listen`) or udpin://host:port (we listen)"
+        )
+    return UdpEndpoint(u.scheme, u.hostname or "0.0.0.0", u.port)
+
+
+# ---------------------------------------------------------------- the link
+
+
+class _Datagram(asyncio.DatagramProtocol):
+    def __init__(self, link: MavlinkLink) -> None:
+        self.link = link
+
+    def datagram_received(self, data: bytes, addr: tuple[str | Any, int]) -> None:
+        self.link._datagram(data, addr)
+
+    def error_received(self, exc: Exception) -> None:
+        pass  # ICMP port unreachable while the vehicle is not up yet: keep trying
+
+
+class MavlinkLink:
+    """One MAVLink endpoint on UDP: our heartbeat at 1 Hz, the autopilot's heartbeat watched,
+    ``COMMAND_LONG`` with ack and retries, ``STATUSTEXT`` kept as the vehicle's reasons, and
+    tether readings from ``WINCH_STATUS`` + ``NAMED_VALUE_FLOAT``."""
+
+    def __init__(self, url: str, settings: MavlinkSettings | None = None) -> None:
+        self.url = url
+        self.endpoint = parse_udp_url(url)
+        self.settings = settings or MavlinkSettings()
+        self._transport: asyncio.DatagramTransport | None = None
+        self._peer: tuple[str, int] | None = None
+        self._mav = M.MAVLink(self, self.settings.source_system, self.settings.source_component)
+        self._parser = M.MAVLink(None)
+        self._parser.robust_parsing = True
+        self._tasks: list[asyncio.Task[None]] = []
+        self.target_system = self.settings.target_system
+        self.target_component = 1
+        self.heartbeat: Any = None
+        self.last_heartbeat_t = -math.inf
+        self.heartbeat_event = asyncio.Event()
+        self.statustexts: collections.deque[tuple[float, str]] = collections.deque(maxlen=32)
+        self.local_position: Any = None
+        self.landed_state = 0
+        self.winch: Any = None
+        self._last_winch_t = -math.inf
+        self._elevation: tuple[int, float] | None = None
+        self._acks: dict[int, asyncio.Future[Any]] = {}
+        self._queues: list[asyncio.Queue[TetherReading]] = []
+        self._latest: TetherReading | None = None
+        self.link_lost: str | None = None
+        self.on_link_change: Callable[[bool], None] | None = None
+        self.stats: dict[str, int] = {"messages": 0, "bad": 0}
+        self._reading_event = asyncio.Event()
+
+    # ------------------------------------------------------------ the file pymavlink writes to
+
+    def write(self, buf: bytes) -> None:
+        if self._transport is not None and self._peer is not None:
+            self._transport.sendto(buf, self._peer)
+
+    @property
+    def mav(self) -> Any:
+        return self._mav
+
+    # ------------------------------------------------------------ lifecycle
+
+    async def open(self) -> None:
+        loop = asyncio.get_running_loop()
+        ep = self.endpoint
+        if ep.mode == "udpout":
+            self._peer = (ep.host, ep.port)
+            transport, _ = await loop.create_datagram_endpoint(
+                lambda: _Datagram(self), local_addr=("0.0.0.0" if ep.host != "127.0.0.1"
+                                                      else "127.0.0.1", 0)
+            )
+        else:
+            transport, _ = await loop.create_datagram_endpoint(
+                lambda: _Datagram(self), local_addr=(ep.host, ep.port)
+            )
+        self._transport = transport
+        self._tasks.append(loop.create_task(self._heartbeat_loop(), name="mavlink-heartbeat"))
+        self._tasks.append(loop.create_task(self._watchdog(), name="mavlink-watchdog"))
+
+    async def wait_heartbeat(self, timeout_s: float) -> None:
+        try:
+            async with asyncio.timeout(timeout_s):
+                while self.heartbeat is None:
+                    self.heartbeat_event.clear()
+                    await self.heartbeat_event.wait()
+        except TimeoutError:
+            raise VehicleTimeout(
+                f"no HEARTBEAT from an autopilot on {self.endpoint} within {timeout_s} s; is "
+                "the vehicle up and is its MAVLink port this one?",
+                call="connect",
+            ) from None
+
+    async def wait_reading(self, timeout_s: float) -> None:
+        try:
+            async with asyncio.timeout(timeout_s):
+                while self._latest is None:
+                    self._reading_event.clear()
+                    await self._reading_event.wait()
+        except TimeoutError:
+            raise VehicleTimeout(
+                f"no tether reading (WINCH_STATUS + NAMED_VALUE_FLOAT {NAME_ELEVATION}/"
+                f"{NAME_AZIMUTH}) from {self.endpoint} within {timeout_s} s; does the vehicle "
+                "stream its reel and tether angles?",
+                call="connect",
+            ) from None
+
+    async def close(self) -> None:
+        for t in self._tasks:
+            t.cancel()
+        for t in self._tasks:
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await t
+        self._tasks.clear()
+        for fut in self._acks.values():
+            if not fut.done():
+                fut.cancel()
+        if self._transport is not None:
+            self._transport.close()
+            self._transport = None
+
+    # ------------------------------------------------------------ receive
+
+    def _datagram(self, data: bytes, addr: tuple[Any, int]) -> None:
+        if self.endpoint.mode == "udpin":
+            self._peer = (str(addr[0]), int(addr[1]))
+        try:
+            msgs = self._parser.parse_buffer(data) or []
+        except Exception:  # a corrupt datagram must not kill the link
+            self.stats["bad"] += 1
+            return
+        for msg in msgs:
+            self.stats["messages"] += 1
+            try:
+                self._message(msg)
+            except Exception:
+                self.stats["bad"] += 1
+
+    def _message(self, msg: Any) -> None:
+        kind = msg.get_type()
+        if kind == "BAD_DATA":
+            self.stats["bad"] += 1
+            return
+        src_sys, src_comp = msg.get_srcSystem(), msg.get_srcComponent()
+        if self.target_system and src_sys != self.target_system:
+            return
+        loop = asyncio.get_running_loop()
+        now = loop.time()
+        if kind == "HEARTBEAT":
+            if src_comp != 1 or msg.autopilot == M.MAV_AUTOPILOT_INVALID:
+                return
+            if not self.target_system:
+                self.target_system = src_sys
+            self.heartbeat = msg
+            self.last_heartbeat_t = now
+            self.heartbeat_event.set()
+            if self.link_lost is not None:
+                self.link_lost = None
+                if self.on_link_change:
+                    self.on_link_change(True)
+        elif kind == "COMMAND_ACK":
+            fut = self._acks.get(msg.command)
+            if fut is not None and not fut.done() and msg.result != M.MAV_RESULT_IN_PROGRESS:
+                fut.set_result(msg)
+        elif kind == "STATUSTEXT":
+            text = msg.text if isinstance(msg.text, str) else msg.text.decode(errors="replace")
+            self.statustexts.append((now, text.rstrip("\x00")))
+        elif kind == "LOCAL_POSITION_NED":
+            self.local_position = msg
+        elif kind == "EXTENDED_SYS_STATE":
+            self.landed_state = msg.landed_state
+        elif kind == "WINCH_STATUS":
+            self.winch = msg
+            self._last_winch_t = now
+        elif kind == "NAMED_VALUE_FLOAT":
+            name = msg.name if isinstance(msg.name, str) else msg.name.decode(errors="replace")
+            name = name.rstrip("\x00")
+            if name == NAME_ELEVATION:
+                self._elevation = (msg.time_boot_ms, float(msg.value))
+            elif name == NAME_AZIMUTH:
+                el = self._elevation
+                if el is not None and el[0] == msg.time_boot_ms:
+                    self._tether_sample(el[1], float(msg.value), now)
+
+    def _tether_sample(self, elevation_rad: float, azimuth_rad: float, now: float) -> None:
+        h = Health.OK
+        w = self.winch
+        length = float(w.line_length) if w is not None else math.nan
+        if not math.isfinite(length):
+            h |= Health.DROPOUT
+        elif now - self._last_winch_t > self.settings.telemetry_timeout_s:
+            h |= Health.STALE
+        if w is not None and not (w.status & M.MAV_WINCH_STATUS_HEALTHY):
+            h |= Health.DROPOUT
+        if self.link_lost is not None:
+            h |= Health.LINK_LOST
+        self._publish(TetherReading(now, length, elevation_rad, azimuth_rad, h))
+
+    def _publish(self, r: TetherReading) -> None:
+        self._latest = r
+        self._reading_event.set()
+        for q in self._queues:
+            if q.full():
+                q.get_nowait()  # drop the oldest (see _QUEUE_DEPTH)
+            q.put_nowait(r)
+
+    # ------------------------------------------------------------ readings
+
+    def latest(self) -> TetherReading | None:
+        return self._latest
+
+    async def readings(self) -> AsyncIterator[TetherReading]:
+        q: asyncio.Queue[TetherReading] = asyncio.Queue(_QUEUE_DEPTH)
+        self._queues.append(q)
+        try:
+            while True:
+                yield await q.get()
+        finally:
+            self._queues.remove(q)
+
+    # ------------------------------------------------------------ periodic
+
+    async def _heartbeat_loop(self) -> None:
+        while True:
+            with contextlib.suppress(OSError):
+                self._mav.heartbeat_send(
+                    M.MAV_TYPE_ONBOARD_CONTROLLER, M.MAV_AUTOPILOT_INVALID, 0, 0,
+                    M.MAV_STATE_ACTIVE,
+                )
+            await asyncio.sleep(1.0)
+
+    async def _watchdog(self) -> None:
+        loop = asyncio.get_running_loop()
+        timeout = self.settings.heartbeat_timeout_s
+        while True:
+            await asyncio.sleep(min(0.05, timeout / 10))
+            if self.heartbeat is None or self.link_lost is not None:
+                continue
+            silent = loop.time() - self.last_heartbeat_t
+            if silent > timeout:
+                self.link_lost = f"no HEARTBEAT from {self.endpoint} for {timeout} s"
+                last = self._latest
+                if last is not None:
+                    self._publish(replace(last, t_s=loop.time(),
+                                          health=last.health | Health.LINK_LOST))
+                self.heartbeat_event.set()
+                self._reading_event.set()
+                if self.on_link_change:
+                    self.on_link_change(False)
+
+    # ------------------------------------------------------------ commands
+
+    def require_link(self, call: str) -> None:
+        if self._transport is None:
+            raise LinkLost(f"{call}: {self.endpoint} is not open", call=call,
+                           reason="not connected")
+        if self.link_lost is not None:
+            raise LinkLost(f"{call}: link to {self.endpoint} lost: {self.link_lost}",
+                           call=call, reason=self.link_lost)
+
+    def reason_since(self, t0: float) -> str:
+        texts = [t for (ts, t) in self.statustexts if ts >= t0 - 0.05]
+        return texts[-1] if texts else ""
+
+    async def command_long(
+        self, command: int, params: tuple[float, ...], *, call: str,
+        timeout_s: float | None = None,
+    ) -> None:
+        """Send ``COMMAND_LONG`` and wait for its ``COMMAND_ACK``, retrying
+        ``command_retries`` times. ACCEPTED returns; any other result raises
+        ``VehicleRejected`` whose reason is the vehicle's ``STATUSTEXT`` (or the result name)."""
+        self.require_link(call)
+        s = self.settings
+        p = (tuple(params) + (0.0,) * 7)[:7]
+        loop = asyncio.get_running_loop()
+        t0 = loop.time()
+        per_try = timeout_s if timeout_s is not None else s.command_timeout_s
+        for attempt in range(max(1, s.command_retries)):
+            fut: asyncio.Future[Any] = loop.create_future()
+            self._acks[command] = fut
+            self._mav.command_long_send(
+                self.target_system, self.target_component, command, attempt, *p
+            )
+            try:
+                async with asyncio.timeout(per_try):
+                    ack = await fut
+            except TimeoutError:
+                continue
+            finally:
+                self._acks.pop(command, None)
+            if ack.result == M.MAV_RESULT_ACCEPTED:
+                return
+            await asyncio.sleep(0.05)  # the STATUSTEXT may trail the ack
+            reason = self.reason_since(t0) or result_name(ack.result)
+            raise VehicleRejected(
+                f"{call}: {self.endpoint} answered {command_name(command)} with "
+                f"{result_name(ack.result)}: {reason}",
+                call=call, reason=reason,
+            )
+        raise VehicleTimeout(
+            f"{call}: no COMMAND_ACK for {command_name(command)} from {self.endpoint} after "
+            f"{max(1, s.command_retries)} tries of {per_try} s",
+            call=call,
+        )
+
+    def custom_mode(self) -> int:
+        return int(self.heartbeat.custom_mode) if self.heartbeat is not None else -1
+
+    def armed(self) -> bool:
+        hb = self.heartbeat
+        return bool(hb is not None and hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+
+    async def wait_for(self, cond: Callable[[], bool], timeout_s: float, what: str,
+                       call: str) -> None:
+        """Wait (on heartbeats and readings) until ``cond()``; ``VehicleTimeout`` naming
+        ``what`` at the deadline, ``LinkLost`` if the link goes."""
+        try:
+            async with asyncio.timeout(timeout_s):
+                while not cond():
+                    self.require_link(call)
+                    await asyncio.sleep(0.05)
+        except TimeoutError:
+            raise VehicleTimeout(
+                f"{call}: {what} not seen from {self.endpoint} within {timeout_s} s (mode "
+                f"{px4_mode_name(self.custom_mode())}, armed {self.armed()})",
+                call=call,
+            ) from None
+
+    def send_position_target(self, ned_m: Point, yaw_rad: float) -> None:
+        self._mav.set_position_target_local_ned_send(
+            0, self.target_system, self.target_component, M.MAV_FRAME_LOCAL_NED,
+            _POSITION_TYPE_MASK, ned_m[0], ned_m[1], ned_m[2], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+            yaw_rad, 0.0,
+        )
+
+    def set_mode_params(self, custom_mode: int) -> tuple[float, ...]:
+        main, sub = px4_mode_parts(custom_mode)
+        return (float(M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(main), float(sub))
+
+
+# ---------------------------------------------------------------- the vehicle
+
+
+class MavlinkVehicle:
+    """A PX4 vehicle with a reel, over pymavlink only. Take-off and landing are the autopilot's
+    (``MAV_CMD_NAV_TAKEOFF`` / ``MAV_CMD_NAV_LAND``); tether setpoints are flown in OFFBOARD as
+    ``SET_POSITION_TARGET_LOCAL_NED`` streamed at ``setpoint_rate_hz``; ``hold`` is AUTO_LOITER."""
+
+    def __init__(self, url: str, settings: MavlinkSettings | None = None) -> None:
+        self.settings = settings or MavlinkSettings()
+        self.link = MavlinkLink(url, self.settings)
+        self._phase = FlightPhase.ON_GROUND
+        self._target_ned: Point | None = None
+        self._target_yaw_rad = 0.0
+        self._streamer: asyncio.Task[None] | None = None
+
+    @property
+    def url(self) -> str:
+        return self.link.url
+
+    async def connect(self, *, timeout_s: float) -> None:
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + timeout_s
+        await self.link.open()
+        await self.link.wait_heartbeat(timeout_s)
+        await self.link.wait_reading(max(0.0, deadline - loop.time()))
+        self._phase = FlightPhase.FLYING if self.link.landed_state == 2 else FlightPhase.ON_GROUND
+
+    async def take_off(self, *, timeout_s: float) -> None:
+        link = self.link
+        link.require_link("take_off")
+        if self._phase in (FlightPhase.FLYING, FlightPhase.HOLDING):
+            return
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + timeout_s
+        await link.command_long(M.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), call="take_off")
+        await link.command_long(
+            M.MAV_CMD_NAV_TAKEOFF,
+            (0.0, 0.0, 0.0, math.nan, math.nan, math.nan, self.settings.takeoff_altitude_m),
+            call="take_off",
+        )
+        self._phase = FlightPhase.TAKING_OFF
+        await link.wait_for(
+            lambda: link.custom_mode() == AUTO_LOITER and link.landed_state == 2,
+            max(0.0, deadline - loop.time()), "AUTO_LOITER in the air after take-off",
+            "take_off",
+        )
+        self._phase = FlightPhase.HOLDING
+
+    async def command(self, setpoint: TetherSetpoint) -> None:
+        self._require_flying("command")
+        p = position_from_setpoint(setpoint, self.settings.tether_origin_m)
+        self._target_ned = ned_from_world(p, self.settings.origin_m)
+        self._target_yaw_rad = math.radians(yaw_deg_from_azimuth(setpoint.azimuth_rad))
+        if self._streamer is None or self._streamer.done():
+            self._streamer = asyncio.get_running_loop().create_task(
+                self._stream(), name="mavlink-setpoints"
+            )
+        self._phase = FlightPhase.FLYING
+        if self.link.custom_mode() != OFFBOARD:
+            self.link.send_position_target(self._target_ned, self._target_yaw_rad)
+            await self.link.command_long(
+                M.MAV_CMD_DO_SET_MODE, self.link.set_mode_params(OFFBOARD), call="command"
+            )
+            await self.link.wait_for(lambda: self.link.custom_mode() == OFFBOARD,
+                                     self.settings.mode_change_timeout_s,
+                                     "OFFBOARD in the heartbeat", "command")
+
+    async def _stream(self) -> None:
+        period = 1.0 / self.settings.setpoint_rate_hz
+        while self._target_ned is not None:
+            if self.link.link_lost is None:
+                with contextlib.suppress(OSError):
+                    self.link.send_position_target(self._target_ned, self._target_yaw_rad)
+            await asyncio.sleep(period)
+
+    def readings(self) -> AsyncIterator[TetherReading]:
+        return self.link.readings()
+
+    def latest(self) -> TetherReading | None:
+        return self.link.latest()
+
+    def phase(self) -> FlightPhase:
+        return self._phase
+
+    async def hold(self) -> None:
+        self._stop_stream()
+        if self._phase in (FlightPhase.FLYING, FlightPhase.TAKING_OFF):
+            self._phase = FlightPhase.HOLDING
+        if self.link.link_lost is None and self.link.heartbeat is not None:
+            await self.link.command_long(
+                M.MAV_CMD_DO_SET_MODE, self.link.set_mode_params(AUTO_LOITER), call="hold"
+            )
+
+    async def land(self, *, timeout_s: float) -> None:
+        link = self.link
+        link.require_link("land")
+        if self._phase in (FlightPhase.ON_GROUND, FlightPhase.LANDED):
+            return
+        self._stop_stream()
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + timeout_s
+        await link.command_long(M.MAV_CMD_NAV_LAND, (), call="land")
+        self._phase = FlightPhase.LANDING
+        await link.wait_for(lambda: link.landed_state == 1 and not link.armed(),
+                            max(0.0, deadline - loop.time()), "landed and disarmed", "land")
+        self._phase = FlightPhase.LANDED
+
+    async def close(self) -> None:
+        self._stop_stream()
+        await self.link.close()
+
+    def _stop_stream(self) -> None:
+        self._target_ned = None
+        if self._streamer is not None:
+            self._streamer.cancel()
+            self._streamer = None
+
+    def _require_flying(self, call: str) -> None:
+        self.link.require_link(call)
+        if self._phase not in (FlightPhase.FLYING, FlightPhase.HOLDING):
+            raise VehicleRejected(f"cannot {call} while {self._phase.value}", call=call,
+                                  reason=self._phase.value)
+
+
+def from_config(url: str, settings: Mapping[str, Any] | None = None) -> MavlinkVehicle:
+    """The composition root's entry: ``vehicle.url`` and ``vehicle.settings``."""
+    return MavlinkVehicle(url, settings_from_mapping(settings or {}))
