@@ -74,8 +74,8 @@ class ExecutorConfig:
     encoder_spike_m: float = 0.3  # a length jump above reel speed * dt + this is rejected
     # beyond the paper
     sag_compensation: bool = False
-    tether_weight_n_per_m: float = 0.06  # nominal catenary model
-    tether_tension_n: float = 2.5
+    tether_weight_n_per_m: float = 0.1  # nominal catenary model (as SimConfig)
+    tether_tension_n: float = 1.5
     contact_correction: bool = False
     contact_correction_radius_m: float = 0.3
 
@@ -252,6 +252,8 @@ class ExecutorCore:
         self._last_update: float | None = None
         self._setpoint: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self._position = np.asarray(self.reel, dtype=np.float64)
+        self._prev_position: FloatArray | None = None
+        self._has_estimate = False
         self._health = Health.OK
         self._now = 0.0
         self.pushes = 0
@@ -349,8 +351,17 @@ class ExecutorCore:
                 side = self._edge_plane_side(top, op.edge, self._position)
                 if side * op.side <= 0.0:
                     return
+                # where the estimate crossed the wrap plane, between the last two estimates:
+                # after the crossing the readings already belong to the wrapped segment
+                crossing = self._position
+                prev = self._prev_position
+                if prev is not None:
+                    side_prev = self._edge_plane_side(top, op.edge, prev)
+                    if side_prev * op.side <= 0.0 and side != side_prev:
+                        s = side_prev / (side_prev - side)
+                        crossing = prev + s * (self._position - prev)
                 e0, e1 = self.edges[0][op.edge], self.edges[1][op.edge]
-                q = _closest_between_segments(e0, e1, np.asarray(top), self._position)
+                q = _closest_between_segments(e0, e1, np.asarray(top), crossing)
                 self._pending.pop(0)
                 self._do(StackAction.PUSH, (float(q[0]), float(q[1]), float(q[2])), op.edge,
                          now, self.index, events, side=op.side)
@@ -386,18 +397,19 @@ class ExecutorCore:
                 self._health |= Health.ENCODER_SPIKE
                 return None
         values = (reading.tether_length_m, reading.elevation_rad, reading.azimuth_rad)
-        commanding = any(abs(v) > 1e-3 for v in self._last_rates())
-        if values == self._last_values and commanding and reading.t_s != (
-            last.t_s if last else None
-        ):
-            if self._stuck_since is None:
-                self._stuck_since = now
-            if now - self._stuck_since > cfg.stuck_after_s:
-                self._health |= Health.STUCK
-                return None
-        else:
-            self._stuck_since = None
-        self._last_values = values
+        fresh = last is None or reading.t_s > last.t_s
+        if fresh:
+            commanding = any(abs(v) > 1e-3 for v in self._last_rates())
+            if values == self._last_values and commanding:
+                if self._stuck_since is None:
+                    self._stuck_since = now
+            elif values != self._last_values:
+                self._stuck_since = None
+            self._last_values = values
+        if self._stuck_since is not None and now - self._stuck_since > cfg.stuck_after_s:
+            self._health |= Health.STUCK
+            self._last_reading = reading
+            return None
         self._last_reading = reading
         return reading
 
@@ -455,7 +467,9 @@ class ExecutorCore:
         if self.state is ExecutorState.HOLDING:
             self.state = ExecutorState.FLYING
             events.append(ExecutorEvent(now_s, "resume", "", self.index))
+        self._prev_position = self._position if self._has_estimate else None
         self._position = self.estimate_position(good)
+        self._has_estimate = True
         if self._pending:
             self._track_pending(now_s, events)
         # sequencing: advance through every waypoint already inside the acceptance ball

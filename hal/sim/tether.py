@@ -25,6 +25,7 @@ Point = tuple[float, float, float]
 
 # Sweep parameter below which an edge crossing is the wrap we already sit on.
 _A_EPS = 1e-7
+_T_START = 1e-6
 
 
 def box_edges(boxes: tuple[Box, ...] | list[Box]) -> tuple[FloatArray, FloatArray]:
@@ -50,7 +51,8 @@ def box_edges(boxes: tuple[Box, ...] | list[Box]) -> tuple[FloatArray, FloatArra
 
 @numba.njit(cache=True, nogil=True)
 def _first_edge_crossing(
-    c: FloatArray, p0: FloatArray, p1: FloatArray, e0: FloatArray, e1: FloatArray, skip: int
+    c: FloatArray, p0: FloatArray, p1: FloatArray, e0: FloatArray, e1: FloatArray, skip: int,
+    released: int,
 ) -> tuple[int, float, float]:
     """Earliest edge crossing the swept triangle (c, p0, p1).
 
@@ -92,6 +94,10 @@ def _first_edge_crossing(
         if a <= _A_EPS or a > 1.0 or u < 0.0 or u > 1.0 or b < 0.0 or b > a:
             continue
         t = b / a
+        # a crossing at the very start of the sweep on the edge just released is the string
+        # leaving it, not meeting it
+        if i == released and t < _T_START:
+            continue
         if t < best_t:
             best_t = t
             best = i
@@ -121,6 +127,7 @@ class PhysicalTether:
         self.uav_m = np.asarray(uav_m, dtype=np.float64).copy()
         self.formed = 0
         self.relaxed = 0
+        self._released = -1  # edge released in the previous step
 
     # ------------------------------------------------------------ geometry queries
 
@@ -150,6 +157,8 @@ class PhysicalTether:
         p0 = self.uav_m
         p1 = np.asarray(p1_m, dtype=np.float64)
         unwrapped = False
+        released = self._released
+        self._released = -1
         while self.wraps:
             w = self.wraps[-1]
             prev = self.wraps[-2].point_m if len(self.wraps) >= 2 else self.reel_m
@@ -157,7 +166,7 @@ class PhysicalTether:
             turn = float(np.dot(np.cross(w.point_m - prev, p1 - w.point_m), e))
             if turn * w.sign > 0.0:
                 break
-            self.wraps.pop()
+            self._released = self.wraps.pop().edge_index
             self.relaxed += 1
             unwrapped = True
         start = p0
@@ -168,7 +177,7 @@ class PhysicalTether:
             top = self.top_m()
             skip = self.wraps[-1].edge_index if self.wraps else -1
             idx, t, u = _first_edge_crossing(
-                top, start, p1, self.edge_start_m, self.edge_end_m, skip
+                top, start, p1, self.edge_start_m, self.edge_end_m, skip, released
             )
             if idx < 0:
                 break

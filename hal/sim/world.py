@@ -77,14 +77,14 @@ class SimConfig:
     sensor_rate_hz: float = 10.0
     angle_quantum_rad: float = 0.01
     angle_noise_rad: float = 0.004
-    angle_bias_std_rad: float = 0.008
+    angle_bias_std_rad: float = 0.015
     encoder_tick_m: float = 0.001
     sag: bool = True
-    tether_weight_n_per_m: float = 0.06
-    tether_tension_n: float = 2.5
+    tether_weight_n_per_m: float = 0.1
+    tether_tension_n: float = 1.5
     sag_spread: float = 0.2               # per-seed relative spread of weight / tension
     contact_slip_std_m: float = 0.002     # per physics step, along the edge
-    contact_slip_max_m: float = 0.06
+    contact_slip_max_m: float = 0.1
     faults: tuple[Fault, ...] = ()
 
 
@@ -126,7 +126,7 @@ class SimWorld:
         self._rate_cmd = np.zeros(3)
         self._setpoint: TetherSetpoint | None = None
         self._gust = np.zeros(3)
-        self._sensor = _Sensor()
+        self._sensor = _Sensor(next_sample_s=1.0 / cfg.sensor_rate_hz)
         # per-seed sensor personality
         self.elevation_bias_rad = float(self.rng.normal(0.0, cfg.angle_bias_std_rad))
         self.azimuth_bias_rad = float(self.rng.normal(0.0, cfg.angle_bias_std_rad))
