@@ -1,0 +1,245 @@
+"""``MavsdkVehicle``: the ``hal.vehicle.Vehicle`` backend for a PX4 vehicle with a reel, flown
+with MAVSDK 4 (the native binding: ``Mavsdk``, ``add_any_connection``, ``first_autopilot``,
+``ActionAsync``, ``OffboardAsync``), and pymavlink (``hal.mavlink.MavlinkLink``) alongside for
+what MAVSDK does not carry: the reel length (``WINCH_STATUS``), the tether angles (the
+``NAMED_VALUE_FLOAT`` convention of ``hal.mavlink``), the vehicle's ``STATUSTEXT`` reasons and
+the heartbeat watchdog that declares link loss.
+
+Tether setpoints become offboard position setpoints in local NED (``PositionNedYaw``) through
+the contact stack the setpoint carries (``TetherSetpoint.contact_points``, top = current), the
+NED origin being ``MavlinkSettings.origin_m`` (default: the reel); MAVSDK resends the latest at
+20 Hz. ``hold`` stops offboard (PX4 Hold), take-off and landing are ``ActionAsync``.
+
+URL: ``udpout://host:port``, the vehicle's MAVLink port; MAVSDK and the pymavlink side channel
+both send there and the vehicle answers each (the simulated vehicle does; a real PX4 needs a
+``mavlink-router`` endpoint or a second ``mavlink start`` instance per client).
+
+MAVSDK calls block in a worker thread (``run_in_executor``); each is bounded here by
+``command_timeout_s * command_retries`` so a silent vehicle cannot hang the caller.
+
+Call from one event loop only.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+from collections.abc import AsyncIterator, Awaitable, Mapping
+from dataclasses import replace
+from typing import Any, TypeVar
+
+from hal.errors import LinkLost, VehicleRejected, VehicleTimeout
+from hal.mavlink import (
+    AUTO_LOITER,
+    OFFBOARD,
+    MavlinkLink,
+    MavlinkSettings,
+    ned_from_world,
+    parse_udp_url,
+    position_from_setpoint,
+    settings_from_mapping,
+    yaw_deg_from_azimuth,
+)
+from hal.types import FlightPhase, TetherReading, TetherSetpoint
+
+T = TypeVar("T")
+_LOGS_SWALLOWED = False
+
+
+def _swallow_mavsdk_logs() -> None:
+    """libmavsdk prints coloured log lines to stdout; a library must not print."""
+    global _LOGS_SWALLOWED
+    if _LOGS_SWALLOWED:
+        return
+    from mavsdk import log_subscribe
+
+    log_subscribe(lambda level, msg, file, line: True)
+    _LOGS_SWALLOWED = True
+
+
+class MavsdkVehicle:
+    """A PX4 vehicle through MAVSDK 4 plus a pymavlink side channel (see the module doc)."""
+
+    def __init__(self, url: str, settings: MavlinkSettings | None = None) -> None:
+        ep = parse_udp_url(url)
+        if ep.mode != "udpout":
+            raise ValueError(
+                f"mavsdk url {url!r}: the mavsdk backend needs udpout://host:port (MAVSDK and "
+                "its pymavlink side channel both talk to the vehicle's port); use the mavlink "
+                "backend to listen with udpin://"
+            )
+        self.url = url
+        self.settings = settings or MavlinkSettings()
+        # the side channel is a second component of ours, so the vehicle tells them apart
+        self.link = MavlinkLink(
+            url, replace(self.settings, source_component=self.settings.source_component + 1)
+        )
+        self._mavsdk: Any = None
+        self._system: Any = None
+        self._action: Any = None
+        self._offboard: Any = None
+        self._phase = FlightPhase.ON_GROUND
+        self._offboard_active = False
+
+    # ------------------------------------------------------------ the Vehicle protocol
+
+    async def connect(self, *, timeout_s: float) -> None:
+        from mavsdk.asyncio import ComponentType, Configuration, Mavsdk, MavsdkConnectionError
+        from mavsdk.asyncio.plugins.action import ActionAsync
+        from mavsdk.asyncio.plugins.offboard import OffboardAsync
+
+        _swallow_mavsdk_logs()
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + timeout_s
+        cfg = Configuration.create_with_component_type(ComponentType.COMPANION_COMPUTER)
+        self._mavsdk = Mavsdk(cfg)
+        try:
+            await self._bounded(self._mavsdk.add_any_connection(self.url), "connect", timeout_s)
+        except MavsdkConnectionError as exc:
+            raise LinkLost(f"MAVSDK cannot open {self.url}: {exc}", call="connect",
+                           reason=str(exc)) from exc
+        await self.link.open()
+        await self.link.wait_heartbeat(max(0.0, deadline - loop.time()))
+        system = await self._mavsdk.first_autopilot(timeout_s=max(0.1, deadline - loop.time()))
+        if system is None:
+            raise VehicleTimeout(
+                f"MAVSDK found no autopilot on {self.url} within {timeout_s} s (the pymavlink "
+                "side channel heard its HEARTBEAT; does the vehicle answer every sender?)",
+                call="connect",
+            )
+        self._system = system
+        self._action = ActionAsync(system)
+        self._offboard = OffboardAsync(system)
+        await self.link.wait_reading(max(0.0, deadline - loop.time()))
+        self._phase = FlightPhase.FLYING if self.link.landed_state == 2 else FlightPhase.ON_GROUND
+
+    async def take_off(self, *, timeout_s: float) -> None:
+        from mavsdk.asyncio.plugins.action import ActionError
+
+        link = self.link
+        link.require_link("take_off")
+        if self._phase in (FlightPhase.FLYING, FlightPhase.HOLDING):
+            return
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + timeout_s
+        for call, step in (("arm", self._action.arm), ("takeoff", self._action.takeoff)):
+            t0 = loop.time()
+            try:
+                await self._bounded(step(), "take_off", max(0.1, deadline - loop.time()))
+            except ActionError as exc:
+                await asyncio.sleep(0.05)  # the STATUSTEXT may trail the ack
+                reason = link.reason_since(t0) or exc.result.name
+                raise VehicleRejected(
+                    f"take_off: {self.url} refused {call}: {reason} (MAVSDK {exc.result.name})",
+                    call="take_off", reason=reason,
+                ) from exc
+        self._phase = FlightPhase.TAKING_OFF
+        await link.wait_for(
+            lambda: link.custom_mode() == AUTO_LOITER and link.landed_state == 2,
+            max(0.0, deadline - loop.time()), "AUTO_LOITER in the air after take-off",
+            "take_off",
+        )
+        self._phase = FlightPhase.HOLDING
+
+    async def command(self, setpoint: TetherSetpoint) -> None:
+        from mavsdk.asyncio.plugins.offboard import OffboardError, PositionNedYaw
+
+        self._require_flying("command")
+        p = position_from_setpoint(setpoint, self.settings.tether_origin_m)
+        n, e, d = ned_from_world(p, self.settings.origin_m)
+        sp = PositionNedYaw(n, e, d, yaw_deg_from_azimuth(setpoint.azimuth_rad))
+        await self._bounded(self._offboard.set_position_ned(sp), "command")
+        self._phase = FlightPhase.FLYING
+        if self._offboard_active and self.link.custom_mode() == OFFBOARD:
+            return
+        loop = asyncio.get_running_loop()
+        t0 = loop.time()
+        try:
+            await self._bounded(self._offboard.start(), "command")
+        except OffboardError as exc:
+            await asyncio.sleep(0.05)
+            reason = self.link.reason_since(t0) or exc.result.name
+            raise VehicleRejected(f"command: {self.url} refused offboard: {reason}",
+                                  call="command", reason=reason) from exc
+        self._offboard_active = True
+        # MAVSDK stops streaming unless the heartbeat shows OFFBOARD within 3 s
+        await self.link.wait_for(lambda: self.link.custom_mode() == OFFBOARD,
+                                 self.settings.mode_change_timeout_s,
+                                 "OFFBOARD in the heartbeat", "command")
+
+    def readings(self) -> AsyncIterator[TetherReading]:
+        return self.link.readings()
+
+    def latest(self) -> TetherReading | None:
+        return self.link.latest()
+
+    def phase(self) -> FlightPhase:
+        return self._phase
+
+    async def hold(self) -> None:
+        if self._phase in (FlightPhase.FLYING, FlightPhase.TAKING_OFF):
+            self._phase = FlightPhase.HOLDING
+        if self._system is None or self.link.link_lost is not None:
+            self._offboard_active = False
+            return
+        if self._offboard_active:
+            self._offboard_active = False
+            await self._bounded(self._offboard.stop(), "hold")  # PX4: -> Hold
+        else:
+            await self._bounded(self._action.hold(), "hold")
+
+    async def land(self, *, timeout_s: float) -> None:
+        from mavsdk.asyncio.plugins.action import ActionError
+
+        link = self.link
+        link.require_link("land")
+        if self._phase in (FlightPhase.ON_GROUND, FlightPhase.LANDED):
+            return
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + timeout_s
+        t0 = loop.time()
+        try:
+            await self._bounded(self._action.land(), "land", max(0.1, deadline - loop.time()))
+        except ActionError as exc:
+            reason = link.reason_since(t0) or exc.result.name
+            raise VehicleRejected(f"land: {self.url} refused: {reason}", call="land",
+                                  reason=reason) from exc
+        self._offboard_active = False
+        self._phase = FlightPhase.LANDING
+        await link.wait_for(lambda: link.landed_state == 1 and not link.armed(),
+                            max(0.0, deadline - loop.time()), "landed and disarmed", "land")
+        self._phase = FlightPhase.LANDED
+
+    async def close(self) -> None:
+        await self.link.close()
+        if self._mavsdk is not None:
+            m, self._mavsdk = self._mavsdk, None
+            self._system = self._action = self._offboard = None
+            with contextlib.suppress(Exception):
+                m.destroy()
+
+    # ------------------------------------------------------------ helpers
+
+    async def _bounded(self, aw: Awaitable[T], call: str, timeout_s: float | None = None) -> T:
+        s = self.settings
+        limit = timeout_s if timeout_s is not None else s.command_timeout_s * s.command_retries
+        try:
+            async with asyncio.timeout(limit):
+                return await aw
+        except TimeoutError:
+            raise VehicleTimeout(f"{call}: MAVSDK got no answer from {self.url} within "
+                                 f"{limit:.1f} s", call=call) from None
+
+    def _require_flying(self, call: str) -> None:
+        self.link.require_link(call)
+        if self._phase not in (FlightPhase.FLYING, FlightPhase.HOLDING):
+            raise VehicleRejected(f"cannot {call} while {self._phase.value}", call=call,
+                                  reason=self._phase.value)
+
+
+def from_config(url: str, settings: Mapping[str, Any] | None = None) -> MavsdkVehicle:
+    """The composition root's entry: ``vehicle.url`` and ``vehicle.settings``."""
+    return MavsdkVehicle(url, settings_from_mapping(settings or {}))
+
+
+__all__ = ["MavsdkVehicle", "from_config"]
