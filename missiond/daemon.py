@@ -64,6 +64,7 @@ VERBS = ("status", "load", "plan", "start", "pause", "resume", "abort", "land", 
 # loop is unhealthy (no WATCHDOG=1) when its last tick ended longer ago than this many periods
 _HEALTHY_PERIODS = 5
 _MAX_TICK_ERRORS = 5
+_STARTUP_WAIT_S = 8.0
 
 
 @dataclass(slots=True)
@@ -135,6 +136,7 @@ class Daemon:
         self._action_task: asyncio.Task[None] | None = None
         self._tasks: set[asyncio.Task[Any]] = set()
         self._stop = asyncio.Event()
+        self._ready = asyncio.Event()
         self._stop_reason = ""
         self._holding_sent = False
         self._conditions: dict[FailsafeCause, str] = {}
@@ -176,6 +178,7 @@ class Daemon:
             self._spawn(self._control_loop(), "control")
             self._spawn(self._telemetry_loop(), "telemetry")
             self._spawn(self._watchdog_loop(), "watchdog")
+            self._ready.set()
             self.notifier.ready(self._status_line())
             log.info("ready: %s, state dir %s", self._status_line(), self.journal.dir)
             if self._autostart_pending and self.state.phase is Phase.LOADED:
@@ -848,6 +851,15 @@ class Daemon:
 
     async def _handle(self, cmd: Command) -> None:
         try:
+            if not self._ready.is_set():  # queries that arrive during start-up wait for it
+                try:
+                    async with asyncio.timeout(_STARTUP_WAIT_S):
+                        await self._ready.wait()
+                except TimeoutError:
+                    body = error(f"{cmd.verb}: daemon still starting up; retry")
+                    body.setdefault("state", self.state.phase.value)
+                    self.bus.reply(cmd, body)
+                    return
             body = await self._dispatch(cmd)
         except InputError as exc:
             body = error(str(exc))

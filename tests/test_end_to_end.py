@@ -1,0 +1,263 @@
+"""End to end: the real ``missiond run`` process with the simulated vehicle, driven only
+through real Zenoh sessions on loopback (free ports, scouting off).
+
+Every wait has a deadline and waits on a reply or a matching status, never on a bare sleep.
+The flight uses a short mission on the bundled studio map: from (1.0, 2.0, 1.2) m past the
+cardboard shaft to (2.4, 2.3, 1.2) m, which wraps the tether around one shaft edge (one contact).
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+import pytest
+
+from missiond.bus import Client, events_key, telemetry_key
+from missiond.mission import data_dir
+from tests.conftest import DaemonProcess
+
+MAP = data_dir() / "studio-map.yaml"
+SHORT_MISSION = f"""
+name: e2e-short
+map: {MAP}
+tether: {{origin: [0.05, 0.05, 0.05], max_length: 8.0}}
+vehicle: {{radius: 0.2}}
+start: [1.0, 2.0, 1.2]
+goals: [[2.4, 2.3, 1.2]]
+acceptance_radius: 0.3
+planner: {{kind: contact, samples: 300, seed: 0}}
+"""
+PLAN_WAIT_S = 60.0  # a cold numba cache compiles the planner kernels on the first plan
+
+Status = dict[str, Any]
+
+
+def wait_status(c: Client, pred: Callable[[Status], bool], timeout_s: float,
+                what: str) -> Status:
+    """Poll ``status`` until ``pred`` holds; fail with the last status at the deadline."""
+    deadline = time.monotonic() + timeout_s
+    last: Status = {}
+    while time.monotonic() < deadline:
+        last = c.cmd("status", timeout_s=5.0)
+        assert last["ok"], last
+        if pred(last):
+            return last
+        time.sleep(0.1)  # polling interval between status replies
+    pytest.fail(f"timed out after {timeout_s} s waiting for {what}; last status: "
+                f"{json.dumps({k: last.get(k) for k in ('state', 'reason', 'waypoint_index', 'waypoint_count', 'planning', 'failsafe', 'health')})}")
+
+
+def in_state(*states: str) -> Callable[[Status], bool]:
+    return lambda s: s["state"] in states
+
+
+def load_and_plan(c: Client) -> Status:
+    r = c.cmd("load", {"yaml": SHORT_MISSION})
+    assert r["ok"], r
+    assert r["state"] == "loaded" and r["mission"] == "e2e-short"
+    r = c.cmd("plan", {"wait_s": PLAN_WAIT_S}, timeout_s=PLAN_WAIT_S + 10)
+    assert r["ok"], r
+    assert r["state"] == "planned" and r["waypoint_count"] > 2
+    return r
+
+
+class EventLog:
+    def __init__(self, c: Client) -> None:
+        self.items: list[dict[str, Any]] = []
+        self._lock = threading.Lock()
+        c.subscribe(events_key(c.vid), self._add)
+
+    def _add(self, e: dict[str, Any]) -> None:
+        with self._lock:
+            self.items.append(e)
+
+    def transitions(self) -> list[tuple[str, str]]:
+        with self._lock:
+            return [(e["from"], e["to"]) for e in self.items if e["kind"] == "transition"]
+
+
+def test_flight_load_start_pause_resume_goto_land(daemon: Callable[..., DaemonProcess]) -> None:
+    d = daemon()
+    with d.client() as c:
+        events = EventLog(c)
+        load_and_plan(c)
+        r = c.cmd("start")
+        assert r["ok"] and r["state"] == "taking_off", r
+        s = wait_status(c, lambda s: s["state"] == "executing" and s["waypoint_index"] >= 2,
+                        60, "executing past waypoint 2")
+        assert s["setpoint"] is not None and s["reading"] is not None
+
+        r = c.cmd("start")
+        assert not r["ok"] and "already flying" in r["error"], r
+
+        r = c.cmd("pause")
+        assert r["ok"] and r["state"] == "paused", r
+        held = c.cmd("status")
+        r = c.cmd("pause")
+        assert not r["ok"] and "already paused" in r["error"]
+        r = c.cmd("resume")
+        assert r["ok"] and r["state"] == "executing", r
+        assert held["waypoint_index"] < held["waypoint_count"]
+
+        # a new target from the ground robot: replanned from here with the current stack
+        r = c.cmd("goto", {"target": [2.4, 2.6, 1.5], "wait_s": PLAN_WAIT_S},
+                  timeout_s=PLAN_WAIT_S + 10)
+        assert r["ok"], r
+        assert r["state"] == "executing" and r["target"] == [2.4, 2.6, 1.5]
+        s = c.cmd("status")
+        assert s["plan"]["purpose"] == "goto"
+
+        for bad, words in (
+            ({"target": [20.0, 1.0, 1.0]}, "outside the map"),
+            ({"target": [1.5, 1.5, 1.0]}, "inside an obstacle"),
+            ({"target": [1.0, 1.0]}, "expected [x, y, z]"),
+            ({"target": "home"}, "expected [x, y, z]"),
+            ({"target": [1.0, True, 1.0]}, "expected [x, y, z]"),
+            ({}, "missing target"),
+        ):
+            r = c.cmd("goto", bad)
+            assert not r["ok"] and words in r["error"], (bad, r)
+
+        r = c.cmd("land")
+        assert r["ok"] and r["state"] == "landing", r
+        wait_status(c, in_state("landed"), 60, "landed")
+
+        deadline = time.monotonic() + 5
+        want = [("loaded", "loaded"), ("loaded", "planned"), ("planned", "taking_off"),
+                ("taking_off", "executing"), ("executing", "paused"), ("paused", "executing"),
+                ("executing", "paused"), ("paused", "executing"), ("executing", "landing"),
+                ("landing", "landed")]
+        while events.transitions()[-len(want):] != want and time.monotonic() < deadline:
+            time.sleep(0.05)  # events arrive asynchronously; bounded by the deadline
+        assert events.transitions()[-len(want):] == want
+    assert d.alive()
+
+
+def test_telemetry_arrives_at_the_configured_rate_with_its_fields(
+    daemon: Callable[..., DaemonProcess],
+) -> None:
+    d = daemon(extra_args=["--rate", "20"])
+    with d.client() as c:
+        stamps: list[float] = []
+        samples: list[dict[str, Any]] = []
+        lock = threading.Lock()
+
+        def on(sample: dict[str, Any]) -> None:
+            with lock:
+                stamps.append(time.monotonic())
+                samples.append(sample)
+
+        c.subscribe(telemetry_key(c.vid), on)
+        deadline = time.monotonic() + 10
+        while len(stamps) < 5 and time.monotonic() < deadline:
+            time.sleep(0.05)  # wait for the first samples, bounded
+        assert stamps, "no telemetry within 10 s"
+        with lock:
+            start_n, start_t = len(stamps), stamps[-1]
+        time.sleep(3.0)  # the measurement window itself, not synchronisation
+        with lock:
+            n = len(stamps) - start_n
+            dt = stamps[-1] - start_t
+            last = samples[-1]
+    rate = n / dt
+    assert 17.0 <= rate <= 23.0, f"{n} samples in {dt:.2f} s = {rate:.1f} Hz"
+    for key in ("t", "state", "waypoint_index", "waypoint_count", "position", "setpoint",
+                "reading", "contacts", "static_length", "cross_track", "health"):
+        assert key in last, key
+    assert set(last["reading"]) == {"r", "elevation", "azimuth"}
+    assert last["contacts"][0] == [0.05, 0.05, 0.05]  # reel first
+
+
+def test_bad_commands_get_ok_false_and_a_malformed_burst_leaves_it_responsive(
+    daemon: Callable[..., DaemonProcess],
+) -> None:
+    d = daemon()
+    with d.client() as c:
+        cases: list[tuple[str, bytes | str | None, str]] = [
+            ("fly", None, "unknown verb 'fly'"),
+            ("status", b"\xff\xfe", "not JSON"),
+            ("load", "[1, 2]", "JSON object"),
+            ("load", "{}", "exactly one of"),
+            ("load", json.dumps({"path": 3}), "expected a file name"),
+            ("load", json.dumps({"path": "/no/such/mission.yaml"}), "no such mission file"),
+            ("load", json.dumps({"yaml": "name: x\nmap: 3\n"}), "map"),
+            ("load", json.dumps({"path": "a", "yaml": "b"}), "exactly one of"),
+            ("pause", json.dumps({"now": True}), "unknown argument 'now'"),
+            ("plan", json.dumps({"wait_s": "soon"}), "wait_s"),
+            ("start", None, "no plan"),
+            ("pause", None, "cannot pause"),
+            ("resume", None, "cannot resume"),
+            ("land", None, "not flying"),
+            ("goto", json.dumps({"target": [1, 2, 1]}), "cannot goto"),
+        ]
+        for verb, payload, words in cases:
+            r = c.raw(verb, payload, timeout_s=5.0)
+            assert r["ok"] is False and words in r["error"], (verb, payload, r)
+            assert r["state"] == "loaded"
+
+        # 1000 malformed queries at once: every one answered (ok:false), daemon unharmed
+        garbage = [b"{", b"\x00\x01", b"[]", b"null", b"{\"target\": [1e999]}", b"x" * 5000]
+        handlers = []
+        for i in range(1000):
+            verb = ("goto", "load", "nonsense", "status")[i % 4]
+            handlers.append(c.session.get(f"missiond/{d.vehicle_id}/cmd/{verb}",
+                                          payload=garbage[i % len(garbage)], timeout=30.0))
+        answered = 0
+        for h in handlers:
+            for reply in h:
+                if reply.ok is not None:
+                    body = json.loads(reply.ok.payload.to_bytes())
+                    if (verb := str(reply.ok.key_expr).rsplit("/", 1)[-1]) != "status":
+                        assert body["ok"] is False, (verb, body)
+                    answered += 1
+        assert answered == 1000
+        assert d.alive()
+        s = c.cmd("status", timeout_s=5.0)
+        assert s["ok"] and s["state"] == "loaded"
+
+
+def test_killed_daemon_restarts_from_its_journal_with_the_same_contact_stack(
+    daemon: Callable[..., DaemonProcess],
+) -> None:
+    d = daemon()
+    with d.client() as c:
+        load_and_plan(c)
+        assert c.cmd("start")["ok"]
+        wait_status(c, lambda s: s["state"] == "executing" and len(s["contacts"]) >= 2,
+                    90, "the tether wrapping the shaft (a contact on the stack)")
+        assert c.cmd("pause")["ok"]
+        before = c.cmd("status")
+        # the journal is written on every change; wait for this one to be on disk
+        wait_status(c, lambda s: s["journal_seq"] >= before["journal_seq"], 5, "journal")
+    d.kill()
+    assert not d.alive()
+    d.start()
+    with d.client() as c:
+        after = c.cmd("status")
+        assert after["state"] == "paused", after
+        assert "restored from journal" in after["reason"]
+        assert after["contacts"] == before["contacts"]
+        assert after["waypoint_index"] == before["waypoint_index"]
+        assert after["waypoint_count"] == before["waypoint_count"]
+        assert after["mission"]["name"] == "e2e-short"
+        # holds until told, then continues on command
+        r = c.cmd("resume")
+        assert r["ok"] and r["state"] == "executing", r
+        r = c.cmd("land")
+        assert r["ok"], r
+        wait_status(c, in_state("landed"), 60, "landed after restart")
+
+
+def test_sigterm_lands_and_exits_cleanly(daemon: Callable[..., DaemonProcess]) -> None:
+    d = daemon()
+    with d.client() as c:
+        load_and_plan(c)
+        assert c.cmd("start")["ok"]
+        wait_status(c, in_state("executing"), 60, "executing")
+    assert d.terminate(90.0) == 0
+    log = d.log()
+    assert "executing -> landing" in log and "landing -> landed" in log
