@@ -47,8 +47,10 @@ def wait_status(c: Client, pred: Callable[[Status], bool], timeout_s: float,
         if pred(last):
             return last
         time.sleep(0.1)  # polling interval between status replies
-    pytest.fail(f"timed out after {timeout_s} s waiting for {what}; last status: "
-                f"{json.dumps({k: last.get(k) for k in ('state', 'reason', 'waypoint_index', 'waypoint_count', 'planning', 'failsafe', 'health')})}")
+    keys = ("state", "reason", "waypoint_index", "waypoint_count", "planning", "failsafe",
+            "health")
+    brief = json.dumps({k: last.get(k) for k in keys})
+    pytest.fail(f"timed out after {timeout_s} s waiting for {what}; last status: {brief}")
 
 
 def in_state(*states: str) -> Callable[[Status], bool]:
