@@ -38,10 +38,36 @@ def make_vehicle(
         raise ConfigError(
             f"vehicle.backend: unknown backend '{name}'; expected one of {', '.join(BACKENDS)}"
         )
-    raise ConfigError(
-        f"vehicle.backend: backend '{name}' is not available in this build yet "
-        f"(url '{cfg.url}'); use 'sim'"
-    )
+    if not cfg.url:
+        raise ConfigError(f"vehicle.url: backend '{name}' needs a URL ({_URL_HINT[name]}); "
+                          "set vehicle.url or pass --vehicle-url")
+    try:
+        if name == "fotokite":
+            from hal import fotokite
+
+            return fotokite.FotokiteVehicle(cfg.url, fotokite.settings_from_mapping(cfg.settings))
+        from hal import mavlink
+
+        settings = dict(cfg.settings)
+        settings.setdefault("tether_origin_m", mission.tether_origin_m)
+        mav = mavlink.settings_from_mapping(settings)
+        if name == "mavlink":
+            return mavlink.MavlinkVehicle(cfg.url, mav)
+        from hal.mavsdk_backend import MavsdkVehicle
+
+        return MavsdkVehicle(cfg.url, mav)
+    except ImportError as exc:
+        raise ConfigError(f"vehicle.backend: backend '{name}' cannot be imported here: "
+                          f"{exc}") from None
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"vehicle: backend '{name}': {exc}") from None
+
+
+_URL_HINT = {
+    "fotokite": "tcp://host:port or serial:///dev/ttyACM0?baud=115200",
+    "mavlink": "udpin://0.0.0.0:14540 or udpout://host:port",
+    "mavsdk": "udpout://host:port",
+}
 
 
 SIM_SETTINGS = ("time_scale", "seed", "step_s")
