@@ -78,10 +78,17 @@ class ExecutorConfig:
     tether_tension_n: float = 1.5
     contact_correction: bool = False
     contact_correction_radius_m: float = 0.3
+    # snap: planned contact moved onto the nearest map edge, stack changed when planned;
+    # timing: snapped, but pushed / popped when the estimated tether crosses the edge;
+    # crossing: pushed where the estimated tether crosses the edge (height from sensing)
+    contact_correction_mode: str = "snap"
 
     def __post_init__(self) -> None:
         if self.control_rate_hz < 10.0:
             raise ValueError(f"control_rate_hz: {self.control_rate_hz} < 10 Hz")
+        if self.contact_correction_mode not in ("snap", "timing", "crossing"):
+            raise ValueError(f"contact_correction_mode: unknown '{self.contact_correction_mode}'"
+                             "; expected snap, timing or crossing")
 
 
 class ExecutorState(enum.Enum):
@@ -281,11 +288,18 @@ class ExecutorCore:
         if action is StackAction.PUSH and len(new) == 2 and _near(cp, self.reel):
             return
         if self.config.contact_correction and self.edges is not None:
+            mode = self.config.contact_correction_mode
             if action is StackAction.PUSH:
                 k = self._nearest_edge(cp)
+                if k >= 0 and mode == "snap":
+                    self._do(action, self._snap(cp, k), k, now, i, events,
+                             side=self._wrapped_side(i, k))
+                    return
                 if k >= 0:
                     self._pending.append(_Pending("push", cp, k, self._wrapped_side(i, k)))
                     return
+            elif mode == "snap":
+                pass
             elif self._pending and self._pending[-1].kind == "push":
                 self._pending.pop()  # planned contact relaxed before it ever formed
                 return
@@ -311,6 +325,12 @@ class ExecutorCore:
         self.static_length_m = static_tether_length_m(self.stack)
         for pid in self._pids:
             pid.reset()
+
+    def _snap(self, cp: Point, k: int) -> Point:
+        assert self.edges is not None
+        q = _closest_on_segment(np.asarray(cp, dtype=np.float64), self.edges[0][k],
+                                self.edges[1][k])
+        return (float(q[0]), float(q[1]), float(q[2]))
 
     def _nearest_edge(self, cp: Point) -> int:
         assert self.edges is not None
@@ -361,7 +381,10 @@ class ExecutorCore:
                         s = side_prev / (side_prev - side)
                         crossing = prev + s * (self._position - prev)
                 e0, e1 = self.edges[0][op.edge], self.edges[1][op.edge]
-                q = _closest_between_segments(e0, e1, np.asarray(top), crossing)
+                if self.config.contact_correction_mode == "crossing":
+                    q = _closest_between_segments(e0, e1, np.asarray(top), crossing)
+                else:
+                    q = np.asarray(self._snap(op.contact, op.edge))
                 self._pending.pop(0)
                 self._do(StackAction.PUSH, (float(q[0]), float(q[1]), float(q[2])), op.edge,
                          now, self.index, events, side=op.side)
