@@ -1,0 +1,241 @@
+"""The Fotokite driver against the simulated ground station: the start-up bytes, calibration,
+clamps, health bits, and the serial faults (silence, garbage, a line cut in half), each
+detected within the stated time and none fatal."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import socket
+import time
+from collections.abc import Coroutine, Iterator
+from typing import Any
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from hal import fotokite_protocol as fp
+from hal.errors import LinkLost, VehicleTimeout
+from hal.fotokite import FotokiteSettings, FotokiteVehicle, parse_url, settings_from_mapping
+from hal.peers.fotokite_peer import FotokitePeer, PeerConfig
+from hal.peers.model import FlightModel
+from hal.sim.scenes import LAB_STUDIO_REEL_M
+from hal.types import Health, TetherRates, TetherReading
+
+TIMEOUT_S = 0.5
+MARGIN_S = 0.4
+
+
+@pytest.fixture
+def peer() -> Iterator[FotokitePeer]:
+    p = FotokitePeer(FlightModel.create(None, tether_origin_m=LAB_STUDIO_REEL_M),
+                     PeerConfig(time_scale=2.0))
+    p.listen_tcp()
+    p.start()
+    try:
+        yield p
+    finally:
+        p.stop()
+
+
+def run(v: FotokiteVehicle, coro: Coroutine[Any, Any, Any], timeout_s: float = 30.0) -> Any:
+    async def bounded() -> Any:
+        try:
+            async with asyncio.timeout(timeout_s):
+                return await coro
+        finally:
+            await v.close()
+
+    return asyncio.run(bounded())
+
+
+def vehicle(peer: FotokitePeer, **kw: Any) -> FotokiteVehicle:
+    return FotokiteVehicle(peer.url, FotokiteSettings(**{"telemetry_timeout_s": TIMEOUT_S, **kw}))
+
+
+async def until(cond: Any, timeout_s: float, what: str) -> float:
+    t0 = time.monotonic()
+    try:
+        async with asyncio.timeout(timeout_s):
+            # polls state the peer's thread and the driver's tasks change; no one event to wait on
+            while not cond():  # noqa: ASYNC110
+                await asyncio.sleep(0.01)
+    except TimeoutError:
+        raise AssertionError(f"{what} not within {timeout_s} s") from None
+    return time.monotonic() - t0
+
+
+def lost(v: FotokiteVehicle) -> bool:
+    r = v.latest()
+    return r is not None and bool(r.health & Health.LINK_LOST)
+
+
+# ---------------------------------------------------------------- pure parts
+
+
+def test_urls_name_tcp_serial_and_bare_device_paths() -> None:
+    assert parse_url("tcp://127.0.0.1:5050").port == 5050
+    ep = parse_url("serial:///dev/ttyUSB0?baud=57600")
+    assert (ep.kind, ep.target, ep.baud) == ("serial", "/dev/ttyUSB0", 57600)
+    assert parse_url("/dev/pts/4").baud == 115200
+    with pytest.raises(ValueError, match="expected tcp://host:port"):
+        parse_url("udp://x:1")
+
+
+def test_settings_come_from_a_flat_mapping_and_unknown_names_are_refused() -> None:
+    s = settings_from_mapping({"m_per_tick": 0.00406, "reel_offset_m": 0.2,
+                               "telemetry_timeout_s": 0.8})
+    assert s.calibration.m_per_tick == 0.00406 and s.telemetry_timeout_s == 0.8
+    with pytest.raises(ValueError, match="unknown fotokite setting"):
+        settings_from_mapping({"m_per_tik": 1})
+
+
+def test_calibration_is_the_labs_ticks_gravity_elevation_and_phi_lab_azimuth() -> None:
+    cal = fp.Calibration(m_per_tick=0.00285, reel_offset_m=0.2)
+    assert cal.length_m(100) == pytest.approx(0.485)
+    assert cal.elevation_rad(math.pi / 2) == 0.0           # horizontal
+    assert cal.elevation_rad(0.0) == pytest.approx(math.pi / 2)  # hanging "up" the gravity axis
+    assert cal.azimuth_rad(0.0) == pytest.approx(math.pi / 2)    # phi_lab = azimuth - pi/2
+
+
+@given(st.floats(-1e4, 1e4), st.floats(-3.0, 3.0), st.floats(-3.1, 3.1),
+       st.sampled_from([1.0, -1.0]))
+def test_calibration_round_trips(counts: float, el: float, az: float, sign: float) -> None:
+    cal = fp.Calibration(reel_offset_m=0.3, azimuth_offset_rad=0.4, azimuth_sign=sign)
+    assert cal.counts(cal.length_m(counts)) == pytest.approx(counts, abs=1e-6)
+    assert cal.elevation_rad(cal.raw_elevation_rad(el)) == pytest.approx(el)
+    assert math.remainder(cal.azimuth_rad(cal.raw_azimuth_rad(az)) - az, 2 * math.pi) == (
+        pytest.approx(0.0, abs=1e-9)
+    )
+
+
+# ---------------------------------------------------------------- against the peer
+
+
+def test_the_start_up_sequence_reaches_the_ground_station_in_order(peer: FotokitePeer) -> None:
+    v = vehicle(peer)
+
+    async def main() -> None:
+        await v.connect(timeout_s=5.0)
+
+    run(v, main())
+    assert peer.received[: len(fp.startup_sequence())] == fp.startup_sequence()
+    # close() ends remote control
+    assert peer.wait_until(lambda: peer.received[-1] == fp.Command("stop"), 2.0)
+    assert peer.malformed_commands == 0
+
+
+def test_a_ground_station_that_never_answers_times_out_naming_the_port() -> None:
+    with socket.socket() as server:
+        server.bind(("127.0.0.1", 0))
+        server.listen(1)
+        v = FotokiteVehicle(f"tcp://127.0.0.1:{server.getsockname()[1]}")
+
+        async def main() -> float:
+            t0 = time.monotonic()
+            with pytest.raises(VehicleTimeout, match="remote-control mode") as err:
+                await v.connect(timeout_s=1.0)
+            assert "no !Pos telemetry from 127.0.0.1:" in str(err.value)
+            return time.monotonic() - t0
+
+        assert run(v, main()) < 1.5
+
+
+def test_rate_commands_are_clamped_to_the_labs_limits(peer: FotokitePeer) -> None:
+    v = vehicle(peer, max_length_step_counts=10)
+
+    async def main() -> None:
+        await v.connect(timeout_s=5.0)
+        await v.take_off(timeout_s=15.0)
+        await v.command_rates(TetherRates(50.0, 3.0, -3.0))
+
+    run(v, main())
+    clamped = fp.pos(0.25, -0.2, 10)
+    assert peer.wait_until(lambda: clamped in peer.received, 2.0), peer.received[-5:]
+
+
+def test_flag_bits_surface_as_health(peer: FotokitePeer) -> None:
+    v = vehicle(peer)
+
+    async def main() -> TetherReading:
+        await v.connect(timeout_s=5.0)
+        peer.set_flags(fp.FlightFlag.LOW_BATT | fp.FlightFlag.NO_TETHER_DETECTED)
+        await until(lambda: v.latest() is not None and v.latest().health != Health.OK,  # type: ignore[union-attr]
+                    2.0, "flag health")
+        r = v.latest()
+        assert r is not None
+        return r
+
+    r = run(v, main())
+    assert r.health & Health.LOW_BATTERY and r.health & Health.NO_TETHER
+
+
+def test_a_silent_ground_station_is_link_loss_within_the_telemetry_timeout(
+    peer: FotokitePeer,
+) -> None:
+    v = vehicle(peer)
+
+    async def main() -> float:
+        await v.connect(timeout_s=5.0)
+        peer.set_silent(True)
+        detected_s = await until(lambda: lost(v), TIMEOUT_S + 2.0, "LINK_LOST")
+        with pytest.raises(LinkLost, match="no !Pos telemetry"):
+            await v.take_off(timeout_s=1.0)
+        peer.set_silent(False)
+        await until(lambda: not lost(v), 2.0, "link back")
+        return detected_s
+
+    assert run(v, main()) <= TIMEOUT_S + MARGIN_S
+
+
+def test_garbage_on_the_line_is_counted_and_skipped_never_fatal(peer: FotokitePeer) -> None:
+    v = vehicle(peer)
+    noise = [b"\x00\xff\xfe garbage\r\n", b"!Pos 1.0,abc,2\r\n", b"!GSStatus 10,1\r\n",
+             b"x" * 600, b"\r\n", b"!Unknown 1,2\r\n", b"nsh> \r\n", bytes(range(256))]
+
+    async def main() -> None:
+        await v.connect(timeout_s=5.0)
+        before = v.stats["pos"]
+        for chunk in noise:
+            peer.inject(chunk)
+        await asyncio.sleep(1.0)
+        assert v.stats["malformed"] >= 5
+        assert v.stats["text"] >= 1
+        assert v.stats["pos"] >= before + 5   # telemetry kept flowing
+        assert not lost(v)
+        assert v.latest() is not None and v.latest().health == Health.OK  # type: ignore[union-attr]
+
+    run(v, main())
+
+
+def test_a_line_cut_in_half_then_silence_is_link_loss_and_the_torn_line_is_skipped(
+    peer: FotokitePeer,
+) -> None:
+    v = vehicle(peer)
+
+    async def main() -> float:
+        await v.connect(timeout_s=5.0)
+        malformed = v.stats["malformed"]
+        peer.drop_mid_line()
+        detected_s = await until(lambda: lost(v), TIMEOUT_S + 2.0, "LINK_LOST")
+        peer.set_silent(False)
+        await until(lambda: not lost(v), 2.0, "link back")
+        # the torn half joined with the next line's start: one malformed line, then clean
+        assert v.stats["malformed"] == malformed + 1
+        return detected_s
+
+    assert run(v, main()) <= TIMEOUT_S + MARGIN_S
+
+
+def test_a_closed_connection_is_link_loss_at_once(peer: FotokitePeer) -> None:
+    v = vehicle(peer, telemetry_timeout_s=5.0)
+
+    async def main() -> float:
+        await v.connect(timeout_s=5.0)
+        t0 = time.monotonic()
+        peer.stop()
+        await until(lambda: lost(v), 2.0, "LINK_LOST")
+        return time.monotonic() - t0
+
+    assert run(v, main()) < 1.0

@@ -1,0 +1,187 @@
+"""The MAVLink drivers' conventions and faults against the simulated PX4 vehicle: frames,
+setpoints through the contact stack, the heartbeat watchdog, a vehicle that is not there, and
+the vehicle's STATUSTEXT as the reason of a refusal."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import socket
+import time
+from collections.abc import Coroutine, Iterator
+from typing import Any
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from hal.errors import LinkLost, VehicleRejected, VehicleTimeout
+from hal.mavlink import (
+    MavlinkSettings,
+    MavlinkVehicle,
+    ned_from_world,
+    parse_udp_url,
+    position_from_setpoint,
+    px4_custom_mode,
+    px4_mode_name,
+    settings_from_mapping,
+    world_from_ned,
+    yaw_deg_from_azimuth,
+)
+from hal.peers.mavlink_peer import MavlinkPeer, MavlinkPeerConfig
+from hal.peers.model import FlightModel
+from hal.sim.scenes import LAB_STUDIO_REEL_M
+from hal.types import Health, TetherSetpoint
+from planners.kinematics import tether_from_cartesian
+
+HEARTBEAT_TIMEOUT_S = 1.0
+MARGIN_S = 0.4
+coord = st.floats(-100.0, 100.0)
+
+
+@pytest.fixture
+def peer() -> Iterator[MavlinkPeer]:
+    p = MavlinkPeer(FlightModel.create(None, tether_origin_m=LAB_STUDIO_REEL_M),
+                    MavlinkPeerConfig(heartbeat_rate_hz=4.0, time_scale=2.0))
+    p.listen()
+    p.start()
+    try:
+        yield p
+    finally:
+        p.stop()
+
+
+def run(v: Any, coro: Coroutine[Any, Any, Any], timeout_s: float = 30.0) -> Any:
+    async def bounded() -> Any:
+        try:
+            async with asyncio.timeout(timeout_s):
+                return await coro
+        finally:
+            await v.close()
+
+    return asyncio.run(bounded())
+
+
+def settings() -> MavlinkSettings:
+    return MavlinkSettings(tether_origin_m=LAB_STUDIO_REEL_M,
+                           heartbeat_timeout_s=HEARTBEAT_TIMEOUT_S)
+
+
+async def until(cond: Any, timeout_s: float, what: str) -> float:
+    t0 = time.monotonic()
+    try:
+        async with asyncio.timeout(timeout_s):
+            # polls state the peer's thread and the driver's tasks change; no one event to wait on
+            while not cond():  # noqa: ASYNC110
+                await asyncio.sleep(0.01)
+    except TimeoutError:
+        raise AssertionError(f"{what} not within {timeout_s} s") from None
+    return time.monotonic() - t0
+
+
+# ---------------------------------------------------------------- pure conventions
+
+
+@given(coord, coord, coord)
+def test_world_enu_and_local_ned_round_trip(x: float, y: float, z: float) -> None:
+    origin = (1.0, -2.0, 0.5)
+    ned = ned_from_world((x, y, z), origin)
+    assert ned == pytest.approx((y + 2.0, x - 1.0, -(z - 0.5)))
+    assert world_from_ned(ned, origin) == pytest.approx((x, y, z))
+
+
+def test_yaw_faces_along_the_azimuth() -> None:
+    assert yaw_deg_from_azimuth(0.0) == pytest.approx(90.0)         # East
+    assert yaw_deg_from_azimuth(math.pi / 2) == pytest.approx(0.0)  # North
+    assert px4_mode_name(px4_custom_mode(4, 3)) == "AUTO_LOITER"
+    assert px4_custom_mode(6) == 6 << 16
+
+
+def test_a_setpoint_is_placed_about_the_top_of_its_contact_stack() -> None:
+    reel, cp = (0.0, 0.0, 0.0), (2.0, 0.0, 0.0)
+    sp = TetherSetpoint(3.0, 0.0, math.pi / 2, static_tether_length_m=2.0,
+                        contact_points=(reel, cp))
+    assert position_from_setpoint(sp, reel) == pytest.approx((2.0, 1.0, 0.0))
+    p = (1.0, 1.0, 1.0)
+    length, el, az = tether_from_cartesian(p, reel, 0.0)
+    straight = TetherSetpoint(float(length), float(el), float(az))
+    assert position_from_setpoint(straight, reel) == pytest.approx(p)
+
+
+def test_urls_and_settings_are_checked() -> None:
+    assert parse_udp_url("udpout://127.0.0.1:14540").port == 14540
+    assert parse_udp_url("udpin://0.0.0.0:14550").mode == "udpin"
+    with pytest.raises(ValueError, match="expected udpout://host:port"):
+        parse_udp_url("udp://:14540")
+    s = settings_from_mapping({"tether_origin_m": [1, 2, 3], "heartbeat_timeout_s": 2})
+    assert s.origin_m == (1.0, 2.0, 3.0)
+    with pytest.raises(ValueError, match="unknown mavlink setting"):
+        settings_from_mapping({"heartbeat": 1})
+
+
+# ---------------------------------------------------------------- against the peer
+
+
+def test_no_vehicle_on_the_port_times_out_naming_it() -> None:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        v = MavlinkVehicle(f"udpout://127.0.0.1:{s.getsockname()[1]}", settings())
+
+        async def main() -> float:
+            t0 = time.monotonic()
+            with pytest.raises(VehicleTimeout, match="no HEARTBEAT from an autopilot on udpout"):
+                await v.connect(timeout_s=1.0)
+            return time.monotonic() - t0
+
+        assert run(v, main()) < 1.5
+
+
+def test_a_stopped_heartbeat_is_link_loss_within_the_timeout_and_heals(
+    peer: MavlinkPeer,
+) -> None:
+    v = MavlinkVehicle(peer.url, settings())
+
+    def lost() -> bool:
+        r = v.latest()
+        return r is not None and bool(r.health & Health.LINK_LOST)
+
+    async def main() -> float:
+        await v.connect(timeout_s=5.0)
+        peer.stop_heartbeat()
+        detected_s = await until(lost, HEARTBEAT_TIMEOUT_S + 2.0, "LINK_LOST")
+        with pytest.raises(LinkLost, match="no HEARTBEAT"):
+            await v.take_off(timeout_s=1.0)
+        peer.stop_heartbeat(False)
+        await until(lambda: not lost(), 2.0, "link back")
+        return detected_s
+
+    assert run(v, main()) <= HEARTBEAT_TIMEOUT_S + MARGIN_S
+
+
+def test_a_refusal_carries_the_vehicles_statustext(peer: MavlinkPeer) -> None:
+    v = MavlinkVehicle(peer.url, settings())
+
+    async def main() -> None:
+        await v.connect(timeout_s=5.0)
+        peer.refuse_arming("Preflight Fail: tether tension low")
+        with pytest.raises(VehicleRejected) as err:
+            await v.take_off(timeout_s=5.0)
+        assert err.value.reason == "Preflight Fail: tether tension low"
+        assert "MAV_CMD_COMPONENT_ARM_DISARM with MAV_RESULT_DENIED" in str(err.value)
+
+    run(v, main())
+
+
+def test_offboard_setpoints_stop_and_the_vehicle_holds(peer: MavlinkPeer) -> None:
+    """PX4's COM_OF_LOSS_T: setpoints that stop for a second leave OFFBOARD for Hold."""
+    v = MavlinkVehicle(peer.url, settings())
+
+    async def main() -> None:
+        await v.connect(timeout_s=5.0)
+        await v.take_off(timeout_s=15.0)
+        await v.command(TetherSetpoint(1.0, 0.8, 0.7, contact_points=(LAB_STUDIO_REEL_M,)))
+        assert v.link.custom_mode() == px4_custom_mode(6)
+        v._stop_stream()  # the companion dies without a word
+        await until(lambda: v.link.custom_mode() == px4_custom_mode(4, 3), 3.0, "Hold")
+
+    run(v, main())
