@@ -272,6 +272,39 @@ class ExecutorCore:
         self._pending: list[_Pending] = []
         self._apply_contact(0, 0.0, [])
 
+    # ------------------------------------------------------------ public controls
+
+    def resume_at(self, index: int, stack: tuple[Point, ...] | None = None) -> None:
+        """Start (or restart) at waypoint ``index`` with the given actual contact stack
+        (reel first; default: the plan's stack there). For journal restores and goto."""
+        i = min(max(0, int(index)), len(self.waypoints) - 1)
+        self.index = i
+        self._planned_stack = tuple(self.plan.contact_stacks[i])
+        self.stack = tuple(stack) if stack is not None else tuple(self.plan.contact_stacks[i])
+        edges = [self._nearest_edge(c) if self.edges is not None else -1
+                 for c in self.stack[1:]]
+        self._top_edge = (-1, *edges)
+        sides = [0.0]
+        for n, k in enumerate(edges, start=1):
+            side = 0.0
+            if k >= 0 and self.edges is not None:
+                v = self._edge_plane_side(self.stack[n - 1], k, self.waypoints[i])
+                side = math.copysign(1.0, v) if v != 0.0 else 1.0
+            sides.append(side)
+        self._top_side = tuple(sides)
+        self._pending = []
+        self.static_length_m = static_tether_length_m(self.stack)
+        self._waypoint_since = None
+        self.state = ExecutorState.FLYING
+        for pid in self._pids:
+            pid.reset()
+
+    def observe(self, reading: TetherReading) -> None:
+        """Update the position estimate from a reading without flying (telemetry while the
+        mission is not executing)."""
+        self._last_reading = reading
+        self._position = self.estimate_position(reading)
+
     # ------------------------------------------------------------ contacts
 
     def _apply_contact(self, i: int, now: float, events: list[ExecutorEvent]) -> None:

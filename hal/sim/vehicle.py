@@ -154,7 +154,8 @@ class SimVehicle:
     async def land(self, *, timeout_s: float) -> None:
         self._phase = FlightPhase.LANDING
         self.world.command_rates(TetherRates(-0.3, 0.0, 0.0))
-        await self._wait(lambda: self.world.tether.length_m() <= 0.1
+        tether = self.world.tether
+        await self._wait(lambda: tether.length_m() - tether.static_length_m() <= 0.1
                          or self.world.uav_m[2] <= 0.06, timeout_s, "land")
         self.world.hold()
         self._phase = FlightPhase.LANDED

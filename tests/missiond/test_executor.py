@@ -289,3 +289,17 @@ def test_sim_vehicle_satisfies_the_vehicle_protocol_structurally() -> None:
     v = SimVehicle()
     assert accepts(v) is v
     _ = replace  # keep the import used for readers extending these tests
+
+
+def test_resume_at_restarts_mid_plan_with_the_plans_stack() -> None:
+    plan = _lab_plan("two-contact-points.txt")
+    core = ExecutorCore(plan, ExecutorConfig(acceptance_radius_m=1e-6,
+                                             final_acceptance_radius_m=1e-6))
+    core.resume_at(400)
+    assert core.stack == plan.contact_stacks[400] and len(core.stack) == 2
+    t = 0.0
+    for i in range(400, len(plan.waypoints_m)):
+        t += 0.05
+        core.update(_perfect_reading(plan, i, t), t)
+    assert core.state is ExecutorState.COMPLETED
+    assert core.stack == plan.contact_stacks[-1] and core.pushes == 1
