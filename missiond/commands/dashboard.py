@@ -1,16 +1,44 @@
-"""`missiond dashboard` (not built yet)."""
+"""`missiond dashboard [--id ID] [--connect ENDPOINT]`: the operator's terminal view."""
 
 from __future__ import annotations
 
 import argparse
-import sys
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    p = sub.add_parser("dashboard", help="(not built yet)")
+    p = sub.add_parser(
+        "dashboard",
+        help="live terminal view of a running daemon over Zenoh (keys: p pause, r resume, "
+        "l land, q quit)",
+    )
+    p.add_argument("--id", default="uav", help="vehicle id of the daemon (default: uav)")
+    p.add_argument(
+        "--connect", action="append", metavar="ENDPOINT",
+        help="Zenoh endpoint of the daemon, repeatable (default: tcp/127.0.0.1:7447)",
+    )
+    p.add_argument(
+        "--ground-token", default=None, metavar="KEY",
+        help="the ground robot's liveliness key, '{id}' is the vehicle id "
+        "(default: groundrobot/{id}/alive; '' to not watch it)",
+    )
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="quit after S seconds (for demos and tests)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    print("missiond dashboard: not built yet", file=sys.stderr)
-    return 1
+    import asyncio
+    import sys
+
+    from missiond.dashboard import DEFAULT_ENDPOINT, run_dashboard
+    from planners.errors import InputError
+
+    if not sys.stdout.isatty():
+        raise InputError("dashboard: stdout is not a terminal; run it in a terminal (or tmux), "
+                         "or use 'missiond cmd status' for a one-shot view")
+    if args.duration is not None and args.duration <= 0:
+        raise InputError(f"--duration: must be > 0, got {args.duration}")
+    connect = args.connect or [DEFAULT_ENDPOINT]
+    return asyncio.run(
+        run_dashboard(args.id, connect, ground_key=args.ground_token, duration_s=args.duration)
+    )
