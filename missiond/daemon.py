@@ -78,34 +78,33 @@ class _PlanJob:
 
 @dataclass(slots=True)
 class LoopStats:
-    """Control-loop timing: periods between tick starts (s) and tick durations (s)."""
+    """Control-loop timing: (tick number, period between tick starts in s, tick duration in s)
+    for the last ``maxlen`` ticks (10 minutes at 20 Hz)."""
 
-    periods_s: collections.deque[float] = field(
-        default_factory=lambda: collections.deque(maxlen=4000)
-    )
-    durations_s: collections.deque[float] = field(
-        default_factory=lambda: collections.deque(maxlen=4000)
+    samples: collections.deque[tuple[int, float, float]] = field(
+        default_factory=lambda: collections.deque(maxlen=12000)
     )
     ticks: int = 0
     overruns: int = 0
     errors: int = 0
 
-    def summary(self, period_s: float) -> dict[str, Any]:
-        per = np.asarray(self.periods_s, dtype=np.float64)
-        dur = np.asarray(self.durations_s, dtype=np.float64)
+    def summary(self, period_s: float, since_tick: int = 0) -> dict[str, Any]:
+        """Percentiles over the retained ticks numbered above ``since_tick``."""
+        rows = [(p, d) for n, p, d in self.samples if n > since_tick]
         out: dict[str, Any] = {"ticks": self.ticks, "overruns": self.overruns,
-                               "errors": self.errors, "period_ms": period_s * 1e3}
-        if len(per):
+                               "errors": self.errors, "period_ms": period_s * 1e3,
+                               "since_tick": since_tick, "samples": len(rows)}
+        if rows:
+            arr = np.asarray(rows, dtype=np.float64)
+            per, dur = arr[:, 0], arr[:, 1]
             jitter = np.abs(per - period_s)
             out.update(
                 period_ms_p50=round(float(np.percentile(per, 50)) * 1e3, 3),
                 jitter_ms_p50=round(float(np.percentile(jitter, 50)) * 1e3, 3),
                 jitter_ms_p99=round(float(np.percentile(jitter, 99)) * 1e3, 3),
                 jitter_ms_max=round(float(jitter.max()) * 1e3, 3),
-                samples=len(per),
+                tick_ms_p99=round(float(np.percentile(dur, 99)) * 1e3, 3),
             )
-        if len(dur):
-            out["tick_ms_p99"] = round(float(np.percentile(dur, 99)) * 1e3, 3)
         return out
 
 
@@ -548,9 +547,6 @@ class Daemon:
         last_start: float | None = None
         while True:
             start = loop.time()
-            if last_start is not None:
-                self.stats.periods_s.append(start - last_start)
-            last_start = start
             try:
                 await self._tick()
                 self._consecutive_errors = 0
@@ -561,7 +557,9 @@ class Daemon:
                               self._consecutive_errors, exc)
             end = loop.time()
             self.stats.ticks += 1
-            self.stats.durations_s.append(end - start)
+            if last_start is not None:
+                self.stats.samples.append((self.stats.ticks, start - last_start, end - start))
+            last_start = start
             self._last_tick_end = end
             next_t += period
             if next_t < end:  # overrun: skip the missed ticks instead of bursting
@@ -741,7 +739,7 @@ class Daemon:
             "vehicle_phase": self.vehicle.phase().value if self.vehicle is not None else None,
         })
 
-    def status(self) -> dict[str, Any]:
+    def status(self, *, loop_since_tick: int = 0) -> dict[str, Any]:
         body = self.telemetry()
         m = self.mission
         body["mission"] = None if m is None else {
@@ -759,7 +757,7 @@ class Daemon:
         }
         body["has_mission"] = self.state.has_mission
         body["has_plan"] = self.state.has_plan
-        body["loop"] = self.stats.summary(self.control_period_s)
+        body["loop"] = self.stats.summary(self.control_period_s, loop_since_tick)
         body["telemetry_dropped"] = self.bus.dropped_telemetry
         body["journal_seq"] = self._progress_seq
         return _finite(body)
@@ -877,7 +875,7 @@ class Daemon:
             args = cmd.args()
         except ValueError as exc:
             return error(f"{verb}: {exc}")
-        allowed = {"status": (), "load": ("path", "yaml"), "plan": ("wait_s",),
+        allowed = {"status": ("loop_since_tick",), "load": ("path", "yaml"), "plan": ("wait_s",),
                    "start": (), "pause": (), "resume": (), "abort": (), "land": (),
                    "goto": ("target", "wait_s")}[verb]
         for k in args:
@@ -886,7 +884,11 @@ class Daemon:
                 return error(f"{verb}: unknown argument '{_short(str(k))}'; expected {what}")
         reason = f"{verb} command"
         if verb == "status":
-            return ok(**self.status())
+            since = args.get("loop_since_tick", 0)
+            if isinstance(since, bool) or not isinstance(since, int) or since < 0:
+                return error(f"status: loop_since_tick: expected a tick number >= 0, "
+                             f"got {_kind(since)}")
+            return ok(**self.status(loop_since_tick=since))
         if verb == "load":
             return await self._cmd_load(args)
         if verb == "plan":
