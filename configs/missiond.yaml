@@ -1,0 +1,72 @@
+# missiond daemon config: `missiond run --config configs/missiond.yaml`.
+# Every key is optional; the values shown are the embedded defaults unless marked "example".
+# Command-line flags override these: --id --listen --connect --state-dir --mission --autostart
+# --backend --vehicle-url --time-scale --rate.
+
+# <id> in every Zenoh key: missiond/<id>/telemetry, missiond/<id>/cmd/<verb>, ...
+id: uav
+
+vehicle:
+  # sim | fotokite | mavlink | mavsdk
+  backend: sim
+  # backend URL: fotokite tcp://host:port or serial:///dev/ttyACM0?baud=115200;
+  # mavlink udpin://0.0.0.0:14540 or udpout://host:port; mavsdk udpout://host:port
+  url: ""
+  connect_timeout_s: 10.0
+  takeoff_timeout_s: 30.0
+  land_timeout_s: 60.0
+  # passed to the backend: sim takes time_scale, seed, step_s and hal.sim.world.SimConfig
+  # fields; fotokite and mavlink take their settings dataclass fields
+  settings:
+    time_scale: 1.0
+    seed: 0
+
+zenoh:
+  # peer | client | router
+  mode: peer
+  listen: [tcp/127.0.0.1:7447]
+  connect: []
+  # a Zenoh json5/YAML config (e.g. configs/zenoh/daemon-mtls.json5); mode/listen/connect above
+  # are applied on top of it
+  config_file: ""
+  multicast_scouting: false
+  # link lease: a silent peer's liveliness token disappears after about this long
+  lease_ms: 2000
+
+telemetry:
+  rate_hz: 20.0
+
+control:
+  rate_hz: 20.0
+
+# "" -> $STATE_DIRECTORY (systemd StateDirectory=) or ~/.local/state/missiond
+state_dir: ""
+# mission loaded at start-up; "" -> the bundled studio mission
+mission: ""
+# relative paths in the load command resolve here ("" -> the daemon's working directory)
+missions_dir: ""
+# plan and fly the start-up mission without waiting for the start command
+autostart: false
+
+planner:
+  # null: each mission's own planner seed
+  seed: null
+  # plan and goto replies wait this long for the planner, then answer {"planning": true}
+  reply_wait_s: 5.0
+
+failsafe:
+  # a tether reading older than this is stale
+  stale_sensors_s: 0.5
+  # hold | land | warn, per cause
+  stale_sensors: hold
+  tether_over_length: land
+  tether_margin_m: 0.2
+  vehicle_link_lost: hold
+  ground_link_lost: hold
+  # the ground robot's liveliness token ({id} -> the vehicle id); its loss, after it has been
+  # seen once, is the ground_link_lost cause. "" -> not watched
+  ground_token: "groundrobot/{id}/alive"
+  # SIGTERM (systemctl stop): land then exit, or hold and exit (the journal resumes on restart)
+  on_sigterm: land
+  # after the last waypoint: land, or hold there waiting for goto
+  on_complete: land
