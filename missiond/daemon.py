@@ -306,6 +306,9 @@ class Daemon:
             case sm.Warn(text=text):
                 log.warning("mission: %s", text)
                 self._publish_event({"kind": "warning", "text": text})
+            case sm.Info(text=text):
+                log.info("mission: %s", text)
+                self._publish_event({"kind": "info", "text": text})
             case sm.Reject():
                 pass  # the command handler answers ok:false
             case sm.StartPlanning(purpose=purpose, target_m=target):

@@ -205,6 +205,13 @@ class Warn:
 
 
 @dataclass(frozen=True, slots=True)
+class Info:
+    """Publish a notice (no phase change, nothing wrong) on ``missiond/<id>/events``."""
+
+    text: str
+
+
+@dataclass(frozen=True, slots=True)
 class Reject:
     """The event is illegal in this state; the command gets ``ok: false`` with this text."""
 
@@ -250,8 +257,8 @@ class Land:
 
 
 Effect = (
-    Announce | Warn | Reject | StartPlanning | CancelPlanning | TakeOff | InstallPlan | FollowPlan
-    | Hold | Land
+    Announce | Warn | Info | Reject | StartPlanning | CancelPlanning | TakeOff | InstallPlan
+    | FollowPlan | Hold | Land
 )
 
 Step = tuple[MissionState, tuple[Effect, ...]]
@@ -281,7 +288,7 @@ def step(state: MissionState, event: Event) -> Step:  # noqa: C901 - one table, 
             if state.planning is not None:
                 return _reject(state, f"planning ({state.planning.value}) already running")
             new = replace(state, planning=PlanPurpose.MISSION)
-            return new, (StartPlanning(PlanPurpose.MISSION), Warn(f"planning started: {reason}"))
+            return new, (StartPlanning(PlanPurpose.MISSION), Info(f"planning started: {reason}"))
 
         case PlanSucceeded(purpose=purpose, detail=detail):
             if state.planning is not purpose:
@@ -345,7 +352,7 @@ def step(state: MissionState, event: Event) -> Step:  # noqa: C901 - one table, 
             new = replace(state, planning=PlanPurpose.GOTO)
             effects = (*cancel, Hold(), StartPlanning(PlanPurpose.GOTO, target))
             if p is Phase.PAUSED:
-                return new, (*effects, Warn(f"{reason}: replanning to {_fmt(target)}"))
+                return new, (*effects, Info(f"{reason}: replanning to {_fmt(target)}"))
             return _go(new, Phase.PAUSED, f"{reason}: replanning to {_fmt(target)}", effects)
 
         case MissionComplete(then_land=then_land, reason=reason):
@@ -371,7 +378,7 @@ def step(state: MissionState, event: Event) -> Step:  # noqa: C901 - one table, 
                 new = replace(state, planning=None)
                 return _go(new, Phase.ABORTING, reason, (*cancel, Hold(), Land()))
             if state.planning is not None:
-                return replace(state, planning=None), (CancelPlanning(), Warn("planning aborted"))
+                return replace(state, planning=None), (CancelPlanning(), Info("planning aborted"))
             return _reject(state, f"nothing to abort while {p.value}")
 
         case Landed(reason=reason):
@@ -409,7 +416,7 @@ def step(state: MissionState, event: Event) -> Step:  # noqa: C901 - one table, 
                 return state, ()
             new = replace(state, failsafe_causes=state.failsafe_causes - {cause})
             more = "; resume on command" if p is Phase.FAILSAFE and not new.failsafe_causes else ""
-            return new, (Warn(f"failsafe cleared: {_join(cause.value, detail)}{more}"),)
+            return new, (Info(f"failsafe cleared: {_join(cause.value, detail)}{more}"),)
 
         case Restored(phase=was, has_mission=has_mission, has_plan=has_plan, reason=reason):
             if p is not Phase.IDLE:
@@ -445,6 +452,6 @@ def _fmt(p: tuple[float, float, float]) -> str:
 
 __all__ = [
     "AIRBORNE", "ON_GROUND", "Announce", "CancelPlanning", "Effect", "Event", "FailsafeAction",
-    "FailsafeCause", "FollowPlan", "Hold", "InstallPlan", "Land", "MissionState", "Phase",
+    "Info", "FailsafeCause", "FollowPlan", "Hold", "InstallPlan", "Land", "MissionState", "Phase",
     "PlanPurpose", "Reject", "StartPlanning", "Step", "TakeOff", "Warn", "step",
 ]

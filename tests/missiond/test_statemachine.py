@@ -165,7 +165,7 @@ def test_failsafe_holds_until_cleared_then_resumes_only_on_command() -> None:
     assert s.phase is Phase.FAILSAFE
     s, out = sm.step(s, sm.FailsafeCleared(FC.GROUND_LINK_LOST))
     assert s.phase is Phase.FAILSAFE and not s.failsafe_causes
-    assert "resume on command" in out[0].text  # type: ignore[union-attr]
+    assert isinstance(out[0], sm.Info) and "resume on command" in out[0].text
     s, out = sm.step(s, sm.ResumeRequested())
     assert s.phase is Phase.EXECUTING and sm.FollowPlan() in out
 
