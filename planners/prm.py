@@ -12,6 +12,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
+import numba
 import numpy as np
 import numpy.typing as npt
 from scipy import sparse
@@ -19,7 +20,7 @@ from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
 
 from planners.grid import FloatArray, IntArray, OccupancyGrid
-from planners.raycast import segments_hit_voxels
+from planners.raycast import _walk_hits, segments_hit
 
 StopFlag = Callable[[], bool]
 
@@ -53,7 +54,7 @@ class GridMotionValidator:
         if self.fan_obstacles is not None and self.fan_origin_m is not None and ok.any():
             fo = self.fan_obstacles
             reel = np.broadcast_to(self.fan_origin_m, p.shape).copy()
-            blocked = segments_hit_voxels(
+            blocked = segments_hit(
                 fo.occupied, fo.origin_m, fo.resolution_m, np.ascontiguousarray(reel),
                 np.ascontiguousarray(p),
             )
@@ -64,7 +65,7 @@ class GridMotionValidator:
         a = np.ascontiguousarray(np.atleast_2d(a_m), dtype=np.float64)
         b = np.ascontiguousarray(np.atleast_2d(b_m), dtype=np.float64)
         g = self.cspace
-        ok = ~segments_hit_voxels(g.occupied, g.origin_m, g.resolution_m, a, b)
+        ok = ~segments_hit(g.occupied, g.origin_m, g.resolution_m, a, b)
         if self.fan_obstacles is not None and self.fan_origin_m is not None and ok.any():
             ok &= self._fan_clear(a, b)
         return np.asarray(ok)
@@ -73,18 +74,41 @@ class GridMotionValidator:
         assert self.fan_obstacles is not None and self.fan_origin_m is not None
         fo = self.fan_obstacles
         step = self.fan_step_m if self.fan_step_m > 0 else float(np.min(fo.resolution_m)) / 2
-        lengths = np.linalg.norm(b - a, axis=1)
-        counts = np.maximum(np.ceil(lengths / step).astype(np.int64), 1)
-        seg_of = np.repeat(np.arange(len(a)), counts + 1)
-        offsets = np.concatenate([np.arange(c + 1) / c for c in counts])
-        pts = a[seg_of] + (b[seg_of] - a[seg_of]) * offsets[:, None]
-        reel = np.ascontiguousarray(np.broadcast_to(self.fan_origin_m, pts.shape))
-        blocked = segments_hit_voxels(
-            fo.occupied, fo.origin_m, fo.resolution_m, reel, np.ascontiguousarray(pts)
-        )
-        bad = np.zeros(len(a), dtype=np.bool_)
-        np.logical_or.at(bad, seg_of, blocked)
-        return ~bad
+        reel = np.ascontiguousarray(self.fan_origin_m, dtype=np.float64)
+        return ~_fan_blocked(fo.occupied, fo.origin_m, fo.resolution_m, reel, a, b, step)
+
+
+@numba.njit(cache=True, parallel=True, nogil=True)
+def _fan_blocked(
+    occ: npt.NDArray[np.bool_],
+    origin: FloatArray,
+    res: FloatArray,
+    reel: FloatArray,
+    a: FloatArray,
+    b: FloatArray,
+    step_m: float,
+) -> npt.NDArray[np.bool_]:
+    """True where some point of motion a-b (both ends included, at most ``step_m`` apart)
+    is hidden from the reel (exact walk reel -> point)."""
+    n = a.shape[0]
+    out = np.zeros(n, dtype=np.bool_)
+    ur0 = (reel[0] - origin[0]) / res[0]
+    ur1 = (reel[1] - origin[1]) / res[1]
+    ur2 = (reel[2] - origin[2]) / res[2]
+    for s in numba.prange(n):
+        d0 = b[s, 0] - a[s, 0]
+        d1 = b[s, 1] - a[s, 1]
+        d2 = b[s, 2] - a[s, 2]
+        count = max(int(np.ceil(np.sqrt(d0 * d0 + d1 * d1 + d2 * d2) / step_m)), 1)
+        for q in range(count + 1):
+            f = q / count
+            u0 = (a[s, 0] + d0 * f - origin[0]) / res[0]
+            u1 = (a[s, 1] + d1 * f - origin[1]) / res[1]
+            u2 = (a[s, 2] + d2 * f - origin[2]) / res[2]
+            if _walk_hits(occ, ur0, ur1, ur2, u0, u1, u2):
+                out[s] = True
+                break
+    return out
 
 
 @dataclass(frozen=True, slots=True)
@@ -95,6 +119,139 @@ class Roadmap:
     edges: IntArray  # (m, 2), i < j
     graph: sparse.csr_matrix
     component: IntArray  # connected-component label per node
+    tree: cKDTree | None = None  # over nodes_m, for queries
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _gap(dc: int, offset: float, width: float) -> float:
+    """Distance along one axis from a point (``offset`` into its cell) to the cell ``dc``
+    cells away."""
+    if dc > 0:
+        return (dc - 1) * width + (width - offset)
+    if dc < 0:
+        return (-dc - 1) * width + offset
+    return 0.0
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _insert(bd: FloatArray, bj: IntArray, have: int, k: int, d: float, j: int) -> int:
+    """Insert (d, j) into the ascending best-k list; returns the new count."""
+    if have == k and d >= bd[k - 1]:
+        return have
+    q = have if have < k else k - 1
+    while q > 0 and bd[q - 1] > d:
+        bd[q] = bd[q - 1]
+        bj[q] = bj[q - 1]
+        q -= 1
+    bd[q] = d
+    bj[q] = j
+    return have + 1 if have < k else have
+
+
+@numba.njit(cache=True, nogil=True)
+def _knn_earlier(nodes: FloatArray, k: int) -> tuple[IntArray, FloatArray]:
+    """For every node i, its ``k`` nearest nodes among 0..i-1 (OMPL's PRM rule: a new
+    milestone connects to its k nearest earlier milestones), nearest first; rows are padded
+    with -1 / inf. Uniform-grid buckets searched ring by ring, cells farther than the current
+    k-th distance skipped; small i by brute force. Serial on purpose: ~3 ms at n = 10000, and
+    a parallel region on a busy 2-core machine can wait tens of ms for its second thread."""
+    n = nodes.shape[0]
+    nbr = np.full((n, k), -1, dtype=np.int64)
+    dist = np.full((n, k), np.inf)
+    if n < 2 or k < 1:
+        return nbr, dist
+    lo = np.empty(3)
+    hi = np.empty(3)
+    for ax in range(3):
+        lo[ax] = nodes[:, ax].min()
+        hi[ax] = nodes[:, ax].max()
+    ext = np.maximum(hi - lo, 1e-9)
+    side = (ext[0] * ext[1] * ext[2] / max(n / 2.0, 1.0)) ** (1.0 / 3.0)
+    g = np.empty(3, dtype=np.int64)
+    for ax in range(3):
+        g[ax] = max(1, min(int(ext[ax] / side), 1 << 10))
+    cell_w = ext / g
+    cell = np.empty((n, 3), dtype=np.int64)
+    cid = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        for ax in range(3):
+            c = int((nodes[i, ax] - lo[ax]) / cell_w[ax])
+            cell[i, ax] = min(max(c, 0), g[ax] - 1)
+        cid[i] = (cell[i, 0] * g[1] + cell[i, 1]) * g[2] + cell[i, 2]
+    n_cells = g[0] * g[1] * g[2]
+    start = np.zeros(n_cells + 1, dtype=np.int64)
+    for i in range(n):
+        start[cid[i] + 1] += 1
+    for c in range(n_cells):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    items = np.empty(n, dtype=np.int64)
+    for i in range(n):  # in index order, so each cell lists its nodes ascending
+        items[fill[cid[i]]] = i
+        fill[cid[i]] += 1
+    brute = 8 * k
+    gmax = max(g[0], max(g[1], g[2]))
+    for i in range(n):
+        bd = dist[i]
+        bj = nbr[i]
+        have = 0
+        px = nodes[i, 0]
+        py = nodes[i, 1]
+        pz = nodes[i, 2]
+        if i <= brute:
+            for j in range(i):
+                ex = nodes[j, 0] - px
+                ey = nodes[j, 1] - py
+                ez = nodes[j, 2] - pz
+                have = _insert(bd, bj, have, k, ex * ex + ey * ey + ez * ez, j)
+        else:
+            cx = cell[i, 0]
+            cy = cell[i, 1]
+            cz = cell[i, 2]
+            # offsets of p inside its cell, for the distance to cells and to ring borders
+            ox = px - (lo[0] + cx * cell_w[0])
+            oy = py - (lo[1] + cy * cell_w[1])
+            oz = pz - (lo[2] + cz * cell_w[2])
+            for r in range(gmax + 1):
+                for ix in range(max(cx - r, 0), min(cx + r, g[0] - 1) + 1):
+                    gx = _gap(ix - cx, ox, cell_w[0])
+                    for iy in range(max(cy - r, 0), min(cy + r, g[1] - 1) + 1):
+                        gy = _gap(iy - cy, oy, cell_w[1])
+                        if have == k and gx * gx + gy * gy >= bd[k - 1]:
+                            continue
+                        edge = abs(ix - cx) == r or abs(iy - cy) == r
+                        step = 1 if (edge or r == 0) else 2 * r
+                        for iz in range(cz - r, cz + r + 1, step):
+                            if iz < 0 or iz >= g[2]:
+                                continue
+                            gz = _gap(iz - cz, oz, cell_w[2])
+                            if have == k and gx * gx + gy * gy + gz * gz >= bd[k - 1]:
+                                continue
+                            cc = (ix * g[1] + iy) * g[2] + iz
+                            for m in range(start[cc], start[cc + 1]):
+                                j = items[m]
+                                if j >= i:
+                                    break
+                                ex = nodes[j, 0] - px
+                                ey = nodes[j, 1] - py
+                                ez = nodes[j, 2] - pz
+                                have = _insert(bd, bj, have, k, ex * ex + ey * ey + ez * ez, j)
+                # every cell outside the ring's cube is at least this far from p
+                reach = min(
+                    min(ox + r * cell_w[0], (r + 1) * cell_w[0] - ox),
+                    min(oy + r * cell_w[1], (r + 1) * cell_w[1] - oy),
+                    min(oz + r * cell_w[2], (r + 1) * cell_w[2] - oz),
+                )
+                if have == k and bd[k - 1] <= reach * reach:
+                    break
+        for q in range(have):
+            bd[q] = np.sqrt(bd[q])
+    return nbr, dist
+
+
+def knn_earlier(nodes_m: FloatArray, k: int) -> tuple[IntArray, FloatArray]:
+    """Public face of ``_knn_earlier``: (n, k) neighbour indices (-1 padded) and distances."""
+    return _knn_earlier(np.ascontiguousarray(nodes_m, dtype=np.float64), int(k))
 
 
 def sample_states(
@@ -133,27 +290,33 @@ def build_roadmap(
     k_nearest: int = 10,
     extra_nodes_m: FloatArray | None = None,
 ) -> Roadmap:
-    """Sample ``samples`` valid states, connect each to its ``k_nearest`` neighbours with valid
-    straight motions (validated in one batch), and label connected components."""
+    """Sample ``samples`` valid states and connect each, in sampling order, to its
+    ``k_nearest`` nearest earlier nodes with a valid straight motion (OMPL's PRM connection
+    rule, Kavraki et al. 1996), validating all candidate motions in one batch; label the
+    connected components. ``extra_nodes_m`` come first (indices 0..)."""
     nodes = sample_states(validator, lower_m, upper_m, samples, rng)
     if extra_nodes_m is not None and len(extra_nodes_m):
         nodes = np.concatenate([np.asarray(extra_nodes_m, dtype=np.float64), nodes])
+    nodes = np.ascontiguousarray(nodes, dtype=np.float64)
     n = len(nodes)
     if n < 2:
         edges = np.empty((0, 2), dtype=np.int64)
         graph = sparse.csr_matrix((n, n))
         return Roadmap(nodes, edges, graph, np.arange(n, dtype=np.int64))
-    k = min(k_nearest + 1, n)
-    _, nbr = cKDTree(nodes).query(nodes, k=k)
-    i = np.repeat(np.arange(n), k - 1)
-    j = nbr[:, 1:].ravel()
-    pairs = np.stack([np.minimum(i, j), np.maximum(i, j)], axis=1)
-    pairs = np.unique(pairs[pairs[:, 0] != pairs[:, 1]], axis=0)
-    ok = validator.motions_valid(nodes[pairs[:, 0]], nodes[pairs[:, 1]])
-    edges = pairs[ok].astype(np.int64)
-    graph = _graph(nodes, edges, n)
+    nbr, dist = _knn_earlier(nodes, int(k_nearest))
+    rows, cols = np.nonzero(nbr >= 0)
+    j = nbr[rows, cols]
+    w = dist[rows, cols]
+    ok = validator.motions_valid(nodes[j], nodes[rows])
+    edges = np.stack([j[ok], rows[ok]], axis=1).astype(np.int64)
+    graph = _graph_weighted(edges, np.maximum(w[ok], 1e-12), n)
     _, labels = csgraph.connected_components(graph, directed=False)
-    return Roadmap(nodes, edges, graph, labels.astype(np.int64))
+    return Roadmap(nodes, edges, graph, labels.astype(np.int64), cKDTree(nodes))
+
+
+def _graph_weighted(edges: IntArray, w: FloatArray, n: int) -> sparse.csr_matrix:
+    # csgraph treats explicit zeros as missing edges, hence the 1e-12 floor of the caller
+    return sparse.csr_matrix((w, (edges[:, 0], edges[:, 1])), shape=(n, n))
 
 
 def _graph(nodes: FloatArray, edges: IntArray, n: int) -> sparse.csr_matrix:
@@ -169,7 +332,8 @@ def connect_point(
     if len(roadmap.nodes_m) == 0:
         return np.empty(0, dtype=np.int64), np.empty(0)
     k = min(max(k_nearest, 1) * 3, len(roadmap.nodes_m))
-    dist, idx = cKDTree(roadmap.nodes_m).query(point_m, k=k)
+    tree = roadmap.tree if roadmap.tree is not None else cKDTree(roadmap.nodes_m)
+    dist, idx = tree.query(point_m, k=k)
     idx = np.atleast_1d(idx).astype(np.int64)
     dist = np.atleast_1d(dist)
     a = np.broadcast_to(point_m, (len(idx), 3))

@@ -1,10 +1,11 @@
 """Exact segment-vs-grid collision (Amanatides-Woo 1987 voxel traversal) and the paper's
 reachable-space reduction by ray casting from the tether reel.
 
-Collision semantics: a segment collides when it passes through the *interior* of an occupied
-voxel or leaves the grid. Touching a face, edge or corner is allowed (the tether may rest on an
-obstacle surface). The check is symmetric by construction: both endpoint orders walk the same
-canonical direction.
+Collision semantics: a segment collides when it passes through the *interior* of the
+obstacles (the union of occupied voxels) or leaves the grid: through an occupied voxel's
+interior, or along a face shared by two occupied voxels (an edge shared by four). Touching the
+obstacles' surface (a face, edge or corner) is allowed (the tether may rest on it). The check
+is symmetric by construction: both endpoint orders walk the same canonical direction.
 """
 
 from __future__ import annotations
@@ -21,6 +22,43 @@ from planners.grid import BoolArray, FloatArray, OccupancyGrid
 _T_EPS = 1e-12
 # Voxel-coordinate distance to a boundary plane below which a point lies on the plane.
 _PLANE_EPS = 1e-9
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _first_crossing(u: float, d: float) -> tuple[float, float]:
+    """Segment parameter of the first voxel boundary crossed from u along d, and the step."""
+    if d > 0.0:
+        return (np.floor(u) + 1.0 - u) / d, 1.0 / d
+    if d < 0.0:
+        return (np.ceil(u) - 1.0 - u) / d, -1.0 / d
+    return np.inf, np.inf
+
+
+@numba.njit(cache=True, nogil=True)
+def _inside_solid(occ: BoolArray, m0: float, m1: float, m2: float) -> bool:
+    """True when every voxel around a point lying on voxel boundary planes is an occupied
+    voxel of the grid (2 voxels on a face, 4 on an edge, 8 at a corner)."""
+    n0, n1, n2 = occ.shape
+    r0 = np.round(m0)
+    r1 = np.round(m1)
+    r2 = np.round(m2)
+    p0 = abs(m0 - r0) < _PLANE_EPS
+    p1 = abs(m1 - r1) < _PLANE_EPS
+    p2 = abs(m2 - r2) < _PLANE_EPS
+    i0 = int(r0) - 1 if p0 else int(np.floor(m0))
+    j0 = int(r1) - 1 if p1 else int(np.floor(m1))
+    k0 = int(r2) - 1 if p2 else int(np.floor(m2))
+    i1 = i0 + 1 if p0 else i0
+    j1 = j0 + 1 if p1 else j0
+    k1 = k0 + 1 if p2 else k0
+    if i0 < 0 or j0 < 0 or k0 < 0 or i1 >= n0 or j1 >= n1 or k1 >= n2:
+        return False
+    for i in range(i0, i1 + 1):
+        for j in range(j0, j1 + 1):
+            for k in range(k0, k1 + 1):
+                if not occ[i, j, k]:
+                    return False
+    return True
 
 
 @numba.njit(cache=True, nogil=True)
@@ -45,30 +83,21 @@ def _walk_hits(
         ua1, ub1 = ub1, ua1
         ua2, ub2 = ub2, ua2
     n0, n1, n2 = occ.shape
-    u = (ua0, ua1, ua2)
-    d = (ub0 - ua0, ub1 - ua1, ub2 - ua2)
-    t_next = np.empty(3)
-    t_delta = np.empty(3)
-    for ax in range(3):
-        if d[ax] > 0.0:
-            nb = np.floor(u[ax]) + 1.0
-            t_next[ax] = (nb - u[ax]) / d[ax]
-            t_delta[ax] = 1.0 / d[ax]
-        elif d[ax] < 0.0:
-            nb = np.ceil(u[ax]) - 1.0
-            t_next[ax] = (nb - u[ax]) / d[ax]
-            t_delta[ax] = -1.0 / d[ax]
-        else:
-            t_next[ax] = np.inf
-            t_delta[ax] = np.inf
+    d0 = ub0 - ua0
+    d1 = ub1 - ua1
+    d2 = ub2 - ua2
+    # scalars rather than small arrays: no heap allocation per walk (same arithmetic)
+    tn0, td0 = _first_crossing(ua0, d0)
+    tn1, td1 = _first_crossing(ua1, d1)
+    tn2, td2 = _first_crossing(ua2, d2)
     t = 0.0
     while t < 1.0:
-        t1 = min(t_next[0], t_next[1], t_next[2], 1.0)
+        t1 = min(tn0, tn1, tn2, 1.0)
         if t1 - t > _T_EPS:
             tm = 0.5 * (t + t1)
-            m0 = ua0 + d[0] * tm
-            m1 = ua1 + d[1] * tm
-            m2 = ua2 + d[2] * tm
+            m0 = ua0 + d0 * tm
+            m1 = ua1 + d1 * tm
+            m2 = ua2 + d2 * tm
             on_plane = (
                 abs(m0 - np.round(m0)) < _PLANE_EPS
                 or abs(m1 - np.round(m1)) < _PLANE_EPS
@@ -88,10 +117,17 @@ def _walk_hits(
                     return True
                 if m0 > n0 + _PLANE_EPS or m1 > n1 + _PLANE_EPS or m2 > n2 + _PLANE_EPS:
                     return True
+                # ... but a face shared by two occupied voxels (an edge shared by four) lies
+                # inside the obstacle: sliding along it crosses the obstacle's interior
+                if _inside_solid(occ, m0, m1, m2):
+                    return True
         t = t1
-        for ax in range(3):
-            while t_next[ax] <= t1 + _T_EPS:
-                t_next[ax] += t_delta[ax]
+        while tn0 <= t1 + _T_EPS:
+            tn0 += td0
+        while tn1 <= t1 + _T_EPS:
+            tn1 += td1
+        while tn2 <= t1 + _T_EPS:
+            tn2 += td2
     return False
 
 
@@ -119,6 +155,31 @@ def segments_hit_voxels(
     return out
 
 
+@numba.njit(cache=True, nogil=True)
+def _segments_hit_serial(
+    occ: BoolArray, origin: FloatArray, res: FloatArray, a: FloatArray, b: FloatArray
+) -> BoolArray:
+    n = a.shape[0]
+    out = np.empty(n, dtype=np.bool_)
+    for s in range(n):
+        out[s] = segment_hits_voxels(occ, origin, res, a[s], b[s])
+    return out
+
+
+# Below this many segments one thread is as fast as two: a parallel region costs ~10 us and,
+# on a busy 2-core machine, can wait milliseconds for its second thread.
+PARALLEL_MIN_SEGMENTS = 20_000
+
+
+def segments_hit(
+    occ: BoolArray, origin: FloatArray, res: FloatArray, a: FloatArray, b: FloatArray
+) -> BoolArray:
+    """``segments_hit_voxels``, run on one thread for small batches."""
+    if a.shape[0] < PARALLEL_MIN_SEGMENTS:
+        return _segments_hit_serial(occ, origin, res, a, b)
+    return segments_hit_voxels(occ, origin, res, a, b)
+
+
 def segment_is_free(grid: OccupancyGrid, a_m: npt.ArrayLike, b_m: npt.ArrayLike) -> bool:
     """True when the straight segment a-b crosses no occupied voxel interior."""
     a = np.ascontiguousarray(a_m, dtype=np.float64)
@@ -135,7 +196,7 @@ def segments_are_free(
     a, b = np.broadcast_arrays(a, b)
     a = np.ascontiguousarray(a)
     b = np.ascontiguousarray(b)
-    return ~segments_hit_voxels(grid.occupied, grid.origin_m, grid.resolution_m, a, b)
+    return ~segments_hit(grid.occupied, grid.origin_m, grid.resolution_m, a, b)
 
 
 # ---------------------------------------------------------------- reachability
