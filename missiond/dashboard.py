@@ -226,7 +226,9 @@ def _header(snap: Snapshot) -> Text:
     tel = snap.telemetry or {}
     tt = _num(tel.get("t"))
     if tt is not None:
-        t.append(f"   t {tt:.1f} s", style="dim")
+        # the daemon stamps wall-clock seconds; a small value is a relative (sim) clock
+        shown = time.strftime("%H:%M:%S", time.localtime(tt)) if tt > 1e9 else f"t {tt:.1f} s"
+        t.append(f"   {shown}", style="dim")
     return t
 
 
@@ -364,7 +366,7 @@ def _cross_track(snap: Snapshot, tel: Mapping[str, Any]) -> Text:
 
 def _dot(alive: bool | None) -> tuple[str, str]:
     if alive is None:
-        return "? unknown", "yellow"
+        return "? not seen", "yellow"
     return ("● alive", "green") if alive else ("✗ lost", "bold red")
 
 
@@ -468,6 +470,8 @@ def describe_event(ev: Mapping[str, Any]) -> Text:
         if reason:
             t.append(f": {reason}")
         return t
+    if kind == "contact" and ev.get("action"):
+        kind = f"contact {ev['action']}"
     style = "bold red" if kind in ("error", "failsafe") or "lost" in str(reason) else (
         "yellow" if kind in ("warning", "warn") else "")
     t.append(f"{kind}: ", style=style or "dim")
