@@ -413,7 +413,10 @@ class Client:
                 body: dict[str, Any] = json.loads(r.ok.payload.to_bytes())
                 return body
             if r.err is not None:
-                return error(f"zenoh error reply: {r.err.payload.to_string()}")
+                text = r.err.payload.to_string()
+                if text == "Timeout":  # zenoh's own answer when the query deadline passes
+                    break
+                return error(f"zenoh error reply: {text}")
         raise TimeoutError(f"{cmd_key(self.vid, verb)}: no reply within {timeout_s:g} s; "
                            "is missiond running with this id and endpoint?")
 

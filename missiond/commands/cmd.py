@@ -86,13 +86,17 @@ def run(args: argparse.Namespace) -> int:
     with Client(args.vehicle_id, connect=connect) as client:
         if args.verb in STREAMS:
             return _follow(client, args.verb, args.count, args.timeout)
+        timeout_s = args.timeout
         if args.raw:
             payload: str | None = " ".join(args.args) if args.args else None
         else:
             body = build_payload(args.verb, args.args)
             payload = json.dumps(body) if body is not None else None
+            wait = (body or {}).get("wait_s")
+            if isinstance(wait, int | float) and not isinstance(wait, bool):
+                timeout_s = max(timeout_s, float(wait) + 5.0)  # the reply waits for the planner
         try:
-            reply = client.raw(args.verb, payload, timeout_s=args.timeout)
+            reply = client.raw(args.verb, payload, timeout_s=timeout_s)
         except TimeoutError as exc:
             print(f"missiond cmd: {exc}", file=sys.stderr)
             return 3
