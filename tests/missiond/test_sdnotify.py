@@ -82,3 +82,33 @@ def test_watchdog_period_is_half_of_watchdog_usec_for_this_process_only() -> Non
     assert watchdog_period_s({"WATCHDOG_USEC": "400000", "WATCHDOG_PID": "1"}) is None
     assert watchdog_period_s({}) is None
     assert watchdog_period_s({"WATCHDOG_USEC": "soon"}) is None
+
+
+def test_daemon_sends_ready_status_watchdog_and_stopping_to_a_real_socket(
+    tmp_path: Path, daemon,  # type: ignore[no-untyped-def]
+) -> None:
+    path = str(tmp_path / "notify.sock")
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    sock.bind(path)
+    sock.settimeout(20.0)
+    try:
+        d = daemon(env={"NOTIFY_SOCKET": path, "WATCHDOG_USEC": "400000"})
+        got: list[list[str]] = []
+
+        def until(pred) -> list[str]:  # type: ignore[no-untyped-def]
+            while True:  # each recv has the socket's 20 s deadline
+                fields = recv(sock)
+                got.append(fields)
+                if pred(fields):
+                    return fields
+
+        ready = until(lambda f: "READY=1" in f)
+        assert f"MAINPID={d.proc.pid}" in ready
+        assert any(f.startswith("STATUS=loaded") for f in ready)
+        for _ in range(3):  # every 0.2 s (half of WATCHDOG_USEC) while the loop is healthy
+            until(lambda f: f == ["WATCHDOG=1"])
+        assert d.terminate(30.0) == 0
+        stopping = until(lambda f: "STOPPING=1" in f)
+        assert any(f.startswith("STATUS=stopping") for f in stopping)
+    finally:
+        sock.close()

@@ -1,0 +1,85 @@
+"""The daemon config (Zenoh section and the rest): defaults, the example file, overrides,
+and errors that name file:line: field."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from missiond.bus import daemon_session_config
+from missiond.config import (
+    DEFAULT_LISTEN,
+    ConfigError,
+    DaemonConfig,
+    load_config,
+    parse_config,
+    with_overrides,
+)
+from missiond.statemachine import FailsafeAction
+
+EXAMPLE = Path(__file__).resolve().parents[2] / "configs" / "missiond.yaml"
+
+
+def test_example_config_spells_out_the_embedded_defaults() -> None:
+    cfg = load_config(str(EXAMPLE))
+    d = DaemonConfig()
+    assert cfg.id == d.id == "uav"
+    assert cfg.zenoh == d.zenoh and cfg.zenoh.listen == (DEFAULT_LISTEN,)
+    assert cfg.failsafe == d.failsafe
+    assert cfg.telemetry_rate_hz == d.telemetry_rate_hz == 20.0
+    assert cfg.vehicle.backend == "sim"
+
+
+def test_command_line_overrides_win() -> None:
+    cfg = with_overrides(DaemonConfig(), vehicle_id="uav2", listen=["tcp/127.0.0.1:9000"],
+                         connect=["tcp/10.0.0.2:7447"], state_dir="/tmp/s", autostart=True,
+                         sim_time_scale=4.0, telemetry_rate_hz=50.0)
+    assert cfg.id == "uav2" and cfg.zenoh.listen == ("tcp/127.0.0.1:9000",)
+    assert cfg.zenoh.connect == ("tcp/10.0.0.2:7447",)
+    assert cfg.autostart and cfg.state_dir == "/tmp/s" and cfg.telemetry_rate_hz == 50.0
+    assert cfg.vehicle.settings["time_scale"] == 4.0
+    assert cfg.ground_token_key == "groundrobot/uav2/alive"
+
+
+@pytest.mark.parametrize(
+    ("text", "words"),
+    [
+        ("vehicle:\n  backend: mavlnk\n", ":2: vehicle.backend: unknown backend 'mavlnk'"),
+        ("zenoh:\n  mode: mesh\n", ":2: zenoh.mode: unknown value 'mesh'"),
+        ("zenoh:\n  listen: [7447]\n", ":2: zenoh.listen: expected Zenoh endpoints"),
+        ("telemetry:\n  rate_hz: 0\n", ":2: telemetry.rate_hz: must be > 0"),
+        ("failsafe:\n  on_sigterm: warn\n", ":2: failsafe.on_sigterm: unknown value 'warn'"),
+        ("id: UAV One\n", ":1: id: 'UAV One' is not a key chunk"),
+        ("telemtry: {}\n", ":1: telemtry: unknown key"),
+        ("id: [\n", "YAML syntax error"),
+    ],
+)
+def test_bad_config_names_file_line_and_field(text: str, words: str) -> None:
+    with pytest.raises(ConfigError) as info:
+        parse_config(text, "site.yaml")
+    assert str(info.value).startswith("site.yaml")
+    assert words in str(info.value)
+
+
+def test_bad_overrides_are_config_errors() -> None:
+    with pytest.raises(ConfigError, match="--backend: unknown backend 'px5'"):
+        with_overrides(DaemonConfig(), backend="px5")
+    with pytest.raises(ConfigError, match="--listen"):
+        with_overrides(DaemonConfig(), listen=["7447"])
+    with pytest.raises(ConfigError, match="--id"):
+        with_overrides(DaemonConfig(), vehicle_id="a/b")
+
+
+def test_missing_config_file_is_a_config_error(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="no such config file"):
+        load_config(str(tmp_path / "none.yaml"))
+
+
+def test_failsafe_actions_and_zenoh_session_config() -> None:
+    cfg = parse_config("failsafe:\n  ground_link_lost: land\nzenoh:\n  lease_ms: 1500\n", "x")
+    assert cfg.failsafe.ground_link_lost is FailsafeAction.LAND
+    z = daemon_session_config(cfg.zenoh)
+    assert z.get_json("scouting/multicast/enabled") == "false"
+    assert z.get_json("transport/link/tx/lease") == "1500"
+    assert '"tcp/127.0.0.1:7447"' in z.get_json("listen/endpoints")
