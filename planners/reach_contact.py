@@ -10,18 +10,20 @@ Distance approximation, and its error
 -------------------------------------
 * Voxels whose centre the reel sees along a straight segment (the exact voxel walk of
   ``planners.raycast``) get the exact Euclidean distance.
-* Every other free voxel gets a 26-neighbour Dijkstra distance through free voxels, seeded with
-  those exact distances (multi-source from the visible voxels). Each 26-neighbour move joins two
-  free voxel centres and at most touches the edges or corners of others, so every distance is
-  the length of a real obstacle-free tether polyline: the estimate is never shorter than the
-  true geodesic ``g`` (the model never claims a voxel the tether cannot reach).
+* Every other free voxel gets its shortest-path distance in the 26-neighbour graph of free
+  voxels, seeded with those exact distances (multi-source from the visible voxels); computed
+  exactly by fast sweeping plus a checked repair (``geodesic_sweeps``). Each 26-neighbour
+  move joins two free voxel centres and at most touches the edges or corners of others, so
+  every distance is the length of a real obstacle-free tether polyline: the estimate is never
+  shorter than the true geodesic ``g`` (the model never claims a voxel the tether cannot
+  reach).
 * It is longer by at most the 26-neighbour metric's worst ratio, 1.1281 (direction
   (0.887, 0.367, 0.282)), on the part of the tether beyond its first wrap, plus about one voxel
   diagonal per wrap where the grid path cannot hug the obstacle edge:
   ``g <= estimate <= |reel - b1| + 1.1281 (g - |reel - b1|) + wraps * |resolution|``, with ``b1``
   the first wrap point. For the studio (3.3 m room, 8 m tether) the margin is never approached.
-All loops are numba (the visibility kernel runs in parallel; Dijkstra is a binary heap over
-flat indices), with no Python per voxel: grids of 16 M voxels are fine.
+All loops are numba (the visibility kernel runs in parallel; the shortest paths use fast
+sweeping to an exactly checked fixpoint), with no Python per voxel: grids of 16 M voxels are fine.
 """
 
 from __future__ import annotations
@@ -39,123 +41,168 @@ from planners.raycast import straight_reachable
 NEIGHBOUR_METRIC_RATIO = 1.1281
 
 
-@numba.njit(cache=True, nogil=True)
-def _heap_push(
-    keys: FloatArray, vals: IntArray, size: int, key: float, val: int
-) -> int:
-    i = size
-    keys[i] = key
-    vals[i] = val
-    while i > 0:
-        parent = (i - 1) >> 1
-        if keys[parent] <= keys[i]:
-            break
-        keys[parent], keys[i] = keys[i], keys[parent]
-        vals[parent], vals[i] = vals[i], vals[parent]
-        i = parent
-    return size + 1
+def _offsets(res: FloatArray, shape: tuple[int, int, int]) -> tuple[IntArray, FloatArray]:
+    """Flat offsets (in a grid padded by one voxel) and lengths of the 26 neighbour moves,
+    ordered so that for sweep direction index s the first 13 of row s are 'behind'."""
+    s2 = shape[2] + 2
+    s12 = (shape[1] + 2) * s2
+    offs = np.empty((8, 13), dtype=np.int64)
+    wts = np.empty((8, 13))
+    for s, (sx, sy, sz) in enumerate(_DIRS):
+        m = 0
+        for a in (-1, 0, 1):
+            for b in (-1, 0, 1):
+                for c in (-1, 0, 1):
+                    if a == -sx or (a == 0 and (b == -sy or (b == 0 and c == -sz))):
+                        offs[s, m] = a * s12 + b * s2 + c
+                        wts[s, m] = float(np.linalg.norm(np.asarray((a, b, c)) * res))
+                        m += 1
+    return offs, wts
+
+
+_DIRS = [(sx, sy, sz) for sx in (1, -1) for sy in (1, -1) for sz in (1, -1)]
 
 
 @numba.njit(cache=True, nogil=True)
-def _heap_pop(keys: FloatArray, vals: IntArray, size: int) -> int:
-    size -= 1
-    keys[0] = keys[size]
-    vals[0] = vals[size]
-    i = 0
-    while True:
-        left = 2 * i + 1
-        if left >= size:
-            break
-        child = left
-        if left + 1 < size and keys[left + 1] < keys[left]:
-            child = left + 1
-        if keys[i] <= keys[child]:
-            break
-        keys[child], keys[i] = keys[i], keys[child]
-        vals[child], vals[i] = vals[i], vals[child]
-        i = child
-    return size
-
-
-@numba.njit(cache=True, nogil=True)
-def geodesic_from_seeds(
-    free: BoolArray, dist: FloatArray, res: FloatArray, max_length_m: float
-) -> FloatArray:
-    """26-neighbour Dijkstra through ``free`` voxels from every voxel with a finite ``dist``
-    (updated in place and returned); nodes beyond ``max_length_m`` are not expanded."""
-    n0, n1, n2 = free.shape
-    s12 = n1 * n2
-    flat = dist.ravel()
-    ffree = free.ravel()
-    offs = np.empty((26, 3), dtype=np.int64)
-    wts = np.empty(26)
-    m = 0
-    for di in range(-1, 2):
-        for dj in range(-1, 2):
-            for dk in range(-1, 2):
-                if di == 0 and dj == 0 and dk == 0:
+def _sweep(
+    flat: FloatArray, todo: BoolArray, shape: IntArray, offs: IntArray, wts: FloatArray,
+    sx: int, sy: int, sz: int,
+) -> bool:
+    """One Gauss-Seidel raster sweep in direction (sx, sy, sz) over a grid padded by one
+    voxel of inf (no bounds checks): each ``todo`` voxel takes the best of its 13 neighbours
+    already visited in this sweep. True when anything changed."""
+    n0, n1, n2 = shape[0], shape[1], shape[2]
+    s2 = n2 + 2
+    s12 = (n1 + 2) * s2
+    changed = False
+    for ii in range(n0):
+        i = 1 + (ii if sx > 0 else n0 - 1 - ii)
+        for jj in range(n1):
+            j = 1 + (jj if sy > 0 else n1 - 1 - jj)
+            base = i * s12 + j * s2
+            for kk in range(n2):
+                v = base + 1 + (kk if sz > 0 else n2 - 1 - kk)
+                if not todo[v]:
                     continue
-                offs[m, 0] = di
-                offs[m, 1] = dj
-                offs[m, 2] = dk
-                wts[m] = np.sqrt((di * res[0]) ** 2 + (dj * res[1]) ** 2 + (dk * res[2]) ** 2)
-                m += 1
-    # seeds: finite voxels next to a free voxel that is still unreached
-    cap = 1024
-    keys = np.empty(cap)
-    vals = np.empty(cap, dtype=np.int64)
-    size = 0
-    for v in range(flat.size):
+                best = flat[v]
+                for e in range(13):
+                    cand = flat[v + offs[e]] + wts[e]
+                    if cand < best:
+                        best = cand
+                if best < flat[v]:
+                    flat[v] = best
+                    changed = True
+    return changed
+
+
+@numba.njit(cache=True, parallel=True)
+def _violators(
+    flat: FloatArray, todo: BoolArray, shape: IntArray, offs: IntArray, wts: FloatArray
+) -> IntArray:
+    """Flat indices of ``todo`` voxels a neighbour still improves (Bellman's equations
+    violated); ``offs``/``wts`` rows 0 and 7 together hold all 26 moves."""
+    n0, n1, n2 = shape[0], shape[1], shape[2]
+    s2 = n2 + 2
+    s12 = (n1 + 2) * s2
+    counts = np.zeros(n0, dtype=np.int64)
+    for phase in range(2):
+        if phase == 1:
+            starts = np.zeros(n0 + 1, dtype=np.int64)
+            starts[1:] = np.cumsum(counts)
+            out = np.empty(starts[n0], dtype=np.int64)
+        for ii in numba.prange(n0):
+            i = ii + 1
+            m = 0
+            for j in range(1, n1 + 1):
+                base = i * s12 + j * s2
+                for k in range(1, n2 + 1):
+                    v = base + k
+                    if not todo[v]:
+                        continue
+                    d = flat[v] - 1e-12
+                    bad = False
+                    for r in (0, 7):
+                        for e in range(13):
+                            if flat[v + offs[r, e]] + wts[r, e] < d:
+                                bad = True
+                    if bad:
+                        if phase == 1:
+                            out[starts[ii] + m] = v
+                        m += 1
+            counts[ii] = m
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _repair(
+    flat: FloatArray, todo: BoolArray, offs: IntArray, wts: FloatArray, seeds: IntArray
+) -> int:
+    """Label-correcting shortest paths (FIFO Bellman-Ford) from the violating voxels until
+    no neighbour improves any voxel. Returns the number of voxel updates."""
+    size = flat.size
+    queued = np.zeros(size, dtype=np.bool_)
+    cap = max(1024, 4 * seeds.size)
+    queue = np.empty(cap, dtype=np.int64)
+    head = 0
+    count = 0
+    for v in seeds:
+        queue[count % cap] = v
+        count += 1
+        queued[v] = True
+    updates = 0
+    while head < count:
+        v = queue[head % cap]
+        head += 1
+        queued[v] = False
+        best = flat[v]
+        for r in (0, 7):
+            for e in range(13):
+                cand = flat[v + offs[r, e]] + wts[r, e]
+                if cand < best:
+                    best = cand
+        if best < flat[v]:
+            flat[v] = best
+            updates += 1
         d = flat[v]
-        if not np.isfinite(d) or d > max_length_m:
-            continue
-        i = v // s12
-        j = (v // n2) % n1
-        k = v % n2
-        border = False
-        for e in range(26):
-            a = i + offs[e, 0]
-            b = j + offs[e, 1]
-            c = k + offs[e, 2]
-            if a < 0 or b < 0 or c < 0 or a >= n0 or b >= n1 or c >= n2:
-                continue
-            u = a * s12 + b * n2 + c
-            if ffree[u] and not np.isfinite(flat[u]):
-                border = True
-                break
-        if border:
-            if size == cap:
-                cap *= 2
-                keys = np.concatenate((keys, np.empty(cap - keys.size)))
-                vals = np.concatenate((vals, np.empty(cap - vals.size, dtype=np.int64)))
-            size = _heap_push(keys, vals, size, d, v)
-    while size > 0:
-        d = keys[0]
-        v = vals[0]
-        size = _heap_pop(keys, vals, size)
-        if d > flat[v]:
-            continue  # stale entry
-        i = v // s12
-        j = (v // n2) % n1
-        k = v % n2
-        for e in range(26):
-            a = i + offs[e, 0]
-            b = j + offs[e, 1]
-            c = k + offs[e, 2]
-            if a < 0 or b < 0 or c < 0 or a >= n0 or b >= n1 or c >= n2:
-                continue
-            u = a * s12 + b * n2 + c
-            if not ffree[u]:
-                continue
-            nd = d + wts[e]
-            if nd < flat[u] and nd <= max_length_m:
-                flat[u] = nd
-                if size == cap:
-                    cap *= 2
-                    keys = np.concatenate((keys, np.empty(cap - keys.size)))
-                    vals = np.concatenate((vals, np.empty(cap - vals.size, dtype=np.int64)))
-                size = _heap_push(keys, vals, size, nd, u)
-    return dist
+        for r in (0, 7):
+            for e in range(13):
+                u = v + offs[r, e]
+                if todo[u] and d + wts[r, e] < flat[u] - 1e-12 and not queued[u]:
+                    if count - head == cap:  # full: grow, keeping FIFO order
+                        bigger = np.empty(2 * cap, dtype=np.int64)
+                        for q in range(head, count):
+                            bigger[q - head] = queue[q % cap]
+                        count -= head
+                        head = 0
+                        queue = bigger
+                        cap *= 2
+                    queue[count % cap] = u
+                    count += 1
+                    queued[u] = True
+    return updates
+
+
+def geodesic_sweeps(
+    dist: FloatArray, todo: BoolArray, res: FloatArray
+) -> tuple[FloatArray, int]:
+    """Shortest 26-neighbour paths: one cycle of eight Gauss-Seidel raster sweeps over the
+    ``todo`` voxels (the others keep their values: seeds, or inf for obstacles), which
+    streams through memory and settles nearly every voxel, then a parallel check of Bellman's
+    equations and label-correcting repair from the few voxels that violate them. The result
+    equals the graph's shortest-path distances exactly (every value is the length of a real
+    path, and no neighbour improves any). A priority queue alone visits voxels in wavefront
+    order, tens of cache misses per voxel on a 16 M-voxel grid (~4x slower here).
+    Returns the distances and the number of voxels the repair updated."""
+    shape = np.asarray(dist.shape, dtype=np.int64)
+    flat = np.pad(dist, 1, constant_values=np.inf).ravel()
+    ftodo = np.pad(todo, 1, constant_values=False).ravel()
+    offs, wts = _offsets(res, (int(shape[0]), int(shape[1]), int(shape[2])))
+    for s, (sx, sy, sz) in enumerate(_DIRS):
+        _sweep(flat, ftodo, shape, offs[s], wts[s], sx, sy, sz)
+    seeds = _violators(flat, ftodo, shape, offs, wts)
+    updates = int(_repair(flat, ftodo, offs, wts, seeds)) if seeds.size else 0
+    out = flat.reshape(tuple(int(v) + 2 for v in shape))[1:-1, 1:-1, 1:-1]
+    return np.ascontiguousarray(out), updates
 
 
 def tether_distance_m(
@@ -177,7 +224,9 @@ def tether_distance_m(
         + centres[2][None, None, :] ** 2
     )
     dist = np.where(visible, euclid, np.inf)
-    return geodesic_from_seeds(free, dist, obstacles.resolution_m, float(max_tether_length_m))
+    todo = np.ascontiguousarray(free & ~visible)
+    dist, _ = geodesic_sweeps(dist, todo, obstacles.resolution_m)
+    return np.where(dist <= max_tether_length_m, dist, np.inf)
 
 
 def contact_reachable(

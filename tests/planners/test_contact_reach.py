@@ -144,3 +144,43 @@ def test_adding_an_obstacle_never_grows_the_reachable_space(boxes, extra, length
     r1 = contact_reachable(g1, u1, reel, length, start)
     r2 = contact_reachable(g2, u2, reel, length, start)
     assert not np.any(r2 & ~r1)
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 10_000), aniso=st.sampled_from([(0.1, 0.1, 0.1), (0.1, 0.2, 0.15)]))
+def test_fast_sweeping_equals_dijkstra_on_the_26_neighbour_graph(seed: int, aniso) -> None:  # type: ignore[no-untyped-def]
+    from scipy import sparse
+    from scipy.sparse import csgraph
+
+    from planners.reach_contact import geodesic_sweeps
+
+    rng = np.random.default_rng(seed)
+    shape = (9, 8, 7)
+    free = rng.random(shape) > 0.35
+    seeds = free & (rng.random(shape) > 0.9)
+    dist = np.where(seeds, rng.uniform(0.0, 2.0, shape), np.inf)
+    todo = free & ~seeds
+    res = np.asarray(aniso)
+    got, _ = geodesic_sweeps(dist.copy(), todo, res)
+    n = free.size
+    ids = np.arange(n).reshape(shape)
+    rows, cols, wts = [], [], []
+    for off in itertools.product((-1, 0, 1), repeat=3):
+        if off == (0, 0, 0):
+            continue
+        src = tuple(slice(max(-o, 0), s - max(o, 0)) for o, s in zip(off, shape, strict=True))
+        dst = tuple(slice(max(o, 0), s - max(-o, 0)) for o, s in zip(off, shape, strict=True))
+        ok = free[src] & todo[dst]
+        rows.append(ids[src][ok])
+        cols.append(ids[dst][ok])
+        wts.append(np.full(ok.sum(), float(np.linalg.norm(np.asarray(off) * res))))
+    sv = np.flatnonzero(seeds)
+    rows.append(np.full(len(sv), n))
+    cols.append(sv)
+    wts.append(dist.ravel()[sv] + 1e-300)
+    g = sparse.coo_matrix(
+        (np.concatenate(wts), (np.concatenate(rows), np.concatenate(cols))), shape=(n + 1, n + 1)
+    ).tocsr()
+    want = csgraph.dijkstra(g, directed=True, indices=n)[:n].reshape(shape)
+    want[~free] = np.inf
+    np.testing.assert_allclose(np.where(free, got, np.inf), want, rtol=0, atol=1e-9)
