@@ -108,6 +108,7 @@ def parse_yaml_map(text: str, source: str) -> OccupancyGrid:
     for i, item in enumerate(obstacles):
         o = Fields(item, source, f"obstacles[{i}].", getattr(obstacles, "line", 0))
         o.reject_unknown(("box", "name"))
+        o.string("name", "")  # checked only: the grid keeps no obstacle names
         bx = o.sub("box")
         bx.reject_unknown(("min", "max"))
         bmin, bmax = bx.point("min"), bx.point("max")

@@ -55,7 +55,11 @@ _Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_SEQUENCE_TAG, _constr
 
 def load_yaml(text: str, source: str) -> Any:
     """Parse YAML; syntax errors become one-line ``InputError`` with file and line."""
-    loader = _Loader(text)
+    try:
+        # the reader rejects control characters already here (yaml.reader.ReaderError)
+        loader = _Loader(text)
+    except yaml.YAMLError as exc:
+        raise InputError(f"{source}: YAML error: {' '.join(str(exc).split())}") from None
     loader.name = source
     try:
         return loader.get_single_data()
@@ -63,9 +67,9 @@ def load_yaml(text: str, source: str) -> Any:
         mark = exc.problem_mark or exc.context_mark
         line = f":{mark.line + 1}" if mark is not None else ""
         what = (exc.problem or exc.context or "invalid YAML").strip()
-        raise InputError(f"{source}{line}: YAML syntax error: {what}") from None
+        raise InputError(f"{source}{line}: YAML syntax error: {' '.join(what.split())}") from None
     except yaml.YAMLError as exc:
-        raise InputError(f"{source}: YAML error: {exc}") from None
+        raise InputError(f"{source}: YAML error: {' '.join(str(exc).split())}") from None
     finally:
         loader.dispose()
 
@@ -114,7 +118,10 @@ class Fields:
         value = self.raw(key, default)
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise self.fail(key, f"expected a number, got {_show(value)}")
-        v = float(value)
+        try:
+            v = float(value)
+        except OverflowError:  # an integer beyond the float range
+            v = math.inf
         if not math.isfinite(v):
             raise self.fail(key, f"expected a finite number, got {_show(value)}")
         if positive and v <= 0:
@@ -160,7 +167,7 @@ class Fields:
         for key in self.data:
             if key not in allowed:
                 raise InputError(
-                    f"{self.where(key)}: {self.prefix}{key}: unknown key; expected one of "
+                    f"{self.where(key)}: {self.prefix}{_key(key)}: unknown key; expected one of "
                     f"{', '.join(allowed)}"
                 )
 
@@ -172,16 +179,30 @@ def point_value(value: Any, where: str, field: str) -> tuple[float, float, float
         or any(isinstance(v, bool) or not isinstance(v, int | float) for v in value)
     ):
         raise InputError(f"{where}: {field}: expected [x, y, z] in metres, got {_show(value)}")
-    out = (float(value[0]), float(value[1]), float(value[2]))
+    try:
+        out = (float(value[0]), float(value[1]), float(value[2]))
+    except OverflowError:  # an integer beyond the float range
+        out = (math.inf, math.inf, math.inf)
     if not all(math.isfinite(v) for v in out):
         raise InputError(f"{where}: {field}: expected finite numbers, got {_show(value)}")
     return out
+
+
+def _key(key: str) -> str:
+    """A key as it appears in a one-line message: odd keys (line breaks, very long) quoted."""
+    if key.isprintable() and key.strip() == key and 0 < len(key) <= 60:
+        return key
+    text = repr(key)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def _show(value: Any) -> str:
     if isinstance(value, dict):
         return "a mapping"
     if isinstance(value, str):
+        if not value.isprintable():  # keep the message on one line
+            text = repr(value)
+            return text if len(text) < 60 else text[:57] + "..."
         return f"'{value}'" if len(value) < 60 else f"'{value[:57]}...'"
     text = repr(list(value) if isinstance(value, list) else value)
     return text if len(text) < 80 else text[:77] + "..."
