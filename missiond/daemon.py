@@ -418,8 +418,12 @@ class Daemon:
             log.info("planning: job %d %s in %.2f s, %d waypoints", job.id,
                      result.status.value, dt, n)
             self._feed(sm.PlanSucceeded(job.purpose, f"{n} waypoints in {dt:.2f} s"))
+            if self._autostart_pending and self.state.phase is Phase.PLANNED:
+                self._autostart_pending = False
+                self._feed(sm.StartRequested("autostart"))
         else:
             log.warning("planning: job %d %s: %s", job.id, result.status.value, result.detail)
+            self._autostart_pending = False
             self._feed(sm.PlanFailed(job.purpose, f"{result.status.value}: {result.detail}"))
 
     def _cancel_planning(self) -> None:

@@ -9,16 +9,18 @@ cardboard shaft to (2.4, 2.3, 1.2) m, which wraps the tether around one shaft ed
 from __future__ import annotations
 
 import json
+import subprocess
 import threading
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import pytest
 
 from missiond.bus import Client, events_key, telemetry_key
 from missiond.mission import data_dir
-from tests.conftest import DaemonProcess
+from tests.conftest import DaemonProcess, missiond_argv
 
 MAP = data_dir() / "studio-map.yaml"
 SHORT_MISSION = f"""
@@ -263,3 +265,52 @@ def test_sigterm_lands_and_exits_cleanly(daemon: Callable[..., DaemonProcess]) -
     assert d.terminate(90.0) == 0
     log = d.log()
     assert "executing -> landing" in log and "landing -> landed" in log
+
+
+def test_ground_robot_token_loss_holds_and_resume_needs_it_back(
+    daemon: Callable[..., DaemonProcess],
+) -> None:
+    d = daemon()
+    with d.client() as c, d.client() as ground:
+        token = ground.session.liveliness().declare_token(f"groundrobot/{d.vehicle_id}/alive")
+        load_and_plan(c)
+        assert c.cmd("start")["ok"]
+        wait_status(c, in_state("executing"), 60, "executing")
+        token.undeclare()
+        s = wait_status(c, in_state("failsafe"), 10, "failsafe on ground-robot token loss")
+        assert s["failsafe"] == ["ground_link_lost"] and "ground_link_lost" in s["reason"]
+        r = c.cmd("resume")
+        assert not r["ok"] and "failsafe still active (ground_link_lost)" in r["error"]
+        token = ground.session.liveliness().declare_token(f"groundrobot/{d.vehicle_id}/alive")
+        wait_status(c, lambda s: s["failsafe"] == [], 10, "the cause to clear")
+        r = c.cmd("resume")
+        assert r["ok"] and r["state"] == "executing", r
+        assert c.cmd("land")["ok"]
+        wait_status(c, in_state("landed"), 60, "landed")
+        token.undeclare()
+
+
+def test_autostart_plans_and_flies_the_start_up_mission(
+    daemon: Callable[..., DaemonProcess], tmp_path: Path,
+) -> None:
+    mission = tmp_path / "short.yaml"
+    mission.write_text(SHORT_MISSION)
+    d = daemon(extra_args=["--mission", str(mission), "--autostart"])
+    with d.client() as c:
+        s = wait_status(c, in_state("executing"), PLAN_WAIT_S + 30, "autostarted flight")
+        assert s["mission"]["name"] == "e2e-short" and s["plan"]["purpose"] == "mission"
+
+
+def test_cmd_client_prints_the_reply_and_exits_by_ok(daemon: Callable[..., DaemonProcess]) -> None:
+    d = daemon()
+    base = [*missiond_argv(), "cmd", "--connect", d.endpoint, "--compact"]
+    r = subprocess.run([*base, "status"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["state"] == "loaded"
+    r = subprocess.run([*base, "goto", "20", "1", "1"], capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 1
+    assert "outside the map" in json.loads(r.stdout)["error"]
+    r = subprocess.run([*base, "--id", "nobody", "--timeout", "1", "status"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 3 and "no reply" in r.stderr
