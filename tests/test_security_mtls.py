@@ -25,7 +25,8 @@ from typing import Any
 import pytest
 import zenoh
 
-from tests.conftest import REPO, free_port
+from missiond.bus import Client
+from tests.conftest import REPO, DaemonProcess, free_port
 
 DAEMON_CONFIG = REPO / "configs" / "zenoh" / "daemon-mtls.json5"
 ROBOT_CONFIG = REPO / "configs" / "zenoh" / "robot-mtls.json5"
@@ -374,3 +375,82 @@ def test_robot_ignores_a_fake_daemon_with_another_identity(sessions, pki) -> Non
     assert hits == []
     for o in (sub, fake_pub, fake_q):
         o.undeclare()
+
+
+# ------------------------------------------------------------------- the real daemon
+
+
+class TlsDaemon(DaemonProcess):
+    """``missiond run`` with the shipped daemon config (certificate paths replaced) on a TLS
+    endpoint; readiness is checked by the ground robot over TLS."""
+
+    def __init__(self, workdir: Path, pki: Path) -> None:
+        super().__init__(workdir)
+        self.endpoint = f"tls/localhost:{free_port()}"
+        zenoh_cfg = workdir / "daemon-mtls.json5"
+        zenoh_cfg.write_text(DAEMON_CONFIG.read_text().replace("/etc/missiond/tls/", f"{pki}/"))
+        self.robot_config = workdir / "robot-mtls.json5"
+        self.robot_config.write_text(
+            ROBOT_CONFIG.read_text().replace("/etc/groundrobot/tls/", f"{pki}/"))
+        cfg = workdir / "missiond.yaml"
+        cfg.write_text(f"zenoh:\n  config_file: {zenoh_cfg}\n")
+        self.extra_args = ["--config", str(cfg)]
+
+    def wait_ready(self, timeout_s: float = 30.0) -> None:
+        deadline = time.monotonic() + timeout_s
+        with self.robot() as c:
+            while time.monotonic() < deadline:
+                if self.proc is not None and self.proc.poll() is not None:
+                    raise RuntimeError(f"missiond exited:\n{self.log()}")
+                try:
+                    if c.cmd("status", timeout_s=1.0).get("ok"):
+                        return
+                except TimeoutError:
+                    pass
+                time.sleep(0.1)  # retry interval while the daemon starts
+        raise TimeoutError(f"missiond (TLS) did not answer within {timeout_s} s:\n{self.log()}")
+
+    def robot(self) -> Client:
+        return Client(self.vehicle_id, connect=[self.endpoint], config_file=str(self.robot_config))
+
+
+@pytest.fixture
+def tls_daemon(tmp_path: Path, pki: Path) -> Iterator[TlsDaemon]:
+    d = TlsDaemon(tmp_path, pki)
+    d.start()
+    yield d
+    if d.alive():
+        try:
+            d.terminate(15.0)
+        except subprocess.TimeoutExpired:
+            d.kill()
+
+
+def test_real_daemon_answers_only_the_ground_robot(tls_daemon: TlsDaemon, sessions,
+                                                    pki: Path) -> None:
+    d = tls_daemon
+    observer = sessions(peer_config(pki, "observer", d.endpoint))
+    with d.robot() as robot:
+        before = robot.cmd("status")
+        assert before["ok"] and before["state"] == "loaded"
+        # the observer tries every verb, some with payloads that would change the state
+        for verb, args in [("plan", {}), ("start", {}), ("abort", {}), ("land", {}),
+                           ("goto", {"target": [1.0, 1.0, 1.0]}), ("status", {})]:
+            assert replies(observer, f"missiond/{VID}/cmd/{verb}", json.dumps(args),
+                           timeout_s=0.3) == []
+        after = robot.cmd("status")
+        assert after["state"] == "loaded" and after["reason"] == before["reason"]
+        # the observer reads telemetry all the same
+        got: list[bytes] = []
+        sub = observer.declare_subscriber(f"missiond/{VID}/telemetry",
+                                          lambda s: got.append(s.payload.to_bytes()))
+        assert wait_for(lambda: len(got) >= 3, 5.0)
+        assert json.loads(got[-1])["state"] == "loaded"
+        sub.undeclare()
+        # and the robot's commands act
+        planned = robot.cmd("plan", {"wait_s": 0})
+        assert planned["ok"], planned
+    assert d.alive()
+    # a plain client (no TLS) cannot even see the daemon
+    with Client(VID, connect=[d.endpoint.replace("tls/", "tcp/")]) as plain:
+        assert not plain.wait_for_daemon(ABSENCE_WAIT_S)
