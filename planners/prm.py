@@ -149,24 +149,30 @@ def _insert(bd: FloatArray, bj: IntArray, have: int, k: int, d: float, j: int) -
 
 
 @numba.njit(cache=True, nogil=True)
-def _knn_earlier(nodes: FloatArray, k: int) -> tuple[IntArray, FloatArray]:
-    """For every node i, its ``k`` nearest nodes among 0..i-1 (OMPL's PRM rule: a new
-    milestone connects to its k nearest earlier milestones), nearest first; rows are padded
-    with -1 / inf. Uniform-grid buckets searched ring by ring, cells farther than the current
-    k-th distance skipped; small i by brute force. Serial on purpose: ~3 ms at n = 10000, and
-    a parallel region on a busy 2-core machine can wait tens of ms for its second thread."""
+def _knn_both(nodes: FloatArray, k: int) -> tuple[IntArray, FloatArray, IntArray, FloatArray]:
+    """Per node i, its ``k`` nearest nodes among 0..i-1 (OMPL's PRM rule: a new milestone
+    connects to its k nearest earlier milestones) and its ``k`` nearest other nodes (kNN),
+    nearest first, rows padded with -1 / inf: (early, early_dist, near, near_dist).
+
+    One search per node over uniform-grid buckets (about 3 nodes per cell), ring by ring,
+    skipping cells farther than the current k-th distance; once the kNN list is settled only
+    earlier nodes are read (each cell lists its nodes in ascending order). Early nodes get
+    their earlier list by brute force. Serial on purpose: a parallel region on a busy 2-core
+    machine can wait milliseconds for its second thread."""
     n = nodes.shape[0]
-    nbr = np.full((n, k), -1, dtype=np.int64)
-    dist = np.full((n, k), np.inf)
+    early = np.full((n, k), -1, dtype=np.int64)
+    early_d = np.full((n, k), np.inf)
+    near = np.full((n, k), -1, dtype=np.int64)
+    near_d = np.full((n, k), np.inf)
     if n < 2 or k < 1:
-        return nbr, dist
+        return early, early_d, near, near_d
     lo = np.empty(3)
     hi = np.empty(3)
     for ax in range(3):
         lo[ax] = nodes[:, ax].min()
         hi[ax] = nodes[:, ax].max()
     ext = np.maximum(hi - lo, 1e-9)
-    side = (ext[0] * ext[1] * ext[2] / max(n / 2.0, 1.0)) ** (1.0 / 3.0)
+    side = (ext[0] * ext[1] * ext[2] / max(n / 3.0, 1.0)) ** (1.0 / 3.0)
     g = np.empty(3, dtype=np.int64)
     for ax in range(3):
         g[ax] = max(1, min(int(ext[ax] / side), 1 << 10))
@@ -189,69 +195,143 @@ def _knn_earlier(nodes: FloatArray, k: int) -> tuple[IntArray, FloatArray]:
     for i in range(n):  # in index order, so each cell lists its nodes ascending
         items[fill[cid[i]]] = i
         fill[cid[i]] += 1
+    # coordinates in bucket order: a cell's nodes are read from consecutive memory
+    xyz = np.empty((n, 3))
+    for m in range(n):
+        xyz[m, 0] = nodes[items[m], 0]
+        xyz[m, 1] = nodes[items[m], 1]
+        xyz[m, 2] = nodes[items[m], 2]
     brute = 8 * k
     gmax = max(g[0], max(g[1], g[2]))
+    k_all = min(k, n - 1)
     for i in range(n):
-        bd = dist[i]
-        bj = nbr[i]
-        have = 0
+        ed = early_d[i]
+        ej = early[i]
+        nd = near_d[i]
+        nj = near[i]
+        k_early = min(k, i)
+        he = 0
+        hn = 0
         px = nodes[i, 0]
         py = nodes[i, 1]
         pz = nodes[i, 2]
+        early_done = False
         if i <= brute:
             for j in range(i):
                 ex = nodes[j, 0] - px
                 ey = nodes[j, 1] - py
                 ez = nodes[j, 2] - pz
-                have = _insert(bd, bj, have, k, ex * ex + ey * ey + ez * ez, j)
-        else:
-            cx = cell[i, 0]
-            cy = cell[i, 1]
-            cz = cell[i, 2]
-            # offsets of p inside its cell, for the distance to cells and to ring borders
-            ox = px - (lo[0] + cx * cell_w[0])
-            oy = py - (lo[1] + cy * cell_w[1])
-            oz = pz - (lo[2] + cz * cell_w[2])
-            for r in range(gmax + 1):
-                for ix in range(max(cx - r, 0), min(cx + r, g[0] - 1) + 1):
-                    gx = _gap(ix - cx, ox, cell_w[0])
-                    for iy in range(max(cy - r, 0), min(cy + r, g[1] - 1) + 1):
-                        gy = _gap(iy - cy, oy, cell_w[1])
-                        if have == k and gx * gx + gy * gy >= bd[k - 1]:
+                he = _insert(ed, ej, he, k, ex * ex + ey * ey + ez * ez, j)
+            early_done = True
+        cx = cell[i, 0]
+        cy = cell[i, 1]
+        cz = cell[i, 2]
+        # offsets of p inside its cell, for the distance to cells and to ring borders
+        ox = px - (lo[0] + cx * cell_w[0])
+        oy = py - (lo[1] + cy * cell_w[1])
+        oz = pz - (lo[2] + cz * cell_w[2])
+        near_done = False
+        for r in range(gmax + 1):
+            # a cell is skipped when it cannot improve a list still being filled
+            for ix in range(max(cx - r, 0), min(cx + r, g[0] - 1) + 1):
+                gx = _gap(ix - cx, ox, cell_w[0])
+                for iy in range(max(cy - r, 0), min(cy + r, g[1] - 1) + 1):
+                    gy = _gap(iy - cy, oy, cell_w[1])
+                    edge = abs(ix - cx) == r or abs(iy - cy) == r
+                    step = 1 if (edge or r == 0) else 2 * r
+                    for iz in range(cz - r, cz + r + 1, step):
+                        if iz < 0 or iz >= g[2]:
                             continue
-                        edge = abs(ix - cx) == r or abs(iy - cy) == r
-                        step = 1 if (edge or r == 0) else 2 * r
-                        for iz in range(cz - r, cz + r + 1, step):
-                            if iz < 0 or iz >= g[2]:
+                        gz = _gap(iz - cz, oz, cell_w[2])
+                        gap2 = gx * gx + gy * gy + gz * gz
+                        want_n = not near_done and (hn < k_all or gap2 < nd[k_all - 1])
+                        want_e = not early_done and (he < k_early or gap2 < ed[k_early - 1])
+                        if not (want_n or want_e):
+                            continue
+                        cc = (ix * g[1] + iy) * g[2] + iz
+                        for m in range(start[cc], start[cc + 1]):
+                            j = items[m]
+                            if j >= i and not want_n:
+                                break
+                            if j == i:
                                 continue
-                            gz = _gap(iz - cz, oz, cell_w[2])
-                            if have == k and gx * gx + gy * gy + gz * gz >= bd[k - 1]:
-                                continue
-                            cc = (ix * g[1] + iy) * g[2] + iz
-                            for m in range(start[cc], start[cc + 1]):
-                                j = items[m]
-                                if j >= i:
-                                    break
-                                ex = nodes[j, 0] - px
-                                ey = nodes[j, 1] - py
-                                ez = nodes[j, 2] - pz
-                                have = _insert(bd, bj, have, k, ex * ex + ey * ey + ez * ez, j)
-                # every cell outside the ring's cube is at least this far from p
-                reach = min(
-                    min(ox + r * cell_w[0], (r + 1) * cell_w[0] - ox),
-                    min(oy + r * cell_w[1], (r + 1) * cell_w[1] - oy),
-                    min(oz + r * cell_w[2], (r + 1) * cell_w[2] - oz),
-                )
-                if have == k and bd[k - 1] <= reach * reach:
-                    break
-        for q in range(have):
-            bd[q] = np.sqrt(bd[q])
-    return nbr, dist
+                            ex = xyz[m, 0] - px
+                            ey = xyz[m, 1] - py
+                            ez = xyz[m, 2] - pz
+                            d = ex * ex + ey * ey + ez * ez
+                            if want_n:
+                                hn = _insert(nd, nj, hn, k, d, j)
+                            if want_e and j < i:
+                                he = _insert(ed, ej, he, k, d, j)
+            # every cell outside the ring's cube is at least this far from p
+            reach = min(
+                min(ox + r * cell_w[0], (r + 1) * cell_w[0] - ox),
+                min(oy + r * cell_w[1], (r + 1) * cell_w[1] - oy),
+                min(oz + r * cell_w[2], (r + 1) * cell_w[2] - oz),
+            )
+            reach2 = reach * reach
+            if hn == k_all and nd[k_all - 1] <= reach2:
+                near_done = True
+            if he == k_early and (k_early == 0 or ed[k_early - 1] <= reach2):
+                early_done = True
+            if near_done and early_done:
+                break
+        for q in range(he):
+            ed[q] = np.sqrt(ed[q])
+        for q in range(hn):
+            nd[q] = np.sqrt(nd[q])
+    return early, early_d, near, near_d
 
 
 def knn_earlier(nodes_m: FloatArray, k: int) -> tuple[IntArray, FloatArray]:
-    """Public face of ``_knn_earlier``: (n, k) neighbour indices (-1 padded) and distances."""
-    return _knn_earlier(np.ascontiguousarray(nodes_m, dtype=np.float64), int(k))
+    """(n, k) indices (-1 padded) and distances of each node's k nearest earlier nodes."""
+    e, ed, _, _ = _knn_both(np.ascontiguousarray(nodes_m, dtype=np.float64), int(k))
+    return e, ed
+
+
+def knn_all(nodes_m: FloatArray, k: int) -> tuple[IntArray, FloatArray]:
+    """(n, k) indices (-1 padded) and distances of each node's k nearest other nodes."""
+    _, _, nb, nd = _knn_both(np.ascontiguousarray(nodes_m, dtype=np.float64), int(k))
+    return nb, nd
+
+
+@numba.njit(cache=True, nogil=True)
+def _candidate_edges(
+    early: IntArray, early_d: FloatArray, near: IntArray, near_d: FloatArray
+) -> tuple[IntArray, FloatArray]:
+    """Undirected pairs (a < b) of both rules without repeats: b's k nearest earlier nodes,
+    and a's k nearest nodes b > a unless a is already among b's earlier ones (a nearest
+    node a < i of i is always among i's nearest earlier nodes, so those need no check)."""
+    n, k = early.shape
+    out = np.empty((2 * n * k, 2), dtype=np.int64)
+    w = np.empty(2 * n * k)
+    m = 0
+    for i in range(n):
+        for q in range(k):
+            j = early[i, q]
+            if j < 0:
+                break
+            out[m, 0] = j
+            out[m, 1] = i
+            w[m] = early_d[i, q]
+            m += 1
+        for q in range(near.shape[1]):
+            j = near[i, q]
+            if j < 0:
+                break
+            if j < i:
+                continue
+            seen = False
+            for r in range(k):
+                if early[j, r] == i:
+                    seen = True
+                    break
+            if not seen:
+                out[m, 0] = i
+                out[m, 1] = j
+                w[m] = near_d[i, q]
+                m += 1
+    return out[:m].copy(), w[:m].copy()
 
 
 def sample_states(
@@ -290,10 +370,11 @@ def build_roadmap(
     k_nearest: int = 10,
     extra_nodes_m: FloatArray | None = None,
 ) -> Roadmap:
-    """Sample ``samples`` valid states and connect each, in sampling order, to its
-    ``k_nearest`` nearest earlier nodes with a valid straight motion (OMPL's PRM connection
-    rule, Kavraki et al. 1996), validating all candidate motions in one batch; label the
-    connected components. ``extra_nodes_m`` come first (indices 0..)."""
+    """Sample ``samples`` valid states and try a straight motion from each node to its
+    ``k_nearest`` nearest earlier nodes (OMPL's PRM rule, Kavraki et al. 1996) and to its
+    ``k_nearest`` nearest nodes (the symmetric kNN rule), validating all candidate motions in
+    one batch; label the connected components. The superset keeps OMPL's edges and the
+    short ones kNN adds. ``extra_nodes_m`` come first (indices 0..)."""
     nodes = sample_states(validator, lower_m, upper_m, samples, rng)
     if extra_nodes_m is not None and len(extra_nodes_m):
         nodes = np.concatenate([np.asarray(extra_nodes_m, dtype=np.float64), nodes])
@@ -303,15 +384,13 @@ def build_roadmap(
         edges = np.empty((0, 2), dtype=np.int64)
         graph = sparse.csr_matrix((n, n))
         return Roadmap(nodes, edges, graph, np.arange(n, dtype=np.int64))
-    nbr, dist = _knn_earlier(nodes, int(k_nearest))
-    rows, cols = np.nonzero(nbr >= 0)
-    j = nbr[rows, cols]
-    w = dist[rows, cols]
-    ok = validator.motions_valid(nodes[j], nodes[rows])
-    edges = np.stack([j[ok], rows[ok]], axis=1).astype(np.int64)
+    early, early_d, near, near_d = _knn_both(nodes, int(k_nearest))
+    pairs, w = _candidate_edges(early, early_d, near, near_d)
+    ok = validator.motions_valid(nodes[pairs[:, 0]], nodes[pairs[:, 1]])
+    edges = pairs[ok]
     graph = _graph_weighted(edges, np.maximum(w[ok], 1e-12), n)
     _, labels = csgraph.connected_components(graph, directed=False)
-    return Roadmap(nodes, edges, graph, labels.astype(np.int64), cKDTree(nodes))
+    return Roadmap(nodes, edges, graph, labels.astype(np.int64))
 
 
 def _graph_weighted(edges: IntArray, w: FloatArray, n: int) -> sparse.csr_matrix:
