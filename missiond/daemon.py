@@ -1051,6 +1051,8 @@ def _kind(v: Any) -> str:
 
 
 def _short(s: str) -> str:
+    if not s.isprintable():  # a line break in a key must not split the reply or the log line
+        s = repr(s)
     return s if len(s) <= 40 else s[:37] + "..."
 
 
