@@ -476,9 +476,18 @@ def is_obstacle_confined(
     return False
 
 
-@numba.njit(cache=True, parallel=True)
 def occupancy_prefix(occ: BoolArray) -> IntPrefix:
-    """``out[i, j, k]`` = number of occupied voxels (i, j, 0..k-1); int32."""
+    """``out[i, j, k]`` = number of occupied voxels (i, j, 0..k-1); int32, shape
+    (n0, n1, n2 + 1). Small grids in numpy (no thread-pool wake-up), large ones in parallel."""
+    if occ.size < (1 << 20):
+        out = np.zeros((occ.shape[0], occ.shape[1], occ.shape[2] + 1), dtype=np.int32)
+        np.cumsum(occ, axis=2, dtype=np.int32, out=out[:, :, 1:])
+        return out
+    return _occupancy_prefix_parallel(np.ascontiguousarray(occ))
+
+
+@numba.njit(cache=True, parallel=True)
+def _occupancy_prefix_parallel(occ: BoolArray) -> IntPrefix:
     n0, n1, n2 = occ.shape
     out = np.zeros((n0, n1, n2 + 1), dtype=np.int32)
     for i in numba.prange(n0):

@@ -506,3 +506,12 @@ def test_offset_boxes_cover_exactly_the_ball() -> None:
                     for z in range(-h, h + 1):
                         covered.add((x, y, z))
         assert covered == {tuple(int(v) for v in o) for o in offs}
+
+
+def test_occupancy_prefix_numpy_and_parallel_paths_agree() -> None:
+    from planners.confined import _occupancy_prefix_parallel
+
+    occ = np.random.default_rng(0).random((30, 20, 17)) > 0.5
+    want = np.concatenate([np.zeros((30, 20, 1), dtype=np.int64), np.cumsum(occ, axis=2)], axis=2)
+    np.testing.assert_array_equal(occupancy_prefix(occ), want)
+    np.testing.assert_array_equal(_occupancy_prefix_parallel(occ), want)
