@@ -2,7 +2,7 @@
 warehouse end to end (inflate, PRM, contacts) with the share of time per stage, and the
 contact planner's reachable space.
 
-    .venv/bin/python bench/bench_contact.py [--runs 5] [--skip-reach]
+    .venv/bin/python bench/bench_contact.py [--runs 5] [--seeds 20] [--skip-reach]
 
 Timings are medians of ``--runs`` runs after one warm-up run (numba compiles on first call).
 """
@@ -81,6 +81,73 @@ def bundled(runs: int) -> None:
     print()
     for name, t in shares:
         print(f"{name} (paper): {_shares(t)}")
+    print()
+
+
+def seed_sweep(seeds: int) -> None:
+    print(f"## Paper vs taut over seeds 0-{seeds - 1} (same roadmap and path per seed; "
+          "means over the plans)")
+    print("| mission | rule | final tether m | max tether m | contacts at the end | "
+          "max contacts | formed/relaxed | seeds where taut is shorter at the end |")
+    print("|---|---|---|---|---|---|---|---|")
+    for name in MISSIONS:
+        base = load_mission(data_dir() / f"{name}.yaml").problem(planner="contact")
+        rows: dict[str, list[tuple[float, float, int, int, int, int]]] = {"paper": [], "taut": []}
+        for seed in range(seeds):
+            for rule in rows:
+                problem = replace(base, settings=replace(base.settings, relaxation=rule, seed=seed))
+                r = plan_contact(problem)
+                if r.plan is None:
+                    continue
+                lengths = r.plan.tether_lengths_m()
+                rows[rule].append((lengths[-1], lengths.max(), len(r.plan.contact_stacks[-1]) - 1,
+                                   r.plan.max_contact_depth(), r.plan.contacts_formed,
+                                   r.plan.contacts_relaxed))
+        shorter = sum(t[0] < p[0] - 1e-9 for p, t in zip(rows["paper"], rows["taut"], strict=True))
+        for rule, vals in rows.items():
+            a = np.asarray(vals, dtype=np.float64)
+            print(f"| {name} | {rule} | {a[:, 0].mean():.3f} | {a[:, 1].mean():.3f} | "
+                  f"{a[:, 2].mean():.2f} | {a[:, 3].mean():.2f} | {a[:, 4].mean():.2f}/"
+                  f"{a[:, 5].mean():.2f} | {shorter if rule == 'taut' else ''} |")
+    print()
+
+
+def random_studio_sweep(count: int) -> None:
+    """Random missions (start in view of the reel, three goals anywhere) on the anchors'
+    studio: a shaft, three boxes and a hanging plate at 0.05 m."""
+    from scenes import studio_fine
+
+    g = studio_fine()
+    reel = (0.05, 0.05, 0.05)
+    free = np.argwhere(~inflate_fast(g, 0.1).occupied)
+    rng = np.random.default_rng(3)
+    rows: dict[str, list[tuple[float, float, int, int]]] = {"paper": [], "taut": []}
+    hidden = 0
+    while len(rows["paper"]) < count:
+        pts = [tuple(float(v) for v in g.voxel_centre(free[i])) for i in rng.choice(len(free), 4)]
+        if not segment_is_free(g, reel, pts[0]):
+            continue
+        base = PlanningProblem(
+            obstacles=g, tether_origin_m=reel, max_tether_length_m=20.0, vehicle_radius_m=0.1,
+            start_m=pts[0], goals_m=tuple(pts[1:]),  # type: ignore[arg-type]
+            settings=PlannerSettings(samples=800, seed=len(rows["paper"])),
+        )
+        out = {rule: plan_contact(replace(base, settings=replace(base.settings, relaxation=rule)))
+               for rule in rows}
+        if not all(r.ok for r in out.values()):
+            continue
+        hidden += sum(not segment_is_free(g, reel, q) for q in pts[1:])
+        for rule, r in out.items():
+            assert r.plan is not None
+            lengths = r.plan.tether_lengths_m()
+            rows[rule].append((lengths[-1], lengths.max(), len(r.plan.contact_stacks[-1]) - 1,
+                               r.plan.contacts_relaxed))
+    print(f"## {count} random missions on the anchors' studio ({hidden} of {3 * count} goals "
+          "hidden from the reel)")
+    for rule, vals in rows.items():
+        a = np.asarray(vals, dtype=np.float64)
+        print(f"{rule}: final tether {a[:, 0].mean():.3f} m, max tether {a[:, 1].mean():.3f} m, "
+              f"contacts at the end {a[:, 2].mean():.2f}, relaxed {a[:, 3].mean():.2f} (means)")
     print()
 
 
@@ -177,9 +244,12 @@ def _reach_row(label: str, p: PlanningProblem) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=5)
+    ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--skip-reach", action="store_true")
     args = ap.parse_args()
     bundled(args.runs)
+    seed_sweep(args.seeds)
+    random_studio_sweep(30)
     warehouse_bench(args.runs)
     if not args.skip_reach:
         reach_bench()
