@@ -19,9 +19,9 @@ import contextlib
 from collections.abc import AsyncIterator
 from dataclasses import replace
 
-from hal.errors import VehicleRejected, VehicleTimeout
+from hal.errors import LinkLost, VehicleRejected, VehicleTimeout
 from hal.sim.world import SimConfig, SimWorld
-from hal.types import FlightPhase, TetherRates, TetherReading, TetherSetpoint
+from hal.types import FlightPhase, Health, TetherRates, TetherReading, TetherSetpoint
 from planners.grid import OccupancyGrid
 
 # A subscriber that falls behind loses the oldest readings (telemetry semantics: the newest
@@ -42,6 +42,7 @@ class SimVehicle:
         realtime: bool = True,
         time_scale: float = 1.0,
         step_s: float = 0.01,
+        link_timeout_s: float = 1.0,
     ) -> None:
         self.world = world or SimWorld(grid, config=config, seed=seed)
         self.realtime = realtime
@@ -53,6 +54,21 @@ class SimVehicle:
         self._task: asyncio.Task[None] | None = None
         self._t0_loop = 0.0
         self._connected = False
+        self.link_timeout_s = link_timeout_s
+        self._refusal: str | None = None
+        self._silent_since: float | None = None
+        self._link_lost = False
+
+    # ------------------------------------------------------------ fault injection (tests)
+
+    def refuse_take_off(self, reason: str) -> None:
+        """Make the next ``take_off`` fail with ``VehicleRejected`` carrying ``reason``."""
+        self._refusal = reason
+
+    def go_silent(self) -> None:
+        """Cut the link: no more readings; after ``link_timeout_s`` the latest reading is
+        re-published flagged ``LINK_LOST`` and commands raise ``LinkLost``."""
+        self._silent_since = self.clock()
 
     # ------------------------------------------------------------ clock
 
@@ -68,13 +84,23 @@ class SimVehicle:
         return replace(r, t_s=self._t0_loop + r.t_s / self.time_scale)
 
     def _publish(self, readings: list[TetherReading]) -> None:
+        if self._silent_since is not None:
+            if not self._link_lost and self.clock() - self._silent_since > self.link_timeout_s:
+                self._link_lost = True
+                if self._latest is not None:
+                    readings = [replace(self._latest, health=self._latest.health
+                                        | Health.LINK_LOST)]
+                    self._fan_out(readings[0])
+            return
         for r in readings:
-            r = self._stamp(r)
-            self._latest = r
-            for q in self._queues:
-                if q.full():
-                    q.get_nowait()  # drop the oldest
-                q.put_nowait(r)
+            self._fan_out(self._stamp(r))
+
+    def _fan_out(self, r: TetherReading) -> None:
+        self._latest = r
+        for q in self._queues:
+            if q.full():
+                q.get_nowait()  # drop the oldest
+            q.put_nowait(r)
 
     async def advance(self, dt_s: float) -> None:
         """Simulated mode: step the world by ``dt_s`` of simulated time."""
@@ -115,6 +141,10 @@ class SimVehicle:
 
     async def take_off(self, *, timeout_s: float) -> None:
         self._require_connected("take_off")
+        if self._refusal is not None:
+            reason, self._refusal = self._refusal, None
+            raise VehicleRejected(f"simulated vehicle refused take-off: {reason}",
+                                  call="take_off", reason=reason)
         self._phase = FlightPhase.TAKING_OFF
         self.world.command_rates(TetherRates(0.3, 0.2, 0.0))
         await self._wait(lambda: self.world.tether.length_m() >= 0.7, timeout_s, "take_off")
@@ -171,6 +201,9 @@ class SimVehicle:
     # ------------------------------------------------------------ helpers
 
     def _require_connected(self, call: str) -> None:
+        if self._link_lost:
+            raise LinkLost(f"link to the simulated vehicle lost (no reading for "
+                           f"{self.link_timeout_s} s)", call=call, reason="link lost")
         if not self._connected:
             raise VehicleRejected("simulated vehicle is not connected", call=call,
                                   reason="not connected")

@@ -88,3 +88,13 @@ def test_experiment_paper_completes_all_18_trials(capsys) -> None:
     sets = out["sets"]
     # sag compensation must pay off on the far straight-tether set
     assert sets["1"]["mean_cross_track_m_sag"] < sets["1"]["mean_cross_track_m_paper"]
+
+
+def test_experiment_paper_with_the_project_planners_flies_every_set(capsys) -> None:
+    rc = main(["experiment", "paper", "--json", "--plans", "project", "--trials", "1"])
+    out = _json(capsys)
+    assert rc == 0 and out["plans"] == "project"
+    assert [t["set"] for t in out["trials"]] == [1, 2, 3]
+    assert all(t["completed"] for t in out["trials"])
+    assert [(t["planned_contacts_formed"], t["planned_contacts_relaxed"])
+            for t in out["trials"]] == [(0, 0), (1, 1), (2, 0)]
