@@ -36,7 +36,18 @@ Invariants of every returned plan, for every waypoint: each segment reel -> CP1 
 is no longer than ``max_tether_length_m`` (otherwise the result is UNREACHABLE and says where).
 
 Obstacles are the occupied voxels of ``problem.obstacles``; for a map rasterised from boxes
-aligned with the voxel grid, their surfaces are the boxes' faces.
+aligned with the voxel grid, their surfaces are the boxes' faces. Tether segments use the
+collision rule of ``planners.confined`` (``raycast``'s, plus: a segment running along a face
+shared by two occupied voxels is inside the obstacle).
+
+Measured (``bench/bench_contact.py``): on the bundled studio missions (20 seeds each), 30
+random missions on a cluttered studio and the warehouse, the two rules give the same stacks.
+Every contact the paper keeps there is physically needed: its triangle (last contact, current
+contact, WP) crosses the obstacle, so the tether could not slide off it. That includes the
+lab's two-contact flight, where the goal is in straight view of the reel (its Fig. 6c):
+``tests/planners/test_contact_replay.py`` walks the lab's waypoints, and both rules keep both
+contacts. The rules part only where an obstacle lies inside all three projections of a free
+triangle (``test_paper_rule_keeps_a_confined_contact_that_taut_relaxes``).
 """
 
 from __future__ import annotations
@@ -220,7 +231,8 @@ def walk_contacts(
     """Algorithm 1's loop over the waypoints (lines 4-29) with physical contact placement.
 
     ``initial_stack_m`` is the stack at the first waypoint (reel first); its top must see the
-    first waypoint. The walk stops early with ``failure`` set when a contact cannot be placed
+    first waypoint, and each waypoint must be reachable from the one before along a straight
+    free motion (the densified PRM path is). The walk stops early with ``failure`` set when a contact cannot be placed
     (it never should; the message says where) or when ``should_stop`` returns True.
     """
     if relaxation not in RELAXATIONS:
@@ -327,6 +339,7 @@ def _wrap(
 
 
 def _initial_stack(problem: PlanningProblem) -> list[Point]:
+    """Reel, then ``problem.initial_contacts_m`` (which may or may not repeat the reel)."""
     reel = _to_point(np.asarray(problem.tether_origin_m, dtype=np.float64))
     given = [_to_point(np.asarray(c, dtype=np.float64)) for c in problem.initial_contacts_m]
     if given and np.linalg.norm(np.asarray(given[0]) - np.asarray(reel)) <= 1e-6:
