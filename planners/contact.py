@@ -232,8 +232,9 @@ def walk_contacts(
 
     ``initial_stack_m`` is the stack at the first waypoint (reel first); its top must see the
     first waypoint, and each waypoint must be reachable from the one before along a straight
-    free motion (the densified PRM path is). The walk stops early with ``failure`` set when a contact cannot be placed
-    (it never should; the message says where) or when ``should_stop`` returns True.
+    free motion (the densified PRM path is). The walk stops early with ``failure`` set when a
+    contact cannot be placed (it never should; the message says where) or when
+    ``should_stop`` returns True.
     """
     if relaxation not in RELAXATIONS:
         raise ValueError(f"relaxation: expected one of {RELAXATIONS}, got '{relaxation}'")
