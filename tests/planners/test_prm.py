@@ -1,0 +1,137 @@
+"""PRM: neighbour rules against brute force, every returned path re-checked independently,
+and OMPL's statistical test (>= 97 of 100 seeds solve a fixed map)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from planners.grid import Box, OccupancyGrid, grid_from_boxes
+from planners.prm import (
+    GridMotionValidator,
+    build_roadmap,
+    densify,
+    knn_all,
+    knn_earlier,
+    path_length_m,
+    query_path,
+    shortcut,
+)
+from tests.planners.refs import segment_blocked_ref
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 400), k=st.integers(1, 12))
+def test_neighbour_lists_equal_brute_force(seed, n, k) -> None:
+    rng = np.random.default_rng(seed)
+    pts = rng.uniform(0, rng.uniform(0.01, 5, size=3), size=(n, 3))
+    if n > 4:
+        pts[n // 2] = pts[0]  # a duplicate
+    early, early_d = knn_earlier(pts, k)
+    near, near_d = knn_all(pts, k)
+    for i in range(n):
+        d = np.linalg.norm(pts - pts[i], axis=1)
+        m = min(i, k)
+        assert np.allclose(early_d[i, :m], np.sort(d[:i])[:m])
+        assert np.allclose(d[early[i, :m]], early_d[i, :m]) and np.all(early[i, :m] < i)
+        assert np.all(early[i, m:] == -1)
+        d[i] = np.inf
+        m = min(n - 1, k)
+        assert np.allclose(near_d[i, :m], np.sort(d)[:m])
+        assert np.all(near[i, :m] != i) and np.all(near[i, m:] == -1)
+
+
+def _wall_map() -> OccupancyGrid:
+    """A 3 x 3 x 1.5 m room at 0.1 m with a wall across it and a door at one end."""
+    return grid_from_boxes(
+        bounds_min_m=(0, 0, 0), bounds_max_m=(3, 3, 1.5), resolution_m=0.1,
+        boxes=[Box((1.4, 0.0, 0.0), (1.6, 2.4, 1.5)), Box((0.5, 0.5, 0.0), (0.9, 0.9, 0.8))],
+        name="wall",
+    )
+
+
+START = np.array([0.5, 1.5, 0.75])
+GOAL = np.array([2.5, 1.5, 0.75])
+
+
+def _recheck_path(g: OccupancyGrid, path: np.ndarray) -> None:
+    """Every vertex in a free voxel and every segment clear, by the independent slab check."""
+    top = np.asarray(g.shape) - 1
+    for p in path:
+        idx = tuple(np.minimum(g.world_to_voxel(p), top))
+        assert bool(g.contains(p)) and not g.occupied[idx]
+    for a, b in zip(path[:-1], path[1:], strict=True):
+        ua = (a - g.origin_m) / g.resolution_m
+        ub = (b - g.origin_m) / g.resolution_m
+        assert not segment_blocked_ref(g.occupied, ua, ub), (a, b)
+
+
+def test_the_roadmap_holds_ompl_edges_and_knn_edges_all_valid() -> None:
+    g = _wall_map()
+    v = GridMotionValidator(g)
+    rm = build_roadmap(v, g.origin_m, g.max_m, 300, np.random.default_rng(1), k_nearest=5)
+    edges = {tuple(e) for e in rm.edges.tolist()}
+    assert all(a < b for a, b in edges) and len(edges) == len(rm.edges)
+    early, _ = knn_earlier(rm.nodes_m, 5)
+    near, _ = knn_all(rm.nodes_m, 5)
+    candidates = {(int(j), i) for i in range(len(early)) for j in early[i] if j >= 0}
+    candidates |= {(min(i, int(j)), max(i, int(j))) for i in range(len(near)) for j in near[i]
+                   if j >= 0}
+    valid = v.motions_valid(rm.nodes_m[[a for a, _ in candidates]],
+                            rm.nodes_m[[b for _, b in candidates]])
+    assert edges == {c for c, ok in zip(candidates, valid, strict=True) if ok}
+
+
+@pytest.mark.slow
+def test_prm_solves_the_wall_map_in_at_least_97_of_100_seeds_every_path_rechecked() -> None:
+    g = _wall_map()
+    v = GridMotionValidator(g)
+    solved = 0
+    for seed in range(100):
+        rng = np.random.default_rng(seed)
+        rm = build_roadmap(v, g.origin_m, g.max_m, 400, rng)
+        path = query_path(rm, v, START, GOAL)
+        if path is None:
+            continue
+        solved += 1
+        assert np.array_equal(path[0], START) and np.array_equal(path[-1], GOAL)
+        _recheck_path(g, path)
+        smooth = shortcut(path, v, rng, attempts=50)
+        assert path_length_m(smooth) <= path_length_m(path) + 1e-9
+        _recheck_path(g, smooth)
+    assert solved >= 97, f"solved {solved} of 100"
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_every_segment_of_a_prm_path_on_a_random_map_is_valid(seed) -> None:
+    rng = np.random.default_rng(seed)
+    occ = rng.random((12, 12, 6)) < 0.15
+    g = OccupancyGrid(occ, np.zeros(3), np.array([0.25, 0.25, 0.3]))
+    free = np.argwhere(~occ)
+    if len(free) < 2:
+        return
+    v = GridMotionValidator(g)
+    a, b = g.voxel_centre(free[rng.choice(len(free), size=2, replace=False)])
+    rm = build_roadmap(v, g.origin_m, g.max_m, 200, rng)
+    path = query_path(rm, v, a, b)
+    if path is not None:
+        _recheck_path(g, path)
+        _recheck_path(g, shortcut(path, v, rng, attempts=30))
+
+
+def test_the_same_seed_builds_the_same_roadmap() -> None:
+    g = _wall_map()
+    v = GridMotionValidator(g)
+    one = build_roadmap(v, g.origin_m, g.max_m, 200, np.random.default_rng(5))
+    two = build_roadmap(v, g.origin_m, g.max_m, 200, np.random.default_rng(5))
+    assert np.array_equal(one.nodes_m, two.nodes_m) and np.array_equal(one.edges, two.edges)
+
+
+def test_densify_keeps_every_vertex_and_bounds_the_step() -> None:
+    path = np.array([[0.0, 0, 0], [1.0, 0, 0], [1.0, 0.25, 0]])
+    dense, at = densify(path, 0.3)
+    assert np.array_equal(dense[at], path)
+    assert np.max(np.linalg.norm(np.diff(dense, axis=0), axis=1)) <= 0.3 + 1e-12
