@@ -51,6 +51,9 @@ DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 DEFAULT_GROUND_TOKEN = "groundrobot/{id}/alive"
 FRAME_PERIOD_S = 0.25          # 4 Hz redraw: plenty for a human, cheap over ssh
 TELEMETRY_STALE_S = 1.0        # no telemetry for this long: shown as stale
+# A killed daemon is seen at once (liveliness DELETE when its socket closes); a frozen one
+# only after the lease *it* announces (10 s by default), so silence is flagged on its own.
+DAEMON_SILENT_S = 3.0
 HISTORY_LEN = 60               # cross-track samples kept for the sparkline (one per frame)
 EVENTS_KEPT = 50
 COMMAND_TIMEOUT_S = 3.0
@@ -252,6 +255,17 @@ def _state(snap: Snapshot, tel: Mapping[str, Any]) -> RenderableType:
     else:
         state = str(tel.get("state", "?"))
         line1.append(f" {state.upper()} ", style=STATE_STYLE.get(state, "bold"))
+        age = snap.telemetry_age_s
+        if age is not None and age > DAEMON_SILENT_S:
+            # alive by liveliness but not publishing: frozen, or its link is congested
+            line1.append(f" daemon silent for {age:.0f} s ", style="bold black on yellow")
+        failsafe = tel.get("failsafe")
+        if isinstance(failsafe, list) and failsafe:
+            line1.append(f" failsafe: {', '.join(str(c) for c in failsafe)} ",
+                         style="bold white on red")
+        planning = tel.get("planning")
+        if planning:
+            line1.append(f" planning ({planning})... ", style="bold black on cyan")
         reason = tel.get("reason")
         if reason:
             line1.append(f"  {reason}", style="italic")
@@ -390,6 +404,11 @@ def _health(snap: Snapshot, tel: Mapping[str, Any]) -> RenderableType:
     l2 = Text(no_wrap=True, overflow="ellipsis")
     l2.append(" health ", style="dim")
     l2.append_text(_health_text(tel.get("health")))
+    for key, label in (("vehicle_phase", "vehicle"), ("executor", "executor")):
+        value = tel.get(key)
+        if value:
+            l2.append(f"   {label} ", style="dim")
+            l2.append(str(value))
     return Group(l1, l2)
 
 
@@ -554,8 +573,6 @@ def session_config(connect: Sequence[str], *, listen: Sequence[str] = ()) -> Any
     # "retry" is null by default, so its fields cannot be inserted one by one
     c.insert_json5("connect/retry", json.dumps(
         {"period_init_ms": 250, "period_max_ms": 1000, "period_increase_factor": 2}))
-    # a frozen daemon (no FIN, no traffic) shows as lost after ~2 s instead of 10 s
-    c.insert_json5("transport/link/tx/lease", "2000")
     return c
 
 

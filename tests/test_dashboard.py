@@ -105,6 +105,18 @@ def test_daemon_lost_is_shown_with_the_last_known_state() -> None:
     assert "daemon back" in text
 
 
+def test_failsafe_planning_and_a_silent_daemon_stand_out() -> None:
+    m = model_with(telemetry(state="failsafe", failsafe=["stale_sensors"], planning="goto",
+                             vehicle_phase="holding"))
+    text = screen(m.snapshot(100.1))
+    assert "FAILSAFE" in text and "failsafe: stale_sensors" in text
+    assert "planning (goto)" in text
+    assert "vehicle holding" in text
+    text = screen(m.snapshot(110.0))
+    assert "daemon silent for 10 s" in text
+    assert "STALE 10.0 s" in text
+
+
 def test_no_telemetry_yet_says_what_it_waits_for() -> None:
     m = DashboardModel(vehicle_id="kite")
     text = screen(m.snapshot(0.0))
@@ -285,3 +297,13 @@ def test_command_without_a_daemon_times_out(endpoint: str) -> None:
             await asyncio.to_thread(link.close)
 
     asyncio.run(main())
+
+
+def test_dashboard_without_a_terminal_says_what_to_use_instead(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from missiond.cli import main
+
+    assert main(["dashboard", "--connect", "tcp/127.0.0.1:1"]) == 2
+    err = capsys.readouterr().err
+    assert "stdout is not a terminal" in err and "missiond cmd status" in err
