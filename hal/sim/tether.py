@@ -123,6 +123,11 @@ class PhysicalTether:
     ) -> None:
         self.reel_m = np.asarray(reel_m, dtype=np.float64)
         self.edge_start_m, self.edge_end_m = box_edges(boxes)
+        d = self.edge_end_m - self.edge_start_m
+        n = np.linalg.norm(d, axis=1, keepdims=True) if len(d) else np.ones((0, 1))
+        self._edge_dir = d / np.where(n > 0.0, n, 1.0)
+        self._edge_len = n[:, 0] if len(d) else np.zeros(0)
+        self._static_m = 0.0
         self.wraps: list[WrapPoint] = []
         self.uav_m = np.asarray(uav_m, dtype=np.float64).copy()
         self.formed = 0
@@ -139,15 +144,18 @@ class PhysicalTether:
         return self.wraps[-1].point_m if self.wraps else self.reel_m
 
     def static_length_m(self) -> float:
+        return self._static_m
+
+    def _update_static(self) -> None:
         pts = self.points()
-        return float(sum(math.dist(a, b) for a, b in zip(pts[:-1], pts[1:], strict=True)))
+        self._static_m = float(sum(math.dist(a, b) for a, b in zip(pts[:-1], pts[1:],
+                                                                    strict=True)))
 
     def length_m(self) -> float:
         return self.static_length_m() + float(np.linalg.norm(self.uav_m - self.top_m()))
 
     def edge_direction(self, index: int) -> FloatArray:
-        d = self.edge_end_m[index] - self.edge_start_m[index]
-        return np.asarray(d / np.linalg.norm(d), dtype=np.float64)
+        return np.asarray(self._edge_dir[index], dtype=np.float64)
 
     # ------------------------------------------------------------ motion
 
@@ -155,16 +163,15 @@ class PhysicalTether:
         """Move the UAV end to ``p1_m``: unwrap where the turn sign flipped, then wrap on the
         first edges the free segment sweeps across."""
         p0 = self.uav_m
-        p1 = np.asarray(p1_m, dtype=np.float64)
+        p1 = np.array(p1_m, dtype=np.float64)  # own copy: callers may reuse theirs
         unwrapped = False
+        formed0, relaxed0 = self.formed, self.relaxed
         released = self._released
         self._released = -1
         while self.wraps:
             w = self.wraps[-1]
             prev = self.wraps[-2].point_m if len(self.wraps) >= 2 else self.reel_m
-            e = self.edge_direction(w.edge_index)
-            turn = float(np.dot(np.cross(w.point_m - prev, p1 - w.point_m), e))
-            if turn * w.sign > 0.0:
+            if _turn(prev, w.point_m, p1, self._edge_dir[w.edge_index]) * w.sign > 0.0:
                 break
             self._released = self.wraps.pop().edge_index
             self.relaxed += 1
@@ -192,18 +199,32 @@ class PhysicalTether:
             )
             self.formed += 1
             start = start + t * (p1 - start)
-        self.uav_m = p1.copy()
+        self.uav_m = p1
+        if self.formed != formed0 or self.relaxed != relaxed0:
+            self._update_static()
 
     def slip(self, rng: np.random.Generator, step_std_m: float, max_slip_m: float) -> None:
-        """Contact-point slip: each wrap point random-walks along its edge, bounded."""
-        if step_std_m <= 0.0:
+        """Contact-point slip: each wrap point random-walks along its edge, bounded, and stays
+        on the edge segment."""
+        if step_std_m <= 0.0 or not self.wraps:
             return
         for w in self.wraps:
-            e = self.edge_direction(w.edge_index)
-            s = float(np.dot(w.point_m - w.formed_m, e)) + float(rng.normal(0.0, step_std_m))
+            k = w.edge_index
+            e = self._edge_dir[k]
+            f = w.formed_m
+            s = (float((w.point_m[0] - f[0]) * e[0] + (w.point_m[1] - f[1]) * e[1]
+                       + (w.point_m[2] - f[2]) * e[2]) + float(rng.normal(0.0, step_std_m)))
             s = max(-max_slip_m, min(max_slip_m, s))
-            p = w.formed_m + s * e
-            # stay on the edge segment
-            a, b = self.edge_start_m[w.edge_index], self.edge_end_m[w.edge_index]
-            u = float(np.dot(p - a, b - a) / np.dot(b - a, b - a))
-            w.point_m = a + min(1.0, max(0.0, u)) * (b - a)
+            a = self.edge_start_m[k]
+            u = float((f[0] - a[0]) * e[0] + (f[1] - a[1]) * e[1] + (f[2] - a[2]) * e[2]) + s
+            u = max(0.0, min(float(self._edge_len[k]), u))
+            w.point_m = a + u * e
+        self._update_static()
+
+
+def _turn(a: FloatArray, b: FloatArray, p: FloatArray, e: FloatArray) -> float:
+    """((b - a) x (p - b)) . e: the sign of the string's turn around edge direction e at b."""
+    ux, uy, uz = b[0] - a[0], b[1] - a[1], b[2] - a[2]
+    vx, vy, vz = p[0] - b[0], p[1] - b[1], p[2] - b[2]
+    return float((uy * vz - uz * vy) * e[0] + (uz * vx - ux * vz) * e[1]
+                 + (ux * vy - uy * vx) * e[2])

@@ -30,7 +30,6 @@ from hal.sim.tether import PhysicalTether
 from hal.types import Health, TetherRates, TetherReading, TetherSetpoint
 from planners.grid import Box, OccupancyGrid
 from planners.kinematics import (
-    cartesian_from_tether,
     sag_elevation_error_rad,
     tether_from_cartesian,
     wrap_angle_rad,
@@ -185,6 +184,7 @@ class SimWorld:
         return out
 
     def _physics(self, dt: float) -> None:
+        # scalar math on purpose: numpy's per-call overhead dominates on 3-vectors
         cfg = self.config
         if self._setpoint is not None and self._sensor.last is not None:
             sp, last = self._setpoint, self._sensor.last
@@ -195,26 +195,37 @@ class SimWorld:
                     1.2 * wrap_angle_rad(sp.azimuth_rad - last.azimuth_rad),
                 ]
             )
-        limits = (cfg.reel_speed_max_m_s, cfg.elevation_rate_max_rad_s, cfg.azimuth_rate_max_rad_s)
-        cmd = np.clip(self._rate_cmd, -np.asarray(limits), np.asarray(limits))
-        self._rates += (cmd - self._rates) * min(1.0, dt / cfg.response_time_s)
+        k = min(1.0, dt / cfg.response_time_s)
+        rates = self._rates
+        cmd = self._rate_cmd
+        for i, lim in enumerate(
+            (cfg.reel_speed_max_m_s, cfg.elevation_rate_max_rad_s, cfg.azimuth_rate_max_rad_s)
+        ):
+            c = min(lim, max(-lim, float(cmd[i])))
+            rates[i] += (c - rates[i]) * k
         top = self.tether.top_m()
         p = self.tether.uav_m
-        length, el, az = tether_from_cartesian(p, top, 0.0)
-        r_eff = max(0.05, float(length) + self._rates[0] * dt)
+        dx, dy, dz = float(p[0] - top[0]), float(p[1] - top[1]), float(p[2] - top[2])
+        r = math.sqrt(dx * dx + dy * dy + dz * dz)
+        el = math.asin(max(-1.0, min(1.0, dz / r))) if r > 1e-12 else math.pi / 2
+        az = math.atan2(dy, dx)
+        r_eff = max(0.05, r + float(rates[0]) * dt)
         max_r = cfg.max_tether_length_m - self.tether.static_length_m()
         r_eff = min(r_eff, max(0.05, max_r))
         el_new = min(cfg.max_elevation_rad, max(cfg.min_elevation_rad,
-                                                float(el) + self._rates[1] * dt))
-        az_new = float(az) + self._rates[2] * dt
+                                                el + float(rates[1]) * dt))
+        az_new = az + float(rates[2]) * dt
         # gusts: Ornstein-Uhlenbeck velocity disturbance
+        g = self._gust
         if cfg.gust_std_m_s > 0.0:
             a = dt / cfg.gust_time_s
-            self._gust += -a * self._gust + cfg.gust_std_m_s * math.sqrt(2.0 * a) * (
-                self.rng.standard_normal(3)
-            )
-        p_new = cartesian_from_tether(r_eff, el_new, az_new, top, 0.0) + self._gust * dt
-        p_new[2] = max(p_new[2], 0.05)
+            g += -a * g + cfg.gust_std_m_s * math.sqrt(2.0 * a) * self.rng.standard_normal(3)
+        ce = math.cos(el_new)
+        p_new = np.array([
+            top[0] + r_eff * ce * math.cos(az_new) + g[0] * dt,
+            top[1] + r_eff * ce * math.sin(az_new) + g[1] * dt,
+            max(0.05, top[2] + r_eff * math.sin(el_new) + g[2] * dt),
+        ])
         self.tether.move_uav(p_new)
         self.tether.slip(self.rng, cfg.contact_slip_std_m, cfg.contact_slip_max_m)
 
