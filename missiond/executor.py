@@ -74,6 +74,7 @@ class ExecutorConfig:
     encoder_spike_m: float = 0.3  # a length jump above reel speed * dt + this is rejected
     # beyond the paper
     sag_compensation: bool = False
+    angle_sensor_at_uav: bool = False    # where the catenary end-angle is sensed (as SimConfig)
     tether_weight_n_per_m: float = 0.1  # nominal catenary model (as SimConfig)
     tether_tension_n: float = 1.5
     contact_correction: bool = False
@@ -477,7 +478,9 @@ class ExecutorCore:
         el = reading.elevation_rad
         if cfg.sag_compensation:
             span = max(0.0, reading.tether_length_m - self.static_length_m)
-            el += sag_elevation_error_rad(span, el, cfg.tether_weight_n_per_m, cfg.tether_tension_n)
+            sag = sag_elevation_error_rad(span, el, cfg.tether_weight_n_per_m,
+                                          cfg.tether_tension_n)
+            el += -sag if cfg.angle_sensor_at_uav else sag
         return el
 
     def estimate_position(self, reading: TetherReading) -> FloatArray:

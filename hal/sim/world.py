@@ -8,7 +8,9 @@ Error sources, each switchable through ``SimConfig``:
 * rate limits and a first-order response (elevation 0.25 rad/s, azimuth 0.2 rad/s, reel speed);
 * wind gusts (Ornstein-Uhlenbeck velocity disturbance);
 * sensing: angle bias (drawn per seed), white noise, 0.01 rad quantisation, encoder ticks;
-* sag: the sensed elevation reads low by the catenary end-angle of the free span
+* sag: the sensed elevation reads low by the catenary end-angle of the free span (angle sensor
+  at the lower end, reel or contact; ``angle_sensor_at_uav=True`` puts it at the UAV end, where
+  the catenary is steeper than the chord and the elevation reads high instead)
   (``planners.kinematics.sag_elevation_error_rad``, tether weight and tension drawn per seed
   around the nominal values);
 * contact points that form where the string really touches and slip along their edge.
@@ -79,6 +81,7 @@ class SimConfig:
     angle_bias_std_rad: float = 0.015
     encoder_tick_m: float = 0.001
     sag: bool = True
+    angle_sensor_at_uav: bool = False
     tether_weight_n_per_m: float = 0.1
     tether_tension_n: float = 1.5
     sag_spread: float = 0.2               # per-seed relative spread of weight / tension
@@ -249,7 +252,7 @@ class SimWorld:
         noise = self.rng.normal(0.0, cfg.angle_noise_rad, size=2)
         el_s = float(el) + self.elevation_bias_rad + float(noise[0])
         if cfg.sag:
-            el_s -= sag_elevation_error_rad(
+            el_s -= (-1.0 if cfg.angle_sensor_at_uav else 1.0) * sag_elevation_error_rad(
                 r_eff, float(el), self.tether_weight_n_per_m, self.tether_tension_n
             )
         az_s = float(az) + self.azimuth_bias_rad + float(noise[1])

@@ -63,8 +63,7 @@ def test_sag_makes_the_sensed_elevation_read_low_and_more_so_far_from_the_reel()
     cfg = SimConfig(**{**QUIET, "sag": True})
     errors = []
     for dist in (1.0, 3.0):
-        w = SimWorld(None, config=SimConfig(**{**cfg.__dict__, "start_m": (dist, 0.0, dist)})
-                     if False else _with_start(cfg, (dist, 0.0, dist)), seed=0)
+        w = SimWorld(None, config=_with_start(cfg, (dist, 0.0, dist)), seed=0)
         r = w.step(0.1)[-1]
         _, el, _ = tether_from_cartesian(w.uav_m, cfg.tether_origin_m)
         errors.append(float(el) - r.elevation_rad)
@@ -161,3 +160,12 @@ def test_onboard_setpoint_regulator_flies_to_a_tether_setpoint() -> None:
     assert r.tether_length_m == pytest.approx(2.0, abs=0.02)
     assert r.elevation_rad == pytest.approx(0.5, abs=0.03)
     assert r.azimuth_rad == pytest.approx(0.6, abs=0.03)
+
+
+def test_an_angle_sensor_at_the_uav_end_reads_the_elevation_high_instead() -> None:
+    cfg = _with_start(SimConfig(**{**QUIET, "sag": True, "angle_sensor_at_uav": True}),
+                      (2.0, 0.0, 2.0))
+    w = SimWorld(None, config=cfg, seed=0)
+    r = w.step(0.1)[-1]
+    _, el, _ = tether_from_cartesian(w.uav_m, cfg.tether_origin_m)
+    assert r.elevation_rad > float(el) + 0.01
