@@ -99,8 +99,9 @@ def test_dashboard_follows_a_mission_pauses_on_keys_and_survives_a_daemon_restar
     assert "depth 0" in first
 
     with d.client() as c:
-        assert c.cmd("plan", timeout_s=30)["ok"]
-        term.wait(lambda s: state_of(s) == "PLANNED", 30, "state PLANNED")
+        # generous: a cold numba cache compiles the planner kernels first
+        assert c.cmd("plan", timeout_s=120)["ok"]
+        term.wait(lambda s: state_of(s) == "PLANNED", 10, "state PLANNED")
         assert c.cmd("start")["ok"]
 
     # watch the flight: states, waypoint numbers and contact depths as they change

@@ -125,3 +125,14 @@ def test_default_chains_follow_the_contact_changes() -> None:
     assert 99 in picks
     assert any(50 <= i < 60 for i in picks)
     assert len(picks) <= 4 and picks == sorted(set(picks))
+
+
+def test_plot_run_works_with_the_run_log_alone_or_with_its_mission(tmp_path: Path) -> None:
+    run = tmp_path / "run.csv"
+    assert main(["fly", str(MISSION), "--log", str(run)]) == 0
+    alone = tmp_path / "alone.png"
+    assert main(["plot", "run", str(run), "-o", str(alone)]) == 0
+    assert_real_png(alone)
+    replanned = tmp_path / "replanned.svg"
+    assert main(["plot", "run", str(run), "--mission", str(MISSION), "-o", str(replanned)]) == 0
+    assert "<svg" in replanned.read_text()
