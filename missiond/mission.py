@@ -8,8 +8,9 @@ whose one-line message names the file, the line, the field and the value.
 from __future__ import annotations
 
 import os
+import re
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 
@@ -43,6 +44,13 @@ class Mission:
     acceptance_radius_m: float
     planner: PlannerSettings
     text: str = ""
+    # line in ``source`` of each point field ("start", "goals[0]", ...), for messages
+    field_lines: dict[str, int] = field(default_factory=dict)
+
+    def where(self, field_name: str) -> str:
+        """``source:line`` of a field (``source`` alone when the line is unknown)."""
+        line = self.field_lines.get(field_name, 0)
+        return f"{self.source}:{line}" if line else self.source
 
     def problem(
         self,
@@ -126,7 +134,9 @@ def load_npz_map(path: str) -> OccupancyGrid:
         with np.load(path, allow_pickle=False) as data:
             missing = [k for k in ("occupancy", "origin", "resolution") if k not in data]
             if missing:
-                raise InputError(f"{path}: {missing[0]}: missing array (need occupancy, origin, resolution)")
+                raise InputError(
+                    f"{path}: {missing[0]}: missing array (need occupancy, origin, resolution)"
+                )
             occ = np.asarray(data["occupancy"])
             origin = np.asarray(data["origin"], dtype=np.float64).reshape(-1)
             res = np.asarray(data["resolution"], dtype=np.float64).reshape(-1)
@@ -211,17 +221,22 @@ def load_mission_text(text: str, base_dir: str, source: str = "<mission>") -> Mi
         timeout_s=pl.number("timeout_s", 30.0, positive=True),
         smoothing_attempts=pl.integer("smoothing_attempts", 200, minimum=0),
     )
+    key_lines = getattr(f.data, "key_lines", {})
+    lines = {"start": key_lines.get("start", 0)}
+    for i, item in enumerate(f.raw("goals")):
+        lines[f"goals[{i}]"] = getattr(item, "line", 0) or key_lines.get("goals", 0)
     # geometry checks that need the map, each naming its field
     if not bool(grid.contains(np.asarray(origin))):
         raise t.fail("origin", f"{fmt_point(origin)} m lies outside the map bounds "
-                     f"{fmt_point(grid.origin_m)}-{fmt_point(grid.max_m)}")
+                     f"{fmt_point(grid.origin_m.tolist())}-{fmt_point(grid.max_m.tolist())}")
     why = point_in_map_problem(grid, start)
     if why:
         raise f.fail("start", f"{fmt_point(start)} m {why}")
     for i, g in enumerate(goals):
         why = point_in_map_problem(grid, g)
         if why:
-            raise InputError(f"{f.where('goals')}: goals[{i}]: {fmt_point(g)} m {why}")
+            where = f"{source}:{lines[f'goals[{i}]']}" if lines[f"goals[{i}]"] else source
+            raise InputError(f"{where}: goals[{i}]: {fmt_point(g)} m {why}")
     return Mission(
         name=f.string("name", Path(source).stem),
         source=source,
@@ -235,6 +250,7 @@ def load_mission_text(text: str, base_dir: str, source: str = "<mission>") -> Mi
         acceptance_radius_m=acc,
         planner=settings,
         text=text,
+        field_lines=lines,
     )
 
 
@@ -242,9 +258,10 @@ def point_in_map_problem(grid: OccupancyGrid, p: tuple[float, float, float]) -> 
     """Why a point cannot be a UAV position in this map (None when it can)."""
     q = np.asarray(p, dtype=np.float64)
     if not bool(grid.contains(q)):
-        return (f"lies outside the map bounds {fmt_point(grid.origin_m)}-"
-                f"{fmt_point(grid.max_m)}")
-    idx = tuple(int(v) for v in np.minimum(grid.world_to_voxel(q), np.asarray(grid.shape) - 1))
+        return (f"lies outside the map bounds {fmt_point(grid.origin_m.tolist())}-"
+                f"{fmt_point(grid.max_m.tolist())}")
+    top = np.asarray(grid.shape) - 1
+    idx = tuple(int(v) for v in np.minimum(grid.world_to_voxel(q), top))
     if grid.occupied[idx]:
         return f"lies inside an obstacle (voxel {idx} of map '{grid.name}')"
     return None
@@ -276,14 +293,35 @@ def plan_mission(
     if kind == "raycast":
         from planners.straight import plan_raycast
 
-        return plan_raycast(problem, should_stop)
-    if kind == "contact":
+        result = plan_raycast(problem, should_stop)
+    elif kind == "contact":
         try:
             from planners.contact import plan_contact
         except ImportError:
             return PlanResult(PlanStatus.UNREACHABLE, "contact planner: not yet built")
-        return plan_contact(problem, should_stop)
-    raise InputError(f"planner: unknown kind '{kind}'; expected one of {', '.join(PLANNER_KINDS)}")
+        result = plan_contact(problem, should_stop)
+    else:
+        raise InputError(
+            f"planner: unknown kind '{kind}'; expected one of {', '.join(PLANNER_KINDS)}"
+        )
+    if result.ok or start_m is not None or goals_m is not None:
+        return result
+    return replace(result, detail=locate_detail(mission, result.detail))
+
+
+_POINT_NAME = re.compile(r"(start|goal (\d+))\b")
+
+
+def locate_detail(mission: Mission, detail: str) -> str:
+    """Lead a planner's detail about the start or goal N with the mission file's line and
+    field (``line 7: goals[1]: goal 2 (...) m is hidden ...``), so that one line names the
+    file, the line, the field and the value."""
+    m = _POINT_NAME.match(detail)
+    if m is None:
+        return detail
+    name = "start" if m.group(1) == "start" else f"goals[{int(m.group(2)) - 1}]"
+    line = mission.field_lines.get(name, 0)
+    return f"line {line}: {name}: {detail}" if line else f"{name}: {detail}"
 
 
 # ---------------------------------------------------------------- bundled files

@@ -158,10 +158,15 @@ class Fields:
     def points(self, key: str) -> list[tuple[float, float, float]]:
         value = self.raw(key)
         if not isinstance(value, list) or not value:
-            raise self.fail(key, f"expected a non-empty list of [x, y, z] points, got {_show(value)}")
-        line = getattr(value, "line", 0)
-        where = f"{self.source}:{line}" if line else self.where(key)
-        return [point_value(v, where, f"{self.prefix}{key}[{i}]") for i, v in enumerate(value)]
+            raise self.fail(
+                key, f"expected a non-empty list of [x, y, z] points, got {_show(value)}"
+            )
+        out = []
+        for i, v in enumerate(value):
+            line = getattr(v, "line", 0) or getattr(value, "line", 0)  # the item's own line
+            where = f"{self.source}:{line}" if line else self.where(key)
+            out.append(point_value(v, where, f"{self.prefix}{key}[{i}]"))
+        return out
 
     def reject_unknown(self, allowed: Sequence[str]) -> None:
         for key in self.data:

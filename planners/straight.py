@@ -44,15 +44,17 @@ def point_problem(
 ) -> str | None:
     """Why a start or goal is invalid for the UAV (outside, in an obstacle or its inflation)."""
     q = np.asarray(p, dtype=np.float64)
+    at = fmt_point(q.tolist())
     if not bool(obstacles.contains(q)):
-        lo, hi = obstacles.origin_m, obstacles.max_m
-        return f"{name} {fmt_point(q)} m lies outside the map bounds {fmt_point(lo)}-{fmt_point(hi)}"
-    idx = tuple(int(v) for v in np.minimum(obstacles.world_to_voxel(q), np.asarray(obstacles.shape) - 1))
+        lo, hi = fmt_point(obstacles.origin_m.tolist()), fmt_point(obstacles.max_m.tolist())
+        return f"{name} {at} m lies outside the map bounds {lo}-{hi}"
+    top = np.asarray(obstacles.shape) - 1
+    idx = tuple(int(v) for v in np.minimum(obstacles.world_to_voxel(q), top))
     if obstacles.occupied[idx]:
-        return f"{name} {fmt_point(q)} m lies in occupied voxel {idx} of map '{obstacles.name}'"
+        return f"{name} {at} m lies in occupied voxel {idx} of map '{obstacles.name}'"
     if inflated.occupied[idx]:
         return (
-            f"{name} {fmt_point(q)} m lies in voxel {idx} of map '{obstacles.name}', "
+            f"{name} {at} m lies in voxel {idx} of map '{obstacles.name}', "
             "within the vehicle radius of an obstacle"
         )
     return None
@@ -160,12 +162,13 @@ def _tether_problem(name: str, p: Sequence[float], problem: PlanningProblem) -> 
     dist = float(np.linalg.norm(q - reel))
     if dist > problem.max_tether_length_m:
         return (
-            f"{name} {fmt_point(q)} m is {dist:.2f} m from the reel, beyond tether.max_length "
+            f"{name} {fmt_point(p)} m is {dist:.2f} m from the reel, beyond tether.max_length "
             f"{problem.max_tether_length_m:.2f} m"
         )
     if not segment_is_free(problem.obstacles, reel, q):
         return (
-            f"{name} {fmt_point(q)} m is hidden from the reel {fmt_point(reel)} m by an obstacle: "
+            f"{name} {fmt_point(p)} m is hidden from the reel "
+            f"{fmt_point(problem.tether_origin_m)} m by an obstacle: "
             "a straight tether cannot reach it (try planner.kind: contact)"
         )
     return None
