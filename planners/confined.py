@@ -22,7 +22,7 @@ Three questions, one kernel each:
     strictly between consecutive events decides the whole interval. Thin triangles need no
     sampling.
 
-``is_obstacle_confined(occ, csum, a, b, c)``
+``is_obstacle_confined(occ, a, b, c)``
     The paper's ObstacleConfined: some occupied voxel is inside the triangle (a, b, c) in all
     three projections xy, yz, xz. "Inside" means the open square of the voxel's projection
     overlaps the closed projected triangle (exact 2-D separating-axis tests), so a voxel the
@@ -37,11 +37,8 @@ from __future__ import annotations
 
 import numba
 import numpy as np
-import numpy.typing as npt
 
 from planners.grid import BoolArray, FloatArray
-
-IntPrefix = npt.NDArray[np.int32]
 
 # segment-parameter gap below which two events are the same
 _T_EPS = 1e-12
@@ -416,13 +413,13 @@ def _square_meets_triangle(
 
 
 @numba.njit(cache=True, nogil=True)
-def is_obstacle_confined(
-    occ: BoolArray, csum: IntPrefix, a: FloatArray, b: FloatArray, c: FloatArray
-) -> bool:
+def is_obstacle_confined(occ: BoolArray, a: FloatArray, b: FloatArray, c: FloatArray) -> bool:
     """The paper's ObstacleConfined(a, b, c) over occupied voxels (see module docstring).
 
-    ``csum[i, j, k]`` counts occupied voxels (i, j, 0..k-1) (``occupancy_prefix``), so each
-    column's candidate range is tested in O(1).
+    Candidates are the voxels of the triangle's bounding box whose yz and xz projections meet
+    the triangle's (one k interval per column, convex sets); a column is scanned only when its
+    xy square meets the triangle too, and the scan stops at the first occupied voxel. The work
+    is about the number of voxels near the triangle, not its bounding box.
     """
     n0, n1, n2 = occ.shape
     eps = _CONFINE_EPS
@@ -467,34 +464,11 @@ def is_obstacle_confined(
             k1 = min(kz_hi_i[ii], kz_hi_j[jj])
             if k1 < k0:
                 continue
-            if csum[i, j, k1 + 1] - csum[i, j, k0] == 0:
-                continue
-            if _square_meets_triangle(
+            if not _square_meets_triangle(
                 i, j, i + 1, j + 1, a[0], a[1], b[0], b[1], c[0], c[1], eps
             ):
-                return True
-    return False
-
-
-def occupancy_prefix(occ: BoolArray) -> IntPrefix:
-    """``out[i, j, k]`` = number of occupied voxels (i, j, 0..k-1); int32, shape
-    (n0, n1, n2 + 1). Small grids in numpy (no thread-pool wake-up), large ones in parallel."""
-    if occ.size < (1 << 20):
-        out = np.zeros((occ.shape[0], occ.shape[1], occ.shape[2] + 1), dtype=np.int32)
-        np.cumsum(occ, axis=2, dtype=np.int32, out=out[:, :, 1:])
-        return out
-    return _occupancy_prefix_parallel(np.ascontiguousarray(occ))
-
-
-@numba.njit(cache=True, parallel=True)
-def _occupancy_prefix_parallel(occ: BoolArray) -> IntPrefix:
-    n0, n1, n2 = occ.shape
-    out = np.zeros((n0, n1, n2 + 1), dtype=np.int32)
-    for i in numba.prange(n0):
-        for j in range(n1):
-            s = 0
-            for k in range(n2):
+                continue
+            for k in range(k0, k1 + 1):
                 if occ[i, j, k]:
-                    s += 1
-                out[i, j, k + 1] = s
-    return out
+                    return True
+    return False

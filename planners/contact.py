@@ -61,12 +61,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy import ndimage
 
-from planners.confined import (
-    is_obstacle_confined,
-    occupancy_prefix,
-    segment_blocked,
-    sweep_first_block,
-)
+from planners.confined import is_obstacle_confined, segment_blocked, sweep_first_block
 from planners.grid import (
     BoolArray,
     FloatArray,
@@ -226,7 +221,6 @@ def walk_contacts(
     *,
     relaxation: str = "paper",
     should_stop: StopFlag | None = None,
-    prefix: npt.NDArray[np.int32] | None = None,
 ) -> ContactWalk:
     """Algorithm 1's loop over the waypoints (lines 4-29) with physical contact placement.
 
@@ -242,7 +236,6 @@ def walk_contacts(
     occ = obstacles.occupied
     origin = obstacles.origin_m
     res = obstacles.resolution_m
-    csum = occupancy_prefix(occ) if (prefix is None and relaxation == "paper") else prefix
     wps_u = np.ascontiguousarray((np.asarray(waypoints_m, dtype=np.float64) - origin) / res)
     stack_u: list[FloatArray] = [
         np.ascontiguousarray((np.asarray(c, dtype=np.float64) - origin) / res)
@@ -265,8 +258,7 @@ def walk_contacts(
                 cur, last = stack_u[-1], stack_u[-2]
                 if not segment_blocked(occ, last, w):
                     walk.confined_checks += 1
-                    assert csum is not None
-                    if not is_obstacle_confined(occ, csum, cur, last, w):
+                    if not is_obstacle_confined(occ, cur, last, w):
                         stack_u.pop()
                         stack_w.pop()
                         walk.relaxed += 1
@@ -425,10 +417,7 @@ def plan_contact(problem: PlanningProblem, should_stop: StopFlag | None = None) 
     if stop():
         return PlanResult(PlanStatus.TIMEOUT, "stopped before the contact walk", timings_s=timings)
     t = time.perf_counter()
-    prefix = occupancy_prefix(g.occupied) if s.relaxation == "paper" else None
-    walk = walk_contacts(
-        g, dense, stack0, relaxation=s.relaxation, should_stop=stop, prefix=prefix
-    )
+    walk = walk_contacts(g, dense, stack0, relaxation=s.relaxation, should_stop=stop)
     timings["contacts_s"] = time.perf_counter() - t
     if walk.failure:
         status = PlanStatus.TIMEOUT if walk.failure.startswith("stopped") else (

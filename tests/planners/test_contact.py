@@ -12,7 +12,6 @@ from hypothesis import strategies as st
 
 from planners.confined import (
     is_obstacle_confined,
-    occupancy_prefix,
     segment_blocked,
     sweep_first_block,
 )
@@ -325,9 +324,7 @@ def test_obstacle_confined_matches_a_brute_force_over_voxels(
     tri = rng.uniform(0.0, N * RES, size=(3, 3))
     if seed % 3 == 0:  # thin triangles: two vertices a fraction of a voxel apart
         tri[2] = tri[1] + rng.normal(size=3) * 0.02 * RES
-    got = is_obstacle_confined(
-        grid.occupied, occupancy_prefix(grid.occupied), *(to_u(grid, v) for v in tri)
-    )
+    got = is_obstacle_confined(grid.occupied, *(to_u(grid, v) for v in tri))
     assert got == confined_voxels_reference(grid, *tri)
 
 
@@ -337,7 +334,7 @@ def test_a_thin_triangle_through_a_voxel_without_its_centre_is_confined() -> Non
     # a sliver crossing voxel (5, 5, 5) near a corner, far from its centre (0.55, 0.55, 0.55)
     a, b, c = (0.0, 0.0, 0.51), (1.0, 1.0, 0.52), (1.0, 1.0, 0.521)
     occ = grid.occupied
-    assert is_obstacle_confined(occ, occupancy_prefix(occ), *(to_u(grid, v) for v in (a, b, c)))
+    assert is_obstacle_confined(occ, *(to_u(grid, v) for v in (a, b, c)))
     assert confined_voxels_reference(grid, a, b, c)
 
 
@@ -347,7 +344,7 @@ def test_a_triangle_touching_an_obstacle_corner_is_not_confined() -> None:
     # vertex on the box's vertical edge (0.5, 0.5, z), triangle opening away from the box
     a, b, c = (0.5, 0.5, 0.5), (0.1, 0.9, 0.5), (0.1, 0.2, 0.5)
     occ = grid.occupied
-    assert not is_obstacle_confined(occ, occupancy_prefix(occ), *(to_u(grid, v) for v in (a, b, c)))
+    assert not is_obstacle_confined(occ, *(to_u(grid, v) for v in (a, b, c)))
     assert not confined_voxels_reference(grid, a, b, c)
 
 
@@ -507,11 +504,3 @@ def test_offset_boxes_cover_exactly_the_ball() -> None:
                         covered.add((x, y, z))
         assert covered == {tuple(int(v) for v in o) for o in offs}
 
-
-def test_occupancy_prefix_numpy_and_parallel_paths_agree() -> None:
-    from planners.confined import _occupancy_prefix_parallel
-
-    occ = np.random.default_rng(0).random((30, 20, 17)) > 0.5
-    want = np.concatenate([np.zeros((30, 20, 1), dtype=np.int64), np.cumsum(occ, axis=2)], axis=2)
-    np.testing.assert_array_equal(occupancy_prefix(occ), want)
-    np.testing.assert_array_equal(_occupancy_prefix_parallel(occ), want)
