@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -29,6 +28,7 @@ from missiond.bus import Client
 from missiond.mission import data_dir, default_mission_path, load_mission
 from tests.conftest import DaemonProcess, missiond_argv
 
+TIME_SCALE = 2.0  # the simulated world runs twice as fast as the wall clock
 FOTOKITE_TIMEOUT_S = 0.5
 HEARTBEAT_TIMEOUT_S = 1.0
 FAILSAFE_MARGIN_S = 1.0
@@ -71,7 +71,7 @@ def _model() -> FlightModel:
 
 @pytest.fixture
 def fotokite_peer() -> Iterator[FotokitePeer]:
-    p = FotokitePeer(_model(), PeerConfig())
+    p = FotokitePeer(_model(), PeerConfig(time_scale=TIME_SCALE))
     p.listen_tcp()
     p.start()
     try:
@@ -82,7 +82,7 @@ def fotokite_peer() -> Iterator[FotokitePeer]:
 
 @pytest.fixture
 def mavlink_peer() -> Iterator[MavlinkPeer]:
-    p = MavlinkPeer(_model(), MavlinkPeerConfig(heartbeat_rate_hz=4.0))
+    p = MavlinkPeer(_model(), MavlinkPeerConfig(heartbeat_rate_hz=4.0, time_scale=TIME_SCALE))
     p.listen()
     p.start()
     try:
@@ -109,12 +109,12 @@ def _fly_the_studio_mission(c: Client) -> None:
     r = c.cmd("plan", {"wait_s": PLAN_WAIT_S}, timeout_s=PLAN_WAIT_S + 10)
     assert r["ok"] and r["state"] == "planned", r
     assert c.cmd("start")["ok"]
-    s = wait_status(c, lambda s: s["state"] == "executing", 60, "airborne")
-    most_contacts = 0
+    wait_status(c, lambda s: s["state"] == "executing", 60, "airborne")
+    # the relaxation mission wraps a shaft edge: the stack grows beyond the reel on the way
+    wait_status(c, lambda s: len(s["contacts"]) >= 2, 120, "a contact on the stack")
     s = wait_status(c, lambda s: s["state"] in ("landing", "landed", "failsafe"), 180,
                     "the last waypoint")
     assert s["state"] != "failsafe", s
-    most_contacts = max(most_contacts, len(s["contacts"]))
     s = wait_status(c, lambda s: s["state"] == "landed", 90, "landed")
     assert s["waypoint_index"] == s["waypoint_count"] - 1, s
     assert s["failsafe"] == []
@@ -215,21 +215,21 @@ def test_a_stopped_mavlink_heartbeat_ends_in_the_hold_failsafe_and_the_daemon_st
     assert d.alive()
 
 
-@pytest.mark.parametrize(("protocol", "listen", "prefix"), [
-    ("fotokite", ["--listen", "tcp://127.0.0.1:0"], "tcp://127.0.0.1:"),
-    ("fotokite", ["--pty"], "/dev/"),
-    ("mavlink", ["--listen", "udp://127.0.0.1:0"], "udpout://127.0.0.1:"),
-])
-def test_missiond_simulate_prints_the_url_to_connect_and_stops_on_sigterm(
-    protocol: str, listen: list[str], prefix: str,
-) -> None:
-    proc = subprocess.Popen([*missiond_argv(), "simulate", protocol, *listen],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+def test_missiond_simulate_prints_the_url_to_connect_and_stops_on_sigterm() -> None:
+    cases = [
+        (["fotokite", "--listen", "tcp://127.0.0.1:0"], "tcp://127.0.0.1:"),
+        (["fotokite", "--pty"], "/dev/"),
+        (["mavlink", "--listen", "udp://127.0.0.1:0"], "udpout://127.0.0.1:"),
+    ]
+    procs = [subprocess.Popen([*missiond_argv(), "simulate", *argv], stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE) for argv, _ in cases]
     try:
-        assert proc.stdout is not None
-        line = proc.stdout.readline().decode().strip()  # bounded by the pytest timeout
-        assert line.startswith(prefix), (line, proc.stderr.read() if proc.poll() else "")
+        for proc, (argv, prefix) in zip(procs, cases, strict=True):
+            assert proc.stdout is not None
+            line = proc.stdout.readline().decode().strip()  # bounded by the pytest timeout
+            assert line.startswith(prefix), (argv, line)
     finally:
-        proc.terminate()
-        assert proc.wait(15) == 0
-    assert sys.executable
+        for proc in procs:
+            proc.terminate()
+        codes = [proc.wait(15) for proc in procs]
+    assert codes == [0, 0, 0]
