@@ -35,6 +35,7 @@ from typing import Any
 from hal import fotokite_protocol as fp
 from hal.errors import LinkLost, VehicleError, VehicleRejected, VehicleTimeout
 from hal.types import FlightPhase, Health, TetherRates, TetherReading, TetherSetpoint
+from hal.vehicle import Vehicle
 
 # A subscriber that falls behind loses the oldest readings: telemetry is only worth its newest
 # sample, and a slow consumer must not stall the serial reader.
@@ -557,3 +558,7 @@ class FotokiteVehicle:
 def from_config(url: str, settings: Mapping[str, Any] | None = None) -> FotokiteVehicle:
     """The composition root's entry: ``vehicle.url`` and ``vehicle.settings``."""
     return FotokiteVehicle(url, settings_from_mapping(settings or {}))
+
+
+def _satisfies_the_vehicle_protocol(v: FotokiteVehicle) -> Vehicle:
+    return v  # mypy checks the structural match here

@@ -44,6 +44,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from hal.errors import LinkLost, VehicleRejected, VehicleTimeout
 from hal.types import FlightPhase, Health, TetherReading, TetherSetpoint
+from hal.vehicle import Vehicle
 from planners.kinematics import cartesian_from_tether
 
 M = mavlink
@@ -654,3 +655,7 @@ class MavlinkVehicle:
 def from_config(url: str, settings: Mapping[str, Any] | None = None) -> MavlinkVehicle:
     """The composition root's entry: ``vehicle.url`` and ``vehicle.settings``."""
     return MavlinkVehicle(url, settings_from_mapping(settings or {}))
+
+
+def _satisfies_the_vehicle_protocol(v: MavlinkVehicle) -> Vehicle:
+    return v  # mypy checks the structural match here

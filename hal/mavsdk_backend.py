@@ -41,6 +41,7 @@ from hal.mavlink import (
     yaw_deg_from_azimuth,
 )
 from hal.types import FlightPhase, TetherReading, TetherSetpoint
+from hal.vehicle import Vehicle
 
 T = TypeVar("T")
 _LOGS_SWALLOWED = False
@@ -243,3 +244,7 @@ def from_config(url: str, settings: Mapping[str, Any] | None = None) -> MavsdkVe
 
 
 __all__ = ["MavsdkVehicle", "from_config"]
+
+
+def _satisfies_the_vehicle_protocol(v: MavsdkVehicle) -> Vehicle:
+    return v  # mypy checks the structural match here
