@@ -194,22 +194,24 @@ def check_physical_plan(problem: PlanningProblem, result) -> None:  # type: igno
 
 
 def make_problem(grid: OccupancyGrid, seed: int, relaxation: str, max_len: float = 50.0):  # type: ignore[no-untyped-def]
+    """A start the reel sees, then goals hidden from it (contacts must form) and a last goal in
+    view again (contacts may relax), when the map has such points."""
     rng = np.random.default_rng(seed)
     inflated = inflate(grid, 0.05)
-    pts = free_points(grid, inflated, rng, 4)
-    # the reel sees the start, so a fresh mission is valid
-    for reel in free_points(grid, grid, rng, 20):
-        if not segment_blocked(grid.occupied, to_u(grid, reel), to_u(grid, pts[0])):
-            break
-    else:
-        reel = pts[0]
+    reel = free_points(grid, grid, rng, 1)[0]
+    cands = free_points(grid, inflated, rng, 60)
+    sees = [not segment_blocked(grid.occupied, to_u(grid, reel), to_u(grid, q)) for q in cands]
+    seen = [q for q, v in zip(cands, sees, strict=True) if v]
+    hidden = [q for q, v in zip(cands, sees, strict=True) if not v]
+    start = seen[0] if seen else reel
+    goals = (hidden[:2] + seen[1:2]) if hidden else cands[:3]
     return PlanningProblem(
         obstacles=grid,
         tether_origin_m=reel,
         max_tether_length_m=max_len,
         vehicle_radius_m=0.05,
-        start_m=pts[0],
-        goals_m=tuple(pts[1:]),
+        start_m=start,
+        goals_m=tuple(goals),
         settings=PlannerSettings(
             kind="contact", samples=300, seed=seed, waypoint_spacing_m=0.1,
             relaxation=relaxation, smoothing_attempts=50,
