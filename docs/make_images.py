@@ -40,11 +40,13 @@ def _missiond(*argv: str) -> None:
 def make_images(out_dir: Path, configs: Path = REPO / "configs",
                 missions: tuple[str, ...] = MISSIONS) -> list[Path]:
     """Write the pictures into ``out_dir``; returns their paths."""
+    from missiond.progress import track
+
     out_dir.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
     with tempfile.TemporaryDirectory(prefix="missiond-docs-") as tmp:
         work = Path(tmp)
-        for name in missions:
+        for name in track(missions, "plan, fly and plot the studio missions"):
             mission = str(configs / f"studio-{name}.yaml")
             plan_csv = work / f"{name}.csv"
             plan_json = work / f"{name}.json"

@@ -349,8 +349,10 @@ def plan_figure(
         ax.scatter(*gp, s=110, marker="*", color="gold", edgecolors="black", zorder=9)
     if len(contacts):
         for k, p in enumerate(contacts, start=1):
+            # left of the point: waypoint labels sit up and right of theirs
             ax2.annotate(f"CP{k} z={p[2]:.2f}", (p[0], p[1]), textcoords="offset points",
-                         xytext=(6, -10 - 8 * (k % 2)), fontsize=7, color=CONTACT, zorder=10,
+                         xytext=(-7, -4 - 9 * (k % 2)), ha="right", va="top", fontsize=7,
+                         color=CONTACT, zorder=10,
                          bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none",
                                "alpha": 0.8})
     _set_box(ax3, g)
@@ -362,8 +364,9 @@ def plan_figure(
                   fontsize=9)
     depth = plan.max_contact_depth()
     fig.suptitle(title or (
-        f"{mission.name}: {n} waypoints, {plan.contacts_formed} contact(s) formed, "
-        f"{plan.contacts_relaxed} relaxed, max depth {depth}"), fontsize=11)
+        f"{mission.name} ({mission.planner.kind} planner): {n} waypoints, contacts formed "
+        f"{plan.contacts_formed}, relaxed {plan.contacts_relaxed}, max depth {depth}"),
+        fontsize=11)
     handles = [
         Patch(facecolor=OBSTACLE, alpha=0.7, label="obstacle"),
         Patch(facecolor=INFLATION, alpha=0.5, label="inflation (vehicle radius)"),
