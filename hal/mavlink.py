@@ -143,7 +143,6 @@ class MavlinkSettings:
     command_retries: int = 3
     setpoint_rate_hz: float = 20.0               # PX4 needs > 2 Hz in offboard
     mode_change_timeout_s: float = 3.0           # heartbeat must show the new mode by then
-    takeoff_altitude_m: float = 0.6
     source_system: int = 245
     source_component: int = 191                  # MAV_COMP_ID_ONBOARD_COMPUTER
     target_system: int = 0                       # 0: the first autopilot heard
@@ -565,7 +564,9 @@ class MavlinkVehicle:
         await link.command_long(M.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), call="take_off")
         await link.command_long(
             M.MAV_CMD_NAV_TAKEOFF,
-            (0.0, 0.0, 0.0, math.nan, math.nan, math.nan, self.settings.takeoff_altitude_m),
+            # NaN position and altitude: here, at the vehicle's own take-off altitude
+            # (PX4 MIS_TAKEOFF_ALT), as MAVSDK's Action.takeoff sends it
+            (0.0, 0.0, 0.0, math.nan, math.nan, math.nan, math.nan),
             call="take_off",
         )
         self._phase = FlightPhase.TAKING_OFF

@@ -17,6 +17,7 @@ from hypothesis import strategies as st
 
 from hal.errors import LinkLost, VehicleRejected, VehicleTimeout
 from hal.mavlink import (
+    MavlinkLink,
     MavlinkSettings,
     MavlinkVehicle,
     ned_from_world,
@@ -185,3 +186,40 @@ def test_offboard_setpoints_stop_and_the_vehicle_holds(peer: MavlinkPeer) -> Non
         await until(lambda: v.link.custom_mode() == px4_custom_mode(4, 3), 3.0, "Hold")
 
     run(v, main())
+
+
+def test_udpin_binds_and_answers_the_vehicle_that_sends_to_it() -> None:
+    """As a GCS listens for PX4 SITL: the vehicle sends first, we answer its address."""
+    from pymavlink.dialects.v20 import common as mavlink
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    link = MavlinkLink(f"udpin://127.0.0.1:{port}", settings())
+    vehicle_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    vehicle_sock.bind(("127.0.0.1", 0))
+    vehicle_sock.settimeout(3.0)
+
+    class Out:
+        def write(self, buf: bytes) -> None:
+            vehicle_sock.sendto(buf, ("127.0.0.1", port))
+
+    mav = mavlink.MAVLink(Out(), 1, 1)
+
+    async def main() -> None:
+        await link.open()
+        mav.heartbeat_send(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4,
+                           mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 3 << 16,
+                           mavlink.MAV_STATE_STANDBY)
+        await link.wait_heartbeat(2.0)
+        assert link.target_system == 1 and link.custom_mode() == 3 << 16
+        # our own 1 Hz heartbeat now goes to the vehicle's address
+        data = await asyncio.get_running_loop().run_in_executor(None, vehicle_sock.recv, 280)
+        msgs = mavlink.MAVLink(None).parse_buffer(data) or []
+        assert [m.get_type() for m in msgs] == ["HEARTBEAT"]
+        assert msgs[0].get_srcSystem() == 245
+
+    try:
+        run(link, main())
+    finally:
+        vehicle_sock.close()
