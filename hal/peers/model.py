@@ -9,7 +9,7 @@ Not thread-safe: the peer's thread owns it.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -65,14 +65,12 @@ class FlightModel:
     ) -> FlightModel:
         """A world with the vehicle on its pad next to the reel."""
         mc = config or ModelConfig()
-        pad = tuple(float(o + d) for o, d in zip(tether_origin_m, mc.pad_offset_m, strict=True))
-        base = sim_config or SimConfig()
-        from dataclasses import replace
-
+        o, d = tether_origin_m, mc.pad_offset_m
+        pad: Point = (o[0] + d[0], o[1] + d[1], o[2] + d[2])
         sc = replace(
-            base,
+            sim_config or SimConfig(),
             tether_origin_m=tether_origin_m,
-            start_m=pad,  # type: ignore[arg-type]
+            start_m=pad,
             max_tether_length_m=max_tether_length_m,
         )
         return cls(SimWorld(grid, config=sc, seed=seed), mc)
