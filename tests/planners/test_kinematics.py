@@ -120,3 +120,13 @@ def test_lab_log_positions_follow_from_tether_readings_and_contacts(log: Path) -
     assert res.worst_residual_m < 1e-4
     assert res.mean_residual_m < 2e-5
     assert res.pops <= res.pushes <= 2
+
+
+def test_sag_end_angle_grows_with_the_span_and_vanishes_straight_up() -> None:
+    from planners.kinematics import sag_elevation_error_rad
+
+    near = sag_elevation_error_rad(1.0, 0.3, 0.1, 1.5)
+    far = sag_elevation_error_rad(3.0, 0.3, 0.1, 1.5)
+    assert 0.0 < near < far and far == pytest.approx(3 * near)
+    assert sag_elevation_error_rad(3.0, math.pi / 2, 0.1, 1.5) == pytest.approx(0.0, abs=1e-12)
+    assert sag_elevation_error_rad(3.0, 0.3, 0.1, 0.0) == 0.0
