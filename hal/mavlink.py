@@ -127,6 +127,15 @@ def command_name(command: int) -> str:
     return entry.name if entry is not None else f"MAV_CMD {command}"
 
 
+def drop_partial_frame(parser: Any) -> None:
+    """A UDP datagram carries whole frames: a frame cut at its end is noise, and must not eat
+    the start of the next datagram (a stray 0xFD byte would otherwise swallow a heartbeat)."""
+    parser.buf = bytearray()
+    parser.buf_index = 0
+    parser.expected_length = M.HEADER_LEN_V1 + 2
+    parser.have_prefix_error = False
+
+
 # ---------------------------------------------------------------- settings and URLs
 
 
@@ -316,7 +325,9 @@ class MavlinkLink:
             msgs = self._parser.parse_buffer(data) or []
         except Exception:  # a corrupt datagram must not kill the link
             self.stats["bad"] += 1
-            return
+            msgs = []
+        finally:
+            drop_partial_frame(self._parser)
         for msg in msgs:
             self.stats["messages"] += 1
             try:

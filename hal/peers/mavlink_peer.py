@@ -42,6 +42,7 @@ from hal.mavlink import (
     NAME_ELEVATION,
     OFFBOARD,
     POSCTL,
+    drop_partial_frame,
     ned_from_world,
     px4_custom_mode,
     world_from_ned,
@@ -203,6 +204,8 @@ class MavlinkPeer:
                     msgs = self._parser.parse_buffer(data) or []
                 except Exception:
                     msgs = []
+                finally:
+                    drop_partial_frame(self._parser)
                 for msg in msgs:
                     self._message(msg)
 

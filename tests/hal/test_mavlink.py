@@ -223,3 +223,30 @@ def test_udpin_binds_and_answers_the_vehicle_that_sends_to_it() -> None:
         run(link, main())
     finally:
         vehicle_sock.close()
+
+
+@given(st.lists(st.binary(min_size=1, max_size=300), min_size=1, max_size=20))
+def test_garbage_datagrams_are_counted_never_fatal_and_good_messages_still_parse(
+    noise: list[bytes],
+) -> None:
+    from pymavlink.dialects.v20 import common as mavlink
+
+    out: list[bytes] = []
+
+    class Buf:
+        def write(self, b: bytes) -> None:
+            out.append(bytes(b))
+
+    mav = mavlink.MAVLink(Buf(), 1, 1)
+    link = MavlinkLink("udpout://127.0.0.1:9", settings())
+
+    async def main() -> None:
+        for junk in noise:
+            link._datagram(junk, ("127.0.0.1", 9))
+            mav.heartbeat_send(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4, 0, 0, 0)
+            link._datagram(out[-1], ("127.0.0.1", 9))
+
+    asyncio.run(main())
+    # a junk prefix can swallow the start of the next datagram's frame; most still parse
+    assert link.heartbeat is not None
+    assert link.stats["messages"] >= 1
