@@ -57,9 +57,9 @@ def tether_from_cartesian(
     contact point(s). Broadcasts over leading axes; the last axis is (x, y, z)."""
     d = np.asarray(p_m, dtype=np.float64) - np.asarray(contact_m, dtype=np.float64)
     r_eff = np.sqrt(np.sum(d * d, axis=-1))
-    safe = np.maximum(r_eff, _R_MIN_M)
-    sin_el = np.clip(d[..., 2] / safe, -1.0, 1.0)
-    elevation = np.where(r_eff > _R_MIN_M, np.arcsin(sin_el), np.pi / 2)
+    # atan2(dz, horizontal) equals asin(dz / r_eff) and stays well conditioned near +-pi/2
+    horizontal = np.hypot(d[..., 0], d[..., 1])
+    elevation = np.where(r_eff > _R_MIN_M, np.arctan2(d[..., 2], horizontal), np.pi / 2)
     azimuth = np.arctan2(d[..., 1], d[..., 0])
     length = np.asarray(static_tether_length_m, dtype=np.float64) + r_eff
     return length, elevation, azimuth

@@ -74,13 +74,13 @@ def test_paper_and_lab_formulas_agree_with_the_project_convention(p, c, static) 
     length, el, az = tether_from_cartesian(p, c, static)
     r_p, th_p, ph_p = paper_tether_from_cartesian(paper_from_world(p), paper_from_world(c), static)
     assert r_p == pytest.approx(float(length), abs=1e-9)
-    assert th_p == pytest.approx(float(el), abs=1e-9)
+    assert th_p == pytest.approx(float(el), abs=1e-7)  # asin is ill-conditioned near +-pi/2
     if math.hypot(p[0] - c[0], p[1] - c[1]) < 1e-6:
         return  # straight above or below the contact: azimuth undefined
     assert math.cos(ph_p - float(az)) == pytest.approx(1.0, abs=1e-9)
     r_l, th_l, ph_l = lab_tether_from_cartesian(lab_from_world(p), lab_from_world(c), static)
     assert r_l == pytest.approx(float(length), abs=1e-9)
-    assert th_l == pytest.approx(float(el), abs=1e-9)
+    assert th_l == pytest.approx(float(el), abs=1e-7)
     assert math.cos(ph_l - float(lab_azimuth_from_azimuth(az))) == pytest.approx(1.0, abs=1e-9)
     assert math.cos(float(azimuth_from_lab(ph_l)) - float(az)) == pytest.approx(1.0, abs=1e-9)
     assert np.allclose(world_from_lab(lab_from_world(p)), p)
