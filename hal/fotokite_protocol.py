@@ -21,6 +21,8 @@ from dataclasses import dataclass
 
 # A real telemetry line is < 80 bytes; anything much longer is a lost line end.
 MAX_LINE_BYTES = 256
+# The NuttX shell prompt another client may leave on the port (it ends in no line end).
+SHELL_PROMPT = "nsh> "
 
 
 class GroundMode(enum.IntEnum):
@@ -232,6 +234,9 @@ def decode_telemetry(line: bytes) -> Decoded:
     text = text.rstrip("\r\n")
     if "\r" in text or "\n" in text or "\x00" in text:
         return Malformed(line, "control character inside the line")
+    # The ground station's shell prompt has no line end, so it glues onto the next line.
+    while text.startswith(SHELL_PROMPT):
+        text = text[len(SHELL_PROMPT):]
     if not text.startswith("!"):
         return Text(text)
     header, _, body = text.partition(" ")

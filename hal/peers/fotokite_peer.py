@@ -4,6 +4,8 @@ bridge did).
 
 What it does, as the lab's executor found the real one:
 
+* a new TCP client first sees the shell prompt ``nsh> `` (no line end) that glues onto the
+  next line; ``Pset`` is echoed as ``!Param``;
 * it answers nothing until the client sends ``RemoteControl start`` (ground mode goes to
   REMOTE_CONTROLLED, 10); ``stop`` ends remote control and all streams;
 * each ``Get_*`` starts its stream; ``Pset 117,rate`` sets its rate (0 stops all streams);
@@ -263,6 +265,8 @@ class FotokitePeer:
     # ------------------------------------------------------------ protocol (under the lock)
 
     def _new_session(self) -> None:
+        # the shell prompt a previous client left (no line end): the driver must cope
+        self._send(fp.SHELL_PROMPT.encode("ascii"))
         self._splitter = fp.LineSplitter()
         self.remote_controlled = False
         self.streams = set()
@@ -299,6 +303,7 @@ class FotokitePeer:
         elif v.startswith("Get_"):
             self.streams.add(v)
         elif v == "Pset":
+            self._send(fp.encode_telemetry(fp.Param(f"{int(a[0])},{float(a[1])!r}")))
             if int(a[0]) == fp.PARAM_TELEMETRY_RATE_HZ:
                 self.telemetry_rate_hz = float(a[1])
             elif int(a[0]) == fp.PARAM_GS_TETHER_CONTROLLER:

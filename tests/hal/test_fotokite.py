@@ -118,8 +118,11 @@ def test_the_start_up_sequence_reaches_the_ground_station_in_order(peer: Fotokit
 
     async def main() -> None:
         await v.connect(timeout_s=5.0)
+        await asyncio.sleep(0.3)
 
     run(v, main())
+    # the shell prompt glued onto the first line and the !Param echoes are no noise
+    assert v.stats["malformed"] == 0 and v.stats["pos"] >= 2
     assert peer.received[: len(fp.startup_sequence())] == fp.startup_sequence()
     # close() ends remote control
     assert peer.wait_until(lambda: peer.received[-1] == fp.Command("stop"), 2.0)

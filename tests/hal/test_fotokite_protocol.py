@@ -96,7 +96,8 @@ def test_the_labs_lines_decode_byte_for_byte() -> None:
     )
     assert fp.decode_telemetry(b"!FlightStatus 3,61.0,4.1,64") == fp.FlightStatus(3, 61.0, 4.1, 64)
     assert fp.decode_telemetry(b"!Param 117,10.0") == fp.Param("117,10.0")
-    assert fp.decode_telemetry(b"nsh> ") == fp.Text("nsh> ")
+    assert fp.decode_telemetry(b"nsh> ") == fp.Text("")
+    assert fp.decode_telemetry(b"nsh> !Pos 1.0,0.5,0.0\r\n") == fp.Pos(1.0, 0.5, 0.0)
     assert fp.encode_command(fp.pos(0.25, -0.2, 3)) == b"Pos 0.25,-0.2,3\n"
     assert fp.encode_command(fp.pos_l(-3)) == b"PosL -3\n"
     assert fp.encode_command(fp.pset(79, 1.0)) == b"Pset 79,1.0\n"
