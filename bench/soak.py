@@ -26,6 +26,7 @@ import argparse
 import json
 import os
 import random
+import signal
 import socket
 import statistics
 import subprocess
@@ -58,6 +59,7 @@ planner: {{kind: contact, samples: 400, seed: 0}}
 GOTO_TARGETS = [(0.5, 2.6, 1.2), (2.6, 0.5, 1.2), (0.8, 0.8, 1.5), (1.0, 2.9, 2.0),
                 (2.9, 1.0, 1.6), (0.4, 1.8, 0.9), (1.8, 0.4, 1.0)]
 MISSION_DEADLINE_S = 120.0
+JOURNAL_LAG_S = 2.0  # the journal may trail status by one write (a few ms)
 
 
 @dataclass
@@ -237,8 +239,14 @@ def fly_one(c: Client, journal: Journal, rng: random.Random, index: int, last_se
         time.sleep(0.05)  # status polling interval (the mission runs meanwhile)
     if not landed and not detail:
         detail = f"not landed within {MISSION_DEADLINE_S:g} s (state {s['state']})"
-    status = c.cmd("status")
-    ok, why, seq = check_journal(journal, status, last_seq)
+    # the journal is written off the event loop just after each change: allow it a moment
+    lag_deadline = time.monotonic() + JOURNAL_LAG_S
+    while True:
+        status = c.cmd("status")
+        ok, why, seq = check_journal(journal, status, last_seq)
+        if ok or time.monotonic() > lag_deadline:
+            break
+        time.sleep(0.02)  # polling the journal file, bounded by JOURNAL_LAG_S
     if not ok:
         result.journal_failures.append(f"mission {index}: {why}")
     return MissionRecord(index=index, wall_s=time.monotonic() - t0, rss_kb=rss_kb(pid),
@@ -255,6 +263,8 @@ def main() -> int:
     p.add_argument("--json", default="", help="also write the figures to this file")
     p.add_argument("--quiet", action="store_true")
     args = p.parse_args()
+    # SIGTERM: unwind through run_soak's finally, which stops the daemon
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(1))
     t0 = time.monotonic()
     result, log_path = run_soak(args)
     summary = result.summary(min(args.warmup, len(result.missions)))
