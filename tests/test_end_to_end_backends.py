@@ -13,6 +13,7 @@ declares link loss after ``FOTOKITE_TIMEOUT_S`` without ``!Pos``, the MAVLink dr
 from __future__ import annotations
 
 import json
+import select
 import subprocess
 import time
 from collections.abc import Callable, Iterator
@@ -226,7 +227,9 @@ def test_missiond_simulate_prints_the_url_to_connect_and_stops_on_sigterm() -> N
     try:
         for proc, (argv, prefix) in zip(procs, cases, strict=True):
             assert proc.stdout is not None
-            line = proc.stdout.readline().decode().strip()  # bounded by the pytest timeout
+            ready, _, _ = select.select([proc.stdout], [], [], 60.0)
+            assert ready, f"missiond simulate {' '.join(argv)} printed nothing within 60 s"
+            line = proc.stdout.readline().decode().strip()
             assert line.startswith(prefix), (argv, line)
     finally:
         for proc in procs:
