@@ -9,18 +9,18 @@ Randomness comes only from the ``numpy.random.Generator`` passed in.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
-from typing import Protocol
+from dataclasses import dataclass, field
+from typing import Any, Protocol
 
 import numba
 import numpy as np
 import numpy.typing as npt
-from scipy import sparse
+from scipy import ndimage, sparse
 from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
 
 from planners.grid import FloatArray, IntArray, OccupancyGrid
-from planners.raycast import _walk_hits, segments_hit
+from planners.raycast import _walk_hits, segment_hits_voxels, segments_hit
 
 StopFlag = Callable[[], bool]
 
@@ -38,12 +38,24 @@ class GridMotionValidator:
     """States are valid in free voxels of ``cspace``; motions when the exact voxel walk crosses
     no occupied voxel interior of ``cspace``. Optionally every state along a motion must also
     see ``fan_origin_m`` through ``fan_obstacles`` (the straight-tether sweep of the ray-casting
-    planner), checked with a fan of exact rays spaced ``fan_step_m`` apart."""
+    planner), checked with a fan of exact rays spaced ``fan_step_m`` apart.
+
+    A motion shorter than the clearance around one of its ends (a lower bound on the distance
+    to the nearest occupied voxel, from a distance transform of a coarsened ``cspace`` made
+    on first use) is free without a walk; the answer is the walk's either way."""
 
     cspace: OccupancyGrid
     fan_obstacles: OccupancyGrid | None = None
     fan_origin_m: FloatArray | None = None
     fan_step_m: float = 0.0
+    _cache: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
+
+    def clearance(self) -> tuple[FloatArray, FloatArray]:
+        """(clearance per coarse cell in metres, coarse cell size in metres), cached."""
+        if "clear" not in self._cache:
+            self._cache["clear"] = clearance_map(self.cspace)
+        out: tuple[FloatArray, FloatArray] = self._cache["clear"]
+        return out
 
     def states_valid(self, points_m: FloatArray) -> npt.NDArray[np.bool_]:
         p = np.atleast_2d(np.asarray(points_m, dtype=np.float64))
@@ -65,7 +77,8 @@ class GridMotionValidator:
         a = np.ascontiguousarray(np.atleast_2d(a_m), dtype=np.float64)
         b = np.ascontiguousarray(np.atleast_2d(b_m), dtype=np.float64)
         g = self.cspace
-        ok = ~segments_hit(g.occupied, g.origin_m, g.resolution_m, a, b)
+        clear, cell_m = self.clearance()
+        ok = ~_motions_hit(g.occupied, g.origin_m, g.resolution_m, clear, cell_m, a, b)
         if self.fan_obstacles is not None and self.fan_origin_m is not None and ok.any():
             ok &= self._fan_clear(a, b)
         return np.asarray(ok)
@@ -76,6 +89,70 @@ class GridMotionValidator:
         step = self.fan_step_m if self.fan_step_m > 0 else float(np.min(fo.resolution_m)) / 2
         reel = np.ascontiguousarray(self.fan_origin_m, dtype=np.float64)
         return ~_fan_blocked(fo.occupied, fo.origin_m, fo.resolution_m, reel, a, b, step)
+
+
+# The coarse clearance map has at most about this many cells (its distance transform is made
+# once per validator: ~10 ms at this size).
+CLEARANCE_MAX_CELLS = 300_000
+
+
+def clearance_map(grid: OccupancyGrid) -> tuple[FloatArray, FloatArray]:
+    """Lower bounds on the distance (m) from any point of a coarse cell to the nearest
+    occupied voxel, and the coarse cell size (m). Cells are blocks of b x b x b voxels, b the
+    smallest that keeps the map under ``CLEARANCE_MAX_CELLS`` cells; a point in cell c is at
+    least EDT(c) - (cell diagonal) from any occupied voxel, EDT(c) being the distance from
+    c's centre to the nearest occupied cell's centre."""
+    occ = grid.occupied
+    b = max(1, int(np.ceil((occ.size / CLEARANCE_MAX_CELLS) ** (1.0 / 3.0))))
+    shape = tuple(-(-int(n) // b) for n in occ.shape)
+    padded = np.zeros(tuple(n * b for n in shape), dtype=np.bool_)
+    padded[: occ.shape[0], : occ.shape[1], : occ.shape[2]] = occ
+    coarse = padded.reshape(shape[0], b, shape[1], b, shape[2], b).any(axis=(1, 3, 5))
+    cell_m = np.asarray(grid.resolution_m, dtype=np.float64) * b
+    if not coarse.any():
+        return np.full(shape, np.inf), cell_m
+    edt = ndimage.distance_transform_edt(~coarse, sampling=cell_m)
+    diag = float(np.sqrt(np.sum(cell_m * cell_m)))
+    clear = np.asarray(edt, dtype=np.float64) - diag * (1.0 + 1e-9)
+    return np.ascontiguousarray(clear), cell_m
+
+
+@numba.njit(cache=True, nogil=True)
+def _motions_hit(
+    occ: npt.NDArray[np.bool_],
+    origin: FloatArray,
+    res: FloatArray,
+    clear: FloatArray,
+    cell_m: FloatArray,
+    a: FloatArray,
+    b: FloatArray,
+) -> npt.NDArray[np.bool_]:
+    """``segments_hit_voxels`` with a clearance shortcut: a segment inside the grid and
+    shorter than the clearance at one of its ends cannot touch an occupied voxel."""
+    n = a.shape[0]
+    out = np.empty(n, dtype=np.bool_)
+    top0 = origin[0] + occ.shape[0] * res[0]
+    top1 = origin[1] + occ.shape[1] * res[1]
+    top2 = origin[2] + occ.shape[2] * res[2]
+    c0, c1, c2 = clear.shape
+    for s in range(n):
+        d0 = b[s, 0] - a[s, 0]
+        d1 = b[s, 1] - a[s, 1]
+        d2 = b[s, 2] - a[s, 2]
+        length = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        free = False
+        for p in (a[s], b[s]):
+            if not (origin[0] <= p[0] <= top0 and origin[1] <= p[1] <= top1
+                    and origin[2] <= p[2] <= top2):
+                free = False
+                break
+            i = min(int((p[0] - origin[0]) / cell_m[0]), c0 - 1)
+            j = min(int((p[1] - origin[1]) / cell_m[1]), c1 - 1)
+            k = min(int((p[2] - origin[2]) / cell_m[2]), c2 - 1)
+            if length < clear[i, j, k]:
+                free = True
+        out[s] = False if free else segment_hits_voxels(occ, origin, res, a[s], b[s])
+    return out
 
 
 @numba.njit(cache=True, parallel=True, nogil=True)
@@ -134,45 +211,36 @@ def _gap(dc: int, offset: float, width: float) -> float:
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _insert(bd: FloatArray, bj: IntArray, have: int, k: int, d: float, j: int) -> int:
-    """Insert (d, j) into the ascending best-k list; returns the new count."""
-    if have == k and d >= bd[k - 1]:
+def _insert(
+    bd: FloatArray, bj: IntArray, row: int, have: int, k: int, d: float, j: int
+) -> int:
+    """Insert (d, j) into row ``row`` of the ascending best-k lists; returns the new count."""
+    if have == k and d >= bd[row, k - 1]:
         return have
     q = have if have < k else k - 1
-    while q > 0 and bd[q - 1] > d:
-        bd[q] = bd[q - 1]
-        bj[q] = bj[q - 1]
+    while q > 0 and bd[row, q - 1] > d:
+        bd[row, q] = bd[row, q - 1]
+        bj[row, q] = bj[row, q - 1]
         q -= 1
-    bd[q] = d
-    bj[q] = j
+    bd[row, q] = d
+    bj[row, q] = j
     return have + 1 if have < k else have
 
 
 @numba.njit(cache=True, nogil=True)
-def _knn_both(nodes: FloatArray, k: int) -> tuple[IntArray, FloatArray, IntArray, FloatArray]:
-    """Per node i, its ``k`` nearest nodes among 0..i-1 (OMPL's PRM rule: a new milestone
-    connects to its k nearest earlier milestones) and its ``k`` nearest other nodes (kNN),
-    nearest first, rows padded with -1 / inf: (early, early_dist, near, near_dist).
-
-    One search per node over uniform-grid buckets (about 3 nodes per cell), ring by ring,
-    skipping cells farther than the current k-th distance; once the kNN list is settled only
-    earlier nodes are read (each cell lists its nodes in ascending order). Early nodes get
-    their earlier list by brute force. Serial on purpose: a parallel region on a busy 2-core
-    machine can wait milliseconds for its second thread."""
+def _knn_buckets(
+    nodes: FloatArray, per_cell: float
+) -> tuple[FloatArray, FloatArray, IntArray, IntArray, IntArray, IntArray, FloatArray]:
+    """Uniform-grid buckets of about ``per_cell`` nodes: per node its cell, per cell its
+    nodes (ascending index) as a CSR ``start`` / ``items``, and their coordinates ``xyz``."""
     n = nodes.shape[0]
-    early = np.full((n, k), -1, dtype=np.int64)
-    early_d = np.full((n, k), np.inf)
-    near = np.full((n, k), -1, dtype=np.int64)
-    near_d = np.full((n, k), np.inf)
-    if n < 2 or k < 1:
-        return early, early_d, near, near_d
     lo = np.empty(3)
     hi = np.empty(3)
     for ax in range(3):
         lo[ax] = nodes[:, ax].min()
         hi[ax] = nodes[:, ax].max()
     ext = np.maximum(hi - lo, 1e-9)
-    side = (ext[0] * ext[1] * ext[2] / max(n / 3.0, 1.0)) ** (1.0 / 3.0)
+    side = (ext[0] * ext[1] * ext[2] / max(n / per_cell, 1.0)) ** (1.0 / 3.0)
     g = np.empty(3, dtype=np.int64)
     for ax in range(3):
         g[ax] = max(1, min(int(ext[ax] / side), 1 << 10))
@@ -201,86 +269,151 @@ def _knn_both(nodes: FloatArray, k: int) -> tuple[IntArray, FloatArray, IntArray
         xyz[m, 0] = nodes[items[m], 0]
         xyz[m, 1] = nodes[items[m], 1]
         xyz[m, 2] = nodes[items[m], 2]
+    return lo, cell_w, g, cell, start, items, xyz
+
+
+@numba.njit(cache=True, nogil=True)
+def _knn_node(
+    i: int, nodes: FloatArray, k: int, with_near: bool,
+    lo: FloatArray, cell_w: FloatArray, g: IntArray, cell: IntArray, start: IntArray,
+    items: IntArray, xyz: FloatArray,
+    early: IntArray, early_d: FloatArray, near: IntArray, near_d: FloatArray,
+) -> None:
+    """Fill row i of the neighbour lists (see ``_knn_both``)."""
+    n = nodes.shape[0]
     brute = 8 * k
     gmax = max(g[0], max(g[1], g[2]))
     k_all = min(k, n - 1)
-    for i in range(n):
-        ed = early_d[i]
-        ej = early[i]
-        nd = near_d[i]
-        nj = near[i]
-        k_early = min(k, i)
-        he = 0
-        hn = 0
-        px = nodes[i, 0]
-        py = nodes[i, 1]
-        pz = nodes[i, 2]
-        early_done = False
-        if i <= brute:
-            for j in range(i):
-                ex = nodes[j, 0] - px
-                ey = nodes[j, 1] - py
-                ez = nodes[j, 2] - pz
-                he = _insert(ed, ej, he, k, ex * ex + ey * ey + ez * ez, j)
+    k_early = min(k, i)
+    he = 0
+    hn = 0
+    px = nodes[i, 0]
+    py = nodes[i, 1]
+    pz = nodes[i, 2]
+    early_done = False
+    if i <= brute:
+        for j in range(i):
+            ex = nodes[j, 0] - px
+            ey = nodes[j, 1] - py
+            ez = nodes[j, 2] - pz
+            he = _insert(early_d, early, i, he, k, ex * ex + ey * ey + ez * ez, j)
+        early_done = True
+    cx = cell[i, 0]
+    cy = cell[i, 1]
+    cz = cell[i, 2]
+    # offsets of p inside its cell, for the distance to cells and to ring borders
+    ox = px - (lo[0] + cx * cell_w[0])
+    oy = py - (lo[1] + cy * cell_w[1])
+    oz = pz - (lo[2] + cz * cell_w[2])
+    near_done = not with_near
+    for r in range(gmax + 1):
+        # a cell is skipped when it cannot improve a list still being filled
+        for ix in range(max(cx - r, 0), min(cx + r, g[0] - 1) + 1):
+            gx = _gap(ix - cx, ox, cell_w[0])
+            for iy in range(max(cy - r, 0), min(cy + r, g[1] - 1) + 1):
+                gy = _gap(iy - cy, oy, cell_w[1])
+                edge = abs(ix - cx) == r or abs(iy - cy) == r
+                step = 1 if (edge or r == 0) else 2 * r
+                for iz in range(cz - r, cz + r + 1, step):
+                    if iz < 0 or iz >= g[2]:
+                        continue
+                    gz = _gap(iz - cz, oz, cell_w[2])
+                    gap2 = gx * gx + gy * gy + gz * gz
+                    want_n = not near_done and (hn < k_all or gap2 < near_d[i, k_all - 1])
+                    want_e = not early_done and (he < k_early or gap2 < early_d[i, k_early - 1])
+                    if not (want_n or want_e):
+                        continue
+                    cc = (ix * g[1] + iy) * g[2] + iz
+                    for m in range(start[cc], start[cc + 1]):
+                        j = items[m]
+                        if j >= i and not want_n:
+                            break
+                        if j == i:
+                            continue
+                        ex = xyz[m, 0] - px
+                        ey = xyz[m, 1] - py
+                        ez = xyz[m, 2] - pz
+                        d = ex * ex + ey * ey + ez * ez
+                        if want_n:
+                            hn = _insert(near_d, near, i, hn, k, d, j)
+                        if want_e and j < i:
+                            he = _insert(early_d, early, i, he, k, d, j)
+        # every cell outside the ring's cube is at least this far from p
+        reach = min(
+            min(ox + r * cell_w[0], (r + 1) * cell_w[0] - ox),
+            min(oy + r * cell_w[1], (r + 1) * cell_w[1] - oy),
+            min(oz + r * cell_w[2], (r + 1) * cell_w[2] - oz),
+        )
+        reach2 = reach * reach
+        if hn == k_all and near_d[i, k_all - 1] <= reach2:
+            near_done = True
+        if he == k_early and (k_early == 0 or early_d[i, k_early - 1] <= reach2):
             early_done = True
-        cx = cell[i, 0]
-        cy = cell[i, 1]
-        cz = cell[i, 2]
-        # offsets of p inside its cell, for the distance to cells and to ring borders
-        ox = px - (lo[0] + cx * cell_w[0])
-        oy = py - (lo[1] + cy * cell_w[1])
-        oz = pz - (lo[2] + cz * cell_w[2])
-        near_done = False
-        for r in range(gmax + 1):
-            # a cell is skipped when it cannot improve a list still being filled
-            for ix in range(max(cx - r, 0), min(cx + r, g[0] - 1) + 1):
-                gx = _gap(ix - cx, ox, cell_w[0])
-                for iy in range(max(cy - r, 0), min(cy + r, g[1] - 1) + 1):
-                    gy = _gap(iy - cy, oy, cell_w[1])
-                    edge = abs(ix - cx) == r or abs(iy - cy) == r
-                    step = 1 if (edge or r == 0) else 2 * r
-                    for iz in range(cz - r, cz + r + 1, step):
-                        if iz < 0 or iz >= g[2]:
-                            continue
-                        gz = _gap(iz - cz, oz, cell_w[2])
-                        gap2 = gx * gx + gy * gy + gz * gz
-                        want_n = not near_done and (hn < k_all or gap2 < nd[k_all - 1])
-                        want_e = not early_done and (he < k_early or gap2 < ed[k_early - 1])
-                        if not (want_n or want_e):
-                            continue
-                        cc = (ix * g[1] + iy) * g[2] + iz
-                        for m in range(start[cc], start[cc + 1]):
-                            j = items[m]
-                            if j >= i and not want_n:
-                                break
-                            if j == i:
-                                continue
-                            ex = xyz[m, 0] - px
-                            ey = xyz[m, 1] - py
-                            ez = xyz[m, 2] - pz
-                            d = ex * ex + ey * ey + ez * ez
-                            if want_n:
-                                hn = _insert(nd, nj, hn, k, d, j)
-                            if want_e and j < i:
-                                he = _insert(ed, ej, he, k, d, j)
-            # every cell outside the ring's cube is at least this far from p
-            reach = min(
-                min(ox + r * cell_w[0], (r + 1) * cell_w[0] - ox),
-                min(oy + r * cell_w[1], (r + 1) * cell_w[1] - oy),
-                min(oz + r * cell_w[2], (r + 1) * cell_w[2] - oz),
-            )
-            reach2 = reach * reach
-            if hn == k_all and nd[k_all - 1] <= reach2:
-                near_done = True
-            if he == k_early and (k_early == 0 or ed[k_early - 1] <= reach2):
-                early_done = True
-            if near_done and early_done:
-                break
-        for q in range(he):
-            ed[q] = np.sqrt(ed[q])
-        for q in range(hn):
-            nd[q] = np.sqrt(nd[q])
+        if near_done and early_done:
+            break
+    for q in range(he):
+        early_d[i, q] = np.sqrt(early_d[i, q])
+    for q in range(hn):
+        near_d[i, q] = np.sqrt(near_d[i, q])
+
+
+@numba.njit(cache=True, nogil=True)
+def _knn_both(
+    nodes: FloatArray, k: int, with_near: bool = True, per_cell: float = 3.0
+) -> tuple[IntArray, FloatArray, IntArray, FloatArray]:
+    """Per node i, its ``k`` nearest nodes among 0..i-1 (OMPL's PRM rule: a new milestone
+    connects to its k nearest earlier milestones) and its ``k`` nearest other nodes (kNN),
+    nearest first, rows padded with -1 / inf: (early, early_dist, near, near_dist).
+
+    One search per node over uniform-grid buckets (about 3 nodes per cell), ring by ring,
+    skipping cells farther than the current k-th distance; once the kNN list is settled only
+    earlier nodes are read (each cell lists its nodes in ascending order). Early nodes get
+    their earlier list by brute force. Serial: a parallel region on a busy 2-core machine
+    can wait milliseconds for its second thread, so only large n use the parallel twin."""
+    n = nodes.shape[0]
+    early = np.full((n, k), -1, dtype=np.int64)
+    early_d = np.full((n, k), np.inf)
+    near = np.full((n, k), -1, dtype=np.int64)
+    near_d = np.full((n, k), np.inf)
+    if n < 2 or k < 1:
+        return early, early_d, near, near_d
+    lo, cell_w, g, cell, start, items, xyz = _knn_buckets(nodes, per_cell)
+    for i in range(n):
+        _knn_node(i, nodes, k, with_near, lo, cell_w, g, cell, start, items, xyz,
+                  early, early_d, near, near_d)
     return early, early_d, near, near_d
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _knn_both_parallel(
+    nodes: FloatArray, k: int, with_near: bool = True, per_cell: float = 3.0
+) -> tuple[IntArray, FloatArray, IntArray, FloatArray]:
+    """``_knn_both`` with the nodes shared among threads (rows are independent)."""
+    n = nodes.shape[0]
+    early = np.full((n, k), -1, dtype=np.int64)
+    early_d = np.full((n, k), np.inf)
+    near = np.full((n, k), -1, dtype=np.int64)
+    near_d = np.full((n, k), np.inf)
+    if n < 2 or k < 1:
+        return early, early_d, near, near_d
+    lo, cell_w, g, cell, start, items, xyz = _knn_buckets(nodes, per_cell)
+    for c in numba.prange(n):
+        # alternate ends: early nodes search farther for their earlier neighbours
+        i = c // 2 if c % 2 == 0 else n - 1 - c // 2
+        _knn_node(i, nodes, k, with_near, lo, cell_w, g, cell, start, items, xyz,
+                  early, early_d, near, near_d)
+    return early, early_d, near, near_d
+
+
+# From this many nodes the neighbour search runs on every thread: below it, on a busy 2-core
+# machine, waiting for the second thread costs more than it saves (see ``_knn_both``).
+PARALLEL_MIN_NODES = 20_000
+
+
+def _neighbours(nodes: FloatArray, k: int) -> tuple[IntArray, FloatArray, IntArray, FloatArray]:
+    if len(nodes) >= PARALLEL_MIN_NODES and numba.get_num_threads() > 1:
+        return _knn_both_parallel(nodes, k)
+    return _knn_both(nodes, k)
 
 
 def knn_earlier(nodes_m: FloatArray, k: int) -> tuple[IntArray, FloatArray]:
@@ -384,7 +517,7 @@ def build_roadmap(
         edges = np.empty((0, 2), dtype=np.int64)
         graph = sparse.csr_matrix((n, n))
         return Roadmap(nodes, edges, graph, np.arange(n, dtype=np.int64))
-    early, early_d, near, near_d = _knn_both(nodes, int(k_nearest))
+    early, early_d, near, near_d = _neighbours(nodes, int(k_nearest))
     pairs, w = _candidate_edges(early, early_d, near, near_d)
     ok = validator.motions_valid(nodes[pairs[:, 0]], nodes[pairs[:, 1]])
     edges = pairs[ok]

@@ -39,9 +39,9 @@ def _inside_solid(occ: BoolArray, m0: float, m1: float, m2: float) -> bool:
     """True when every voxel around a point lying on voxel boundary planes is an occupied
     voxel of the grid (2 voxels on a face, 4 on an edge, 8 at a corner)."""
     n0, n1, n2 = occ.shape
-    r0 = np.round(m0)
-    r1 = np.round(m1)
-    r2 = np.round(m2)
+    r0 = np.floor(m0 + 0.5)
+    r1 = np.floor(m1 + 0.5)
+    r2 = np.floor(m2 + 0.5)
     p0 = abs(m0 - r0) < _PLANE_EPS
     p1 = abs(m1 - r1) < _PLANE_EPS
     p2 = abs(m2 - r2) < _PLANE_EPS
@@ -99,9 +99,9 @@ def _walk_hits(
             m1 = ua1 + d1 * tm
             m2 = ua2 + d2 * tm
             on_plane = (
-                abs(m0 - np.round(m0)) < _PLANE_EPS
-                or abs(m1 - np.round(m1)) < _PLANE_EPS
-                or abs(m2 - np.round(m2)) < _PLANE_EPS
+                abs(m0 - np.floor(m0 + 0.5)) < _PLANE_EPS
+                or abs(m1 - np.floor(m1 + 0.5)) < _PLANE_EPS
+                or abs(m2 - np.floor(m2 + 0.5)) < _PLANE_EPS
             )
             if not on_plane:
                 i = int(np.floor(m0))
