@@ -21,7 +21,10 @@ Distance approximation, and its error
   (0.887, 0.367, 0.282)), on the part of the tether beyond its first wrap, plus about one voxel
   diagonal per wrap where the grid path cannot hug the obstacle edge:
   ``g <= estimate <= |reel - b1| + 1.1281 (g - |reel - b1|) + wraps * |resolution|``, with ``b1``
-  the first wrap point. For the studio (3.3 m room, 8 m tether) the margin is never approached.
+  the first wrap point. Measured behind a full-height pillar against the exact geodesic
+  (``tests/planners/test_contact_reach.py``), hidden voxels at 0.1 m: median +2.1 %, 95th
+  percentile +5.9 %, worst +7.3 % (0.7 m on a 10 m room); never below the exact value. For the
+  studio (3.3 m room, 8 m tether) the margin is never approached.
 All loops are numba (the visibility kernel runs in parallel; the shortest paths use fast
 sweeping to an exactly checked fixpoint), with no Python per voxel: grids of 16 M voxels are fine.
 """
