@@ -181,6 +181,10 @@ def _octomap_cast(sc: Scene, reach: np.ndarray, subset: int) -> tuple[float, int
 def bench_prm(sc: Scene, sizes: list[int], runs: int, ompl_runs: int, use_ompl: bool) -> None:
     g = sc.cspace
     v = GridMotionValidator(g)
+    t = time.perf_counter()
+    v.clearance()
+    row("PRM validator setup (clearance map)", sc.name, ms(time.perf_counter() - t),
+        "once per map, like OMPL's setup(); not in the build times")
     for n in sizes:
         builds: list[float] = []
         queries: list[float] = []

@@ -538,13 +538,19 @@ def _graph(nodes: FloatArray, edges: IntArray, n: int) -> sparse.csr_matrix:
 
 
 def connect_point(
-    roadmap: Roadmap, validator: MotionValidator, point_m: FloatArray, k_nearest: int
+    roadmap: Roadmap,
+    validator: MotionValidator,
+    point_m: FloatArray,
+    k_nearest: int,
+    tree: cKDTree | None = None,
 ) -> tuple[IntArray, FloatArray]:
-    """Roadmap nodes a point connects to with a valid straight motion, and their distances."""
+    """Roadmap nodes a point connects to with a valid straight motion, and their distances
+    (tried: the ``3 * k_nearest`` nearest nodes)."""
     if len(roadmap.nodes_m) == 0:
         return np.empty(0, dtype=np.int64), np.empty(0)
     k = min(max(k_nearest, 1) * 3, len(roadmap.nodes_m))
-    tree = roadmap.tree if roadmap.tree is not None else cKDTree(roadmap.nodes_m)
+    if tree is None:
+        tree = roadmap.tree if roadmap.tree is not None else cKDTree(roadmap.nodes_m)
     dist, idx = tree.query(point_m, k=k)
     idx = np.atleast_1d(idx).astype(np.int64)
     dist = np.atleast_1d(dist)
@@ -566,8 +572,11 @@ def query_path(
     goal = np.asarray(goal_m, dtype=np.float64)
     if bool(validator.motions_valid(start[None], goal[None])[0]):
         return np.stack([start, goal])
-    s_idx, s_d = connect_point(roadmap, validator, start, k_nearest)
-    g_idx, g_d = connect_point(roadmap, validator, goal, k_nearest)
+    if len(roadmap.nodes_m) == 0:
+        return None
+    tree = roadmap.tree if roadmap.tree is not None else cKDTree(roadmap.nodes_m)
+    s_idx, s_d = connect_point(roadmap, validator, start, k_nearest, tree)
+    g_idx, g_d = connect_point(roadmap, validator, goal, k_nearest, tree)
     if len(s_idx) == 0 or len(g_idx) == 0:
         return None
     n = len(roadmap.nodes_m)
