@@ -122,7 +122,7 @@ class FailsafePolicy:
     stale_after_s: float = 0.5
     stuck_after_s: float = 1.5
     tether_margin_m: float = 0.2
-    contact_slip_m: float = 0.3
+    contact_slip_m: float = 0.5
     waypoint_timeout_s: float = 30.0
 
     def policy(self, fault: Fault) -> FaultPolicy:
@@ -327,11 +327,16 @@ class FailsafeMonitor:
         if r.health & Health.STUCK:
             return "sensor reports stuck values"
         values = (r.tether_length_m, r.elevation_rad, r.azimuth_rad)
-        if values != self._stuck_values or not commanding:
-            # the frozen-values clock starts at the last change (or when motion was commanded)
+        if values != self._stuck_values:
+            # the frozen-values clock starts at the last change
             self._stuck_values = values
             self._stuck_since_s = now_s
             self._stuck_first_t = r.t_s
+            return None
+        if not commanding and Fault.STUCK_SENSORS not in self._episodes:
+            # unchanged values mean nothing while nothing moves; once detected, the fault
+            # stays until the values change (the hold it causes stops the commanded motion)
+            self._stuck_since_s = now_s
             return None
         if self._stuck_first_t is not None and r.t_s <= self._stuck_first_t:
             return None  # no newer sample at all: that is staleness, not a stuck sensor
@@ -456,7 +461,7 @@ def parse_failsafe_policy(data: Any, source: str, prefix: str = "failsafe.",
         stale_after_s: 0.5
         stuck_after_s: 1.5
         tether_margin_m: 0.2
-        contact_slip_m: 0.3
+        contact_slip_m: 0.5
         waypoint_timeout_s: 30
         delay_s: 5                       # default delay for faults that name no delay
         actions:

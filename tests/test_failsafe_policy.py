@@ -79,7 +79,7 @@ def over_length(t: float) -> Observation:
 
 
 def slip(t: float) -> Observation:
-    return replace(healthy(t), contact_disagreement_m=0.45 if t >= ONSET else 0.01)
+    return replace(healthy(t), contact_disagreement_m=0.65 if t >= ONSET else 0.01)
 
 
 def flag(h: Health) -> Callable[[float], Observation]:
@@ -196,7 +196,7 @@ def test_overriding_an_inactive_fault_is_an_input_error_naming_it() -> None:
 def test_the_strongest_action_wins_when_faults_overlap() -> None:
     m = FailsafeMonitor()
     def both(t: float) -> Observation:
-        o = replace(healthy(t), contact_disagreement_m=0.5)  # hold
+        o = replace(healthy(t), contact_disagreement_m=0.7)  # hold
         if t < 1.0:
             return o
         return replace(o, reading=reading(t, el=wobble(t), health=Health.LOW_BATTERY))
@@ -246,8 +246,8 @@ def test_stuck_needs_fresh_samples_and_commanded_motion() -> None:
 def test_custom_policy_changes_actions_and_delays() -> None:
     faults = dict(DEFAULT_FAULT_POLICIES)
     faults[Fault.CONTACT_SLIP] = FaultPolicy(Action.LAND, 2.0)
-    m = FailsafeMonitor(FailsafePolicy(faults=faults, contact_slip_m=0.6))
-    assert run(m, slip, 10.0) == []  # 0.45 m is within the wider bound
+    m = FailsafeMonitor(FailsafePolicy(faults=faults, contact_slip_m=0.8))
+    assert run(m, slip, 10.0) == []  # 0.65 m is within the wider bound
     m = FailsafeMonitor(FailsafePolicy(faults=faults))
     decisions = run(m, slip, 10.0)
     act = first(decisions, Fault.CONTACT_SLIP, DecisionKind.ACT)
