@@ -181,8 +181,11 @@ def test_a_whole_flight_connect_take_off_fly_stream_hold_land(rig: Rig) -> None:
         await v.hold()
         assert v.phase() is FlightPhase.HOLDING
         held = v.latest()
-        await asyncio.sleep(1.0)
-        assert held is not None and near(v.latest(), TARGET, 0.2, 0.2)  # type: ignore[arg-type]
+        assert held is not None
+        await asyncio.sleep(0.5)
+        # stopped where it was (the simulated gusts still push it a few centimetres)
+        sp = TetherSetpoint(held.tether_length_m, held.elevation_rad, held.azimuth_rad)
+        assert near(v.latest(), sp, 0.1, 0.1), (held, v.latest())  # type: ignore[arg-type]
 
         await v.land(timeout_s=20.0)
         assert v.phase() is FlightPhase.LANDED
