@@ -242,3 +242,27 @@ def test_a_closed_connection_is_link_loss_at_once(peer: FotokitePeer) -> None:
         return time.monotonic() - t0
 
     assert run(v, main()) < 1.0
+
+
+def test_a_serial_url_with_a_baud_rate_opens_the_pty_through_pyserial() -> None:
+    peer = FotokitePeer(FlightModel.create(None, tether_origin_m=LAB_STUDIO_REEL_M))
+    path = peer.open_pty()
+    with peer:
+        v = FotokiteVehicle(f"serial://{path}?baud=115200",
+                            FotokiteSettings(telemetry_timeout_s=TIMEOUT_S))
+
+        async def main() -> None:
+            await v.connect(timeout_s=5.0)
+            assert v.latest() is not None and v.gs_status is not None
+
+        run(v, main())
+
+
+def test_a_missing_serial_device_is_a_lost_link_naming_it() -> None:
+    v = FotokiteVehicle("/dev/ttyNOSUCH0")
+
+    async def main() -> None:
+        with pytest.raises(LinkLost, match="cannot open /dev/ttyNOSUCH0"):
+            await v.connect(timeout_s=2.0)
+
+    run(v, main())
