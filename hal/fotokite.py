@@ -70,6 +70,8 @@ class FotokiteSettings:
     max_elevation_rate_rad_s: float = 0.25
     max_azimuth_rate_rad_s: float = 0.2
     max_length_step_counts: int = 10      # per Pos command (the lab bang-banged +-3)
+    max_yaw_rate_rad_s: float = 0.4
+    max_gimbal_rate_rad_s: float = 0.3
     # setpoint control (the lab used Kp 0.25 / 0.2; these converge in seconds, not tens)
     kp_elevation_per_s: float = 1.0
     kp_azimuth_per_s: float = 1.0
@@ -307,9 +309,8 @@ class FotokiteVehicle:
                     if r.tether_length_m <= s.land_length_m or self._mode() == 1:
                         break
                     await self._send(fp.pos(0.0, 0.0, -s.max_length_step_counts), call="land")
-                for _ in range(s.motor_stop_repeats):
-                    await self._send(fp.Command("MotorStop"), call="land")
-                    await asyncio.sleep(s.motor_stop_interval_s)
+                await self.motor_stop()
+                self._phase = FlightPhase.LANDING
                 while self._mode() != fp.FlightMode.IDLE:
                     await self._next_pos("land")
         except TimeoutError:
@@ -322,6 +323,28 @@ class FotokiteVehicle:
         finally:
             self._landing = False
         self._phase = FlightPhase.LANDED
+
+    async def motor_stop(self) -> None:
+        """Stop the propellers now, wherever the vehicle is (``MotorStop``, repeated as the lab
+        did). An emergency action: a vehicle in the air falls."""
+        s = self.settings
+        for _ in range(s.motor_stop_repeats):
+            await self._send(fp.Command("MotorStop"), call="motor_stop")
+            await asyncio.sleep(s.motor_stop_interval_s)
+        self._target = None
+        self._phase = FlightPhase.LANDED
+
+    async def yaw_rate(self, rate_rad_s: float) -> None:
+        """Vehicle yaw rate (``Yaw``), clamped to ``max_yaw_rate_rad_s``."""
+        lim = self.settings.max_yaw_rate_rad_s
+        await self._send(fp.yaw(round(max(-lim, min(lim, rate_rad_s)), 4)), call="yaw_rate")
+
+    async def gimbal_rates(self, pitch_rate_rad_s: float, roll_rate_rad_s: float) -> None:
+        """Gimbal rates (``Gimbal pitch,roll``), clamped to ``max_gimbal_rate_rad_s``."""
+        lim = self.settings.max_gimbal_rate_rad_s
+        p = round(max(-lim, min(lim, pitch_rate_rad_s)), 4)
+        r = round(max(-lim, min(lim, roll_rate_rad_s)), 4)
+        await self._send(fp.Command("Gimbal", (p, r)), call="gimbal_rates")
 
     async def close(self) -> None:
         if self._closed:

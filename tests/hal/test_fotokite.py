@@ -152,10 +152,12 @@ def test_rate_commands_are_clamped_to_the_labs_limits(peer: FotokitePeer) -> Non
         await v.connect(timeout_s=5.0)
         await v.take_off(timeout_s=15.0)
         await v.command_rates(TetherRates(50.0, 3.0, -3.0))
+        await v.yaw_rate(-9.0)
+        await v.gimbal_rates(1.0, -0.1)
 
     run(v, main())
-    clamped = fp.pos(0.25, -0.2, 10)
-    assert peer.wait_until(lambda: clamped in peer.received, 2.0), peer.received[-5:]
+    for clamped in (fp.pos(0.25, -0.2, 10), fp.yaw(-0.4), fp.Command("Gimbal", (0.3, -0.1))):
+        assert peer.wait_until(lambda c=clamped: c in peer.received, 2.0), peer.received[-5:]
 
 
 def test_flag_bits_surface_as_health(peer: FotokitePeer) -> None:
