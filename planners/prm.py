@@ -155,7 +155,7 @@ def _motions_hit(
     return out
 
 
-@numba.njit(cache=True, parallel=True, nogil=True)
+@numba.njit(cache=True, nogil=True)
 def _fan_blocked(
     occ: npt.NDArray[np.bool_],
     origin: FloatArray,
@@ -172,7 +172,7 @@ def _fan_blocked(
     ur0 = (reel[0] - origin[0]) / res[0]
     ur1 = (reel[1] - origin[1]) / res[1]
     ur2 = (reel[2] - origin[2]) / res[2]
-    for s in numba.prange(n):
+    for s in range(n):  # serial: batches are small and the plan path starts no threads
         d0 = b[s, 0] - a[s, 0]
         d1 = b[s, 1] - a[s, 1]
         d2 = b[s, 2] - a[s, 2]

@@ -209,6 +209,8 @@ _BOX_MARGIN = 1e-6
 # Angular bins of the candidate-box index around the reel (per column, only the boxes whose
 # angular span from the reel covers the column's bin are tested).
 _ANGLE_BINS = 2048
+# Maps smaller than this are swept on one thread: starting a parallel region costs more there.
+PARALLEL_MIN_VOXELS = 1 << 20
 # Voxel-walk step cost relative to one candidate (box, column) interval test, for choosing
 # between the box sweep and the plain walk (measured on the warehouse, order of magnitude).
 _WALK_STEP_COST = 0.15
@@ -402,6 +404,112 @@ def _k_range(zmin: float, zmax: float, n2: int) -> tuple[int, int]:
     return max(k0, 0), min(k1, n2)
 
 
+@numba.njit(cache=True, nogil=True)
+def _sweep_row(
+    i: int,
+    occ: BoolArray,
+    uav_free: BoolArray,
+    origin: FloatArray,
+    res: FloatArray,
+    reel: FloatArray,
+    max_length_m: float,
+    boxes: npt.NDArray[np.int32],
+    bin_start: npt.NDArray[np.int64],
+    bin_members: npt.NDArray[np.int32],
+    out: BoolArray,
+) -> None:
+    """Exact reachability column by column: every box's shadow on a column of voxel centres
+    is one interval (``_z_span``); centres inside the shrunk box's interval are blocked,
+    centres outside the grown box's interval are clear of it, and the few in between (rays
+    that graze a box within ``_BOX_MARGIN``) get the exact walk, so the answer is the walk's."""
+    n0, n1, n2 = occ.shape
+    rx = (reel[0] - origin[0]) / res[0]
+    ry = (reel[1] - origin[1]) / res[1]
+    rz = (reel[2] - origin[2]) / res[2]
+    max2 = max_length_m * max_length_m
+    n_bins = bin_start.shape[0] - 1
+    width = 2.0 * np.pi / n_bins
+    e = _BOX_MARGIN
+    state = np.empty(n2, dtype=np.int8)  # 0 clear, 1 walk, 2 blocked
+    wx = (i + 0.5) * res[0] + origin[0] - reel[0]
+    for j in range(n1):
+        wy = (j + 0.5) * res[1] + origin[1] - reel[1]
+        h2 = wx * wx + wy * wy
+        if h2 > max2:
+            continue
+        any_free = False
+        for k in range(n2):
+            if uav_free[i, j, k]:
+                any_free = True
+                break
+        if not any_free:
+            continue
+        dx = i + 0.5 - rx
+        dy = j + 0.5 - ry
+        state[:] = 0
+        q = int(np.floor((np.arctan2(dy, dx) + np.pi) / width)) % n_bins
+        for m in range(bin_start[q], bin_start[q + 1]):
+            b = bin_members[m]
+            x0 = float(boxes[b, 0])
+            x1 = float(boxes[b, 1])
+            y0 = float(boxes[b, 2])
+            y1 = float(boxes[b, 3])
+            z0 = float(boxes[b, 4])
+            z1 = float(boxes[b, 5])
+            hit, zlo, zhi = _z_span(
+                rx, ry, rz, dx, dy, x0 - e, x1 + e, y0 - e, y1 + e, z0 - e, z1 + e
+            )
+            if not hit:
+                continue
+            ka, kb = _k_range(zlo, zhi, n2)
+            if ka >= kb:
+                continue
+            hit, slo, shi = _z_span(
+                rx, ry, rz, dx, dy, x0 + e, x1 - e, y0 + e, y1 - e, z0 + e, z1 - e
+            )
+            sa, sb = ka, ka
+            if hit:
+                sa, sb = _k_range(slo, shi, n2)
+                sa = max(sa, ka)
+                sb = max(min(sb, kb), sa)
+            for k in range(sa, sb):
+                state[k] = 2
+            for k in range(ka, sa):
+                if state[k] == 0:
+                    state[k] = 1
+            for k in range(sb, kb):
+                if state[k] == 0:
+                    state[k] = 1
+        for k in range(n2):
+            if state[k] == 2 or not uav_free[i, j, k]:
+                continue
+            wz = (k + 0.5) * res[2] + origin[2] - reel[2]
+            if h2 + wz * wz > max2:
+                continue
+            if state[k] == 0 or not _walk_hits(occ, rx, ry, rz, i + 0.5, j + 0.5, k + 0.5):
+                out[i, j, k] = True
+
+
+@numba.njit(cache=True, nogil=True)
+def _reachable_sweep_serial(
+    occ: BoolArray,
+    uav_free: BoolArray,
+    origin: FloatArray,
+    res: FloatArray,
+    reel: FloatArray,
+    max_length_m: float,
+    boxes: npt.NDArray[np.int32],
+    bin_start: npt.NDArray[np.int64],
+    bin_members: npt.NDArray[np.int32],
+) -> BoolArray:
+    """The column sweep on one thread (small maps: no parallel region to start)."""
+    out = np.zeros(occ.shape, dtype=np.bool_)
+    for i in range(occ.shape[0]):
+        _sweep_row(i, occ, uav_free, origin, res, reel, max_length_m, boxes, bin_start,
+                   bin_members, out)
+    return out
+
+
 @numba.njit(cache=True, parallel=True, nogil=True)
 def _reachable_sweep(
     occ: BoolArray,
@@ -414,78 +522,11 @@ def _reachable_sweep(
     bin_start: npt.NDArray[np.int64],
     bin_members: npt.NDArray[np.int32],
 ) -> BoolArray:
-    """Exact reachability column by column: every box's shadow on a column of voxel centres
-    is one interval (``_z_span``); centres inside the shrunk box's interval are blocked,
-    centres outside the grown box's interval are clear of it, and the few in between (rays
-    that graze a box within ``_BOX_MARGIN``) get the exact walk, so the answer is the walk's."""
-    n0, n1, n2 = occ.shape
-    out = np.zeros((n0, n1, n2), dtype=np.bool_)
-    rx = (reel[0] - origin[0]) / res[0]
-    ry = (reel[1] - origin[1]) / res[1]
-    rz = (reel[2] - origin[2]) / res[2]
-    max2 = max_length_m * max_length_m
-    n_bins = bin_start.shape[0] - 1
-    width = 2.0 * np.pi / n_bins
-    e = _BOX_MARGIN
-    for i in numba.prange(n0):
-        state = np.empty(n2, dtype=np.int8)  # 0 clear, 1 walk, 2 blocked
-        wx = (i + 0.5) * res[0] + origin[0] - reel[0]
-        for j in range(n1):
-            wy = (j + 0.5) * res[1] + origin[1] - reel[1]
-            h2 = wx * wx + wy * wy
-            if h2 > max2:
-                continue
-            any_free = False
-            for k in range(n2):
-                if uav_free[i, j, k]:
-                    any_free = True
-                    break
-            if not any_free:
-                continue
-            dx = i + 0.5 - rx
-            dy = j + 0.5 - ry
-            state[:] = 0
-            q = int(np.floor((np.arctan2(dy, dx) + np.pi) / width)) % n_bins
-            for m in range(bin_start[q], bin_start[q + 1]):
-                b = bin_members[m]
-                x0 = float(boxes[b, 0])
-                x1 = float(boxes[b, 1])
-                y0 = float(boxes[b, 2])
-                y1 = float(boxes[b, 3])
-                z0 = float(boxes[b, 4])
-                z1 = float(boxes[b, 5])
-                hit, zlo, zhi = _z_span(
-                    rx, ry, rz, dx, dy, x0 - e, x1 + e, y0 - e, y1 + e, z0 - e, z1 + e
-                )
-                if not hit:
-                    continue
-                ka, kb = _k_range(zlo, zhi, n2)
-                if ka >= kb:
-                    continue
-                hit, slo, shi = _z_span(
-                    rx, ry, rz, dx, dy, x0 + e, x1 - e, y0 + e, y1 - e, z0 + e, z1 - e
-                )
-                sa, sb = ka, ka
-                if hit:
-                    sa, sb = _k_range(slo, shi, n2)
-                    sa = max(sa, ka)
-                    sb = max(min(sb, kb), sa)
-                for k in range(sa, sb):
-                    state[k] = 2
-                for k in range(ka, sa):
-                    if state[k] == 0:
-                        state[k] = 1
-                for k in range(sb, kb):
-                    if state[k] == 0:
-                        state[k] = 1
-            for k in range(n2):
-                if state[k] == 2 or not uav_free[i, j, k]:
-                    continue
-                wz = (k + 0.5) * res[2] + origin[2] - reel[2]
-                if h2 + wz * wz > max2:
-                    continue
-                if state[k] == 0 or not _walk_hits(occ, rx, ry, rz, i + 0.5, j + 0.5, k + 0.5):
-                    out[i, j, k] = True
+    """The column sweep, rows of the grid shared among threads."""
+    out = np.zeros(occ.shape, dtype=np.bool_)
+    for i in numba.prange(occ.shape[0]):
+        _sweep_row(i, occ, uav_free, origin, res, reel, max_length_m, boxes, bin_start,
+                   bin_members, out)
     return out
 
 
@@ -578,4 +619,7 @@ def straight_reachable(
         walk_cost = int(np.count_nonzero(free)) * (n0 + n1 + n2) / 3 * _WALK_STEP_COST
         if walk_cost < sweep_cost:
             return _reachable_kernel(occ, free, origin, res, reel, length)
+    if occ.size < PARALLEL_MIN_VOXELS:
+        return _reachable_sweep_serial(occ, free, origin, res, reel, length, boxes, bin_start,
+                                       members)
     return _reachable_sweep(occ, free, origin, res, reel, length, boxes, bin_start, members)
