@@ -238,7 +238,10 @@ class Harness:
                 elif d.kind is DecisionKind.ACT:
                     self._acting_fault = d.fault
                     self._act(t, d.action, f"failsafe {d.fault.value}: {d.action.value}")
+            index_before = self.core.index
             self._fly(seen, t)
+            if self.core.index != index_before:
+                self._record(t, "waypoint", index=self.core.index)
             self._journal(t)
             if n % 2 == 0:
                 tp = w.uav_m
@@ -371,7 +374,12 @@ def test_injected_fault_ends_in_its_configured_action_in_time(
     # e.g. a waypoint clock while holding, but never before)
     assert flight.decisions[0].fault is fault, flight.decisions[:3]
     assert h.injected_at is not None, "the fault never took effect"
-    detected_after = first.t_s - h.injected_at
+    since = h.injected_at
+    if fault is Fault.WAYPOINT_TIMEOUT:
+        # the snagged vehicle's noisy estimate may still reach a waypoint within the
+        # acceptance radius after the snag: the clock runs from the last one reached
+        since = max(e["t"] for e in flight.log if e["event"] == "waypoint" and e["t"] < first.t_s)
+    detected_after = first.t_s - since
     assert 0.0 <= detected_after <= detect_s, (detected_after, first)
     act = next(d for d in flight.decisions if d.fault is fault and d.kind is DecisionKind.ACT)
     assert act.action is action
