@@ -391,7 +391,11 @@ class Daemon:
                 raise RuntimeError("goto planning without a target")
             kwargs.update(start_m=self._position(), goals_m=(target,),
                           initial_contacts_m=self._contacts())
-        fn = partial(plan_mission, mission, **kwargs)
+            core = self.core
+            fallback = _pt(core.waypoints[core.index]) if core is not None else None
+            fn: Callable[[], PlanResult] = partial(_plan_goto, mission, kwargs, fallback)
+        else:
+            fn = partial(plan_mission, mission, **kwargs)
         log.info("planning: job %d (%s) started", job.id, purpose.value)
         self._spawn(self._planning(job, fn), f"plan-{job.id}")
 
@@ -1018,6 +1022,28 @@ class Daemon:
 
 
 # ==================================================================== helpers
+
+
+def _plan_goto(mission: Mission, kwargs: dict[str, Any], fallback_m: Point | None) -> PlanResult:
+    """Plan a goto from the current position; if that position is refused as a start (a gust
+    or sensor noise put the estimate inside the vehicle-radius margin of an obstacle), plan
+    from the waypoint being flown to instead: it is valid by construction, holds the same
+    contact stack, and is at most one waypoint spacing away. Runs in the planner thread."""
+    from planners.plan import PlanStatus
+
+    result = plan_mission(mission, **kwargs)
+    if result.status is not PlanStatus.INVALID_START or fallback_m is None:
+        return result
+    retry = plan_mission(mission, **{**kwargs, "start_m": fallback_m})
+    if retry.ok:
+        return replace(retry, detail=_join_detail(
+            retry.detail, f"from the current waypoint {fmt_point(fallback_m)} m "
+            f"({result.detail})"))
+    return result
+
+
+def _join_detail(a: str, b: str) -> str:
+    return f"{a}; {b}" if a else b
 
 
 def sm_status_unreachable() -> Any:
