@@ -117,6 +117,21 @@ def clearance_map(grid: OccupancyGrid) -> tuple[FloatArray, FloatArray]:
     return np.ascontiguousarray(clear), cell_m
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _clearance_at(
+    clear: FloatArray, cell_m: FloatArray, origin: FloatArray, top: FloatArray,
+    p0: float, p1: float, p2: float,
+) -> float:
+    """Clearance (m) at a point; 0 outside the grid (so the caller walks)."""
+    if not (origin[0] <= p0 <= top[0] and origin[1] <= p1 <= top[1]
+            and origin[2] <= p2 <= top[2]):
+        return 0.0
+    i = min(int((p0 - origin[0]) / cell_m[0]), clear.shape[0] - 1)
+    j = min(int((p1 - origin[1]) / cell_m[1]), clear.shape[1] - 1)
+    k = min(int((p2 - origin[2]) / cell_m[2]), clear.shape[2] - 1)
+    return clear[i, j, k]
+
+
 @numba.njit(cache=True, nogil=True)
 def _motions_hit(
     occ: npt.NDArray[np.bool_],
@@ -127,30 +142,35 @@ def _motions_hit(
     a: FloatArray,
     b: FloatArray,
 ) -> npt.NDArray[np.bool_]:
-    """``segments_hit_voxels`` with a clearance shortcut: a segment inside the grid and
-    shorter than the clearance at one of its ends cannot touch an occupied voxel."""
+    """``segments_hit_voxels`` with a clearance shortcut (sphere tracing): from a, step along
+    the segment by the clearance at the current point; reaching b proves the segment free
+    of every occupied voxel and inside the grid (a chain of obstacle-free balls centred on
+    it). Where the clearance drops below half a voxel, the whole segment is walked exactly,
+    so the answer is always the walk's."""
     n = a.shape[0]
     out = np.empty(n, dtype=np.bool_)
-    top0 = origin[0] + occ.shape[0] * res[0]
-    top1 = origin[1] + occ.shape[1] * res[1]
-    top2 = origin[2] + occ.shape[2] * res[2]
-    c0, c1, c2 = clear.shape
+    top = np.empty(3)
+    for ax in range(3):
+        top[ax] = origin[ax] + occ.shape[ax] * res[ax]
+    min_step = 0.5 * min(res[0], min(res[1], res[2]))
     for s in range(n):
         d0 = b[s, 0] - a[s, 0]
         d1 = b[s, 1] - a[s, 1]
         d2 = b[s, 2] - a[s, 2]
         length = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
         free = False
-        for p in (a[s], b[s]):
-            if not (origin[0] <= p[0] <= top0 and origin[1] <= p[1] <= top1
-                    and origin[2] <= p[2] <= top2):
-                free = False
-                break
-            i = min(int((p[0] - origin[0]) / cell_m[0]), c0 - 1)
-            j = min(int((p[1] - origin[1]) / cell_m[1]), c1 - 1)
-            k = min(int((p[2] - origin[2]) / cell_m[2]), c2 - 1)
-            if length < clear[i, j, k]:
-                free = True
+        if _clearance_at(clear, cell_m, origin, top, b[s, 0], b[s, 1], b[s, 2]) > 0.0:
+            t = 0.0  # distance travelled from a
+            for _ in range(64):
+                f = t / length if length > 0.0 else 0.0
+                c = _clearance_at(clear, cell_m, origin, top,
+                                  a[s, 0] + d0 * f, a[s, 1] + d1 * f, a[s, 2] + d2 * f)
+                if c > length - t:
+                    free = True
+                    break
+                if c < min_step:
+                    break
+                t += c
         out[s] = False if free else segment_hits_voxels(occ, origin, res, a[s], b[s])
     return out
 
