@@ -9,6 +9,7 @@ cardboard shaft to (2.4, 2.3, 1.2) m, which wraps the tether around one shaft ed
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 import threading
 import time
@@ -262,6 +263,11 @@ def test_sigterm_lands_and_exits_cleanly(daemon: Callable[..., DaemonProcess]) -
         load_and_plan(c)
         assert c.cmd("start")["ok"]
         wait_status(c, in_state("executing"), 60, "executing")
+        assert d.proc is not None
+        d.proc.send_signal(signal.SIGTERM)
+        # still answering while it lands before exiting
+        s = wait_status(c, in_state("landing"), 10, "landing on SIGTERM")
+        assert "SIGTERM" in s["reason"]
     assert d.terminate(90.0) == 0
     log = d.log()
     assert "executing -> landing" in log and "landing -> landed" in log
