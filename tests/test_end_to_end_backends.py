@@ -17,6 +17,7 @@ import select
 import subprocess
 import time
 from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -92,8 +93,8 @@ def mavlink_peer() -> Iterator[MavlinkPeer]:
         p.stop()
 
 
-def _config(tmp_path: Path, settings: dict[str, Any]) -> Path:
-    path = tmp_path / "missiond.yaml"
+def _config(tmp_path: Path, name: str, settings: dict[str, Any]) -> Path:
+    path = tmp_path / f"missiond-{name}.yaml"
     path.write_text("vehicle:\n  settings: " + json.dumps(settings) + "\n")
     return path
 
@@ -101,46 +102,50 @@ def _config(tmp_path: Path, settings: dict[str, Any]) -> Path:
 def _start_daemon(daemon: Callable[..., DaemonProcess], tmp_path: Path, backend: str,
                   url: str, settings: dict[str, Any]) -> DaemonProcess:
     return daemon(extra_args=["--backend", backend, "--vehicle-url", url,
-                              "--config", str(_config(tmp_path, settings))])
+                              "--config", str(_config(tmp_path, backend, settings))])
 
 
-def _fly_the_studio_mission(c: Client) -> None:
-    s = c.cmd("status")
-    assert s["mission"]["name"] == load_mission(default_mission_path()).name
-    r = c.cmd("plan", {"wait_s": PLAN_WAIT_S}, timeout_s=PLAN_WAIT_S + 10)
-    assert r["ok"] and r["state"] == "planned", r
-    assert c.cmd("start")["ok"]
-    wait_status(c, lambda s: s["state"] == "executing", 60, "airborne")
-    # the relaxation mission wraps a shaft edge: the stack grows beyond the reel on the way
-    wait_status(c, lambda s: len(s["contacts"]) >= 2, 120, "a contact on the stack")
-    s = wait_status(c, lambda s: s["state"] in ("landing", "landed", "failsafe"), 180,
-                    "the last waypoint")
-    assert s["state"] != "failsafe", s
-    s = wait_status(c, lambda s: s["state"] == "landed", 90, "landed")
-    assert s["waypoint_index"] == s["waypoint_count"] - 1, s
-    assert s["failsafe"] == []
+def _both(*jobs: Callable[[], None]) -> None:
+    """Run the jobs at once (they wait on real time, not on the CPU); re-raise the first
+    failure in this thread."""
+    with ThreadPoolExecutor(len(jobs)) as pool:
+        for future in [pool.submit(job) for job in jobs]:
+            future.result()
 
 
-def test_the_daemon_flies_the_studio_mission_through_the_fotokite_ground_station(
-    daemon: Callable[..., DaemonProcess], tmp_path: Path, fotokite_peer: FotokitePeer,
-) -> None:
-    d = _start_daemon(daemon, tmp_path, "fotokite", fotokite_peer.url, {})
+def _fly_the_studio_mission(d: DaemonProcess) -> None:
     with d.client() as c:
-        _fly_the_studio_mission(c)
+        s = c.cmd("status")
+        assert s["mission"]["name"] == load_mission(default_mission_path()).name
+        r = c.cmd("plan", {"wait_s": PLAN_WAIT_S}, timeout_s=PLAN_WAIT_S + 10)
+        assert r["ok"] and r["state"] == "planned", r
+        assert c.cmd("start")["ok"]
+        wait_status(c, lambda s: s["state"] == "executing", 60, "airborne")
+        # the relaxation mission wraps a shaft edge: the stack grows beyond the reel on the way
+        wait_status(c, lambda s: len(s["contacts"]) >= 2, 120, "a contact on the stack")
+        s = wait_status(c, lambda s: s["state"] in ("landing", "landed", "failsafe"), 180,
+                        "the last waypoint")
+        assert s["state"] != "failsafe", s
+        s = wait_status(c, lambda s: s["state"] == "landed", 90, "landed")
+        assert s["waypoint_index"] == s["waypoint_count"] - 1, s
+        assert s["failsafe"] == []
     assert d.alive()
+
+
+def test_the_daemon_flies_the_studio_mission_through_the_fotokite_ground_station_and_mavsdk(
+    daemon: Callable[..., DaemonProcess], tmp_path: Path, fotokite_peer: FotokitePeer,
+    mavlink_peer: MavlinkPeer,
+) -> None:
+    """Two daemons at once: ``vehicle.backend: fotokite`` against the simulated ground station,
+    ``vehicle.backend: mavsdk`` against the simulated PX4 vehicle."""
+    fotokite = _start_daemon(daemon, tmp_path, "fotokite", fotokite_peer.url, {})
+    mavsdk = _start_daemon(daemon, tmp_path, "mavsdk", mavlink_peer.url, {})
+    _both(lambda: _fly_the_studio_mission(fotokite), lambda: _fly_the_studio_mission(mavsdk))
     assert fotokite_peer.malformed_commands == 0
     verbs = {cmd.verb for cmd in fotokite_peer.received}
     assert {"RemoteControl", "StartTakeoff", "Pos", "MotorStop"} <= verbs
-
-
-def test_the_daemon_flies_the_studio_mission_through_mavsdk(
-    daemon: Callable[..., DaemonProcess], tmp_path: Path, mavlink_peer: MavlinkPeer,
-) -> None:
-    d = _start_daemon(daemon, tmp_path, "mavsdk", mavlink_peer.url, {})
-    with d.client() as c:
-        _fly_the_studio_mission(c)
-    assert d.alive()
     assert mavlink_peer.setpoints_received > 100  # MAVSDK streamed offboard setpoints
+    assert (6 << 16) in mavlink_peer.modes_seen  # OFFBOARD, as MAVSDK needs to see it
 
 
 def _take_off_on_the_near_mission(c: Client) -> None:
@@ -167,32 +172,28 @@ def _recover_and_resume(c: Client) -> None:
     assert r["ok"] and r["state"] == "executing", r
 
 
-def test_serial_faults_end_in_the_hold_failsafe_and_the_daemon_stays_up(
-    daemon: Callable[..., DaemonProcess], tmp_path: Path, fotokite_peer: FotokitePeer,
-) -> None:
-    d = _start_daemon(daemon, tmp_path, "fotokite", fotokite_peer.url,
-                      {"telemetry_timeout_s": FOTOKITE_TIMEOUT_S})
+def _serial_faults(d: DaemonProcess, peer: FotokitePeer) -> None:
     with d.client() as c:
         _take_off_on_the_near_mission(c)
 
         # garbage on the line: counted and skipped by the driver, no failsafe
         for chunk in (b"\x00\xff\xfe\r\n", b"!Pos 1.0,abc,2\r\n", b"x" * 700 + b"\r\n",
                       bytes(range(256))):
-            fotokite_peer.inject(chunk)
+            peer.inject(chunk)
         time.sleep(1.0)  # the window in which a failsafe must not happen
         s = c.cmd("status")
         assert s["state"] == "executing" and s["failsafe"] == [], s
 
         # the ground station goes silent
-        fotokite_peer.set_silent(True)
+        peer.set_silent(True)
         _time_to_failsafe(c, FOTOKITE_TIMEOUT_S, "vehicle_link_lost")
-        fotokite_peer.set_silent(False)
+        peer.set_silent(False)
         _recover_and_resume(c)
 
         # a line cut in half, then silence
-        fotokite_peer.drop_mid_line()
+        peer.drop_mid_line()
         _time_to_failsafe(c, FOTOKITE_TIMEOUT_S, "vehicle_link_lost")
-        fotokite_peer.set_silent(False)
+        peer.set_silent(False)
         _recover_and_resume(c)
 
         assert c.cmd("land")["ok"]
@@ -200,20 +201,30 @@ def test_serial_faults_end_in_the_hold_failsafe_and_the_daemon_stays_up(
     assert d.alive()
 
 
-def test_a_stopped_mavlink_heartbeat_ends_in_the_hold_failsafe_and_the_daemon_stays_up(
-    daemon: Callable[..., DaemonProcess], tmp_path: Path, mavlink_peer: MavlinkPeer,
-) -> None:
-    d = _start_daemon(daemon, tmp_path, "mavsdk", mavlink_peer.url,
-                      {"heartbeat_timeout_s": HEARTBEAT_TIMEOUT_S})
+def _heartbeat_fault(d: DaemonProcess, peer: MavlinkPeer) -> None:
     with d.client() as c:
         _take_off_on_the_near_mission(c)
-        mavlink_peer.stop_heartbeat()
+        peer.stop_heartbeat()
         _time_to_failsafe(c, HEARTBEAT_TIMEOUT_S, "vehicle_link_lost")
-        mavlink_peer.stop_heartbeat(False)
+        peer.stop_heartbeat(False)
         _recover_and_resume(c)
         assert c.cmd("land")["ok"]
         wait_status(c, lambda s: s["state"] == "landed", 90, "landed")
     assert d.alive()
+
+
+def test_a_silent_garbled_or_torn_serial_line_and_a_stopped_heartbeat_end_in_the_hold_failsafe(
+    daemon: Callable[..., DaemonProcess], tmp_path: Path, fotokite_peer: FotokitePeer,
+    mavlink_peer: MavlinkPeer,
+) -> None:
+    """The serial faults against a ``fotokite`` daemon and a stopped heartbeat against a
+    ``mavsdk`` daemon, at once; each daemon stays up and resumes after the link heals."""
+    fotokite = _start_daemon(daemon, tmp_path, "fotokite", fotokite_peer.url,
+                             {"telemetry_timeout_s": FOTOKITE_TIMEOUT_S})
+    mavsdk = _start_daemon(daemon, tmp_path, "mavsdk", mavlink_peer.url,
+                           {"heartbeat_timeout_s": HEARTBEAT_TIMEOUT_S})
+    _both(lambda: _serial_faults(fotokite, fotokite_peer),
+          lambda: _heartbeat_fault(mavsdk, mavlink_peer))
 
 
 def test_missiond_simulate_prints_the_url_to_connect_and_stops_on_sigterm() -> None:

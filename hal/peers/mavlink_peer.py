@@ -91,6 +91,7 @@ class MavlinkPeer:
         self._last_pos_t = 0.0
         self.commands: list[tuple[int, int]] = []   # (command, result) as answered
         self.setpoints_received = 0
+        self.modes_seen: set[int] = set()          # custom modes as heartbeats showed them
         # faults
         self._heartbeat = True
         self._silent = False
@@ -314,6 +315,7 @@ class MavlinkPeer:
         if self.armed:
             base |= M.MAV_MODE_FLAG_SAFETY_ARMED
         flying = self.model.phase not in (FlightPhase.ON_GROUND, FlightPhase.LANDED)
+        self.modes_seen.add(self.custom_mode)
         self._mav.heartbeat_send(
             M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base, self.custom_mode,
             M.MAV_STATE_ACTIVE if flying else M.MAV_STATE_STANDBY,
