@@ -150,6 +150,8 @@ class Daemon:
         self._progress = Progress()
         self._progress_seq = 0
         self._last_tick_end = 0.0
+        self._watchdog_period_s = watchdog_period_s() if self.notifier.enabled else None
+        self._watchdog_due = 0.0
         self._consecutive_errors = 0
         self.stats = LoopStats()
         self._status_text = ""
@@ -176,10 +178,12 @@ class Daemon:
             await self._start_up()
             self._spawn(self._control_loop(), "control")
             self._spawn(self._telemetry_loop(), "telemetry")
-            self._spawn(self._watchdog_loop(), "watchdog")
             self._ready.set()
             self.notifier.ready(self._status_line())
             log.info("ready: %s, state dir %s", self._status_line(), self.journal.dir)
+            if self._watchdog_period_s is not None:
+                log.info("watchdog: WATCHDOG=1 every %.2f s from the control loop while healthy",
+                         self._watchdog_period_s)
             if self._autostart_pending and self.state.phase is Phase.LOADED:
                 self._feed(sm.PlanRequested("autostart"))
             await self._stop.wait()
@@ -572,6 +576,7 @@ class Daemon:
                 self.stats.samples.append((self.stats.ticks, start - last_start, end - start))
             last_start = start
             self._last_tick_end = end
+            self._pet_watchdog(end)
             next_t += period
             if next_t < end:  # overrun: skip the missed ticks instead of bursting
                 self.stats.overruns += 1
@@ -799,20 +804,18 @@ class Daemon:
             self._last_status_sent = now
             self.notifier.status(text)
 
-    async def _watchdog_loop(self) -> None:
-        period = watchdog_period_s()
-        if period is None or not self.notifier.enabled:
+    def _pet_watchdog(self, now: float) -> None:
+        """Called by the control loop after each tick: WATCHDOG=1 when due and healthy, so a
+        stuck or failing loop (or a blocked event loop) stops the pings and systemd restarts
+        the service."""
+        if self._watchdog_period_s is None or now < self._watchdog_due:
             return
-        loop = asyncio.get_running_loop()
-        log.info("watchdog: WATCHDOG=1 every %.2f s while the control loop is healthy", period)
-        while True:
-            if self.loop_healthy(loop.time()):
-                self.notifier.watchdog()
-            else:
-                log.error("watchdog: control loop unhealthy (last tick %.2f s ago, %d errors in "
-                          "a row); not petting", loop.time() - self._last_tick_end,
-                          self._consecutive_errors)
-            await asyncio.sleep(period)
+        self._watchdog_due = now + self._watchdog_period_s
+        if self._consecutive_errors < _MAX_TICK_ERRORS:
+            self.notifier.watchdog()
+        else:
+            log.error("watchdog: control loop failing (%d ticks in a row); not petting",
+                      self._consecutive_errors)
 
     def loop_healthy(self, now: float) -> bool:
         recent = now - self._last_tick_end <= _HEALTHY_PERIODS * self.control_period_s + 0.1

@@ -320,3 +320,23 @@ def test_cmd_client_prints_the_reply_and_exits_by_ok(daemon: Callable[..., Daemo
     r = subprocess.run([*base, "--id", "nobody", "--timeout", "1", "status"],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 3 and "no reply" in r.stderr
+
+
+def test_sigterm_with_on_sigterm_hold_exits_holding_and_the_restart_resumes_paused(
+    daemon: Callable[..., DaemonProcess], tmp_path: Path,
+) -> None:
+    cfg = tmp_path / "missiond.yaml"
+    cfg.write_text("failsafe:\n  on_sigterm: hold\n")
+    d = daemon(extra_args=["--config", str(cfg)])
+    with d.client() as c:
+        load_and_plan(c)
+        assert c.cmd("start")["ok"]
+        wait_status(c, in_state("executing"), 60, "executing")
+    assert d.terminate(30.0) == 0
+    assert "exiting while executing" in d.log()
+    d.start()
+    with d.client() as c:
+        s = c.cmd("status")
+        assert s["state"] == "paused" and "was executing" in s["reason"], s
+        assert c.cmd("land")["ok"]
+        wait_status(c, in_state("landed"), 60, "landed")
