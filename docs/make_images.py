@@ -9,6 +9,9 @@ experiment sets) it runs the real commands in-process, the way an operator would
     missiond plot  run  WORK/run-X.csv --plan WORK/X.json --mission ... -o OUT/run-studio-X.png
 
 and once for the map ``missiond plot reach configs/studio-raycast.yaml -o OUT/reach-studio.png``.
+``OUT/dashboard.svg`` is one frame of ``missiond dashboard`` (80 x 24) drawn by its renderer
+from telemetry and events recorded off a real ``missiond run`` flying the bundled
+studio-relaxation mission (``RECORDED`` below), so it needs no daemon to regenerate.
 Everything is seeded (the missions' planner seeds, fly's world seed 0), so the pictures only
 change when the planners, the executor or the plots do.
 """
@@ -18,9 +21,12 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
+import os
 import sys
 import tempfile
+import time
 from pathlib import Path
+from typing import Any
 
 REPO = Path(__file__).resolve().parent.parent
 MISSIONS = ("raycast", "relaxation", "two-contacts")
@@ -35,6 +41,63 @@ def _missiond(*argv: str) -> None:
         status = main(list(argv))
     if status != 0:
         raise RuntimeError(f"missiond {' '.join(argv)} exited with {status}:\n{out.getvalue()}")
+
+
+# Recorded with missiond.bus.Client from `missiond run --time-scale 2` (bundled mission, plan,
+# start), 20 samples after the first contact formed; cross-track sampled every 5th telemetry.
+RECORDED: dict[str, Any] = {
+    "telemetry": {
+        "t": 1797175580.7146, "id": "uav", "state": "executing",
+        "reason": "airborne on a taut tether", "waypoint_index": 45, "waypoint_count": 77,
+        "position": [2.4951, 2.7895, 2.2509],
+        "setpoint": {"r": 4.6479, "elevation": 0.4249, "azimuth": 0.7442},
+        "reading": {"r": 4.289, "elevation": 0.51, "azimuth": 0.77},
+        "contacts": [[0.05, 0.05, 0.05], [1.32, 1.65, 1.3353]], "static_length": 2.4135,
+        "cross_track": 0.1067, "health": ["ok"], "planning": None, "failsafe": [],
+        "executor": "flying", "vehicle_phase": "flying",
+    },
+    "cross_track_history_m": [
+        0.538, 0.477, 0.443, 0.419, 0.393, 0.35, 0.366, 0.386, 0.403, 0.395, 0.404, 0.399,
+        0.413, 0.416, 0.394, 0.392, 0.389, 0.366, 0.383, 0.369, 0.385, 0.381, 0.37, 0.358,
+        0.35, 0.329, 0.272, 0.192, 0.098, 0.095, 0.239, 0.321, 0.325, 0.336, 0.143, 0.085,
+        0.033, 0.033,
+    ],
+    "events": [
+        {"t": 1797175570.5582, "kind": "transition", "from": "idle", "to": "loaded",
+         "reason": "mission loaded at start-up: studio-relaxation"},
+        {"t": 1797175570.6775, "kind": "info", "text": "planning started: plan command"},
+        {"t": 1797175571.0818, "kind": "transition", "from": "loaded", "to": "planned",
+         "reason": "plan ready: 77 waypoints in 0.40 s"},
+        {"t": 1797175571.087, "kind": "transition", "from": "planned", "to": "taking_off",
+         "reason": "start command"},
+        {"t": 1797175572.1539, "kind": "transition", "from": "taking_off", "to": "executing",
+         "reason": "airborne on a taut tether"},
+        {"t": 1797175579.7141, "kind": "contact", "action": "push",
+         "detail": "contact at (1.320, 1.650, 1.335)"},
+    ],
+}
+
+
+def dashboard_svg(path: Path) -> Path:
+    """One 80 x 24 dashboard frame from ``RECORDED``, as SVG (times shown in UTC)."""
+    from rich.console import Console
+
+    from missiond.dashboard import Snapshot, render
+
+    os.environ["TZ"] = "UTC"
+    time.tzset()
+    snap = Snapshot(
+        telemetry=RECORDED["telemetry"], telemetry_age_s=0.04,
+        cross_track_history_m=tuple(RECORDED["cross_track_history_m"]),
+        events=tuple((float(e["t"]), e) for e in RECORDED["events"]),
+        # no ground robot took part in the recording: the frame says so
+        daemon_alive=True, ground_alive=None, ground_key="groundrobot/uav/alive",
+    )
+    console = Console(width=80, height=24, record=True, force_terminal=True,
+                      color_system="truecolor", file=io.StringIO())
+    console.print(render(snap))
+    console.save_svg(str(path), title="missiond dashboard")
+    return path
 
 
 def make_images(out_dir: Path, configs: Path = REPO / "configs",
@@ -64,6 +127,7 @@ def make_images(out_dir: Path, configs: Path = REPO / "configs",
     _missiond("plot", "reach", str(configs / "studio-raycast.yaml"), "--heights", REACH_HEIGHTS,
               "-o", str(reach_png))
     written.append(reach_png)
+    written.append(dashboard_svg(out_dir / "dashboard.svg"))
     return written
 
 

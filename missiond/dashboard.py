@@ -138,7 +138,9 @@ class DashboardModel:
             self.history.append(abs(ct))
 
     def on_event(self, event: dict[str, Any], wall_s: float) -> None:
-        self.events.append((wall_s, event))
+        """``wall_s`` is when it arrived; the daemon's own stamp ``t`` wins when present."""
+        stamp = _num(event.get("t"))
+        self.events.append((stamp if stamp is not None and stamp > 1e9 else wall_s, event))
 
     def on_daemon_alive(self, alive: bool, now_s: float) -> None:
         if alive != self.daemon_alive:
@@ -428,7 +430,7 @@ def _health_text(h: Any) -> Text:
         for k, item in enumerate(h):
             if k:
                 out.append(", ")
-            out.append(str(item), style="bold yellow")
+            out.append(str(item), style="green" if str(item).lower() == "ok" else "bold yellow")
         return out
     if isinstance(h, Mapping):
         for k, (key, value) in enumerate(h.items()):

@@ -56,17 +56,28 @@ def test_the_studio_missions_pictures_are_generated(images: list[Path]) -> None:
     names = sorted(p.name for p in images)
     assert names == sorted(
         [f"{kind}-studio-{m}.png" for kind in ("plan", "run")
-         for m in ("raycast", "relaxation", "two-contacts")] + ["reach-studio.png"]
+         for m in ("raycast", "relaxation", "two-contacts")]
+        + ["reach-studio.png", "dashboard.svg"]
     )
     for p in images:
-        assert_real_png(p)
+        if p.suffix == ".png":
+            assert_real_png(p)
+
+
+def test_the_dashboard_picture_is_a_frame_of_the_renderer(images: list[Path]) -> None:
+    svg = next(p for p in images if p.name == "dashboard.svg").read_text()
+    assert svg.lstrip().startswith("<svg")
+    for text in ("EXECUTING", "waypoint&#160;46&#160;/&#160;77", "depth&#160;1"):
+        assert text in svg, text
 
 
 def test_committed_docs_images_match_the_generated_set(images: list[Path]) -> None:
-    committed = sorted(p.name for p in (REPO / "docs" / "img").glob("*.png"))
+    img = REPO / "docs" / "img"
+    committed = sorted(p.name for p in img.iterdir() if p.suffix in (".png", ".svg"))
     assert committed == sorted(p.name for p in images), "run: python docs/make_images.py"
     for name in committed:
-        assert_real_png(REPO / "docs" / "img" / name)
+        if name.endswith(".png"):
+            assert_real_png(img / name)
 
 
 def test_plot_writes_svg_by_suffix(tmp_path: Path) -> None:
