@@ -157,7 +157,8 @@ class FotokiteVehicle:
         self._latest: TetherReading | None = None
         self._last_pos_t = -math.inf
         self._last_gs_t = -math.inf
-        self._pos_event = asyncio.Event()
+        self._pos_event = asyncio.Event()        # a fresh !Pos reading (or link loss)
+        self._telemetry_event = asyncio.Event()  # any telemetry line (connect waits on it)
         self._phase = FlightPhase.ON_GROUND
         self._link_lost: str | None = None
         self._target: TetherSetpoint | None = None
@@ -188,8 +189,11 @@ class FotokiteVehicle:
         try:
             async with asyncio.timeout(max(0.0, deadline - loop.time())):
                 while self._latest is None or self.flight_status is None:
-                    self._pos_event.clear()
-                    await self._pos_event.wait()
+                    if self._link_lost is not None:
+                        raise LinkLost(f"connect: {self.endpoint}: {self._link_lost}",
+                                       call="connect", reason=self._link_lost)
+                    self._telemetry_event.clear()
+                    await self._telemetry_event.wait()
         except TimeoutError:
             what = "!Pos" if self._latest is None else "!FlightStatus"
             raise VehicleTimeout(
@@ -433,6 +437,7 @@ class FotokiteVehicle:
 
     async def _line(self, line: bytes) -> None:
         self.stats["lines"] += 1
+        self._telemetry_event.set()
         msg = fp.decode_telemetry(line)
         loop = asyncio.get_running_loop()
         if isinstance(msg, fp.Malformed):
@@ -446,7 +451,6 @@ class FotokiteVehicle:
         elif isinstance(msg, fp.FlightStatus):
             self.flight_status = msg
             self._reconcile_phase(msg.flight_mode)
-            self._pos_event.set()
         elif isinstance(msg, fp.Attitude):
             self.attitude = msg
         elif isinstance(msg, fp.Gimbal):
@@ -535,6 +539,7 @@ class FotokiteVehicle:
         if last is not None:
             self._publish(replace(last, t_s=now, health=last.health | Health.LINK_LOST))
         self._pos_event.set()
+        self._telemetry_event.set()
 
     def _reconcile_phase(self, mode: int) -> None:
         if mode == fp.FlightMode.IDLE and self._phase in (

@@ -268,3 +268,21 @@ def test_a_missing_serial_device_is_a_lost_link_naming_it() -> None:
             await v.connect(timeout_s=2.0)
 
     run(v, main())
+
+
+def test_a_ground_station_that_hangs_up_during_connect_is_a_lost_link_at_once() -> None:
+    with socket.socket() as server:
+        server.bind(("127.0.0.1", 0))
+        server.listen(1)
+        v = FotokiteVehicle(f"tcp://127.0.0.1:{server.getsockname()[1]}")
+
+        async def main() -> float:
+            t0 = time.monotonic()
+            loop = asyncio.get_running_loop()
+            hang_up = loop.run_in_executor(None, lambda: server.accept()[0].close())
+            with pytest.raises(LinkLost, match="closed the connection"):
+                await v.connect(timeout_s=5.0)
+            await hang_up
+            return time.monotonic() - t0
+
+        assert run(v, main()) < 2.0
