@@ -387,7 +387,8 @@ class FotokiteVehicle:
     async def _send(self, cmd: fp.Command, *, call: str) -> None:
         w = self._writer
         if w is None or w.is_closing():
-            raise LinkLost(f"{self.endpoint} is not open", call=call, reason="not connected")
+            why = self._link_lost or "not connected"
+            raise LinkLost(f"{call}: {self.endpoint} is not open: {why}", call=call, reason=why)
         w.write(fp.encode_command(cmd))
         try:
             async with asyncio.timeout(self.settings.write_timeout_s):
