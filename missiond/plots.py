@@ -349,10 +349,12 @@ def plan_figure(
         ax.scatter(*gp, s=110, marker="*", color="gold", edgecolors="black", zorder=9)
     if len(contacts):
         for k, p in enumerate(contacts, start=1):
-            # left of the point: waypoint labels sit up and right of theirs
+            # below the point, alternating sides so that neighbouring contacts' labels do
+            # not collide; waypoint labels sit up and right of theirs
+            left = k % 2 == 1
             ax2.annotate(f"CP{k} z={p[2]:.2f}", (p[0], p[1]), textcoords="offset points",
-                         xytext=(-7, -4 - 9 * (k % 2)), ha="right", va="top", fontsize=7,
-                         color=CONTACT, zorder=10,
+                         xytext=(-7 if left else 7, -6), ha="right" if left else "left",
+                         va="top", fontsize=7, color=CONTACT, zorder=10,
                          bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none",
                                "alpha": 0.8})
     _set_box(ax3, g)
