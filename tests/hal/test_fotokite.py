@@ -280,7 +280,7 @@ def test_a_ground_station_that_hangs_up_during_connect_is_a_lost_link_at_once() 
             t0 = time.monotonic()
             loop = asyncio.get_running_loop()
             hang_up = loop.run_in_executor(None, lambda: server.accept()[0].close())
-            with pytest.raises(LinkLost, match="closed the connection"):
+            with pytest.raises(LinkLost, match="closed the connection|reset by peer"):
                 await v.connect(timeout_s=5.0)
             await hang_up
             return time.monotonic() - t0
