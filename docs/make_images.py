@@ -8,7 +8,11 @@ experiment sets) it runs the real commands in-process, the way an operator would
     missiond plot  plan WORK/X.json --mission configs/studio-X.yaml -o OUT/plan-studio-X.png
     missiond plot  run  WORK/run-X.csv --plan WORK/X.json --mission ... -o OUT/run-studio-X.png
 
-and once for the map ``missiond plot reach configs/studio-raycast.yaml -o OUT/reach-studio.png``.
+the lab's own 2018 plan for the same experiment (``tests/data/fotokite-iros2018``) as
+``OUT/lab-studio-X.png``, and once for the map::
+
+    missiond plot reach configs/studio-raycast.yaml -o OUT/reach-studio.png
+
 ``OUT/dashboard.svg`` is one frame of ``missiond dashboard`` (80 x 24) drawn by its renderer
 from telemetry and events recorded off a real ``missiond run`` flying the bundled
 studio-relaxation mission (``RECORDED`` below), so it needs no daemon to regenerate.
@@ -30,6 +34,10 @@ from typing import Any
 
 REPO = Path(__file__).resolve().parent.parent
 MISSIONS = ("raycast", "relaxation", "two-contacts")
+# the lab's own 2018 plans, as flown (tests/data/fotokite-iros2018), beside the missions
+LAB_PLANS = {"raycast": "raycasting.txt", "relaxation": "relaxation.txt",
+             "two-contacts": "two-contact-points.txt"}
+LAB_DIR = REPO / "tests" / "data" / "fotokite-iros2018" / "waypoints"
 REACH_HEIGHTS = "0.5,1.5"
 
 
@@ -123,6 +131,13 @@ def make_images(out_dir: Path, configs: Path = REPO / "configs",
                       mission, "--title", f"studio-{name}: planned vs flown (simulated, seed 0)",
                       "-o", str(run_png))
             written += [plan_png, run_png]
+            lab = LAB_DIR / LAB_PLANS[name]
+            if lab.exists():
+                lab_png = out_dir / f"lab-studio-{name}.png"
+                _missiond("plot", "plan", str(lab), "--mission", mission, "--title",
+                          f"the lab's 2018 plan for studio-{name} ({lab.name}, as flown)",
+                          "-o", str(lab_png))
+                written.append(lab_png)
     reach_png = out_dir / "reach-studio.png"
     _missiond("plot", "reach", str(configs / "studio-raycast.yaml"), "--heights", REACH_HEIGHTS,
               "-o", str(reach_png))

@@ -30,7 +30,7 @@ import numpy.typing as npt
 
 from planners.errors import InputError
 from planners.grid import FloatArray, OccupancyGrid, inflate
-from planners.plan import Plan
+from planners.plan import CSV_HEADER, Plan
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -88,6 +88,9 @@ def load_plan_file(path: str, tether_origin_m: Sequence[float] | None = None) ->
         raise InputError(f"{path}: cannot read plan ({exc.strerror})") from None
     origin = None if tether_origin_m is None else (
         float(tether_origin_m[0]), float(tether_origin_m[1]), float(tether_origin_m[2]))
+    if not text.lstrip().startswith(CSV_HEADER.split(",")[0]):
+        # the lab's legacy files carry their own reel in the first row's contact column
+        origin = None
     return parse_plan_text(text, source=path, tether_origin_m=origin)
 
 

@@ -55,7 +55,7 @@ def assert_real_png(path: Path, *, min_colours: int = 50) -> None:
 def test_the_studio_missions_pictures_are_generated(images: list[Path]) -> None:
     names = sorted(p.name for p in images)
     assert names == sorted(
-        [f"{kind}-studio-{m}.png" for kind in ("plan", "run")
+        [f"{kind}-studio-{m}.png" for kind in ("plan", "run", "lab")
          for m in ("raycast", "relaxation", "two-contacts")]
         + ["reach-studio.png", "dashboard.svg"]
     )
