@@ -37,16 +37,25 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     pz.set_defaults(func=run)
 
 
-def _numbers(text: str, what: str, kind: type) -> list:  # type: ignore[type-arg]
+def _numbers(text: str, what: str) -> list[float]:
     from planners.errors import InputError
 
     try:
-        vals = [kind(v) for v in text.split(",") if v.strip()]
+        vals = [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
         raise InputError(f"{what}: expected comma-separated numbers, got '{text}'") from None
     if not vals:
         raise InputError(f"{what}: expected at least one number, got '{text}'")
     return vals
+
+
+def _indices(text: str, what: str) -> list[int]:
+    from planners.errors import InputError
+
+    vals = _numbers(text, what)
+    if any(v != int(v) for v in vals):
+        raise InputError(f"{what}: expected whole waypoint indices, got '{text}'")
+    return [int(v) for v in vals]
 
 
 def run(args: argparse.Namespace) -> int:
@@ -62,7 +71,7 @@ def run(args: argparse.Namespace) -> int:
     if args.kind == "plan":
         mission = load_mission(args.mission)
         plan = plots.load_plan_file(args.plan, mission.tether_origin_m)
-        at = _numbers(args.at, "--at", int) if args.at else None
+        at = _indices(args.at, "--at") if args.at else None
         fig = plots.plan_figure(mission, plan, at=at, title=args.title)
     elif args.kind == "run":
         try:
@@ -85,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
         fig = plots.run_figure(log, plan=plan, mission=flown_in, title=args.title)
     else:
         mission = load_mission(args.mission)
-        heights = _numbers(args.heights, "--heights", float)
+        heights = _numbers(args.heights, "--heights")
         fig = plots.reach_figure(mission, heights)
     out = plots.save(fig, args.output)
     print(out)
