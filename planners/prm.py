@@ -78,7 +78,7 @@ class GridMotionValidator:
         b = np.ascontiguousarray(np.atleast_2d(b_m), dtype=np.float64)
         g = self.cspace
         clear, cell_m = self.clearance()
-        ok = ~_motions_hit(g.occupied, g.origin_m, g.resolution_m, clear, cell_m, a, b)
+        ok = ~motions_hit(g, clear, cell_m, a, b)
         if self.fan_obstacles is not None and self.fan_origin_m is not None and ok.any():
             ok &= self._fan_clear(a, b)
         return np.asarray(ok)
@@ -133,6 +133,37 @@ def _clearance_at(
 
 
 @numba.njit(cache=True, nogil=True)
+def _motion_hits(
+    occ: npt.NDArray[np.bool_],
+    origin: FloatArray,
+    res: FloatArray,
+    clear: FloatArray,
+    cell_m: FloatArray,
+    top: FloatArray,
+    a: FloatArray,
+    b: FloatArray,
+) -> bool:
+    """One segment of ``_motions_hit``."""
+    min_step = 0.5 * min(res[0], min(res[1], res[2]))
+    d0 = b[0] - a[0]
+    d1 = b[1] - a[1]
+    d2 = b[2] - a[2]
+    length = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    if _clearance_at(clear, cell_m, origin, top, b[0], b[1], b[2]) > 0.0:
+        t = 0.0  # distance travelled from a
+        for _ in range(64):
+            f = t / length if length > 0.0 else 0.0
+            c = _clearance_at(clear, cell_m, origin, top,
+                              a[0] + d0 * f, a[1] + d1 * f, a[2] + d2 * f)
+            if c > length - t:
+                return False
+            if c < min_step:
+                break
+            t += c
+    return segment_hits_voxels(occ, origin, res, a, b)
+
+
+@numba.njit(cache=True, nogil=True)
 def _motions_hit(
     occ: npt.NDArray[np.bool_],
     origin: FloatArray,
@@ -152,27 +183,43 @@ def _motions_hit(
     top = np.empty(3)
     for ax in range(3):
         top[ax] = origin[ax] + occ.shape[ax] * res[ax]
-    min_step = 0.5 * min(res[0], min(res[1], res[2]))
     for s in range(n):
-        d0 = b[s, 0] - a[s, 0]
-        d1 = b[s, 1] - a[s, 1]
-        d2 = b[s, 2] - a[s, 2]
-        length = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-        free = False
-        if _clearance_at(clear, cell_m, origin, top, b[s, 0], b[s, 1], b[s, 2]) > 0.0:
-            t = 0.0  # distance travelled from a
-            for _ in range(64):
-                f = t / length if length > 0.0 else 0.0
-                c = _clearance_at(clear, cell_m, origin, top,
-                                  a[s, 0] + d0 * f, a[s, 1] + d1 * f, a[s, 2] + d2 * f)
-                if c > length - t:
-                    free = True
-                    break
-                if c < min_step:
-                    break
-                t += c
-        out[s] = False if free else segment_hits_voxels(occ, origin, res, a[s], b[s])
+        out[s] = _motion_hits(occ, origin, res, clear, cell_m, top, a[s], b[s])
     return out
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _motions_hit_parallel(
+    occ: npt.NDArray[np.bool_],
+    origin: FloatArray,
+    res: FloatArray,
+    clear: FloatArray,
+    cell_m: FloatArray,
+    a: FloatArray,
+    b: FloatArray,
+) -> npt.NDArray[np.bool_]:
+    """``_motions_hit`` with the segments shared among threads."""
+    n = a.shape[0]
+    out = np.empty(n, dtype=np.bool_)
+    top = np.empty(3)
+    for ax in range(3):
+        top[ax] = origin[ax] + occ.shape[ax] * res[ax]
+    for s in numba.prange(n):
+        out[s] = _motion_hits(occ, origin, res, clear, cell_m, top, a[s], b[s])
+    return out
+
+
+# From this many motions a batch is checked on every thread. Measured on this busy 2-core
+# machine, a parallel region cost 1.5-2.5x more wall time than one thread at 20k-100k motions.
+PARALLEL_MIN_MOTIONS = 1_000_000
+
+
+def motions_hit(
+    grid: OccupancyGrid, clear: FloatArray, cell_m: FloatArray, a: FloatArray, b: FloatArray
+) -> npt.NDArray[np.bool_]:
+    """True where the straight motion a-b is blocked (exact; see ``_motions_hit``)."""
+    kernel = _motions_hit_parallel if len(a) >= PARALLEL_MIN_MOTIONS else _motions_hit
+    return kernel(grid.occupied, grid.origin_m, grid.resolution_m, clear, cell_m, a, b)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -427,7 +474,7 @@ def _knn_both_parallel(
 
 # From this many nodes the neighbour search runs on every thread: below it, on a busy 2-core
 # machine, waiting for the second thread costs more than it saves (see ``_knn_both``).
-PARALLEL_MIN_NODES = 20_000
+PARALLEL_MIN_NODES = 1_000_000
 
 
 def _neighbours(nodes: FloatArray, k: int) -> tuple[IntArray, FloatArray, IntArray, FloatArray]:
