@@ -335,4 +335,27 @@ def _fmt_stack(stack: Sequence[Sequence[float]]) -> str:
     return ", ".join(fmt_point(c) for c in stack)
 
 
-__all__ = ["ReturnProblem", "check_plan", "is_prefix", "plan_return", "stacks_equal"]
+def flown_path(segments: Sequence[tuple[Plan, int]]) -> tuple[FloatArray, tuple[Stack, ...]]:
+    """The flown path across plans: ``segments`` are (plan, waypoints reached in it) in the
+    order flown, e.g. the mission plan up to a ``goto`` and then the goto plan. Returns the
+    reached waypoints (n, 3) and their stacks, ready for ``ReturnProblem``. A goto plan starts
+    where the vehicle was, so nothing is lost at the joins; a repeated point is kept once."""
+    points: list[FloatArray] = []
+    stacks: list[Stack] = []
+    for plan, reached in segments:
+        n = max(0, min(int(reached), len(plan.waypoints_m)))
+        for wp, st in zip(plan.waypoints_m[:n], plan.contact_stacks[:n], strict=True):
+            p = np.asarray(wp, dtype=np.float64)
+            stack = tuple(_pt(c) for c in st)
+            if points and float(np.linalg.norm(points[-1] - p)) <= 1e-9 and stacks_equal(
+                stacks[-1], stack
+            ):
+                continue
+            points.append(p)
+            stacks.append(stack)
+    arr = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    return arr, tuple(stacks)
+
+
+__all__ = ["ReturnProblem", "check_plan", "flown_path", "is_prefix", "plan_return",
+           "stacks_equal"]

@@ -15,7 +15,7 @@ from planners.contact import plan_contact
 from planners.grid import Box, OccupancyGrid, grid_from_boxes, inflate
 from planners.plan import Plan, PlannerSettings, PlanningProblem, PlanStatus
 from planners.raycast import segment_is_free
-from planners.retrace import ReturnProblem, check_plan, plan_return, stacks_equal
+from planners.retrace import ReturnProblem, check_plan, flown_path, plan_return, stacks_equal
 from planners.straight import plan_raycast
 
 REPO = Path(__file__).resolve().parents[2]
@@ -94,15 +94,22 @@ def _plan(grid: OccupancyGrid, goals, seed: int, kind: str):
 
 def _return_problem(grid: OccupancyGrid, plan: Plan, cut: int, toward: float) -> ReturnProblem:
     wps = plan.waypoints_m
-    nxt = wps[min(cut + 1, len(wps) - 1)]
-    # somewhere on the leg after the last reached waypoint, the tether as it was there
+    nxt_i = min(cut + 1, len(wps) - 1)
+    nxt = wps[nxt_i]
+    # somewhere on the leg after the last reached waypoint, with the tether as it is there:
+    # the reached waypoint's stack, or the next one's when a contact formed on the way
     pos = wps[cut] + toward * (nxt - wps[cut])
+    stack = plan.contact_stacks[cut]
+    if not segment_is_free(grid, stack[-1], pos):
+        stack = plan.contact_stacks[nxt_i]
+        # (two edges wrapped within one 0.1 m step: no stack of the plan fits here)
+        assume(segment_is_free(grid, stack[-1], pos))
     return ReturnProblem(
         obstacles=grid, tether_origin_m=REEL, max_tether_length_m=MAX_LENGTH,
         vehicle_radius_m=RADIUS, flown_waypoints_m=wps[: cut + 1],
         flown_stacks=plan.contact_stacks[: cut + 1],
         position_m=(float(pos[0]), float(pos[1]), float(pos[2])),
-        contacts_m=plan.contact_stacks[cut],
+        contacts_m=stack,
     )
 
 
@@ -284,3 +291,27 @@ def test_nothing_flown_yet_descends_from_where_the_uav_is(studio) -> None:
     assert ret.ok, ret.detail
     assert np.allclose(ret.plan.waypoints_m[0], (0.6, 0.6, 1.0))
     assert np.allclose(ret.plan.waypoints_m[-1], (reel[0], reel[1], reel[2] + 0.3))
+
+
+def test_flown_path_joins_a_mission_and_a_goto_plan(studio) -> None:
+    mission, plan = studio
+    deep = next(i for i, s in enumerate(plan.contact_stacks) if len(s) == 2)
+    cut = deep + 5
+    # a goto plan from where the vehicle was at waypoint `cut`, with the stack it had there
+    here = plan.waypoints_m[cut]
+    goto = Plan(waypoints_m=np.asarray([here, here + (0.0, 0.0, 0.1), here + (0.0, 0.0, 0.2)]),
+                contact_stacks=(plan.contact_stacks[cut],) * 3, goal_indices=(2,))
+    wps, stacks = flown_path([(plan, cut + 1), (goto, 3)])
+    assert len(wps) == cut + 1 + 2  # the join point once
+    assert np.allclose(wps[: cut + 1], plan.waypoints_m[: cut + 1])
+    assert stacks[-1] == plan.contact_stacks[cut]
+    rp = ReturnProblem(
+        obstacles=mission.obstacles, tether_origin_m=mission.tether_origin_m,
+        max_tether_length_m=mission.max_tether_length_m,
+        vehicle_radius_m=mission.vehicle_radius_m, flown_waypoints_m=wps, flown_stacks=stacks,
+        position_m=tuple(float(v) for v in wps[-1]), contacts_m=stacks[-1],
+    )
+    ret = plan_return(rp)
+    assert ret.ok, ret.detail
+    assert ret.plan.contacts_relaxed >= 1
+    assert flown_path([(plan, 0)])[0].shape == (0, 3)
