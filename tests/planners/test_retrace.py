@@ -155,8 +155,9 @@ def test_return_retraces_with_outbound_stacks_and_lands_above_the_reel(
 
     # contacts relax in the reverse order of the way out: the distinct stacks met on the
     # return, read backwards, are those met on the way out
+    # (plus the current stack, when a contact formed after the last reached waypoint)
     assert _dedup(list(rplan.contact_stacks[: home + 1]))[::-1] == _dedup(
-        list(plan.contact_stacks[: cut + 1])
+        [*plan.contact_stacks[: cut + 1], rp.contacts_m]
     )
 
     # it ends on the reel's straight tether at the landing point above the reel
