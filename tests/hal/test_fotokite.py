@@ -280,7 +280,8 @@ def test_a_ground_station_that_hangs_up_during_connect_is_a_lost_link_at_once() 
             t0 = time.monotonic()
             loop = asyncio.get_running_loop()
             hang_up = loop.run_in_executor(None, lambda: server.accept()[0].close())
-            with pytest.raises(LinkLost, match="closed the connection|reset by peer"):
+            # EOF, a reset or a failed write, whichever the hang-up shows first
+            with pytest.raises(LinkLost, match="127.0.0.1:"):
                 await v.connect(timeout_s=5.0)
             await hang_up
             return time.monotonic() - t0
