@@ -20,6 +20,7 @@ from __future__ import annotations
 import asyncio
 import collections
 import contextlib
+import itertools
 import logging
 import math
 import signal
@@ -65,6 +66,7 @@ VERBS = ("status", "load", "plan", "start", "pause", "resume", "abort", "land", 
 _HEALTHY_PERIODS = 5
 _MAX_TICK_ERRORS = 5
 _STARTUP_WAIT_S = 8.0
+_DEFAULT_WINDOW_TICKS = 1200
 
 
 @dataclass(slots=True)
@@ -89,8 +91,14 @@ class LoopStats:
     errors: int = 0
 
     def summary(self, period_s: float, since_tick: int = 0) -> dict[str, Any]:
-        """Percentiles over the retained ticks numbered above ``since_tick``."""
-        rows = [(p, d) for n, p, d in self.samples if n > since_tick]
+        """Percentiles over the retained ticks numbered above ``since_tick`` (with 0: the last
+        minute at 20 Hz, so that a status reply stays cheap)."""
+        limit = len(self.samples) if since_tick > 0 else _DEFAULT_WINDOW_TICKS
+        rows = []
+        for n, p, d in itertools.islice(reversed(self.samples), limit):
+            if n <= since_tick:
+                break
+            rows.append((p, d))
         out: dict[str, Any] = {"ticks": self.ticks, "overruns": self.overruns,
                                "errors": self.errors, "period_ms": period_s * 1e3,
                                "since_tick": since_tick, "samples": len(rows)}
@@ -945,6 +953,9 @@ class Daemon:
                 return error(f"load: yaml: expected mission YAML text, got {_kind(text)}")
             mission = await asyncio.to_thread(load_mission_text, text, base, "<load yaml>")
             rec = MissionRecord(mission.name, mission.source, mission.text, base)
+        if self.state.phase not in sm.ON_GROUND:  # a start may have won the race meanwhile
+            return error(f"load: cannot load a mission while {self.state.phase.value}; "
+                         "land first")
         cur = self.mission
         if cur is not None and mission.obstacles.digest() != cur.obstacles.digest() and (
             self.cfg.vehicle.backend == "sim"
