@@ -142,10 +142,11 @@ def test_flight_load_start_pause_resume_goto_land(daemon: Callable[..., DaemonPr
     assert d.alive()
 
 
+@pytest.mark.parametrize("rate_hz", [20.0, 50.0])
 def test_telemetry_arrives_at_the_configured_rate_with_its_fields(
-    daemon: Callable[..., DaemonProcess],
+    daemon: Callable[..., DaemonProcess], rate_hz: float,
 ) -> None:
-    d = daemon(extra_args=["--rate", "20"])
+    d = daemon(extra_args=["--rate", str(rate_hz)])
     with d.client() as c:
         stamps: list[float] = []
         samples: list[dict[str, Any]] = []
@@ -169,7 +170,7 @@ def test_telemetry_arrives_at_the_configured_rate_with_its_fields(
             dt = stamps[-1] - start_t
             last = samples[-1]
     rate = n / dt
-    assert 17.0 <= rate <= 23.0, f"{n} samples in {dt:.2f} s = {rate:.1f} Hz"
+    assert 0.85 * rate_hz <= rate <= 1.15 * rate_hz, f"{n} samples in {dt:.2f} s = {rate:.1f} Hz"
     for key in ("t", "state", "waypoint_index", "waypoint_count", "position", "setpoint",
                 "reading", "contacts", "static_length", "cross_track", "health"):
         assert key in last, key

@@ -1,7 +1,7 @@
 """`missiond cmd VERB [ARGS]`: a Zenoh client for a running daemon.
 
     missiond cmd status
-    missiond cmd load missions/studio.yaml        # or: load '{"yaml": "..."}'
+    missiond cmd load missions/studio.yaml        # a local file is sent as an absolute path
     missiond cmd plan | start | pause | resume | abort | land
     missiond cmd goto 1.0 2.5 1.2                 # or: goto '{"target": [1, 2.5, 1.2]}'
     missiond cmd telemetry --count 20             # print telemetry samples
@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from typing import Any
 
@@ -60,7 +61,10 @@ def build_payload(verb: str, args: list[str]) -> dict[str, Any] | None:
             raise InputError(f"cmd {verb}: ARGS must be a JSON object")
         return value
     if verb == "load" and len(args) == 1 and "=" not in args[0]:
-        return {"path": args[0]}
+        # a file that exists here is sent as an absolute path (the daemon's working directory
+        # is not ours); anything else goes as typed, for the daemon's missions_dir
+        path = args[0]
+        return {"path": os.path.abspath(path) if os.path.isfile(path) else path}
     if verb == "goto" and len(args) == 3:
         try:
             return {"target": [float(a) for a in args]}
