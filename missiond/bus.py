@@ -33,12 +33,17 @@ from typing import Any
 import zenoh
 
 from missiond.config import ZenohConfig
+from planners.errors import MissiondError
 
 log = logging.getLogger("missiond.bus")
 
 TELEMETRY_QUEUE = 4    # samples; the oldest is dropped when the writer falls behind
 COMMAND_QUEUE = 256    # queries waiting for the event loop; beyond this: ok:false "busy"
 MAX_PAYLOAD = 1 << 20  # bytes; a larger query payload is refused before parsing
+
+
+class BusError(MissiondError, ConnectionError):
+    """The Zenoh session could not be opened (endpoint in use, bad config file)."""
 
 
 def telemetry_key(vid: str) -> str:
@@ -203,8 +208,17 @@ class DaemonBus:
         self.busy_replies = 0
 
     def open(self) -> None:
+        """Open the session and declare everything; ``BusError`` says why it could not."""
         self._loop = asyncio.get_running_loop()
-        self._session = zenoh.open(daemon_session_config(self.cfg))
+        try:
+            self._session = zenoh.open(daemon_session_config(self.cfg))
+        except zenoh.ZError as exc:
+            text = str(exc).split(" at /", 1)[0]  # drop the Rust source locations
+            raise BusError(
+                f"zenoh: cannot open the {self.cfg.mode} session (listen "
+                f"{','.join(self.cfg.listen) or '-'}, connect {','.join(self.cfg.connect) or '-'}"
+                f"): {text}; is another missiond using this endpoint? see --listen/--connect"
+            ) from None
         s = self._session
         self._writer = _Writer()
         self._tel_pub = s.declare_publisher(

@@ -269,7 +269,8 @@ class Daemon:
         if self.vehicle is not None:
             with contextlib.suppress(Exception):
                 await self.vehicle.close()
-        self._write_progress(force=True)
+        if self._ready.is_set():  # a failed start-up must not overwrite the journal it read
+            self._write_progress(force=True)
         self._journal_exec.shutdown(wait=True)
         self._plan_exec.shutdown(wait=False, cancel_futures=True)
         self.bus.close()

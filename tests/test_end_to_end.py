@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import signal
+import socket
 import subprocess
 import threading
 import time
@@ -341,3 +342,24 @@ def test_sigterm_with_on_sigterm_hold_exits_holding_and_the_restart_resumes_paus
         assert s["state"] == "paused" and "was executing" in s["reason"], s
         assert c.cmd("land")["ok"]
         wait_status(c, in_state("landed"), 60, "landed")
+
+
+def test_endpoint_in_use_is_a_clear_error_and_leaves_the_journal_alone(
+    daemon: Callable[..., DaemonProcess],
+) -> None:
+    from missiond.journal import Journal, MissionRecord, Progress
+
+    d = daemon(start=False)
+    j = Journal(d.state_dir)
+    j.write_mission(MissionRecord("e2e-short", "<load yaml>", SHORT_MISSION, str(MAP.parent)))
+    j.write_progress(Progress(phase="executing", waypoint_index=3, waypoint_count=16,
+                              contact_points=((0.05, 0.05, 0.05),), has_mission=True))
+    before = (d.state_dir / Journal.PROGRESS).read_bytes()
+    host, port = d.endpoint.removeprefix("tcp/").split(":")
+    with socket.socket() as busy:
+        busy.bind((host, int(port)))
+        busy.listen()
+        r = subprocess.run(d.argv, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 1, r.stderr
+    assert "cannot open the peer session" in r.stderr and "Address already in use" in r.stderr
+    assert (d.state_dir / Journal.PROGRESS).read_bytes() == before
