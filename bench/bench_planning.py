@@ -345,7 +345,8 @@ def main() -> int:
 
     runs = 3 if args.quick else 5
     print(f"missiond planning bench: numba {numba.__version__}, {numba.get_num_threads()} "
-          f"threads, numpy {np.__version__}, {os.cpu_count()} CPUs")
+          f"threads, numpy {np.__version__}, {os.cpu_count()} CPUs, load average "
+          f"{os.getloadavg()[0]:.1f} (other processes share the cores: compare ratios)")
     for sc in scenes(args.quick):
         print(f"\n[{sc.name}] {sc.grid.shape} voxels at {sc.grid.resolution_m.tolist()} m, "
               f"{sc.grid.occupied.mean():.1%} occupied, reel {sc.reel.tolist()}")
@@ -355,7 +356,7 @@ def main() -> int:
     if not args.skip_cli:
         print("\n[missiond plan configs/studio-raycast.yaml]")
         bench_cli(3 if args.quick else 5)
-    print("\nsummary")
+    print(f"\nsummary (load average at the end {os.getloadavg()[0]:.1f})")
     width = max(len(r[0]) for r in ROWS)
     for work, scene, value, note in ROWS:
         print(f"| {work:<{width}} | {scene:<11} | {value:>14} | {note} |")
