@@ -135,6 +135,9 @@ class Daemon:
         self.mission_rec: MissionRecord | None = None
         self.plan: Plan | None = None
         self.plan_purpose: PlanPurpose | None = None
+        # the mission's own plan: what ``start`` flies (a goto plan replaces ``plan`` only)
+        self.mission_plan: Plan | None = None
+        self._restored_purpose = PlanPurpose.MISSION
         self.core: ExecutorCore | None = None
         self.following = False
         self._pending_plans: dict[PlanPurpose, Plan] = {}
@@ -329,6 +332,9 @@ class Daemon:
             case sm.CancelPlanning():
                 self._cancel_planning()
             case sm.TakeOff():
+                if self.mission_plan is not None and self.plan is not self.mission_plan:
+                    self.plan, self.plan_purpose = self.mission_plan, PlanPurpose.MISSION
+                    self._journal_plan(self.plan, PlanPurpose.MISSION)
                 self._install_core(self.plan)
                 self.following = False
                 self._run_action("take_off", self._take_off())
@@ -457,7 +463,12 @@ class Daemon:
         start_stack = self._contacts() if purpose is PlanPurpose.GOTO else None
         self.plan = plan
         self.plan_purpose = purpose
+        if purpose is PlanPurpose.MISSION:
+            self.mission_plan = plan
         self._install_core(plan, stack=start_stack)
+        self._journal_plan(plan, purpose)
+
+    def _journal_plan(self, plan: Plan, purpose: PlanPurpose) -> None:
         rec = PlanRecord(
             purpose=purpose.value,
             waypoints_m=tuple(_pt(w) for w in plan.waypoints_m),
@@ -504,6 +515,10 @@ class Daemon:
         plan_rec = self.journal.read_plan() if progress.has_plan else None
         plan = None
         if plan_rec is not None and plan_rec.waypoints_m:
+            try:
+                self._restored_purpose = PlanPurpose(plan_rec.purpose)
+            except ValueError:
+                self._restored_purpose = PlanPurpose.MISSION
             plan = Plan(
                 waypoints_m=np.asarray(plan_rec.waypoints_m, dtype=np.float64),
                 contact_stacks=plan_rec.contact_stacks,
@@ -514,9 +529,15 @@ class Daemon:
     def _restore(self, mission: Mission, plan: Plan | None, progress: Progress) -> None:
         self._progress = progress
         self._progress_seq = progress.seq
+        airborne = Phase(progress.phase) in sm.AIRBORNE
+        purpose = self._restored_purpose
+        if plan is not None and not airborne and purpose is not PlanPurpose.MISSION:
+            plan = None  # a goto plan starts mid-air: on the ground the mission needs a plan
         if plan is not None:
             self.plan = plan
-            self.plan_purpose = PlanPurpose.MISSION
+            self.plan_purpose = purpose
+            if purpose is PlanPurpose.MISSION:
+                self.mission_plan = plan
             stack = progress.contact_points or None
             self._install_core(plan, stack=stack, index=progress.waypoint_index)
         log.info("journal: restored %s mission %s at waypoint %d/%d, %d contact(s): %s",
@@ -969,6 +990,7 @@ class Daemon:
         self.mission = mission
         self.mission_rec = rec
         self.plan = None
+        self.mission_plan = None
         self.core = None
         self._pending_plans.clear()
         self._journal_mission()

@@ -132,10 +132,19 @@ def test_flight_load_start_pause_resume_goto_land(daemon: Callable[..., DaemonPr
         assert r["ok"] and r["state"] == "landing", r
         wait_status(c, in_state("landed"), 60, "landed")
 
+        # start again: the mission's own plan, not the goto plan
+        r = c.cmd("start")
+        assert r["ok"] and r["state"] == "taking_off", r
+        s = c.cmd("status")
+        assert s["plan"]["purpose"] == "mission" and s["waypoint_index"] == 0
+        assert c.cmd("land")["ok"]
+        wait_status(c, in_state("landed"), 60, "landed again")
+
         deadline = time.monotonic() + 5
         want = [("loaded", "loaded"), ("loaded", "planned"), ("planned", "taking_off"),
                 ("taking_off", "executing"), ("executing", "paused"), ("paused", "executing"),
                 ("executing", "paused"), ("paused", "executing"), ("executing", "landing"),
+                ("landing", "landed"), ("landed", "taking_off"), ("taking_off", "landing"),
                 ("landing", "landed")]
         while events.transitions()[-len(want):] != want and time.monotonic() < deadline:
             time.sleep(0.05)  # events arrive asynchronously; bounded by the deadline
