@@ -22,6 +22,9 @@ from planners.grid import BoolArray, FloatArray, OccupancyGrid
 _T_EPS = 1e-12
 # Voxel-coordinate distance to a boundary plane below which a point lies on the plane.
 _PLANE_EPS = 1e-9
+# A piece whose midpoint is provably farther than this from every plane skips the plane test
+# (10x _PLANE_EPS: room for the round-off of the stepped crossing parameters).
+_FAST_MARGIN = 1e-8
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -90,44 +93,80 @@ def _walk_hits(
     tn0, td0 = _first_crossing(ua0, d0)
     tn1, td1 = _first_crossing(ua1, d1)
     tn2, td2 = _first_crossing(ua2, d2)
+    # The voxel of each piece is tracked by stepping (Amanatides-Woo) and used directly when
+    # the piece's midpoint is provably > 1e-8 voxels from every boundary plane (half its
+    # parameter length times |d| per axis; an axis with d = 0 keeps its coordinate); the
+    # midpoint and plane tests of the general case are computed only otherwise, so the
+    # answer is the same as computing them for every piece.
+    s0 = 1 if d0 > 0.0 else -1
+    s1 = 1 if d1 > 0.0 else -1
+    s2 = 1 if d2 > 0.0 else -1
+    i = int(np.floor(ua0)) if d0 >= 0.0 else int(np.ceil(ua0)) - 1
+    j = int(np.floor(ua1)) if d1 >= 0.0 else int(np.ceil(ua1)) - 1
+    k = int(np.floor(ua2)) if d2 >= 0.0 else int(np.ceil(ua2)) - 1
+    a0 = abs(d0)
+    a1 = abs(d1)
+    a2 = abs(d2)
+    # an axis the segment does not move along is off every plane once and for all, or never
+    off0 = d0 != 0.0 or abs(ua0 - np.floor(ua0 + 0.5)) >= _PLANE_EPS
+    off1 = d1 != 0.0 or abs(ua1 - np.floor(ua1 + 0.5)) >= _PLANE_EPS
+    off2 = d2 != 0.0 or abs(ua2 - np.floor(ua2 + 0.5)) >= _PLANE_EPS
     t = 0.0
     while t < 1.0:
         t1 = min(tn0, tn1, tn2, 1.0)
         if t1 - t > _T_EPS:
-            tm = 0.5 * (t + t1)
-            m0 = ua0 + d0 * tm
-            m1 = ua1 + d1 * tm
-            m2 = ua2 + d2 * tm
-            on_plane = (
-                abs(m0 - np.floor(m0 + 0.5)) < _PLANE_EPS
-                or abs(m1 - np.floor(m1 + 0.5)) < _PLANE_EPS
-                or abs(m2 - np.floor(m2 + 0.5)) < _PLANE_EPS
+            h = 0.5 * (t1 - t)
+            clear_of_planes = (
+                h > 2.0 * _T_EPS
+                and off0 and off1 and off2
+                and (d0 == 0.0 or a0 * h > _FAST_MARGIN)
+                and (d1 == 0.0 or a1 * h > _FAST_MARGIN)
+                and (d2 == 0.0 or a2 * h > _FAST_MARGIN)
             )
-            if not on_plane:
-                i = int(np.floor(m0))
-                j = int(np.floor(m1))
-                k = int(np.floor(m2))
+            if clear_of_planes:
                 if i < 0 or j < 0 or k < 0 or i >= n0 or j >= n1 or k >= n2:
                     return True
                 if occ[i, j, k]:
                     return True
             else:
-                # on a boundary plane: outside the grid still counts, touching faces does not
-                if m0 < -_PLANE_EPS or m1 < -_PLANE_EPS or m2 < -_PLANE_EPS:
-                    return True
-                if m0 > n0 + _PLANE_EPS or m1 > n1 + _PLANE_EPS or m2 > n2 + _PLANE_EPS:
-                    return True
-                # ... but a face shared by two occupied voxels (an edge shared by four) lies
-                # inside the obstacle: sliding along it crosses the obstacle's interior
-                if _inside_solid(occ, m0, m1, m2):
-                    return True
+                tm = 0.5 * (t + t1)
+                m0 = ua0 + d0 * tm
+                m1 = ua1 + d1 * tm
+                m2 = ua2 + d2 * tm
+                on_plane = (
+                    abs(m0 - np.floor(m0 + 0.5)) < _PLANE_EPS
+                    or abs(m1 - np.floor(m1 + 0.5)) < _PLANE_EPS
+                    or abs(m2 - np.floor(m2 + 0.5)) < _PLANE_EPS
+                )
+                if not on_plane:
+                    mi = int(np.floor(m0))
+                    mj = int(np.floor(m1))
+                    mk = int(np.floor(m2))
+                    if mi < 0 or mj < 0 or mk < 0 or mi >= n0 or mj >= n1 or mk >= n2:
+                        return True
+                    if occ[mi, mj, mk]:
+                        return True
+                else:
+                    # on a boundary plane: outside the grid still counts, touching faces
+                    # does not
+                    if m0 < -_PLANE_EPS or m1 < -_PLANE_EPS or m2 < -_PLANE_EPS:
+                        return True
+                    if m0 > n0 + _PLANE_EPS or m1 > n1 + _PLANE_EPS or m2 > n2 + _PLANE_EPS:
+                        return True
+                    # ... but a face shared by two occupied voxels (an edge shared by four)
+                    # lies inside the obstacle: sliding along it crosses its interior
+                    if _inside_solid(occ, m0, m1, m2):
+                        return True
         t = t1
         while tn0 <= t1 + _T_EPS:
             tn0 += td0
+            i += s0
         while tn1 <= t1 + _T_EPS:
             tn1 += td1
+            j += s1
         while tn2 <= t1 + _T_EPS:
             tn2 += td2
+            k += s2
     return False
 
 
