@@ -447,6 +447,12 @@ def test_real_daemon_answers_only_the_ground_robot(tls_daemon: TlsDaemon, sessio
         assert wait_for(lambda: len(got) >= 3, 5.0)
         assert json.loads(got[-1])["state"] == "loaded"
         sub.undeclare()
+        # the observer cannot stand in for the robot's liveliness token; the robot can
+        present = "ground link: token groundrobot/uav/alive present"
+        observer.liveliness().declare_token(f"groundrobot/{VID}/alive")
+        assert not wait_for(lambda: present in d.log(), ABSENCE_WAIT_S)
+        robot.declare_token(f"groundrobot/{VID}/alive")
+        assert wait_for(lambda: present in d.log(), LINK_TIMEOUT_S), d.log()[-500:]
         # and the robot's commands act
         planned = robot.cmd("plan", {"wait_s": 0})
         assert planned["ok"], planned
