@@ -170,11 +170,28 @@ def settings_from_mapping(values: Mapping[str, Any]) -> MavlinkSettings:
             f"{', '.join(sorted(names))}"
         )
     out: dict[str, Any] = {}
+    kinds = {f.name: f.type for f in fields(MavlinkSettings)}
     for k, v in values.items():
-        if k in ("tether_origin_m", "local_origin_m") and v is not None:
-            out[k] = tuple(float(x) for x in v)
+        if k in ("tether_origin_m", "local_origin_m"):
+            if v is None and k == "local_origin_m":
+                out[k] = None
+                continue
+            try:
+                point = tuple(float(x) for x in v)
+            except (TypeError, ValueError):
+                point = ()
+            if len(point) != 3 or not all(math.isfinite(x) for x in point):
+                raise ValueError(f"mavlink setting {k}: expected [x, y, z] metres, got {v!r}")
+            out[k] = point
+            continue
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            raise ValueError(f"mavlink setting {k}: expected a number, got {v!r}")
+        if kinds[k] in (int, "int"):
+            if v != int(v):
+                raise ValueError(f"mavlink setting {k}: expected an integer, got {v!r}")
+            out[k] = int(v)
         else:
-            out[k] = v
+            out[k] = float(v)
     return replace(MavlinkSettings(), **out)
 
 

@@ -89,6 +89,11 @@ def test_settings_come_from_a_flat_mapping_and_unknown_names_are_refused() -> No
     assert s.calibration.m_per_tick == 0.00406 and s.telemetry_timeout_s == 0.8
     with pytest.raises(ValueError, match="unknown fotokite setting"):
         settings_from_mapping({"m_per_tik": 1})
+    with pytest.raises(ValueError, match="telemetry_timeout_s: expected a number, got 'soon'"):
+        settings_from_mapping({"telemetry_timeout_s": "soon"})
+    with pytest.raises(ValueError, match="max_length_step_counts: expected an integer"):
+        settings_from_mapping({"max_length_step_counts": 2.5})
+    assert settings_from_mapping({"max_length_step_counts": 3}).max_length_step_counts == 3
 
 
 def test_calibration_is_the_labs_ticks_gravity_elevation_and_phi_lab_azimuth() -> None:

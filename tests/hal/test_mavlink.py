@@ -118,6 +118,11 @@ def test_urls_and_settings_are_checked() -> None:
     assert s.origin_m == (1.0, 2.0, 3.0)
     with pytest.raises(ValueError, match="unknown mavlink setting"):
         settings_from_mapping({"heartbeat": 1})
+    with pytest.raises(ValueError, match=r"tether_origin_m: expected \[x, y, z\]"):
+        settings_from_mapping({"tether_origin_m": [1, 2]})
+    with pytest.raises(ValueError, match="heartbeat_timeout_s: expected a number"):
+        settings_from_mapping({"heartbeat_timeout_s": "3 s"})
+    assert settings_from_mapping({"command_retries": 5}).command_retries == 5
 
 
 # ---------------------------------------------------------------- against the peer
