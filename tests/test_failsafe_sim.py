@@ -357,15 +357,16 @@ CASES: list[tuple[Fault, Callable[[], Injection], float, Action, float, str]] = 
 ]
 
 
+@pytest.mark.parametrize("seed", [0, 1])
 @pytest.mark.parametrize(("fault", "make", "detect_s", "action", "end_s", "end_phase"), CASES,
                          ids=[c[0].value for c in CASES])
 def test_injected_fault_ends_in_its_configured_action_in_time(
     studio, tmp_path: Path, fault: Fault, make, detect_s: float, action: Action, end_s: float,
-    end_phase: str,
+    end_phase: str, seed: int,
 ) -> None:
     mission, plan = studio
     inj = make()
-    h = Harness(mission, plan, inj, tmp_path)
+    h = Harness(mission, plan, inj, tmp_path, seed=seed)
     flight = h.run(until_s=max(inj.onset_s, 20.0) + detect_s + 5.0 + end_s + 30.0)
     policy = h.monitor.policy.policy(fault)
     first = next(d for d in flight.decisions if d.fault is fault)
