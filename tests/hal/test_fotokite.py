@@ -12,7 +12,7 @@ from collections.abc import Coroutine, Iterator
 from typing import Any
 
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hal import fotokite_protocol as fp
@@ -292,3 +292,34 @@ def test_a_ground_station_that_hangs_up_during_connect_is_a_lost_link_at_once() 
             return time.monotonic() - t0
 
         assert run(v, main()) < 2.0
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.one_of(
+    st.builds(fp.Pos, st.floats(0.0, 3.1), st.floats(-3.1, 3.1), st.floats(0.0, 5.0)),
+    st.binary(max_size=60).map(lambda b: b.replace(b"\n", b"") + b"\r\n"),
+), max_size=30), st.data())
+def test_the_driver_reads_every_good_pos_whatever_the_noise_and_read_boundaries(
+    items: list[fp.Pos | bytes], data: st.DataObject,
+) -> None:
+    gs = fp.encode_telemetry(fp.GSStatus(10, 1.0, 24.0, 100.0))
+    stream = gs + b"".join(fp.encode_telemetry(i) if isinstance(i, fp.Pos) else i for i in items)
+    cuts = sorted(data.draw(st.lists(st.integers(0, len(stream)), max_size=8)))
+    good = sum(isinstance(i, fp.Pos) for i in items)
+    noise_pos = sum(isinstance(i, bytes) and isinstance(fp.decode_telemetry(i), fp.Pos)
+                    for i in items)
+    v = FotokiteVehicle("tcp://127.0.0.1:9")
+
+    async def main() -> None:
+        reader = asyncio.StreamReader()
+        prev = 0
+        for c in [*cuts, len(stream)]:
+            reader.feed_data(stream[prev:c])
+            prev = c
+        reader.feed_eof()
+        v._reader = reader
+        await v._read_loop()  # returns at EOF, having declared the link lost
+
+    asyncio.run(main())
+    assert v.stats["pos"] == good + noise_pos
+    assert v._link_lost == "the ground station closed the connection"
