@@ -25,6 +25,7 @@ import yaml
 from hypothesis import HealthCheck, given, note, settings
 from hypothesis import strategies as st
 
+from missiond.config import parse_config
 from missiond.mission import load_mission_text, parse_yaml_map
 from planners.errors import InputError
 
@@ -320,3 +321,43 @@ def test_integers_beyond_float_range_are_input_errors_not_overflow(mission_dir: 
 def test_control_characters_are_input_errors_not_reader_errors(mission_dir: Path) -> None:
     with pytest.raises(InputError, match=r"^fuzz-map\.yaml: YAML error: unacceptable character"):
         parse("map", "name: \x00studio\n", mission_dir)
+
+
+# ------------------------------------------------------------------ the daemon config
+
+CONFIG_SOURCE = "fuzz-missiond.yaml"
+
+
+def _shipped_config() -> dict[str, Any]:
+    doc = yaml.safe_load((REPO / "configs" / "missiond.yaml").read_text())
+    assert isinstance(doc, dict)
+    return doc
+
+
+def test_the_shipped_daemon_config_is_valid() -> None:
+    parse_config(dump(_shipped_config()), CONFIG_SOURCE)
+
+
+@FUZZ_SETTINGS
+@given(text=st.text(max_size=200))
+def test_daemon_config_arbitrary_text_raises_input_error_or_parses(text: str) -> None:
+    try:
+        parse_config(text, CONFIG_SOURCE)
+    except InputError as exc:
+        check_error(exc, CONFIG_SOURCE)
+
+
+@FUZZ_SETTINGS
+@given(data=st.data())
+def test_daemon_config_any_value_anywhere_is_refused_naming_a_field(data: st.DataObject) -> None:
+    doc = _shipped_config()
+    path = data.draw(st.sampled_from(paths(doc)), label="path")
+    put(doc, path, data.draw(JUNK, label="value"))
+    try:
+        parse_config(dump(doc), CONFIG_SOURCE)
+    except InputError as exc:
+        field = check_error(exc, CONFIG_SOURCE)
+        note(str(exc))
+        assert field is not None
+        if not UNKNOWN_KEY.match(str(exc)):
+            assert re.split(r"[.\[]", field)[0] in set(_shipped_config()), str(exc)
