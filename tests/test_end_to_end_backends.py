@@ -161,6 +161,7 @@ def _time_to_failsafe(c: Client, stated_s: float, cause: str) -> float:
     s = wait_status(c, lambda s: s["state"] == "failsafe" and cause in s["failsafe"],
                     stated_s + 5.0, f"failsafe {cause}")
     took = time.monotonic() - t0
+    print(f"failsafe {cause} after {took:.2f} s (stated {stated_s} s)")  # shown with -s
     assert "holding" in s["reason"], s
     assert took <= stated_s + FAILSAFE_MARGIN_S, (took, s)
     return took
