@@ -85,7 +85,7 @@ class Mission:
 
 def load_yaml_map(path: str) -> OccupancyGrid:
     text = _read(path, "map")
-    return parse_yaml_map(text, path)
+    return parse_yaml_map(text, shown(path))
 
 
 def parse_yaml_map(text: str, source: str) -> OccupancyGrid:
@@ -130,26 +130,27 @@ def parse_yaml_map(text: str, source: str) -> OccupancyGrid:
 
 def load_npz_map(path: str) -> OccupancyGrid:
     """Dense map: ``occupancy`` (3-D bool), ``origin`` (3, m), ``resolution`` (3 or 1, m)."""
+    name = shown(path)
     try:
         with np.load(path, allow_pickle=False) as data:
             missing = [k for k in ("occupancy", "origin", "resolution") if k not in data]
             if missing:
                 raise InputError(
-                    f"{path}: {missing[0]}: missing array (need occupancy, origin, resolution)"
+                    f"{name}: {missing[0]}: missing array (need occupancy, origin, resolution)"
                 )
             occ = np.asarray(data["occupancy"])
             origin = np.asarray(data["origin"], dtype=np.float64).reshape(-1)
             res = np.asarray(data["resolution"], dtype=np.float64).reshape(-1)
     except (OSError, ValueError) as exc:
-        raise InputError(f"{path}: not a readable .npz map ({exc})") from None
+        raise InputError(f"{name}: not a readable .npz map ({exc})") from None
     if occ.ndim != 3 or min(occ.shape) < 1:
-        raise InputError(f"{path}: occupancy: expected a 3-D array, got shape {occ.shape}")
+        raise InputError(f"{name}: occupancy: expected a 3-D array, got shape {occ.shape}")
     if origin.shape != (3,) or not np.all(np.isfinite(origin)):
-        raise InputError(f"{path}: origin: expected 3 finite numbers, got {origin.tolist()}")
+        raise InputError(f"{name}: origin: expected 3 finite numbers, got {origin.tolist()}")
     if res.shape == (1,):
         res = np.repeat(res, 3)
     if res.shape != (3,) or not np.all(res > 0):
-        raise InputError(f"{path}: resolution: expected 3 positive numbers, got {res.tolist()}")
+        raise InputError(f"{name}: resolution: expected 3 positive numbers, got {res.tolist()}")
     return OccupancyGrid(
         occupied=occ.astype(np.bool_), origin_m=origin, resolution_m=res, name=Path(path).stem
     )
@@ -173,7 +174,8 @@ def load_map(path: str) -> OccupancyGrid:
     loader = MAP_LOADERS.get(suffix)
     if loader is None:
         raise InputError(
-            f"{path}: unknown map format '{suffix}'; expected one of {', '.join(MAP_LOADERS)}"
+            f"{shown(path)}: unknown map format '{suffix}'; expected one of "
+            f"{', '.join(MAP_LOADERS)}"
         )
     return loader(path)
 
@@ -183,7 +185,9 @@ def load_map(path: str) -> OccupancyGrid:
 
 def load_mission(path: str | os.PathLike[str]) -> Mission:
     p = str(path)
-    return load_mission_text(_read(p, "mission"), base_dir=str(Path(p).parent), source=p)
+    return load_mission_text(
+        _read(p, "mission"), base_dir=str(Path(p).parent), source=shown(p)
+    )
 
 
 def load_mission_text(text: str, base_dir: str, source: str = "<mission>") -> Mission:
@@ -194,7 +198,7 @@ def load_mission_text(text: str, base_dir: str, source: str = "<mission>") -> Mi
     map_rel = f.string("map")
     map_path = map_rel if os.path.isabs(map_rel) else os.path.join(base_dir, map_rel)
     if not os.path.exists(map_path):
-        raise f.fail("map", f"no such file '{map_path}'")
+        raise f.fail("map", f"no such file '{shown(map_path)}'")
     grid = load_map(map_path)
     t = f.sub("tether")
     t.reject_unknown(("origin", "max_length"))
@@ -336,13 +340,18 @@ def default_mission_path() -> Path:
     return data_dir() / "studio-relaxation.yaml"
 
 
+def shown(path: str) -> str:
+    """A path as messages show it: control characters escaped, so a message stays one line."""
+    return path if path.isprintable() else repr(path)[1:-1]
+
+
 def _read(path: str, what: str) -> str:
     try:
         with open(path, encoding="utf-8") as fh:
             return fh.read()
     except FileNotFoundError:
-        raise InputError(f"{path}: no such {what} file") from None
+        raise InputError(f"{shown(path)}: no such {what} file") from None
     except IsADirectoryError:
-        raise InputError(f"{path}: is a directory, expected a {what} file") from None
+        raise InputError(f"{shown(path)}: is a directory, expected a {what} file") from None
     except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"{path}: cannot read {what} file ({exc})") from None
+        raise InputError(f"{shown(path)}: cannot read {what} file ({exc})") from None

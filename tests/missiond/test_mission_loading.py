@@ -138,3 +138,11 @@ def test_an_unknown_map_format_lists_the_known_ones(tmp_path: Path) -> None:
 def test_a_mission_file_that_does_not_exist_is_named(tmp_path: Path) -> None:
     with pytest.raises(InputError, match="no such mission file"):
         load_mission(tmp_path / "missing.yaml")
+
+
+def test_a_path_with_a_control_character_keeps_the_message_on_one_line(tmp_path: Path) -> None:
+    with pytest.raises(InputError) as info:
+        load_mission(str(tmp_path / "odd\nname.yaml"))
+    assert "\n" not in str(info.value) and "odd\\nname.yaml: no such mission file" in str(
+        info.value
+    )
