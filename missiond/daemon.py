@@ -269,11 +269,16 @@ class Daemon:
         for t in list(self._tasks):
             with contextlib.suppress(asyncio.CancelledError, Exception):
                 await t
-        if self.vehicle is not None:
-            with contextlib.suppress(Exception):
-                await self.vehicle.close()
         if self._ready.is_set():  # a failed start-up must not overwrite the journal it read
-            self._write_progress(force=True)
+            try:
+                self._write_progress(force=True)
+            except Exception as exc:  # e.g. a crashed driver: the last written record stands
+                log.error("journal: final progress not written: %s: %s", type(exc).__name__, exc)
+        if self.vehicle is not None:
+            try:
+                await self.vehicle.close()
+            except Exception as exc:
+                log.warning("vehicle: close failed: %s: %s", type(exc).__name__, exc)
         self._journal_exec.shutdown(wait=True)
         self._plan_exec.shutdown(wait=False, cancel_futures=True)
         self.bus.close()
@@ -598,8 +603,9 @@ class Daemon:
             except Exception as exc:
                 self.stats.errors += 1
                 self._consecutive_errors += 1
-                log.exception("control: tick failed (%d in a row): %s",
-                              self._consecutive_errors, exc)
+                if _worth_logging(self._consecutive_errors):  # 1, 2, 4, ... not 20 a second
+                    log.exception("control: tick failed (%d in a row): %s",
+                                  self._consecutive_errors, exc)
             end = loop.time()
             self.stats.ticks += 1
             if last_start is not None:
@@ -728,11 +734,15 @@ class Daemon:
         loop = asyncio.get_running_loop()
         period = 1.0 / self.cfg.telemetry_rate_hz
         next_t = loop.time()
+        failures = 0
         while True:
             try:
                 self.bus.publish_telemetry(self.telemetry())
+                failures = 0
             except Exception as exc:
-                log.exception("telemetry: sample failed: %s", exc)
+                failures += 1
+                if _worth_logging(failures):
+                    log.exception("telemetry: sample failed (%d in a row): %s", failures, exc)
             next_t += period
             now = loop.time()
             if next_t < now:
@@ -1087,6 +1097,11 @@ def sm_status_unreachable() -> Any:
     from planners.plan import PlanStatus
 
     return PlanStatus.UNREACHABLE
+
+
+def _worth_logging(n: int) -> bool:
+    """Log the 1st, 2nd, 4th, 8th, ... failure in a row."""
+    return n > 0 and n & (n - 1) == 0
 
 
 def _pt(p: Any) -> Point:
