@@ -140,15 +140,22 @@ def test_flight_load_start_pause_resume_goto_land(daemon: Callable[..., DaemonPr
         assert c.cmd("land")["ok"]
         wait_status(c, in_state("landed"), 60, "landed again")
 
-        deadline = time.monotonic() + 5
         want = [("loaded", "loaded"), ("loaded", "planned"), ("planned", "taking_off"),
                 ("taking_off", "executing"), ("executing", "paused"), ("paused", "executing"),
                 ("executing", "paused"), ("paused", "executing"), ("executing", "landing"),
-                ("landing", "landed"), ("landed", "taking_off"), ("taking_off", "landing"),
-                ("landing", "landed")]
-        while events.transitions()[-len(want):] != want and time.monotonic() < deadline:
+                ("landing", "landed"), ("landed", "taking_off")]
+        # the second take-off may or may not finish before the land command arrives
+        endings = ([("taking_off", "landing"), ("landing", "landed")],
+                   [("taking_off", "executing"), ("executing", "landing"), ("landing", "landed")])
+
+        def flown() -> bool:
+            got = events.transitions()
+            return any(got[-(len(want) + len(e)):] == want + e for e in endings)
+
+        deadline = time.monotonic() + 5
+        while not flown() and time.monotonic() < deadline:
             time.sleep(0.05)  # events arrive asynchronously; bounded by the deadline
-        assert events.transitions()[-len(want):] == want
+        assert flown(), events.transitions()
     assert d.alive()
 
 
