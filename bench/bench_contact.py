@@ -24,7 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from scenes import WAREHOUSE_REEL_M, warehouse  # noqa: E402
 
 from missiond.mission import data_dir, load_mission  # noqa: E402
-from planners.contact import inflate_fast, plan_contact  # noqa: E402
+from planners.contact import plan_contact  # noqa: E402
 from planners.grid import inflate  # noqa: E402
 from planners.plan import PlannerSettings, PlanningProblem, PlanResult  # noqa: E402
 from planners.raycast import segment_is_free, straight_reachable  # noqa: E402
@@ -119,7 +119,7 @@ def random_studio_sweep(count: int) -> None:
 
     g = studio_fine()
     reel = (0.05, 0.05, 0.05)
-    free = np.argwhere(~inflate_fast(g, 0.1).occupied)
+    free = np.argwhere(~inflate(g, 0.1).occupied)
     rng = np.random.default_rng(3)
     rows: dict[str, list[tuple[float, float, int, int]]] = {"paper": [], "taut": []}
     hidden = 0
@@ -155,7 +155,7 @@ def warehouse_problem(relaxation: str) -> PlanningProblem:
     grid = warehouse(0)
     reel = WAREHOUSE_REEL_M
     radius = 0.3
-    inflated = inflate_fast(grid, radius)
+    inflated = inflate(grid, radius)
     rng = np.random.default_rng(7)
     free = np.argwhere(~inflated.occupied)
     start = None
@@ -203,14 +203,13 @@ def warehouse_bench(runs: int) -> None:
         )
         print(f"  {_shares(t)}")
     g = warehouse(0)
-    for fn in (inflate, inflate_fast):
-        fn(g, 0.3)
-        ts = []
-        for _ in range(3):
-            t0 = time.perf_counter()
-            fn(g, 0.3)
-            ts.append(time.perf_counter() - t0)
-        print(f"  {fn.__module__}.{fn.__name__}(0.3 m): {1000 * statistics.median(ts):.0f} ms")
+    inflate(g, 0.3)
+    ts = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        inflate(g, 0.3)
+        ts.append(time.perf_counter() - t0)
+    print(f"  planners.grid.inflate(0.3 m): {1000 * statistics.median(ts):.0f} ms")
     print()
 
 
@@ -225,7 +224,7 @@ def reach_bench() -> None:
 
 def _reach_row(label: str, p: PlanningProblem) -> None:
     g = p.obstacles
-    uav_free = ~inflate_fast(g, p.vehicle_radius_m).occupied
+    uav_free = ~inflate(g, p.vehicle_radius_m).occupied
     reel = np.asarray(p.tether_origin_m)
     contact_reachable(g, uav_free, reel, p.max_tether_length_m, p.start_m)  # warm-up
     t0 = time.perf_counter()

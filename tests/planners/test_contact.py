@@ -9,14 +9,22 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from scipy import ndimage
 
 from planners.confined import (
     is_obstacle_confined,
     segment_blocked,
     sweep_first_block,
 )
-from planners.contact import inflate_fast, offset_boxes, plan_contact, walk_contacts
-from planners.grid import Box, OccupancyGrid, grid_from_boxes, inflate, inflation_offsets
+from planners.contact import plan_contact, walk_contacts
+from planners.grid import (
+    Box,
+    OccupancyGrid,
+    grid_from_boxes,
+    inflate,
+    inflation_offsets,
+    offset_boxes,
+)
 from planners.plan import PlannerSettings, PlanningProblem, PlanStatus
 from planners.straight import plan_raycast
 
@@ -478,6 +486,17 @@ def test_should_stop_times_out() -> None:
 # ---------------------------------------------------------------- fast inflation
 
 
+def _dilate_reference(g: OccupancyGrid, radius: float) -> np.ndarray:
+    """Inflation as one 3-D binary dilation by the ball of ``inflation_offsets``."""
+    if radius <= 0.0:
+        return g.occupied.copy()
+    offsets = inflation_offsets(g.resolution_m, radius)
+    lo = offsets.min(axis=0)
+    structure = np.zeros(tuple(int(s) for s in offsets.max(axis=0) - lo + 1), dtype=bool)
+    structure[tuple((offsets - lo).T)] = True
+    return np.asarray(ndimage.binary_dilation(g.occupied, structure=structure), dtype=bool)
+
+
 @settings(max_examples=30 * SCALE, deadline=None)
 @given(
     grid=box_maps(),
@@ -492,7 +511,7 @@ def test_fast_inflation_equals_the_reference_dilation(
                         boxes=list(grid.boxes))
     if voxel_only:
         g = g.with_occupied(g.occupied)
-    np.testing.assert_array_equal(inflate_fast(g, radius).occupied, inflate(g, radius).occupied)
+    np.testing.assert_array_equal(inflate(g, radius).occupied, _dilate_reference(g, radius))
 
 
 def test_offset_boxes_cover_exactly_the_ball() -> None:
