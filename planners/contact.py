@@ -56,9 +56,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
-import numba
 import numpy as np
-import numpy.typing as npt
 
 from planners.confined import is_obstacle_confined, segment_blocked, sweep_first_block
 from planners.grid import BoolArray, FloatArray, OccupancyGrid, inflate
@@ -71,7 +69,6 @@ from planners.plan import (
     fmt_point,
 )
 from planners.prm import GridMotionValidator, path_length_m
-from planners.raycast import segment_hits_voxels, segments_hit_voxels
 from planners.straight import multi_leg_path, point_problem
 
 StopFlag = Callable[[], bool]
@@ -85,43 +82,6 @@ _STOP_POLL = 256
 
 def _never() -> bool:
     return False
-
-
-# ---------------------------------------------------------------- UAV motions
-
-
-@numba.njit(cache=True, nogil=True)
-def _segments_hit_serial(
-    occ: BoolArray, origin: FloatArray, res: FloatArray, a: FloatArray, b: FloatArray
-) -> npt.NDArray[np.bool_]:
-    out = np.empty(a.shape[0], dtype=np.bool_)
-    for s in range(a.shape[0]):
-        out[s] = segment_hits_voxels(occ, origin, res, a[s], b[s])
-    return out
-
-
-# below this many segments a serial loop beats waking numba's thread pool (measured: one
-# segment costs ~2 µs serially, ~2 ms through the parallel kernel on a busy 2-core machine)
-_SERIAL_BATCH = 256
-
-
-@dataclass(frozen=True, slots=True)
-class UavMotionValidator:
-    """``planners.prm.GridMotionValidator`` over the inflated map, with small batches (the
-    query's connections, shortcut attempts) checked serially: same answers, no thread-pool
-    wake-up per call."""
-
-    grid: GridMotionValidator
-
-    def states_valid(self, points_m: FloatArray) -> npt.NDArray[np.bool_]:
-        return self.grid.states_valid(points_m)
-
-    def motions_valid(self, a_m: FloatArray, b_m: FloatArray) -> npt.NDArray[np.bool_]:
-        a = np.ascontiguousarray(np.atleast_2d(a_m), dtype=np.float64)
-        b = np.ascontiguousarray(np.atleast_2d(b_m), dtype=np.float64)
-        g = self.grid.cspace
-        kernel = _segments_hit_serial if len(a) < _SERIAL_BATCH else segments_hit_voxels
-        return np.asarray(~kernel(g.occupied, g.origin_m, g.resolution_m, a, b))
 
 
 # ---------------------------------------------------------------- the contact walk
@@ -339,7 +299,8 @@ def plan_contact(problem: PlanningProblem, should_stop: StopFlag | None = None) 
                 f"tether.max_length {max_len:.2f} m",
                 timings_s=timings,
             )
-    validator = UavMotionValidator(GridMotionValidator(inflated))
+    # walk every motion: on large maps the clearance map costs more than it saves in one plan
+    validator = GridMotionValidator(inflated, clearance_shortcut=False)
     rng = np.random.default_rng(s.seed)
     status, detail, dense, goal_idx = multi_leg_path(validator, problem, rng, stop, timings)
     if dense is None:

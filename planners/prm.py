@@ -20,7 +20,13 @@ from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
 
 from planners.grid import FloatArray, IntArray, OccupancyGrid
-from planners.raycast import _walk_hits, segment_hits_voxels, segments_hit
+from planners.raycast import (
+    _segments_hit_serial,
+    _walk_hits,
+    segment_hits_voxels,
+    segments_hit,
+    segments_hit_voxels,
+)
 
 StopFlag = Callable[[], bool]
 
@@ -42,12 +48,16 @@ class GridMotionValidator:
 
     A motion shorter than the clearance around one of its ends (a lower bound on the distance
     to the nearest occupied voxel, from a distance transform of a coarsened ``cspace`` made
-    on first use) is free without a walk; the answer is the walk's either way."""
+    on first use) is free without a walk; the answer is the walk's either way. With
+    ``clearance_shortcut=False`` every motion is walked and no clearance map is made (it costs
+    ~95 ms on a 16 M-voxel map, more than one contact plan's whole roadmap there); batches
+    smaller than ``WALK_PARALLEL_MIN_MOTIONS`` are then walked on one thread."""
 
     cspace: OccupancyGrid
     fan_obstacles: OccupancyGrid | None = None
     fan_origin_m: FloatArray | None = None
     fan_step_m: float = 0.0
+    clearance_shortcut: bool = True
     _cache: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
 
     def clearance(self) -> tuple[FloatArray, FloatArray]:
@@ -77,8 +87,14 @@ class GridMotionValidator:
         a = np.ascontiguousarray(np.atleast_2d(a_m), dtype=np.float64)
         b = np.ascontiguousarray(np.atleast_2d(b_m), dtype=np.float64)
         g = self.cspace
-        clear, cell_m = self.clearance()
-        ok = ~motions_hit(g, clear, cell_m, a, b)
+        if self.clearance_shortcut:
+            clear, cell_m = self.clearance()
+            ok = ~motions_hit(g, clear, cell_m, a, b)
+        else:
+            kernel = (
+                _segments_hit_serial if len(a) < WALK_PARALLEL_MIN_MOTIONS else segments_hit_voxels
+            )
+            ok = ~kernel(g.occupied, g.origin_m, g.resolution_m, a, b)
         if self.fan_obstacles is not None and self.fan_origin_m is not None and ok.any():
             ok &= self._fan_clear(a, b)
         return np.asarray(ok)
@@ -90,6 +106,11 @@ class GridMotionValidator:
         reel = np.ascontiguousarray(self.fan_origin_m, dtype=np.float64)
         return ~_fan_blocked(fo.occupied, fo.origin_m, fo.resolution_m, reel, a, b, step)
 
+
+# Without the clearance shortcut, from this many motions a batch is walked on every thread
+# (measured: one segment costs ~2 us serially, ~2 ms through a parallel launch on a busy 2-core
+# machine, so the query's connections and shortcut attempts stay serial).
+WALK_PARALLEL_MIN_MOTIONS = 256
 
 # The coarse clearance map has at most about this many cells (its distance transform is made
 # once per validator: ~10 ms at this size).
