@@ -5,11 +5,11 @@ Everything here works in *voxel coordinates* ``u = (p - origin) / resolution``: 
 so planes, triangles, segment parameters and "farther along a ray" are preserved; only lengths
 change, and no kernel here measures one.
 
-Collision semantics are those of ``planners.raycast`` (a segment is blocked when it crosses the
-interior of an occupied voxel or leaves the grid; touching a face, edge or corner is allowed)
-with one correction: a segment running *along* a face or edge shared only by occupied voxels
-is inside the obstacle, so it is blocked here (``raycast`` counts it as touching). Tether
-segments between contacts on voxel edges do run along grid planes, so this matters.
+Collision semantics are those of ``planners.raycast``, whose walk ``segment_blocked`` is: a
+segment is blocked when it crosses the interior of an occupied voxel or leaves the grid;
+touching a face, edge or corner is allowed, but a segment running *along* a face or edge shared
+only by occupied voxels is inside the obstacle. Tether segments between contacts on voxel edges
+do run along grid planes, so this matters.
 
 Three questions, one kernel each:
 
@@ -39,11 +39,10 @@ import numba
 import numpy as np
 
 from planners.grid import BoolArray, FloatArray
+from planners.raycast import _PLANE_EPS, _inside_solid, _walk_hits
 
 # segment-parameter gap below which two events are the same
 _T_EPS = 1e-12
-# voxel-coordinate distance to a grid plane below which a point lies on it (as in raycast)
-_PLANE_EPS = 1e-9
 # voxel-coordinate margin by which a projected voxel must overlap a projected triangle to be
 # confined: far below any real overlap, far above the round-off of a snapped contact point
 _CONFINE_EPS = 1e-7
@@ -52,47 +51,28 @@ _CONFINE_EPS = 1e-7
 @numba.njit(cache=True, nogil=True)
 def segment_blocked(occ: BoolArray, a: FloatArray, b: FloatArray) -> bool:
     """True when the voxel-coordinate segment a-b crosses an occupied voxel interior or leaves
-    the grid (same semantics as ``planners.raycast``; endpoints canonicalised for symmetry)."""
-    return _last_exit(occ, a, b, True) >= 0.0
+    the grid: ``planners.raycast``'s exact walk (endpoints canonicalised for symmetry)."""
+    return _walk_hits(occ, a[0], a[1], a[2], b[0], b[1], b[2])
 
 
 @numba.njit(cache=True, nogil=True)
 def last_exit(occ: BoolArray, a: FloatArray, b: FloatArray) -> float:
     """Largest parameter t in [0, 1] at which a + t (b - a) leaves an occupied interior (or the
-    grid); -1 when the segment is free."""
-    return _last_exit(occ, a, b, False)
-
-
-@numba.njit(cache=True, nogil=True)
-def _last_exit(occ: BoolArray, a: FloatArray, b: FloatArray, first_only: bool) -> float:
+    grid); -1 when the segment is free. Same pieces and rule as ``segment_blocked``, walked in
+    the given direction to the end."""
     n0, n1, n2 = occ.shape
-    ua = a
-    ub = b
-    if first_only:
-        # canonical order for exact symmetry of the yes/no answer
-        swap = False
-        if b[0] < a[0]:
-            swap = True
-        elif b[0] == a[0]:
-            if b[1] < a[1]:
-                swap = True
-            elif b[1] == a[1] and b[2] < a[2]:
-                swap = True
-        if swap:
-            ua = b
-            ub = a
-    d0 = ub[0] - ua[0]
-    d1 = ub[1] - ua[1]
-    d2 = ub[2] - ua[2]
+    d0 = b[0] - a[0]
+    d1 = b[1] - a[1]
+    d2 = b[2] - a[2]
     t_next = np.empty(3)
     t_delta = np.empty(3)
     for ax in range(3):
-        dd = ub[ax] - ua[ax]
+        dd = b[ax] - a[ax]
         if dd > 0.0:
-            t_next[ax] = (np.floor(ua[ax]) + 1.0 - ua[ax]) / dd
+            t_next[ax] = (np.floor(a[ax]) + 1.0 - a[ax]) / dd
             t_delta[ax] = 1.0 / dd
         elif dd < 0.0:
-            t_next[ax] = (np.ceil(ua[ax]) - 1.0 - ua[ax]) / dd
+            t_next[ax] = (np.ceil(a[ax]) - 1.0 - a[ax]) / dd
             t_delta[ax] = -1.0 / dd
         else:
             t_next[ax] = np.inf
@@ -103,9 +83,9 @@ def _last_exit(occ: BoolArray, a: FloatArray, b: FloatArray, first_only: bool) -
         t1 = min(t_next[0], t_next[1], t_next[2], 1.0)
         if t1 - t > _T_EPS:
             tm = 0.5 * (t + t1)
-            m0 = ua[0] + d0 * tm
-            m1 = ua[1] + d1 * tm
-            m2 = ua[2] + d2 * tm
+            m0 = a[0] + d0 * tm
+            m1 = a[1] + d1 * tm
+            m2 = a[2] + d2 * tm
             on_plane = (
                 abs(m0 - np.round(m0)) < _PLANE_EPS
                 or abs(m1 - np.round(m1)) < _PLANE_EPS
@@ -126,43 +106,14 @@ def _last_exit(occ: BoolArray, a: FloatArray, b: FloatArray, first_only: bool) -
                 elif m0 > n0 + _PLANE_EPS or m1 > n1 + _PLANE_EPS or m2 > n2 + _PLANE_EPS:
                     hit = True
                 else:
-                    hit = _inside_union(occ, m0, m1, m2)
+                    hit = _inside_solid(occ, m0, m1, m2)
             if hit:
-                if first_only:
-                    return 1.0
                 out = t1
         t = t1
         for ax in range(3):
             while t_next[ax] <= t1 + _T_EPS:
                 t_next[ax] += t_delta[ax]
     return out
-
-
-@numba.njit(cache=True, nogil=True)
-def _inside_union(occ: BoolArray, m0: float, m1: float, m2: float) -> bool:
-    """Is a point on a grid plane (face, edge or corner between voxels) interior to the union
-    of occupied voxels, i.e. are all voxels whose closed cube holds it occupied? Voxels
-    outside the grid count as free (the grid's walls may be touched)."""
-    n = occ.shape
-    m = (m0, m1, m2)
-    lo = np.empty(3, dtype=np.int64)
-    hi = np.empty(3, dtype=np.int64)
-    for ax in range(3):
-        r = np.round(m[ax])
-        if abs(m[ax] - r) < _PLANE_EPS:
-            lo[ax] = int(r) - 1
-            hi[ax] = int(r)
-        else:
-            lo[ax] = int(np.floor(m[ax]))
-            hi[ax] = lo[ax]
-    for i in range(lo[0], hi[0] + 1):
-        for j in range(lo[1], hi[1] + 1):
-            for k in range(lo[2], hi[2] + 1):
-                if i < 0 or j < 0 or k < 0 or i >= n[0] or j >= n[1] or k >= n[2]:
-                    return False
-                if not occ[i, j, k]:
-                    return False
-    return True
 
 
 @numba.njit(cache=True, nogil=True)

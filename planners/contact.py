@@ -37,8 +37,8 @@ is no longer than ``max_tether_length_m`` (otherwise the result is UNREACHABLE a
 
 Obstacles are the occupied voxels of ``problem.obstacles``; for a map rasterised from boxes
 aligned with the voxel grid, their surfaces are the boxes' faces. Tether segments use the
-collision rule of ``planners.confined`` (``raycast``'s, plus: a segment running along a face
-shared by two occupied voxels is inside the obstacle).
+collision rule of ``planners.raycast`` (a segment running along a face shared by two occupied
+voxels is inside the obstacle), through ``planners.confined.segment_blocked``.
 
 Measured (``bench/bench_contact.py``): on the bundled studio missions (20 seeds each), 30
 random missions on a cluttered studio and the warehouse, the two rules give the same stacks.
