@@ -495,13 +495,7 @@ class Daemon:
             edges = box_edges(mission.obstacles.boxes)
         core = ExecutorCore(plan, self.executor_config, edges_m=edges)
         if stack is not None or index:
-            # ExecutorCore has no public "start at waypoint i with stack S" (goto replans and
-            # journal restores need it), so seed its bookkeeping here.
-            i = min(max(0, index), len(plan.waypoints_m) - 1)
-            core.index = i
-            core._planned_stack = tuple(plan.contact_stacks[i])
-            core.stack = tuple(stack) if stack is not None else tuple(plan.contact_stacks[i])
-            core.static_length_m = static_tether_length_m(core.stack)
+            core.resume_at(index, stack)
         self.core = core
 
     # ================================================================ journal
@@ -646,8 +640,7 @@ class Daemon:
             for ev in cmd.events:
                 self._executor_event(ev.kind, ev.detail, ev.waypoint_index)
         elif reading is not None and _usable(reading):
-            core._position = core.estimate_position(reading)
-            core._last_reading = reading
+            core.observe(reading)
         self._write_progress()
         self._send_status()
 
@@ -875,10 +868,12 @@ class Daemon:
     def _position_or_none(self) -> Point | None:
         core = self.core
         reading = self.vehicle.latest() if self.vehicle is not None else None
-        if core is not None and (core._last_reading is not None or reading is None):
-            if core._last_reading is None:
+        if core is not None:
+            snap = core.snapshot()
+            if math.isfinite(snap.reading["r"]):  # the core has seen a reading
+                return snap.position_m
+            if reading is None:
                 return None
-            return _pt(core._position)
         if reading is None or not _usable(reading):
             return None
         contacts = self._contacts()
