@@ -59,7 +59,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from planners.confined import is_obstacle_confined, segment_blocked, sweep_first_block
-from planners.grid import BoolArray, FloatArray, OccupancyGrid, inflate
+from planners.grid import BoolArray, FloatArray, OccupancyGrid
 from planners.plan import (
     Plan,
     PlanningProblem,
@@ -69,7 +69,7 @@ from planners.plan import (
     fmt_point,
 )
 from planners.prm import GridMotionValidator, path_length_m
-from planners.straight import multi_leg_path, point_problem
+from planners.straight import inflate_and_check_points, multi_leg_path
 
 StopFlag = Callable[[], bool]
 
@@ -267,16 +267,9 @@ def plan_contact(problem: PlanningProblem, should_stop: StopFlag | None = None) 
     t_all = time.perf_counter()
     g = problem.obstacles
     reel = np.asarray(problem.tether_origin_m, dtype=np.float64)
-    t = time.perf_counter()
-    inflated = inflate(g, problem.vehicle_radius_m)
-    timings["inflate_s"] = time.perf_counter() - t
-    points = [("start", problem.start_m, PlanStatus.INVALID_START)] + [
-        (f"goal {i + 1}", q, PlanStatus.INVALID_GOAL) for i, q in enumerate(problem.goals_m)
-    ]
-    for name, p, status in points:
-        why = point_problem(name, p, g, inflated)
-        if why:
-            return PlanResult(status, why, timings_s=timings)
+    inflated, invalid = inflate_and_check_points(problem, timings)
+    if invalid is not None:
+        return invalid
     stack0 = _initial_stack(problem)
     why = _chain_problem(problem, stack0)
     if why:
@@ -356,15 +349,3 @@ def _stack_length(stack: Sequence[Sequence[float]], uav_m: Sequence[float]) -> f
     pts = np.asarray([*stack, uav_m], dtype=np.float64)
     return float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
 
-
-def contact_reachable(
-    obstacles: OccupancyGrid,
-    uav_free: BoolArray,
-    tether_origin_m: Sequence[float],
-    max_tether_length_m: float,
-    start_m: Sequence[float],
-) -> BoolArray:
-    """See ``planners.reach_contact.contact_reachable`` (re-exported here)."""
-    from planners.reach_contact import contact_reachable as impl
-
-    return impl(obstacles, uav_free, tether_origin_m, max_tether_length_m, start_m)

@@ -60,6 +60,25 @@ def point_problem(
     return None
 
 
+def inflate_and_check_points(
+    problem: PlanningProblem, timings: dict[str, float]
+) -> tuple[OccupancyGrid, PlanResult | None]:
+    """The pipeline's first step, shared with ``planners.contact``: the map inflated by the
+    vehicle radius (time in ``timings["inflate_s"]``) and, when the start or a goal is invalid
+    for the UAV (``point_problem``), the INVALID_START / INVALID_GOAL result to return."""
+    t = time.perf_counter()
+    inflated = inflate(problem.obstacles, problem.vehicle_radius_m)
+    timings["inflate_s"] = time.perf_counter() - t
+    points = [("start", problem.start_m, PlanStatus.INVALID_START)] + [
+        (f"goal {i + 1}", q, PlanStatus.INVALID_GOAL) for i, q in enumerate(problem.goals_m)
+    ]
+    for name, p, status in points:
+        why = point_problem(name, p, problem.obstacles, inflated)
+        if why:
+            return inflated, PlanResult(status, why, timings_s=timings)
+    return inflated, None
+
+
 def multi_leg_path(
     validator: MotionValidator,
     problem: PlanningProblem,
@@ -116,15 +135,9 @@ def plan_raycast(problem: PlanningProblem, should_stop: StopFlag | None = None) 
     t_all = time.perf_counter()
     g = problem.obstacles
     reel = np.asarray(problem.tether_origin_m, dtype=np.float64)
-    t = time.perf_counter()
-    inflated = inflate(g, problem.vehicle_radius_m)
-    timings["inflate_s"] = time.perf_counter() - t
-    for name, p, status in [("start", problem.start_m, PlanStatus.INVALID_START)] + [
-        (f"goal {i + 1}", q, PlanStatus.INVALID_GOAL) for i, q in enumerate(problem.goals_m)
-    ]:
-        why = point_problem(name, p, g, inflated)
-        if why:
-            return PlanResult(status, why, timings_s=timings)
+    inflated, invalid = inflate_and_check_points(problem, timings)
+    if invalid is not None:
+        return invalid
     t = time.perf_counter()
     reach = straight_reachable(g, ~inflated.occupied, reel, problem.max_tether_length_m)
     timings["raycast_s"] = time.perf_counter() - t
