@@ -51,6 +51,7 @@ from missiond.mission import (
     plan_mission,
     point_in_map_problem,
 )
+from missiond.ratelimit import RateLimiter
 from missiond.sdnotify import Notifier, watchdog_period_s
 from missiond.statemachine import FailsafeCause, MissionState, Phase, PlanPurpose
 from planners.errors import InputError
@@ -62,6 +63,8 @@ log = logging.getLogger("missiond.daemon")
 Point = tuple[float, float, float]
 VehicleFactory = Callable[..., Vehicle]
 VERBS = ("status", "load", "plan", "start", "pause", "resume", "abort", "land", "goto")
+# verbs that may cost a planner run or move the vehicle: rate limited (missiond.ratelimit)
+_LIMITED = frozenset({"load", "plan", "goto", "start", "resume"})
 # loop is unhealthy (no WATCHDOG=1) when its last tick ended longer ago than this many periods
 _HEALTHY_PERIODS = 5
 _MAX_TICK_ERRORS = 5
@@ -165,6 +168,8 @@ class Daemon:
         self._watchdog_due = 0.0
         self._consecutive_errors = 0
         self.stats = LoopStats()
+        # per-verb token buckets (missiond.ratelimit); status, land, abort, pause unlimited
+        self.ratelimit = RateLimiter()
         self._status_text = ""
         self._last_status_sent = 0.0
         self.journal = Journal(cfg.resolved_state_dir())
@@ -952,7 +957,20 @@ class Daemon:
             "land": sm.LandRequested(reason),
         }
         event = events[verb]
+        if verb in _LIMITED:
+            refused = self._rate_limited(verb)
+            if refused is not None:
+                return refused
         return self._answer(verb, self._feed(event))
+
+    def _rate_limited(self, verb: str) -> dict[str, Any] | None:
+        """The refusal when ``verb`` is over its rate, else None (and a token is taken).
+        Called right before a command takes effect, after its arguments were checked, so a
+        malformed command is answered with what is wrong with it."""
+        rd = self.ratelimit.check(verb, time.monotonic())
+        if rd.allowed:
+            return None
+        return error(f"{verb}: {rd.detail}", retry_after_s=round(rd.retry_after_s, 3))
 
     def _answer(self, verb: str, effects: tuple[sm.Effect, ...], **extra: Any) -> dict[str, Any]:
         for e in effects:
@@ -983,6 +1001,9 @@ class Daemon:
         if self.state.phase not in sm.ON_GROUND:  # a start may have won the race meanwhile
             return error(f"load: cannot load a mission while {self.state.phase.value}; "
                          "land first")
+        refused = self._rate_limited("load")
+        if refused is not None:
+            return refused
         cur = self.mission
         if cur is not None and mission.obstacles.digest() != cur.obstacles.digest() and (
             self.cfg.vehicle.backend == "sim"
@@ -1013,6 +1034,9 @@ class Daemon:
 
     async def _cmd_plan(self, args: dict[str, Any]) -> dict[str, Any]:
         wait_s = self._wait_arg(args)
+        refused = self._rate_limited("plan")
+        if refused is not None:
+            return refused
         effects = self._feed(sm.PlanRequested("plan command"))
         for e in effects:
             if isinstance(e, sm.Reject):
@@ -1034,6 +1058,9 @@ class Daemon:
             self._position_or_none() is None
         ):
             return error("goto: no position estimate yet (no tether reading)")
+        refused = self._rate_limited("goto")
+        if refused is not None:
+            return refused
         effects = self._feed(sm.GotoRequested(target, "goto command"))
         for e in effects:
             if isinstance(e, sm.Reject):

@@ -379,3 +379,37 @@ def test_endpoint_in_use_is_a_clear_error_and_leaves_the_journal_alone(
     assert r.returncode == 1, r.stderr
     assert "cannot open the peer session" in r.stderr and "Address already in use" in r.stderr
     assert (d.state_dir / Journal.PROGRESS).read_bytes() == before
+
+
+def test_a_burst_of_commands_is_rate_limited_but_land_and_status_never_are(
+    daemon: Callable[..., DaemonProcess],
+) -> None:
+    from missiond.ratelimit import DEFAULT_LIMITS
+
+    d = daemon()
+    with d.client() as c:
+        burst = int(DEFAULT_LIMITS["resume"].burst)
+        n = burst + 10
+        handlers = [c.session.get(f"missiond/{d.vehicle_id}/cmd/resume", timeout=10.0)
+                    for _ in range(n)]
+        bodies = [json.loads(r.ok.payload.to_bytes()) for h in handlers for r in h
+                  if r.ok is not None]
+        assert len(bodies) == n and not any(b["ok"] for b in bodies)
+        limited = [b for b in bodies if "rate limited" in b["error"]]
+        refused = [b for b in bodies if "cannot resume while loaded" in b["error"]]
+        # the bucket's burst get through to the state machine (which refuses them: loaded),
+        # the rest are refused before they take effect, each with a retry time
+        assert len(refused) >= burst and len(limited) >= 5, bodies
+        assert len(refused) + len(limited) == n
+        for b in limited:
+            assert b["error"].startswith("resume: rate limited: 'resume' allows 2/s"), b
+            assert 0 < b["retry_after_s"] <= 10, b
+        # land is never limited, nor is status (the dashboard polls it)
+        for _ in range(30):
+            r = c.cmd("land")
+            assert not r["ok"] and "not flying" in r["error"], r
+        assert all(c.cmd("status")["ok"] for _ in range(150))
+        # after the retry time, resume reaches the state machine again
+        time.sleep(max(b["retry_after_s"] for b in limited))  # the advertised wait itself
+        r = c.cmd("resume")
+        assert "cannot resume while loaded" in r["error"], r

@@ -123,7 +123,8 @@ def check_reply(verb: str, bodies: list[bytes], mention: str) -> dict[str, Any]:
     assert body.get("ok") is False, body
     err = body.get("error")
     assert isinstance(err, str) and err and "\n" not in err and "Traceback" not in err, body
-    if err.startswith("rate limited") or err.startswith("busy"):
+    if "rate limited" in err or err.startswith("busy"):
+        assert isinstance(body.get("retry_after_s"), int | float) or err.startswith("busy"), body
         return body
     # the field at fault is named (errors from a mission file name that file and its field,
     # e.g. "<load yaml>:1: a: unknown key ...", so the verb is not always the first word)
