@@ -23,6 +23,7 @@ import contextlib
 import itertools
 import logging
 import math
+import re
 import signal
 import threading
 import time
@@ -45,6 +46,7 @@ from missiond.executor import ExecutorConfig, ExecutorCore, cross_track_m
 from missiond.journal import Journal, MissionRecord, PlanRecord, Progress
 from missiond.mission import (
     Mission,
+    data_dir,
     default_mission_path,
     load_mission,
     load_mission_text,
@@ -984,20 +986,28 @@ class Daemon:
         if self.state.phase not in sm.ON_GROUND:
             return error(f"load: cannot load a mission while {self.state.phase.value}; land first")
         base = self.cfg.missions_dir or str(Path.cwd())
-        if "path" in args:
-            path = args["path"]
-            if not isinstance(path, str) or not path:
-                return error(f"load: path: expected a file name string, got {_kind(path)}")
-            full = path if Path(path).is_absolute() else str(Path(base) / path)
-            mission = await asyncio.to_thread(load_mission, full)
-            rec = MissionRecord(mission.name, mission.source, mission.text,
-                                str(Path(full).parent))
-        else:
-            text = args["yaml"]
-            if not isinstance(text, str) or not text.strip():
-                return error(f"load: yaml: expected mission YAML text, got {_kind(text)}")
-            mission = await asyncio.to_thread(load_mission_text, text, base, "<load yaml>")
-            rec = MissionRecord(mission.name, mission.source, mission.text, base)
+        # a load reads files on the command's behalf: only inside the mission directory and
+        # the bundled configs (a map named by a mission too), never echoing what it read
+        allowed = self.load_dirs()
+        try:
+            if "path" in args:
+                path = args["path"]
+                if not isinstance(path, str) or not path:
+                    return error(f"load: path: expected a file name string, got {_kind(path)}")
+                full = path if Path(path).is_absolute() else str(Path(base) / path)
+                mission = await asyncio.to_thread(partial(load_mission, full,
+                                                          allowed_dirs=allowed))
+                rec = MissionRecord(mission.name, mission.source, mission.text,
+                                    str(Path(full).parent))
+            else:
+                text = args["yaml"]
+                if not isinstance(text, str) or not text.strip():
+                    return error(f"load: yaml: expected mission YAML text, got {_kind(text)}")
+                mission = await asyncio.to_thread(partial(
+                    load_mission_text, text, base, "<load yaml>", allowed_dirs=allowed))
+                rec = MissionRecord(mission.name, mission.source, mission.text, base)
+        except InputError as exc:
+            return error(_redact(str(exc)))
         if self.state.phase not in sm.ON_GROUND:  # a start may have won the race meanwhile
             return error(f"load: cannot load a mission while {self.state.phase.value}; "
                          "land first")
@@ -1022,6 +1032,11 @@ class Daemon:
         self._journal_mission()
         return ok(reason=self.state.reason, mission=mission.name,
                   goals=[list(g) for g in mission.goals_m])
+
+    def load_dirs(self) -> tuple[str, ...]:
+        """Directories ``load`` may read mission and map files from: ``missions_dir`` (the
+        working directory when unset) and the bundled configs."""
+        return (self.cfg.missions_dir or str(Path.cwd()), str(data_dir()))
 
     async def _rebuild_sim(self, mission: Mission) -> None:
         # the simulated world is built from the map: a mission on another map needs a new one
@@ -1143,6 +1158,15 @@ def _point_arg(v: Any, what: str) -> Point:
     if not all(math.isfinite(x) for x in p):
         raise InputError(f"{what}: expected finite numbers, got {_kind(v)}")
     return p
+
+
+_GOT = re.compile(r"\bgot .*?(?=; |$)")
+
+
+def _redact(message: str) -> str:
+    """A loader error without the value it found: the value is the file's content (a load
+    by path may name any file the daemon could read), the file, line and field stay."""
+    return _GOT.sub("got a value not shown", message)
 
 
 def _kind(v: Any) -> str:

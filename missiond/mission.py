@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import os
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
@@ -24,6 +24,12 @@ from planners.plan import PlannerSettings, PlanningProblem, PlanResult, PlanStat
 PLANNER_KINDS = ("raycast", "contact")
 RELAXATION_RULES = ("paper", "taut")
 MAX_VOXELS = 200_000_000
+# upper bounds of planner settings: a mission from the network must not exhaust memory or
+# pin the planner thread (PRM memory grows with samples * k_nearest)
+PLANNER_LIMITS = {"samples": 200_000, "k_nearest": 100, "smoothing_attempts": 100_000,
+                  "seed": 2**32 - 1}
+MAX_PLANNER_TIMEOUT_S = 600.0
+MIN_WAYPOINT_SPACING_M = 0.005
 
 StopFlag = Callable[[], bool]
 
@@ -183,20 +189,47 @@ def load_map(path: str) -> OccupancyGrid:
 # ---------------------------------------------------------------- missions
 
 
-def load_mission(path: str | os.PathLike[str]) -> Mission:
+def load_mission(path: str | os.PathLike[str], *,
+                 allowed_dirs: Sequence[str | os.PathLike[str]] | None = None) -> Mission:
+    """A mission file. With ``allowed_dirs`` (the daemon's ``load``), the file and its map
+    must lie inside one of them (after resolving ``..`` and symbolic links), else
+    ``InputError`` before anything is read."""
     p = str(path)
+    if allowed_dirs is not None:
+        check_inside(p, allowed_dirs, "mission file")
     return load_mission_text(
-        _read(p, "mission"), base_dir=str(Path(p).parent), source=shown(p)
+        _read(p, "mission"), base_dir=str(Path(p).parent), source=shown(p),
+        allowed_dirs=allowed_dirs,
     )
 
 
-def load_mission_text(text: str, base_dir: str, source: str = "<mission>") -> Mission:
+def check_inside(path: str, allowed_dirs: Sequence[str | os.PathLike[str]], what: str) -> None:
+    """Raise ``InputError`` unless ``path`` resolves inside one of ``allowed_dirs``."""
+    try:
+        real = Path(path).resolve()
+        roots = [Path(d).resolve() for d in allowed_dirs]
+    except (OSError, RuntimeError, ValueError):
+        raise InputError(f"{shown(path)}: cannot resolve the {what} path") from None
+    if not any(real.is_relative_to(r) for r in roots):
+        dirs = ", ".join(shown(str(r)) for r in roots) or "none"
+        raise InputError(f"{shown(path)}: {what} outside the allowed directories ({dirs})")
+
+
+def load_mission_text(text: str, base_dir: str, source: str = "<mission>", *,
+                      allowed_dirs: Sequence[str | os.PathLike[str]] | None = None) -> Mission:
+    """A mission from its YAML text; relative map paths resolve in ``base_dir``. With
+    ``allowed_dirs`` the map file must lie inside one of them (``check_inside``)."""
     f = Fields(load_yaml(text, source), source)
     f.reject_unknown(
         ("name", "map", "tether", "vehicle", "start", "goals", "acceptance_radius", "planner")
     )
     map_rel = f.string("map")
     map_path = map_rel if os.path.isabs(map_rel) else os.path.join(base_dir, map_rel)
+    if allowed_dirs is not None:
+        try:
+            check_inside(map_path, allowed_dirs, "map file")
+        except InputError as exc:
+            raise f.fail("map", str(exc)) from None
     if not os.path.exists(map_path):
         raise f.fail("map", f"no such file '{shown(map_path)}'")
     grid = load_map(map_path)
@@ -225,6 +258,16 @@ def load_mission_text(text: str, base_dir: str, source: str = "<mission>") -> Mi
         timeout_s=pl.number("timeout_s", 30.0, positive=True),
         smoothing_attempts=pl.integer("smoothing_attempts", 200, minimum=0),
     )
+    for key, most in PLANNER_LIMITS.items():
+        value = getattr(settings, key)
+        if value > most:
+            raise pl.fail(key, f"{value} is above the limit {most}")
+    if settings.timeout_s > MAX_PLANNER_TIMEOUT_S:
+        raise pl.fail("timeout_s", f"{settings.timeout_s:g} s is above the limit "
+                      f"{MAX_PLANNER_TIMEOUT_S:g} s")
+    if settings.waypoint_spacing_m < MIN_WAYPOINT_SPACING_M:
+        raise pl.fail("waypoint_spacing", f"{settings.waypoint_spacing_m:g} m is below the "
+                      f"limit {MIN_WAYPOINT_SPACING_M:g} m")
     key_lines = getattr(f.data, "key_lines", {})
     lines = {"start": key_lines.get("start", 0)}
     for i, item in enumerate(f.raw("goals")):

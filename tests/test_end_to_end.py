@@ -206,7 +206,9 @@ def test_bad_commands_get_ok_false_and_a_malformed_burst_leaves_it_responsive(
             ("load", "[1, 2]", "JSON object"),
             ("load", "{}", "exactly one of"),
             ("load", json.dumps({"path": 3}), "expected a file name"),
-            ("load", json.dumps({"path": "/no/such/mission.yaml"}), "no such mission file"),
+            ("load", json.dumps({"path": "/no/such/mission.yaml"}),
+             "outside the allowed directories"),
+            ("load", json.dumps({"path": "no/such/mission.yaml"}), "no such mission file"),
             ("load", json.dumps({"yaml": "name: x\nmap: 3\n"}), "map"),
             ("load", json.dumps({"path": "a", "yaml": "b"}), "exactly one of"),
             ("pause", json.dumps({"now": True}), "unknown argument 'now'"),
@@ -413,3 +415,28 @@ def test_a_burst_of_commands_is_rate_limited_but_land_and_status_never_are(
         time.sleep(max(b["retry_after_s"] for b in limited))  # the advertised wait itself
         r = c.cmd("resume")
         assert "cannot resume while loaded" in r["error"], r
+
+
+def test_load_outside_the_mission_directories_is_refused_without_echoing_the_file(
+    daemon: Callable[..., DaemonProcess], tmp_path: Path,
+) -> None:
+    secret = tmp_path / "secret.yaml"
+    secret.write_text("password-hunter2-do-not-echo\n")
+    d = daemon()
+    with d.client() as c:
+        for path in (str(secret), "/etc/passwd", "../../../../../../etc/passwd",
+                     "configs/../../" + secret.name):
+            r = c.cmd("load", {"path": path})
+            assert not r["ok"] and "outside the allowed directories" in r["error"], (path, r)
+        # a mission text naming a map outside them is refused the same way
+        r = c.cmd("load", {"yaml": SHORT_MISSION.replace(str(MAP), str(secret))})
+        assert not r["ok"] and "map: " in r["error"] and "outside the allowed" in r["error"], r
+        # inside them, a file that is not a mission: named, its content not shown
+        r = c.cmd("load", {"path": "README.md"})
+        assert not r["ok"] and "README.md" in r["error"], r
+        r = c.cmd("load", {"path": ".gitignore"})
+        assert not r["ok"] and "got a value not shown" in r["error"], r
+        assert ".venv" not in r["error"], r
+        # the bundled missions load by absolute path
+        r = c.cmd("load", {"path": str(MAP.parent / "studio-relaxation.yaml")})
+        assert r["ok"] and r["state"] == "loaded", r

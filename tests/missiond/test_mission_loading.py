@@ -3,6 +3,7 @@ name the file, the line, the field and the value."""
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -146,3 +147,35 @@ def test_a_path_with_a_control_character_keeps_the_message_on_one_line(tmp_path:
     assert "\n" not in str(info.value) and "odd\\nname.yaml: no such mission file" in str(
         info.value
     )
+
+
+@pytest.mark.parametrize(("setting", "words"), [
+    ("samples: 100000000", "planner.samples: 100000000 is above the limit 200000"),
+    ("k_nearest: 5000", "planner.k_nearest: 5000 is above the limit 100"),
+    ("smoothing_attempts: 10000000", "planner.smoothing_attempts: 10000000 is above the limit"),
+    ("timeout_s: 86400", "planner.timeout_s: 86400 s is above the limit 600 s"),
+    ("waypoint_spacing: 0.000001", "planner.waypoint_spacing: 1e-06 m is below the limit"),
+])
+def test_planner_settings_beyond_their_bounds_are_refused_naming_the_field(
+    setting: str, words: str
+) -> None:
+    from missiond.mission import data_dir, load_mission_text
+
+    text = (data_dir() / "studio-relaxation.yaml").read_text()
+    text = text.replace("planner: {kind: contact, samples: 1000, seed: 0}",
+                        f"planner: {{kind: contact, seed: 0, {setting}}}")
+    with pytest.raises(InputError, match=re.escape(words)):
+        load_mission_text(text, str(data_dir()), "m.yaml")
+
+
+def test_a_mission_restricted_to_directories_cannot_name_a_map_outside_them(tmp_path) -> None:
+    from missiond.mission import data_dir, load_mission
+
+    with pytest.raises(InputError, match="mission file outside the allowed directories"):
+        load_mission("/etc/passwd", allowed_dirs=[tmp_path])
+    m = tmp_path / "m.yaml"
+    m.write_text((data_dir() / "studio-relaxation.yaml").read_text().replace(
+        "map: studio-map.yaml", f"map: {data_dir() / 'studio-map.yaml'}"))
+    with pytest.raises(InputError, match="map: .*map file outside the allowed directories"):
+        load_mission(m, allowed_dirs=[tmp_path])
+    assert load_mission(m, allowed_dirs=[tmp_path, data_dir()]).name
