@@ -30,13 +30,12 @@ import math
 import os
 import select
 import socket
-import threading
 import time
 import tty
-from collections.abc import Callable
 from dataclasses import dataclass
 
 from hal import fotokite_protocol as fp
+from hal.peers._thread import PeerThread
 from hal.peers.model import FlightModel
 from hal.types import FlightPhase, TetherRates, TetherReading
 
@@ -53,18 +52,17 @@ class PeerConfig:
     time_scale: float = 1.0
 
 
-class FotokitePeer:
+class FotokitePeer(PeerThread[PeerConfig]):
     """One simulated ground station; serves one client at a time. Use as a context manager or
     ``start()`` / ``stop()``; ``stop()`` re-raises an exception of the peer thread."""
 
+    peer_name = "fotokite peer"
+
     def __init__(self, model: FlightModel, config: PeerConfig | None = None) -> None:
+        super().__init__()
         self.model = model
         self.config = config or PeerConfig()
         self.cal = self.config.calibration
-        self._lock = threading.Lock()
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
-        self._error: BaseException | None = None
         # transport
         self._listener: socket.socket | None = None
         self._client: socket.socket | None = None
@@ -117,20 +115,13 @@ class FotokitePeer:
         self.url = os.ttyname(slave)
         return self.url
 
-    # ------------------------------------------------------------ lifecycle
+    # ------------------------------------------------------------ lifecycle (PeerThread)
 
-    def start(self) -> FotokitePeer:
+    def _open_default(self) -> None:
         if not self.url:
             self.listen_tcp()
-        self._thread = threading.Thread(target=self._run, name="fotokite-peer", daemon=True)
-        self._thread.start()
-        return self
 
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=5.0)
-            self._thread = None
+    def _close(self) -> None:
         for s in (self._client, self._listener):
             if s is not None:
                 with contextlib.suppress(OSError):
@@ -141,28 +132,6 @@ class FotokitePeer:
                     os.close(fd)
         self._client = self._listener = None
         self._pty_master = self._pty_slave = None
-        self.raise_if_failed()
-
-    def raise_if_failed(self) -> None:
-        if self._error is not None:
-            err, self._error = self._error, None
-            raise RuntimeError(f"fotokite peer failed: {err!r}") from err
-
-    def __enter__(self) -> FotokitePeer:
-        return self.start()
-
-    def __exit__(self, *exc: object) -> None:
-        self.stop()
-
-    def wait_until(self, cond: Callable[[], bool], timeout_s: float) -> bool:
-        """Poll ``cond`` under the peer's lock until true or the deadline passes."""
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            with self._lock:
-                if cond():
-                    return True
-            time.sleep(0.01)
-        return False
 
     # ------------------------------------------------------------ faults
 
@@ -190,18 +159,6 @@ class FotokitePeer:
             self.model.refuse_takeoff = None if mode is None else fp.flight_mode_name(mode)
 
     # ------------------------------------------------------------ the thread
-
-    def _run(self) -> None:
-        try:
-            last = time.monotonic()
-            while not self._stop.is_set():
-                self._io(self.config.step_s)
-                now = time.monotonic()
-                with self._lock:
-                    self._step((now - last) * self.config.time_scale, now)
-                last = now
-        except BaseException as exc:  # kept and re-raised by stop() in the test's thread
-            self._error = exc
 
     def _fds(self) -> list[int]:
         fds = []

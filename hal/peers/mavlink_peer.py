@@ -26,9 +26,7 @@ import contextlib
 import math
 import select
 import socket
-import threading
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -47,6 +45,7 @@ from hal.mavlink import (
     px4_custom_mode,
     world_from_ned,
 )
+from hal.peers._thread import PeerThread
 from hal.peers.model import FlightModel
 from hal.types import FlightPhase, TetherReading
 
@@ -63,18 +62,17 @@ class MavlinkPeerConfig:
     time_scale: float = 1.0
 
 
-class MavlinkPeer:
+class MavlinkPeer(PeerThread[MavlinkPeerConfig]):
     """One simulated autopilot. ``start()`` / ``stop()`` or a context manager; ``stop()``
     re-raises an exception of the peer thread."""
 
+    peer_name = "mavlink peer"
+
     def __init__(self, model: FlightModel, config: MavlinkPeerConfig | None = None) -> None:
+        super().__init__()
         self.model = model
         self.config = config or MavlinkPeerConfig()
         self.origin_m = model.reel_m()
-        self._lock = threading.Lock()
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
-        self._error: BaseException | None = None
         self._sock: socket.socket | None = None
         self._clients: dict[tuple[str, int], float] = {}
         self.url = ""
@@ -108,43 +106,15 @@ class MavlinkPeer:
         self.url = f"udpout://{host}:{s.getsockname()[1]}"
         return self.url
 
-    def start(self) -> MavlinkPeer:
+    def _open_default(self) -> None:
         if self._sock is None:
             self.listen()
-        self._thread = threading.Thread(target=self._run, name="mavlink-peer", daemon=True)
-        self._thread.start()
-        return self
 
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=5.0)
-            self._thread = None
+    def _close(self) -> None:
         if self._sock is not None:
             with contextlib.suppress(OSError):
                 self._sock.close()
             self._sock = None
-        self.raise_if_failed()
-
-    def raise_if_failed(self) -> None:
-        if self._error is not None:
-            err, self._error = self._error, None
-            raise RuntimeError(f"mavlink peer failed: {err!r}") from err
-
-    def __enter__(self) -> MavlinkPeer:
-        return self.start()
-
-    def __exit__(self, *exc: object) -> None:
-        self.stop()
-
-    def wait_until(self, cond: Callable[[], bool], timeout_s: float) -> bool:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            with self._lock:
-                if cond():
-                    return True
-            time.sleep(0.01)
-        return False
 
     # ------------------------------------------------------------ faults
 
@@ -175,20 +145,11 @@ class MavlinkPeer:
             with contextlib.suppress(OSError):
                 self._sock.sendto(buf, addr)
 
-    def _run(self) -> None:
-        try:
-            last = time.monotonic()
-            while not self._stop.is_set():
-                assert self._sock is not None
-                readable, _, _ = select.select([self._sock], [], [], self.config.step_s)
-                if readable:
-                    self._receive()
-                now = time.monotonic()
-                with self._lock:
-                    self._step((now - last) * self.config.time_scale, now)
-                last = now
-        except BaseException as exc:  # kept and re-raised by stop() in the test's thread
-            self._error = exc
+    def _io(self, timeout_s: float) -> None:
+        assert self._sock is not None
+        readable, _, _ = select.select([self._sock], [], [], timeout_s)
+        if readable:
+            self._receive()
 
     def _receive(self) -> None:
         assert self._sock is not None
