@@ -43,6 +43,7 @@ from missiond import statemachine as sm
 from missiond.bus import Command, DaemonBus, error, ok
 from missiond.config import DaemonConfig
 from missiond.executor import ExecutorConfig, ExecutorCore, cross_track_m
+from missiond.failsafe import target_problem
 from missiond.journal import Journal, MissionRecord, PlanRecord, Progress
 from missiond.mission import (
     Mission,
@@ -51,12 +52,12 @@ from missiond.mission import (
     load_mission,
     load_mission_text,
     plan_mission,
-    point_in_map_problem,
 )
 from missiond.ratelimit import RateLimiter
 from missiond.sdnotify import Notifier, watchdog_period_s
 from missiond.statemachine import FailsafeCause, MissionState, Phase, PlanPurpose
 from planners.errors import InputError
+from planners.grid import OccupancyGrid, inflate
 from planners.kinematics import cartesian_from_tether, static_tether_length_m
 from planners.plan import Plan, PlanResult, fmt_point
 
@@ -146,6 +147,7 @@ class Daemon:
         self.core: ExecutorCore | None = None
         self.following = False
         self._pending_plans: dict[PlanPurpose, Plan] = {}
+        self._inflated: tuple[Mission, OccupancyGrid] | None = None
         self._plan_job: _PlanJob | None = None
         self._plan_seq = 0
         self._action_task: asyncio.Task[None] | None = None
@@ -424,7 +426,8 @@ class Daemon:
                           initial_contacts_m=self._contacts())
             core = self.core
             fallback = _pt(core.waypoints[core.index]) if core is not None else None
-            fn: Callable[[], PlanResult] = partial(_plan_goto, mission, kwargs, fallback)
+            fn: Callable[[], PlanResult] = partial(
+                _plan_goto, mission, kwargs, fallback, partial(self.inflated_map, mission))
         else:
             fn = partial(plan_mission, mission, **kwargs)
         log.info("planning: job %d (%s) started", job.id, purpose.value)
@@ -452,7 +455,8 @@ class Daemon:
             n = len(result.plan.waypoints_m)
             log.info("planning: job %d %s in %.2f s, %d waypoints", job.id,
                      result.status.value, dt, n)
-            self._feed(sm.PlanSucceeded(job.purpose, f"{n} waypoints in {dt:.2f} s"))
+            self._feed(sm.PlanSucceeded(job.purpose, _join_detail(
+                f"{n} waypoints in {dt:.2f} s", result.detail)))
             if self._autostart_pending and self.state.phase is Phase.PLANNED:
                 self._autostart_pending = False
                 self._feed(sm.StartRequested("autostart"))
@@ -1066,9 +1070,11 @@ class Daemon:
         mission = self.mission
         if mission is None:
             return error("goto: no mission loaded (the map is needed to check the target)")
-        why = point_in_map_problem(mission.obstacles, target)
+        inflated = await asyncio.to_thread(self.inflated_map, mission)
+        why = target_problem(mission.obstacles, target, tether_origin_m=mission.tether_origin_m,
+                             max_tether_length_m=mission.max_tether_length_m, inflated=inflated)
         if why:
-            return error(f"goto: target {fmt_point(target)} m {why}")
+            return error(f"goto: {why}")
         if self.state.phase in (Phase.EXECUTING, Phase.PAUSED) and (
             self._position_or_none() is None
         ):
@@ -1081,6 +1087,16 @@ class Daemon:
             if isinstance(e, sm.Reject):
                 return error(f"goto: {e.reason}")
         return await self._await_plan("goto", wait_s, target=list(target))
+
+    def inflated_map(self, mission: Mission) -> OccupancyGrid:
+        """The mission's map inflated by its vehicle radius (UAV-free voxels), computed once
+        per mission. Any thread (the tuple swap is atomic)."""
+        cached = self._inflated
+        if cached is not None and cached[0] is mission:
+            return cached[1]
+        grid = inflate(mission.obstacles, mission.vehicle_radius_m)
+        self._inflated = (mission, grid)
+        return grid
 
     def _wait_arg(self, args: dict[str, Any]) -> float:
         w = args.get("wait_s", self.cfg.plan_reply_wait_s)
@@ -1108,14 +1124,28 @@ class Daemon:
 # ==================================================================== helpers
 
 
-def _plan_goto(mission: Mission, kwargs: dict[str, Any], fallback_m: Point | None) -> PlanResult:
-    """Plan a goto from the current position; if that position is refused as a start (a gust
-    or sensor noise put the estimate inside the vehicle-radius margin of an obstacle), plan
-    from the waypoint being flown to instead: it is valid by construction, holds the same
-    contact stack, and is at most one waypoint spacing away. Runs in the planner thread."""
+def _plan_goto(mission: Mission, kwargs: dict[str, Any], fallback_m: Point | None,
+               inflated: Callable[[], OccupancyGrid]) -> PlanResult:
+    """Plan a goto from the current position. A position estimate outside the map (near the
+    reel in a corner the estimate can lie up to 0.8 m past a wall) is replaced by the nearest
+    UAV-free voxel centre to it clamped into the map, and the result's detail says so. If the
+    start is still refused (a gust or sensor noise put the estimate inside the vehicle-radius
+    margin of an obstacle), plan from the waypoint being flown to instead: it is valid by
+    construction, holds the same contact stack, and is at most one waypoint spacing away.
+    Runs in the planner thread."""
     from planners.plan import PlanStatus
 
+    start = kwargs["start_m"]
+    note = ""
+    if not bool(mission.obstacles.contains(np.asarray(start, dtype=np.float64))):
+        free = nearest_free_point(inflated(), start)
+        if free is not None:
+            note = (f"from the nearest free point {fmt_point(free)} m inside the map (the "
+                    f"position estimate {fmt_point(start)} m lies outside it)")
+            kwargs = {**kwargs, "start_m": free}
     result = plan_mission(mission, **kwargs)
+    if note:
+        result = replace(result, detail=_join_detail(result.detail, note))
     if result.status is not PlanStatus.INVALID_START or fallback_m is None:
         return result
     retry = plan_mission(mission, **{**kwargs, "start_m": fallback_m})
@@ -1124,6 +1154,40 @@ def _plan_goto(mission: Mission, kwargs: dict[str, Any], fallback_m: Point | Non
             retry.detail, f"from the current waypoint {fmt_point(fallback_m)} m "
             f"({result.detail})"))
     return result
+
+
+def nearest_free_point(inflated: OccupancyGrid, p: Point) -> Point | None:
+    """The centre of the UAV-free voxel of ``inflated`` nearest to ``p`` clamped into the
+    map bounds (None when no voxel is free). Searches boxes of growing half-width around the
+    clamped voxel; once one holds a free voxel at distance d, a box of half-width d settles
+    the nearest."""
+    g = inflated
+    shape = np.asarray(g.shape)
+    q = np.clip(np.asarray(p, dtype=np.float64), g.origin_m, g.max_m)
+    idx = np.minimum(g.world_to_voxel(q), shape - 1)
+    res = np.asarray(g.resolution_m, dtype=np.float64)
+
+    def best_in(half: int) -> tuple[float, Point] | None:
+        lo = np.maximum(idx - half, 0)
+        hi = np.minimum(idx + half + 1, shape)
+        free = np.argwhere(~g.occupied[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]]) + lo
+        if len(free) == 0:
+            return None
+        centres = g.origin_m + (free + 0.5) * res
+        d = np.linalg.norm(centres - q, axis=1)
+        k = int(np.argmin(d))
+        return float(d[k]), _pt(centres[k])
+
+    half = 0
+    top = int(shape.max())
+    while half <= top:
+        found = best_in(half)
+        if found is not None:
+            reach = int(math.ceil(found[0] / float(res.min()))) + 1
+            wider = best_in(max(half, reach))
+            return wider[1] if wider is not None else found[1]
+        half = max(1, half * 2)
+    return None
 
 
 def _join_detail(a: str, b: str) -> str:

@@ -440,3 +440,34 @@ def test_load_outside_the_mission_directories_is_refused_without_echoing_the_fil
         # the bundled missions load by absolute path
         r = c.cmd("load", {"path": str(MAP.parent / "studio-relaxation.yaml")})
         assert r["ok"] and r["state"] == "loaded", r
+
+
+def test_goto_from_a_position_estimate_outside_the_map_replans_from_the_nearest_free_point(
+    daemon: Callable[..., DaemonProcess],
+) -> None:
+    """The soak's INVALID_START: near the reel corner the estimate lay up to 0.8 m past a
+    wall. Here a journal puts the restarted (simulated) vehicle 0.4 m outside the map."""
+    from missiond.journal import Journal, MissionRecord, Progress
+
+    d = daemon(start=False)
+    j = Journal(d.state_dir)
+    j.write_mission(MissionRecord("e2e-short", "<load yaml>", SHORT_MISSION, str(MAP.parent)))
+    j.write_progress(Progress(phase="paused", contact_points=((0.05, 0.05, 0.05),),
+                              position_m=(-0.4, 1.5, 1.0), has_mission=True))
+    d.start()
+    with d.client() as c:
+        events = EventLog(c)
+        s = c.cmd("status")
+        assert s["state"] == "paused" and s["position"][0] < 0, s
+        r = c.cmd("goto", {"target": [2.4, 2.6, 1.5], "wait_s": PLAN_WAIT_S},
+                  timeout_s=PLAN_WAIT_S + 10)
+        assert r["ok"] and r["state"] == "executing", r
+        assert "nearest free point" in c.cmd("status")["reason"]
+        deadline = time.monotonic() + 5
+        while time.monotonic() < deadline and not any(
+                "nearest free point" in e.get("reason", "") for e in events.items):
+            time.sleep(0.05)  # events arrive asynchronously; bounded by the deadline
+        ev = [e for e in events.items if "nearest free point" in e.get("reason", "")]
+        assert ev and ev[0]["to"] == "executing" and "lies outside it" in ev[0]["reason"], ev
+        assert c.cmd("land")["ok"]
+        wait_status(c, in_state("landed"), 60, "landed")
