@@ -33,13 +33,10 @@ from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 from hal import fotokite_protocol as fp
+from hal._streams import ReadingFanout
 from hal.errors import LinkLost, VehicleError, VehicleRejected, VehicleTimeout
 from hal.types import FlightPhase, Health, TetherRates, TetherReading, TetherSetpoint
 from hal.vehicle import Vehicle
-
-# A subscriber that falls behind loses the oldest readings: telemetry is only worth its newest
-# sample, and a slow consumer must not stall the serial reader.
-_QUEUE_DEPTH = 64
 
 # Flight modes in which the vehicle will not (or can no longer) fly.
 _REFUSING_MODES = frozenset(
@@ -165,8 +162,7 @@ class FotokiteVehicle:
         self._writer: asyncio.StreamWriter | None = None
         self._tasks: list[asyncio.Task[None]] = []
         self._splitter = fp.LineSplitter()
-        self._queues: list[asyncio.Queue[TetherReading]] = []
-        self._latest: TetherReading | None = None
+        self._stream = ReadingFanout()
         self._last_pos_t = -math.inf
         self._last_gs_t = -math.inf
         self._pos_event = asyncio.Event()        # a fresh !Pos reading (or link loss)
@@ -200,14 +196,14 @@ class FotokiteVehicle:
             await asyncio.sleep(self.settings.startup_line_interval_s)
         try:
             async with asyncio.timeout(max(0.0, deadline - loop.time())):
-                while self._latest is None or self.flight_status is None:
+                while self._stream.latest is None or self.flight_status is None:
                     if self._link_lost is not None:
                         raise LinkLost(f"connect: {self.endpoint}: {self._link_lost}",
                                        call="connect", reason=self._link_lost)
                     self._telemetry_event.clear()
                     await self._telemetry_event.wait()
         except TimeoutError:
-            what = "!Pos" if self._latest is None else "!FlightStatus"
+            what = "!Pos" if self._stream.latest is None else "!FlightStatus"
             raise VehicleTimeout(
                 f"no {what} telemetry from {self.endpoint} within {timeout_s} s; is the ground "
                 f"station in remote-control mode? ({self.stats['lines']} lines received, "
@@ -283,19 +279,10 @@ class FotokiteVehicle:
         )
 
     def readings(self) -> AsyncIterator[TetherReading]:
-        return self._readings()
-
-    async def _readings(self) -> AsyncIterator[TetherReading]:
-        q: asyncio.Queue[TetherReading] = asyncio.Queue(_QUEUE_DEPTH)
-        self._queues.append(q)
-        try:
-            while True:
-                yield await q.get()
-        finally:
-            self._queues.remove(q)
+        return self._stream.subscribe()
 
     def latest(self) -> TetherReading | None:
-        return self._latest
+        return self._stream.latest
 
     def phase(self) -> FlightPhase:
         return self._phase
@@ -330,9 +317,10 @@ class FotokiteVehicle:
                 while self._mode() != fp.FlightMode.IDLE:
                     await self._next_pos("land")
         except TimeoutError:
+            last = self._stream.latest
             raise VehicleTimeout(
                 f"landing not complete within {timeout_s} s (tether "
-                f"{self._latest.tether_length_m if self._latest else math.nan:.2f} m, flight "
+                f"{last.tether_length_m if last else math.nan:.2f} m, flight "
                 f"mode {fp.flight_mode_name(self._mode())})",
                 call="land",
             ) from None
@@ -486,7 +474,7 @@ class FotokiteVehicle:
             azimuth_rad=self.cal.azimuth_rad(msg.azimuth_rad),
             health=health,
         )
-        self._publish(r)
+        self._stream.publish(r)
         self._pos_event.set()
         if self._target is not None and not self._landing:
             try:
@@ -520,13 +508,6 @@ class FotokiteVehicle:
                 h |= Health.EMERGENCY_LAND
         return h
 
-    def _publish(self, r: TetherReading) -> None:
-        self._latest = r
-        for q in self._queues:
-            if q.full():
-                q.get_nowait()  # drop the oldest (see _QUEUE_DEPTH)
-            q.put_nowait(r)
-
     async def _watchdog(self) -> None:
         period = min(0.05, self.settings.telemetry_timeout_s / 4)
         loop = asyncio.get_running_loop()
@@ -548,9 +529,7 @@ class FotokiteVehicle:
             now = asyncio.get_running_loop().time()
         except RuntimeError:
             pass
-        last = self._latest
-        if last is not None:
-            self._publish(replace(last, t_s=now, health=last.health | Health.LINK_LOST))
+        self._stream.publish_link_lost(now)
         self._pos_event.set()
         self._telemetry_event.set()
 
@@ -569,8 +548,8 @@ class FotokiteVehicle:
         self._pos_event.clear()
         await self._pos_event.wait()
         self._require_link(call)
-        assert self._latest is not None
-        return self._latest
+        assert self._stream.latest is not None
+        return self._stream.latest
 
     def _require_link(self, call: str) -> None:
         if self._writer is None:

@@ -42,6 +42,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from hal._streams import ReadingFanout
 from hal.errors import LinkLost, VehicleRejected, VehicleTimeout
 from hal.types import FlightPhase, Health, TetherReading, TetherSetpoint
 from hal.vehicle import Vehicle
@@ -61,7 +62,6 @@ PX4_AUTO_LAND = 6
 
 Point = tuple[float, float, float]
 
-_QUEUE_DEPTH = 64  # a reading subscriber that falls behind loses the oldest readings
 _POSITION_TYPE_MASK = 0x09F8  # position + yaw (ignore velocity, acceleration, yaw rate)
 
 
@@ -256,8 +256,7 @@ class MavlinkLink:
         self._last_winch_t = -math.inf
         self._elevation: tuple[int, float] | None = None
         self._acks: dict[int, asyncio.Future[Any]] = {}
-        self._queues: list[asyncio.Queue[TetherReading]] = []
-        self._latest: TetherReading | None = None
+        self._stream = ReadingFanout()
         self.link_lost: str | None = None
         self.on_link_change: Callable[[bool], None] | None = None
         self.stats: dict[str, int] = {"messages": 0, "bad": 0}
@@ -308,7 +307,7 @@ class MavlinkLink:
     async def wait_reading(self, timeout_s: float) -> None:
         try:
             async with asyncio.timeout(timeout_s):
-                while self._latest is None:
+                while self._stream.latest is None:
                     self._reading_event.clear()
                     await self._reading_event.wait()
         except TimeoutError:
@@ -413,26 +412,16 @@ class MavlinkLink:
         self._publish(TetherReading(now, length, elevation_rad, azimuth_rad, h))
 
     def _publish(self, r: TetherReading) -> None:
-        self._latest = r
+        self._stream.publish(r)
         self._reading_event.set()
-        for q in self._queues:
-            if q.full():
-                q.get_nowait()  # drop the oldest (see _QUEUE_DEPTH)
-            q.put_nowait(r)
 
     # ------------------------------------------------------------ readings
 
     def latest(self) -> TetherReading | None:
-        return self._latest
+        return self._stream.latest
 
-    async def readings(self) -> AsyncIterator[TetherReading]:
-        q: asyncio.Queue[TetherReading] = asyncio.Queue(_QUEUE_DEPTH)
-        self._queues.append(q)
-        try:
-            while True:
-                yield await q.get()
-        finally:
-            self._queues.remove(q)
+    def readings(self) -> AsyncIterator[TetherReading]:
+        return self._stream.subscribe()
 
     # ------------------------------------------------------------ periodic
 
@@ -455,10 +444,7 @@ class MavlinkLink:
             silent = loop.time() - self.last_heartbeat_t
             if silent > timeout:
                 self.link_lost = f"no HEARTBEAT from {self.endpoint} for {timeout} s"
-                last = self._latest
-                if last is not None:
-                    self._publish(replace(last, t_s=loop.time(),
-                                          health=last.health | Health.LINK_LOST))
+                self._stream.publish_link_lost(loop.time())
                 self.heartbeat_event.set()
                 self._reading_event.set()
                 if self.on_link_change:

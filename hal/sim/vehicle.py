@@ -19,14 +19,11 @@ import contextlib
 from collections.abc import AsyncIterator
 from dataclasses import replace
 
+from hal._streams import ReadingFanout
 from hal.errors import LinkLost, VehicleRejected, VehicleTimeout
 from hal.sim.world import SimConfig, SimWorld
-from hal.types import FlightPhase, Health, TetherRates, TetherReading, TetherSetpoint
+from hal.types import FlightPhase, TetherRates, TetherReading, TetherSetpoint
 from planners.grid import OccupancyGrid
-
-# A subscriber that falls behind loses the oldest readings (telemetry semantics: the newest
-# reading matters, a stalled consumer must not stall the world).
-_QUEUE_DEPTH = 64
 
 
 class SimVehicle:
@@ -49,8 +46,7 @@ class SimVehicle:
         self.time_scale = time_scale
         self.step_s = step_s
         self._phase = FlightPhase.ON_GROUND
-        self._latest: TetherReading | None = None
-        self._queues: list[asyncio.Queue[TetherReading]] = []
+        self._stream = ReadingFanout()
         self._task: asyncio.Task[None] | None = None
         self._t0_loop = 0.0
         self._connected = False
@@ -87,20 +83,12 @@ class SimVehicle:
         if self._silent_since is not None:
             if not self._link_lost and self.clock() - self._silent_since > self.link_timeout_s:
                 self._link_lost = True
-                if self._latest is not None:
-                    readings = [replace(self._latest, health=self._latest.health
-                                        | Health.LINK_LOST)]
-                    self._fan_out(readings[0])
+                last = self._stream.latest
+                if last is not None:  # keeps its stamp (the drivers stamp the time of loss)
+                    self._stream.publish_link_lost(last.t_s)
             return
         for r in readings:
-            self._fan_out(self._stamp(r))
-
-    def _fan_out(self, r: TetherReading) -> None:
-        self._latest = r
-        for q in self._queues:
-            if q.full():
-                q.get_nowait()  # drop the oldest
-            q.put_nowait(r)
+            self._stream.publish(self._stamp(r))
 
     async def advance(self, dt_s: float) -> None:
         """Simulated mode: step the world by ``dt_s`` of simulated time."""
@@ -127,7 +115,7 @@ class SimVehicle:
         if self.realtime:
             self._task = loop.create_task(self._run())
             deadline = loop.time() + timeout_s
-            while self._latest is None:
+            while self._stream.latest is None:
                 if loop.time() > deadline:
                     raise VehicleTimeout(
                         f"no reading from the simulated world within {timeout_s} s",
@@ -135,7 +123,7 @@ class SimVehicle:
                     )
                 await asyncio.sleep(0.01)
         else:
-            while self._latest is None:
+            while self._stream.latest is None:
                 await self.advance(0.1)
         self._phase = FlightPhase.FLYING if self.world.uav_m[2] > 0.3 else FlightPhase.ON_GROUND
 
@@ -161,17 +149,11 @@ class SimVehicle:
         self._phase = FlightPhase.FLYING
         self.world.command_rates(rates)
 
-    async def readings(self) -> AsyncIterator[TetherReading]:
-        q: asyncio.Queue[TetherReading] = asyncio.Queue(_QUEUE_DEPTH)
-        self._queues.append(q)
-        try:
-            while True:
-                yield await q.get()
-        finally:
-            self._queues.remove(q)
+    def readings(self) -> AsyncIterator[TetherReading]:
+        return self._stream.subscribe()
 
     def latest(self) -> TetherReading | None:
-        return self._latest
+        return self._stream.latest
 
     def phase(self) -> FlightPhase:
         return self._phase
