@@ -528,6 +528,38 @@ class MavlinkLink:
                 call=call,
             ) from None
 
+    # What PX4 shows at the end of each step; MavlinkVehicle and MavsdkVehicle wait on the same.
+
+    async def wait_loitering_in_air(self, timeout_s: float) -> None:
+        """The end of a take-off: AUTO_LOITER with the vehicle in the air."""
+        await self.wait_for(
+            lambda: self.custom_mode() == AUTO_LOITER and self.landed_state == 2,
+            timeout_s, "AUTO_LOITER in the air after take-off", "take_off",
+        )
+
+    async def wait_landed_disarmed(self, timeout_s: float) -> None:
+        """The end of a landing: on the ground and disarmed."""
+        await self.wait_for(lambda: self.landed_state == 1 and not self.armed(),
+                            timeout_s, "landed and disarmed", "land")
+
+    async def wait_offboard(self, call: str) -> None:
+        """OFFBOARD in the heartbeat within ``mode_change_timeout_s``."""
+        await self.wait_for(lambda: self.custom_mode() == OFFBOARD,
+                            self.settings.mode_change_timeout_s,
+                            "OFFBOARD in the heartbeat", call)
+
+    def landed_phase(self) -> FlightPhase:
+        """The phase a vehicle found on connect is in: FLYING when in the air."""
+        return FlightPhase.FLYING if self.landed_state == 2 else FlightPhase.ON_GROUND
+
+    def require_flying(self, phase: FlightPhase, call: str) -> None:
+        """``LinkLost`` without a link; ``VehicleRejected`` unless ``phase`` is FLYING or
+        HOLDING (a setpoint needs a vehicle in the air)."""
+        self.require_link(call)
+        if phase not in (FlightPhase.FLYING, FlightPhase.HOLDING):
+            raise VehicleRejected(f"cannot {call} while {phase.value}", call=call,
+                                  reason=phase.value)
+
     def send_position_target(self, ned_m: Point, yaw_rad: float) -> None:
         self._mav.set_position_target_local_ned_send(
             0, self.target_system, self.target_component, M.MAV_FRAME_LOCAL_NED,
@@ -566,7 +598,7 @@ class MavlinkVehicle:
         await self.link.open()
         await self.link.wait_heartbeat(timeout_s)
         await self.link.wait_reading(max(0.0, deadline - loop.time()))
-        self._phase = FlightPhase.FLYING if self.link.landed_state == 2 else FlightPhase.ON_GROUND
+        self._phase = self.link.landed_phase()
 
     async def take_off(self, *, timeout_s: float) -> None:
         link = self.link
@@ -584,15 +616,11 @@ class MavlinkVehicle:
             call="take_off",
         )
         self._phase = FlightPhase.TAKING_OFF
-        await link.wait_for(
-            lambda: link.custom_mode() == AUTO_LOITER and link.landed_state == 2,
-            max(0.0, deadline - loop.time()), "AUTO_LOITER in the air after take-off",
-            "take_off",
-        )
+        await link.wait_loitering_in_air(max(0.0, deadline - loop.time()))
         self._phase = FlightPhase.HOLDING
 
     async def command(self, setpoint: TetherSetpoint) -> None:
-        self._require_flying("command")
+        self.link.require_flying(self._phase, "command")
         p = position_from_setpoint(setpoint, self.settings.tether_origin_m)
         self._target_ned = ned_from_world(p, self.settings.origin_m)
         self._target_yaw_rad = math.radians(yaw_deg_from_azimuth(setpoint.azimuth_rad))
@@ -606,9 +634,7 @@ class MavlinkVehicle:
             await self.link.command_long(
                 M.MAV_CMD_DO_SET_MODE, self.link.set_mode_params(OFFBOARD), call="command"
             )
-            await self.link.wait_for(lambda: self.link.custom_mode() == OFFBOARD,
-                                     self.settings.mode_change_timeout_s,
-                                     "OFFBOARD in the heartbeat", "command")
+            await self.link.wait_offboard("command")
 
     async def _stream(self) -> None:
         period = 1.0 / self.settings.setpoint_rate_hz
@@ -646,8 +672,7 @@ class MavlinkVehicle:
         deadline = loop.time() + timeout_s
         await link.command_long(M.MAV_CMD_NAV_LAND, (), call="land")
         self._phase = FlightPhase.LANDING
-        await link.wait_for(lambda: link.landed_state == 1 and not link.armed(),
-                            max(0.0, deadline - loop.time()), "landed and disarmed", "land")
+        await link.wait_landed_disarmed(max(0.0, deadline - loop.time()))
         self._phase = FlightPhase.LANDED
 
     async def close(self) -> None:
@@ -659,12 +684,6 @@ class MavlinkVehicle:
         if self._streamer is not None:
             self._streamer.cancel()
             self._streamer = None
-
-    def _require_flying(self, call: str) -> None:
-        self.link.require_link(call)
-        if self._phase not in (FlightPhase.FLYING, FlightPhase.HOLDING):
-            raise VehicleRejected(f"cannot {call} while {self._phase.value}", call=call,
-                                  reason=self._phase.value)
 
 
 def from_config(url: str, settings: Mapping[str, Any] | None = None) -> MavlinkVehicle:

@@ -30,7 +30,6 @@ from typing import Any, TypeVar
 
 from hal.errors import LinkLost, VehicleRejected, VehicleTimeout
 from hal.mavlink import (
-    AUTO_LOITER,
     OFFBOARD,
     MavlinkLink,
     MavlinkSettings,
@@ -112,7 +111,7 @@ class MavsdkVehicle:
         self._action = ActionAsync(system)
         self._offboard = OffboardAsync(system)
         await self.link.wait_reading(max(0.0, deadline - loop.time()))
-        self._phase = FlightPhase.FLYING if self.link.landed_state == 2 else FlightPhase.ON_GROUND
+        self._phase = self.link.landed_phase()
 
     async def take_off(self, *, timeout_s: float) -> None:
         from mavsdk.asyncio.plugins.action import ActionError
@@ -135,17 +134,13 @@ class MavsdkVehicle:
                     call="take_off", reason=reason,
                 ) from exc
         self._phase = FlightPhase.TAKING_OFF
-        await link.wait_for(
-            lambda: link.custom_mode() == AUTO_LOITER and link.landed_state == 2,
-            max(0.0, deadline - loop.time()), "AUTO_LOITER in the air after take-off",
-            "take_off",
-        )
+        await link.wait_loitering_in_air(max(0.0, deadline - loop.time()))
         self._phase = FlightPhase.HOLDING
 
     async def command(self, setpoint: TetherSetpoint) -> None:
         from mavsdk.asyncio.plugins.offboard import OffboardError, PositionNedYaw
 
-        self._require_flying("command")
+        self.link.require_flying(self._phase, "command")
         p = position_from_setpoint(setpoint, self.settings.tether_origin_m)
         n, e, d = ned_from_world(p, self.settings.origin_m)
         sp = PositionNedYaw(n, e, d, yaw_deg_from_azimuth(setpoint.azimuth_rad))
@@ -164,9 +159,7 @@ class MavsdkVehicle:
                                   call="command", reason=reason) from exc
         self._offboard_active = True
         # MAVSDK stops streaming unless the heartbeat shows OFFBOARD within 3 s
-        await self.link.wait_for(lambda: self.link.custom_mode() == OFFBOARD,
-                                 self.settings.mode_change_timeout_s,
-                                 "OFFBOARD in the heartbeat", "command")
+        await self.link.wait_offboard("command")
 
     def readings(self) -> AsyncIterator[TetherReading]:
         return self.link.readings()
@@ -207,8 +200,7 @@ class MavsdkVehicle:
                                   reason=reason) from exc
         self._offboard_active = False
         self._phase = FlightPhase.LANDING
-        await link.wait_for(lambda: link.landed_state == 1 and not link.armed(),
-                            max(0.0, deadline - loop.time()), "landed and disarmed", "land")
+        await link.wait_landed_disarmed(max(0.0, deadline - loop.time()))
         self._phase = FlightPhase.LANDED
 
     async def close(self) -> None:
@@ -230,12 +222,6 @@ class MavsdkVehicle:
         except TimeoutError:
             raise VehicleTimeout(f"{call}: MAVSDK got no answer from {self.url} within "
                                  f"{limit:.1f} s", call=call) from None
-
-    def _require_flying(self, call: str) -> None:
-        self.link.require_link(call)
-        if self._phase not in (FlightPhase.FLYING, FlightPhase.HOLDING):
-            raise VehicleRejected(f"cannot {call} while {self._phase.value}", call=call,
-                                  reason=self._phase.value)
 
 
 def from_config(url: str, settings: Mapping[str, Any] | None = None) -> MavsdkVehicle:
