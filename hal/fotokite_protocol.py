@@ -223,8 +223,8 @@ def encode_telemetry(msg: Telemetry) -> bytes:
     return f"{header} {body}\r\n".encode("ascii")
 
 
-def decode_telemetry(line: bytes) -> Decoded:
-    """One line from the ground station (with or without its line end). Never raises."""
+def _line_text(line: bytes) -> str | Malformed:
+    """A line's text without its line end, or why it is no line (both directions)."""
     if len(line) > MAX_LINE_BYTES:
         return Malformed(line[:MAX_LINE_BYTES], f"line longer than {MAX_LINE_BYTES} bytes")
     try:
@@ -234,6 +234,14 @@ def decode_telemetry(line: bytes) -> Decoded:
     text = text.rstrip("\r\n")
     if "\r" in text or "\n" in text or "\x00" in text:
         return Malformed(line, "control character inside the line")
+    return text
+
+
+def decode_telemetry(line: bytes) -> Decoded:
+    """One line from the ground station (with or without its line end). Never raises."""
+    text = _line_text(line)
+    if isinstance(text, Malformed):
+        return text
     # The ground station's shell prompt has no line end, so it glues onto the next line.
     while text.startswith(SHELL_PROMPT):
         text = text[len(SHELL_PROMPT):]
@@ -328,15 +336,9 @@ def encode_command(cmd: Command) -> bytes:
 
 def decode_command(line: bytes) -> Command | Malformed:
     """What the ground station (our simulated one) reads. Never raises."""
-    if len(line) > MAX_LINE_BYTES:
-        return Malformed(line[:MAX_LINE_BYTES], f"line longer than {MAX_LINE_BYTES} bytes")
-    try:
-        text = line.decode("ascii")
-    except UnicodeDecodeError:
-        return Malformed(line, "not ASCII")
-    text = text.rstrip("\r\n")
-    if "\r" in text or "\n" in text or "\x00" in text:
-        return Malformed(line, "control character inside the line")
+    text = _line_text(line)
+    if isinstance(text, Malformed):
+        return text
     verb, _, body = text.strip().partition(" ")
     if verb not in _COMMANDS:
         return Malformed(line, f"unknown command {verb[:20]!r}")
