@@ -8,7 +8,7 @@ import asyncio
 import math
 import socket
 import time
-from collections.abc import Coroutine, Iterator
+from collections.abc import Iterator
 from typing import Any
 
 import pytest
@@ -22,6 +22,7 @@ from hal.peers.fotokite_peer import FotokitePeer, PeerConfig
 from hal.peers.model import FlightModel
 from hal.sim.scenes import LAB_STUDIO_REEL_M
 from hal.types import Health, TetherRates, TetherReading
+from tests.hal.drivers import run, until
 
 TIMEOUT_S = 0.5
 MARGIN_S = 0.4
@@ -39,31 +40,8 @@ def peer() -> Iterator[FotokitePeer]:
         p.stop()
 
 
-def run(v: FotokiteVehicle, coro: Coroutine[Any, Any, Any], timeout_s: float = 30.0) -> Any:
-    async def bounded() -> Any:
-        try:
-            async with asyncio.timeout(timeout_s):
-                return await coro
-        finally:
-            await v.close()
-
-    return asyncio.run(bounded())
-
-
 def vehicle(peer: FotokitePeer, **kw: Any) -> FotokiteVehicle:
     return FotokiteVehicle(peer.url, FotokiteSettings(**{"telemetry_timeout_s": TIMEOUT_S, **kw}))
-
-
-async def until(cond: Any, timeout_s: float, what: str) -> float:
-    t0 = time.monotonic()
-    try:
-        async with asyncio.timeout(timeout_s):
-            # polls state the peer's thread and the driver's tasks change; no one event to wait on
-            while not cond():  # noqa: ASYNC110
-                await asyncio.sleep(0.01)
-    except TimeoutError:
-        raise AssertionError(f"{what} not within {timeout_s} s") from None
-    return time.monotonic() - t0
 
 
 def lost(v: FotokiteVehicle) -> bool:

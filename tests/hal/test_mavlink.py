@@ -8,8 +8,7 @@ import asyncio
 import math
 import socket
 import time
-from collections.abc import Coroutine, Iterator
-from typing import Any
+from collections.abc import Iterator
 
 import pytest
 from hypothesis import given
@@ -34,6 +33,7 @@ from hal.peers.model import FlightModel
 from hal.sim.scenes import LAB_STUDIO_REEL_M
 from hal.types import Health, TetherSetpoint
 from planners.kinematics import tether_from_cartesian
+from tests.hal.drivers import run, until
 
 HEARTBEAT_TIMEOUT_S = 1.0
 MARGIN_S = 0.4
@@ -52,32 +52,9 @@ def peer() -> Iterator[MavlinkPeer]:
         p.stop()
 
 
-def run(v: Any, coro: Coroutine[Any, Any, Any], timeout_s: float = 30.0) -> Any:
-    async def bounded() -> Any:
-        try:
-            async with asyncio.timeout(timeout_s):
-                return await coro
-        finally:
-            await v.close()
-
-    return asyncio.run(bounded())
-
-
 def settings() -> MavlinkSettings:
     return MavlinkSettings(tether_origin_m=LAB_STUDIO_REEL_M,
                            heartbeat_timeout_s=HEARTBEAT_TIMEOUT_S)
-
-
-async def until(cond: Any, timeout_s: float, what: str) -> float:
-    t0 = time.monotonic()
-    try:
-        async with asyncio.timeout(timeout_s):
-            # polls state the peer's thread and the driver's tasks change; no one event to wait on
-            while not cond():  # noqa: ASYNC110
-                await asyncio.sleep(0.01)
-    except TimeoutError:
-        raise AssertionError(f"{what} not within {timeout_s} s") from None
-    return time.monotonic() - t0
 
 
 # ---------------------------------------------------------------- pure conventions
