@@ -55,16 +55,33 @@ planner:
   reply_wait_s: 5.0
 
 failsafe:
-  # a tether reading older than this is stale
-  stale_sensors_s: 0.5
-  # hold | land | warn, per cause
-  stale_sensors: hold
-  tether_over_length: land
-  tether_margin_m: 0.2
-  vehicle_link_lost: hold
-  ground_link_lost: hold
+  # which fault leads to which action (hold | return | land), after how long (missiond.failsafe;
+  # docs/reliability.md). A detected fault holds at once; its action follows after delay_s
+  # unless the operator overrides (cmd/override) or the fault clears. The strongest action in
+  # force wins (land > return > hold). "return" retraces the flown path, unwinding the
+  # tether, and lands above the reel; "fallback" applies when no return can be planned.
+  policy:
+    stale_after_s: 0.5          # newest tether reading older than this: stale sensors
+    stuck_after_s: 1.5          # readings unchanged this long while moving: stuck sensors
+    tether_margin_m: 0.2        # reel length above tether.max_length + this: over length
+    contact_slip_m: 0.5         # estimated tether cutting obstacles this much: contact slip
+    waypoint_timeout_s: 30      # one waypoint this long while executing: waypoint timeout
+    actions:
+      stale_sensors: {action: land, delay_s: 5}
+      stuck_sensors: {action: land, delay_s: 5}
+      vehicle_link_lost: {action: hold, delay_s: 0}
+      ground_robot_link_lost: {action: return, delay_s: 5, fallback: land}
+      tether_over_length: {action: return, delay_s: 0, fallback: land}
+      contact_slip: {action: hold, delay_s: 0}
+      low_battery: {action: return, delay_s: 0, fallback: land}
+      no_tether: {action: land, delay_s: 1}
+      emergency_land: {action: land, delay_s: 0}
+      waypoint_timeout: {action: return, delay_s: 5, fallback: hold}
+  # shorthands still read (each acts at once, and may not repeat a fault named above):
+  # stale_sensors | tether_over_length | vehicle_link_lost | ground_link_lost: hold | land |
+  # return; stale_sensors_s and tether_margin_m as policy.stale_after_s / tether_margin_m
   # the ground robot's liveliness token ({id} -> the vehicle id); its loss, after it has been
-  # seen once, is the ground_link_lost cause. "" -> not watched
+  # seen once, is the ground_robot_link_lost fault (cause ground_link_lost). "" -> not watched
   ground_token: "groundrobot/{id}/alive"
   # SIGTERM (systemctl stop): land then exit, or hold and exit (the journal resumes on restart)
   on_sigterm: land

@@ -92,6 +92,8 @@ def _make_sim(cfg: VehicleConfig, mission: Mission, resume_at_m: Point | None) -
                 f"{', '.join(SIM_SETTINGS)} or a hal.sim.world.SimConfig field"
             )
         overrides[key] = settings.pop(key)
+    if "faults" in overrides:
+        overrides["faults"] = _sim_faults(overrides["faults"])
     time_scale = _positive(settings.get("time_scale", 1.0), "time_scale")
     step_s = _positive(settings.get("step_s", 0.01), "step_s")
     seed = settings.get("seed", 0)
@@ -111,6 +113,36 @@ def _make_sim(cfg: VehicleConfig, mission: Mission, resume_at_m: Point | None) -
         raise ConfigError(f"vehicle.settings: {exc}") from None
     return SimVehicle(grid=mission.obstacles, config=sim_cfg, seed=seed, realtime=True,
                       time_scale=time_scale, step_s=step_s)
+
+
+def _sim_faults(value: Any) -> tuple[Any, ...]:
+    """``vehicle.settings.faults``: sensor faults of the simulated world (tests, drills), each
+    ``{kind: dropout | stale | stuck | encoder_spike, start_s, duration_s, magnitude}`` with
+    ``start_s`` on the world's clock (seconds since the daemon connected, times time_scale)."""
+    from hal.sim.world import Fault, FaultKind
+
+    kinds = ", ".join(k.value for k in FaultKind)
+    if not isinstance(value, list):
+        raise ConfigError("vehicle.settings.faults: expected a list of faults")
+    out = []
+    for i, item in enumerate(value):
+        key = f"vehicle.settings.faults[{i}]"
+        if not isinstance(item, dict) or not set(item) <= {"kind", "start_s", "duration_s",
+                                                           "magnitude"}:
+            raise ConfigError(f"{key}: expected {{kind, start_s, duration_s, magnitude}}")
+        try:
+            kind = FaultKind(item.get("kind"))
+        except ValueError:
+            raise ConfigError(f"{key}.kind: expected one of {kinds}") from None
+        nums = {}
+        for name in ("start_s", "duration_s", "magnitude"):
+            if name in item:
+                v = item[name]
+                if isinstance(v, bool) or not isinstance(v, int | float) or not v >= 0:
+                    raise ConfigError(f"{key}.{name}: expected a number >= 0, got {v!r}"[:160])
+                nums[name] = float(v)
+        out.append(Fault(kind, nums.pop("start_s", 0.0), **nums))
+    return tuple(out)
 
 
 def _positive(value: Any, key: str) -> float:

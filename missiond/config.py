@@ -16,14 +16,25 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from missiond.statemachine import FailsafeAction, FailsafeCause
+from missiond.failsafe import (
+    Action,
+    FailsafePolicy,
+    Fault,
+    FaultPolicy,
+    parse_failsafe_policy,
+)
+from missiond.statemachine import FailsafeAction
 from missiond.yamlio import Fields, load_yaml
 from planners.errors import InputError
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 ZENOH_MODES = ("peer", "client", "router")
 _ID_RE = re.compile(r"^[a-z0-9][a-z0-9_-]{0,63}$")
-_ACTIONS = tuple(a.value for a in FailsafeAction)
+# the shorthand keys of the failsafe section, each naming one fault of the policy
+_LEGACY_FAULTS = {"stale_sensors": Fault.STALE_SENSORS,
+                  "tether_over_length": Fault.TETHER_OVER_LENGTH,
+                  "vehicle_link_lost": Fault.VEHICLE_LINK_LOST,
+                  "ground_link_lost": Fault.GROUND_ROBOT_LINK_LOST}
 
 
 class ConfigError(InputError):
@@ -54,25 +65,29 @@ class ZenohConfig:
 
 @dataclass(frozen=True, slots=True)
 class FailsafeConfig:
-    stale_sensors_s: float = 0.5
-    stale_sensors: FailsafeAction = FailsafeAction.HOLD
-    tether_over_length: FailsafeAction = FailsafeAction.LAND
-    tether_margin_m: float = 0.2
-    vehicle_link_lost: FailsafeAction = FailsafeAction.HOLD
-    ground_link_lost: FailsafeAction = FailsafeAction.HOLD
+    """Failsafe choices. ``policy`` (``failsafe.policy``, ``missiond.failsafe``) decides
+    which fault leads to which action after what delay; the shorthand keys
+    ``stale_sensors``, ``tether_over_length``, ``vehicle_link_lost`` and ``ground_link_lost``
+    (hold | land | return, acting at once) and ``stale_sensors_s`` / ``tether_margin_m`` are
+    already folded into it and kept here as written (None: not written)."""
+
+    policy: FailsafePolicy = field(default_factory=FailsafePolicy)
+    stale_sensors: FailsafeAction | None = None
+    tether_over_length: FailsafeAction | None = None
+    vehicle_link_lost: FailsafeAction | None = None
+    ground_link_lost: FailsafeAction | None = None
     # the ground robot's liveliness token; "{id}" is replaced by the vehicle id. Empty: not watched.
     ground_token: str = "groundrobot/{id}/alive"
     on_sigterm: FailsafeAction = FailsafeAction.LAND
     on_complete: FailsafeAction = FailsafeAction.LAND
 
-    def action_for(self, cause: FailsafeCause) -> FailsafeAction:
-        return {
-            FailsafeCause.STALE_SENSORS: self.stale_sensors,
-            FailsafeCause.TETHER_OVER_LENGTH: self.tether_over_length,
-            FailsafeCause.VEHICLE_LINK_LOST: self.vehicle_link_lost,
-            FailsafeCause.GROUND_LINK_LOST: self.ground_link_lost,
-            FailsafeCause.VEHICLE_ERROR: FailsafeAction.HOLD,
-        }[cause]
+    @property
+    def stale_sensors_s(self) -> float:
+        return self.policy.stale_after_s
+
+    @property
+    def tether_margin_m(self) -> float:
+        return self.policy.tether_margin_m
 
 
 @dataclass(frozen=True, slots=True)
@@ -187,22 +202,7 @@ def _parse(f: Fields, source: str) -> DaemonConfig:
     if seed is not None:
         seed = pl.integer("seed", minimum=0)
 
-    fs = f.sub("failsafe", {})
-    fs.reject_unknown(
-        ("stale_sensors_s", "stale_sensors", "tether_over_length", "tether_margin_m",
-         "vehicle_link_lost", "ground_link_lost", "ground_token", "on_sigterm", "on_complete")
-    )
-    failsafe = FailsafeConfig(
-        stale_sensors_s=fs.number("stale_sensors_s", 0.5, positive=True),
-        stale_sensors=_action(fs, "stale_sensors", "hold"),
-        tether_over_length=_action(fs, "tether_over_length", "land"),
-        tether_margin_m=fs.number("tether_margin_m", 0.2, nonneg=True),
-        vehicle_link_lost=_action(fs, "vehicle_link_lost", "hold"),
-        ground_link_lost=_action(fs, "ground_link_lost", "hold"),
-        ground_token=fs.string("ground_token", "groundrobot/{id}/alive"),
-        on_sigterm=_action(fs, "on_sigterm", "land", choices=("land", "hold")),
-        on_complete=_action(fs, "on_complete", "land", choices=("land", "hold")),
-    )
+    failsafe = _failsafe(f.sub("failsafe", {}), source)
     return DaemonConfig(
         id=vid,
         vehicle=vehicle,
@@ -227,10 +227,50 @@ def _rate(f: Fields, default: float) -> float:
     return rate
 
 
-def _action(
-    f: Fields, key: str, default: str, choices: tuple[str, ...] = _ACTIONS
-) -> FailsafeAction:
+def _action(f: Fields, key: str, default: str, choices: tuple[str, ...]) -> FailsafeAction:
     return FailsafeAction(f.string(key, default, choices=choices))
+
+
+def _failsafe(fs: Fields, source: str) -> FailsafeConfig:
+    fs.reject_unknown(
+        ("policy", "stale_sensors_s", *_LEGACY_FAULTS, "tether_margin_m", "ground_token",
+         "on_sigterm", "on_complete")
+    )
+    raw_policy = fs.raw("policy", {})
+    line = getattr(fs.data, "key_lines", {}).get("policy", fs.line)
+    policy = parse_failsafe_policy(raw_policy, source, f"{fs.prefix}policy.", line)
+    named = raw_policy.get("actions") if isinstance(raw_policy, dict) else None
+    named = named if isinstance(named, dict) else {}
+    legacy: dict[str, FailsafeAction | None] = {}
+    faults = dict(policy.faults)
+    for key, fault in _LEGACY_FAULTS.items():
+        if not fs.has(key):
+            legacy[key] = None
+            continue
+        act = _action(fs, key, "hold", ("hold", "land", "return"))
+        if fault.value in named:
+            raise fs.fail(key, f"also set as policy.actions.{fault.value}; set it in one place")
+        legacy[key] = act
+        # the shorthand acts at once, as it always did; the fallback of a return stays
+        faults[fault] = FaultPolicy(Action(act.value), 0.0, policy.policy(fault).fallback)
+    thresholds: dict[str, float] = {}
+    for key, name, nonneg in (("stale_sensors_s", "stale_after_s", False),
+                              ("tether_margin_m", "tether_margin_m", True)):
+        if fs.has(key):
+            if isinstance(raw_policy, dict) and name in raw_policy:
+                raise fs.fail(key, f"also set as policy.{name}; set it in one place")
+            thresholds[name] = fs.number(key, positive=not nonneg, nonneg=nonneg)
+    policy = replace(policy, faults=faults, **thresholds)
+    return FailsafeConfig(
+        policy=policy,
+        stale_sensors=legacy["stale_sensors"],
+        tether_over_length=legacy["tether_over_length"],
+        vehicle_link_lost=legacy["vehicle_link_lost"],
+        ground_link_lost=legacy["ground_link_lost"],
+        ground_token=fs.string("ground_token", "groundrobot/{id}/alive"),
+        on_sigterm=_action(fs, "on_sigterm", "land", ("land", "hold")),
+        on_complete=_action(fs, "on_complete", "land", ("land", "hold")),
+    )
 
 
 def _endpoints(f: Fields, key: str, default: tuple[str, ...]) -> tuple[str, ...]:

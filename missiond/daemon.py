@@ -43,7 +43,16 @@ from missiond import statemachine as sm
 from missiond.bus import Command, DaemonBus, error, ok
 from missiond.config import DaemonConfig
 from missiond.executor import ExecutorConfig, ExecutorCore, cross_track_m
-from missiond.failsafe import target_problem
+from missiond.failsafe import (
+    Action,
+    Decision,
+    DecisionKind,
+    FailsafeMonitor,
+    Fault,
+    Observation,
+    target_problem,
+    tether_penetration_m,
+)
 from missiond.journal import Journal, MissionRecord, PlanRecord, Progress
 from missiond.mission import (
     Mission,
@@ -60,12 +69,14 @@ from planners.errors import InputError
 from planners.grid import OccupancyGrid, inflate
 from planners.kinematics import cartesian_from_tether, static_tether_length_m
 from planners.plan import Plan, PlanResult, fmt_point
+from planners.retrace import ReturnProblem, plan_return
 
 log = logging.getLogger("missiond.daemon")
 
 Point = tuple[float, float, float]
 VehicleFactory = Callable[..., Vehicle]
-VERBS = ("status", "load", "plan", "start", "pause", "resume", "abort", "land", "goto")
+VERBS = ("status", "load", "plan", "start", "pause", "resume", "abort", "land", "goto",
+         "override")
 # verbs that may cost a planner run or move the vehicle: rate limited (missiond.ratelimit)
 _LIMITED = frozenset({"load", "plan", "goto", "start", "resume"})
 # loop is unhealthy (no WATCHDOG=1) when its last tick ended longer ago than this many periods
@@ -73,6 +84,19 @@ _HEALTHY_PERIODS = 5
 _MAX_TICK_ERRORS = 5
 _STARTUP_WAIT_S = 8.0
 _DEFAULT_WINDOW_TICKS = 1200
+# the state machine's name for each fault of the failsafe policy
+CAUSE_OF: dict[Fault, FailsafeCause] = {
+    f: FailsafeCause.GROUND_LINK_LOST if f is Fault.GROUND_ROBOT_LINK_LOST
+    else FailsafeCause(f.value) for f in Fault
+}
+FAULT_OF = {c.value: f for f, c in CAUSE_OF.items()} | {f.value: f for f in Fault}
+# rates below this (m/s, rad/s) do not count as commanded motion for stuck-sensor detection
+_MOTION_EPS = 0.02
+# a return only winds the tether in: it may use what is paid out now, plus this
+_RETURN_LENGTH_SLACK_M = 0.5
+# the estimated tether must cut obstacles this long before it counts as a contact slip
+_SLIP_PERSIST_S = 3.0
+OVERRIDE_ACTIONS = ("continue", "hold", "return", "land")
 
 
 @dataclass(slots=True)
@@ -82,6 +106,15 @@ class _PlanJob:
     stop: threading.Event
     done: asyncio.Event = field(default_factory=asyncio.Event)
     result: PlanResult | None = None
+
+
+@dataclass(slots=True)
+class _Segment:
+    """Part of the flown path: ``plan.waypoints_m[first:reached]`` were reached."""
+
+    plan: Plan
+    first: int
+    reached: int
 
 
 @dataclass(slots=True)
@@ -156,13 +189,22 @@ class Daemon:
         self._ready = asyncio.Event()
         self._stop_reason = ""
         self._holding_sent = False
-        self._conditions: dict[FailsafeCause, str] = {}
-        self._warned: set[tuple[FailsafeCause, bool]] = set()
+        self.monitor = FailsafeMonitor(cfg.failsafe.policy)
+        self._return_fault = Fault.STALE_SENSORS  # whose fallback applies if no return plan
+        self._commanding = False
         self._link_lost_at: float | None = None
         self._link_detail = "vehicle reports link lost"
         self._ground_seen = False
+        self._ground_alive = True
         self._last_reading_change = time.monotonic()
         self._last_reading_t: float | None = None
+        self._fresh_seen = False
+        self._penetrating_since: float | None = None
+        # the flown path of this flight: (plan, waypoints reached in it) per installed plan,
+        # after the part restored from the journal
+        self._flown: list[_Segment] = []
+        self._flown_prefix: list[tuple[Point, tuple[Point, ...]]] = []
+        self._flown_journaled = 0
         self._autostart_pending = cfg.autostart
         self._event_seq = 0
         self._progress = Progress()
@@ -185,7 +227,7 @@ class Daemon:
         )
         self.control_period_s = 1.0 / cfg.control_rate_hz
         self.executor_config = ExecutorConfig(control_rate_hz=max(10.0, cfg.control_rate_hz),
-                                              stale_after_s=cfg.failsafe.stale_sensors_s)
+                                              stale_after_s=cfg.failsafe.policy.stale_after_s)
 
     # ================================================================ lifecycle
 
@@ -349,6 +391,7 @@ class Daemon:
                 if self.mission_plan is not None and self.plan is not self.mission_plan:
                     self.plan, self.plan_purpose = self.mission_plan, PlanPurpose.MISSION
                     self._journal_plan(self.plan, PlanPurpose.MISSION)
+                self._flown, self._flown_prefix = [], []  # a new flight
                 self._install_core(self.plan)
                 self.following = False
                 self._run_action("take_off", self._take_off())
@@ -403,7 +446,6 @@ class Daemon:
         except LinkLost as exc:
             self._link_lost_at = time.monotonic()
             self._link_detail = f"{what}: {exc}"
-            self._condition(FailsafeCause.VEHICLE_LINK_LOST, True, self._link_detail)
         except VehicleError as exc:
             log.warning("vehicle: %s failed: %s", what, exc)
             self._publish_event({"kind": "warning", "text": f"vehicle {what} failed: {exc}"})
@@ -428,6 +470,8 @@ class Daemon:
             fallback = _pt(core.waypoints[core.index]) if core is not None else None
             fn: Callable[[], PlanResult] = partial(
                 _plan_goto, mission, kwargs, fallback, partial(self.inflated_map, mission))
+        elif purpose is PlanPurpose.RETURN:
+            fn = partial(plan_return, self._return_problem(mission), job.stop.is_set)
         else:
             fn = partial(plan_mission, mission, **kwargs)
         log.info("planning: job %d (%s) started", job.id, purpose.value)
@@ -464,6 +508,12 @@ class Daemon:
             log.warning("planning: job %d %s: %s", job.id, result.status.value, result.detail)
             self._autostart_pending = False
             self._feed(sm.PlanFailed(job.purpose, f"{result.status.value}: {result.detail}"))
+            if job.purpose is PlanPurpose.RETURN:
+                fault = self._return_fault
+                fallback = self.monitor.policy.policy(fault).fallback
+                self._feed(sm.FailsafeAct(CAUSE_OF[fault], sm.FailsafeAction(fallback.value),
+                                          f"no return plan ({result.status.value}); "
+                                          f"fallback {fallback.value}"))
 
     def _cancel_planning(self) -> None:
         job = self._plan_job
@@ -476,12 +526,12 @@ class Daemon:
         plan = self._pending_plans.pop(purpose, None)
         if plan is None:
             raise RuntimeError(f"no finished {purpose.value} plan to install")
-        start_stack = self._contacts() if purpose is PlanPurpose.GOTO else None
+        start_stack = self._contacts() if purpose is not PlanPurpose.MISSION else None
         self.plan = plan
         self.plan_purpose = purpose
         if purpose is PlanPurpose.MISSION:
             self.mission_plan = plan
-        self._install_core(plan, stack=start_stack)
+        self._install_core(plan, stack=start_stack, record=purpose is not PlanPurpose.RETURN)
         self._journal_plan(plan, purpose)
 
     def _journal_plan(self, plan: Plan, purpose: PlanPurpose) -> None:
@@ -494,7 +544,9 @@ class Daemon:
         self._journal_submit(self.journal.write_plan, rec)
 
     def _install_core(self, plan: Plan | None, *, stack: tuple[Point, ...] | None = None,
-                      index: int = 0) -> None:
+                      index: int = 0, record: bool = True) -> None:
+        """Make ``plan`` the executor's, from waypoint ``index`` with the contact ``stack``;
+        ``record``: its reached waypoints count as flown (not so for the return itself)."""
         if plan is None:
             self.core = None
             return
@@ -507,6 +559,9 @@ class Daemon:
         core = ExecutorCore(plan, self.executor_config, edges_m=edges)
         if stack is not None or index:
             core.resume_at(index, stack)
+        self._note_flown()
+        if record:
+            self._flown.append(_Segment(plan, core.index, core.index))
         self.core = core
 
     # ================================================================ journal
@@ -549,7 +604,14 @@ class Daemon:
             if purpose is PlanPurpose.MISSION:
                 self.mission_plan = plan
             stack = progress.contact_points or None
-            self._install_core(plan, stack=stack, index=progress.waypoint_index)
+            if airborne:
+                flown = self.journal.read_flown()
+                if flown is not None:
+                    self._flown_prefix = list(zip(flown.waypoints_m, flown.contact_stacks,
+                                                  strict=False))
+                    self._flown_journaled = len(self._flown_prefix)
+            self._install_core(plan, stack=stack, index=progress.waypoint_index,
+                               record=purpose is not PlanPurpose.RETURN)
         log.info("journal: restored %s mission %s at waypoint %d/%d, %d contact(s): %s",
                  progress.phase, mission.name, progress.waypoint_index, progress.waypoint_count,
                  max(0, len(progress.contact_points) - 1),
@@ -630,19 +692,26 @@ class Daemon:
         now = time.monotonic()
         if reading is not None and reading.t_s != self._last_reading_t:
             self._last_reading_t = reading.t_s
-            self._last_reading_change = now
+            if not reading.health & (Health.STALE | Health.DROPOUT):
+                self._last_reading_change = now
+                self._fresh_seen = True
         self._check_failsafes(reading, now)
         core = self.core
         if core is None:
             return
-        if self.following and self.state.phase is Phase.EXECUTING:
+        flying = self.state.phase in (Phase.EXECUTING, Phase.RETURNING)
+        if self.following and flying:
             cmd = core.update(reading, self._vehicle_clock())
             if cmd.hold:
+                self._commanding = False
                 if not self._holding_sent:
                     self._holding_sent = True
                     await self._vehicle_call("hold", vehicle.hold())
             else:
                 self._holding_sent = False
+                r = cmd.rates
+                self._commanding = max(abs(r.length_rate_m_s), abs(r.elevation_rate_rad_s),
+                                       abs(r.azimuth_rate_rad_s)) > _MOTION_EPS
                 rates_fn = getattr(vehicle, "command_rates", None)
                 if rates_fn is not None:
                     await self._vehicle_call("command_rates", rates_fn(cmd.rates))
@@ -650,8 +719,11 @@ class Daemon:
                     await self._vehicle_call("command", vehicle.command(cmd.setpoint))
             for ev in cmd.events:
                 self._executor_event(ev.kind, ev.detail, ev.waypoint_index)
-        elif reading is not None and _usable(reading):
-            core.observe(reading)
+        else:
+            self._commanding = False
+            if reading is not None and _usable(reading):
+                core.observe(reading)
+        self._note_flown()
         self._write_progress()
         self._send_status()
 
@@ -678,59 +750,139 @@ class Daemon:
     # ================================================================ failsafes
 
     def _check_failsafes(self, reading: TetherReading | None, now: float) -> None:
-        fs = self.cfg.failsafe
-        age = now - self._last_reading_change
-        stale = reading is None or age > fs.stale_sensors_s or bool(
-            reading.health & (Health.STALE | Health.DROPOUT | Health.STUCK))
-        self._condition(FailsafeCause.STALE_SENSORS, stale,
-                        f"no fresh tether reading for {age:.2f} s (limit {fs.stale_sensors_s} s)")
+        """One step of the failsafe monitor (``missiond.failsafe``) on what the daemon knows,
+        then its decisions carried out in order. Times on the monotonic clock: a reading
+        counts as fresh when its time stamp changes (whatever clock the backend stamps with)."""
         if self._link_lost_at is not None and self._last_reading_change > self._link_lost_at:
             self._link_lost_at = None  # fresh readings again after a LinkLost
-        link = self._link_lost_at is not None or (
-            reading is not None and bool(reading.health & Health.LINK_LOST))
-        self._condition(FailsafeCause.VEHICLE_LINK_LOST, link, self._link_detail)
         mission = self.mission
-        if mission is not None and reading is not None:
-            limit = mission.max_tether_length_m + fs.tether_margin_m
-            self._condition(
-                FailsafeCause.TETHER_OVER_LENGTH, reading.tether_length_m > limit,
-                f"tether {reading.tether_length_m:.2f} m > {mission.max_tether_length_m:.2f} m "
-                f"+ {fs.tether_margin_m:.2f} m margin",
-            )
-        # re-arm: a condition that started on the ground must still stop a take-off
-        for cause, detail in self._conditions.items():
-            if self.state.phase in sm.AIRBORNE and cause not in self.state.failsafe_causes:
-                self._trigger(cause, detail)
+        core = self.core
+        seen = (replace(reading, t_s=self._last_reading_change)
+                if reading is not None and self._fresh_seen else None)
+        executing = self.state.phase is Phase.EXECUTING and self.following
+        obs = Observation(
+            airborne=self.state.phase in sm.AIRBORNE,
+            reading=seen,
+            commanding_motion=self._commanding,
+            vehicle_link_ok=self._link_lost_at is None,
+            ground_robot_alive=self._ground_alive,
+            max_tether_length_m=mission.max_tether_length_m if mission else math.inf,
+            contact_disagreement_m=self._contact_disagreement_m(now),
+            executing=executing,
+            waypoint_index=core.index if core is not None else -1,
+        )
+        for d in self.monitor.update(obs, now):
+            self._decide(d)
 
-    def _condition(self, cause: FailsafeCause, active: bool, detail: str) -> None:
-        was = cause in self._conditions
-        if active and not was:
-            self._conditions[cause] = detail
-            self._trigger(cause, detail)
-        elif not active and was:
-            del self._conditions[cause]
-            self._warned -= {(cause, True), (cause, False)}
-            self._feed(sm.FailsafeCleared(cause))
+    def _contact_disagreement_m(self, now: float) -> float:
+        """How much of the estimated tether (reel -> contacts -> UAV) cuts through obstacles
+        (``tether_penetration_m``): a contact that slipped, or formed unnoticed. While the
+        tether wraps an edge the estimate lags the push of the new contact by a few tenths
+        of a second (0.52 m measured on the studio shaft), so a penetration only counts once
+        it has lasted ``_SLIP_PERSIST_S``. Zero while nothing is flown."""
+        core, mission = self.core, self.mission
+        pos = self._position_or_none()
+        if core is None or mission is None or pos is None or (
+            self.state.phase not in sm.AIRBORNE
+        ):
+            self._penetrating_since = None
+            return 0.0
+        depth = tether_penetration_m(mission.obstacles, core.stack, pos)
+        if depth <= self.monitor.policy.contact_slip_m:
+            self._penetrating_since = None
+            return 0.0
+        if self._penetrating_since is None:
+            self._penetrating_since = now
+        return depth if now - self._penetrating_since >= _SLIP_PERSIST_S else 0.0
 
-    def _trigger(self, cause: FailsafeCause, detail: str) -> None:
-        action = self.cfg.failsafe.action_for(cause)
-        airborne = self.state.phase in sm.AIRBORNE
-        if not airborne or action is sm.FailsafeAction.WARN:
-            # only a warning: once per episode (on the ground, and again once airborne)
-            if (cause, airborne) in self._warned:
-                return
-            self._warned.add((cause, airborne))
-        self._feed(sm.FailsafeTriggered(cause, action, detail))
+    def _decide(self, d: Decision) -> None:
+        """Carry out one failsafe decision through the state machine."""
+        cause = CAUSE_OF[d.fault]
+        body = d.to_dict()
+        del body["t"]  # the monitor's clock is monotonic; the event carries Unix time
+        self._publish_event({"kind": "failsafe", **body})
+        log_fn = log.info if d.kind in (DecisionKind.CLEARED, DecisionKind.WARN) else log.warning
+        log_fn("failsafe: %s %s (%s): %s", d.fault.value, d.kind.value, d.action.value, d.detail)
+        match d.kind:
+            case DecisionKind.DETECTED:
+                self._feed(sm.FailsafeTriggered(cause, sm.FailsafeAction.HOLD, d.detail))
+            case DecisionKind.ACT:
+                if d.action is Action.RETURN:
+                    self._return_fault = d.fault
+                self._feed(sm.FailsafeAct(cause, sm.FailsafeAction(d.action.value), d.detail))
+            case DecisionKind.CLEARED:
+                self._feed(sm.FailsafeCleared(cause, d.detail))
+            case DecisionKind.OVERRIDDEN:
+                self._feed(sm.FailsafeOverridden(cause, d.detail))
+            case DecisionKind.WARN:
+                self._feed(sm.FailsafeTriggered(cause, sm.FailsafeAction.WARN, d.detail))
 
     def _on_ground_link(self, alive: bool) -> None:
         key = self.cfg.ground_token_key
         if alive:
             self._ground_seen = True
+            self._ground_alive = True
             log.info("ground link: token %s present", key)
-            self._condition(FailsafeCause.GROUND_LINK_LOST, False, "")
         elif self._ground_seen:
+            self._ground_alive = False
             log.warning("ground link: token %s gone", key)
-            self._condition(FailsafeCause.GROUND_LINK_LOST, True, f"liveliness token {key} gone")
+
+    # ================================================================ flown path, return
+
+    def _note_flown(self) -> None:
+        """Advance the flown path to the executor's progress; journal it when it grew."""
+        core = self.core
+        if core is None or not self._flown or self._flown[-1].plan is not core.plan:
+            return
+        seg = self._flown[-1]
+        if core.index > seg.reached:
+            seg.reached = core.index
+        points, _ = self.flown_path()
+        if len(points) != self._flown_journaled:
+            self._flown_journaled = len(points)
+            self._journal_submit(self.journal.write_flown, self._flown_record())
+
+    def flown_path(self) -> tuple[np.ndarray, tuple[tuple[Point, ...], ...]]:
+        """The waypoints reached on this flight, in order, and their contact stacks (reel
+        first): the journaled part from before a restart, then each installed plan's."""
+        pts: list[Point] = []
+        stacks: list[tuple[Point, ...]] = []
+        items = [*self._flown_prefix]
+        for seg in self._flown:
+            for i in range(seg.first, min(seg.reached, len(seg.plan.waypoints_m))):
+                items.append((_pt(seg.plan.waypoints_m[i]),
+                              tuple(_pt(c) for c in seg.plan.contact_stacks[i])))
+        for p, st in items:
+            if pts and pts[-1] == p and stacks[-1] == st:
+                continue  # a goto plan starts where the vehicle was
+            pts.append(p)
+            stacks.append(st)
+        return np.asarray(pts, dtype=np.float64).reshape(-1, 3), tuple(stacks)
+
+    def _flown_record(self) -> PlanRecord:
+        pts, stacks = self.flown_path()
+        return PlanRecord(purpose="flown", waypoints_m=tuple(_pt(p) for p in pts),
+                          contact_stacks=stacks)
+
+    def _return_problem(self, mission: Mission) -> ReturnProblem:
+        """The tether-aware return from here (planners.retrace): the flown path backwards with
+        its outbound stacks, then down to the reel. The tether limit is what is paid out now
+        (plus slack) when that is more: a return only winds in."""
+        pts, stacks = self.flown_path()
+        reading = self._vehicle().latest()
+        paid_out = reading.tether_length_m if reading is not None and _usable(reading) else 0.0
+        return ReturnProblem(
+            obstacles=mission.obstacles,
+            tether_origin_m=mission.tether_origin_m,
+            max_tether_length_m=max(mission.max_tether_length_m,
+                                    paid_out + _RETURN_LENGTH_SLACK_M),
+            vehicle_radius_m=mission.vehicle_radius_m,
+            flown_waypoints_m=pts,
+            flown_stacks=stacks,
+            position_m=self._position(),
+            contacts_m=self._contacts(),
+            waypoint_spacing_m=mission.planner.waypoint_spacing_m,
+        )
 
     # ================================================================ telemetry, status
 
@@ -776,7 +928,8 @@ class Daemon:
             health += [m.name.lower() for m in Health
                        if m.value and m.name and (reading.health & m) == m
                        and m.name.lower() not in health]
-        health += [c.value for c in self._conditions if c.value not in health]
+        health += [CAUSE_OF[f].value for f in self.monitor.active
+                   if CAUSE_OF[f].value not in health]
         if sp is None and rd is not None:
             sp = dict(rd) if self.state.phase in sm.AIRBORNE else None
         return _finite({
@@ -937,7 +1090,7 @@ class Daemon:
             return error(f"{verb}: {exc}")
         allowed = {"status": ("loop_since_tick",), "load": ("path", "yaml"), "plan": ("wait_s",),
                    "start": (), "pause": (), "resume": (), "abort": (), "land": (),
-                   "goto": ("target", "wait_s")}[verb]
+                   "goto": ("target", "wait_s"), "override": ("fault", "action")}[verb]
         for k in args:
             if k not in allowed:
                 what = ", ".join(allowed) if allowed else "no arguments"
@@ -955,6 +1108,8 @@ class Daemon:
             return await self._cmd_plan(args)
         if verb == "goto":
             return await self._cmd_goto(args)
+        if verb == "override":
+            return self._cmd_override(args)
         events: dict[str, sm.Event] = {
             "start": sm.StartRequested(reason),
             "pause": sm.PauseRequested(reason),
@@ -1097,6 +1252,26 @@ class Daemon:
         grid = inflate(mission.obstacles, mission.vehicle_radius_m)
         self._inflated = (mission, grid)
         return grid
+
+    def _cmd_override(self, args: dict[str, Any]) -> dict[str, Any]:
+        """The operator's choice for an active fault (``FailsafeMonitor.override``):
+        ``continue`` suppresses it for this episode (during its delay the mission goes on),
+        ``hold`` / ``return`` / ``land`` carry that out now instead of the configured action."""
+        name = args.get("fault")
+        if not isinstance(name, str) or name not in FAULT_OF:
+            return error(f"override: fault: expected one of {', '.join(f.value for f in Fault)}, "
+                         f"got {_kind(name)}")
+        action = args.get("action", "continue")
+        if not isinstance(action, str) or action not in OVERRIDE_ACTIONS:
+            return error(f"override: action: expected one of {', '.join(OVERRIDE_ACTIONS)}, "
+                         f"got {_kind(action)}")
+        if self.state.phase not in sm.AIRBORNE:
+            return error(f"override: nothing to override while {self.state.phase.value}")
+        chosen = None if action == "continue" else Action(action)
+        decisions = self.monitor.override(FAULT_OF[name], time.monotonic(), chosen)
+        for d in decisions:
+            self._decide(d)
+        return ok(reason=self.state.reason, decisions=[d.to_dict() for d in decisions])
 
     def _wait_arg(self, args: dict[str, Any]) -> float:
         w = args.get("wait_s", self.cfg.plan_reply_wait_s)

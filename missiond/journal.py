@@ -7,6 +7,9 @@ same directory, fsync it, rename it over the old one, fsync the directory):
   relative to), written on load.
 * ``plan.json``: the plan being flown (waypoints and, per waypoint, the contact stack), written
   when a plan is installed.
+* ``flown.json``: the flown path (waypoints reached in the order reached, across the mission
+  and goto plans of this flight, each with its contact stack): what a tether-aware return
+  retraces; written when a waypoint is reached.
 * ``progress.json``: phase, waypoint index, the current contact stack (reel first), position
   and a sequence number, written on every change of any of them.
 
@@ -102,6 +105,7 @@ class Journal:
     MISSION = "mission.json"
     PLAN = "plan.json"
     PROGRESS = "progress.json"
+    FLOWN = "flown.json"
 
     def __init__(self, state_dir: str | os.PathLike[str]) -> None:
         self.dir = Path(state_dir)
@@ -121,6 +125,16 @@ class Journal:
             self._remove(self.PLAN)
             return
         self._write(self.PLAN, asdict(rec))
+
+    def write_flown(self, rec: PlanRecord | None) -> None:
+        """The flown path as a ``PlanRecord`` (purpose ``flown``); None removes it."""
+        if rec is None:
+            self._remove(self.FLOWN)
+            return
+        self._write(self.FLOWN, asdict(rec))
+
+    def read_flown(self) -> PlanRecord | None:
+        return self._read_plan_file(self.FLOWN)
 
     def write_progress(self, progress: Progress) -> None:
         self._write(self.PROGRESS, asdict(progress))
@@ -152,7 +166,10 @@ class Journal:
             return None
 
     def read_plan(self) -> PlanRecord | None:
-        d = self._read(self.PLAN)
+        return self._read_plan_file(self.PLAN)
+
+    def _read_plan_file(self, name: str) -> PlanRecord | None:
+        d = self._read(name)
         if d is None:
             return None
         try:
@@ -163,7 +180,7 @@ class Journal:
                 goal_indices=tuple(int(i) for i in d.get("goal_indices", ())),
             )
         except (KeyError, TypeError, ValueError) as exc:
-            log.warning("%s: malformed plan record (%s); ignored", self.dir / self.PLAN, exc)
+            log.warning("%s: malformed plan record (%s); ignored", self.dir / name, exc)
             return None
 
     def read_progress(self) -> Progress | None:

@@ -9,6 +9,13 @@ Phases::
                                                   |            |
                                   (any airborne phase) -> aborting -> landed
                                   (any airborne phase) -> failsafe -> landing | executing
+                                                              failsafe -> returning -> landing
+
+Failsafe actions (``FailsafeAct``; the strongest in force wins, land > return > hold): hold
+enters ``failsafe``; land enters ``landing``; return holds in ``failsafe`` while the
+tether-aware return is planned (``PlanPurpose.RETURN``), then flies it in ``returning`` and
+lands when it completes. A return that cannot be planned leaves the vehicle holding with a
+warning; the daemon then carries out the fault's fallback action.
 
 Every phase change comes with an ``Announce`` effect carrying its reason; an illegal event
 yields the unchanged state and a single ``Reject`` effect whose text says why. Events that are
@@ -36,10 +43,12 @@ class Phase(enum.Enum):
     LANDED = "landed"
     ABORTING = "aborting"
     FAILSAFE = "failsafe"
+    RETURNING = "returning"  # flying the tether-aware return plan; lands at its end
 
 
 AIRBORNE = frozenset(
-    {Phase.TAKING_OFF, Phase.EXECUTING, Phase.PAUSED, Phase.LANDING, Phase.ABORTING, Phase.FAILSAFE}
+    {Phase.TAKING_OFF, Phase.EXECUTING, Phase.PAUSED, Phase.LANDING, Phase.ABORTING, Phase.FAILSAFE,
+     Phase.RETURNING}
 )
 ON_GROUND = frozenset({Phase.IDLE, Phase.LOADED, Phase.PLANNED, Phase.LANDED})
 
@@ -50,17 +59,25 @@ class FailsafeCause(enum.Enum):
     VEHICLE_LINK_LOST = "vehicle_link_lost"
     GROUND_LINK_LOST = "ground_link_lost"
     VEHICLE_ERROR = "vehicle_error"
+    STUCK_SENSORS = "stuck_sensors"
+    CONTACT_SLIP = "contact_slip"
+    LOW_BATTERY = "low_battery"
+    NO_TETHER = "no_tether"
+    EMERGENCY_LAND = "emergency_land"
+    WAYPOINT_TIMEOUT = "waypoint_timeout"
 
 
 class FailsafeAction(enum.Enum):
     HOLD = "hold"
     LAND = "land"
     WARN = "warn"  # report only, keep flying
+    RETURN = "return"  # tether-aware: retrace the flown path, then land above the reel
 
 
 class PlanPurpose(enum.Enum):
     MISSION = "mission"  # the loaded mission's goals, from its start
     GOTO = "goto"        # a new target from the current position and contact stack
+    RETURN = "return"    # the tether-aware return from the current position (a failsafe)
 
 
 @dataclass(frozen=True, slots=True)
@@ -167,6 +184,25 @@ class FailsafeCleared:
 
 
 @dataclass(frozen=True, slots=True)
+class FailsafeAct:
+    """Carry out ``action`` for ``cause`` now (the failsafe delay is over, or the operator
+    chose it); the cause is recorded if it was not. Weaker than what is in force: noted only."""
+
+    cause: FailsafeCause
+    action: FailsafeAction
+    detail: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class FailsafeOverridden:
+    """The operator suppressed ``cause`` for this episode: it no longer blocks ``resume``; in
+    ``failsafe`` with no other cause the mission continues at once."""
+
+    cause: FailsafeCause
+    detail: str = ""
+
+
+@dataclass(frozen=True, slots=True)
 class Restored:
     """Start-up from a journal written by an earlier run of the daemon.
 
@@ -182,7 +218,8 @@ class Restored:
 Event = (
     MissionLoaded | PlanRequested | PlanSucceeded | PlanFailed | StartRequested | TakeOffDone
     | PauseRequested | ResumeRequested | GotoRequested | MissionComplete | LandRequested
-    | AbortRequested | Landed | VehicleFailed | FailsafeTriggered | FailsafeCleared | Restored
+    | AbortRequested | Landed | VehicleFailed | FailsafeTriggered | FailsafeCleared | FailsafeAct
+    | FailsafeOverridden | Restored
 )
 
 # ----------------------------------------------------------------------------- effects
@@ -264,6 +301,7 @@ Effect = (
 Step = tuple[MissionState, tuple[Effect, ...]]
 
 _FLYING = frozenset({Phase.TAKING_OFF, Phase.EXECUTING, Phase.PAUSED})
+_ACTION_RANK = {FailsafeAction.HOLD: 0, FailsafeAction.RETURN: 1, FailsafeAction.LAND: 2}
 
 
 # -------------------------------------------------------------------------------- step
@@ -297,6 +335,9 @@ def step(state: MissionState, event: Event) -> Step:  # noqa: C901 - one table, 
             if purpose is PlanPurpose.MISSION:
                 new = replace(new, has_plan=True)
                 return _go(new, Phase.PLANNED, _join("plan ready", detail), (InstallPlan(purpose),))
+            if purpose is PlanPurpose.RETURN:
+                return _go(new, Phase.RETURNING, _join("return plan ready", detail)
+                           + "; retracing the flown path", (InstallPlan(purpose), FollowPlan()))
             # goto: installed and followed at once (the hold during replanning ends here)
             effects: tuple[Effect, ...] = (InstallPlan(purpose), FollowPlan())
             return _go(new, Phase.EXECUTING, _join("goto plan ready", detail), effects)
@@ -307,6 +348,8 @@ def step(state: MissionState, event: Event) -> Step:  # noqa: C901 - one table, 
             new = replace(state, planning=None)
             if purpose is PlanPurpose.GOTO:
                 return new, (Warn(f"goto planning failed, holding: {detail}"),)
+            if purpose is PlanPurpose.RETURN:
+                return new, (Warn(f"return planning failed, holding: {detail}"),)
             return new, (Warn(f"planning failed: {detail}"),)
 
         case StartRequested(reason=reason):
@@ -325,6 +368,8 @@ def step(state: MissionState, event: Event) -> Step:  # noqa: C901 - one table, 
             return _go(state, Phase.EXECUTING, reason, (FollowPlan(),))
 
         case PauseRequested(reason=reason):
+            if p is Phase.RETURNING:
+                return _reject(state, "cannot pause while returning; land or abort stop it")
             if p is Phase.PAUSED:
                 return _reject(state, "already paused")
             if p is not Phase.EXECUTING:
@@ -356,6 +401,9 @@ def step(state: MissionState, event: Event) -> Step:  # noqa: C901 - one table, 
             return _go(new, Phase.PAUSED, f"{reason}: replanning to {_fmt(target)}", effects)
 
         case MissionComplete(then_land=then_land, reason=reason):
+            if p is Phase.RETURNING:
+                return _go(state, Phase.LANDING, "return complete: above the reel; landing",
+                           (Land(),))
             if p is not Phase.EXECUTING:
                 return state, ()
             if then_land:
@@ -384,7 +432,9 @@ def step(state: MissionState, event: Event) -> Step:  # noqa: C901 - one table, 
         case Landed(reason=reason):
             if p not in AIRBORNE:
                 return state, ()
-            new = replace(state, planning=None)
+            # the causes belong to the flight: on the ground a condition still present is a
+            # warning again, and re-triggers once airborne
+            new = replace(state, planning=None, failsafe_causes=frozenset())
             cancel = (CancelPlanning(),) if state.planning else ()
             return _go(new, Phase.LANDED, reason, cancel)
 
@@ -402,20 +452,35 @@ def step(state: MissionState, event: Event) -> Step:  # noqa: C901 - one table, 
             if action is FailsafeAction.WARN or p not in AIRBORNE:
                 return state, (Warn(f"failsafe condition ({action.value}): {text}"),)
             causes = state.failsafe_causes | {cause}
-            new = replace(state, failsafe_causes=causes)
-            if p in (Phase.LANDING, Phase.ABORTING):
-                return new, (Warn(f"failsafe condition while {p.value}: {text}"),)
+            return _act(replace(state, failsafe_causes=causes), action, text)
+
+        case FailsafeAct(cause=cause, action=action, detail=detail):
+            text = _join(cause.value, detail)
+            if p not in AIRBORNE or action is FailsafeAction.WARN:
+                return state, (Warn(f"failsafe condition ({action.value}): {text}"),)
+            causes = state.failsafe_causes | {cause}
+            return _act(replace(state, failsafe_causes=causes), action, text)
+
+        case FailsafeOverridden(cause=cause, detail=detail):
+            if cause not in state.failsafe_causes:
+                return state, ()
+            new = replace(state, failsafe_causes=state.failsafe_causes - {cause})
+            text = f"operator override: {_join(cause.value, detail)}"
+            if p is not Phase.FAILSAFE or new.failsafe_causes:
+                more = (f"; still active: {', '.join(sorted(c.value for c in new.failsafe_causes))}"
+                        if new.failsafe_causes else "")
+                return new, (Info(f"{text}{more}"),)
             cancel = (CancelPlanning(),) if state.planning else ()
             new = replace(new, planning=None)
-            if action is FailsafeAction.LAND:
-                return _go(new, Phase.LANDING, f"failsafe {text}; landing", (*cancel, Land()))
-            return _go(new, Phase.FAILSAFE, f"failsafe {text}; holding", (*cancel, Hold()))
+            return _go(new, Phase.EXECUTING, f"{text}; continuing", (*cancel, FollowPlan()))
 
         case FailsafeCleared(cause=cause, detail=detail):
             if cause not in state.failsafe_causes:
                 return state, ()
             new = replace(state, failsafe_causes=state.failsafe_causes - {cause})
             more = "; resume on command" if p is Phase.FAILSAFE and not new.failsafe_causes else ""
+            if p is Phase.RETURNING:
+                more = "; the return continues"
             return new, (Info(f"failsafe cleared: {_join(cause.value, detail)}{more}"),)
 
         case Restored(phase=was, has_mission=has_mission, has_plan=has_plan, reason=reason):
@@ -431,6 +496,41 @@ def step(state: MissionState, event: Event) -> Step:  # noqa: C901 - one table, 
             return base, ()
 
     raise TypeError(f"step: not a mission event: {event!r}")
+
+
+def in_force(state: MissionState) -> FailsafeAction | None:
+    """The failsafe action the phase carries out (None: none), for strongest-wins."""
+    p = state.phase
+    if p in (Phase.LANDING, Phase.ABORTING):
+        return FailsafeAction.LAND
+    if p is Phase.RETURNING or (p is Phase.FAILSAFE and state.planning is PlanPurpose.RETURN):
+        return FailsafeAction.RETURN
+    if p is Phase.FAILSAFE:
+        return FailsafeAction.HOLD
+    return None
+
+
+def _act(state: MissionState, action: FailsafeAction, text: str) -> Step:
+    """Carry out a failsafe action (airborne, causes already updated), strongest wins."""
+    p = state.phase
+    current = in_force(state)
+    if current is not None and _ACTION_RANK[action] <= _ACTION_RANK[current]:
+        what = "landing" if current is FailsafeAction.LAND else f"{current.value} in force"
+        if p is Phase.ABORTING:
+            what = "aborting"
+        return state, (Warn(f"failsafe condition while {p.value}: {text} ({what})"),)
+    cancel: tuple[Effect, ...] = (CancelPlanning(),) if state.planning else ()
+    new = replace(state, planning=None)
+    if action is FailsafeAction.LAND:
+        return _go(new, Phase.LANDING, f"failsafe {text}; landing", (*cancel, Land()))
+    if action is FailsafeAction.RETURN:
+        new = replace(new, planning=PlanPurpose.RETURN)
+        effects = (*cancel, Hold(), StartPlanning(PlanPurpose.RETURN))
+        reason = f"failsafe {text}; holding, planning the tether-aware return"
+        if p is Phase.FAILSAFE:
+            return replace(new, reason=reason), (*effects, Info(reason))
+        return _go(new, Phase.FAILSAFE, reason, effects)
+    return _go(new, Phase.FAILSAFE, f"failsafe {text}; holding", (*cancel, Hold()))
 
 
 def _go(state: MissionState, to: Phase, reason: str, effects: tuple[Effect, ...]) -> Step:
@@ -451,7 +551,8 @@ def _fmt(p: tuple[float, float, float]) -> str:
 
 
 __all__ = [
-    "AIRBORNE", "ON_GROUND", "Announce", "CancelPlanning", "Effect", "Event", "FailsafeAction",
+    "AIRBORNE", "ON_GROUND", "Announce", "CancelPlanning", "Effect", "Event", "FailsafeAct",
+    "FailsafeAction", "FailsafeOverridden", "in_force",
     "Info", "FailsafeCause", "FollowPlan", "Hold", "InstallPlan", "Land", "MissionState", "Phase",
     "PlanPurpose", "Reject", "StartPlanning", "Step", "TakeOff", "Warn", "step",
 ]

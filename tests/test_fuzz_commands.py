@@ -19,10 +19,13 @@ from hypothesis import HealthCheck, given, note, settings
 from hypothesis import strategies as st
 
 from missiond.bus import cmd_key
-from missiond.daemon import VERBS
+from missiond.daemon import FAULT_OF, OVERRIDE_ACTIONS, VERBS
+
+FAULT_NAMES = set(FAULT_OF)
 
 ARGS = {"status": (), "load": ("path", "yaml"), "plan": ("wait_s",), "start": (), "pause": (),
-        "resume": (), "abort": (), "land": (), "goto": ("target", "wait_s")}
+        "resume": (), "abort": (), "land": (), "goto": ("target", "wait_s"),
+        "override": ("fault", "action")}
 REPLY_TIMEOUT_S = 10.0
 
 JSON_SCALARS = st.one_of(
@@ -79,6 +82,16 @@ def bad_payload(verb: str) -> st.SearchStrategy[tuple[bytes, str]]:
                                     "wait_s")),
             st.tuples(st.floats(-1e6, -0.01), st.floats(-1e6, 1e6), st.floats(-1e6, 1e6)).map(
                 lambda p: (json.dumps({"target": list(p)}).encode(), "target")),
+        ]
+    if verb == "override":
+        options += [
+            JSON_VALUES.filter(lambda v: not (isinstance(v, str) and v in FAULT_NAMES)).map(
+                lambda v: (json.dumps({"fault": v}).encode(), "override: fault")),
+            JSON_VALUES.filter(lambda v: not (isinstance(v, str) and v in OVERRIDE_ACTIONS)).map(
+                lambda v: (json.dumps({"fault": "stale_sensors", "action": v}).encode(),
+                           "override: action")),
+            # well formed, but on the ground there is nothing to override
+            st.just((json.dumps({"fault": "stale_sensors"}).encode(), "nothing to override")),
         ]
     if verb == "plan":
         options.append(BAD_WAIT.map(lambda w: (json.dumps({"wait_s": w}).encode(), "wait_s")))

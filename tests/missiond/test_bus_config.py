@@ -3,6 +3,7 @@ and errors that name file:line: field."""
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
@@ -83,3 +84,31 @@ def test_failsafe_actions_and_zenoh_session_config() -> None:
     assert z.get_json("scouting/multicast/enabled") == "false"
     assert z.get_json("transport/link/tx/lease") == "1500"
     assert '"tcp/127.0.0.1:7447"' in z.get_json("listen/endpoints")
+
+
+def test_failsafe_policy_section_and_shorthands_fold_into_one_policy() -> None:
+    from missiond.config import ConfigError, DaemonConfig
+    from missiond.failsafe import Action, Fault
+
+    cfg = parse_config("failsafe:\n  policy:\n    stale_after_s: 0.3\n    actions:\n"
+                       "      low_battery: {action: land, delay_s: 2}\n"
+                       "  ground_link_lost: land\n", "m.yaml")
+    pol = cfg.failsafe.policy
+    assert pol.stale_after_s == 0.3 and cfg.failsafe.stale_sensors_s == 0.3
+    assert pol.policy(Fault.LOW_BATTERY).action is Action.LAND
+    assert pol.policy(Fault.LOW_BATTERY).delay_s == 2.0
+    # the shorthand acts at once, keeping the return's fallback
+    assert pol.policy(Fault.GROUND_ROBOT_LINK_LOST).action is Action.LAND
+    assert pol.policy(Fault.GROUND_ROBOT_LINK_LOST).delay_s == 0.0
+    assert DaemonConfig().failsafe.policy.policy(Fault.GROUND_ROBOT_LINK_LOST).action is (
+        Action.RETURN)
+    for text, words in (
+        ("failsafe:\n  policy: {actions: {ground_robot_link_lost: hold}}\n"
+         "  ground_link_lost: land\n", "m.yaml:3: failsafe.ground_link_lost: also set as "
+         "policy.actions.ground_robot_link_lost"),
+        ("failsafe:\n  policy:\n    actions: {low_battery: fly}\n",
+         "m.yaml:3: failsafe.policy.actions.low_battery: unknown value 'fly'"),
+        ("failsafe:\n  stale_sensors: warn\n", "failsafe.stale_sensors: unknown value 'warn'"),
+    ):
+        with pytest.raises(ConfigError, match=re.escape(words)):
+            parse_config(text, "m.yaml")

@@ -262,3 +262,111 @@ def test_any_event_sequence_makes_only_allowed_transitions_each_announced(
         if new.phase in (Phase.EXECUTING,):
             assert new.has_plan
         s = new
+
+
+# ------------------------------------------------------------------ failsafe actions, return
+
+RETURN_PLANNING = replace(FAILSAFE, planning=PlanPurpose.RETURN)
+RETURNING = replace(PLANNED, phase=Phase.RETURNING,
+                    failsafe_causes=frozenset({FC.GROUND_LINK_LOST}))
+
+# (state, event, expected phase, expected planning, expected effect types in order)
+ACTIONS = [
+    (EXECUTING, sm.FailsafeAct(FC.LOW_BATTERY, FA.RETURN), Phase.FAILSAFE, PlanPurpose.RETURN,
+     [sm.Announce, sm.Hold, sm.StartPlanning]),
+    (FAILSAFE, sm.FailsafeAct(FC.STALE_SENSORS, FA.RETURN), Phase.FAILSAFE, PlanPurpose.RETURN,
+     [sm.Hold, sm.StartPlanning, sm.Info]),
+    (REPLANNING, sm.FailsafeAct(FC.GROUND_LINK_LOST, FA.RETURN), Phase.FAILSAFE,
+     PlanPurpose.RETURN, [sm.Announce, sm.CancelPlanning, sm.Hold, sm.StartPlanning]),
+    (FAILSAFE, sm.FailsafeAct(FC.STALE_SENSORS, FA.LAND), Phase.LANDING, None,
+     [sm.Announce, sm.Land]),
+    (RETURN_PLANNING, sm.FailsafeAct(FC.EMERGENCY_LAND, FA.LAND), Phase.LANDING, None,
+     [sm.Announce, sm.CancelPlanning, sm.Land]),
+    (RETURNING, sm.FailsafeAct(FC.NO_TETHER, FA.LAND), Phase.LANDING, None,
+     [sm.Announce, sm.Land]),
+    # weaker than what is in force: noted, nothing changes
+    (RETURNING, sm.FailsafeAct(FC.CONTACT_SLIP, FA.HOLD), Phase.RETURNING, None, [sm.Warn]),
+    (RETURNING, sm.FailsafeTriggered(FC.STALE_SENSORS, FA.HOLD), Phase.RETURNING, None,
+     [sm.Warn]),
+    (RETURN_PLANNING, sm.FailsafeAct(FC.LOW_BATTERY, FA.RETURN), Phase.FAILSAFE,
+     PlanPurpose.RETURN, [sm.Warn]),
+    (LANDING, sm.FailsafeAct(FC.LOW_BATTERY, FA.RETURN), Phase.LANDING, None, [sm.Warn]),
+    (PLANNED, sm.FailsafeAct(FC.LOW_BATTERY, FA.RETURN), Phase.PLANNED, None, [sm.Warn]),
+    # the return plan: flown in returning, landing at its end
+    (RETURN_PLANNING, sm.PlanSucceeded(PlanPurpose.RETURN), Phase.RETURNING, None,
+     [sm.Announce, sm.InstallPlan, sm.FollowPlan]),
+    (RETURN_PLANNING, sm.PlanFailed(PlanPurpose.RETURN, "contact slip"), Phase.FAILSAFE, None,
+     [sm.Warn]),
+    (RETURNING, sm.MissionComplete(then_land=False), Phase.LANDING, None,
+     [sm.Announce, sm.Land]),
+    (RETURNING, sm.LandRequested(), Phase.LANDING, None, [sm.Announce, sm.Land]),
+    (RETURNING, sm.Landed(), Phase.LANDED, None, [sm.Announce]),
+    (RETURNING, sm.FailsafeCleared(FC.GROUND_LINK_LOST), Phase.RETURNING, None, [sm.Info]),
+    # operator override: suppressing the last cause continues the mission at once
+    (FAILSAFE, sm.FailsafeOverridden(FC.STALE_SENSORS), Phase.EXECUTING, None,
+     [sm.Announce, sm.FollowPlan]),
+    (RETURN_PLANNING, sm.FailsafeOverridden(FC.STALE_SENSORS), Phase.EXECUTING, None,
+     [sm.Announce, sm.CancelPlanning, sm.FollowPlan]),
+    (replace(FAILSAFE, failsafe_causes=frozenset({FC.STALE_SENSORS, FC.LOW_BATTERY})),
+     sm.FailsafeOverridden(FC.STALE_SENSORS), Phase.FAILSAFE, None, [sm.Info]),
+    (RETURNING, sm.FailsafeOverridden(FC.GROUND_LINK_LOST), Phase.RETURNING, None, [sm.Info]),
+    (FAILSAFE, sm.FailsafeOverridden(FC.LOW_BATTERY), Phase.FAILSAFE, None, []),
+]
+
+
+@pytest.mark.parametrize(("state", "event", "phase", "planning", "effects"), ACTIONS)
+def test_failsafe_actions_take_the_strongest_and_a_return_ends_in_a_landing(
+    state: MissionState, event: sm.Event, phase: Phase, planning: PlanPurpose | None,
+    effects: list[type],
+) -> None:
+    new, out = sm.step(state, event)
+    assert new.phase is phase and new.planning is planning
+    assert kinds(out) == effects
+    if isinstance(event, sm.FailsafeAct) and state.phase in sm.AIRBORNE:
+        assert event.cause in new.failsafe_causes
+
+
+@pytest.mark.parametrize(("event", "words"), [
+    (sm.PauseRequested(), "cannot pause while returning"),
+    (sm.ResumeRequested(), "cannot resume while returning"),
+    (sm.GotoRequested(TARGET), "cannot goto while returning"),
+    (sm.StartRequested(), "already flying"),
+])
+def test_commands_that_would_leave_the_return_are_refused(event: sm.Event, words: str) -> None:
+    new, out = sm.step(RETURNING, event)
+    assert new == RETURNING and kinds(out) == [sm.Reject]
+    assert words in out[0].reason  # type: ignore[union-attr]
+
+
+def test_landing_clears_the_causes_of_the_flight() -> None:
+    new, _ = sm.step(FAILSAFE, sm.Landed())
+    assert new.phase is Phase.LANDED and not new.failsafe_causes
+
+
+RETURN_EVENTS = st.sampled_from([
+    sm.FailsafeAct(FC.LOW_BATTERY, FA.RETURN), sm.FailsafeAct(FC.STALE_SENSORS, FA.LAND),
+    sm.FailsafeAct(FC.CONTACT_SLIP, FA.HOLD), sm.PlanSucceeded(PlanPurpose.RETURN),
+    sm.PlanFailed(PlanPurpose.RETURN, "x"), sm.FailsafeOverridden(FC.LOW_BATTERY),
+    sm.FailsafeCleared(FC.LOW_BATTERY), sm.FailsafeTriggered(FC.GROUND_LINK_LOST, FA.RETURN),
+])
+RETURN_ALLOWED = ALLOWED | {
+    ("failsafe", "returning"), ("returning", "landing"), ("returning", "landed"),
+    ("returning", "aborting"), ("returning", "failsafe"),
+}
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.one_of(EVENTS, RETURN_EVENTS), max_size=40))
+def test_event_sequences_with_returns_make_only_allowed_transitions(
+    events: list[sm.Event],
+) -> None:
+    s = IDLE
+    for ev in events:
+        new, out = sm.step(s, ev)
+        for a in (e for e in out if isinstance(e, sm.Announce)):
+            assert (a.from_phase.value, a.to_phase.value) in RETURN_ALLOWED
+        if new.phase is Phase.RETURNING:
+            assert s.phase in (Phase.FAILSAFE, Phase.RETURNING)
+        if sm.StartPlanning(PlanPurpose.RETURN) in out:
+            assert new.phase is Phase.FAILSAFE and new.planning is PlanPurpose.RETURN
+        s = new
