@@ -206,6 +206,10 @@ failsafe:
         assert time.monotonic() - t0 < DROPOUT_AT_S / 2 - 1.0, "flying only after the dropout"
         detected = events.wait(failsafe_event("stale_sensors", "detected"), t0, 30.0)
         held = events.wait(to_phase("failsafe"), t0, 1.0)
+        # the operator may override only what is active
+        r = c.cmd("override", {"fault": "low_battery", "action": "continue"})
+        assert not r["ok"] and "'low_battery' is not active (active: stale_sensors)" in (
+            r["error"]), r
         acted = events.wait(failsafe_event("stale_sensors", "act"), detected, 5.0)
         landing = events.wait(to_phase("landing"), detected, 5.0)
         landed = events.wait(to_phase("landed"), landing, 60.0)
