@@ -38,7 +38,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from planners.grid import BoolArray, FloatArray
+from planners.grid import BoolArray, FloatArray, IntArray
 from planners.raycast import _PLANE_EPS, _inside_solid, _walk_hits
 
 # segment-parameter gap below which two events are the same
@@ -363,6 +363,27 @@ def _square_meets_triangle(
     return True
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _k_intervals(
+    ax: int, lo: IntArray, hi: IntArray, n2: int,
+    a: FloatArray, b: FloatArray, c: FloatArray, eps: float,
+) -> tuple[IntArray, IntArray]:
+    """For each column u in [lo[ax], hi[ax]) of axis ``ax`` (0: x, 1: y), the k interval
+    [k_lo, k_hi] whose squares of the (ax, z) projection meet the projected triangle
+    (k_lo = n2, k_hi = -1 when none)."""
+    k_lo = np.full(hi[ax] - lo[ax], n2, dtype=np.int64)
+    k_hi = np.full(hi[ax] - lo[ax], -1, dtype=np.int64)
+    for u in range(lo[ax], hi[ax]):
+        for k in range(lo[2], hi[2]):
+            if _square_meets_triangle(
+                u, k, u + 1, k + 1, a[ax], a[2], b[ax], b[2], c[ax], c[2], eps
+            ):
+                uu = u - lo[ax]
+                k_lo[uu] = min(k_lo[uu], k)
+                k_hi[uu] = max(k_hi[uu], k)
+    return k_lo, k_hi
+
+
 @numba.njit(cache=True, nogil=True)
 def is_obstacle_confined(occ: BoolArray, a: FloatArray, b: FloatArray, c: FloatArray) -> bool:
     """The paper's ObstacleConfined(a, b, c) over occupied voxels (see module docstring).
@@ -385,26 +406,8 @@ def is_obstacle_confined(occ: BoolArray, a: FloatArray, b: FloatArray, c: FloatA
         if hi[ax] <= lo[ax]:
             return False
     # per-column k ranges from the yz and xz projections (convex: each is one interval)
-    kz_lo_j = np.full(hi[1] - lo[1], n2, dtype=np.int64)
-    kz_hi_j = np.full(hi[1] - lo[1], -1, dtype=np.int64)
-    for j in range(lo[1], hi[1]):
-        for k in range(lo[2], hi[2]):
-            if _square_meets_triangle(
-                j, k, j + 1, k + 1, a[1], a[2], b[1], b[2], c[1], c[2], eps
-            ):
-                jj = j - lo[1]
-                kz_lo_j[jj] = min(kz_lo_j[jj], k)
-                kz_hi_j[jj] = max(kz_hi_j[jj], k)
-    kz_lo_i = np.full(hi[0] - lo[0], n2, dtype=np.int64)
-    kz_hi_i = np.full(hi[0] - lo[0], -1, dtype=np.int64)
-    for i in range(lo[0], hi[0]):
-        for k in range(lo[2], hi[2]):
-            if _square_meets_triangle(
-                i, k, i + 1, k + 1, a[0], a[2], b[0], b[2], c[0], c[2], eps
-            ):
-                ii = i - lo[0]
-                kz_lo_i[ii] = min(kz_lo_i[ii], k)
-                kz_hi_i[ii] = max(kz_hi_i[ii], k)
+    kz_lo_j, kz_hi_j = _k_intervals(1, lo, hi, n2, a, b, c, eps)
+    kz_lo_i, kz_hi_i = _k_intervals(0, lo, hi, n2, a, b, c, eps)
     for i in range(lo[0], hi[0]):
         ii = i - lo[0]
         if kz_hi_i[ii] < 0:
