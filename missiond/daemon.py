@@ -392,6 +392,7 @@ class Daemon:
                     self.plan, self.plan_purpose = self.mission_plan, PlanPurpose.MISSION
                     self._journal_plan(self.plan, PlanPurpose.MISSION)
                 self._flown, self._flown_prefix = [], []  # a new flight
+                self._flown_journaled = -1  # journal the empty path at the first tick
                 self._install_core(self.plan)
                 self.following = False
                 self._run_action("take_off", self._take_off())
@@ -835,12 +836,13 @@ class Daemon:
         if core is None or not self._flown or self._flown[-1].plan is not core.plan:
             return
         seg = self._flown[-1]
-        if core.index > seg.reached:
-            seg.reached = core.index
-        points, _ = self.flown_path()
-        if len(points) != self._flown_journaled:
-            self._flown_journaled = len(points)
-            self._journal_submit(self.journal.write_flown, self._flown_record())
+        if core.index <= seg.reached and self._flown_journaled >= 0:
+            return  # nothing new reached: the common case, every tick
+        seg.reached = max(seg.reached, core.index)
+        rec = self._flown_record()
+        if len(rec.waypoints_m) != self._flown_journaled:
+            self._flown_journaled = len(rec.waypoints_m)
+            self._journal_submit(self.journal.write_flown, rec)
 
     def flown_path(self) -> tuple[np.ndarray, tuple[tuple[Point, ...], ...]]:
         """The waypoints reached on this flight, in order, and their contact stacks (reel
