@@ -71,6 +71,7 @@ STATE_STYLE = {
     "executing": "bold green",
     "paused": "bold yellow",
     "landing": "bold magenta",
+    "returning": "bold magenta",
     "landed": "white",
     "aborting": "bold red",
     "failsafe": "bold white on red",
