@@ -34,13 +34,11 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--samples: must be >= 10, got {args.samples}")
     t0 = time.perf_counter()
     mission = load_mission(args.mission)
-    result = plan_mission(
-        mission, planner=args.planner, seed=args.seed, samples=args.samples,
-        relaxation=args.relaxation,
-    )
-    problem = mission.problem(
-        planner=args.planner, seed=args.seed, samples=args.samples, relaxation=args.relaxation
-    )
+    # one set of overrides for the planning and for the metadata's problem, so they cannot drift
+    overrides = {"planner": args.planner, "seed": args.seed, "samples": args.samples,
+                 "relaxation": args.relaxation}
+    result = plan_mission(mission, **overrides)
+    problem = mission.problem(**overrides)
     wall = time.perf_counter() - t0
     if not result.ok or result.plan is None:
         raise InputError(f"{args.mission}: planning failed: {result.status.value}: {result.detail}")
