@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
+    from missiond.mission import Mission
     from planners.plan import Plan
 
 PAPER_TABLE_I_M = {1: 0.5565, 2: 0.9623, 3: 1.0942}
@@ -84,10 +85,10 @@ def _lab_dir(arg: str | None) -> Path:
         "waypoints")
 
 
-def _project_plan(ts: TrialSet, seed: int, attempts: int) -> tuple[Plan | None, int, str]:
-    from missiond.mission import data_dir, load_mission, plan_mission
+def _project_plan(ts: TrialSet, mission: Mission, seed: int,
+                  attempts: int) -> tuple[Plan | None, int, str]:
+    from missiond.mission import plan_mission
 
-    mission = load_mission(data_dir() / ts.mission)
     detail = ""
     for k in range(attempts):
         planner_seed = seed + 1000 * k
@@ -143,7 +144,7 @@ def run(args: argparse.Namespace) -> int:
                 plan: Plan | None = lab_plans[ts.number]
                 planner_seed, why = -1, ""
             else:
-                plan, planner_seed, why = _project_plan(ts, seed, args.attempts)
+                plan, planner_seed, why = _project_plan(ts, mission, seed, args.attempts)
             row: dict[str, Any] = {"set": ts.number, "trial": trial, "seed": seed,
                                    "planner_seed": planner_seed, "plans": source}
             if plan is None:
