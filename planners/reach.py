@@ -9,6 +9,7 @@ import numpy as np
 from planners.grid import inflate
 from planners.plan import PlanningProblem
 from planners.raycast import straight_reachable
+from planners.reach_contact import contact_reachable
 
 
 def reachability(problem: PlanningProblem) -> dict[str, Any]:
@@ -24,36 +25,18 @@ def reachability(problem: PlanningProblem) -> dict[str, Any]:
     uav_free = ~inflated.occupied
     reel = np.asarray(problem.tether_origin_m, dtype=np.float64)
     straight = straight_reachable(g, uav_free, reel, problem.max_tether_length_m)
-    contact = _contact_reachable(problem, uav_free)
+    contact = contact_reachable(
+        g, uav_free, problem.tether_origin_m, problem.max_tether_length_m, problem.start_m
+    )
     n_free = int(uav_free.sum())
-    out: dict[str, Any] = {
+    n_straight = int(straight.sum())
+    n_contact = int(contact.sum())
+    return {
         "voxels": int(g.occupied.size),
         "free_voxels": int((~g.occupied).sum()),
         "uav_free_voxels": n_free,
-        "straight_reachable": int(straight.sum()),
-        "contact_reachable": int(contact.sum()) if contact is not None else None,
-        "straight_fraction": round(float(straight.sum()) / n_free, 4) if n_free else 0.0,
-        "contact_fraction": (
-            round(float(contact.sum()) / n_free, 4) if (contact is not None and n_free) else None
-        ),
+        "straight_reachable": n_straight,
+        "contact_reachable": n_contact,
+        "straight_fraction": round(n_straight / n_free, 4) if n_free else 0.0,
+        "contact_fraction": round(n_contact / n_free, 4) if n_free else None,
     }
-    return out
-
-
-def _contact_reachable(problem: PlanningProblem, uav_free: np.ndarray) -> np.ndarray | None:
-    try:
-        from planners.reach_contact import contact_reachable
-    except ImportError:
-        try:
-            from planners.contact import contact_reachable  # type: ignore[attr-defined,no-redef]
-        except ImportError:
-            return None
-    return np.asarray(
-        contact_reachable(
-            problem.obstacles,
-            uav_free,
-            problem.tether_origin_m,
-            problem.max_tether_length_m,
-            problem.start_m,
-        )
-    )
