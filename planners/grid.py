@@ -120,6 +120,16 @@ def box_voxel_range(
     return np.clip(lo, 0, dims), np.clip(hi, 0, dims)
 
 
+def _rasterise(
+    ranges: list[tuple[IntArray, IntArray]], shape: tuple[int, int, int]
+) -> BoolArray:
+    """Occupancy with every half-open voxel range [lo, hi) set (``box_voxel_range``)."""
+    occupied = np.zeros(shape, dtype=np.bool_)
+    for lo, hi in ranges:
+        occupied[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]] = True
+    return occupied
+
+
 def grid_from_boxes(
     *,
     bounds_min_m: npt.ArrayLike,
@@ -134,10 +144,7 @@ def grid_from_boxes(
     extent = (np.asarray(bounds_max_m, dtype=np.float64) - origin) / res
     shape_arr = np.maximum(np.ceil(extent - BOUNDARY_EPS_VOXELS).astype(np.int64), 1)
     shape = (int(shape_arr[0]), int(shape_arr[1]), int(shape_arr[2]))
-    occupied = np.zeros(shape, dtype=np.bool_)
-    for box in boxes:
-        lo, hi = box_voxel_range(box, origin, res, shape)
-        occupied[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]] = True
+    occupied = _rasterise([box_voxel_range(box, origin, res, shape) for box in boxes], shape)
     return OccupancyGrid(
         occupied=occupied, origin_m=origin, resolution_m=res, name=name, boxes=tuple(boxes)
     )
@@ -194,11 +201,8 @@ def inflate(grid: OccupancyGrid, radius_m: float) -> OccupancyGrid:
     out = np.zeros(shape, dtype=np.bool_)
     if grid.boxes:
         dims = np.asarray(shape, dtype=np.int64)
-        raster = np.zeros(shape, dtype=np.bool_)
         ranges = [box_voxel_range(b, grid.origin_m, grid.resolution_m, shape) for b in grid.boxes]
-        for lo, hi in ranges:
-            raster[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]] = True
-        if np.array_equal(raster, grid.occupied):
+        if np.array_equal(_rasterise(ranges, shape), grid.occupied):
             for lo, hi in ranges:
                 if np.any(hi <= lo):
                     continue
