@@ -32,6 +32,7 @@ from hal.sim.tether import PhysicalTether
 from hal.types import Health, TetherRates, TetherReading, TetherSetpoint
 from planners.grid import Box, OccupancyGrid
 from planners.kinematics import (
+    cartesian_from_tether,
     sag_elevation_error_rad,
     tether_from_cartesian,
     wrap_angle_rad,
@@ -208,10 +209,8 @@ class SimWorld:
             rates[i] += (c - rates[i]) * k
         top = self.tether.top_m()
         p = self.tether.uav_m
-        dx, dy, dz = float(p[0] - top[0]), float(p[1] - top[1]), float(p[2] - top[2])
-        r = math.sqrt(dx * dx + dy * dy + dz * dz)
-        el = math.asin(max(-1.0, min(1.0, dz / r))) if r > 1e-12 else math.pi / 2
-        az = math.atan2(dy, dx)
+        r_arr, el_arr, az_arr = tether_from_cartesian(p, top, 0.0)
+        r, el, az = float(r_arr), float(el_arr), float(az_arr)
         r_eff = max(0.05, r + float(rates[0]) * dt)
         max_r = cfg.max_tether_length_m - self.tether.static_length_m()
         r_eff = min(r_eff, max(0.05, max_r))
@@ -223,12 +222,8 @@ class SimWorld:
         if cfg.gust_std_m_s > 0.0:
             a = dt / cfg.gust_time_s
             g += -a * g + cfg.gust_std_m_s * math.sqrt(2.0 * a) * self.rng.standard_normal(3)
-        ce = math.cos(el_new)
-        p_new = np.array([
-            top[0] + r_eff * ce * math.cos(az_new) + g[0] * dt,
-            top[1] + r_eff * ce * math.sin(az_new) + g[1] * dt,
-            max(0.05, top[2] + r_eff * math.sin(el_new) + g[2] * dt),
-        ])
+        p_new = cartesian_from_tether(r_eff, el_new, az_new, top) + g * dt
+        p_new[2] = max(0.05, p_new[2])
         self.tether.move_uav(p_new)
         self.tether.slip(self.rng, cfg.contact_slip_std_m, cfg.contact_slip_max_m)
 
