@@ -565,14 +565,9 @@ def _fmt_point(p: Any) -> str:
 def session_config(connect: Sequence[str], *, listen: Sequence[str] = ()) -> Any:
     """Peer config that connects to the daemon, multicast scouting and gossip off, and
     retries the connection every second (so a restarted daemon is found again quickly)."""
-    import zenoh
+    from missiond import bus
 
-    c = zenoh.Config()
-    c.insert_json5("mode", json.dumps("peer"))
-    c.insert_json5("listen/endpoints", json.dumps(list(listen)))
-    c.insert_json5("connect/endpoints", json.dumps(list(connect)))
-    c.insert_json5("scouting/multicast/enabled", "false")
-    c.insert_json5("scouting/gossip/enabled", "false")
+    c = bus.session_config(mode="peer", listen=listen, connect=connect)
     # "retry" is null by default, so its fields cannot be inserted one by one
     c.insert_json5("connect/retry", json.dumps(
         {"period_init_ms": 250, "period_max_ms": 1000, "period_increase_factor": 2}))
