@@ -60,6 +60,7 @@ import numpy as np
 
 from planners.confined import is_obstacle_confined, segment_blocked, sweep_first_block
 from planners.grid import BoolArray, FloatArray, OccupancyGrid
+from planners.kinematics import static_tether_length_m
 from planners.plan import (
     Plan,
     PlanningProblem,
@@ -275,7 +276,7 @@ def plan_contact(problem: PlanningProblem, should_stop: StopFlag | None = None) 
     if why:
         return PlanResult(PlanStatus.INVALID_START, why, timings_s=timings)
     max_len = problem.max_tether_length_m
-    start_len = _stack_length(stack0, problem.start_m)
+    start_len = static_tether_length_m([*stack0, problem.start_m])
     if start_len > max_len:
         return PlanResult(
             PlanStatus.INVALID_START,
@@ -309,7 +310,7 @@ def plan_contact(problem: PlanningProblem, should_stop: StopFlag | None = None) 
         )
         return PlanResult(status, f"contact walk: {walk.failure}", timings_s=timings)
     lengths = np.asarray(
-        [_stack_length(st, wp) for st, wp in zip(walk.stacks, dense, strict=True)]
+        [static_tether_length_m([*st, wp]) for st, wp in zip(walk.stacks, dense, strict=True)]
     )
     over = np.flatnonzero(lengths > max_len + 1e-9)
     if len(over):
@@ -343,9 +344,3 @@ def plan_contact(problem: PlanningProblem, should_stop: StopFlag | None = None) 
         "sweeps": walk.sweeps,
     }
     return PlanResult(PlanStatus.EXACT, "", plan, timings_s=timings, stats=stats)
-
-
-def _stack_length(stack: Sequence[Sequence[float]], uav_m: Sequence[float]) -> float:
-    pts = np.asarray([*stack, uav_m], dtype=np.float64)
-    return float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
-
