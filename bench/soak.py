@@ -27,7 +27,6 @@ import json
 import os
 import random
 import signal
-import socket
 import statistics
 import subprocess
 import sys
@@ -40,6 +39,7 @@ from typing import Any
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
+from bench.bench_daemon import free_port  # noqa: E402
 from missiond.bus import Client, events_key  # noqa: E402
 from missiond.journal import Journal  # noqa: E402
 from missiond.mission import data_dir  # noqa: E402
@@ -107,12 +107,6 @@ class SoakResult:
             "fds_end": ms[-1].fds,
             "fds_max_after_warmup": max(m.fds for m in after),
         }
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def rss_kb(pid: int) -> int:
