@@ -19,6 +19,8 @@ import enum
 import math
 from dataclasses import dataclass
 
+from planners.kinematics import wrap_angle_rad
+
 # A real telemetry line is < 80 bytes; anything much longer is a lost line end.
 MAX_LINE_BYTES = 256
 # The NuttX shell prompt another client may leave on the port (it ends in no line end).
@@ -494,12 +496,7 @@ class Calibration:
         return math.pi / 2 - elevation_rad
 
     def azimuth_rad(self, raw_rad: float) -> float:
-        return _wrap(self.azimuth_offset_rad + self.azimuth_sign * raw_rad)
+        return wrap_angle_rad(self.azimuth_offset_rad + self.azimuth_sign * raw_rad)
 
     def raw_azimuth_rad(self, azimuth_rad: float) -> float:
-        return _wrap(self.azimuth_sign * (azimuth_rad - self.azimuth_offset_rad))
-
-
-def _wrap(a: float) -> float:
-    w = math.remainder(a, 2.0 * math.pi)
-    return math.pi if w == -math.pi else w
+        return wrap_angle_rad(self.azimuth_sign * (azimuth_rad - self.azimuth_offset_rad))
