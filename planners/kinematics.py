@@ -92,7 +92,7 @@ def direction_from_angles(elevation_rad: float, azimuth_rad: float) -> FloatArra
     )
 
 
-def static_tether_length_m(stack: Sequence[Sequence[float]]) -> float:
+def static_tether_length_m(stack: Sequence[Sequence[float]] | FloatArray) -> float:
     """The paper's r_sta: length of the polyline reel -> CP1 -> ... -> CPn."""
     pts = np.asarray(stack, dtype=np.float64)
     if len(pts) < 2:

@@ -33,6 +33,7 @@ import numpy as np
 import numpy.typing as npt
 
 from planners.grid import FloatArray, OccupancyGrid, inflate
+from planners.kinematics import static_tether_length_m
 from planners.plan import Plan, PlanResult, PlanStatus, Point, fmt_point
 from planners.prm import GridMotionValidator, densify, path_length_m
 from planners.raycast import segments_are_free
@@ -120,7 +121,7 @@ def check_plan(
             return (f"waypoint {i} {fmt_point(wp)} m: its contact stack starts at {first} m, "
                     f"not at the reel {fmt_point(_pt(reel))} m")
         chain = np.asarray([*stack, wp], dtype=np.float64)
-        length = float(np.sum(np.linalg.norm(np.diff(chain, axis=0), axis=1)))
+        length = static_tether_length_m(chain)
         if length > max_tether_length_m + LENGTH_TOLERANCE_M:
             return (f"waypoint {i} {fmt_point(wp)} m: the tether needs {length:.2f} m, beyond "
                     f"tether.max_length {max_tether_length_m:.2f} m")
