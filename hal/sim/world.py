@@ -242,8 +242,8 @@ class SimWorld:
             self._sensor.last = r
             return r
         top = self.tether.top_m()
-        _, el, az = tether_from_cartesian(self.tether.uav_m, top, 0.0)
-        r_eff = float(np.linalg.norm(self.tether.uav_m - top))
+        r_eff_arr, el, az = tether_from_cartesian(self.tether.uav_m, top, 0.0)
+        r_eff = float(r_eff_arr)
         noise = self.rng.normal(0.0, cfg.angle_noise_rad, size=2)
         el_s = float(el) + self.elevation_bias_rad + float(noise[0])
         if cfg.sag:
