@@ -191,33 +191,6 @@ def _closest_on_segment(p: FloatArray, a: FloatArray, b: FloatArray) -> FloatArr
     return np.asarray(a + u * ab, dtype=np.float64)
 
 
-def correct_contact(
-    planned_m: Point,
-    previous_top_m: FloatArray,
-    uav_estimate_m: FloatArray,
-    edge_start_m: FloatArray,
-    edge_end_m: FloatArray,
-    radius_m: float,
-) -> Point:
-    """Contact-position correction (beyond the paper): a tether can only bend on an obstacle
-    edge, and at first touch it lies on the line previous top -> UAV. Among edges within
-    ``radius_m`` of the planned contact, return the edge point closest to that line; the
-    planned contact when no edge qualifies."""
-    best: Point = planned_m
-    best_d = math.inf
-    pl = np.asarray(planned_m, dtype=np.float64)
-    for e0, e1 in zip(edge_start_m, edge_end_m, strict=True):
-        if float(np.linalg.norm(_closest_on_segment(pl, e0, e1) - pl)) > radius_m:
-            continue
-        # closest points between the edge and the segment previous_top -> uav
-        q = _closest_between_segments(e0, e1, previous_top_m, uav_estimate_m)
-        d = float(np.linalg.norm(_closest_on_segment(q, previous_top_m, uav_estimate_m) - q))
-        if d < best_d and float(np.linalg.norm(q - pl)) <= radius_m:
-            best_d = d
-            best = (float(q[0]), float(q[1]), float(q[2]))
-    return best
-
-
 def _closest_between_segments(
     a0: FloatArray, a1: FloatArray, b0: FloatArray, b1: FloatArray
 ) -> FloatArray:
