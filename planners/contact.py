@@ -70,6 +70,7 @@ from planners.plan import (
     fmt_point,
 )
 from planners.prm import GridMotionValidator, path_length_m
+from planners.raycast import segment_is_free
 from planners.straight import inflate_and_check_points, multi_leg_path
 
 StopFlag = Callable[[], bool]
@@ -238,9 +239,7 @@ def _chain_problem(problem: PlanningProblem, stack: list[Point]) -> str | None:
         return f"tether origin {fmt_point(stack[0])} m lies outside the map '{g.name}'"
     pts = [*stack, _to_point(np.asarray(problem.start_m, dtype=np.float64))]
     for a, b in zip(pts[:-1], pts[1:], strict=True):
-        au = (np.asarray(a) - g.origin_m) / g.resolution_m
-        bu = (np.asarray(b) - g.origin_m) / g.resolution_m
-        if segment_blocked(g.occupied, au, bu):
+        if not segment_is_free(g, a, b):
             what = "start" if b is pts[-1] else "contact"
             return (
                 f"the tether from {fmt_point(a)} m to the {what} {fmt_point(b)} m crosses an "
