@@ -232,6 +232,7 @@ class ExecutorCore:
         self._waypoint_since: float | None = None
         self._last_update: float | None = None
         self._setpoint: tuple[float, float, float] = (0.0, 0.0, 0.0)
+        self._rates: tuple[float, float, float] = (0.0, 0.0, 0.0)  # last PID command
         self._position = np.asarray(self.reel, dtype=np.float64)
         self._prev_position: FloatArray | None = None
         self._has_estimate = False
@@ -429,7 +430,7 @@ class ExecutorCore:
         values = (reading.tether_length_m, reading.elevation_rad, reading.azimuth_rad)
         fresh = last is None or reading.t_s > last.t_s
         if fresh:
-            commanding = any(abs(v) > 1e-3 for v in self._last_rates())
+            commanding = any(abs(v) > 1e-3 for v in self._rates)
             if values == self._last_values and commanding:
                 if self._stuck_since is None:
                     self._stuck_since = now
@@ -442,9 +443,6 @@ class ExecutorCore:
             return None
         self._last_reading = reading
         return reading
-
-    def _last_rates(self) -> tuple[float, float, float]:
-        return getattr(self, "_rates", (0.0, 0.0, 0.0))
 
     def _elevation_corrected(self, reading: TetherReading) -> float:
         cfg = self.config
