@@ -631,7 +631,7 @@ class Daemon:
             phase=self.state.phase.value,
             waypoint_index=core.index if core else 0,
             waypoint_count=len(core.waypoints) if core else 0,
-            contact_points=tuple(_pt(c) for c in core.stack) if core else self._contacts(),
+            contact_points=self._contacts(),
             position_m=self._position_or_none(),
             has_mission=self.state.has_mission,
             has_plan=self.state.has_plan,
