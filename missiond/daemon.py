@@ -1136,10 +1136,8 @@ class Daemon:
         return error(f"{verb}: {rd.detail}", retry_after_s=round(rd.retry_after_s, 3))
 
     def _answer(self, verb: str, effects: tuple[sm.Effect, ...], **extra: Any) -> dict[str, Any]:
-        for e in effects:
-            if isinstance(e, sm.Reject):
-                return error(f"{verb}: {e.reason}")
-        return ok(reason=self.state.reason, **extra)
+        refused = _refusal(verb, effects)
+        return refused if refused is not None else ok(reason=self.state.reason, **extra)
 
     async def _cmd_load(self, args: dict[str, Any]) -> dict[str, Any]:
         if ("path" in args) == ("yaml" in args):
@@ -1181,9 +1179,9 @@ class Daemon:
         ):
             await self._rebuild_sim(mission)
         effects = self._feed(sm.MissionLoaded(mission.name, "load command"))
-        for e in effects:
-            if isinstance(e, sm.Reject):
-                return error(f"load: {e.reason}")
+        refused = _refusal("load", effects)
+        if refused is not None:
+            return refused
         self.mission = mission
         self.mission_rec = rec
         self.plan = None
@@ -1214,9 +1212,9 @@ class Daemon:
         if refused is not None:
             return refused
         effects = self._feed(sm.PlanRequested("plan command"))
-        for e in effects:
-            if isinstance(e, sm.Reject):
-                return error(f"plan: {e.reason}")
+        refused = _refusal("plan", effects)
+        if refused is not None:
+            return refused
         return await self._await_plan("plan", wait_s)
 
     async def _cmd_goto(self, args: dict[str, Any]) -> dict[str, Any]:
@@ -1240,9 +1238,9 @@ class Daemon:
         if refused is not None:
             return refused
         effects = self._feed(sm.GotoRequested(target, "goto command"))
-        for e in effects:
-            if isinstance(e, sm.Reject):
-                return error(f"goto: {e.reason}")
+        refused = _refusal("goto", effects)
+        if refused is not None:
+            return refused
         return await self._await_plan("goto", wait_s, target=list(target))
 
     def inflated_map(self, mission: Mission) -> OccupancyGrid:
@@ -1364,6 +1362,14 @@ def nearest_free_point(inflated: OccupancyGrid, p: Point) -> Point | None:
             wider = best_in(max(half, reach))
             return wider[1] if wider is not None else found[1]
         half = max(1, half * 2)
+    return None
+
+
+def _refusal(verb: str, effects: tuple[sm.Effect, ...]) -> dict[str, Any] | None:
+    """The error reply for the first Reject among ``effects``, else None."""
+    for e in effects:
+        if isinstance(e, sm.Reject):
+            return error(f"{verb}: {e.reason}")
     return None
 
 
