@@ -464,8 +464,7 @@ class FotokiteVehicle:
         if self.gs_status is None:
             return  # no length yet: not a reading
         self._last_pos_t = now
-        if self._link_lost is not None:
-            self._link_lost = None
+        self._link_lost = None
         health = self._health(now)
         r = TetherReading(
             t_s=now,
