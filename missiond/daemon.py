@@ -1035,9 +1035,9 @@ class Daemon:
         core = self.core
         reading = self.vehicle.latest() if self.vehicle is not None else None
         if core is not None:
-            snap = core.snapshot()
-            if math.isfinite(snap.reading["r"]):  # the core has seen a reading
-                return snap.position_m
+            pos = core.position_m  # None until the core has seen a reading
+            if pos is not None:
+                return pos
             if reading is None:
                 return None
         if reading is None or not _usable(reading):

@@ -565,6 +565,18 @@ class ExecutorCore:
         """Distance from a point to the planned path polyline."""
         return cross_track_m(p, self.waypoints)
 
+    @property
+    def position_m(self) -> tuple[float, float, float] | None:
+        """The position estimate, or None before the first reading with a finite length.
+
+        Cheap (no cross-track search): the daemon reads it several times per control tick.
+        """
+        r = self._last_reading
+        if r is None or not math.isfinite(r.tether_length_m):
+            return None
+        p = self._position
+        return (float(p[0]), float(p[1]), float(p[2]))
+
     def snapshot(self) -> ExecutorSnapshot:
         r = self._last_reading
         return ExecutorSnapshot(
