@@ -196,7 +196,9 @@ def bench_prm(sc: Scene, sizes: list[int], runs: int, ompl_runs: int, use_ompl: 
             rm = build_roadmap(v, g.origin_m, g.max_m, n, np.random.default_rng(seed))
             builds.append(time.perf_counter() - t)
             t = time.perf_counter()
-            path = query_path(rm, v, sc.start, sc.goal)
+            # start and goal join like OMPL's milestones (its k = 10 nearest), so the
+            # path lengths compare the roadmaps
+            path = query_path(rm, v, sc.start, sc.goal, connect_tries=10)
             queries.append(time.perf_counter() - t)
             if path is not None:
                 solved += 1
@@ -351,7 +353,8 @@ def main() -> int:
         print(f"\n[{sc.name}] {sc.grid.shape} voxels at {sc.grid.resolution_m.tolist()} m, "
               f"{sc.grid.occupied.mean():.1%} occupied, reel {sc.reel.tolist()}")
         bench_reach(sc, runs, not args.skip_octomap, args.octomap_subset)
-        bench_prm(sc, [500, 2000, 10000], runs, 3, not args.skip_ompl)
+        # PRM: 11 seeds of ours (path-length medians settle), 5 of OMPL's (3 with --quick)
+        bench_prm(sc, [500, 2000, 10000], 11, runs, not args.skip_ompl)
         bench_segments(sc, 200_000 if args.quick else 1_000_000)
     if not args.skip_cli:
         print("\n[missiond plan configs/studio-raycast.yaml]")

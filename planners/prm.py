@@ -23,7 +23,6 @@ from planners.grid import FloatArray, IntArray, OccupancyGrid
 from planners.raycast import (
     _segments_hit_serial,
     _walk_hits,
-    segment_hits_voxels,
     segments_hit,
     segments_hit_voxels,
 )
@@ -37,6 +36,14 @@ class MotionValidator(Protocol):
     def states_valid(self, points_m: FloatArray) -> npt.NDArray[np.bool_]: ...
 
     def motions_valid(self, a_m: FloatArray, b_m: FloatArray) -> npt.NDArray[np.bool_]: ...
+
+    def roadmap_motions_valid(
+        self, nodes_m: FloatArray, neighbours: IntArray
+    ) -> npt.NDArray[np.bool_]:
+        """(n, k): is the motion from node i to node ``neighbours[i, q]`` valid (False where
+        the index is -1)? A roadmap's candidate edges in one batch, without (m, 3) copies of
+        their endpoints."""
+        ...
 
 
 @dataclass(frozen=True, slots=True)
@@ -68,11 +75,9 @@ class GridMotionValidator:
         return out
 
     def states_valid(self, points_m: FloatArray) -> npt.NDArray[np.bool_]:
-        p = np.atleast_2d(np.asarray(points_m, dtype=np.float64))
+        p = np.ascontiguousarray(np.atleast_2d(points_m), dtype=np.float64)
         g = self.cspace
-        inside = g.contains(p)
-        idx = np.clip(g.world_to_voxel(p), 0, np.asarray(g.shape) - 1)
-        ok = inside & ~g.occupied[idx[:, 0], idx[:, 1], idx[:, 2]]
+        ok = _states_free(g.occupied, g.origin_m, g.resolution_m, g.max_m, p)
         if self.fan_obstacles is not None and self.fan_origin_m is not None and ok.any():
             fo = self.fan_obstacles
             reel = np.broadcast_to(self.fan_origin_m, p.shape).copy()
@@ -99,12 +104,58 @@ class GridMotionValidator:
             ok &= self._fan_clear(a, b)
         return np.asarray(ok)
 
+    def roadmap_motions_valid(
+        self, nodes_m: FloatArray, neighbours: IntArray
+    ) -> npt.NDArray[np.bool_]:
+        nodes = np.ascontiguousarray(nodes_m, dtype=np.float64)
+        g = self.cspace
+        if self.clearance_shortcut:
+            clear, cell_m = self.clearance()
+        else:  # a clearance of 0 everywhere: every motion is walked
+            clear, cell_m = np.zeros((1, 1, 1)), g.max_m - g.origin_m
+        order = _spatial_order(nodes)
+        parallel = neighbours.size >= PARALLEL_MIN_MOTIONS and numba.get_num_threads() > 1
+        args = (g.occupied, g.origin_m, g.resolution_m, clear, cell_m, nodes,
+                np.ascontiguousarray(neighbours, dtype=np.int64), order)
+        if parallel:
+            valid = ~_roadmap_hit_parallel(*args, numba.get_num_threads())
+        else:
+            valid = ~_roadmap_hit(*args)
+        if self.fan_obstacles is not None and self.fan_origin_m is not None and valid.any():
+            rows, slots = np.nonzero(valid)
+            a = np.ascontiguousarray(nodes[rows])
+            b = np.ascontiguousarray(nodes[neighbours[rows, slots]])
+            valid[rows, slots] = self._fan_clear(a, b)
+        return valid
+
     def _fan_clear(self, a: FloatArray, b: FloatArray) -> npt.NDArray[np.bool_]:
         assert self.fan_obstacles is not None and self.fan_origin_m is not None
         fo = self.fan_obstacles
         step = self.fan_step_m if self.fan_step_m > 0 else float(np.min(fo.resolution_m)) / 2
         reel = np.ascontiguousarray(self.fan_origin_m, dtype=np.float64)
         return ~_fan_blocked(fo.occupied, fo.origin_m, fo.resolution_m, reel, a, b, step)
+
+
+@numba.njit(cache=True, nogil=True)
+def _states_free(
+    occ: npt.NDArray[np.bool_], origin: FloatArray, res: FloatArray, top: FloatArray,
+    p: FloatArray,
+) -> npt.NDArray[np.bool_]:
+    """True where a point lies inside the closed bounds [origin, top] in a free voxel (a
+    point on an upper bound belongs to the last voxel), as ``OccupancyGrid.contains`` and
+    ``world_to_voxel`` say."""
+    out = np.zeros(p.shape[0], dtype=np.bool_)
+    for s in range(p.shape[0]):
+        inside = True
+        for ax in range(3):
+            if not (origin[ax] <= p[s, ax] <= top[ax]):
+                inside = False
+        if inside:
+            i = min(int(np.floor((p[s, 0] - origin[0]) / res[0])), occ.shape[0] - 1)
+            j = min(int(np.floor((p[s, 1] - origin[1]) / res[1])), occ.shape[1] - 1)
+            k = min(int(np.floor((p[s, 2] - origin[2]) / res[2])), occ.shape[2] - 1)
+            out[s] = not occ[max(i, 0), max(j, 0), max(k, 0)]
+    return out
 
 
 # Without the clearance shortcut, from this many motions a batch is walked on every thread
@@ -161,27 +212,31 @@ def _motion_hits(
     clear: FloatArray,
     cell_m: FloatArray,
     top: FloatArray,
-    a: FloatArray,
-    b: FloatArray,
+    a0: float, a1: float, a2: float,
+    b0: float, b1: float, b2: float,
 ) -> bool:
-    """One segment of ``_motions_hit``."""
+    """One segment of ``_motions_hit`` (scalars: an array view per motion costs a reference
+    count that two threads fight over)."""
     min_step = 0.5 * min(res[0], min(res[1], res[2]))
-    d0 = b[0] - a[0]
-    d1 = b[1] - a[1]
-    d2 = b[2] - a[2]
+    d0 = b0 - a0
+    d1 = b1 - a1
+    d2 = b2 - a2
     length = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-    if _clearance_at(clear, cell_m, origin, top, b[0], b[1], b[2]) > 0.0:
+    if _clearance_at(clear, cell_m, origin, top, b0, b1, b2) > 0.0:
         t = 0.0  # distance travelled from a
         for _ in range(64):
             f = t / length if length > 0.0 else 0.0
-            c = _clearance_at(clear, cell_m, origin, top,
-                              a[0] + d0 * f, a[1] + d1 * f, a[2] + d2 * f)
+            c = _clearance_at(clear, cell_m, origin, top, a0 + d0 * f, a1 + d1 * f, a2 + d2 * f)
             if c > length - t:
                 return False
             if c < min_step:
                 break
             t += c
-    return segment_hits_voxels(occ, origin, res, a, b)
+    return _walk_hits(
+        occ,
+        (a0 - origin[0]) / res[0], (a1 - origin[1]) / res[1], (a2 - origin[2]) / res[2],
+        (b0 - origin[0]) / res[0], (b1 - origin[1]) / res[1], (b2 - origin[2]) / res[2],
+    )
 
 
 @numba.njit(cache=True, nogil=True)
@@ -205,7 +260,8 @@ def _motions_hit(
     for ax in range(3):
         top[ax] = origin[ax] + occ.shape[ax] * res[ax]
     for s in range(n):
-        out[s] = _motion_hits(occ, origin, res, clear, cell_m, top, a[s], b[s])
+        out[s] = _motion_hits(occ, origin, res, clear, cell_m, top,
+                              a[s, 0], a[s, 1], a[s, 2], b[s, 0], b[s, 1], b[s, 2])
     return out
 
 
@@ -226,13 +282,70 @@ def _motions_hit_parallel(
     for ax in range(3):
         top[ax] = origin[ax] + occ.shape[ax] * res[ax]
     for s in numba.prange(n):
-        out[s] = _motion_hits(occ, origin, res, clear, cell_m, top, a[s], b[s])
+        out[s] = _motion_hits(occ, origin, res, clear, cell_m, top,
+                              a[s, 0], a[s, 1], a[s, 2], b[s, 0], b[s, 1], b[s, 2])
     return out
 
 
+@numba.njit(cache=True, nogil=True)
+def _roadmap_hit(
+    occ: npt.NDArray[np.bool_], origin: FloatArray, res: FloatArray, clear: FloatArray,
+    cell_m: FloatArray, nodes: FloatArray, neighbours: IntArray, order: IntArray,
+) -> npt.NDArray[np.bool_]:
+    """(n, k): is the motion node i -> node neighbours[i, q] blocked (True where the index
+    is -1)? Nodes are taken in ``order`` (space-filling: consecutive walks read nearby
+    voxels), each motion as in ``_motions_hit``."""
+    n, k = neighbours.shape
+    hit = np.ones((n, k), dtype=np.bool_)
+    top = np.empty(3)
+    for ax in range(3):
+        top[ax] = origin[ax] + occ.shape[ax] * res[ax]
+    for p in range(n):
+        i = order[p]
+        for q in range(k):
+            j = neighbours[i, q]
+            if j >= 0:
+                hit[i, q] = _motion_hits(occ, origin, res, clear, cell_m, top,
+                                         nodes[i, 0], nodes[i, 1], nodes[i, 2],
+                                         nodes[j, 0], nodes[j, 1], nodes[j, 2])
+    return hit
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _roadmap_hit_parallel(
+    occ: npt.NDArray[np.bool_], origin: FloatArray, res: FloatArray, clear: FloatArray,
+    cell_m: FloatArray, nodes: FloatArray, neighbours: IntArray, order: IntArray,
+    threads: int,
+) -> npt.NDArray[np.bool_]:
+    """``_roadmap_hit`` with the nodes shared among threads: runs of ``ROADMAP_CHUNK``
+    consecutive nodes of ``order``, dealt out in turn (clutter is not spread evenly, so
+    halves of the map would not balance)."""
+    n, k = neighbours.shape
+    hit = np.ones((n, k), dtype=np.bool_)
+    top = np.empty(3)
+    for ax in range(3):
+        top[ax] = origin[ax] + occ.shape[ax] * res[ax]
+    runs = (n + ROADMAP_CHUNK - 1) // ROADMAP_CHUNK
+    for t in numba.prange(threads):
+        for run in range(t, runs, threads):
+            for p in range(run * ROADMAP_CHUNK, min((run + 1) * ROADMAP_CHUNK, n)):
+                i = order[p]
+                for q in range(k):
+                    j = neighbours[i, q]
+                    if j >= 0:
+                        hit[i, q] = _motion_hits(occ, origin, res, clear, cell_m, top,
+                                                 nodes[i, 0], nodes[i, 1], nodes[i, 2],
+                                                 nodes[j, 0], nodes[j, 1], nodes[j, 2])
+    return hit
+
+
+# Nodes a thread takes at a time in ``_roadmap_hit_parallel``: enough for the walks to stay
+# in nearby voxels, few enough to balance threads on uneven clutter.
+ROADMAP_CHUNK = 64
+
 # From this many motions a batch is checked on every thread. Measured on this busy 2-core
 # machine, a parallel region cost 1.5-2.5x more wall time than one thread at 20k-100k motions.
-PARALLEL_MIN_MOTIONS = 1_000_000
+PARALLEL_MIN_MOTIONS = 4096
 
 
 def motions_hit(
@@ -317,85 +430,70 @@ def _insert(
 
 @numba.njit(cache=True, nogil=True)
 def _knn_buckets(
-    nodes: FloatArray, per_cell: float
+    nodes: FloatArray, count: int, per_cell: float
 ) -> tuple[FloatArray, FloatArray, IntArray, IntArray, IntArray, IntArray, FloatArray]:
-    """Uniform-grid buckets of about ``per_cell`` nodes: per node its cell, per cell its
-    nodes (ascending index) as a CSR ``start`` / ``items``, and their coordinates ``xyz``."""
-    n = nodes.shape[0]
+    """Uniform-grid buckets of about ``per_cell`` of the first ``count`` nodes: per node its
+    cell, per cell its nodes (ascending index) as a CSR ``start`` / ``items``, and their
+    coordinates ``xyz`` in that order (a cell's nodes are read from consecutive memory)."""
     lo = np.empty(3)
     hi = np.empty(3)
     for ax in range(3):
-        lo[ax] = nodes[:, ax].min()
-        hi[ax] = nodes[:, ax].max()
+        lo[ax] = nodes[:count, ax].min()
+        hi[ax] = nodes[:count, ax].max()
     ext = np.maximum(hi - lo, 1e-9)
-    side = (ext[0] * ext[1] * ext[2] / max(n / per_cell, 1.0)) ** (1.0 / 3.0)
+    side = (ext[0] * ext[1] * ext[2] / max(count / per_cell, 1.0)) ** (1.0 / 3.0)
     g = np.empty(3, dtype=np.int64)
     for ax in range(3):
         g[ax] = max(1, min(int(ext[ax] / side), 1 << 10))
     cell_w = ext / g
-    cell = np.empty((n, 3), dtype=np.int64)
-    cid = np.empty(n, dtype=np.int64)
-    for i in range(n):
+    cell = np.empty((count, 3), dtype=np.int64)
+    cid = np.empty(count, dtype=np.int64)
+    for i in range(count):
         for ax in range(3):
             c = int((nodes[i, ax] - lo[ax]) / cell_w[ax])
             cell[i, ax] = min(max(c, 0), g[ax] - 1)
         cid[i] = (cell[i, 0] * g[1] + cell[i, 1]) * g[2] + cell[i, 2]
     n_cells = g[0] * g[1] * g[2]
     start = np.zeros(n_cells + 1, dtype=np.int64)
-    for i in range(n):
+    for i in range(count):
         start[cid[i] + 1] += 1
     for c in range(n_cells):
         start[c + 1] += start[c]
     fill = start[:-1].copy()
-    items = np.empty(n, dtype=np.int64)
-    for i in range(n):  # in index order, so each cell lists its nodes ascending
+    items = np.empty(count, dtype=np.int64)
+    for i in range(count):  # in index order, so each cell lists its nodes ascending
         items[fill[cid[i]]] = i
         fill[cid[i]] += 1
-    # coordinates in bucket order: a cell's nodes are read from consecutive memory
-    xyz = np.empty((n, 3))
-    for m in range(n):
+    xyz = np.empty((count, 3))
+    for m in range(count):
         xyz[m, 0] = nodes[items[m], 0]
         xyz[m, 1] = nodes[items[m], 1]
         xyz[m, 2] = nodes[items[m], 2]
     return lo, cell_w, g, cell, start, items, xyz
 
 
-@numba.njit(cache=True, nogil=True)
-def _knn_node(
-    i: int, nodes: FloatArray, k: int, with_near: bool,
+@numba.njit(cache=True, nogil=True, inline="always")
+def _earlier_node(
+    i: int, nodes: FloatArray, k: int,
     lo: FloatArray, cell_w: FloatArray, g: IntArray, cell: IntArray, start: IntArray,
-    items: IntArray, xyz: FloatArray,
-    early: IntArray, early_d: FloatArray, near: IntArray, near_d: FloatArray,
+    items: IntArray, xyz: FloatArray, early: IntArray, early_d: FloatArray,
 ) -> None:
-    """Fill row i of the neighbour lists (see ``_knn_both``)."""
-    n = nodes.shape[0]
-    brute = 8 * k
-    gmax = max(g[0], max(g[1], g[2]))
-    k_all = min(k, n - 1)
+    """Row i of ``_knn_earlier`` from buckets holding node i: ring by ring around i's cell,
+    skipping cells farther than the current k-th distance and, in each cell, the nodes from
+    i on (a cell lists its nodes ascending), until no cell outside the ring can be nearer."""
     k_early = min(k, i)
-    he = 0
-    hn = 0
+    have = 0
     px = nodes[i, 0]
     py = nodes[i, 1]
     pz = nodes[i, 2]
-    early_done = False
-    if i <= brute:
-        for j in range(i):
-            ex = nodes[j, 0] - px
-            ey = nodes[j, 1] - py
-            ez = nodes[j, 2] - pz
-            he = _insert(early_d, early, i, he, k, ex * ex + ey * ey + ez * ez, j)
-        early_done = True
     cx = cell[i, 0]
     cy = cell[i, 1]
     cz = cell[i, 2]
-    # offsets of p inside its cell, for the distance to cells and to ring borders
     ox = px - (lo[0] + cx * cell_w[0])
     oy = py - (lo[1] + cy * cell_w[1])
     oz = pz - (lo[2] + cz * cell_w[2])
-    near_done = not with_near
+    gmax = max(g[0], max(g[1], g[2]))
     for r in range(gmax + 1):
-        # a cell is skipped when it cannot improve a list still being filled
         for ix in range(max(cx - r, 0), min(cx + r, g[0] - 1) + 1):
             gx = _gap(ix - cx, ox, cell_w[0])
             for iy in range(max(cy - r, 0), min(cy + r, g[1] - 1) + 1):
@@ -406,153 +504,134 @@ def _knn_node(
                     if iz < 0 or iz >= g[2]:
                         continue
                     gz = _gap(iz - cz, oz, cell_w[2])
-                    gap2 = gx * gx + gy * gy + gz * gz
-                    want_n = not near_done and (hn < k_all or gap2 < near_d[i, k_all - 1])
-                    want_e = not early_done and (he < k_early or gap2 < early_d[i, k_early - 1])
-                    if not (want_n or want_e):
+                    if have == k_early and gx * gx + gy * gy + gz * gz >= early_d[i, k - 1]:
                         continue
                     cc = (ix * g[1] + iy) * g[2] + iz
                     for m in range(start[cc], start[cc + 1]):
                         j = items[m]
-                        if j >= i and not want_n:
+                        if j >= i:
                             break
-                        if j == i:
-                            continue
                         ex = xyz[m, 0] - px
                         ey = xyz[m, 1] - py
                         ez = xyz[m, 2] - pz
-                        d = ex * ex + ey * ey + ez * ez
-                        if want_n:
-                            hn = _insert(near_d, near, i, hn, k, d, j)
-                        if want_e and j < i:
-                            he = _insert(early_d, early, i, he, k, d, j)
-        # every cell outside the ring's cube is at least this far from p
+                        have = _insert(early_d, early, i, have, k, ex * ex + ey * ey + ez * ez, j)
+        # every cell outside the ring's cube is at least this far from node i
         reach = min(
             min(ox + r * cell_w[0], (r + 1) * cell_w[0] - ox),
             min(oy + r * cell_w[1], (r + 1) * cell_w[1] - oy),
             min(oz + r * cell_w[2], (r + 1) * cell_w[2] - oz),
         )
-        reach2 = reach * reach
-        if hn == k_all and near_d[i, k_all - 1] <= reach2:
-            near_done = True
-        if he == k_early and (k_early == 0 or early_d[i, k_early - 1] <= reach2):
-            early_done = True
-        if near_done and early_done:
+        if have == k_early and early_d[i, k - 1] <= reach * reach:
             break
-    for q in range(he):
-        early_d[i, q] = np.sqrt(early_d[i, q])
-    for q in range(hn):
-        near_d[i, q] = np.sqrt(near_d[i, q])
-
-
-@numba.njit(cache=True, nogil=True)
-def _knn_both(
-    nodes: FloatArray, k: int, with_near: bool = True, per_cell: float = 3.0
-) -> tuple[IntArray, FloatArray, IntArray, FloatArray]:
-    """Per node i, its ``k`` nearest nodes among 0..i-1 (OMPL's PRM rule: a new milestone
-    connects to its k nearest earlier milestones) and its ``k`` nearest other nodes (kNN),
-    nearest first, rows padded with -1 / inf: (early, early_dist, near, near_dist).
-
-    One search per node over uniform-grid buckets (about 3 nodes per cell), ring by ring,
-    skipping cells farther than the current k-th distance; once the kNN list is settled only
-    earlier nodes are read (each cell lists its nodes in ascending order). Early nodes get
-    their earlier list by brute force. Serial: a parallel region on a busy 2-core machine
-    can wait milliseconds for its second thread, so only large n use the parallel twin."""
-    n = nodes.shape[0]
-    early = np.full((n, k), -1, dtype=np.int64)
-    early_d = np.full((n, k), np.inf)
-    near = np.full((n, k), -1, dtype=np.int64)
-    near_d = np.full((n, k), np.inf)
-    if n < 2 or k < 1:
-        return early, early_d, near, near_d
-    lo, cell_w, g, cell, start, items, xyz = _knn_buckets(nodes, per_cell)
-    for i in range(n):
-        _knn_node(i, nodes, k, with_near, lo, cell_w, g, cell, start, items, xyz,
-                  early, early_d, near, near_d)
-    return early, early_d, near, near_d
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
-def _knn_both_parallel(
-    nodes: FloatArray, k: int, with_near: bool = True, per_cell: float = 3.0
-) -> tuple[IntArray, FloatArray, IntArray, FloatArray]:
-    """``_knn_both`` with the nodes shared among threads (rows are independent)."""
+def _knn_earlier(nodes: FloatArray, k: int, per_cell: float = 3.0) -> tuple[IntArray, FloatArray]:
+    """Per node i its ``k`` nearest nodes among 0..i-1, nearest first, rows padded with
+    -1 / inf (OMPL's PRM rule: a new milestone connects to its k nearest earlier ones).
+
+    The first 8k rows by brute force; then rows i in [s, 2s) are searched in buckets of
+    the first 2s nodes (s doubling), so at least half of what a bucket holds is earlier
+    than i and a search reads a few cells, however early i is. Serial: the whole search is
+    a few milliseconds, less than a parallel launch can cost on a busy 2-core machine."""
     n = nodes.shape[0]
     early = np.full((n, k), -1, dtype=np.int64)
     early_d = np.full((n, k), np.inf)
-    near = np.full((n, k), -1, dtype=np.int64)
-    near_d = np.full((n, k), np.inf)
     if n < 2 or k < 1:
-        return early, early_d, near, near_d
-    lo, cell_w, g, cell, start, items, xyz = _knn_buckets(nodes, per_cell)
-    for c in numba.prange(n):
-        # alternate ends: early nodes search farther for their earlier neighbours
-        i = c // 2 if c % 2 == 0 else n - 1 - c // 2
-        _knn_node(i, nodes, k, with_near, lo, cell_w, g, cell, start, items, xyz,
-                  early, early_d, near, near_d)
-    return early, early_d, near, near_d
-
-
-# From this many nodes the neighbour search runs on every thread: below it, on a busy 2-core
-# machine, waiting for the second thread costs more than it saves (see ``_knn_both``).
-PARALLEL_MIN_NODES = 1_000_000
-
-
-def _neighbours(nodes: FloatArray, k: int) -> tuple[IntArray, FloatArray, IntArray, FloatArray]:
-    if len(nodes) >= PARALLEL_MIN_NODES and numba.get_num_threads() > 1:
-        return _knn_both_parallel(nodes, k)
-    return _knn_both(nodes, k)
+        return early, early_d
+    brute = min(8 * k + 1, n)
+    for i in range(1, brute):
+        have = 0
+        for j in range(i):
+            ex = nodes[j, 0] - nodes[i, 0]
+            ey = nodes[j, 1] - nodes[i, 1]
+            ez = nodes[j, 2] - nodes[i, 2]
+            have = _insert(early_d, early, i, have, k, ex * ex + ey * ey + ez * ez, j)
+    first = brute
+    while first < n:
+        last = min(2 * first, n)
+        lo, cell_w, g, cell, start, items, xyz = _knn_buckets(nodes, last, per_cell)
+        for i in numba.prange(first, last):
+            _earlier_node(i, nodes, k, lo, cell_w, g, cell, start, items, xyz, early, early_d)
+        first = last
+    for i in range(n):
+        for q in range(k):
+            early_d[i, q] = np.sqrt(early_d[i, q])
+    return early, early_d
 
 
 def knn_earlier(nodes_m: FloatArray, k: int) -> tuple[IntArray, FloatArray]:
     """(n, k) indices (-1 padded) and distances of each node's k nearest earlier nodes."""
-    e, ed, _, _ = _knn_both(np.ascontiguousarray(nodes_m, dtype=np.float64), int(k))
-    return e, ed
+    return _knn_earlier(np.ascontiguousarray(nodes_m, dtype=np.float64), int(k))
 
 
-def knn_all(nodes_m: FloatArray, k: int) -> tuple[IntArray, FloatArray]:
-    """(n, k) indices (-1 padded) and distances of each node's k nearest other nodes."""
-    _, _, nb, nd = _knn_both(np.ascontiguousarray(nodes_m, dtype=np.float64), int(k))
-    return nb, nd
+def _spatial_order(nodes: FloatArray, per_cell: float = 3.0) -> IntArray:
+    """A permutation of the nodes cell by cell of a uniform grid (cells in raster order)."""
+    order: IntArray = _knn_buckets(nodes, len(nodes), per_cell)[5]
+    return order
 
 
 @numba.njit(cache=True, nogil=True)
-def _candidate_edges(
-    early: IntArray, early_d: FloatArray, near: IntArray, near_d: FloatArray
-) -> tuple[IntArray, FloatArray]:
-    """Undirected pairs (a < b) of both rules without repeats: b's k nearest earlier nodes,
-    and a's k nearest nodes b > a unless a is already among b's earlier ones (a nearest
-    node a < i of i is always among i's nearest earlier nodes, so those need no check)."""
-    n, k = early.shape
-    out = np.empty((2 * n * k, 2), dtype=np.int64)
-    w = np.empty(2 * n * k)
-    m = 0
+def _csr_rows(
+    neighbours: IntArray, dist: FloatArray, valid: npt.NDArray[np.bool_]
+) -> tuple[IntArray, IntArray, IntArray, FloatArray]:
+    """The valid entries of the neighbour lists as a CSR graph, row i holding node i's
+    edges: (indptr, column, row, weight) with weights floored at 1e-12 (csgraph reads an
+    explicit zero as no edge)."""
+    n, k = neighbours.shape
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    for i in range(n):
+        c = 0
+        for q in range(k):
+            if valid[i, q]:
+                c += 1
+        indptr[i + 1] = indptr[i] + c
+    m = indptr[n]
+    cols = np.empty(m, dtype=np.int64)
+    rows = np.empty(m, dtype=np.int64)
+    weights = np.empty(m)
+    w = 0
     for i in range(n):
         for q in range(k):
-            j = early[i, q]
-            if j < 0:
-                break
-            out[m, 0] = j
-            out[m, 1] = i
-            w[m] = early_d[i, q]
-            m += 1
-        for q in range(near.shape[1]):
-            j = near[i, q]
-            if j < 0:
-                break
-            if j < i:
-                continue
-            seen = False
-            for r in range(k):
-                if early[j, r] == i:
-                    seen = True
-                    break
-            if not seen:
-                out[m, 0] = i
-                out[m, 1] = j
-                w[m] = near_d[i, q]
-                m += 1
-    return out[:m].copy(), w[:m].copy()
+            if valid[i, q]:
+                cols[w] = neighbours[i, q]
+                rows[w] = i
+                weights[w] = max(dist[i, q], 1e-12)
+                w += 1
+    return indptr, cols, rows, weights
+
+
+@numba.njit(cache=True, nogil=True)
+def _components(n: int, rows: IntArray, cols: IntArray) -> IntArray:
+    """Connected-component labels 0, 1, ... in order of each component's first node
+    (union-find with path halving)."""
+    parent = np.arange(n)
+    for e in range(rows.shape[0]):
+        x = rows[e]
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        y = cols[e]
+        while parent[y] != y:
+            parent[y] = parent[parent[y]]
+            y = parent[y]
+        if x != y:
+            if x < y:
+                parent[y] = x
+            else:
+                parent[x] = y
+    labels = np.empty(n, dtype=np.int64)
+    count = 0
+    for v in range(n):
+        x = v
+        while parent[x] != x:
+            x = parent[x]
+        if x == v:
+            labels[v] = count
+            count += 1
+        else:
+            labels[v] = labels[x]
+    return labels
 
 
 def sample_states(
@@ -592,10 +671,9 @@ def build_roadmap(
     extra_nodes_m: FloatArray | None = None,
 ) -> Roadmap:
     """Sample ``samples`` valid states and try a straight motion from each node to its
-    ``k_nearest`` nearest earlier nodes (OMPL's PRM rule, Kavraki et al. 1996) and to its
-    ``k_nearest`` nearest nodes (the symmetric kNN rule), validating all candidate motions in
-    one batch; label the connected components. The superset keeps OMPL's edges and the
-    short ones kNN adds. ``extra_nodes_m`` come first (indices 0..)."""
+    ``k_nearest`` nearest earlier nodes (OMPL's PRM rule, Kavraki et al. 1996: the roadmap
+    OMPL grows, so paths compare like for like), validating all candidate motions in one
+    batch; label the connected components. ``extra_nodes_m`` come first (indices 0..)."""
     nodes = sample_states(validator, lower_m, upper_m, samples, rng)
     if extra_nodes_m is not None and len(extra_nodes_m):
         nodes = np.concatenate([np.asarray(extra_nodes_m, dtype=np.float64), nodes])
@@ -605,24 +683,13 @@ def build_roadmap(
         edges = np.empty((0, 2), dtype=np.int64)
         graph = sparse.csr_matrix((n, n))
         return Roadmap(nodes, edges, graph, np.arange(n, dtype=np.int64))
-    early, early_d, near, near_d = _neighbours(nodes, int(k_nearest))
-    pairs, w = _candidate_edges(early, early_d, near, near_d)
-    ok = validator.motions_valid(nodes[pairs[:, 0]], nodes[pairs[:, 1]])
-    edges = pairs[ok]
-    graph = _graph_weighted(edges, np.maximum(w[ok], 1e-12), n)
-    _, labels = csgraph.connected_components(graph, directed=False)
-    return Roadmap(nodes, edges, graph, labels.astype(np.int64))
-
-
-def _graph_weighted(edges: IntArray, w: FloatArray, n: int) -> sparse.csr_matrix:
-    # csgraph treats explicit zeros as missing edges, hence the 1e-12 floor of the caller
-    return sparse.csr_matrix((w, (edges[:, 0], edges[:, 1])), shape=(n, n))
-
-
-def _graph(nodes: FloatArray, edges: IntArray, n: int) -> sparse.csr_matrix:
-    w = np.linalg.norm(nodes[edges[:, 0]] - nodes[edges[:, 1]], axis=1)
-    w = np.maximum(w, 1e-12)  # csgraph treats explicit zeros as missing edges
-    return sparse.coo_matrix((w, (edges[:, 0], edges[:, 1])), shape=(n, n)).tocsr()
+    k = int(k_nearest)
+    early, early_d = _knn_earlier(nodes, k)
+    valid = validator.roadmap_motions_valid(nodes, early)
+    indptr, cols, rows, weights = _csr_rows(early, early_d, valid)
+    graph = sparse.csr_matrix((weights, cols, indptr), shape=(n, n))
+    edges = np.stack([cols, rows], axis=1)
+    return Roadmap(nodes, edges, graph, _components(n, rows, cols))
 
 
 def connect_point(
@@ -631,12 +698,14 @@ def connect_point(
     point_m: FloatArray,
     k_nearest: int,
     tree: cKDTree | None = None,
+    tries: int | None = None,
 ) -> tuple[IntArray, FloatArray]:
     """Roadmap nodes a point connects to with a valid straight motion, and their distances
-    (tried: the ``3 * k_nearest`` nearest nodes)."""
+    (tried: the ``tries`` nearest nodes, by default ``3 * k_nearest``: more chances than a
+    milestone's own k for a start or goal in a cramped corner)."""
     if len(roadmap.nodes_m) == 0:
         return np.empty(0, dtype=np.int64), np.empty(0)
-    k = min(max(k_nearest, 1) * 3, len(roadmap.nodes_m))
+    k = min(max(k_nearest, 1) * 3 if tries is None else max(tries, 1), len(roadmap.nodes_m))
     if tree is None:
         tree = roadmap.tree if roadmap.tree is not None else cKDTree(roadmap.nodes_m)
     dist, idx = tree.query(point_m, k=k)
@@ -654,8 +723,10 @@ def query_path(
     goal_m: FloatArray,
     *,
     k_nearest: int = 10,
+    connect_tries: int | None = None,
 ) -> FloatArray | None:
-    """Shortest roadmap path start -> goal (Dijkstra), or None when not connected."""
+    """Shortest roadmap path start -> goal (Dijkstra), or None when not connected. Start and
+    goal join the roadmap as in ``connect_point`` (``connect_tries`` nearest nodes tried)."""
     start = np.asarray(start_m, dtype=np.float64)
     goal = np.asarray(goal_m, dtype=np.float64)
     if bool(validator.motions_valid(start[None], goal[None])[0]):
@@ -663,8 +734,8 @@ def query_path(
     if len(roadmap.nodes_m) == 0:
         return None
     tree = roadmap.tree if roadmap.tree is not None else cKDTree(roadmap.nodes_m)
-    s_idx, s_d = connect_point(roadmap, validator, start, k_nearest, tree)
-    g_idx, g_d = connect_point(roadmap, validator, goal, k_nearest, tree)
+    s_idx, s_d = connect_point(roadmap, validator, start, k_nearest, tree, connect_tries)
+    g_idx, g_d = connect_point(roadmap, validator, goal, k_nearest, tree, connect_tries)
     if len(s_idx) == 0 or len(g_idx) == 0:
         return None
     n = len(roadmap.nodes_m)

@@ -13,7 +13,6 @@ from planners.prm import (
     GridMotionValidator,
     build_roadmap,
     densify,
-    knn_all,
     knn_earlier,
     path_length_m,
     query_path,
@@ -30,17 +29,31 @@ def test_neighbour_lists_equal_brute_force(seed, n, k) -> None:
     if n > 4:
         pts[n // 2] = pts[0]  # a duplicate
     early, early_d = knn_earlier(pts, k)
-    near, near_d = knn_all(pts, k)
     for i in range(n):
         d = np.linalg.norm(pts - pts[i], axis=1)
         m = min(i, k)
         assert np.allclose(early_d[i, :m], np.sort(d[:i])[:m])
         assert np.allclose(d[early[i, :m]], early_d[i, :m]) and np.all(early[i, :m] < i)
-        assert np.all(early[i, m:] == -1)
-        d[i] = np.inf
-        m = min(n - 1, k)
-        assert np.allclose(near_d[i, :m], np.sort(d)[:m])
-        assert np.all(near[i, :m] != i) and np.all(near[i, m:] == -1)
+        assert len(set(early[i, :m].tolist())) == m
+        assert np.all(early[i, m:] == -1) and np.all(np.isinf(early_d[i, m:]))
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.sampled_from([700, 3000]),
+       clustered=st.booleans())
+def test_earlier_lists_over_several_bucket_levels_equal_brute_force(seed, n, clustered) -> None:
+    """Past 8k nodes the search runs in bucket levels that double; clustered points make
+    the buckets uneven."""
+    rng = np.random.default_rng(seed)
+    pts = rng.uniform(0, [40, 40, 10], size=(n, 3))
+    if clustered:
+        pts[: n // 2] = rng.normal([5, 5, 2], 0.3, size=(n // 2, 3))
+        rng.shuffle(pts)
+    early, early_d = knn_earlier(pts, 10)
+    for i in rng.choice(n, 200, replace=False):
+        d = np.linalg.norm(pts[:i] - pts[i], axis=1)
+        m = min(i, 10)
+        assert np.allclose(early_d[i, :m], np.sort(d)[:m]), i
 
 
 def _wall_map() -> OccupancyGrid:
@@ -68,20 +81,87 @@ def _recheck_path(g: OccupancyGrid, path: np.ndarray) -> None:
         assert not segment_blocked_ref(g.occupied, ua, ub), (a, b)
 
 
-def test_the_roadmap_holds_ompl_edges_and_knn_edges_all_valid() -> None:
+def test_the_roadmap_holds_exactly_the_valid_ompl_edges() -> None:
+    """Each node joined to its k nearest earlier nodes where the motion is free (by the
+    independent slab check); the graph, its weights and the components agree."""
+    from scipy.sparse import csgraph
+
     g = _wall_map()
     v = GridMotionValidator(g)
     rm = build_roadmap(v, g.origin_m, g.max_m, 300, np.random.default_rng(1), k_nearest=5)
     edges = {tuple(e) for e in rm.edges.tolist()}
     assert all(a < b for a, b in edges) and len(edges) == len(rm.edges)
     early, _ = knn_earlier(rm.nodes_m, 5)
-    near, _ = knn_all(rm.nodes_m, 5)
     candidates = {(int(j), i) for i in range(len(early)) for j in early[i] if j >= 0}
-    candidates |= {(min(i, int(j)), max(i, int(j))) for i in range(len(near)) for j in near[i]
-                   if j >= 0}
-    valid = v.motions_valid(rm.nodes_m[[a for a, _ in candidates]],
-                            rm.nodes_m[[b for _, b in candidates]])
-    assert edges == {c for c, ok in zip(candidates, valid, strict=True) if ok}
+    assert edges <= candidates
+    res = g.resolution_m
+    for a, b in candidates:
+        ua = (rm.nodes_m[a] - g.origin_m) / res
+        ub = (rm.nodes_m[b] - g.origin_m) / res
+        assert ((a, b) in edges) == (not segment_blocked_ref(g.occupied, ua, ub)), (a, b)
+    dense = (rm.graph + rm.graph.T).toarray()
+    for a, b in edges:
+        assert dense[a, b] == pytest.approx(np.linalg.norm(rm.nodes_m[a] - rm.nodes_m[b]))
+    assert np.count_nonzero(dense) == 2 * len(edges)
+    count, labels = csgraph.connected_components(rm.graph, directed=False)
+    # the same partition: label pairs (scipy's, ours) form a one-to-one map
+    assert len(set(zip(labels.tolist(), rm.component.tolist(), strict=True))) == count
+    assert len(set(rm.component.tolist())) == count
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 300), m=st.integers(0, 400))
+def test_component_labels_are_scipys_partition(seed, n, m) -> None:
+    from scipy import sparse
+    from scipy.sparse import csgraph
+
+    from planners.prm import _components
+
+    rng = np.random.default_rng(seed)
+    rows = rng.integers(0, n, m)
+    cols = rng.integers(0, n, m)
+    ours = _components(n, rows, cols)
+    count, labels = csgraph.connected_components(
+        sparse.coo_matrix((np.ones(m), (rows, cols)), shape=(n, n)), directed=False)
+    assert len(set(zip(labels.tolist(), ours.tolist(), strict=True))) == count
+    assert sorted(set(ours.tolist())) == list(range(count))
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.sampled_from([40, 600]),
+       shortcut_on=st.booleans())
+def test_roadmap_motions_answer_as_one_motion_at_a_time(seed, n, shortcut_on) -> None:
+    """The batch over neighbour lists (spatial order, two threads from 4096 motions) equals
+    ``motions_valid`` pair by pair, -1 entries invalid."""
+    rng = np.random.default_rng(seed)
+    shape = tuple(int(s) for s in rng.integers(4, 30, size=3))
+    occ = rng.random(shape) < rng.uniform(0.0, 0.1)
+    g = OccupancyGrid(occ, rng.uniform(-1, 1, 3), rng.choice([0.1, 0.297, 0.33], 3))
+    v = GridMotionValidator(g, clearance_shortcut=shortcut_on)
+    nodes = g.origin_m + rng.uniform(0, 1, (n, 3)) * (g.max_m - g.origin_m)
+    early, _ = knn_earlier(nodes, 10)
+    valid = v.roadmap_motions_valid(nodes, early)
+    rows, slots = np.nonzero(early >= 0)
+    one = v.motions_valid(nodes[rows], nodes[early[rows, slots]])
+    assert np.array_equal(valid[rows, slots], one)
+    assert not valid[early < 0].any()
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_states_are_valid_inside_the_closed_bounds_in_free_voxels(seed) -> None:
+    rng = np.random.default_rng(seed)
+    shape = tuple(int(s) for s in rng.integers(1, 12, size=3))
+    occ = rng.random(shape) < 0.3
+    g = OccupancyGrid(occ, rng.uniform(-1, 1, 3), rng.choice([0.1, 0.297, 0.33], 3))
+    # points on voxel boundaries and on the bounds, and just outside
+    u = rng.integers(-1, np.asarray(shape) + 2, size=(300, 3)) + rng.choice(
+        [0.0, 0.5, 1e-12, -1e-12], size=(300, 3))
+    p = g.origin_m + u * g.resolution_m
+    top = np.asarray(g.shape) - 1
+    expect = [bool(g.contains(q)) and not g.occupied[tuple(np.minimum(g.world_to_voxel(q), top))]
+              for q in p]
+    assert GridMotionValidator(g).states_valid(p).tolist() == expect
 
 
 @pytest.mark.slow
