@@ -216,7 +216,30 @@ def _motion_hits(
     b0: float, b1: float, b2: float,
 ) -> bool:
     """One segment of ``_motions_hit`` (scalars: an array view per motion costs a reference
-    count that two threads fight over)."""
+    count that two threads fight over). A short motion whose voxel bounding box is free is
+    free: every voxel interior it enters is in that box."""
+    ua0 = (a0 - origin[0]) / res[0]
+    ua1 = (a1 - origin[1]) / res[1]
+    ua2 = (a2 - origin[2]) / res[2]
+    ub0 = (b0 - origin[0]) / res[0]
+    ub1 = (b1 - origin[1]) / res[1]
+    ub2 = (b2 - origin[2]) / res[2]
+    i0 = int(np.floor(min(ua0, ub0)))
+    j0 = int(np.floor(min(ua1, ub1)))
+    k0 = int(np.floor(min(ua2, ub2)))
+    i1 = int(np.floor(max(ua0, ub0)))
+    j1 = int(np.floor(max(ua1, ub1)))
+    k1 = int(np.floor(max(ua2, ub2)))
+    if (i0 >= 0 and j0 >= 0 and k0 >= 0 and i1 < occ.shape[0] and j1 < occ.shape[1]
+            and k1 < occ.shape[2] and (i1 - i0 + 1) * (j1 - j0 + 1) * (k1 - k0 + 1) <= 8):
+        free = True
+        for i in range(i0, i1 + 1):
+            for j in range(j0, j1 + 1):
+                for k in range(k0, k1 + 1):
+                    if occ[i, j, k]:
+                        free = False
+        if free:
+            return False
     min_step = 0.5 * min(res[0], min(res[1], res[2]))
     d0 = b0 - a0
     d1 = b1 - a1
@@ -232,11 +255,7 @@ def _motion_hits(
             if c < min_step:
                 break
             t += c
-    return _walk_hits(
-        occ,
-        (a0 - origin[0]) / res[0], (a1 - origin[1]) / res[1], (a2 - origin[2]) / res[2],
-        (b0 - origin[0]) / res[0], (b1 - origin[1]) / res[1], (b2 - origin[2]) / res[2],
-    )
+    return _walk_hits(occ, ua0, ua1, ua2, ub0, ub1, ub2)
 
 
 @numba.njit(cache=True, nogil=True)

@@ -219,14 +219,20 @@ def test_densify_keeps_every_vertex_and_bounds_the_step() -> None:
 
 @settings(max_examples=40, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1))
-def test_the_clearance_shortcut_answers_as_the_exact_walk(seed) -> None:
+def test_the_shortcuts_answer_as_the_exact_walk(seed) -> None:
     from planners.raycast import segments_hit_voxels
 
     rng = np.random.default_rng(seed)
     shape = tuple(int(v) for v in rng.integers(1, 40, size=3))
-    occ = rng.random(shape) < rng.uniform(0.0, 0.03)
+    occ = rng.random(shape) < rng.uniform(0.0, rng.choice([0.03, 0.3]))
     g = OccupancyGrid(occ, rng.uniform(-1, 1, 3), rng.choice([0.1, 0.297, 0.33], 3))
     a = g.origin_m + rng.uniform(-0.05, 1.05, (500, 3)) * (g.max_m - g.origin_m)
     b = a + rng.normal(size=(500, 3)) * rng.uniform(0.01, 3.0)
+    # some coordinates on voxel faces (and on the bounds): the short-motion box test and
+    # the walk must agree there too
+    for p in (a, b):
+        snap = rng.random(p.shape) < 0.3
+        on_face = g.origin_m + np.round((p - g.origin_m) / g.resolution_m) * g.resolution_m
+        p[snap] = on_face[snap]
     walk = segments_hit_voxels(g.occupied, g.origin_m, g.resolution_m, a, b)
     assert np.array_equal(GridMotionValidator(g).motions_valid(a, b), ~walk)
