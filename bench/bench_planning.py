@@ -219,7 +219,9 @@ def bench_prm(sc: Scene, sizes: list[int], runs: int, ompl_runs: int, use_ompl: 
         row(f"PRM n={n}: build, OMPL all-valid (C++ floor)", sc.name, ms(floor["build"]),
             f"ours {floor['build'] / b_ours:.1f}x faster")
         row(f"PRM n={n}: path length ours / OMPL", sc.name,
-            f"{len_ours / py['length']:.3f}", "raw roadmap paths, medians over seeds")
+            f"{len_ours / py['length']:.3f}",
+            f"raw roadmap paths, medians over seeds; {py['clipping']} of {py['solved']} "
+            "OMPL paths cross an occupied voxel by the exact walk")
 
 
 def _ompl_prm(sc: Scene, n: int, runs: int, *, python_checker: bool) -> dict[str, float]:
@@ -257,6 +259,7 @@ def _ompl_prm(sc: Scene, n: int, runs: int, *, python_checker: bool) -> dict[str
     builds: list[float] = []
     queries: list[float] = []
     lengths: list[float] = []
+    clipping_paths = 0
     for _ in range(runs + 1):
         prm = og.PRM(si)
         pdef = ob.ProblemDefinition(si)
@@ -276,12 +279,22 @@ def _ompl_prm(sc: Scene, n: int, runs: int, *, python_checker: bool) -> dict[str
             status = prm.solve(ob.timedPlannerTerminationCondition(2.0))
             queries.append(time.perf_counter() - t)
             if "Exact" in str(status):
-                lengths.append(pdef.getSolutionPath().length())
+                sol = pdef.getSolutionPath()
+                lengths.append(sol.length())
+                # OMPL checks a motion at one-voxel steps; the exact walk re-checks it
+                pts = np.array([[sol.getState(i)[ax] for ax in range(3)]
+                                for i in range(sol.getStateCount())])
+                clipped = segments_hit_voxels(occ, g.origin_m, g.resolution_m,
+                                              np.ascontiguousarray(pts[:-1]),
+                                              np.ascontiguousarray(pts[1:]))
+                clipping_paths += int(clipped.any())
     builds = builds[1:]  # the first run is the warm-up
     return {
         "build": statistics.median(builds),
         "query": statistics.median(queries[1:]) if len(queries) > 1 else float("nan"),
         "length": statistics.median(lengths) if lengths else float("nan"),
+        "solved": len(lengths),
+        "clipping": clipping_paths,
     }
 
 

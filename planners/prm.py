@@ -53,9 +53,10 @@ class GridMotionValidator:
     see ``fan_origin_m`` through ``fan_obstacles`` (the straight-tether sweep of the ray-casting
     planner), checked with a fan of exact rays spaced ``fan_step_m`` apart.
 
-    A motion shorter than the clearance around one of its ends (a lower bound on the distance
-    to the nearest occupied voxel, from a distance transform of a coarsened ``cspace`` made
-    on first use) is free without a walk; the answer is the walk's either way. With
+    A short motion whose voxel bounding box is free, or a motion covered by a chain of
+    clearance balls (lower bounds on the distance to the nearest occupied voxel, from a
+    distance transform of a coarsened ``cspace`` made on first use), is free without a walk;
+    the answer is the walk's either way. With
     ``clearance_shortcut=False`` every motion is walked and no clearance map is made (it costs
     ~95 ms on a 16 M-voxel map, more than one contact plan's whole roadmap there); batches
     smaller than ``WALK_PARALLEL_MIN_MOTIONS`` are then walked on one thread."""
@@ -204,6 +205,12 @@ def _clearance_at(
     return clear[i, j, k]
 
 
+# A motion whose voxel bounding box holds at most this many voxels, all free, is free
+# without a walk (measured: 27 beats 8 and 64 on the bench scenes; a PRM motion there spans
+# 1-12 voxels).
+SHORT_MOTION_BOX_VOXELS = 27
+
+
 @numba.njit(cache=True, nogil=True)
 def _motion_hits(
     occ: npt.NDArray[np.bool_],
@@ -230,14 +237,14 @@ def _motion_hits(
     i1 = int(np.floor(max(ua0, ub0)))
     j1 = int(np.floor(max(ua1, ub1)))
     k1 = int(np.floor(max(ua2, ub2)))
+    box_voxels = (i1 - i0 + 1) * (j1 - j0 + 1) * (k1 - k0 + 1)
     if (i0 >= 0 and j0 >= 0 and k0 >= 0 and i1 < occ.shape[0] and j1 < occ.shape[1]
-            and k1 < occ.shape[2] and (i1 - i0 + 1) * (j1 - j0 + 1) * (k1 - k0 + 1) <= 8):
+            and k1 < occ.shape[2] and box_voxels <= SHORT_MOTION_BOX_VOXELS):
         free = True
         for i in range(i0, i1 + 1):
             for j in range(j0, j1 + 1):
                 for k in range(k0, k1 + 1):
-                    if occ[i, j, k]:
-                        free = False
+                    free = free and not occ[i, j, k]
         if free:
             return False
     min_step = 0.5 * min(res[0], min(res[1], res[2]))
@@ -362,8 +369,10 @@ def _roadmap_hit_parallel(
 # in nearby voxels, few enough to balance threads on uneven clutter.
 ROADMAP_CHUNK = 64
 
-# From this many motions a batch is checked on every thread. Measured on this busy 2-core
-# machine, a parallel region cost 1.5-2.5x more wall time than one thread at 20k-100k motions.
+# From this many motions a batch is checked on every thread: on an idle 2-core machine two
+# threads check 20k-100k roadmap motions 1.7-2.4x faster than one. Under heavy load from
+# other processes a parallel region can cost more than it saves (measured 1.5-2.5x slower
+# earlier), so small batches (a query's connections, shortcut attempts) stay on one thread.
 PARALLEL_MIN_MOTIONS = 4096
 
 
@@ -551,8 +560,8 @@ def _knn_earlier(nodes: FloatArray, k: int, per_cell: float = 3.0) -> tuple[IntA
 
     The first 8k rows by brute force; then rows i in [s, 2s) are searched in buckets of
     the first 2s nodes (s doubling), so at least half of what a bucket holds is earlier
-    than i and a search reads a few cells, however early i is. Serial: the whole search is
-    a few milliseconds, less than a parallel launch can cost on a busy 2-core machine."""
+    than i and a search reads a few cells, however early i is. The rows of a level are
+    shared among threads."""
     n = nodes.shape[0]
     early = np.full((n, k), -1, dtype=np.int64)
     early_d = np.full((n, k), np.inf)
