@@ -226,11 +226,12 @@ def _reach_row(label: str, p: PlanningProblem) -> None:
     g = p.obstacles
     uav_free = ~inflate(g, p.vehicle_radius_m).occupied
     reel = np.asarray(p.tether_origin_m)
-    contact_reachable(g, uav_free, reel, p.max_tether_length_m, p.start_m)  # warm-up
+    contact_reachable(g, uav_free, p.tether_origin_m, p.max_tether_length_m, p.start_m)  # warm-up
     t0 = time.perf_counter()
     straight = straight_reachable(g, uav_free, reel, p.max_tether_length_m)
     t1 = time.perf_counter()
-    contact = contact_reachable(g, uav_free, reel, p.max_tether_length_m, p.start_m)
+    contact = contact_reachable(g, uav_free, p.tether_origin_m, p.max_tether_length_m,
+                                p.start_m)
     t2 = time.perf_counter()
     n = int(uav_free.sum())
     print(

@@ -312,10 +312,13 @@ def bench_segments(sc: Scene, count: int) -> None:
     b = np.clip(a + direction * length, lo, hi)
     reel = np.ascontiguousarray(np.broadcast_to(sc.reel, (count, 3)))
     for label, aa, bb in (("short 5-20 voxels", a, b), ("reel to random point", reel, a)):
-        aa = np.ascontiguousarray(aa)
-        bb = np.ascontiguousarray(bb)
-        t, _ = timed(lambda aa=aa, bb=bb: segments_hit_voxels(
-            g.occupied, g.origin_m, g.resolution_m, aa, bb), 3)
+        ca = np.ascontiguousarray(aa)
+        cb = np.ascontiguousarray(bb)
+
+        def check(ca: np.ndarray = ca, cb: np.ndarray = cb) -> Any:
+            return segments_hit_voxels(g.occupied, g.origin_m, g.resolution_m, ca, cb)
+
+        t, _ = timed(check, 3)
         row(f"segment checks, {label}", sc.name, f"{count / t / 1e6:.2f} M/s",
             "exact walk, batch, 2 threads")
 
