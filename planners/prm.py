@@ -500,7 +500,7 @@ def _knn_buckets(
     return lo, cell_w, g, cell, start, items, xyz
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@numba.njit(cache=True, nogil=True)
 def _earlier_node(
     i: int, nodes: FloatArray, k: int,
     lo: FloatArray, cell_w: FloatArray, g: IntArray, cell: IntArray, start: IntArray,
