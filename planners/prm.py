@@ -116,12 +116,14 @@ class GridMotionValidator:
             clear, cell_m = np.zeros((1, 1, 1)), g.max_m - g.origin_m
         order = _spatial_order(nodes)
         parallel = neighbours.size >= PARALLEL_MIN_MOTIONS and numba.get_num_threads() > 1
-        args = (g.occupied, g.origin_m, g.resolution_m, clear, cell_m, nodes,
-                np.ascontiguousarray(neighbours, dtype=np.int64), order)
+        hit = np.ones(neighbours.shape, dtype=np.bool_)
+        args = (g.occupied, g.origin_m, g.resolution_m, clear, cell_m, g.max_m, nodes,
+                np.ascontiguousarray(neighbours, dtype=np.int64), order, hit)
         if parallel:
-            valid = ~_roadmap_hit_parallel(*args, numba.get_num_threads())
+            _roadmap_runs_parallel(*args, numba.get_num_threads())
         else:
-            valid = ~_roadmap_hit(*args)
+            _roadmap_runs(*args, 0, 1)
+        valid = ~hit
         if self.fan_obstacles is not None and self.fan_origin_m is not None and valid.any():
             rows, slots = np.nonzero(valid)
             a = np.ascontiguousarray(nodes[rows])
@@ -314,58 +316,42 @@ def _motions_hit_parallel(
 
 
 @numba.njit(cache=True, nogil=True)
-def _roadmap_hit(
+def _roadmap_runs(
     occ: npt.NDArray[np.bool_], origin: FloatArray, res: FloatArray, clear: FloatArray,
-    cell_m: FloatArray, nodes: FloatArray, neighbours: IntArray, order: IntArray,
-) -> npt.NDArray[np.bool_]:
-    """(n, k): is the motion node i -> node neighbours[i, q] blocked (True where the index
-    is -1)? Nodes are taken in ``order`` (space-filling: consecutive walks read nearby
-    voxels), each motion as in ``_motions_hit``."""
+    cell_m: FloatArray, top: FloatArray, nodes: FloatArray, neighbours: IntArray,
+    order: IntArray, hit: npt.NDArray[np.bool_], first_run: int, every: int,
+) -> None:
+    """Fill ``hit[i, q]`` (is the motion node i -> node neighbours[i, q] blocked?) for the
+    nodes of runs first_run, first_run + every, ... of ``ROADMAP_CHUNK`` consecutive nodes
+    of ``order`` (space-filling: consecutive walks read nearby voxels); each motion as in
+    ``_motions_hit``. Entries with index -1 are left as they are."""
     n, k = neighbours.shape
-    hit = np.ones((n, k), dtype=np.bool_)
-    top = np.empty(3)
-    for ax in range(3):
-        top[ax] = origin[ax] + occ.shape[ax] * res[ax]
-    for p in range(n):
-        i = order[p]
-        for q in range(k):
-            j = neighbours[i, q]
-            if j >= 0:
-                hit[i, q] = _motion_hits(occ, origin, res, clear, cell_m, top,
-                                         nodes[i, 0], nodes[i, 1], nodes[i, 2],
-                                         nodes[j, 0], nodes[j, 1], nodes[j, 2])
-    return hit
+    runs = (n + ROADMAP_CHUNK - 1) // ROADMAP_CHUNK
+    for run in range(first_run, runs, every):
+        for p in range(run * ROADMAP_CHUNK, min((run + 1) * ROADMAP_CHUNK, n)):
+            i = order[p]
+            for q in range(k):
+                j = neighbours[i, q]
+                if j >= 0:
+                    hit[i, q] = _motion_hits(occ, origin, res, clear, cell_m, top,
+                                             nodes[i, 0], nodes[i, 1], nodes[i, 2],
+                                             nodes[j, 0], nodes[j, 1], nodes[j, 2])
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
-def _roadmap_hit_parallel(
+def _roadmap_runs_parallel(
     occ: npt.NDArray[np.bool_], origin: FloatArray, res: FloatArray, clear: FloatArray,
-    cell_m: FloatArray, nodes: FloatArray, neighbours: IntArray, order: IntArray,
-    threads: int,
-) -> npt.NDArray[np.bool_]:
-    """``_roadmap_hit`` with the nodes shared among threads: runs of ``ROADMAP_CHUNK``
-    consecutive nodes of ``order``, dealt out in turn (clutter is not spread evenly, so
-    halves of the map would not balance)."""
-    n, k = neighbours.shape
-    hit = np.ones((n, k), dtype=np.bool_)
-    top = np.empty(3)
-    for ax in range(3):
-        top[ax] = origin[ax] + occ.shape[ax] * res[ax]
-    runs = (n + ROADMAP_CHUNK - 1) // ROADMAP_CHUNK
+    cell_m: FloatArray, top: FloatArray, nodes: FloatArray, neighbours: IntArray,
+    order: IntArray, hit: npt.NDArray[np.bool_], threads: int,
+) -> None:
+    """``_roadmap_runs`` over every run, the runs dealt out to threads in turn (clutter is
+    not spread evenly, so halves of the map would not balance)."""
     for t in numba.prange(threads):
-        for run in range(t, runs, threads):
-            for p in range(run * ROADMAP_CHUNK, min((run + 1) * ROADMAP_CHUNK, n)):
-                i = order[p]
-                for q in range(k):
-                    j = neighbours[i, q]
-                    if j >= 0:
-                        hit[i, q] = _motion_hits(occ, origin, res, clear, cell_m, top,
-                                                 nodes[i, 0], nodes[i, 1], nodes[i, 2],
-                                                 nodes[j, 0], nodes[j, 1], nodes[j, 2])
-    return hit
+        _roadmap_runs(occ, origin, res, clear, cell_m, top, nodes, neighbours, order, hit,
+                      t, threads)
 
 
-# Nodes a thread takes at a time in ``_roadmap_hit_parallel``: enough for the walks to stay
+# Nodes a thread takes at a time in ``_roadmap_runs_parallel``: enough for the walks to stay
 # in nearby voxels, few enough to balance threads on uneven clutter.
 ROADMAP_CHUNK = 64
 
