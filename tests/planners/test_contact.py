@@ -4,10 +4,11 @@ shares nothing with the planner (slab-method segment-vs-box, 2-D clipping for co
 from __future__ import annotations
 
 import os
+from dataclasses import replace
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, note, settings
 from hypothesis import strategies as st
 from scipy import ndimage
 
@@ -227,6 +228,30 @@ def make_problem(grid: OccupancyGrid, seed: int, relaxation: str, max_len: float
     )
 
 
+def make_straight_problem(grid: OccupancyGrid, seed: int):  # type: ignore[no-untyped-def]
+    """``make_problem``'s map and reel with a start and two goals the reel sees: a problem
+    for the straight-tether planner."""
+    problem = make_problem(grid, seed, "paper")
+    rng = np.random.default_rng(seed + 1)
+    reel = problem.tether_origin_m
+    cands = free_points(grid, inflate(grid, 0.05), rng, 60)
+    seen = [q for q in cands
+            if not segment_blocked(grid.occupied, to_u(grid, reel), to_u(grid, q))]
+    assume(len(seen) >= 3)
+    return replace(problem, start_m=seen[0], goals_m=tuple(seen[1:3]))
+
+
+def assume_planned(result) -> None:  # type: ignore[no-untyped-def]
+    """The random problems give a 50 m tether in a 2.4 m cube: the one acceptable failure is
+    a roadmap that misses a pocket of free space (rare); anything else fails the test, and
+    the example is kept only when a plan came back."""
+    if not result.ok:
+        assert result.status is PlanStatus.UNREACHABLE, (result.status, result.detail)
+        assert "in the roadmap" in result.detail, result.detail
+    note(f"{result.status.name}: {result.detail}")
+    assume(result.ok)
+
+
 PROPS = settings(
     max_examples=25 * SCALE, deadline=None, suppress_health_check=[HealthCheck.too_slow],
 )
@@ -239,9 +264,8 @@ def test_every_tether_chain_is_obstacle_free_and_contacts_lie_on_surfaces(
 ) -> None:
     problem = make_problem(grid, seed, relaxation)
     result = plan_contact(problem)
-    assert result.status in (PlanStatus.EXACT, PlanStatus.UNREACHABLE), result.detail
-    if result.ok:
-        check_physical_plan(problem, result)
+    assume_planned(result)
+    check_physical_plan(problem, result)
 
 
 @PROPS
@@ -249,14 +273,19 @@ def test_every_tether_chain_is_obstacle_free_and_contacts_lie_on_surfaces(
 def test_a_relaxed_contact_leaves_no_obstacle_confined(grid: OccupancyGrid, seed: int) -> None:
     problem = make_problem(grid, seed, "paper")
     result = plan_contact(problem)
-    if not result.ok:
-        return
+    assume_planned(result)
     plan = result.plan
+    checked = 0
     for n in range(1, len(plan.waypoints_m)):
         before, after = plan.contact_stacks[n - 1], plan.contact_stacks[n]
         if len(after) == len(before) - 1 and after == before[:-1]:
             current, last = before[-1], after[-1]
             assert not confined_voxels_reference(grid, plan.waypoints_m[n], last, current)
+            checked += 1
+    # the paper rule relaxes one contact in a step and wraps none in it: every relaxation
+    # the plan counts is one of the steps checked above
+    assert checked == plan.contacts_relaxed
+    assume(checked > 0)  # keep the examples where a contact relaxed
 
 
 @settings(max_examples=15 * SCALE, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -276,10 +305,27 @@ def test_the_tether_never_exceeds_its_length(
 @settings(max_examples=10 * SCALE, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(grid=box_maps(), seed=st.integers(0, 1000))
 def test_straight_tether_plans_carry_only_the_reel(grid: OccupancyGrid, seed: int) -> None:
-    problem = make_problem(grid, seed, "paper")
+    # goals behind an obstacle (make_problem's first goal, when the map hides one): refused
+    hidden = make_problem(grid, seed, "paper")
+    reel = tuple(hidden.tether_origin_m)
+    if hidden.start_m != reel and segment_blocked(grid.occupied, to_u(grid, reel),
+                                                  to_u(grid, hidden.goals_m[0])):
+        refused = plan_raycast(hidden)
+        assert refused.status is PlanStatus.UNREACHABLE, refused.detail
+        assert refused.detail.startswith("goal 1 ") and "hidden from the reel" in refused.detail
+    # goals the reel sees: planned, with the reel alone in every stack and every straight
+    # tether reel -> waypoint clear of the boxes
+    problem = make_straight_problem(grid, seed)
     result = plan_raycast(problem)
-    if result.ok:
-        assert all(len(s) == 1 for s in result.plan.contact_stacks)
+    assume_planned(result)
+    plan = result.plan
+    assert all(s == (reel,) for s in plan.contact_stacks)
+    assert plan.contacts_formed == plan.contacts_relaxed == 0
+    assert np.allclose(plan.waypoints_m[list(plan.goal_indices)], problem.goals_m)
+    a = np.asarray(reel)
+    for wp in plan.waypoints_m:
+        assert not any(segment_crosses_box(a, wp, box) for box in grid.boxes), wp
+        assert not segment_enters_union(a, wp, grid.boxes), wp
 
 
 def test_contact_planner_on_an_empty_map_keeps_only_the_reel() -> None:
@@ -305,8 +351,8 @@ def test_the_sweep_finds_the_first_blocked_tether_position(grid: OccupancyGrid, 
     free = np.argwhere(~grid.occupied)
     c, p, w = (free[i] + rng.uniform(0.05, 0.95, 3) for i in rng.choice(len(free), 3))
     occ = grid.occupied
-    if segment_blocked(occ, c, p) or segment_blocked(occ, p, w):
-        return  # preconditions of a walk step: the tether sees p, and the UAV moves freely
+    # preconditions of a walk step: the tether sees p, and the UAV moves freely
+    assume(not (segment_blocked(occ, c, p) or segment_blocked(occ, p, w)))
     t_star, x = sweep_first_block(occ, c, p, w)
     ts = np.linspace(0.0, 1.0, 801)
     blocked = np.array([segment_blocked(occ, c, p + t * (w - p)) for t in ts])

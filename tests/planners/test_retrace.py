@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 from planners.contact import plan_contact
 from planners.grid import Box, OccupancyGrid, grid_from_boxes, inflate
-from planners.plan import Plan, PlannerSettings, PlanningProblem, PlanStatus
+from planners.plan import Plan, PlannerSettings, PlanningProblem, PlanStatus, Point
 from planners.raycast import segment_is_free
 from planners.retrace import ReturnProblem, check_plan, flown_path, plan_return, stacks_equal
 from planners.straight import plan_raycast
@@ -37,6 +37,36 @@ def _independent_check(plan: Plan, grid: OccupancyGrid, max_len: float) -> None:
         length = sum(float(np.linalg.norm(b - a)) for a, b in zip(chain[:-1], chain[1:],
                                                                    strict=True))
         assert length <= max_len + 1e-6, (i, length)
+
+
+def _check_plan_rejects_broken_copies(plan: Plan, grid: OccupancyGrid, reel: Point = REEL,
+                                      max_len: float = MAX_LENGTH) -> int:
+    """check_plan accepts the (independently checked) plan and names what is wrong with a
+    copy that breaks one invariant: a tether just too short, a stack that does not start at
+    the reel, a straight tether to a waypoint the reel does not see (returns how many such
+    waypoints were tried: at most 3)."""
+    assert check_plan(plan, grid, reel, max_len) is None
+    longest = float(plan.tether_lengths_m().max())
+    why = check_plan(plan, grid, reel, longest - 1e-3)
+    assert why is not None and "beyond tether.max_length" in why, why
+
+    def with_stack(i: int, stack: tuple) -> Plan:
+        stacks = list(plan.contact_stacks)
+        stacks[i] = stack
+        return replace(plan, contact_stacks=tuple(stacks))
+
+    last = len(plan.waypoints_m) - 1
+    off_reel = (reel[0] + 0.01, reel[1], reel[2])
+    why = check_plan(with_stack(last, (off_reel, *plan.contact_stacks[last][1:])), grid, reel,
+                     max_len)
+    assert why is not None and why.startswith(f"waypoint {last} ") and "not at the reel" in why
+    hidden = [i for i, wp in enumerate(plan.waypoints_m)
+              if len(plan.contact_stacks[i]) >= 2 and not segment_is_free(grid, reel, wp)]
+    for i in hidden[:3]:
+        why = check_plan(with_stack(i, (reel,)), grid, reel, max_len)
+        assert why is not None and why.startswith(f"waypoint {i} "), why
+        assert "crosses an obstacle" in why, why
+    return len(hidden[:3])
 
 
 def _dedup(stacks: list[tuple]) -> list[tuple]:
@@ -141,9 +171,11 @@ def test_return_retraces_with_outbound_stacks_and_lands_above_the_reel(
     home, landing = rplan.goal_indices
     assert landing == len(rplan.waypoints_m) - 1
 
-    # every tether segment obstacle-free and the chain within the tether, checked twice
-    assert check_plan(rplan, grid, REEL, MAX_LENGTH) is None
+    # every tether segment obstacle-free and the chain within the tether, re-checked
+    # independently (plan_return already refuses a plan check_plan rejects, so check_plan
+    # passing its own output says nothing: its verdicts are tested on broken copies below)
     _independent_check(rplan, grid, MAX_LENGTH)
+    _check_plan_rejects_broken_copies(rplan, grid)
 
     # the retraced part holds the flown waypoints in reverse, each with its outbound stack
     flown = plan.waypoints_m[: cut + 1][::-1]
@@ -199,6 +231,8 @@ def test_return_planning_is_deterministic(scene, cut_frac: float) -> None:
     a = plan_return(_return_problem(grid, result.plan, cut, 0.25))
     b = plan_return(_return_problem(grid, result.plan, cut, 0.25))
     assert a.status is b.status and a.detail == b.detail
+    assert (a.plan is None) == (b.plan is None)
+    assert (a.plan is None) == (a.status is not PlanStatus.EXACT), a.detail
     if a.plan is not None and b.plan is not None:
         assert np.array_equal(a.plan.waypoints_m, b.plan.waypoints_m)
         assert a.plan.contact_stacks == b.plan.contact_stacks
@@ -242,6 +276,9 @@ def test_studio_return_from_behind_the_shaft_relaxes_its_contact_then_lands(stud
     reel = np.asarray(mission.tether_origin_m)
     assert np.allclose(rp.waypoints_m[-1], reel + (0, 0, 0.3))
     _independent_check_mission(rp, mission)
+    # behind the shaft the reel does not see the UAV: a straight tether there is refused
+    assert _check_plan_rejects_broken_copies(rp, mission.obstacles, mission.tether_origin_m,
+                                             mission.max_tether_length_m) > 0
 
 
 def _independent_check_mission(plan: Plan, mission) -> None:
