@@ -10,11 +10,13 @@ port with a temporary state directory and the simulated vehicle::
         d.kill(); d.start()                               # SIGKILL, then restart on the journal
 
 Every wait has a deadline; the daemon's log is printed when a test fails and is kept in
-``d.log_path``.
+``d.log_path``. ``wait_status(client, pred, timeout_s, what)`` polls the daemon's ``status``
+until ``pred`` holds (the end-to-end tests' one way to wait for a state).
 """
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import socket
@@ -23,11 +25,19 @@ import sys
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import pytest
 
+if TYPE_CHECKING:
+    from missiond.bus import Client
+
 REPO = Path(__file__).resolve().parent.parent
+
+Status = dict[str, Any]
+# the status fields a timed-out wait reports
+STATUS_BRIEF_KEYS = ("state", "reason", "waypoint_index", "waypoint_count", "planning",
+                     "failsafe", "health")
 
 
 def free_port() -> int:
@@ -125,6 +135,22 @@ class DaemonProcess:
             return self.log_path.read_text(errors="replace")
         except FileNotFoundError:
             return ""
+
+
+def wait_status(c: Client, pred: Callable[[Status], bool], timeout_s: float,
+                what: str) -> Status:
+    """Poll ``status`` on ``c`` until ``pred`` holds and return that status; fail the test with
+    the last status at the deadline. Every reply must be ok."""
+    deadline = time.monotonic() + timeout_s
+    last: Status = {}
+    while time.monotonic() < deadline:
+        last = c.cmd("status", timeout_s=5.0)
+        assert last["ok"], last
+        if pred(last):
+            return last
+        time.sleep(0.05)  # polling interval between status replies
+    brief = json.dumps({k: last.get(k) for k in STATUS_BRIEF_KEYS})
+    pytest.fail(f"timed out after {timeout_s} s waiting for {what}; last status: {brief}")
 
 
 @pytest.fixture

@@ -22,7 +22,7 @@ import pytest
 
 from missiond.bus import Client, events_key, telemetry_key
 from missiond.mission import data_dir
-from tests.conftest import DaemonProcess, missiond_argv
+from tests.conftest import DaemonProcess, Status, missiond_argv, wait_status
 
 MAP = data_dir() / "studio-map.yaml"
 SHORT_MISSION = f"""
@@ -36,26 +36,6 @@ acceptance_radius: 0.3
 planner: {{kind: contact, samples: 300, seed: 0}}
 """
 PLAN_WAIT_S = 60.0  # a cold numba cache compiles the planner kernels on the first plan
-
-Status = dict[str, Any]
-
-
-def wait_status(c: Client, pred: Callable[[Status], bool], timeout_s: float,
-                what: str) -> Status:
-    """Poll ``status`` until ``pred`` holds; fail with the last status at the deadline."""
-    deadline = time.monotonic() + timeout_s
-    last: Status = {}
-    while time.monotonic() < deadline:
-        last = c.cmd("status", timeout_s=5.0)
-        assert last["ok"], last
-        if pred(last):
-            return last
-        time.sleep(0.1)  # polling interval between status replies
-    keys = ("state", "reason", "waypoint_index", "waypoint_count", "planning", "failsafe",
-            "health")
-    brief = json.dumps({k: last.get(k) for k in keys})
-    pytest.fail(f"timed out after {timeout_s} s waiting for {what}; last status: {brief}")
-
 
 def in_state(*states: str) -> Callable[[Status], bool]:
     return lambda s: s["state"] in states

@@ -28,7 +28,7 @@ from hal.peers.mavlink_peer import MavlinkPeer, MavlinkPeerConfig
 from hal.peers.model import FlightModel
 from missiond.bus import Client
 from missiond.mission import data_dir, default_mission_path, load_mission
-from tests.conftest import DaemonProcess, missiond_argv
+from tests.conftest import DaemonProcess, missiond_argv, wait_status
 
 TIME_SCALE = 2.0  # the simulated world runs twice as fast as the wall clock
 FOTOKITE_TIMEOUT_S = 0.5
@@ -46,24 +46,6 @@ goals: [[0.6, 2.8, 1.6], [0.4, 0.6, 1.0]]
 acceptance_radius: 0.3
 planner: {{kind: raycast, samples: 300, seed: 0}}
 """
-
-Status = dict[str, Any]
-
-
-def wait_status(c: Client, pred: Callable[[Status], bool], timeout_s: float,
-                what: str) -> Status:
-    deadline = time.monotonic() + timeout_s
-    last: Status = {}
-    while time.monotonic() < deadline:
-        last = c.cmd("status", timeout_s=5.0)
-        assert last["ok"], last
-        if pred(last):
-            return last
-        time.sleep(0.05)  # polling interval between status replies
-    keys = ("state", "reason", "waypoint_index", "waypoint_count", "failsafe", "health")
-    pytest.fail(f"timed out after {timeout_s} s waiting for {what}; last status: "
-                f"{json.dumps({k: last.get(k) for k in keys})}")
-
 
 def _model() -> FlightModel:
     m = load_mission(default_mission_path())
