@@ -117,7 +117,7 @@ class GridMotionValidator:
         order = _spatial_order(nodes)
         parallel = neighbours.size >= PARALLEL_MIN_MOTIONS and numba.get_num_threads() > 1
         hit = np.ones(neighbours.shape, dtype=np.bool_)
-        args = (g.occupied, g.origin_m, g.resolution_m, clear, cell_m, g.max_m, nodes,
+        args = (g.occupied, g.origin_m, g.resolution_m, clear, 1.0 / cell_m, g.max_m, nodes,
                 np.ascontiguousarray(neighbours, dtype=np.int64), order, hit)
         if parallel:
             _roadmap_runs_parallel(*args, numba.get_num_threads())
@@ -188,22 +188,24 @@ def clearance_map(grid: OccupancyGrid) -> tuple[FloatArray, FloatArray]:
         return np.full(shape, np.inf), cell_m
     edt = ndimage.distance_transform_edt(~coarse, sampling=cell_m)
     diag = float(np.sqrt(np.sum(cell_m * cell_m)))
-    clear = np.asarray(edt, dtype=np.float64) - diag * (1.0 + 1e-9)
+    clear = np.asarray(edt, dtype=np.float64) - diag * (1.0 + 1e-6)
     return np.ascontiguousarray(clear), cell_m
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def _clearance_at(
-    clear: FloatArray, cell_m: FloatArray, origin: FloatArray, top: FloatArray,
+    clear: FloatArray, cells_per_m: FloatArray, origin: FloatArray, top: FloatArray,
     p0: float, p1: float, p2: float,
 ) -> float:
-    """Clearance (m) at a point; 0 outside the grid (so the caller walks)."""
+    """Clearance (m) at a point; 0 outside the grid (so the caller walks). A point within
+    round-off of a cell boundary may be given the neighbour's value: the bounds keep a
+    margin (``clearance_map``) far above that."""
     if not (origin[0] <= p0 <= top[0] and origin[1] <= p1 <= top[1]
             and origin[2] <= p2 <= top[2]):
         return 0.0
-    i = min(int((p0 - origin[0]) / cell_m[0]), clear.shape[0] - 1)
-    j = min(int((p1 - origin[1]) / cell_m[1]), clear.shape[1] - 1)
-    k = min(int((p2 - origin[2]) / cell_m[2]), clear.shape[2] - 1)
+    i = min(int((p0 - origin[0]) * cells_per_m[0]), clear.shape[0] - 1)
+    j = min(int((p1 - origin[1]) * cells_per_m[1]), clear.shape[1] - 1)
+    k = min(int((p2 - origin[2]) * cells_per_m[2]), clear.shape[2] - 1)
     return clear[i, j, k]
 
 
@@ -219,14 +221,24 @@ def _motion_hits(
     origin: FloatArray,
     res: FloatArray,
     clear: FloatArray,
-    cell_m: FloatArray,
+    cells_per_m: FloatArray,
     top: FloatArray,
     a0: float, a1: float, a2: float,
     b0: float, b1: float, b2: float,
 ) -> bool:
     """One segment of ``_motions_hit`` (scalars: an array view per motion costs a reference
-    count that two threads fight over). A short motion whose voxel bounding box is free is
-    free: every voxel interior it enters is in that box."""
+    count that two threads fight over). With both ends in the grid, a motion inside the
+    clearance ball around a is free; so is a short motion whose voxel bounding box is free
+    (every voxel interior it enters is in that box); then sphere tracing, then the walk."""
+    d0 = b0 - a0
+    d1 = b1 - a1
+    d2 = b2 - a2
+    length = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    b_inside = (origin[0] <= b0 <= top[0] and origin[1] <= b1 <= top[1]
+                and origin[2] <= b2 <= top[2])
+    c = _clearance_at(clear, cells_per_m, origin, top, a0, a1, a2) if b_inside else 0.0
+    if c > length:
+        return False
     ua0 = (a0 - origin[0]) / res[0]
     ua1 = (a1 - origin[1]) / res[1]
     ua2 = (a2 - origin[2]) / res[2]
@@ -250,15 +262,12 @@ def _motion_hits(
         if free:
             return False
     min_step = 0.5 * min(res[0], min(res[1], res[2]))
-    d0 = b0 - a0
-    d1 = b1 - a1
-    d2 = b2 - a2
-    length = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-    if _clearance_at(clear, cell_m, origin, top, b0, b1, b2) > 0.0:
-        t = 0.0  # distance travelled from a
-        for _ in range(64):
-            f = t / length if length > 0.0 else 0.0
-            c = _clearance_at(clear, cell_m, origin, top, a0 + d0 * f, a1 + d1 * f, a2 + d2 * f)
+    if c >= min_step and _clearance_at(clear, cells_per_m, origin, top, b0, b1, b2) > 0.0:
+        t = c  # distance travelled from a
+        for _ in range(63):
+            f = t / length
+            c = _clearance_at(clear, cells_per_m, origin, top,
+                              a0 + d0 * f, a1 + d1 * f, a2 + d2 * f)
             if c > length - t:
                 return False
             if c < min_step:
@@ -273,7 +282,7 @@ def _motions_hit(
     origin: FloatArray,
     res: FloatArray,
     clear: FloatArray,
-    cell_m: FloatArray,
+    cells_per_m: FloatArray,
     a: FloatArray,
     b: FloatArray,
 ) -> npt.NDArray[np.bool_]:
@@ -288,7 +297,7 @@ def _motions_hit(
     for ax in range(3):
         top[ax] = origin[ax] + occ.shape[ax] * res[ax]
     for s in range(n):
-        out[s] = _motion_hits(occ, origin, res, clear, cell_m, top,
+        out[s] = _motion_hits(occ, origin, res, clear, cells_per_m, top,
                               a[s, 0], a[s, 1], a[s, 2], b[s, 0], b[s, 1], b[s, 2])
     return out
 
@@ -299,7 +308,7 @@ def _motions_hit_parallel(
     origin: FloatArray,
     res: FloatArray,
     clear: FloatArray,
-    cell_m: FloatArray,
+    cells_per_m: FloatArray,
     a: FloatArray,
     b: FloatArray,
 ) -> npt.NDArray[np.bool_]:
@@ -310,7 +319,7 @@ def _motions_hit_parallel(
     for ax in range(3):
         top[ax] = origin[ax] + occ.shape[ax] * res[ax]
     for s in numba.prange(n):
-        out[s] = _motion_hits(occ, origin, res, clear, cell_m, top,
+        out[s] = _motion_hits(occ, origin, res, clear, cells_per_m, top,
                               a[s, 0], a[s, 1], a[s, 2], b[s, 0], b[s, 1], b[s, 2])
     return out
 
@@ -318,7 +327,7 @@ def _motions_hit_parallel(
 @numba.njit(cache=True, nogil=True)
 def _roadmap_runs(
     occ: npt.NDArray[np.bool_], origin: FloatArray, res: FloatArray, clear: FloatArray,
-    cell_m: FloatArray, top: FloatArray, nodes: FloatArray, neighbours: IntArray,
+    cells_per_m: FloatArray, top: FloatArray, nodes: FloatArray, neighbours: IntArray,
     order: IntArray, hit: npt.NDArray[np.bool_], first_run: int, every: int,
 ) -> None:
     """Fill ``hit[i, q]`` (is the motion node i -> node neighbours[i, q] blocked?) for the
@@ -333,7 +342,7 @@ def _roadmap_runs(
             for q in range(k):
                 j = neighbours[i, q]
                 if j >= 0:
-                    hit[i, q] = _motion_hits(occ, origin, res, clear, cell_m, top,
+                    hit[i, q] = _motion_hits(occ, origin, res, clear, cells_per_m, top,
                                              nodes[i, 0], nodes[i, 1], nodes[i, 2],
                                              nodes[j, 0], nodes[j, 1], nodes[j, 2])
 
@@ -341,13 +350,13 @@ def _roadmap_runs(
 @numba.njit(cache=True, nogil=True, parallel=True)
 def _roadmap_runs_parallel(
     occ: npt.NDArray[np.bool_], origin: FloatArray, res: FloatArray, clear: FloatArray,
-    cell_m: FloatArray, top: FloatArray, nodes: FloatArray, neighbours: IntArray,
+    cells_per_m: FloatArray, top: FloatArray, nodes: FloatArray, neighbours: IntArray,
     order: IntArray, hit: npt.NDArray[np.bool_], threads: int,
 ) -> None:
     """``_roadmap_runs`` over every run, the runs dealt out to threads in turn (clutter is
     not spread evenly, so halves of the map would not balance)."""
     for t in numba.prange(threads):
-        _roadmap_runs(occ, origin, res, clear, cell_m, top, nodes, neighbours, order, hit,
+        _roadmap_runs(occ, origin, res, clear, cells_per_m, top, nodes, neighbours, order, hit,
                       t, threads)
 
 
@@ -367,7 +376,7 @@ def motions_hit(
 ) -> npt.NDArray[np.bool_]:
     """True where the straight motion a-b is blocked (exact; see ``_motions_hit``)."""
     kernel = _motions_hit_parallel if len(a) >= PARALLEL_MIN_MOTIONS else _motions_hit
-    return kernel(grid.occupied, grid.origin_m, grid.resolution_m, clear, cell_m, a, b)
+    return kernel(grid.occupied, grid.origin_m, grid.resolution_m, clear, 1.0 / cell_m, a, b)
 
 
 @numba.njit(cache=True, nogil=True)
