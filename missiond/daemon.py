@@ -220,7 +220,8 @@ class Daemon:
         self._last_status_sent = 0.0
         self.journal = Journal(cfg.resolved_state_dir())
         self._journal_exec = ThreadPoolExecutor(1, thread_name_prefix="missiond-journal")
-        self._plan_exec = ThreadPoolExecutor(1, thread_name_prefix="missiond-planner")
+        self._plan_exec = ThreadPoolExecutor(1, thread_name_prefix="missiond-planner",
+                                             initializer=leave_a_core_to_the_loop)
         self.bus = DaemonBus(
             cfg.zenoh, cfg.id, on_command=self._on_command,
             ground_token_key=cfg.ground_token_key, on_ground_link=self._on_ground_link,
@@ -1329,6 +1330,23 @@ def _plan_goto(mission: Mission, kwargs: dict[str, Any], fallback_m: Point | Non
             retry.detail, f"from the current waypoint {fmt_point(fallback_m)} m "
             f"({result.detail})"))
     return result
+
+
+def planner_threads(cores: int) -> int:
+    """Threads the daemon's planner may use: every core but one, which stays with the
+    control loop (a 2-core ground station plans on one thread while it flies)."""
+    return max(1, cores - 1)
+
+
+def leave_a_core_to_the_loop() -> None:
+    """Initializer of the planning thread: numba's thread count is per calling thread, so
+    this bounds the planner's parallel kernels and leaves the rest of the process alone."""
+    import os
+
+    import numba
+
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    numba.set_num_threads(min(numba.get_num_threads(), planner_threads(cores or 1)))
 
 
 def nearest_free_point(inflated: OccupancyGrid, p: Point) -> Point | None:
