@@ -22,7 +22,7 @@ from typing import Any
 
 import pytest
 import yaml
-from hypothesis import HealthCheck, given, note, settings
+from hypothesis import HealthCheck, assume, given, note, settings
 from hypothesis import strategies as st
 
 from missiond.config import parse_config
@@ -270,17 +270,20 @@ def test_a_missing_required_key_is_named(kind: str, data: st.DataObject,
         assert dotted(path) in OPTIONAL, f"{dotted(path)} deleted and still accepted"
 
 
+# keys of [a-z_]{1,10}, drawn as text: from_regex rejected a sixth of its examples itself
+KEYS = st.text(alphabet="abcdefghijklmnopqrstuvwxyz_", min_size=1, max_size=10)
+
+
 @pytest.mark.parametrize("kind", ["map", "mission"])
 @FUZZ_SETTINGS
-@given(data=st.data(), key=st.from_regex(r"\A[a-z_]{1,10}\Z"), value=SCALARS)
+@given(data=st.data(), key=KEYS, value=SCALARS)
 def test_an_unknown_key_is_named(kind: str, data: st.DataObject, key: str, value: Any,
                                  mission_dir: Path) -> None:
     doc = valid_doc(kind)
     dicts: list[Path_] = [()] + [p for p in paths(doc) if isinstance(get(doc, p), dict)]
     where = data.draw(st.sampled_from(dicts), label="mapping")
     target = get(doc, where)
-    if key in target:
-        return
+    assume(key not in target)  # a key the mapping has is no unknown key
     target[key] = value
     with pytest.raises(InputError) as exc:
         parse(kind, dump(doc), mission_dir)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 
 import pytest
-from hypothesis import given
+from hypothesis import event, given
 from hypothesis import strategies as st
 
 from hal import fotokite_protocol as fp
@@ -61,16 +61,22 @@ def test_garbage_never_raises(data: bytes) -> None:
         fp.decode_telemetry(line)
 
 
-@given(telemetry, st.integers(min_value=1, max_value=40))
+@given(telemetry, st.data())
 def test_truncated_telemetry_is_malformed_or_a_different_valid_message(
-    msg: fp.Telemetry, cut: int
+    msg: fp.Telemetry, data: st.DataObject
 ) -> None:
     line = fp.encode_telemetry(msg).rstrip(b"\r\n")
-    if cut >= len(line):
-        return
+    # any cut, from the last character to the whole line (the header included)
+    cut = data.draw(st.integers(min_value=1, max_value=len(line)), label="cut")
     out = fp.decode_telemetry(line[:-cut])
-    # a cut inside the last number can still parse (1.25 -> 1.2): never the wrong type
-    assert isinstance(out, (fp.Malformed, fp.Text, type(msg)))
+    if cut == len(line):
+        event("the whole line cut")
+        assert out == fp.Text("")  # nothing left: an empty non-telemetry line
+    else:
+        event("cut inside the header" if b" " not in line[:-cut] else "cut inside the fields")
+        # a cut inside the last number can still parse (1.25 -> 1.2): never the wrong type,
+        # and never plain text (what is left still starts with the telemetry mark "!")
+        assert isinstance(out, (fp.Malformed, type(msg))), out
 
 
 @given(st.lists(telemetry, min_size=1, max_size=8), st.data())
@@ -97,6 +103,7 @@ def test_the_labs_lines_decode_byte_for_byte() -> None:
     assert fp.decode_telemetry(b"!FlightStatus 3,61.0,4.1,64") == fp.FlightStatus(3, 61.0, 4.1, 64)
     assert fp.decode_telemetry(b"!Param 117,10.0") == fp.Param("117,10.0")
     assert fp.decode_telemetry(b"nsh> ") == fp.Text("")
+    assert fp.decode_telemetry(b"") == fp.Text("")  # a telemetry line cut to nothing
     assert fp.decode_telemetry(b"nsh> !Pos 1.0,0.5,0.0\r\n") == fp.Pos(1.0, 0.5, 0.0)
     assert fp.encode_command(fp.pos(0.25, -0.2, 3)) == b"Pos 0.25,-0.2,3\n"
     assert fp.encode_command(fp.pos_l(-3)) == b"PosL -3\n"

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, event, given, settings
 from hypothesis import strategies as st
 
 from missiond.commands.replay_log import parse_lab_log, replay
@@ -38,16 +38,37 @@ def _far_enough(p: tuple[float, ...], c: tuple[float, ...]) -> bool:
     return math.dist(p, c) > 1e-3
 
 
+@st.composite
+def point_and_contact(draw: st.DrawFn) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """A point and a contact: independent (hypothesis often draws them equal), or within a
+    millimetre of each other, where the angles degenerate (independent draws never are)."""
+    p = draw(point)
+    if draw(st.booleans()):
+        return p, draw(point)
+    offset = draw(st.tuples(*[st.floats(-1e-3, 1e-3, allow_nan=False)] * 3))
+    return p, tuple(x + o for x, o in zip(p, offset, strict=True))
+
+
 @settings(max_examples=300, deadline=None)
-@given(p=point, c=point, static=st.floats(0.0, 50.0))
-def test_cartesian_to_tether_and_back_is_identity(p, c, static) -> None:
-    if not _far_enough(p, c):
-        return
+@given(pc=point_and_contact(), static=st.floats(0.0, 50.0))
+def test_cartesian_to_tether_and_back_is_identity(pc, static) -> None:
+    p, c = pc
     length, el, az = tether_from_cartesian(p, c, static)
     back = cartesian_from_tether(length, el, az, c, static)
+    # the round trip holds everywhere, the contact itself and its millimetre included
     assert np.allclose(back, p, atol=1e-9)
     assert -math.pi / 2 <= float(el) <= math.pi / 2
     assert -math.pi <= float(az) <= math.pi
+    assert float(length) == pytest.approx(static + math.dist(p, c), abs=1e-9)
+    if p == c:
+        event("p is the contact")
+        # documented: below the minimum effective length the elevation reads straight up
+        assert float(length) == static
+        assert float(el) == math.pi / 2
+    elif not _far_enough(p, c):
+        event("p within 1 mm of the contact")
+    else:
+        event("p farther than 1 mm from the contact")
 
 
 @settings(max_examples=300, deadline=None)
@@ -67,23 +88,40 @@ def test_tether_to_cartesian_and_back_is_identity(r_eff, el, az, c, static) -> N
 
 
 @settings(max_examples=200, deadline=None)
-@given(p=point, c=point, static=st.floats(0.0, 10.0))
-def test_paper_and_lab_formulas_agree_with_the_project_convention(p, c, static) -> None:
-    if not _far_enough(p, c):
-        return
+@given(
+    c=point,
+    # straight above or below the contact (the azimuth undefined) drawn on purpose too
+    offset=st.one_of(point, st.tuples(st.just(0.0), st.just(0.0), st.one_of(
+        st.floats(-20.0, -0.002), st.floats(0.002, 20.0)))),
+    static=st.floats(0.0, 10.0),
+)
+def test_paper_and_lab_formulas_agree_with_the_project_convention(c, offset, static) -> None:
+    # p drawn as c + offset: independent draws of p and c coincide in a third of the examples
+    p = tuple(x + o for x, o in zip(c, offset, strict=True))
+    # the paper's and the lab's formulas divide by |p - c|: they say nothing at the contact
+    assume(_far_enough(p, c))
     length, el, az = tether_from_cartesian(p, c, static)
     r_p, th_p, ph_p = paper_tether_from_cartesian(paper_from_world(p), paper_from_world(c), static)
     assert r_p == pytest.approx(float(length), abs=1e-9)
     assert th_p == pytest.approx(float(el), abs=1e-7)  # asin is ill-conditioned near +-pi/2
-    if math.hypot(p[0] - c[0], p[1] - c[1]) < 1e-6:
-        return  # straight above or below the contact: azimuth undefined
-    assert math.cos(ph_p - float(az)) == pytest.approx(1.0, abs=1e-9)
     r_l, th_l, ph_l = lab_tether_from_cartesian(lab_from_world(p), lab_from_world(c), static)
     assert r_l == pytest.approx(float(length), abs=1e-9)
     assert th_l == pytest.approx(float(el), abs=1e-7)
-    assert math.cos(ph_l - float(lab_azimuth_from_azimuth(az))) == pytest.approx(1.0, abs=1e-9)
-    assert math.cos(float(azimuth_from_lab(ph_l)) - float(az)) == pytest.approx(1.0, abs=1e-9)
     assert np.allclose(world_from_lab(lab_from_world(p)), p)
+    horizontal = math.hypot(p[0] - c[0], p[1] - c[1])
+    if horizontal < 1e-6:
+        # straight above or below the contact: azimuth undefined, the elevation is vertical
+        event("straight above or below the contact")
+        assert abs(float(el)) == pytest.approx(math.pi / 2, abs=1e-3)
+    else:
+        event("azimuth defined")
+        assert math.cos(ph_p - float(az)) == pytest.approx(1.0, abs=1e-9)
+        assert math.cos(ph_l - float(lab_azimuth_from_azimuth(az))) == pytest.approx(
+            1.0, abs=1e-9
+        )
+        assert math.cos(float(azimuth_from_lab(ph_l)) - float(az)) == pytest.approx(
+            1.0, abs=1e-9
+        )
 
 
 def test_lab_planner_units_map_to_lab_metres_as_the_executor_did() -> None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import event, given, settings
 from hypothesis import strategies as st
 
 from planners.grid import OccupancyGrid
@@ -73,8 +73,19 @@ def test_dense_sampling_inside_an_obstacle_implies_the_walk_reports_a_hit(seed) 
     g = _random_grid(rng)
     ua = _random_point_u(rng, g.shape, 0)
     ub = _random_point_u(rng, g.shape, 0)
+    free = segment_is_free(g, _to_world(g, ua), _to_world(g, ub))
     if sampled_hit(g.occupied, ua, ub):
-        assert not segment_is_free(g, _to_world(g, ua), _to_world(g, ub))
+        n = np.asarray(g.shape)
+        outside = any(np.any(u < 0) or np.any(u > n) for u in (ua, ub))
+        event("sampled hit: " + ("an end outside the grid" if outside else "inside an obstacle"))
+        assert not free
+        assert segment_blocked_ref(g.occupied, ua, ub)
+    else:
+        # no evidence either way from sampling (it misses thin clips): the exact reference
+        # decides, and the walk must agree with it
+        blocked = segment_blocked_ref(g.occupied, ua, ub)
+        event("no sample inside: " + ("blocked (a clip)" if blocked else "free"))
+        assert free == (not blocked), (ua.tolist(), ub.tolist())
 
 
 def test_a_corner_clip_that_sampling_misses_is_a_hit() -> None:
