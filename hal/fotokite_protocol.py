@@ -173,7 +173,14 @@ def _fmt_float(x: float) -> str:
     return repr(float(x))
 
 
+# The range of the ground station's integer fields (its reader's 32-bit int).
+INT32_MIN = -(2**31)
+INT32_MAX = 2**31 - 1
+
+
 def _fmt_int(x: int) -> str:
+    if not INT32_MIN <= int(x) <= INT32_MAX:
+        raise ValueError(f"cannot encode integer {x!r}: outside the 32-bit range")
     return str(int(x))
 
 
@@ -188,8 +195,9 @@ def _parse_number(token: str, kind: str) -> float | int | None:
     if not math.isfinite(value):
         return None
     if kind == "i":
-        # The lab's C++ read ints with stoi, which accepts "10" and truncates "10.0".
-        if value != int(value) or abs(value) > 2**31:
+        # The lab's C++ read ints with stoi, which accepts "10" and truncates "10.0"; we take
+        # whole numbers only, in stoi's range (a 32-bit int: it throws beyond).
+        if value != int(value) or not INT32_MIN <= value <= INT32_MAX:
             return None
         return int(value)
     return value

@@ -59,8 +59,9 @@ def tether_from_cartesian(
     r_eff = np.sqrt(np.sum(d * d, axis=-1))
     # atan2(dz, horizontal) equals asin(dz / r_eff) and stays well conditioned near +-pi/2
     horizontal = np.hypot(d[..., 0], d[..., 1])
-    elevation = np.where(r_eff > _R_MIN_M, np.arctan2(d[..., 2], horizontal), np.pi / 2)
-    azimuth = np.arctan2(d[..., 1], d[..., 0])
+    defined = r_eff > _R_MIN_M
+    elevation = np.where(defined, np.arctan2(d[..., 2], horizontal), np.pi / 2)
+    azimuth = np.where(defined, np.arctan2(d[..., 1], d[..., 0]), 0.0)
     length = np.asarray(static_tether_length_m, dtype=np.float64) + r_eff
     return length, elevation, azimuth
 

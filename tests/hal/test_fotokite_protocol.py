@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from hal import fotokite_protocol as fp
 
 finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
-ints = st.integers(min_value=-(2**31), max_value=2**31)
+ints = st.integers(min_value=fp.INT32_MIN, max_value=fp.INT32_MAX)
 
 telemetry = st.one_of(
     st.builds(fp.GSStatus, ints, finite, finite, finite),
@@ -144,3 +144,15 @@ def test_encoding_a_non_finite_number_is_misuse() -> None:
         fp.encode_command(fp.pos(math.nan, 0.0, 0))
     with pytest.raises(ValueError, match="unknown Fotokite command"):
         fp.encode_command(fp.Command("Launch"))
+
+
+def test_integer_fields_take_the_32_bit_range_and_nothing_beyond() -> None:
+    """The ground station reads integers as 32-bit (the lab's stoi throws beyond)."""
+    for edge in (fp.INT32_MIN, fp.INT32_MAX):
+        msg = fp.FlightStatus(edge, 0.5, 0.25, 1)
+        assert fp.decode_telemetry(fp.encode_telemetry(msg)) == msg
+    for beyond in (fp.INT32_MIN - 1, fp.INT32_MAX + 1):
+        decoded = fp.decode_telemetry(f"!FlightStatus,{beyond},0.5,0.25,1".encode())
+        assert isinstance(decoded, fp.Malformed), decoded
+        with pytest.raises(ValueError, match="32-bit"):
+            fp.encode_telemetry(fp.FlightStatus(beyond, 0.5, 0.25, 1))

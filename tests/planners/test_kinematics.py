@@ -63,8 +63,10 @@ def test_cartesian_to_tether_and_back_is_identity(pc, static) -> None:
     if p == c:
         event("p is the contact")
         # documented: below the minimum effective length the elevation reads straight up
+        # and the azimuth 0
         assert float(length) == static
         assert float(el) == math.pi / 2
+        assert float(az) == 0.0
     elif not _far_enough(p, c):
         event("p within 1 mm of the contact")
     else:
@@ -168,3 +170,13 @@ def test_sag_end_angle_grows_with_the_span_and_vanishes_straight_up() -> None:
     assert 0.0 < near < far and far == pytest.approx(3 * near)
     assert sag_elevation_error_rad(3.0, math.pi / 2, 0.1, 1.5) == pytest.approx(0.0, abs=1e-12)
     assert sag_elevation_error_rad(3.0, 0.3, 0.1, 0.0) == 0.0
+
+
+def test_angles_below_the_minimum_length_read_straight_up_and_azimuth_zero() -> None:
+    """A UAV closer to its contact than 1e-12 m: the angles are undefined, the documented
+    values are reported whatever the tiny offset's direction (it used to leak into azimuth)."""
+    c = np.array([1.0, 2.0, 0.5])
+    offsets = np.array([[1e-13, 1e-13, 0.0], [-1e-13, 0.0, 0.0], [0.0, -1e-13, 1e-14]])
+    length, el, az = tether_from_cartesian(c + offsets, c, 2.0)
+    assert np.all(el == math.pi / 2) and np.all(az == 0.0)
+    assert np.allclose(length, 2.0, atol=1e-12)
