@@ -16,7 +16,6 @@ import numba
 import numpy as np
 import numpy.typing as npt
 from scipy import ndimage, sparse
-from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
 
 from planners.grid import FloatArray, IntArray, OccupancyGrid
@@ -421,6 +420,128 @@ class Roadmap:
     graph: sparse.csr_matrix
     component: IntArray  # connected-component label per node
     tree: cKDTree | None = None  # over nodes_m, for queries
+    _cache: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
+
+    def adjacency(self) -> tuple[IntArray, IntArray, FloatArray]:
+        """Both directions of every edge as CSR (indptr, indices, weights), made on the
+        first query and kept."""
+        if "adjacency" not in self._cache:
+            g = self.graph.tocsr()
+            self._cache["adjacency"] = _symmetric_csr(
+                len(self.nodes_m), g.indptr.astype(np.int64), g.indices.astype(np.int64),
+                g.data.astype(np.float64))
+        out: tuple[IntArray, IntArray, FloatArray] = self._cache["adjacency"]
+        return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _symmetric_csr(
+    n: int, indptr: IntArray, indices: IntArray, data: FloatArray
+) -> tuple[IntArray, IntArray, FloatArray]:
+    """CSR of a graph stored one direction per edge, with every edge in both directions."""
+    degree = np.zeros(n + 1, dtype=np.int64)
+    for i in range(n):
+        for e in range(indptr[i], indptr[i + 1]):
+            degree[i + 1] += 1
+            degree[indices[e] + 1] += 1
+    for i in range(n):
+        degree[i + 1] += degree[i]
+    fill = degree[:-1].copy()
+    out_idx = np.empty(degree[n], dtype=np.int64)
+    out_w = np.empty(degree[n])
+    for i in range(n):
+        for e in range(indptr[i], indptr[i + 1]):
+            j = indices[e]
+            out_idx[fill[i]] = j
+            out_w[fill[i]] = data[e]
+            fill[i] += 1
+            out_idx[fill[j]] = i
+            out_w[fill[j]] = data[e]
+            fill[j] += 1
+    return degree, out_idx, out_w
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _heap_swap(heap: IntArray, pos: IntArray, a: int, b: int) -> None:
+    va = heap[a]
+    vb = heap[b]
+    heap[a] = vb
+    heap[b] = va
+    pos[vb] = a
+    pos[va] = b
+
+
+@numba.njit(cache=True, nogil=True)
+def _dijkstra_to_goal(
+    indptr: IntArray, indices: IntArray, weights: FloatArray,
+    start_nodes: IntArray, start_d: FloatArray, goal_d: FloatArray,
+) -> tuple[float, int, IntArray]:
+    """Shortest path from a start joined to ``start_nodes`` (at ``start_d``) to a goal joined
+    to every node v with a finite ``goal_d[v]``: (length, last roadmap node, predecessors;
+    -1 marks a node reached from the start). Stops once no shorter path can exist. An
+    indexed binary heap (memory O(n)); compiled without the GIL, so a daemon's control loop
+    keeps running while a large roadmap is searched."""
+    n = indptr.shape[0] - 1
+    dist = np.full(n, np.inf)
+    pred = np.full(n, -1, dtype=np.int64)
+    heap = np.empty(n, dtype=np.int64)
+    pos = np.full(n, -1, dtype=np.int64)  # -1 never queued, -2 settled
+    size = 0
+    best = np.inf
+    best_v = -1
+    for s in range(start_nodes.shape[0]):
+        v = start_nodes[s]
+        if start_d[s] >= dist[v]:
+            continue
+        dist[v] = start_d[s]
+        if pos[v] == -1:
+            heap[size] = v
+            pos[v] = size
+            size += 1
+        i = pos[v]
+        while i > 0 and dist[heap[(i - 1) // 2]] > dist[heap[i]]:
+            _heap_swap(heap, pos, i, (i - 1) // 2)
+            i = (i - 1) // 2
+    while size > 0:
+        u = heap[0]
+        du = dist[u]
+        if du >= best:
+            break
+        size -= 1
+        pos[u] = -2
+        if size > 0:
+            heap[0] = heap[size]
+            pos[heap[0]] = 0
+            i = 0
+            while True:
+                c = 2 * i + 1
+                if c >= size:
+                    break
+                if c + 1 < size and dist[heap[c + 1]] < dist[heap[c]]:
+                    c += 1
+                if dist[heap[c]] >= dist[heap[i]]:
+                    break
+                _heap_swap(heap, pos, i, c)
+                i = c
+        if du + goal_d[u] < best:
+            best = du + goal_d[u]
+            best_v = u
+        for e in range(indptr[u], indptr[u + 1]):
+            v = indices[e]
+            nd = du + weights[e]
+            if pos[v] == -2 or nd >= dist[v]:
+                continue
+            dist[v] = nd
+            pred[v] = u
+            if pos[v] == -1:
+                heap[size] = v
+                pos[v] = size
+                size += 1
+            i = pos[v]
+            while i > 0 and dist[heap[(i - 1) // 2]] > dist[heap[i]]:
+                _heap_swap(heap, pos, i, (i - 1) // 2)
+                i = (i - 1) // 2
+    return best, best_v, pred
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -761,27 +882,21 @@ def query_path(
     g_idx, g_d = connect_point(roadmap, validator, goal, k_nearest, tree, connect_tries)
     if len(s_idx) == 0 or len(g_idx) == 0:
         return None
+    if not np.isin(roadmap.component[s_idx], roadmap.component[g_idx]).any():
+        return None  # start and goal join different components
     n = len(roadmap.nodes_m)
-    s_node, g_node = n, n + 1
-    extra_r = np.concatenate([np.full(len(s_idx), s_node), np.full(len(g_idx), g_node)])
-    extra_c = np.concatenate([s_idx, g_idx])
-    extra_w = np.maximum(np.concatenate([s_d, g_d]), 1e-12)
-    base = roadmap.graph.tocoo()
-    rows = np.concatenate([base.row, extra_r])
-    cols = np.concatenate([base.col, extra_c])
-    wts = np.concatenate([base.data, extra_w])
-    graph = sparse.coo_matrix((wts, (rows, cols)), shape=(n + 2, n + 2)).tocsr()
-    dist, pred = csgraph.dijkstra(
-        graph, directed=False, indices=s_node, return_predecessors=True
-    )
-    if not np.isfinite(dist[g_node]):
+    goal_d = np.full(n, np.inf)
+    np.minimum.at(goal_d, g_idx, np.maximum(g_d, 1e-12))
+    indptr, indices, weights = roadmap.adjacency()
+    length, last, pred = _dijkstra_to_goal(
+        indptr, indices, weights, s_idx.astype(np.int64), np.maximum(s_d, 1e-12), goal_d)
+    if not np.isfinite(length):
         return None
-    order = [g_node]
-    while order[-1] != s_node:
+    order = [int(last)]
+    while pred[order[-1]] >= 0:
         order.append(int(pred[order[-1]]))
     order.reverse()
-    nodes = np.concatenate([roadmap.nodes_m, start[None], goal[None]])
-    return np.asarray(nodes[order])
+    return np.concatenate([start[None], roadmap.nodes_m[order], goal[None]])
 
 
 def shortcut(

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import event, given, settings
 from hypothesis import strategies as st
 
 from planners.grid import Box, OccupancyGrid, grid_from_boxes
@@ -236,3 +236,52 @@ def test_the_shortcuts_answer_as_the_exact_walk(seed) -> None:
         p[snap] = on_face[snap]
     walk = segments_hit_voxels(g.occupied, g.origin_m, g.resolution_m, a, b)
     assert np.array_equal(GridMotionValidator(g).motions_valid(a, b), ~walk)
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.sampled_from([30, 150, 400]),
+       k=st.integers(2, 10))
+def test_the_query_is_scipys_shortest_path(seed, n, k) -> None:
+    """``query_path`` (a compiled Dijkstra that stops at the goal) returns a path as short
+    as scipy's Dijkstra over the roadmap plus the start's and goal's connections, or None
+    exactly when scipy finds none; the path's nodes follow roadmap edges."""
+    from scipy import sparse
+    from scipy.sparse import csgraph
+
+    from planners.prm import connect_point
+
+    rng = np.random.default_rng(seed)
+    g = _wall_map()
+    v = GridMotionValidator(g)
+    rm = build_roadmap(v, g.origin_m, g.max_m, n, rng, k_nearest=k)
+    centres = g.voxel_centre(np.argwhere(~g.occupied))
+    # on opposite sides of the wall, mostly: a straight motion rarely joins them
+    left = centres[centres[:, 0] < 1.3]
+    right = centres[centres[:, 0] > 1.7]
+    a = left[rng.integers(len(left))]
+    b = right[rng.integers(len(right))]
+    path = query_path(rm, v, a, b, k_nearest=k)
+    if bool(v.motions_valid(a[None], b[None])[0]):
+        event("straight")
+        assert path is not None and len(path) == 2
+        return
+    s_idx, s_d = connect_point(rm, v, a, k)
+    g_idx, g_d = connect_point(rm, v, b, k)
+    m = len(rm.nodes_m)
+    rows = np.concatenate([rm.edges[:, 0], np.full(len(s_idx), m), np.full(len(g_idx), m + 1)])
+    cols = np.concatenate([rm.edges[:, 1], s_idx, g_idx])
+    w = np.concatenate([rm.graph[rm.edges[:, 1], rm.edges[:, 0]].A1, s_d, g_d])
+    graph = sparse.coo_matrix((np.maximum(w, 1e-12), (rows, cols)), shape=(m + 2, m + 2))
+    expect = csgraph.dijkstra(graph.tocsr(), directed=False, indices=m)[m + 1]
+    if not np.isfinite(expect):
+        event("no path")
+        assert path is None
+        return
+    event("a path")
+    assert path is not None
+    assert path_length_m(path) == pytest.approx(expect, rel=1e-9, abs=1e-9)
+    assert np.array_equal(path[0], a) and np.array_equal(path[-1], b)
+    index = {tuple(p): i for i, p in enumerate(rm.nodes_m.tolist())}
+    inner = [index[tuple(p)] for p in path[1:-1].tolist()]
+    edges = {tuple(e) for e in rm.edges.tolist()}
+    assert all((min(x, y), max(x, y)) in edges for x, y in zip(inner[:-1], inner[1:], strict=True))
