@@ -25,6 +25,7 @@ import logging
 import math
 import re
 import signal
+import sys
 import threading
 import time
 from collections.abc import Callable, Coroutine
@@ -1460,6 +1461,12 @@ def _finite(obj: Any) -> Any:
     return obj
 
 
+# How long a thread running Python code (the planner's glue, Zenoh callbacks) keeps the GIL
+# before the control loop may take it: Python's default 5 ms is a tenth of a 20 Hz period.
+GIL_SWITCH_INTERVAL_S = 0.001
+
+
 async def run_daemon(cfg: DaemonConfig, **kwargs: Any) -> int:
     """Entry for ``missiond run``: build the daemon and run it to a clean exit."""
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
     return await Daemon(cfg, **kwargs).run()
