@@ -226,18 +226,28 @@ def _motion_hits(
     b0: float, b1: float, b2: float,
 ) -> bool:
     """One segment of ``_motions_hit`` (scalars: an array view per motion costs a reference
-    count that two threads fight over). With both ends in the grid, a motion inside the
-    clearance ball around a is free; so is a short motion whose voxel bounding box is free
-    (every voxel interior it enters is in that box); then sphere tracing, then the walk."""
+    count that two threads fight over). With both ends in the grid, a motion covered by the
+    clearance balls around a and b is free; so is a short motion whose voxel bounding box is
+    free (every voxel interior it enters is in that box); then sphere tracing from a, then
+    the walk."""
     d0 = b0 - a0
     d1 = b1 - a1
     d2 = b2 - a2
     length = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-    b_inside = (origin[0] <= b0 <= top[0] and origin[1] <= b1 <= top[1]
-                and origin[2] <= b2 <= top[2])
-    c = _clearance_at(clear, cells_per_m, origin, top, a0, a1, a2) if b_inside else 0.0
-    if c > length:
-        return False
+    # the balls below prove a motion clear of occupied voxels; leaving the grid is a hit too
+    both_inside = (origin[0] <= b0 <= top[0] and origin[1] <= b1 <= top[1]
+                   and origin[2] <= b2 <= top[2] and origin[0] <= a0 <= top[0]
+                   and origin[1] <= a1 <= top[1] and origin[2] <= a2 <= top[2])
+    c = 0.0
+    c_b = 0.0
+    if both_inside:
+        c = _clearance_at(clear, cells_per_m, origin, top, a0, a1, a2)
+        if c > length:
+            return False
+        # the obstacle-free balls around a and b together cover the motion
+        c_b = _clearance_at(clear, cells_per_m, origin, top, b0, b1, b2)
+        if max(c, 0.0) + max(c_b, 0.0) > length:
+            return False
     ua0 = (a0 - origin[0]) / res[0]
     ua1 = (a1 - origin[1]) / res[1]
     ua2 = (a2 - origin[2]) / res[2]
@@ -261,7 +271,7 @@ def _motion_hits(
         if free:
             return False
     min_step = 0.5 * min(res[0], min(res[1], res[2]))
-    if c >= min_step and _clearance_at(clear, cells_per_m, origin, top, b0, b1, b2) > 0.0:
+    if c >= min_step and c_b > 0.0:
         t = c  # distance travelled from a
         for _ in range(63):
             f = t / length
