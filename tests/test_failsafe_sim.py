@@ -87,9 +87,6 @@ class Flight:
     return_plan: Plan | None = None
     action: Action | None = None
 
-    def when(self, event: str) -> float | None:
-        return next((e["t"] for e in self.log if e["event"] == event), None)
-
 
 class Harness:
     """The daemon's failsafe duties in process (module docstring)."""
@@ -370,7 +367,6 @@ def test_injected_fault_ends_in_its_configured_action_in_time(
     flight = h.run(until_s=max(inj.onset_s, 20.0) + detect_s + 5.0 + end_s + 30.0)
     policy = h.monitor.policy.policy(fault)
     first = next(d for d in flight.decisions if d.fault is fault)
-    faults_seen = {d.fault for d in flight.decisions}
     # the injected fault is the first one (the hold/return that follows may raise others,
     # e.g. a waypoint clock while holding, but never before)
     assert flight.decisions[0].fault is fault, flight.decisions[:3]
@@ -388,8 +384,8 @@ def test_injected_fault_ends_in_its_configured_action_in_time(
     # it ends as configured, within the stated time of the action
     assert flight.phase == end_phase, flight.log[-5:]
     if end_phase == "landed":
-        landed_t = flight.when("phase") is not None and flight.log[-1]["t"]
         assert flight.log[-1]["event"] == "phase" and flight.log[-1]["to"] == "landed"
+        landed_t = flight.log[-1]["t"]
         assert landed_t - act.t_s <= end_s, (landed_t, act.t_s)
     if action is Action.RETURN:
         assert flight.return_plan is not None
@@ -413,7 +409,6 @@ def test_injected_fault_ends_in_its_configured_action_in_time(
     assert prog.contact_points == h.core.stack
     assert prog.seq == flight.journal_writes
     assert flight.action is not None and prog.extra["action"] == flight.action.value
-    del faults_seen
 
 
 def test_a_fault_free_flight_raises_no_failsafe_and_lands(studio, tmp_path: Path) -> None:
