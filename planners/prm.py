@@ -20,10 +20,8 @@ from scipy.spatial import cKDTree
 
 from planners.grid import FloatArray, IntArray, OccupancyGrid
 from planners.raycast import (
-    _segments_hit_serial,
     _walk_hits,
     segments_hit,
-    segments_hit_voxels,
 )
 
 StopFlag = Callable[[], bool]
@@ -55,10 +53,9 @@ class GridMotionValidator:
     A short motion whose voxel bounding box is free, or a motion covered by a chain of
     clearance balls (lower bounds on the distance to the nearest occupied voxel, from a
     distance transform of a coarsened ``cspace`` made on first use), is free without a walk;
-    the answer is the walk's either way. With
-    ``clearance_shortcut=False`` every motion is walked and no clearance map is made (it costs
-    ~95 ms on a 16 M-voxel map, more than one contact plan's whole roadmap there); batches
-    smaller than ``WALK_PARALLEL_MIN_MOTIONS`` are then walked on one thread."""
+    the answer is the walk's either way. With ``clearance_shortcut=False`` no clearance map
+    is made (it costs ~95 ms on a 16 M-voxel map, more than one contact plan's whole roadmap
+    there): motions are walked (a roadmap's after the box test)."""
 
     cspace: OccupancyGrid
     fan_obstacles: OccupancyGrid | None = None
@@ -88,18 +85,25 @@ class GridMotionValidator:
             ok &= ~blocked
         return np.asarray(ok)
 
+    def _shortcut_map(self) -> tuple[FloatArray, FloatArray]:
+        """(clearance map, its cells per metre) for ``_motion_hits``: without the shortcut a
+        single cell of clearance 0, so every ball test fails."""
+        if self.clearance_shortcut:
+            clear, cell_m = self.clearance()
+            return clear, 1.0 / cell_m
+        g = self.cspace
+        return np.zeros((1, 1, 1)), 1.0 / (g.max_m - g.origin_m)
+
     def motions_valid(self, a_m: FloatArray, b_m: FloatArray) -> npt.NDArray[np.bool_]:
         a = np.ascontiguousarray(np.atleast_2d(a_m), dtype=np.float64)
         b = np.ascontiguousarray(np.atleast_2d(b_m), dtype=np.float64)
         g = self.cspace
         if self.clearance_shortcut:
-            clear, cell_m = self.clearance()
-            ok = ~motions_hit(g, clear, cell_m, a, b)
-        else:
-            kernel = (
-                _segments_hit_serial if len(a) < WALK_PARALLEL_MIN_MOTIONS else segments_hit_voxels
-            )
-            ok = ~kernel(g.occupied, g.origin_m, g.resolution_m, a, b)
+            clear, cells_per_m = self._shortcut_map()
+            ok = ~_motions_hit(g.occupied, g.origin_m, g.resolution_m, clear, cells_per_m,
+                               g.max_m, a, b)
+        else:  # the plain walk (one thread for the small batches that come here)
+            ok = ~segments_hit(g.occupied, g.origin_m, g.resolution_m, a, b)
         if self.fan_obstacles is not None and self.fan_origin_m is not None and ok.any():
             ok &= self._fan_clear(a, b)
         return np.asarray(ok)
@@ -109,14 +113,11 @@ class GridMotionValidator:
     ) -> npt.NDArray[np.bool_]:
         nodes = np.ascontiguousarray(nodes_m, dtype=np.float64)
         g = self.cspace
-        if self.clearance_shortcut:
-            clear, cell_m = self.clearance()
-        else:  # a clearance of 0 everywhere: every motion is walked
-            clear, cell_m = np.zeros((1, 1, 1)), g.max_m - g.origin_m
+        clear, cells_per_m = self._shortcut_map()
         order = _spatial_order(nodes)
         parallel = neighbours.size >= PARALLEL_MIN_MOTIONS and numba.get_num_threads() > 1
         hit = np.ones(neighbours.shape, dtype=np.bool_)
-        args = (g.occupied, g.origin_m, g.resolution_m, clear, 1.0 / cell_m, g.max_m, nodes,
+        args = (g.occupied, g.origin_m, g.resolution_m, clear, cells_per_m, g.max_m, nodes,
                 np.ascontiguousarray(neighbours, dtype=np.int64), order, hit)
         if parallel:
             _roadmap_runs_parallel(*args, numba.get_num_threads())
@@ -159,11 +160,6 @@ def _states_free(
             out[s] = not occ[max(i, 0), max(j, 0), max(k, 0)]
     return out
 
-
-# Without the clearance shortcut, from this many motions a batch is walked on every thread
-# (measured: one segment costs ~2 us serially, ~2 ms through a parallel launch on a busy 2-core
-# machine, so the query's connections and shortcut attempts stay serial).
-WALK_PARALLEL_MIN_MOTIONS = 256
 
 # The coarse clearance map has at most about this many cells (its distance transform is made
 # once per validator: ~10 ms at this size).
@@ -292,42 +288,16 @@ def _motions_hit(
     res: FloatArray,
     clear: FloatArray,
     cells_per_m: FloatArray,
+    top: FloatArray,
     a: FloatArray,
     b: FloatArray,
 ) -> npt.NDArray[np.bool_]:
-    """``segments_hit_voxels`` with a clearance shortcut (sphere tracing): from a, step along
-    the segment by the clearance at the current point; reaching b proves the segment free
-    of every occupied voxel and inside the grid (a chain of obstacle-free balls centred on
-    it). Where the clearance drops below half a voxel, the whole segment is walked exactly,
-    so the answer is always the walk's."""
+    """True where the straight motion a[s]-b[s] is blocked: ``segments_hit_voxels``'s answer,
+    with ``_motion_hits``'s shortcuts first. Serial: these batches are a query's connections
+    and shortcut attempts (a roadmap's motions go through ``_roadmap_runs``)."""
     n = a.shape[0]
     out = np.empty(n, dtype=np.bool_)
-    top = np.empty(3)
-    for ax in range(3):
-        top[ax] = origin[ax] + occ.shape[ax] * res[ax]
     for s in range(n):
-        out[s] = _motion_hits(occ, origin, res, clear, cells_per_m, top,
-                              a[s, 0], a[s, 1], a[s, 2], b[s, 0], b[s, 1], b[s, 2])
-    return out
-
-
-@numba.njit(cache=True, nogil=True, parallel=True)
-def _motions_hit_parallel(
-    occ: npt.NDArray[np.bool_],
-    origin: FloatArray,
-    res: FloatArray,
-    clear: FloatArray,
-    cells_per_m: FloatArray,
-    a: FloatArray,
-    b: FloatArray,
-) -> npt.NDArray[np.bool_]:
-    """``_motions_hit`` with the segments shared among threads."""
-    n = a.shape[0]
-    out = np.empty(n, dtype=np.bool_)
-    top = np.empty(3)
-    for ax in range(3):
-        top[ax] = origin[ax] + occ.shape[ax] * res[ax]
-    for s in numba.prange(n):
         out[s] = _motion_hits(occ, origin, res, clear, cells_per_m, top,
                               a[s, 0], a[s, 1], a[s, 2], b[s, 0], b[s, 1], b[s, 2])
     return out
@@ -373,19 +343,11 @@ def _roadmap_runs_parallel(
 # in nearby voxels, few enough to balance threads on uneven clutter.
 ROADMAP_CHUNK = 64
 
-# From this many motions a batch is checked on every thread: on an idle 2-core machine two
-# threads check 20k-100k roadmap motions 1.7-2.4x faster than one. Under heavy load from
-# other processes a parallel region can cost more than it saves (measured 1.5-2.5x slower
-# earlier), so small batches (a query's connections, shortcut attempts) stay on one thread.
+# From this many roadmap motions the batch is checked on every thread: on an idle 2-core
+# machine two threads check 20k-100k roadmap motions 1.7-2.4x faster than one. Under heavy
+# load from other processes a parallel region can cost more than it saves (measured 1.5-2.5x
+# slower earlier), so small roadmaps stay on one thread.
 PARALLEL_MIN_MOTIONS = 4096
-
-
-def motions_hit(
-    grid: OccupancyGrid, clear: FloatArray, cell_m: FloatArray, a: FloatArray, b: FloatArray
-) -> npt.NDArray[np.bool_]:
-    """True where the straight motion a-b is blocked (exact; see ``_motions_hit``)."""
-    kernel = _motions_hit_parallel if len(a) >= PARALLEL_MIN_MOTIONS else _motions_hit
-    return kernel(grid.occupied, grid.origin_m, grid.resolution_m, clear, 1.0 / cell_m, a, b)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -429,8 +391,15 @@ class Roadmap:
     edges: IntArray  # (m, 2), i < j
     graph: sparse.csr_matrix
     component: IntArray  # connected-component label per node
-    tree: cKDTree | None = None  # over nodes_m, for queries
     _cache: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
+
+    def nearest_tree(self) -> cKDTree:
+        """A k-d tree over the nodes, made on the first query and kept (a multi-leg plan
+        queries one roadmap once per leg)."""
+        if "tree" not in self._cache:
+            self._cache["tree"] = cKDTree(self.nodes_m)
+        out: cKDTree = self._cache["tree"]
+        return out
 
     def adjacency(self) -> tuple[IntArray, IntArray, FloatArray]:
         """Both directions of every edge as CSR (indptr, indices, weights), made on the
@@ -851,7 +820,6 @@ def connect_point(
     validator: MotionValidator,
     point_m: FloatArray,
     k_nearest: int,
-    tree: cKDTree | None = None,
     tries: int | None = None,
 ) -> tuple[IntArray, FloatArray]:
     """Roadmap nodes a point connects to with a valid straight motion, and their distances
@@ -860,9 +828,7 @@ def connect_point(
     if len(roadmap.nodes_m) == 0:
         return np.empty(0, dtype=np.int64), np.empty(0)
     k = min(max(k_nearest, 1) * 3 if tries is None else max(tries, 1), len(roadmap.nodes_m))
-    if tree is None:
-        tree = roadmap.tree if roadmap.tree is not None else cKDTree(roadmap.nodes_m)
-    dist, idx = tree.query(point_m, k=k)
+    dist, idx = roadmap.nearest_tree().query(point_m, k=k)
     idx = np.atleast_1d(idx).astype(np.int64)
     dist = np.atleast_1d(dist)
     a = np.broadcast_to(point_m, (len(idx), 3))
@@ -887,9 +853,8 @@ def query_path(
         return np.stack([start, goal])
     if len(roadmap.nodes_m) == 0:
         return None
-    tree = roadmap.tree if roadmap.tree is not None else cKDTree(roadmap.nodes_m)
-    s_idx, s_d = connect_point(roadmap, validator, start, k_nearest, tree, connect_tries)
-    g_idx, g_d = connect_point(roadmap, validator, goal, k_nearest, tree, connect_tries)
+    s_idx, s_d = connect_point(roadmap, validator, start, k_nearest, connect_tries)
+    g_idx, g_d = connect_point(roadmap, validator, goal, k_nearest, connect_tries)
     if len(s_idx) == 0 or len(g_idx) == 0:
         return None
     if not np.isin(roadmap.component[s_idx], roadmap.component[g_idx]).any():
