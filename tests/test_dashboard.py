@@ -22,6 +22,7 @@ from missiond.dashboard import (
     render,
     sparkline,
 )
+from tests.hal.drivers import until
 
 
 def telemetry(**over: Any) -> dict[str, Any]:
@@ -232,16 +233,6 @@ def fake_daemon(endpoint: str) -> Iterator[FakeDaemon]:
         d.close()
 
 
-async def until(cond: Any, timeout_s: float = 5.0, *, what: str = "condition") -> None:
-    try:
-        async with asyncio.timeout(timeout_s):
-            # the conditions are fed by zenoh threads via the loop; polling is simplest
-            while not cond():  # noqa: ASYNC110
-                await asyncio.sleep(0.02)
-    except TimeoutError:
-        raise AssertionError(f"timed out after {timeout_s} s waiting for {what}") from None
-
-
 def test_link_receives_telemetry_events_liveliness_and_answers_commands(
     fake_daemon: FakeDaemon, endpoint: str
 ) -> None:
@@ -252,7 +243,7 @@ def test_link_receives_telemetry_events_liveliness_and_answers_commands(
         link.open(loop, on_event=m.on_event, on_daemon_alive=m.on_daemon_alive,
                   on_ground_alive=m.on_ground_alive)
         try:
-            await until(lambda: m.daemon_alive is True, what="daemon liveliness")
+            await until(lambda: m.daemon_alive is True, 5.0, "daemon liveliness")
             # a put sent before the subscription has propagated is lost: keep publishing
             got: list[dict[str, Any]] = []
 
@@ -263,17 +254,17 @@ def test_link_receives_telemetry_events_liveliness_and_answers_commands(
                 got.extend(link.drain_telemetry())
                 return bool(got) and any(e.get("to") == "executing" for _, e in m.events)
 
-            await until(heard, what="telemetry and an event")
+            await until(heard, 5.0, "telemetry and an event")
             assert got[-1]["waypoint_index"] == 3
             ground = fake_daemon.session.liveliness().declare_token("groundrobot/uav/alive")
-            await until(lambda: m.ground_alive is True, what="ground robot token")
+            await until(lambda: m.ground_alive is True, 5.0, "ground robot token")
             ground.undeclare()
-            await until(lambda: m.ground_alive is False, what="ground robot token loss")
+            await until(lambda: m.ground_alive is False, 5.0, "ground robot token loss")
             reply = await asyncio.wait_for(asyncio.to_thread(link.command, "pause"), 5.0)
             assert reply == {"ok": True, "state": "paused"}
             assert fake_daemon.commands == ["pause"]
             fake_daemon.token.undeclare()
-            await until(lambda: m.daemon_alive is False, what="daemon loss")
+            await until(lambda: m.daemon_alive is False, 5.0, "daemon loss")
         finally:
             await asyncio.to_thread(link.close)
 

@@ -1,4 +1,5 @@
-"""Helpers the driver tests share (``test_fotokite.py``, ``test_mavlink.py``)."""
+"""Helpers the driver tests share (``test_fotokite.py``, ``test_mavlink.py``,
+``test_vehicle_contract.py``; ``until`` also the dashboard's)."""
 
 from __future__ import annotations
 
@@ -9,14 +10,16 @@ from typing import Any
 
 
 def run(v: Any, coro: Coroutine[Any, Any, Any], timeout_s: float = 30.0) -> Any:
-    """Run ``coro`` on a fresh event loop within ``timeout_s``, closing the vehicle after."""
+    """Run ``coro`` on a fresh event loop within ``timeout_s``, closing the vehicle after
+    (on the same loop, within 10 s)."""
 
     async def bounded() -> Any:
         try:
             async with asyncio.timeout(timeout_s):
                 return await coro
         finally:
-            await v.close()
+            async with asyncio.timeout(10):
+                await v.close()
 
     return asyncio.run(bounded())
 

@@ -36,6 +36,7 @@ from hal.sim.vehicle import SimVehicle
 from hal.sim.world import SimConfig
 from hal.types import FlightPhase, Health, TetherReading, TetherSetpoint
 from hal.vehicle import Vehicle
+from tests.hal import drivers
 
 TIME_SCALE = 2.0             # peers' simulated seconds per wall second
 FOTOKITE_TIMEOUT_S = 0.5
@@ -121,16 +122,7 @@ def rig(request: pytest.FixtureRequest) -> Iterator[Rig]:
 
 def run(rig: Rig, coro: Coroutine[Any, Any, Any], timeout_s: float = 40.0) -> Any:
     """Run a test body with a deadline, closing the vehicle on the same loop."""
-
-    async def bounded() -> Any:
-        try:
-            async with asyncio.timeout(timeout_s):
-                return await coro
-        finally:
-            async with asyncio.timeout(10):
-                await rig.vehicle.close()
-
-    return asyncio.run(bounded())
+    return drivers.run(rig.vehicle, coro, timeout_s)
 
 
 async def wait_reading(v: Vehicle, cond: Callable[[TetherReading], bool], timeout_s: float,
