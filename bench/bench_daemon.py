@@ -15,6 +15,7 @@ Targets (issue 5): round trip p99 < 10 ms, loop jitter p99 < 5 ms at 20 Hz.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import socket
 import subprocess
@@ -22,6 +23,7 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -50,6 +52,43 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
+@contextlib.contextmanager
+def daemon_process(tmp: Path, *extra_args: str) -> Iterator[str]:
+    """A real ``missiond run`` (simulated vehicle, id ``bench``, state under ``tmp``) on a free
+    loopback port; yields its endpoint. Its log goes to stderr when the body fails."""
+    exe = Path(sys.executable).parent / "missiond"
+    argv = [str(exe)] if exe.exists() else [sys.executable, "-m", "missiond.cli"]
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    log_path = tmp / "daemon.log"
+    with log_path.open("wb") as log:
+        proc = subprocess.Popen(
+            [*argv, "run", "--id", "bench", "--listen", endpoint, "--state-dir",
+             str(tmp / "state"), *extra_args],
+            stdout=log, stderr=subprocess.STDOUT, cwd=REPO,
+        )
+    try:
+        yield endpoint
+    except BaseException:
+        sys.stderr.write(log_path.read_text(errors="replace"))
+        raise
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(60)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+
+
+def wait_ready(c: Client) -> None:
+    """Until the daemon's liveliness shows and it answers ``status`` (30 s each)."""
+    if not c.wait_for_daemon(30):
+        raise SystemExit("daemon did not come up within 30 s")
+    deadline = time.monotonic() + 30
+    while not c.cmd("status", timeout_s=5).get("ok"):
+        if time.monotonic() > deadline:
+            raise SystemExit("no status reply within 30 s")
+
+
 def pct(a: list[float], q: float) -> float:
     return float(np.percentile(np.asarray(a), q))
 
@@ -62,34 +101,14 @@ def main() -> int:
     ap.add_argument("--json", action="store_true", help="print the figures as JSON")
     args = ap.parse_args()
 
-    exe = Path(sys.executable).parent / "missiond"
-    argv = [str(exe)] if exe.exists() else [sys.executable, "-m", "missiond.cli"]
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    with tempfile.TemporaryDirectory(prefix="bench-daemon-") as tmp:
-        log_path = Path(tmp) / "daemon.log"
-        with log_path.open("wb") as log:
-            proc = subprocess.Popen(
-                [*argv, "run", "--id", "bench", "--listen", endpoint, "--state-dir",
-                 str(Path(tmp) / "state"), "--rate", str(args.rate)],
-                stdout=log, stderr=subprocess.STDOUT, cwd=REPO,
-            )
-        try:
-            return run(args, endpoint)
-        except BaseException:
-            sys.stderr.write(log_path.read_text(errors="replace"))
-            raise
-        finally:
-            proc.terminate()
-            try:
-                proc.wait(60)
-            except subprocess.TimeoutExpired:
-                proc.kill()
+    with tempfile.TemporaryDirectory(prefix="bench-daemon-") as tmp, \
+            daemon_process(Path(tmp), "--rate", str(args.rate)) as endpoint:
+        return run(args, endpoint)
 
 
 def run(args: argparse.Namespace, endpoint: str) -> int:
     with Client("bench", connect=[endpoint]) as c:
-        if not c.wait_for_daemon(30):
-            raise SystemExit("daemon did not come up within 30 s")
+        wait_ready(c)
         stamps: list[float] = []
         lock = threading.Lock()
 
@@ -98,10 +117,6 @@ def run(args: argparse.Namespace, endpoint: str) -> int:
                 stamps.append(time.perf_counter())
 
         c.subscribe(telemetry_key("bench"), on_sample)
-        deadline = time.monotonic() + 30
-        while not c.cmd("status", timeout_s=5).get("ok"):
-            if time.monotonic() > deadline:
-                raise SystemExit("no status reply within 30 s")
         assert c.cmd("load", {"yaml": MISSION})["ok"]
         r = c.cmd("plan", {"wait_s": 60}, timeout_s=70)
         assert r["ok"] and r["state"] == "planned", r

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
 import sys
 import tempfile
 import time
@@ -28,7 +27,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from bench.bench_daemon import free_port  # noqa: E402
+from bench.bench_daemon import daemon_process, wait_ready  # noqa: E402
 from missiond.bus import Client  # noqa: E402
 
 
@@ -66,43 +65,19 @@ def main() -> int:
     ap.add_argument("--json", action="store_true", help="print the figures as JSON")
     args = ap.parse_args()
 
-    exe = Path(sys.executable).parent / "missiond"
-    argv = [str(exe)] if exe.exists() else [sys.executable, "-m", "missiond.cli"]
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
     with tempfile.TemporaryDirectory(prefix="bench-planning-") as tmp_name:
         tmp = Path(tmp_name)
         (tmp / "hall-map.yaml").write_text(hall_map_yaml())
         (tmp / "hall.yaml").write_text(mission_yaml(args.samples))
         (tmp / "missiond.yaml").write_text(f"missions_dir: {tmp}\n")
-        log_path = tmp / "daemon.log"
-        with log_path.open("wb") as log:
-            proc = subprocess.Popen(
-                [*argv, "run", "--config", str(tmp / "missiond.yaml"), "--id", "bench",
-                 "--listen", endpoint, "--state-dir", str(tmp / "state")],
-                stdout=log, stderr=subprocess.STDOUT, cwd=REPO,
-            )
-        try:
+        with daemon_process(tmp, "--config", str(tmp / "missiond.yaml")) as endpoint:
             return run(args, endpoint)
-        except BaseException:
-            sys.stderr.write(log_path.read_text(errors="replace"))
-            raise
-        finally:
-            proc.terminate()
-            try:
-                proc.wait(60)
-            except subprocess.TimeoutExpired:
-                proc.kill()
 
 
 def run(args: argparse.Namespace, endpoint: str) -> int:
     rows = []
     with Client("bench", connect=[endpoint]) as c:
-        if not c.wait_for_daemon(30):
-            raise SystemExit("daemon did not come up within 30 s")
-        deadline = time.monotonic() + 30
-        while not c.cmd("status", timeout_s=5).get("ok"):
-            if time.monotonic() > deadline:
-                raise SystemExit("no status reply within 30 s")
+        wait_ready(c)
         r = c.cmd("load", {"path": "hall.yaml"}, timeout_s=120)
         if not r.get("ok"):
             raise SystemExit(f"load refused: {r}")
