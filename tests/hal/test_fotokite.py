@@ -5,6 +5,7 @@ detected within the stated time and none fatal."""
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import math
 import socket
 import time
@@ -42,6 +43,16 @@ def peer() -> Iterator[FotokitePeer]:
 
 def vehicle(peer: FotokitePeer, **kw: Any) -> FotokiteVehicle:
     return FotokiteVehicle(peer.url, FotokiteSettings(**{"telemetry_timeout_s": TIMEOUT_S, **kw}))
+
+
+@contextlib.contextmanager
+def ground_station_socket() -> Iterator[tuple[socket.socket, FotokiteVehicle]]:
+    """A listening TCP socket standing in for the ground station (the test decides whether it
+    accepts, answers or hangs up) and a vehicle pointed at it."""
+    with socket.socket() as server:
+        server.bind(("127.0.0.1", 0))
+        server.listen(1)
+        yield server, FotokiteVehicle(f"tcp://127.0.0.1:{server.getsockname()[1]}")
 
 
 def lost(v: FotokiteVehicle) -> bool:
@@ -113,10 +124,7 @@ def test_the_start_up_sequence_reaches_the_ground_station_in_order(peer: Fotokit
 
 
 def test_a_ground_station_that_never_answers_times_out_naming_the_port() -> None:
-    with socket.socket() as server:
-        server.bind(("127.0.0.1", 0))
-        server.listen(1)
-        v = FotokiteVehicle(f"tcp://127.0.0.1:{server.getsockname()[1]}")
+    with ground_station_socket() as (server, v):
 
         async def main() -> float:
             t0 = time.monotonic()
@@ -254,10 +262,7 @@ def test_a_missing_serial_device_is_a_lost_link_naming_it() -> None:
 
 
 def test_a_ground_station_that_hangs_up_during_connect_is_a_lost_link_at_once() -> None:
-    with socket.socket() as server:
-        server.bind(("127.0.0.1", 0))
-        server.listen(1)
-        v = FotokiteVehicle(f"tcp://127.0.0.1:{server.getsockname()[1]}")
+    with ground_station_socket() as (server, v):
 
         async def main() -> float:
             t0 = time.monotonic()
