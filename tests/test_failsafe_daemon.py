@@ -22,12 +22,13 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any
 
 import pytest
 
-from missiond.bus import events_key
-from tests.conftest import DaemonProcess
+from missiond.bus import Client, events_key
+from tests.conftest import DaemonProcess, wait_status
 
 LEASE_S = 2.0
 ROBOT = """
@@ -100,15 +101,28 @@ def wait_log(d: DaemonProcess, text: str, timeout_s: float) -> None:
         time.sleep(0.05)  # polling the log file, bounded by the deadline
 
 
-def wait_state(c: Any, state: str, timeout_s: float) -> dict[str, Any]:
-    deadline = time.monotonic() + timeout_s
-    while True:
-        s = c.cmd("status", timeout_s=5.0)
-        if s["state"] == state:
-            return s
-        if time.monotonic() > deadline:
-            raise TimeoutError(f"state {s['state']} ({s.get('reason')}), wanted {state}")
-        time.sleep(0.05)  # status polling interval, bounded by the deadline
+def wait_state(c: Client, state: str, timeout_s: float) -> dict[str, Any]:
+    return wait_status(c, lambda s: s["state"] == state, timeout_s, f"state {state}")
+
+
+def configured_daemon(daemon: Callable[..., DaemonProcess], tmp_path: Path,
+                      config: str) -> DaemonProcess:
+    """A daemon started on ``config`` (missiond.yaml text)."""
+    cfg = tmp_path / "missiond.yaml"
+    cfg.write_text(config)
+    return daemon(extra_args=["--config", str(cfg)])
+
+
+def plan_and_start_with_robot(d: DaemonProcess, c: Client, robot: Callable[[str], Any],
+                              events: Events) -> subprocess.Popen[str]:
+    """Follow the daemon's events, connect the ground robot and see its token arrive, then
+    plan and start the mission; the robot's process is returned."""
+    c.subscribe(events_key(d.vehicle_id), events)
+    bot = robot(d.endpoint)
+    wait_log(d, "ground link: token groundrobot/uav/alive present", 10.0)
+    assert c.cmd("plan", {"wait_s": 30}, timeout_s=40.0)["ok"]
+    assert c.cmd("start")["ok"]
+    return bot
 
 
 def to_failsafe(ev: dict[str, Any]) -> bool:
@@ -119,18 +133,12 @@ def to_failsafe(ev: dict[str, Any]) -> bool:
 def test_ground_robot_frozen_or_killed_is_detected_within_its_lease(
     daemon, robot, tmp_path,
 ) -> None:
-    cfg = tmp_path / "missiond.yaml"
     # hold (the shorthand key): the thawed robot may take longer than the default 5 s delay
     # before its return to reconnect, and this test is about detection
-    cfg.write_text("failsafe:\n  ground_link_lost: hold\n")
-    d = daemon(extra_args=["--config", str(cfg)])
+    d = configured_daemon(daemon, tmp_path, "failsafe:\n  ground_link_lost: hold\n")
     events = Events()
     with d.client() as c:
-        c.subscribe(events_key(d.vehicle_id), events)
-        bot = robot(d.endpoint)
-        wait_log(d, "ground link: token groundrobot/uav/alive present", 10.0)
-        assert c.cmd("plan", {"wait_s": 30}, timeout_s=40.0)["ok"]
-        assert c.cmd("start")["ok"]
+        bot = plan_and_start_with_robot(d, c, robot, events)
         wait_state(c, "executing", 30.0)
 
         # frozen: the socket stays open, only the lease notices
@@ -143,10 +151,7 @@ def test_ground_robot_frozen_or_killed_is_detected_within_its_lease(
 
         # it thaws, reconnects and declares its token again: the cause clears, resume works
         bot.send_signal(signal.SIGCONT)
-        deadline = time.monotonic() + 15.0
-        while c.cmd("status")["failsafe"]:
-            assert time.monotonic() < deadline, "ground link did not come back"
-            time.sleep(0.1)  # status polling interval, bounded by the deadline
+        wait_status(c, lambda s: not s["failsafe"], 15.0, "the ground link back")
         r = c.cmd("resume")
         assert r["ok"] and r["state"] == "executing", r
 
@@ -183,8 +188,7 @@ STALE_DELAY_S = 1.0
 def test_stale_sensors_in_the_sim_hold_at_once_and_land_after_the_configured_delay(
     daemon, tmp_path,
 ) -> None:
-    cfg = tmp_path / "missiond.yaml"
-    cfg.write_text(f"""
+    d = configured_daemon(daemon, tmp_path, f"""
 vehicle:
   settings:
     time_scale: 2.0
@@ -195,7 +199,6 @@ failsafe:
     actions:
       stale_sensors: {{action: land, delay_s: {STALE_DELAY_S}}}
 """)
-    d = daemon(extra_args=["--config", str(cfg)])
     events = Events()
     with d.client() as c:
         c.subscribe(events_key(d.vehicle_id), events)
@@ -230,8 +233,7 @@ failsafe:
 def test_ground_robot_lost_returns_along_the_flown_path_and_lands_above_the_reel(
     daemon, robot, tmp_path,
 ) -> None:
-    cfg = tmp_path / "missiond.yaml"
-    cfg.write_text("""
+    d = configured_daemon(daemon, tmp_path, """
 vehicle:
   settings: {time_scale: 4.0}
 failsafe:
@@ -239,21 +241,12 @@ failsafe:
     actions:
       ground_robot_link_lost: {action: return, delay_s: 1.0, fallback: land}
 """)
-    d = daemon(extra_args=["--config", str(cfg)])
     events = Events()
     with d.client() as c:
-        c.subscribe(events_key(d.vehicle_id), events)
-        bot = robot(d.endpoint)
-        wait_log(d, "ground link: token groundrobot/uav/alive present", 10.0)
-        assert c.cmd("plan", {"wait_s": 30}, timeout_s=40.0)["ok"]
-        assert c.cmd("start")["ok"]
-        deadline = time.monotonic() + 40.0
-        while True:  # fly until the tether has wrapped the shaft: a contact to unwind
-            s = c.cmd("status")
-            if s["state"] == "executing" and len(s["contacts"]) >= 2:
-                break
-            assert time.monotonic() < deadline, s
-            time.sleep(0.05)  # status polling interval, bounded by the deadline
+        bot = plan_and_start_with_robot(d, c, robot, events)
+        # fly until the tether has wrapped the shaft: a contact to unwind
+        wait_status(c, lambda s: s["state"] == "executing" and len(s["contacts"]) >= 2, 40.0,
+                    "executing with a contact on the stack")
         t0 = time.monotonic()
         bot.kill()
         bot.wait(10)
