@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import replace
 
 import pytest
@@ -244,11 +245,12 @@ ALLOWED = {
 }
 
 
-@settings(max_examples=300, deadline=None)
-@given(st.lists(EVENTS, max_size=40))
-def test_any_event_sequence_makes_only_allowed_transitions_each_announced(
-    events: list[sm.Event],
-) -> None:
+def walk(events: list[sm.Event], allowed: set[tuple[str, str]]) -> Iterator[
+    tuple[MissionState, MissionState, tuple[sm.Effect, ...]]
+]:
+    """Step from IDLE through ``events``, checking each step: a phase change is announced
+    once, every announced transition is in ``allowed``, a rejection changes nothing, and
+    executing has a plan. Yields (before, after, effects) for further checks."""
     s = IDLE
     for ev in events:
         new, out = sm.step(s, ev)
@@ -256,12 +258,22 @@ def test_any_event_sequence_makes_only_allowed_transitions_each_announced(
         if new.phase is not s.phase:
             assert len(announces) == 1
         for a in announces:
-            assert (a.from_phase.value, a.to_phase.value) in ALLOWED
+            assert (a.from_phase.value, a.to_phase.value) in allowed
         if any(isinstance(e, sm.Reject) for e in out):
             assert new == s and len(out) == 1
         if new.phase in (Phase.EXECUTING,):
             assert new.has_plan
+        yield s, new, out
         s = new
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(EVENTS, max_size=40))
+def test_any_event_sequence_makes_only_allowed_transitions_each_announced(
+    events: list[sm.Event],
+) -> None:
+    for _ in walk(events, ALLOWED):  # the checks are walk's
+        pass
 
 
 # ------------------------------------------------------------------ failsafe actions, return
@@ -360,13 +372,9 @@ RETURN_ALLOWED = ALLOWED | {
 def test_event_sequences_with_returns_make_only_allowed_transitions(
     events: list[sm.Event],
 ) -> None:
-    s = IDLE
-    for ev in events:
-        new, out = sm.step(s, ev)
-        for a in (e for e in out if isinstance(e, sm.Announce)):
-            assert (a.from_phase.value, a.to_phase.value) in RETURN_ALLOWED
+    # the checks of every step (walk), and the return's own
+    for s, new, out in walk(events, RETURN_ALLOWED):
         if new.phase is Phase.RETURNING:
             assert s.phase in (Phase.FAILSAFE, Phase.RETURNING)
         if sm.StartPlanning(PlanPurpose.RETURN) in out:
             assert new.phase is Phase.FAILSAFE and new.planning is PlanPurpose.RETURN
-        s = new
