@@ -229,6 +229,7 @@ def test_garbage_datagrams_are_counted_never_fatal_and_good_messages_still_parse
             link._datagram(out[-1], ("127.0.0.1", 9))
 
     asyncio.run(main())
-    # a junk prefix can swallow the start of the next datagram's frame; most still parse
+    # each datagram is parsed on its own (a partial frame left by junk is dropped), so every
+    # heartbeat parses whatever junk came before it (junk may add BAD_DATA messages too)
     assert link.heartbeat is not None
-    assert link.stats["messages"] >= 1
+    assert link.stats["messages"] >= len(noise), (link.stats, len(noise))
