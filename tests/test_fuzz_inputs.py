@@ -22,7 +22,7 @@ from typing import Any
 
 import pytest
 import yaml
-from hypothesis import HealthCheck, assume, given, note, settings
+from hypothesis import HealthCheck, assume, event, given, note, settings
 from hypothesis import strategies as st
 
 from missiond.config import parse_config
@@ -352,13 +352,17 @@ def test_daemon_config_arbitrary_text_raises_input_error_or_parses(text: str) ->
 
 @FUZZ_SETTINGS
 @given(data=st.data())
-def test_daemon_config_any_value_anywhere_is_refused_naming_a_field(data: st.DataObject) -> None:
+def test_daemon_config_any_value_anywhere_is_accepted_or_refused_naming_a_field(
+    data: st.DataObject,
+) -> None:
     doc = _shipped_config()
     path = data.draw(st.sampled_from(paths(doc)), label="path")
     put(doc, path, data.draw(JUNK, label="value"))
     try:
         parse_config(dump(doc), CONFIG_SOURCE)
+        event("accepted")  # the junk drawn can be a valid value (a number, a name)
     except InputError as exc:
+        event("refused")
         field = check_error(exc, CONFIG_SOURCE)
         note(str(exc))
         assert field is not None
