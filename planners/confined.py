@@ -39,7 +39,7 @@ import numba
 import numpy as np
 
 from planners.grid import BoolArray, FloatArray, IntArray
-from planners.raycast import _PLANE_EPS, _inside_solid, _walk_hits
+from planners.raycast import _PLANE_EPS, _first_crossing, _piece_hits, _walk_hits
 
 # segment-parameter gap below which two events are the same
 _T_EPS = 1e-12
@@ -58,61 +58,29 @@ def segment_blocked(occ: BoolArray, a: FloatArray, b: FloatArray) -> bool:
 @numba.njit(cache=True, nogil=True)
 def last_exit(occ: BoolArray, a: FloatArray, b: FloatArray) -> float:
     """Largest parameter t in [0, 1] at which a + t (b - a) leaves an occupied interior (or the
-    grid); -1 when the segment is free. Same pieces and rule as ``segment_blocked``, walked in
-    the given direction to the end."""
-    n0, n1, n2 = occ.shape
+    grid); -1 when the segment is free. Same pieces and rule as ``segment_blocked``
+    (``planners.raycast._piece_hits``), walked in the given direction to the end."""
     d0 = b[0] - a[0]
     d1 = b[1] - a[1]
     d2 = b[2] - a[2]
-    t_next = np.empty(3)
-    t_delta = np.empty(3)
-    for ax in range(3):
-        dd = b[ax] - a[ax]
-        if dd > 0.0:
-            t_next[ax] = (np.floor(a[ax]) + 1.0 - a[ax]) / dd
-            t_delta[ax] = 1.0 / dd
-        elif dd < 0.0:
-            t_next[ax] = (np.ceil(a[ax]) - 1.0 - a[ax]) / dd
-            t_delta[ax] = -1.0 / dd
-        else:
-            t_next[ax] = np.inf
-            t_delta[ax] = np.inf
+    tn0, td0 = _first_crossing(a[0], d0)
+    tn1, td1 = _first_crossing(a[1], d1)
+    tn2, td2 = _first_crossing(a[2], d2)
     t = 0.0
     out = -1.0
     while t < 1.0:
-        t1 = min(t_next[0], t_next[1], t_next[2], 1.0)
+        t1 = min(tn0, tn1, tn2, 1.0)
         if t1 - t > _T_EPS:
             tm = 0.5 * (t + t1)
-            m0 = a[0] + d0 * tm
-            m1 = a[1] + d1 * tm
-            m2 = a[2] + d2 * tm
-            on_plane = (
-                abs(m0 - np.round(m0)) < _PLANE_EPS
-                or abs(m1 - np.round(m1)) < _PLANE_EPS
-                or abs(m2 - np.round(m2)) < _PLANE_EPS
-            )
-            hit = False
-            if not on_plane:
-                i = int(np.floor(m0))
-                j = int(np.floor(m1))
-                k = int(np.floor(m2))
-                if i < 0 or j < 0 or k < 0 or i >= n0 or j >= n1 or k >= n2:
-                    hit = True
-                elif occ[i, j, k]:
-                    hit = True
-            else:
-                if m0 < -_PLANE_EPS or m1 < -_PLANE_EPS or m2 < -_PLANE_EPS:
-                    hit = True
-                elif m0 > n0 + _PLANE_EPS or m1 > n1 + _PLANE_EPS or m2 > n2 + _PLANE_EPS:
-                    hit = True
-                else:
-                    hit = _inside_solid(occ, m0, m1, m2)
-            if hit:
+            if _piece_hits(occ, a[0] + d0 * tm, a[1] + d1 * tm, a[2] + d2 * tm):
                 out = t1
         t = t1
-        for ax in range(3):
-            while t_next[ax] <= t1 + _T_EPS:
-                t_next[ax] += t_delta[ax]
+        while tn0 <= t1 + _T_EPS:
+            tn0 += td0
+        while tn1 <= t1 + _T_EPS:
+            tn1 += td1
+        while tn2 <= t1 + _T_EPS:
+            tn2 += td2
     return out
 
 

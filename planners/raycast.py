@@ -64,6 +64,34 @@ def _inside_solid(occ: BoolArray, m0: float, m1: float, m2: float) -> bool:
     return True
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _piece_hits(occ: BoolArray, m0: float, m1: float, m2: float) -> bool:
+    """Is the piece of a walk whose midpoint is m (voxel coordinates) blocked: inside an
+    occupied voxel or outside the grid, or, on a boundary plane, outside the grid or inside the
+    obstacle (``_inside_solid``)? The general test of every walk's piece."""
+    n0, n1, n2 = occ.shape
+    on_plane = (
+        abs(m0 - np.floor(m0 + 0.5)) < _PLANE_EPS
+        or abs(m1 - np.floor(m1 + 0.5)) < _PLANE_EPS
+        or abs(m2 - np.floor(m2 + 0.5)) < _PLANE_EPS
+    )
+    if not on_plane:
+        i = int(np.floor(m0))
+        j = int(np.floor(m1))
+        k = int(np.floor(m2))
+        if i < 0 or j < 0 or k < 0 or i >= n0 or j >= n1 or k >= n2:
+            return True
+        return bool(occ[i, j, k])
+    # on a boundary plane: outside the grid still counts, touching faces does not
+    if m0 < -_PLANE_EPS or m1 < -_PLANE_EPS or m2 < -_PLANE_EPS:
+        return True
+    if m0 > n0 + _PLANE_EPS or m1 > n1 + _PLANE_EPS or m2 > n2 + _PLANE_EPS:
+        return True
+    # ... but a face shared by two occupied voxels (an edge shared by four) lies inside the
+    # obstacle: sliding along it crosses its interior
+    return _inside_solid(occ, m0, m1, m2)
+
+
 @numba.njit(cache=True, nogil=True)
 def _walk_hits(
     occ: BoolArray,
@@ -130,33 +158,8 @@ def _walk_hits(
                     return True
             else:
                 tm = 0.5 * (t + t1)
-                m0 = ua0 + d0 * tm
-                m1 = ua1 + d1 * tm
-                m2 = ua2 + d2 * tm
-                on_plane = (
-                    abs(m0 - np.floor(m0 + 0.5)) < _PLANE_EPS
-                    or abs(m1 - np.floor(m1 + 0.5)) < _PLANE_EPS
-                    or abs(m2 - np.floor(m2 + 0.5)) < _PLANE_EPS
-                )
-                if not on_plane:
-                    mi = int(np.floor(m0))
-                    mj = int(np.floor(m1))
-                    mk = int(np.floor(m2))
-                    if mi < 0 or mj < 0 or mk < 0 or mi >= n0 or mj >= n1 or mk >= n2:
-                        return True
-                    if occ[mi, mj, mk]:
-                        return True
-                else:
-                    # on a boundary plane: outside the grid still counts, touching faces
-                    # does not
-                    if m0 < -_PLANE_EPS or m1 < -_PLANE_EPS or m2 < -_PLANE_EPS:
-                        return True
-                    if m0 > n0 + _PLANE_EPS or m1 > n1 + _PLANE_EPS or m2 > n2 + _PLANE_EPS:
-                        return True
-                    # ... but a face shared by two occupied voxels (an edge shared by four)
-                    # lies inside the obstacle: sliding along it crosses its interior
-                    if _inside_solid(occ, m0, m1, m2):
-                        return True
+                if _piece_hits(occ, ua0 + d0 * tm, ua1 + d1 * tm, ua2 + d2 * tm):
+                    return True
         t = t1
         while tn0 <= t1 + _T_EPS:
             tn0 += td0
