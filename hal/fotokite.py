@@ -33,6 +33,7 @@ from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 from hal import fotokite_protocol as fp
+from hal._settings import field_kinds, setting_number
 from hal._streams import ReadingFanout
 from hal.errors import LinkLost, VehicleError, VehicleRejected, VehicleTimeout
 from hal.types import FlightPhase, Health, TetherRates, TetherReading, TetherSetpoint
@@ -91,20 +92,13 @@ def settings_from_mapping(values: Mapping[str, Any]) -> FotokiteSettings:
             f"unknown fotokite setting(s) {', '.join(sorted(unknown))}; "
             f"expected some of {', '.join(sorted(cal_names | own_names))}"
         )
-    def number(key: str, value: Any, kind: type) -> Any:
-        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(
-            value
-        ):
-            raise ValueError(f"fotokite setting {key}: expected a number, got {value!r}")
-        if kind is int and value != int(value):
-            raise ValueError(f"fotokite setting {key}: expected an integer, got {value!r}")
-        return kind(value)
-
-    kinds = {f.name: (int if f.type in (int, "int") else float) for f in fields(FotokiteSettings)}
+    kinds = field_kinds(FotokiteSettings)
     cal = fp.Calibration(
-        **{k: number(k, v, float) for k, v in values.items() if k in cal_names}
+        **{k: setting_number("fotokite", k, v, float) for k, v in values.items()
+           if k in cal_names}
     )
-    own = {k: number(k, v, kinds[k]) for k, v in values.items() if k in own_names}
+    own = {k: setting_number("fotokite", k, v, kinds[k]) for k, v in values.items()
+           if k in own_names}
     return replace(FotokiteSettings(calibration=cal), **own)
 
 

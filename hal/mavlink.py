@@ -42,6 +42,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from hal._settings import field_kinds, setting_number
 from hal._streams import ReadingFanout
 from hal.errors import LinkLost, VehicleRejected, VehicleTimeout
 from hal.types import FlightPhase, Health, TetherReading, TetherSetpoint
@@ -170,7 +171,7 @@ def settings_from_mapping(values: Mapping[str, Any]) -> MavlinkSettings:
             f"{', '.join(sorted(names))}"
         )
     out: dict[str, Any] = {}
-    kinds = {f.name: f.type for f in fields(MavlinkSettings)}
+    kinds = field_kinds(MavlinkSettings)
     for k, v in values.items():
         if k in ("tether_origin_m", "local_origin_m"):
             if v is None and k == "local_origin_m":
@@ -184,14 +185,7 @@ def settings_from_mapping(values: Mapping[str, Any]) -> MavlinkSettings:
                 raise ValueError(f"mavlink setting {k}: expected [x, y, z] metres, got {v!r}")
             out[k] = point
             continue
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-            raise ValueError(f"mavlink setting {k}: expected a number, got {v!r}")
-        if kinds[k] in (int, "int"):
-            if v != int(v):
-                raise ValueError(f"mavlink setting {k}: expected an integer, got {v!r}")
-            out[k] = int(v)
-        else:
-            out[k] = float(v)
+        out[k] = setting_number("mavlink", k, v, kinds[k])
     return replace(MavlinkSettings(), **out)
 
 

@@ -1,0 +1,22 @@
+"""Value checks shared by the backends' ``settings_from_mapping``."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import fields
+from typing import Any
+
+
+def field_kinds(cls: Any) -> dict[str, type]:
+    """``int`` or ``float`` for each field of a settings dataclass, by its annotation."""
+    return {f.name: (int if f.type in (int, "int") else float) for f in fields(cls)}
+
+
+def setting_number(backend: str, key: str, value: Any, kind: type) -> Any:
+    """``value`` as ``kind`` (``int`` or ``float``): a finite number, not a bool, and whole for
+    ``int``; otherwise ``ValueError`` "<backend> setting <key>: expected ...". """
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ValueError(f"{backend} setting {key}: expected a number, got {value!r}")
+    if kind is int and value != int(value):
+        raise ValueError(f"{backend} setting {key}: expected an integer, got {value!r}")
+    return kind(value)
