@@ -445,18 +445,13 @@ def step(state: MissionState, event: Event) -> Step:  # noqa: C901 - one table, 
             new = replace(state, failsafe_causes=causes)
             return _go(new, Phase.FAILSAFE, f"vehicle error: {detail}; holding", (Hold(),))
 
-        case FailsafeTriggered(cause=cause, action=action, detail=detail):
-            text = _join(cause.value, detail)
-            if cause in state.failsafe_causes:
-                return state, ()
-            if action is FailsafeAction.WARN or p not in AIRBORNE:
-                return state, (Warn(f"failsafe condition ({action.value}): {text}"),)
-            causes = state.failsafe_causes | {cause}
-            return _act(replace(state, failsafe_causes=causes), action, text)
+        case FailsafeTriggered(cause=cause) if cause in state.failsafe_causes:
+            return state, ()  # already recorded; a FailsafeAct escalates it
 
-        case FailsafeAct(cause=cause, action=action, detail=detail):
+        case (FailsafeTriggered(cause=cause, action=action, detail=detail)
+              | FailsafeAct(cause=cause, action=action, detail=detail)):
             text = _join(cause.value, detail)
-            if p not in AIRBORNE or action is FailsafeAction.WARN:
+            if action is FailsafeAction.WARN or p not in AIRBORNE:
                 return state, (Warn(f"failsafe condition ({action.value}): {text}"),)
             causes = state.failsafe_causes | {cause}
             return _act(replace(state, failsafe_causes=causes), action, text)
