@@ -111,10 +111,10 @@ class _PlanJob:
 
 @dataclass(slots=True)
 class _Segment:
-    """Part of the flown path: ``plan.waypoints_m[first:reached]`` were reached."""
+    """The plan whose reached waypoints extend the flown path: those before ``reached`` (from
+    the index it was installed at) are on it."""
 
     plan: Plan
-    first: int
     reached: int
 
 
@@ -201,10 +201,12 @@ class Daemon:
         self._last_reading_t: float | None = None
         self._fresh_seen = False
         self._penetrating_since: float | None = None
-        # the flown path of this flight: (plan, waypoints reached in it) per installed plan,
-        # after the part restored from the journal
-        self._flown: list[_Segment] = []
-        self._flown_prefix: list[tuple[Point, tuple[Point, ...]]] = []
+        # the flown path of this flight (the part restored from the journal, then the reached
+        # waypoints of each installed plan), grown as waypoints are reached, and the plan that
+        # extends it
+        self._flown_pts: list[Point] = []
+        self._flown_stacks: list[tuple[Point, ...]] = []
+        self._flown_seg: _Segment | None = None
         self._flown_journaled = 0
         self._autostart_pending = cfg.autostart
         self._event_seq = 0
@@ -393,7 +395,8 @@ class Daemon:
                 if self.mission_plan is not None and self.plan is not self.mission_plan:
                     self.plan, self.plan_purpose = self.mission_plan, PlanPurpose.MISSION
                     self._journal_plan(self.plan, PlanPurpose.MISSION)
-                self._flown, self._flown_prefix = [], []  # a new flight
+                self._flown_pts, self._flown_stacks = [], []  # a new flight
+                self._flown_seg = None
                 self._flown_journaled = -1  # journal the empty path at the first tick
                 self._install_core(self.plan)
                 self.following = False
@@ -564,7 +567,7 @@ class Daemon:
             core.resume_at(index, stack)
         self._note_flown()
         if record:
-            self._flown.append(_Segment(plan, core.index, core.index))
+            self._flown_seg = _Segment(plan, core.index)
         self.core = core
 
     # ================================================================ journal
@@ -610,9 +613,9 @@ class Daemon:
             if airborne:
                 flown = self.journal.read_flown()
                 if flown is not None:
-                    self._flown_prefix = list(zip(flown.waypoints_m, flown.contact_stacks,
-                                                  strict=False))
-                    self._flown_journaled = len(self._flown_prefix)
+                    for p, st in zip(flown.waypoints_m, flown.contact_stacks, strict=False):
+                        self._add_flown(p, st)
+                    self._flown_journaled = len(self._flown_pts)
             self._install_core(plan, stack=stack, index=progress.waypoint_index,
                                record=purpose is not PlanPurpose.RETURN)
         log.info("journal: restored %s mission %s at waypoint %d/%d, %d contact(s): %s",
@@ -833,40 +836,37 @@ class Daemon:
     # ================================================================ flown path, return
 
     def _note_flown(self) -> None:
-        """Advance the flown path to the executor's progress; journal it when it grew."""
-        core = self.core
-        if core is None or not self._flown or self._flown[-1].plan is not core.plan:
+        """Extend the flown path by the waypoints the executor reached since the last call
+        (in the control tick: only the new ones are converted); journal it when it grew."""
+        core, seg = self.core, self._flown_seg
+        if core is None or seg is None or seg.plan is not core.plan:
             return
-        seg = self._flown[-1]
         if core.index <= seg.reached and self._flown_journaled >= 0:
             return  # nothing new reached: the common case, every tick
+        plan = seg.plan
+        for i in range(seg.reached, min(core.index, len(plan.waypoints_m))):
+            self._add_flown(_pt(plan.waypoints_m[i]),
+                            tuple(_pt(c) for c in plan.contact_stacks[i]))
         seg.reached = max(seg.reached, core.index)
-        rec = self._flown_record()
-        if len(rec.waypoints_m) != self._flown_journaled:
-            self._flown_journaled = len(rec.waypoints_m)
-            self._journal_submit(self.journal.write_flown, rec)
+        if len(self._flown_pts) != self._flown_journaled:
+            self._flown_journaled = len(self._flown_pts)
+            self._journal_submit(self.journal.write_flown, self._flown_record())
+
+    def _add_flown(self, p: Point, stack: tuple[Point, ...]) -> None:
+        if self._flown_pts and self._flown_pts[-1] == p and self._flown_stacks[-1] == stack:
+            return  # a goto plan starts where the vehicle was
+        self._flown_pts.append(p)
+        self._flown_stacks.append(stack)
 
     def flown_path(self) -> tuple[np.ndarray, tuple[tuple[Point, ...], ...]]:
         """The waypoints reached on this flight, in order, and their contact stacks (reel
         first): the journaled part from before a restart, then each installed plan's."""
-        pts: list[Point] = []
-        stacks: list[tuple[Point, ...]] = []
-        items = [*self._flown_prefix]
-        for seg in self._flown:
-            for i in range(seg.first, min(seg.reached, len(seg.plan.waypoints_m))):
-                items.append((_pt(seg.plan.waypoints_m[i]),
-                              tuple(_pt(c) for c in seg.plan.contact_stacks[i])))
-        for p, st in items:
-            if pts and pts[-1] == p and stacks[-1] == st:
-                continue  # a goto plan starts where the vehicle was
-            pts.append(p)
-            stacks.append(st)
-        return np.asarray(pts, dtype=np.float64).reshape(-1, 3), tuple(stacks)
+        pts = np.asarray(self._flown_pts, dtype=np.float64).reshape(-1, 3)
+        return pts, tuple(self._flown_stacks)
 
     def _flown_record(self) -> PlanRecord:
-        pts, stacks = self.flown_path()
-        return PlanRecord(purpose="flown", waypoints_m=tuple(_pt(p) for p in pts),
-                          contact_stacks=stacks)
+        return PlanRecord(purpose="flown", waypoints_m=tuple(self._flown_pts),
+                          contact_stacks=tuple(self._flown_stacks))
 
     def _return_problem(self, mission: Mission) -> ReturnProblem:
         """The tether-aware return from here (planners.retrace): the flown path backwards with
