@@ -44,7 +44,6 @@ from missiond.bus import Client, events_key  # noqa: E402
 from missiond.journal import Journal  # noqa: E402
 from missiond.mission import data_dir  # noqa: E402
 
-REEL = (0.05, 0.05, 0.05)
 MISSION = f"""
 name: soak
 map: {data_dir() / 'studio-map.yaml'}
@@ -152,8 +151,9 @@ def run_soak(args: argparse.Namespace) -> tuple[SoakResult, str]:
     log_path = work / "daemon.log"
     argv = [sys.executable, "-m", "missiond.cli", "run", "--listen", endpoint,
             "--state-dir", str(state), "--time-scale", str(args.time_scale)]
-    proc = subprocess.Popen(argv, stdout=log_path.open("wb"), stderr=subprocess.STDOUT,
-                            cwd=REPO, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    with log_path.open("wb") as log:  # the daemon keeps its own copy of the descriptor
+        proc = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, cwd=REPO,
+                                env={**os.environ, "PYTHONUNBUFFERED": "1"})
     result = SoakResult()
     journal = Journal(state)
     try:
