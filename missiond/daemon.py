@@ -80,8 +80,7 @@ VERBS = ("status", "load", "plan", "start", "pause", "resume", "abort", "land", 
          "override")
 # verbs that may cost a planner run or move the vehicle: rate limited (missiond.ratelimit)
 _LIMITED = frozenset({"load", "plan", "goto", "start", "resume"})
-# loop is unhealthy (no WATCHDOG=1) when its last tick ended longer ago than this many periods
-_HEALTHY_PERIODS = 5
+# no WATCHDOG=1 while this many control ticks in a row have failed
 _MAX_TICK_ERRORS = 5
 _STARTUP_WAIT_S = 8.0
 _DEFAULT_WINDOW_TICKS = 1200
@@ -212,7 +211,6 @@ class Daemon:
         self._event_seq = 0
         self._progress = Progress()
         self._progress_seq = 0
-        self._last_tick_end = 0.0
         self._watchdog_period_s = watchdog_period_s() if self.notifier.enabled else None
         self._watchdog_due = 0.0
         self._consecutive_errors = 0
@@ -684,7 +682,6 @@ class Daemon:
             if last_start is not None:
                 self.stats.samples.append((self.stats.ticks, start - last_start, end - start))
             last_start = start
-            self._last_tick_end = end
             self._pet_watchdog(end)
             next_t += period
             if next_t < end:  # overrun: skip the missed ticks instead of bursting
@@ -1017,10 +1014,6 @@ class Daemon:
         else:
             log.error("watchdog: control loop failing (%d ticks in a row); not petting",
                       self._consecutive_errors)
-
-    def loop_healthy(self, now: float) -> bool:
-        recent = now - self._last_tick_end <= _HEALTHY_PERIODS * self.control_period_s + 0.1
-        return recent and self._consecutive_errors < _MAX_TICK_ERRORS
 
     # ================================================================ geometry
 
