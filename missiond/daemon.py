@@ -176,7 +176,6 @@ class Daemon:
         self.plan_purpose: PlanPurpose | None = None
         # the mission's own plan: what ``start`` flies (a goto plan replaces ``plan`` only)
         self.mission_plan: Plan | None = None
-        self._restored_purpose = PlanPurpose.MISSION
         self.core: ExecutorCore | None = None
         self.following = False
         self._pending_plans: dict[PlanPurpose, Plan] = {}
@@ -275,7 +274,7 @@ class Daemon:
             self.mission_rec = MissionRecord(mission.name, mission.source, mission.text,
                                              str(Path(mission.source).parent))
         self.mission = mission
-        progress = restored[2] if restored else None
+        progress = restored[3] if restored else None
         airborne = progress is not None and Phase(progress.phase) in sm.AIRBORNE
         resume_at = progress.position_m if airborne and progress is not None else None
         self.vehicle = self._make_vehicle(mission, resume_at)
@@ -570,7 +569,8 @@ class Daemon:
 
     # ================================================================ journal
 
-    def _read_journal(self) -> tuple[Mission, Plan | None, Progress] | None:
+    def _read_journal(self) -> tuple[Mission, Plan | None, PlanPurpose, Progress] | None:
+        """The journaled mission, plan (and what it was for) and progress; None: start fresh."""
         rec = self.journal.read_mission()
         progress = self.journal.read_progress()
         if rec is None or progress is None or not progress.has_mission:
@@ -583,23 +583,22 @@ class Daemon:
         self.mission_rec = rec
         plan_rec = self.journal.read_plan() if progress.has_plan else None
         plan = None
+        purpose = PlanPurpose.MISSION
         if plan_rec is not None and plan_rec.waypoints_m:
-            try:
-                self._restored_purpose = PlanPurpose(plan_rec.purpose)
-            except ValueError:
-                self._restored_purpose = PlanPurpose.MISSION
+            with contextlib.suppress(ValueError):
+                purpose = PlanPurpose(plan_rec.purpose)
             plan = Plan(
                 waypoints_m=np.asarray(plan_rec.waypoints_m, dtype=np.float64),
                 contact_stacks=plan_rec.contact_stacks,
                 goal_indices=plan_rec.goal_indices,
             )
-        return mission, plan, progress
+        return mission, plan, purpose, progress
 
-    def _restore(self, mission: Mission, plan: Plan | None, progress: Progress) -> None:
+    def _restore(self, mission: Mission, plan: Plan | None, purpose: PlanPurpose,
+                 progress: Progress) -> None:
         self._progress = progress
         self._progress_seq = progress.seq
         airborne = Phase(progress.phase) in sm.AIRBORNE
-        purpose = self._restored_purpose
         if plan is not None and not airborne and purpose is not PlanPurpose.MISSION:
             plan = None  # a goto plan starts mid-air: on the ground the mission needs a plan
         if plan is not None:
