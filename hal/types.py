@@ -35,6 +35,8 @@ class Health(enum.Flag):
     NO_TETHER = enum.auto()      # ground station detects no tether
     EMERGENCY_LAND = enum.auto()
     LINK_LOST = enum.auto()
+    COLLISION = enum.auto()      # the vehicle touched an obstacle or left the map (terminal)
+    END_STOP = enum.auto()       # the reel is at its end stop: no more tether to pay out
 
 
 @dataclass(frozen=True, slots=True)

@@ -42,3 +42,7 @@ class Vehicle(Protocol):
 
     async def close(self) -> None:
         """Release the link; idempotent."""
+
+    def reel_length_m(self) -> float:
+        """The most tether the vehicle's reel pays out, metres (``math.inf`` when the backend
+        cannot know): plans are checked against it before take-off."""

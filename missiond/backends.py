@@ -86,7 +86,7 @@ def _make_sim(cfg: VehicleConfig, mission: Mission, resume_at_m: Point | None) -
     for key in list(settings):
         if key in SIM_SETTINGS:
             continue
-        if key not in sim_fields or key in ("tether_origin_m", "start_m", "max_tether_length_m"):
+        if key not in sim_fields or key in ("tether_origin_m", "start_m", "vehicle_radius_m"):
             raise ConfigError(
                 f"vehicle.settings.{key}: unknown sim setting; expected one of "
                 f"{', '.join(SIM_SETTINGS)} or a hal.sim.world.SimConfig field"
@@ -106,8 +106,8 @@ def _make_sim(cfg: VehicleConfig, mission: Mission, resume_at_m: Point | None) -
         sim_cfg = SimConfig(
             tether_origin_m=origin,
             start_m=start,
-            max_tether_length_m=mission.max_tether_length_m,
-            **overrides,
+            vehicle_radius_m=mission.vehicle_radius_m,
+            **{"reel_length_m": mission.max_tether_length_m, **overrides},
         )
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"vehicle.settings: {exc}") from None

@@ -556,7 +556,7 @@ class Daemon:
         edges = None
         mission = self.mission
         if mission is not None and mission.obstacles.boxes:
-            from hal.sim.tether import box_edges  # the edge list, for contact correction
+            from planners.grid import box_edges  # the edge list, for contact correction
 
             edges = box_edges(mission.obstacles.boxes)
         core = ExecutorCore(plan, self.executor_config, edges_m=edges)

@@ -13,11 +13,10 @@ from typing import Any
 
 import numpy as np
 
-from hal.sim.tether import box_edges
 from hal.sim.world import SimConfig, SimWorld
 from missiond.executor import ExecutorConfig, ExecutorCore, FlightResult, fly_simulated
 from planners.errors import InputError
-from planners.grid import FloatArray, OccupancyGrid
+from planners.grid import FloatArray, OccupancyGrid, box_edges
 from planners.plan import (
     CSV_HEADER,
     Plan,

@@ -222,3 +222,24 @@ def inflate(grid: OccupancyGrid, radius_m: float) -> OccupancyGrid:
             cache[(a, b)] = xy
         out |= ndimage.maximum_filter1d(xy, 2 * h + 1, axis=2, mode="constant").astype(bool)
     return grid.with_occupied(out, name=name)
+
+
+def box_edges(boxes: tuple[Box, ...] | list[Box]) -> tuple[FloatArray, FloatArray]:
+    """The 12 edges of every box as two (n, 3) arrays of end points."""
+    starts: list[list[float]] = []
+    ends: list[list[float]] = []
+    for b in boxes:
+        lo, hi = b.min_m, b.max_m
+        for axis in range(3):
+            o1, o2 = [k for k in range(3) if k != axis]
+            for v1 in (lo[o1], hi[o1]):
+                for v2 in (lo[o2], hi[o2]):
+                    s = [0.0, 0.0, 0.0]
+                    s[o1], s[o2], s[axis] = v1, v2, lo[axis]
+                    e = list(s)
+                    e[axis] = hi[axis]
+                    starts.append(s)
+                    ends.append(e)
+    if not starts:
+        return np.zeros((0, 3)), np.zeros((0, 3))
+    return np.asarray(starts, dtype=np.float64), np.asarray(ends, dtype=np.float64)

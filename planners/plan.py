@@ -327,3 +327,30 @@ def to_legacy(plan: Plan, fmt: LegacyFormat = IROS2018) -> str:
         vals = conv(wp) + conv(stack[-1])
         lines.append(" ".join(f"{v:.6g}" for v in vals))
     return "\n".join(lines) + "\n"
+
+
+def required_tether_length_m(plan: Plan) -> float:
+    """The most tether the plan pays out: over waypoints, the chain reel -> contacts -> UAV
+    (between two waypoints with one stack the free length is convex, so its maximum is at a
+    waypoint)."""
+    best = 0.0
+    for p, stack in zip(plan.waypoints_m, plan.contact_stacks, strict=True):
+        chain = [*stack, (float(p[0]), float(p[1]), float(p[2]))]
+        length = sum(math.dist(a, b) for a, b in zip(chain[:-1], chain[1:], strict=True))
+        best = max(best, length)
+    return best
+
+
+def tether_fit_problem(
+    plan: Plan, *, mission_max_m: float, reel_m: float, sag_margin_m: float = 0.0
+) -> str | None:
+    """Why the plan does not fit the tether, or None: it needs at most min(mission
+    ``tether.max_length``, the vehicle's reel) less ``sag_margin_m`` (a sagging span pays out
+    more than its chord). The sentence names both lengths."""
+    need = required_tether_length_m(plan)
+    limit = min(mission_max_m, reel_m)
+    if need + sag_margin_m <= limit + 1e-9:
+        return None
+    reel = "unknown" if math.isinf(reel_m) else f"{reel_m:.2f} m"
+    return (f"plan needs {need:.2f} m of tether (+ {sag_margin_m:.2f} m for sag) but "
+            f"tether.max_length is {mission_max_m:.2f} m and the vehicle's reel holds {reel}")

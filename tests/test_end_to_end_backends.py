@@ -50,7 +50,7 @@ planner: {{kind: raycast, samples: 300, seed: 0}}
 def _model() -> FlightModel:
     m = load_mission(default_mission_path())
     return FlightModel.create(m.obstacles, tether_origin_m=m.tether_origin_m,
-                              max_tether_length_m=m.max_tether_length_m)
+                              reel_length_m=m.max_tether_length_m)
 
 
 @pytest.fixture

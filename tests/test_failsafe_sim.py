@@ -27,7 +27,6 @@ from typing import Any
 import numpy as np
 import pytest
 
-from hal.sim.tether import box_edges
 from hal.sim.world import Fault as SimFault
 from hal.sim.world import FaultKind, SimConfig, SimWorld
 from hal.types import Health, TetherRates, TetherReading
@@ -43,6 +42,7 @@ from missiond.failsafe import (
 )
 from missiond.journal import Journal, Progress
 from missiond.mission import Mission, load_mission, plan_mission
+from planners.grid import box_edges
 from planners.plan import Plan
 from planners.retrace import ReturnProblem, plan_return
 

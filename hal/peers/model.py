@@ -58,7 +58,7 @@ class FlightModel:
         grid: OccupancyGrid | None = None,
         *,
         tether_origin_m: Point = (0.0033, 0.0033, 0.0033),
-        max_tether_length_m: float = 10.0,
+        reel_length_m: float = 10.0,
         seed: int = 0,
         config: ModelConfig | None = None,
         sim_config: SimConfig | None = None,
@@ -71,7 +71,7 @@ class FlightModel:
             sim_config or SimConfig(),
             tether_origin_m=tether_origin_m,
             start_m=pad,
-            max_tether_length_m=max_tether_length_m,
+            reel_length_m=reel_length_m,
         )
         return cls(SimWorld(grid, config=sc, seed=seed), mc)
 

@@ -2,11 +2,20 @@
 box edges and unwraps by its own geometry.
 
 Written independently of the planners' contact code (``planners.contact``): the string only
-knows the obstacle boxes. Each step the UAV moves from ``p0`` to ``p1``; the last free segment
-(top wrap point -> UAV) sweeps the triangle (top, p0, p1). The first box edge that crosses that
-triangle is where the string first touches, and a wrap point is inserted there. A wrap point is
-removed when the string no longer bends around its edge: the sign of the turn
-``((b - a) x (p - b)) . e`` at wrap point b (previous point a, edge direction e) flips.
+knows the obstacle boxes. It never passes through a box, by construction: every change of the
+string is a sweep, and the first box edge a sweep meets becomes a wrap point.
+
+* UAV motion p0 -> p1: the free segment (top wrap point -> UAV) sweeps the triangle
+  (top, p0, p1); the first edge crossing it is where the string first touches; the sweep goes
+  on around the new wrap point (several edges can be met in one step, no limit but a guard).
+  A segment moving with one end fixed outside every box can only start to cut a box through
+  one of its edges (the other end is the UAV, whose body the world keeps out of the boxes).
+* Release: a wrap point goes when the string bends the other way around its edge by more than
+  ``RELEASE_SIN`` (hysteresis: the string leaves an edge only once it has really turned away,
+  so a UAV hovering where the string is straight does not chatter). The string then slides
+  from (prev, wrap, UAV) to (prev, UAV): that triangle is swept too, from prev.
+* Slip: a wrap point moves along its edge only when the two triangles its neighbouring
+  segments sweep meet no other edge and no bend flips; otherwise the slip step is refused.
 """
 
 from __future__ import annotations
@@ -18,7 +27,7 @@ import numba
 import numpy as np
 import numpy.typing as npt
 
-from planners.grid import Box
+from planners.grid import Box, box_edges
 
 FloatArray = npt.NDArray[np.float64]
 Point = tuple[float, float, float]
@@ -28,44 +37,24 @@ _A_EPS = 1e-7
 _T_START = 1e-6
 
 
-def box_edges(boxes: tuple[Box, ...] | list[Box]) -> tuple[FloatArray, FloatArray]:
-    """The 12 edges of every box as two (n, 3) arrays of end points."""
-    starts: list[list[float]] = []
-    ends: list[list[float]] = []
-    for b in boxes:
-        lo, hi = b.min_m, b.max_m
-        for axis in range(3):
-            o1, o2 = [k for k in range(3) if k != axis]
-            for v1 in (lo[o1], hi[o1]):
-                for v2 in (lo[o2], hi[o2]):
-                    s = [0.0, 0.0, 0.0]
-                    s[o1], s[o2], s[axis] = v1, v2, lo[axis]
-                    e = list(s)
-                    e[axis] = hi[axis]
-                    starts.append(s)
-                    ends.append(e)
-    if not starts:
-        return np.zeros((0, 3)), np.zeros((0, 3))
-    return np.asarray(starts, dtype=np.float64), np.asarray(ends, dtype=np.float64)
-
-
 @numba.njit(cache=True, nogil=True)
 def _first_edge_crossing(
     c: FloatArray, p0: FloatArray, p1: FloatArray, e0: FloatArray, e1: FloatArray, skip: int,
-    released: int,
+    skip2: int, released: int,
 ) -> tuple[int, float, float]:
     """Earliest edge crossing the swept triangle (c, p0, p1).
 
     Solves ``a (p0 - c) + b (p1 - p0) - u (e1 - e0) = e0 - c`` for each edge; the edge point
     lies on the string at sweep fraction t = b / a when 0 < a <= 1, 0 <= b <= a, 0 <= u <= 1.
-    Returns (edge index or -1, t, u)."""
+    ``skip`` and ``skip2`` are the edges the segment's fixed end sits on. Returns (edge index
+    or -1, t, u)."""
     best = -1
     best_t = 2.0
     best_u = 0.0
     v1x, v1y, v1z = p0[0] - c[0], p0[1] - c[1], p0[2] - c[2]
     v2x, v2y, v2z = p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2]
     for i in range(e0.shape[0]):
-        if i == skip:
+        if i == skip or i == skip2:
             continue
         v3x, v3y, v3z = -(e1[i, 0] - e0[i, 0]), -(e1[i, 1] - e0[i, 1]), -(e1[i, 2] - e0[i, 2])
         rx, ry, rz = e0[i, 0] - c[0], e0[i, 1] - c[1], e0[i, 2] - c[2]
@@ -105,6 +94,11 @@ def _first_edge_crossing(
     return best, best_t, best_u
 
 
+# Release when the string bends back around its edge by more than this (sine of the angle).
+RELEASE_SIN = 0.01
+_SWEEP_GUARD = 64
+
+
 @dataclass(slots=True)
 class WrapPoint:
     """A point where the string bends around a box edge."""
@@ -132,6 +126,8 @@ class PhysicalTether:
         self.uav_m = np.asarray(uav_m, dtype=np.float64).copy()
         self.formed = 0
         self.relaxed = 0
+        self.slips_refused = 0
+        self.guard_hits = 0  # sweeps cut short by the guard (should stay 0)
         self._released = -1  # edge released in the previous step
 
     # ------------------------------------------------------------ geometry queries
@@ -139,6 +135,10 @@ class PhysicalTether:
     def points(self) -> list[FloatArray]:
         """Reel, wrap points (the true contact stack, reel first)."""
         return [self.reel_m, *[w.point_m for w in self.wraps]]
+
+    def polyline_m(self) -> FloatArray:
+        """The whole string, reel -> wraps -> UAV, as an (n, 3) array."""
+        return np.asarray([*self.points(), self.uav_m], dtype=np.float64)
 
     def top_m(self) -> FloatArray:
         return self.wraps[-1].point_m if self.wraps else self.reel_m
@@ -157,58 +157,78 @@ class PhysicalTether:
     def edge_direction(self, index: int) -> FloatArray:
         return np.asarray(self._edge_dir[index], dtype=np.float64)
 
+    def _below(self, n: int) -> FloatArray:
+        """The point before wrap n on the string (the reel for the first)."""
+        return self.wraps[n - 1].point_m if n >= 1 else self.reel_m
+
+    def _edge_of(self, n: int) -> int:
+        return self.wraps[n].edge_index if 0 <= n < len(self.wraps) else -1
+
     # ------------------------------------------------------------ motion
 
     def move_uav(self, p1_m: FloatArray) -> None:
-        """Move the UAV end to ``p1_m``: unwrap where the turn sign flipped, then wrap on the
-        first edges the free segment sweeps across."""
-        p0 = self.uav_m
+        """Move the UAV end to ``p1_m``: sweep the free segment (wrapping on the edges it
+        meets), then release the top wraps the string has turned away from (each release
+        swept as well)."""
         p1 = np.array(p1_m, dtype=np.float64)  # own copy: callers may reuse theirs
-        unwrapped = False
         formed0, relaxed0 = self.formed, self.relaxed
         released = self._released
         self._released = -1
+        self._sweep(self.uav_m, p1, released)
+        self.uav_m = p1
         while self.wraps:
-            w = self.wraps[-1]
-            prev = self.wraps[-2].point_m if len(self.wraps) >= 2 else self.reel_m
-            if _turn(prev, w.point_m, p1, self._edge_dir[w.edge_index]) * w.sign > 0.0:
+            n = len(self.wraps) - 1
+            w = self.wraps[n]
+            prev = self._below(n)
+            if _bend(prev, w.point_m, p1, self._edge_dir[w.edge_index]) * w.sign > -RELEASE_SIN:
                 break
-            self._released = self.wraps.pop().edge_index
+            self.wraps.pop()
             self.relaxed += 1
-            unwrapped = True
-        start = p0
-        for _ in range(4):  # several edges can be met within one step
-            # the step that unwrapped swept back across the released edge: no new wrap in it
-            if len(self.edge_start_m) == 0 or unwrapped:
-                break
+            self._released = w.edge_index
+            # the string slides from (prev, w, UAV) to (prev, UAV): the far end of the segment
+            # from prev moves from w to the UAV
+            self._sweep(w.point_m, p1, w.edge_index)
+        if self.formed != formed0 or self.relaxed != relaxed0:
+            self._update_static()
+
+    def _sweep(self, start_m: FloatArray, end_m: FloatArray, released: int) -> None:
+        """The free segment's far end moves from ``start_m`` to ``end_m`` (the top fixed):
+        push a wrap at each edge it meets, in sweep order."""
+        if len(self.edge_start_m) == 0:
+            return
+        start = start_m
+        for _ in range(_SWEEP_GUARD):
             top = self.top_m()
-            skip = self.wraps[-1].edge_index if self.wraps else -1
+            n = len(self.wraps) - 1
+            # the top's own edge passes through the fixed end; every other edge counts
             idx, t, u = _first_edge_crossing(
-                top, start, p1, self.edge_start_m, self.edge_end_m, skip, released
+                top, start, end_m, self.edge_start_m, self.edge_end_m,
+                self._edge_of(n), -1, released,
             )
             if idx < 0:
-                break
+                return
             q = self.edge_start_m[idx] + u * (self.edge_end_m[idx] - self.edge_start_m[idx])
-            e = self.edge_direction(idx)
-            sign = float(np.dot(np.cross(q - top, p1 - start), e))
+            e = self._edge_dir[idx]
+            sign = float(np.dot(np.cross(q - top, end_m - start), e))
             if sign == 0.0:
-                break
+                return
             self.wraps.append(
                 WrapPoint(point_m=q.copy(), edge_index=idx, sign=math.copysign(1.0, sign),
                           formed_m=q.copy())
             )
             self.formed += 1
-            start = start + t * (p1 - start)
-        self.uav_m = p1
-        if self.formed != formed0 or self.relaxed != relaxed0:
-            self._update_static()
+            released = -1
+            start = start + t * (end_m - start)
+        self.guard_hits += 1
 
     def slip(self, rng: np.random.Generator, step_std_m: float, max_slip_m: float) -> None:
         """Contact-point slip: each wrap point random-walks along its edge, bounded, and stays
-        on the edge segment."""
+        on the edge segment. A step is refused when a neighbouring segment would sweep across
+        another edge or a bend would flip (the string cannot slide through an obstacle)."""
         if step_std_m <= 0.0 or not self.wraps:
             return
-        for w in self.wraps:
+        moved = False
+        for n, w in enumerate(self.wraps):
             k = w.edge_index
             e = self._edge_dir[k]
             f = w.formed_m
@@ -218,13 +238,50 @@ class PhysicalTether:
             a = self.edge_start_m[k]
             u = float((f[0] - a[0]) * e[0] + (f[1] - a[1]) * e[1] + (f[2] - a[2]) * e[2]) + s
             u = max(0.0, min(float(self._edge_len[k]), u))
-            w.point_m = a + u * e
-        self._update_static()
+            new = a + u * e
+            if self._slip_allowed(n, new):
+                w.point_m = new
+                moved = True
+            else:
+                self.slips_refused += 1
+        if moved:
+            self._update_static()
+
+    def _slip_allowed(self, n: int, new_m: FloatArray) -> bool:
+        w = self.wraps[n]
+        old = w.point_m
+        prev = self._below(n)
+        nxt = self.wraps[n + 1].point_m if n + 1 < len(self.wraps) else self.uav_m
+        for anchor, other in ((prev, n - 1), (nxt, n + 1)):
+            idx, _, _ = _first_edge_crossing(
+                anchor, old, new_m, self.edge_start_m, self.edge_end_m,
+                w.edge_index, self._edge_of(other), -1,
+            )
+            if idx >= 0:
+                return False
+        # no bend may flip: this wrap's, and the neighbours' whose segments move
+        if _bend(prev, new_m, nxt, self._edge_dir[w.edge_index]) * w.sign <= 0.0:
+            return False
+        if n >= 1:
+            b = self.wraps[n - 1]
+            if _bend(self._below(n - 1), b.point_m, new_m,
+                     self._edge_dir[b.edge_index]) * b.sign <= 0.0:
+                return False
+        if n + 1 < len(self.wraps):
+            c = self.wraps[n + 1]
+            after = self.wraps[n + 2].point_m if n + 2 < len(self.wraps) else self.uav_m
+            if _bend(new_m, c.point_m, after, self._edge_dir[c.edge_index]) * c.sign <= 0.0:
+                return False
+        return True
 
 
-def _turn(a: FloatArray, b: FloatArray, p: FloatArray, e: FloatArray) -> float:
-    """((b - a) x (p - b)) . e: the sign of the string's turn around edge direction e at b."""
+def _bend(a: FloatArray, b: FloatArray, p: FloatArray, e: FloatArray) -> float:
+    """Sine of the string's turn at b around edge direction e: ((b - a) x (p - b)) . e
+    over the two lengths (0 when either segment is degenerate)."""
     ux, uy, uz = b[0] - a[0], b[1] - a[1], b[2] - a[2]
     vx, vy, vz = p[0] - b[0], p[1] - b[1], p[2] - b[2]
+    den = math.sqrt((ux * ux + uy * uy + uz * uz) * (vx * vx + vy * vy + vz * vz))
+    if den <= 1e-15:
+        return 0.0
     return float((uy * vz - uz * vy) * e[0] + (uz * vx - ux * vz) * e[1]
-                 + (ux * vy - uy * vx) * e[2])
+                 + (ux * vy - uy * vx) * e[2]) / den

@@ -127,8 +127,17 @@ class SimVehicle:
                 await self.advance(0.1)
         self._phase = FlightPhase.FLYING if self.world.uav_m[2] > 0.3 else FlightPhase.ON_GROUND
 
+    def reel_length_m(self) -> float:
+        return self.world.config.reel_length_m
+
     async def take_off(self, *, timeout_s: float) -> None:
         self._require_connected("take_off")
+        self._require_intact("take_off")
+        if self.world.tether.wraps:
+            raise VehicleRejected(
+                f"cannot take off with the tether wrapped on {len(self.world.tether.wraps)} "
+                "edge(s): it must run straight from the reel", call="take_off",
+                reason="tether not straight")
         if self._refusal is not None:
             reason, self._refusal = self._refusal, None
             raise VehicleRejected(f"simulated vehicle refused take-off: {reason}",
@@ -141,11 +150,13 @@ class SimVehicle:
 
     async def command(self, setpoint: TetherSetpoint) -> None:
         self._require_flying("command")
+        self._require_intact("command")
         self.world.command_setpoint(setpoint)
 
     async def command_rates(self, rates: TetherRates) -> None:
         """Rate command (the Fotokite ground station's native form)."""
         self._require_flying("command_rates")
+        self._require_intact("command_rates")
         self._phase = FlightPhase.FLYING
         self.world.command_rates(rates)
 
@@ -164,12 +175,20 @@ class SimVehicle:
             self._phase = FlightPhase.HOLDING
 
     async def land(self, *, timeout_s: float) -> None:
+        """Reel in. With the tether wrapped this pulls the UAV towards the top contact, as a
+        real reel would (the caller retraces to a straight tether first)."""
+        self._require_intact("land")
         self._phase = FlightPhase.LANDING
         self.world.command_rates(TetherRates(-0.3, 0.0, 0.0))
         tether = self.world.tether
-        await self._wait(lambda: tether.length_m() - tether.static_length_m() <= 0.1
-                         or self.world.uav_m[2] <= 0.06, timeout_s, "land")
+        floor = self.world.floor_z_m
+        await self._wait(lambda: self.world.collided
+                         or (not tether.wraps
+                             and (tether.length_m() <= 0.1
+                                  or self.world.uav_m[2] <= floor + 0.06)),
+                         timeout_s, "land")
         self.world.hold()
+        self._require_intact("land")
         self._phase = FlightPhase.LANDED
 
     async def close(self) -> None:
@@ -189,6 +208,10 @@ class SimVehicle:
         if not self._connected:
             raise VehicleRejected("simulated vehicle is not connected", call=call,
                                   reason="not connected")
+
+    def _require_intact(self, call: str) -> None:
+        if self.world.collision is not None:
+            raise VehicleRejected(self.world.collision, call=call, reason="collision")
 
     def _require_flying(self, call: str) -> None:
         self._require_connected(call)

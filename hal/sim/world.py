@@ -1,5 +1,12 @@
-"""The simulated world every test and experiment flies in: a point-mass tethered UAV, a reel
-with an encoder, tether angle sensing at 10 Hz, and a physical tether (``hal.sim.tether``).
+"""The simulated world every test and experiment flies in: a tethered UAV whose body is a
+sphere, a reel with an encoder, a capacity and an end stop, tether angle sensing at 10 Hz, and
+a physical tether (``hal.sim.tether``) that never passes through an obstacle.
+
+A test instrument first: it is never kinder than physics. The UAV body touching an obstacle
+box or its centre leaving the map is a *collision*: terminal (the UAV stops where it hit,
+every later reading carries ``Health.COLLISION``). The reel pays out at most
+``reel_length_m`` of arc length; at the stop the readings carry ``Health.END_STOP`` and
+``end_stop_hits`` counts the arrivals.
 
 Deterministic under a seed (its own ``numpy.random.Generator``, no global RNG) and driven by
 simulated time: ``world.step(dt_s)`` advances the clock, so it runs as fast as the CPU allows.
@@ -8,11 +15,12 @@ Error sources, each switchable through ``SimConfig``:
 * rate limits and a first-order response (elevation 0.25 rad/s, azimuth 0.2 rad/s, reel speed);
 * wind gusts (Ornstein-Uhlenbeck velocity disturbance);
 * sensing: angle bias (drawn per seed), white noise, 0.01 rad quantisation, encoder ticks;
-* sag: the sensed elevation reads low by the catenary end-angle of the free span (angle sensor
-  at the lower end, reel or contact; ``angle_sensor_at_uav=True`` puts it at the UAV end, where
-  the catenary is steeper than the chord and the elevation reads high instead)
-  (``planners.kinematics.sag_elevation_error_rad``, tether weight and tension drawn per seed
-  around the nominal values);
+* sag: the free span is an exact catenary (``hal.sim.catenary``; tether weight per metre and
+  the tension the reel holds drawn per seed around the nominal values of
+  ``planners.catenary``): the encoder pays out its arc length, and the angle sensor reads its
+  tangent where a Fotokite senses it, at the UAV end (steeper than the chord: the elevation
+  reads high and uncorrected flights come out low, as the reference paper's did;
+  ``angle_sensor_at_uav=False`` senses at the lower end instead);
 * contact points that form where the string really touches and slip along their edge.
 
 Faults (``Fault``): sensor dropout, stale readings (old time stamp re-sent), stuck values,
@@ -28,12 +36,14 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
+from hal.sim.catenary import span_seen
+from hal.sim.geometry import boxes_array, polyline_penetration_m, sphere_hit
 from hal.sim.tether import PhysicalTether
 from hal.types import Health, TetherRates, TetherReading, TetherSetpoint
+from planners.catenary import NOMINAL_TENSION_N, NOMINAL_WEIGHT_N_PER_M
 from planners.grid import Box, OccupancyGrid
 from planners.kinematics import (
     cartesian_from_tether,
-    sag_elevation_error_rad,
     tether_from_cartesian,
     wrap_angle_rad,
 )
@@ -66,13 +76,14 @@ class SimConfig:
 
     tether_origin_m: Point = (0.0033, 0.0033, 0.0033)
     start_m: Point | None = None          # None: hover 0.7 m above the reel
-    max_tether_length_m: float = 10.0
+    reel_length_m: float = 10.0           # reel capacity: the most arc length it pays out
+    vehicle_radius_m: float = 0.2         # the UAV body, a sphere
     physics_rate_hz: float = 100.0
     elevation_rate_max_rad_s: float = 0.25
     azimuth_rate_max_rad_s: float = 0.2
     reel_speed_max_m_s: float = 0.5
     response_time_s: float = 0.25
-    min_elevation_rad: float = -0.3
+    min_elevation_rad: float = -1.55      # about the top contact (a UAV may fly below a ledge)
     max_elevation_rad: float = 1.55
     gust_std_m_s: float = 0.03
     gust_time_s: float = 2.0
@@ -82,9 +93,9 @@ class SimConfig:
     angle_bias_std_rad: float = 0.015
     encoder_tick_m: float = 0.001
     sag: bool = True
-    angle_sensor_at_uav: bool = False
-    tether_weight_n_per_m: float = 0.1
-    tether_tension_n: float = 1.5
+    angle_sensor_at_uav: bool = True
+    tether_weight_n_per_m: float = NOMINAL_WEIGHT_N_PER_M
+    tether_tension_n: float = NOMINAL_TENSION_N   # held by the reel, at the span's lower end
     sag_spread: float = 0.2               # per-seed relative spread of weight / tension
     contact_slip_std_m: float = 0.002     # per physics step, along the edge
     contact_slip_max_m: float = 0.1
@@ -124,6 +135,20 @@ class SimWorld:
             else origin + np.array([0.0, 0.0, 0.7])
         )
         self.tether = PhysicalTether(cfg.tether_origin_m, obstacle_boxes, start)
+        self.boxes_lo_m, self.boxes_hi_m = boxes_array(obstacle_boxes)
+        if grid is not None:
+            self.bounds_m: tuple[FloatArray, FloatArray] | None = (
+                np.asarray(grid.origin_m, dtype=np.float64),
+                np.asarray(grid.max_m, dtype=np.float64))
+        else:
+            self.bounds_m = None
+        self.floor_z_m = float(self.bounds_m[0][2]) if self.bounds_m is not None else 0.0
+        self.collision: str | None = None   # the first (terminal) collision, as a sentence
+        self.collision_t_s: float | None = None
+        self.at_end_stop = False
+        self.end_stop_hits = 0
+        self.max_tether_penetration_m = 0.0  # the world's own check, at every sample
+        self._sag_excess_m = 0.0             # arc minus chord of the free span, last sample
         self.t_s = 0.0
         self._rates = np.zeros(3)        # actual (lagged) rates: length, elevation, azimuth
         self._rate_cmd = np.zeros(3)
@@ -151,6 +176,14 @@ class SimWorld:
     def contact_points_m(self) -> list[FloatArray]:
         """The true contact stack (reel first)."""
         return self.tether.points()
+
+    @property
+    def collided(self) -> bool:
+        return self.collision is not None
+
+    def arc_length_m(self) -> float:
+        """What the encoder pays out: the static chain plus the free span's arc."""
+        return self.tether.length_m() + self._sag_excess_m
 
     # ------------------------------------------------------------ commands
 
@@ -207,13 +240,21 @@ class SimWorld:
         ):
             c = min(lim, max(-lim, float(cmd[i])))
             rates[i] += (c - rates[i]) * k
+        if self.collision is not None:
+            return  # crashed: nothing moves any more
         top = self.tether.top_m()
         p = self.tether.uav_m
         r_arr, el_arr, az_arr = tether_from_cartesian(p, top, 0.0)
         r, el, az = float(r_arr), float(el_arr), float(az_arr)
         r_eff = max(0.05, r + float(rates[0]) * dt)
-        max_r = cfg.max_tether_length_m - self.tether.static_length_m()
-        r_eff = min(r_eff, max(0.05, max_r))
+        max_r = cfg.reel_length_m - self.tether.static_length_m() - self._sag_excess_m
+        stop = r_eff >= max_r and float(rates[0]) > 0.0
+        if stop:
+            r_eff = min(r_eff, max(0.05, max_r))
+            rates[0] = 0.0
+        if stop and not self.at_end_stop:
+            self.end_stop_hits += 1
+        self.at_end_stop = stop or (self.at_end_stop and r_eff >= max_r - 1e-6)
         el_new = min(cfg.max_elevation_rad, max(cfg.min_elevation_rad,
                                                 el + float(rates[1]) * dt))
         az_new = az + float(rates[2]) * dt
@@ -223,9 +264,34 @@ class SimWorld:
             a = dt / cfg.gust_time_s
             g += -a * g + cfg.gust_std_m_s * math.sqrt(2.0 * a) * self.rng.standard_normal(3)
         p_new = cartesian_from_tether(r_eff, el_new, az_new, top) + g * dt
-        p_new[2] = max(0.05, p_new[2])
+        p_new[2] = max(self.floor_z_m + 0.05, p_new[2])  # resting on the ground is no crash
+        why = self._collision_at(p_new)
+        if why is not None:
+            self.collision = why
+            self.collision_t_s = self.t_s + dt
+            self._rates[:] = 0.0
+            self._rate_cmd = np.zeros(3)
+            self._setpoint = None
+            return
         self.tether.move_uav(p_new)
         self.tether.slip(self.rng, cfg.contact_slip_std_m, cfg.contact_slip_max_m)
+
+    def _collision_at(self, p: FloatArray) -> str | None:
+        """Why the UAV body at p is in collision, or None."""
+        if self.bounds_m is not None:
+            lo, hi = self.bounds_m
+            for i, axis in enumerate("xyz"):
+                if not lo[i] <= p[i] <= hi[i]:
+                    return (f"collision at t={self.t_s:.2f} s: the UAV left the map "
+                            f"({axis} = {p[i]:.3f} m, map {lo[i]:g}..{hi[i]:g} m)")
+        k = sphere_hit(p, self.config.vehicle_radius_m, self.boxes_lo_m, self.boxes_hi_m)
+        if k >= 0:
+            return (f"collision at t={self.t_s:.2f} s: the UAV body (radius "
+                    f"{self.config.vehicle_radius_m:g} m) at ({p[0]:.3f}, {p[1]:.3f}, "
+                    f"{p[2]:.3f}) touches obstacle box {k} "
+                    f"{[round(float(v), 3) for v in self.boxes_lo_m[k]]}.."
+                    f"{[round(float(v), 3) for v in self.boxes_hi_m[k]]}")
+        return None
 
     def _sample(self) -> TetherReading | None:
         cfg = self.config
@@ -242,27 +308,39 @@ class SimWorld:
             self._sensor.last = r
             return r
         top = self.tether.top_m()
-        r_eff_arr, el, az = tether_from_cartesian(self.tether.uav_m, top, 0.0)
-        r_eff = float(r_eff_arr)
-        noise = self.rng.normal(0.0, cfg.angle_noise_rad, size=2)
-        el_s = float(el) + self.elevation_bias_rad + float(noise[0])
+        chord = self.tether.uav_m - top
+        d = math.hypot(float(chord[0]), float(chord[1]))
+        z = float(chord[2])
+        az = math.atan2(float(chord[1]), float(chord[0]))
         if cfg.sag:
-            el_s -= (-1.0 if cfg.angle_sensor_at_uav else 1.0) * sag_elevation_error_rad(
-                r_eff, float(el), self.tether_weight_n_per_m, self.tether_tension_n
-            )
-        az_s = float(az) + self.azimuth_bias_rad + float(noise[1])
+            arc, el_uav, el_low = span_seen(d, z, self.tether_weight_n_per_m,
+                                            self.tether_tension_n)
+            el = el_uav if cfg.angle_sensor_at_uav else el_low
+        else:
+            arc, el = math.hypot(d, z), math.atan2(z, d)
+        self._sag_excess_m = max(0.0, arc - math.hypot(d, z))
+        pen = polyline_penetration_m(self.tether.polyline_m(), self.boxes_lo_m, self.boxes_hi_m)
+        self.max_tether_penetration_m = max(self.max_tether_penetration_m, pen)
+        noise = self.rng.normal(0.0, cfg.angle_noise_rad, size=2)
+        el_s = el + self.elevation_bias_rad + float(noise[0])
+        az_s = az + self.azimuth_bias_rad + float(noise[1])
         q = cfg.angle_quantum_rad
         if q > 0.0:
             el_s = round(el_s / q) * q
             az_s = round(az_s / q) * q
-        ticks = round(self.tether.length_m() / cfg.encoder_tick_m)
+        ticks = round(self.arc_length_m() / cfg.encoder_tick_m)
         length = ticks * cfg.encoder_tick_m
         for i, f in enumerate(cfg.faults):
             spike = f.kind is FaultKind.ENCODER_SPIKE and f.active(t)
             if spike and i not in self._sensor.spikes_done:
                 self._sensor.spikes_done.add(i)
                 length += f.magnitude
-        r = TetherReading(t, length, el_s, wrap_angle_rad(az_s), Health.OK)
+        health = Health.OK
+        if self.collision is not None:
+            health |= Health.COLLISION
+        if self.at_end_stop:
+            health |= Health.END_STOP
+        r = TetherReading(t, length, el_s, wrap_angle_rad(az_s), health)
         self._sensor.last = r
         self.readings_taken += 1
         return r

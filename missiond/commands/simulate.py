@@ -64,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
     model = FlightModel.create(
         mission.obstacles,
         tether_origin_m=mission.tether_origin_m,
-        max_tether_length_m=mission.max_tether_length_m,
+        reel_length_m=mission.max_tether_length_m,
         seed=args.seed,
     )
     peer: FotokitePeer | MavlinkPeer

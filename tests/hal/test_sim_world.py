@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from hal.sim.scenes import LAB_STUDIO_SHAFT, lab_studio
-from hal.sim.tether import PhysicalTether, box_edges
+from hal.sim.tether import PhysicalTether
 from hal.sim.world import Fault, FaultKind, SimConfig, SimWorld
 from hal.types import TetherRates, TetherSetpoint
-from planners.grid import Box, grid_from_boxes
+from planners.grid import Box, box_edges, grid_from_boxes
 from planners.kinematics import tether_from_cartesian
 
 QUIET = dict(angle_noise_rad=0.0, angle_bias_std_rad=0.0, gust_std_m_s=0.0,
@@ -59,15 +59,21 @@ def test_angle_and_reel_rates_are_limited_like_the_fotokite() -> None:
     assert float(el1 - el0) > 0.25 * 1.0  # and it does move at close to the limit
 
 
-def test_sag_makes_the_sensed_elevation_read_low_and_more_so_far_from_the_reel() -> None:
-    cfg = SimConfig(**{**QUIET, "sag": True})
+@pytest.mark.parametrize("at_uav", [True, False])
+def test_sag_bends_the_sensed_elevation_more_so_far_from_the_reel(at_uav: bool) -> None:
+    """A catenary is steeper than its chord at the upper (UAV) end and flatter at the lower
+    end: sensed at the UAV (the Fotokite, the paper's flights came out low) the elevation reads
+    high; sensed at the reel it reads low; either error grows with the span."""
+    cfg = SimConfig(**{**QUIET, "sag": True, "angle_sensor_at_uav": at_uav})
     errors = []
-    for dist in (1.0, 3.0):
+    for dist in (1.0, 3.0, 8.0):
         w = SimWorld(None, config=_with_start(cfg, (dist, 0.0, dist)), seed=0)
         r = w.step(0.1)[-1]
         _, el, _ = tether_from_cartesian(w.uav_m, cfg.tether_origin_m)
-        errors.append(float(el) - r.elevation_rad)
-    assert 0.0 < errors[0] < errors[1]
+        errors.append((r.elevation_rad - float(el)) * (1.0 if at_uav else -1.0))
+        # the encoder pays out the arc, longer than the chord
+        assert r.tether_length_m >= math.dist(w.uav_m, cfg.tether_origin_m) - 1e-3
+    assert 0.0 < errors[0] < errors[1] < errors[2]
 
 
 def _with_start(cfg: SimConfig, start: tuple[float, float, float]) -> SimConfig:

@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 
 from hal.sim.scenes import LAB_STUDIO_REEL_M, lab_studio
-from hal.sim.tether import box_edges
 from hal.sim.vehicle import SimVehicle
 from hal.sim.world import Fault, FaultKind, SimConfig, SimWorld
 from hal.types import TetherReading
@@ -24,6 +23,7 @@ from missiond.executor import (
     fly_simulated,
     run_executor,
 )
+from planners.grid import box_edges
 from planners.kinematics import tether_from_cartesian
 from planners.plan import Plan, parse_legacy, stacks_from_top_contacts
 
