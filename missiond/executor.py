@@ -27,16 +27,23 @@ import numpy as np
 import numpy.typing as npt
 
 from hal.types import Health, TetherRates, TetherReading, TetherSetpoint
+from missiond.contacts import ContactTracker
+from planners.catenary import (
+    NOMINAL_TENSION_N,
+    NOMINAL_WEIGHT_N_PER_M,
+    chord_from_span,
+    chord_from_span_lower,
+    sag_excess_m,
+)
 from planners.kinematics import (
     Point,
     StackAction,
-    sag_elevation_error_rad,
     static_tether_length_m,
     tether_from_cartesian,
     update_contact_stack,
     wrap_angle_rad,
 )
-from planners.plan import Plan
+from planners.plan import Plan, required_tether_length_m, tether_fit_problem
 
 if TYPE_CHECKING:
     from hal.sim.world import SimWorld
@@ -72,24 +79,41 @@ class ExecutorConfig:
     elevation_rate_max_rad_s: float = 0.25
     azimuth_rate_max_rad_s: float = 0.2
     encoder_spike_m: float = 0.3  # a length jump above reel speed * dt + this is rejected
-    # beyond the paper
-    sag_compensation: bool = False
-    angle_sensor_at_uav: bool = False    # where the catenary end-angle is sensed (as SimConfig)
-    tether_weight_n_per_m: float = 0.1  # nominal catenary model (as SimConfig)
-    tether_tension_n: float = 1.5
-    contact_correction: bool = False
-    contact_correction_radius_m: float = 0.3
-    # snap: planned contact moved onto the nearest map edge, stack changed when planned;
-    # timing: snapped, but pushed / popped when the estimated tether crosses the edge;
-    # crossing: pushed where the estimated tether crosses the edge (height from sensing)
-    contact_correction_mode: str = "snap"
+    # what to steer at: "path", a point ``lookahead_m`` ahead of the estimate's projection on
+    # the planned path (it stays on the path between waypoints and round corners by little);
+    # "waypoint", the current waypoint itself (the paper's executor)
+    setpoint_mode: str = "path"
+    lookahead_m: float = 0.3
+    # sag: the span is a catenary (planners.catenary); the sensed angle is its tangent at the
+    # UAV end on a Fotokite
+    sag_compensation: bool = True
+    angle_sensor_at_uav: bool = True
+    tether_weight_n_per_m: float = NOMINAL_WEIGHT_N_PER_M
+    tether_tension_n: float = NOMINAL_TENSION_N
+    # contacts from sensing and the map's edges (missiond.contacts); off, or on a map without
+    # boxes: pushed and popped at the plan's waypoint indices (the lab's rule)
+    contact_tracking: bool = True
 
     def __post_init__(self) -> None:
         if self.control_rate_hz < 10.0:
             raise ValueError(f"control_rate_hz: {self.control_rate_hz} < 10 Hz")
-        if self.contact_correction_mode not in ("snap", "timing", "crossing"):
-            raise ValueError(f"contact_correction_mode: unknown '{self.contact_correction_mode}'"
-                             "; expected snap, timing or crossing")
+        if self.setpoint_mode not in ("path", "waypoint"):
+            raise ValueError(f"setpoint_mode: unknown '{self.setpoint_mode}'; expected path "
+                             "or waypoint")
+        if not self.lookahead_m > 0.0:
+            raise ValueError(f"lookahead_m: {self.lookahead_m} must be > 0")
+
+
+def plan_fit_problem(plan: Plan, mission_max_m: float, reel_m: float,
+                     config: ExecutorConfig | None = None) -> str | None:
+    """Why ``plan`` cannot be flown on this tether, or None: it must fit min(mission
+    ``tether.max_length``, the vehicle's reel) with a margin for the sag of its longest span
+    (``planners.plan.tether_fit_problem``)."""
+    cfg = config or ExecutorConfig()
+    need = required_tether_length_m(plan)
+    margin = sag_excess_m(need, cfg.tether_weight_n_per_m, cfg.tether_tension_n)
+    return tether_fit_problem(plan, mission_max_m=mission_max_m, reel_m=reel_m,
+                              sag_margin_m=margin)
 
 
 class ExecutorState(enum.Enum):
@@ -174,36 +198,15 @@ class _Pid:
         self.last_meas = None
 
 
-@dataclass(slots=True)
-class _Pending:
-    kind: str       # "push" | "pop"
-    contact: Point  # the planned contact
-    edge: int       # map edge index
-    side: float     # push: sign of the wrapped side of the wrap plane
-
-
-def _closest_on_segment(p: FloatArray, a: FloatArray, b: FloatArray) -> FloatArray:
-    ab = b - a
-    den = float(np.dot(ab, ab))
-    if den <= 0.0:
-        return a
-    u = min(1.0, max(0.0, float(np.dot(p - a, ab)) / den))
-    return np.asarray(a + u * ab, dtype=np.float64)
-
-
-def _closest_between_segments(
-    a0: FloatArray, a1: FloatArray, b0: FloatArray, b1: FloatArray
-) -> FloatArray:
-    """Point on segment a closest to segment b (a few fixed-point iterations suffice here)."""
-    q = _closest_on_segment(b0, a0, a1)
-    for _ in range(8):
-        q = _closest_on_segment(_closest_on_segment(q, b0, b1), a0, a1)
-    return q
-
-
 class ExecutorCore:
     """The executor's logic, pure and synchronous (no clock, no I/O): the caller passes the
-    newest reading (or None) and the time. One instance flies one plan."""
+    newest reading (or None) and the time. One instance flies one plan.
+
+    Each step: filter the reading; estimate the position from it and the contact stack the
+    tether really has (``missiond.contacts`` over the map's edges, or the plan's stacks when
+    the map has none), with the span's sag compensated; sequence waypoints with the acceptance
+    radius; steer, by PID on the tether coordinates about the top contact, at a point on the
+    planned path ahead of the estimate (or at the waypoint)."""
 
     def __init__(
         self,
@@ -217,6 +220,9 @@ class ExecutorCore:
             raise ValueError("plan has no waypoints")
         self.plan = plan
         self.waypoints = np.asarray(plan.waypoints_m, dtype=np.float64)
+        seg = np.linalg.norm(np.diff(self.waypoints, axis=0), axis=1)
+        self._arc = np.concatenate([[0.0], np.cumsum(seg)])  # arc length at each waypoint
+        self._progress_m = 0.0
         self.planned_tops = [stack[-1] for stack in plan.contact_stacks]
         self.reel: Point = plan.contact_stacks[0][0]
         self.stack: tuple[Point, ...] = (self.reel,)
@@ -224,6 +230,9 @@ class ExecutorCore:
         self.index = 0
         self.state = ExecutorState.FLYING
         self.edges = edges_m
+        self.tracker: ContactTracker | None = None
+        if cfg.contact_tracking and edges_m is not None and len(edges_m[0]) > 0:
+            self.tracker = ContactTracker(self.reel, edges_m)
         self._pids = (_Pid(cfg.length_pid), _Pid(cfg.elevation_pid), _Pid(cfg.azimuth_pid))
         self._last_reading: TetherReading | None = None
         self._last_good_t: float | None = None
@@ -232,9 +241,9 @@ class ExecutorCore:
         self._waypoint_since: float | None = None
         self._last_update: float | None = None
         self._setpoint: tuple[float, float, float] = (0.0, 0.0, 0.0)
+        self._target_m: FloatArray = self.waypoints[0].copy()
         self._rates: tuple[float, float, float] = (0.0, 0.0, 0.0)  # last PID command
         self._position = np.asarray(self.reel, dtype=np.float64)
-        self._prev_position: FloatArray | None = None
         self._has_estimate = False
         self._health = Health.OK
         self._now = 0.0
@@ -242,10 +251,7 @@ class ExecutorCore:
         self.pops = 0
         self.events: list[ExecutorEvent] = []
         self._planned_stack: tuple[Point, ...] = (self.reel,)
-        self._top_edge: tuple[int, ...] = (-1,)
-        self._top_side: tuple[float, ...] = (0.0,)
-        self._pending: list[_Pending] = []
-        self._apply_contact(0, 0.0, [])
+        self._apply_planned_contact(0, 0.0, [])
 
     # ------------------------------------------------------------ public controls
 
@@ -254,21 +260,14 @@ class ExecutorCore:
         (reel first; default: the plan's stack there). For journal restores and goto."""
         i = min(max(0, int(index)), len(self.waypoints) - 1)
         self.index = i
+        self._progress_m = float(self._arc[max(0, i - 1)])
         self._planned_stack = tuple(self.plan.contact_stacks[i])
         self.stack = tuple(stack) if stack is not None else tuple(self.plan.contact_stacks[i])
-        edges = [self._nearest_edge(c) if self.edges is not None else -1
-                 for c in self.stack[1:]]
-        self._top_edge = (-1, *edges)
-        sides = [0.0]
-        for n, k in enumerate(edges, start=1):
-            side = 0.0
-            if k >= 0 and self.edges is not None:
-                v = self._edge_plane_side(self.stack[n - 1], k, self.waypoints[i])
-                side = math.copysign(1.0, v) if v != 0.0 else 1.0
-            sides.append(side)
-        self._top_side = tuple(sides)
-        self._pending = []
+        if self.tracker is not None:
+            self.tracker.reset(self.stack, self.waypoints[i])
+            self.stack = self.tracker.stack()
         self.static_length_m = static_tether_length_m(self.stack)
+        self._has_estimate = False
         self._waypoint_since = None
         self.state = ExecutorState.FLYING
         for pid in self._pids:
@@ -282,10 +281,9 @@ class ExecutorCore:
 
     # ------------------------------------------------------------ contacts
 
-    def _apply_contact(self, i: int, now: float, events: list[ExecutorEvent]) -> None:
-        """Apply waypoint i's planned top contact to the stack (the lab's rule). With contact
-        correction on, the change is queued and carried out when the estimated tether really
-        wraps on / leaves the map edge (``_track_pending``)."""
+    def _apply_planned_contact(self, i: int, now: float, events: list[ExecutorEvent]) -> None:
+        """Without contact tracking: apply waypoint i's planned top contact to the stack (the
+        lab's rule)."""
         cp = self.planned_tops[i]
         new, action = update_contact_stack(
             self._planned_stack, cp, tolerance_m=self.config.contact_tolerance_m
@@ -293,117 +291,46 @@ class ExecutorCore:
         if action is StackAction.KEEP:
             return
         self._planned_stack = new
+        if self.tracker is not None:
+            return
         if action is StackAction.PUSH and len(new) == 2 and _near(cp, self.reel):
             return
-        if self.config.contact_correction and self.edges is not None:
-            mode = self.config.contact_correction_mode
-            if action is StackAction.PUSH:
-                k = self._nearest_edge(cp)
-                if k >= 0 and mode == "snap":
-                    self._do(action, self._snap(cp, k), k, now, i, events,
-                             side=self._wrapped_side(i, k))
-                    return
-                if k >= 0:
-                    self._pending.append(_Pending("push", cp, k, self._wrapped_side(i, k)))
-                    return
-            elif mode == "snap":
-                pass
-            elif self._pending and self._pending[-1].kind == "push":
-                self._pending.pop()  # planned contact relaxed before it ever formed
-                return
-            elif self._top_edge[-1] >= 0:
-                self._pending.append(_Pending("pop", cp, self._top_edge[-1], 0.0))
-                return
-        self._do(action, cp, -1, now, i, events)
-
-    def _do(self, action: StackAction, cp: Point, edge: int, now: float, i: int,
-            events: list[ExecutorEvent], *, side: float = 0.0) -> None:
         if action is StackAction.POP:
-            self.stack = self.stack[:-1]
-            self._top_edge = self._top_edge[:-1]
-            self._top_side = self._top_side[:-1]
-            self.pops += 1
-            events.append(ExecutorEvent(now, "pop", f"relaxed to depth {len(self.stack) - 1}", i))
+            self._set_stack(self.stack[:-1], now, i, events, "pop",
+                            f"relaxed to depth {len(self.stack) - 2}")
         else:
-            self.stack = (*self.stack, cp)
-            self._top_edge = (*self._top_edge, edge)
-            self._top_side = (*self._top_side, side)
+            self._set_stack((*self.stack, cp), now, i, events, "push", "contact at " + _fmt(cp))
+
+    def _set_stack(self, stack: tuple[Point, ...], now: float, i: int,
+                   events: list[ExecutorEvent], kind: str, detail: str) -> None:
+        self.stack = stack
+        if kind == "pop":
+            self.pops += 1
+        else:
             self.pushes += 1
-            events.append(ExecutorEvent(now, "push", "contact at " + _fmt(cp), i))
+        events.append(ExecutorEvent(now, kind, detail, i))
         self.static_length_m = static_tether_length_m(self.stack)
         for pid in self._pids:
             pid.reset()
 
-    def _snap(self, cp: Point, k: int) -> Point:
-        assert self.edges is not None
-        q = _closest_on_segment(np.asarray(cp, dtype=np.float64), self.edges[0][k],
-                                self.edges[1][k])
-        return (float(q[0]), float(q[1]), float(q[2]))
-
-    def _nearest_edge(self, cp: Point) -> int:
-        assert self.edges is not None
-        e0, e1 = self.edges
-        pl = np.asarray(cp, dtype=np.float64)
-        best, best_d = -1, self.config.contact_correction_radius_m
-        for k in range(len(e0)):
-            d = float(np.linalg.norm(_closest_on_segment(pl, e0[k], e1[k]) - pl))
-            if d <= best_d:
-                best, best_d = k, d
-        return best
-
-    def _edge_plane_side(self, base: Point, k: int, p: FloatArray) -> float:
-        """Side of p relative to the plane through ``base`` and edge k's line."""
-        assert self.edges is not None
-        e0, e1 = self.edges[0][k], self.edges[1][k]
-        n = np.cross(e1 - e0, e0 - np.asarray(base))
-        return float(np.dot(n, p - np.asarray(base)))
-
-    def _wrapped_side(self, i: int, k: int) -> float:
-        """Side of the wrap plane the plan flies on while this contact holds: that of the last
-        waypoint planned with it."""
-        j = i
-        top = self.planned_tops[i]
-        while j + 1 < len(self.planned_tops) and _near(self.planned_tops[j + 1], top):
-            j += 1
-        side = self._edge_plane_side(self.stack[-1], k, self.waypoints[j])
-        return math.copysign(1.0, side) if side != 0.0 else 1.0
-
-    def _track_pending(self, now: float, events: list[ExecutorEvent]) -> None:
-        """Contact-position correction: carry out queued stack changes when the estimated
-        straight tether (top -> position estimate) sweeps onto or off the map edge."""
-        assert self.edges is not None
-        while self._pending:
-            op = self._pending[0]
-            if op.kind == "push":
-                top = self.stack[-1]
-                side = self._edge_plane_side(top, op.edge, self._position)
-                if side * op.side <= 0.0:
-                    return
-                # where the estimate crossed the wrap plane, between the last two estimates:
-                # after the crossing the readings already belong to the wrapped segment
-                crossing = self._position
-                prev = self._prev_position
-                if prev is not None:
-                    side_prev = self._edge_plane_side(top, op.edge, prev)
-                    if side_prev * op.side <= 0.0 and side != side_prev:
-                        s = side_prev / (side_prev - side)
-                        crossing = prev + s * (self._position - prev)
-                e0, e1 = self.edges[0][op.edge], self.edges[1][op.edge]
-                if self.config.contact_correction_mode == "crossing":
-                    q = _closest_between_segments(e0, e1, np.asarray(top), crossing)
-                else:
-                    q = np.asarray(self._snap(op.contact, op.edge))
-                self._pending.pop(0)
-                self._do(StackAction.PUSH, (float(q[0]), float(q[1]), float(q[2])), op.edge,
-                         now, self.index, events, side=op.side)
+    def _track_contacts(self, reading: TetherReading, now: float,
+                        events: list[ExecutorEvent]) -> None:
+        """Follow the estimated tether from the last estimate to this one over the map's
+        edges; every push and pop re-anchors the estimate on the new top contact."""
+        assert self.tracker is not None
+        if not self._has_estimate:
+            return
+        changes = self.tracker.update(self._position,
+                                      lambda st: self.estimate_position(reading, st))
+        for ch in changes:
+            stack = self.tracker.stack()
+            if ch.kind == "push":
+                detail = "contact at " + _fmt(ch.contact.point_m)
             else:
-                side = self._edge_plane_side(self.stack[-2], op.edge, self._position)
-                if side * self._top_side[-1] > 0.0:
-                    return
-                self._pending.pop(0)
-                self._do(StackAction.POP, op.contact, -1, now, self.index, events)
-            if self._last_reading is not None:
-                self._position = self.estimate_position(self._last_reading)
+                detail = f"relaxed {_fmt(ch.contact.point_m)} to depth {len(stack) - 1}"
+            self._set_stack(stack, now, self.index, events, ch.kind, detail)
+        self.stack = self.tracker.stack()
+        self.static_length_m = static_tether_length_m(self.stack)
 
     # ------------------------------------------------------------ sensing
 
@@ -444,30 +371,30 @@ class ExecutorCore:
         self._last_reading = reading
         return reading
 
-    def _elevation_corrected(self, reading: TetherReading) -> float:
+    def _chord(self, reading: TetherReading, static_m: float) -> tuple[float, float]:
+        """(horizontal, vertical) chord of the free span from the reading: the catenary
+        inverse when sag compensation is on, the straight tether otherwise."""
         cfg = self.config
+        span = max(0.0, reading.tether_length_m - static_m)
         el = reading.elevation_rad
         if cfg.sag_compensation:
-            span = max(0.0, reading.tether_length_m - self.static_length_m)
-            sag = sag_elevation_error_rad(span, el, cfg.tether_weight_n_per_m,
-                                          cfg.tether_tension_n)
-            el += -sag if cfg.angle_sensor_at_uav else sag
-        return el
+            if cfg.angle_sensor_at_uav:
+                return chord_from_span(span, el, cfg.tether_weight_n_per_m,
+                                       cfg.tether_tension_n)
+            return chord_from_span_lower(span, el, cfg.tether_weight_n_per_m,
+                                         cfg.tether_tension_n)
+        return span * math.cos(el), span * math.sin(el)
 
-    def estimate_position(self, reading: TetherReading) -> FloatArray:
-        """Position from the reading, the stack top and the static length (paper eq. 2-4)."""
-        r_eff = reading.tether_length_m - self.static_length_m
-        el = self._elevation_corrected(reading)
+    def estimate_position(self, reading: TetherReading,
+                          stack: tuple[Point, ...] | None = None) -> FloatArray:
+        """Position from the reading, the stack top and the static length (paper eq. 2-4,
+        with the span's sag compensated)."""
+        st = self.stack if stack is None else stack
+        static = self.static_length_m if stack is None else static_tether_length_m(st)
+        d, z = self._chord(reading, static)
         az = reading.azimuth_rad
-        ce = math.cos(el)
-        top = self.stack[-1]
-        return np.array(
-            [
-                top[0] + r_eff * ce * math.cos(az),
-                top[1] + r_eff * ce * math.sin(az),
-                top[2] + r_eff * math.sin(el),
-            ]
-        )
+        top = st[-1]
+        return np.array([top[0] + d * math.cos(az), top[1] + d * math.sin(az), top[2] + z])
 
     # ------------------------------------------------------------ the step
 
@@ -497,19 +424,22 @@ class ExecutorCore:
         if self.state is ExecutorState.HOLDING:
             self.state = ExecutorState.FLYING
             events.append(ExecutorEvent(now_s, "resume", "", self.index))
-        self._prev_position = self._position if self._has_estimate else None
+        if self.tracker is not None:
+            self._track_contacts(good, now_s, events)
         self._position = self.estimate_position(good)
         self._has_estimate = True
-        if self._pending:
-            self._track_pending(now_s, events)
-        # sequencing: advance through every waypoint already inside the acceptance ball
+        # sequencing: advance through every waypoint already inside the acceptance ball (and,
+        # following the path, every one the estimate's progress has left behind)
+        self._advance_progress()
         last = len(self.waypoints) - 1
         while True:
             radius = cfg.final_acceptance_radius_m if self.index == last else (
                 cfg.acceptance_radius_m
             )
             dist = float(np.linalg.norm(self._position - self.waypoints[self.index]))
-            if dist > radius:
+            passed = (cfg.setpoint_mode == "path" and self.index < last
+                      and self._arc[self.index] < self._progress_m - radius)
+            if dist > radius and not passed:
                 break
             if self.index == last:
                 self.state = ExecutorState.COMPLETED
@@ -517,7 +447,7 @@ class ExecutorCore:
                 return self._hold_command(events)
             self.index += 1
             self._waypoint_since = now_s
-            self._apply_contact(self.index, now_s, events)
+            self._apply_planned_contact(self.index, now_s, events)
         if now_s - self._waypoint_since > cfg.waypoint_timeout_s:
             self.state = ExecutorState.ABORTED
             events.append(
@@ -526,33 +456,74 @@ class ExecutorCore:
                               self.index)
             )
             return self._hold_command(events)
-        # targets relative to the stack top
-        length_t, el_t, az_t = tether_from_cartesian(
-            self.waypoints[self.index], self.stack[-1], self.static_length_m
-        )
+        self._target_m = self._steer_point()
+        top = self.stack[-1]
+        length_t, el_t, az_t = tether_from_cartesian(self._target_m, top, self.static_length_m)
         target = (float(length_t), float(el_t), float(az_t))
         self._setpoint = target
-        el_m = self._elevation_corrected(good)
-        e_r = target[0] - good.tether_length_m
+        # the estimate in the same tether coordinates (chord about the top contact)
+        rel = self._position - np.asarray(top, dtype=np.float64)
+        r_m = float(np.linalg.norm(rel)) + self.static_length_m
+        el_m = math.atan2(float(rel[2]), math.hypot(float(rel[0]), float(rel[1])))
+        az_m = good.azimuth_rad
+        e_r = target[0] - r_m
         e_el = target[1] - el_m
-        e_az = wrap_angle_rad(target[2] - good.azimuth_rad)
+        e_az = wrap_angle_rad(target[2] - az_m)
         ctl_dt = dt if dt > 0.0 else 1.0 / cfg.control_rate_hz
         rates = (
-            self._pids[0].update(e_r, good.tether_length_m, ctl_dt, cfg.length_rate_max_m_s),
+            self._pids[0].update(e_r, r_m, ctl_dt, cfg.length_rate_max_m_s),
             self._pids[1].update(e_el, el_m, ctl_dt, cfg.elevation_rate_max_rad_s),
             # unwrap the measurement for the derivative across +-pi
             self._pids[2].update(e_az, target[2] - e_az, ctl_dt, cfg.azimuth_rate_max_rad_s),
         )
         self._rates = rates
         self.events.extend(events)
-        sp = TetherSetpoint(
-            tether_length_m=target[0],
-            elevation_rad=target[1] - (el_m - good.elevation_rad),  # in the sensor's terms
+        sp = TetherSetpoint(  # in the sensors' terms (arc length, sensed angle)
+            tether_length_m=target[0] + (good.tether_length_m - r_m),
+            elevation_rad=target[1] + (good.elevation_rad - el_m),
             azimuth_rad=target[2],
             static_tether_length_m=self.static_length_m,
             contact_points=self.stack,
         )
         return ExecutorCommand(sp, TetherRates(*rates), False, tuple(events))
+
+    def _advance_progress(self) -> None:
+        """Progress along the path: the estimate's projection onto the segments near the
+        current progress (never backwards, never more than a few metres ahead at once)."""
+        if self.config.setpoint_mode != "path" or len(self.waypoints) < 2:
+            return
+        arc = self._arc
+        s0 = self._progress_m
+        i0 = max(0, int(np.searchsorted(arc, s0, side="right")) - 2)
+        i1 = min(len(self.waypoints) - 1, int(np.searchsorted(arc, s0 + 2.0, side="right")) + 1)
+        a = self.waypoints[i0:i1]
+        b = self.waypoints[i0 + 1:i1 + 1]
+        if len(a) == 0:
+            return
+        ab = b - a
+        den = np.maximum(np.sum(ab * ab, axis=1), 1e-300)
+        u = np.clip(np.sum((self._position - a) * ab, axis=1) / den, 0.0, 1.0)
+        q = a + u[:, None] * ab
+        d = np.sum((q - self._position) ** 2, axis=1)
+        j = int(np.argmin(d))
+        s = float(arc[i0 + j] + u[j] * math.sqrt(float(den[j])))
+        self._progress_m = max(s0, s)
+
+    def _steer_point(self) -> FloatArray:
+        """What to fly at: the waypoint, or the point ``lookahead_m`` ahead of the progress
+        on the path, but never past the current waypoint's acceptance ball."""
+        cfg = self.config
+        wp = self.waypoints[self.index]
+        if cfg.setpoint_mode != "path" or len(self.waypoints) < 2:
+            return wp
+        arc = self._arc
+        s = min(self._progress_m + cfg.lookahead_m, float(arc[-1]),
+                float(arc[self.index]) + cfg.acceptance_radius_m)
+        j = min(len(arc) - 2, max(0, int(np.searchsorted(arc, s, side="right")) - 1))
+        seg = arc[j + 1] - arc[j]
+        u = 0.0 if seg <= 0.0 else min(1.0, max(0.0, (s - arc[j]) / seg))
+        return np.asarray(self.waypoints[j] + u * (self.waypoints[j + 1] - self.waypoints[j]),
+                          dtype=np.float64)
 
     def _hold_command(self, events: list[ExecutorEvent]) -> ExecutorCommand:
         self._rates = (0.0, 0.0, 0.0)
@@ -648,6 +619,8 @@ class FlightSample:
     depth: int
     true_depth: int
     waypoint_index: int
+    true_contacts: tuple[Point, ...] = ()  # the physical wrap points, reel excluded
+    collision: bool = False
 
 
 @dataclass(slots=True)
@@ -660,6 +633,9 @@ class FlightResult:
     contacts_relaxed: int = 0     # pops by the executor
     true_contacts_formed: int = 0  # wraps of the physical tether
     true_contacts_relaxed: int = 0
+    collision: str | None = None   # the world's first collision, as a sentence
+    max_tether_penetration_m: float = 0.0  # the world's own check
+    reel_end_stop_hits: int = 0
 
     def cross_track(self, path_m: FloatArray) -> FloatArray:
         return np.asarray([cross_track_m(s.true_m, path_m) for s in self.samples])
@@ -685,7 +661,7 @@ def fly_simulated(
     for r in world.step(0.15):
         latest = r
     n = 0
-    while not core.done and world.t_s - t0 < max_duration_s:
+    while not core.done and world.t_s - t0 < max_duration_s and not world.collided:
         cmd = core.update(latest, world.t_s)
         if cmd.hold:
             world.hold()
@@ -704,6 +680,9 @@ def fly_simulated(
                 depth=len(core.stack) - 1,
                 true_depth=len(world.tether.wraps),
                 waypoint_index=core.index,
+                true_contacts=tuple((float(w.point_m[0]), float(w.point_m[1]),
+                                     float(w.point_m[2])) for w in world.tether.wraps),
+                collision=world.collided,
             )
             result.samples.append(s)
             if on_sample is not None:
@@ -711,7 +690,21 @@ def fly_simulated(
         n += 1
         for r in world.step(dt):
             latest = r
-    result.completed = core.state is ExecutorState.COMPLETED
+    if world.collided:  # the sample at the crash, so that the log shows it
+        result.samples.append(FlightSample(
+            t_s=world.t_s, true_m=world.uav_m.copy(), estimate_m=core._position.copy(),
+            setpoint=core._setpoint,
+            reading=(latest.tether_length_m, latest.elevation_rad, latest.azimuth_rad)
+            if latest else (math.nan, math.nan, math.nan),
+            depth=len(core.stack) - 1, true_depth=len(world.tether.wraps),
+            waypoint_index=core.index,
+            true_contacts=tuple((float(w.point_m[0]), float(w.point_m[1]), float(w.point_m[2]))
+                                for w in world.tether.wraps),
+            collision=True))
+    result.completed = core.state is ExecutorState.COMPLETED and not world.collided
+    result.collision = world.collision
+    result.max_tether_penetration_m = world.max_tether_penetration_m
+    result.reel_end_stop_hits = world.end_stop_hits
     result.duration_s = world.t_s - t0
     result.events = list(core.events)
     result.contacts_formed = core.pushes

@@ -69,12 +69,19 @@ def simulate_plan(
     seed: int,
     executor: ExecutorConfig | None = None,
     sim: SimConfig | None = None,
+    reel_length_m: float | None = None,
+    vehicle_radius_m: float | None = None,
     max_duration_s: float = 1800.0,
 ) -> Flight:
-    """Fly ``plan`` in a fresh simulated world over ``grid`` on the simulated clock."""
+    """Fly ``plan`` in a fresh simulated world over ``grid`` on the simulated clock, from its
+    first waypoint (the UAV hovering there on the plan's first contact stack)."""
     reel = plan.contact_stacks[0][0]
     start = tuple(float(v) for v in plan.waypoints_m[0])
     cfg = replace(sim or SimConfig(), tether_origin_m=reel, start_m=start)  # type: ignore[arg-type]
+    if reel_length_m is not None:
+        cfg = replace(cfg, reel_length_m=reel_length_m)
+    if vehicle_radius_m is not None:
+        cfg = replace(cfg, vehicle_radius_m=vehicle_radius_m)
     world = SimWorld(grid, config=cfg, seed=seed)
     core = ExecutorCore(plan, executor or ExecutorConfig(), edges_m=box_edges(grid.boxes))
     result = fly_simulated(world, core, max_duration_s=max_duration_s)
@@ -104,6 +111,10 @@ def summarize(flight: Flight) -> dict[str, Any]:
         "tether_wraps_released": flight.result.true_contacts_relaxed,
         "final_true_contacts_m": [[round(float(v), 4) for v in p]
                                   for p in world.contact_points_m()[1:]],
+        "collisions": 1 if flight.result.collision else 0,
+        "collision": flight.result.collision,
+        "max_tether_penetration_m": round(flight.result.max_tether_penetration_m, 6),
+        "reel_end_stop_hits": flight.result.reel_end_stop_hits,
         "events": [{"t_s": round(e.t_s, 2), "kind": e.kind, "detail": e.detail}
                    for e in flight.result.events if e.kind != "waypoint"],
     }
@@ -111,18 +122,24 @@ def summarize(flight: Flight) -> dict[str, Any]:
 
 RUN_LOG_HEADER = (
     "t_s,true_x,true_y,true_z,est_x,est_y,est_z,sp_r,sp_elevation,sp_azimuth,"
-    "rd_r,rd_elevation,rd_azimuth,stack_depth,true_depth,waypoint_index,cross_track_m"
+    "rd_r,rd_elevation,rd_azimuth,stack_depth,true_depth,waypoint_index,cross_track_m,"
+    "true_contacts,collision"
 )
 
 
 def run_log_csv(flight: Flight) -> str:
-    """The run log: time, true and estimated position, setpoint, reading, stack depth."""
+    """The run log: time, true and estimated position, setpoint, reading, stack depth, and the
+    ground truth of the tether (``true_contacts``: the physical wrap points between reel and
+    UAV, world metres, each ``x y z``, joined by ``|``, empty when straight) and ``collision``
+    (0/1)."""
     out = io.StringIO()
     out.write(RUN_LOG_HEADER + "\n")
     for s, ct in zip(flight.result.samples, flight.cross_track_m, strict=True):
         vals = [s.t_s, *s.true_m, *s.estimate_m, *s.setpoint, *s.reading]
         out.write(",".join(f"{v:.4f}" for v in vals))
-        out.write(f",{s.depth},{s.true_depth},{s.waypoint_index},{ct:.4f}\n")
+        contacts = "|".join(" ".join(f"{v:.6f}" for v in c) for c in s.true_contacts)
+        out.write(f",{s.depth},{s.true_depth},{s.waypoint_index},{ct:.4f},{contacts},"
+                  f"{int(s.collision)}\n")
     return out.getvalue()
 
 

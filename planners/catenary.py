@@ -60,3 +60,21 @@ def sag_excess_m(chord_m: float, weight_n_per_m: float, tension_n: float) -> flo
     if weight_n_per_m <= 0.0 or tension_n <= 0.0:
         return 0.0
     return 2.0 * weight_n_per_m**2 * chord_m**3 / (24.0 * tension_n**2)
+
+
+def chord_from_span_lower(
+    arc_m: float, low_elevation_rad: float, weight_n_per_m: float, tension_n: float
+) -> tuple[float, float]:
+    """As ``chord_from_span`` for an angle sensed at the span's lower end (reel or contact),
+    where the tension is known: closed form."""
+    if arc_m <= 0.0:
+        return 0.0, 0.0
+    ce, se = math.cos(low_elevation_rad), math.sin(low_elevation_rad)
+    if weight_n_per_m <= 0.0 or tension_n <= 0.0 or abs(ce) < 1e-9:
+        return arc_m * ce, arc_m * se
+    w = weight_n_per_m
+    h = tension_n * ce
+    v_0 = tension_n * se
+    v_u = v_0 + w * arc_m
+    return (h / w * (math.asinh(v_u / h) - math.asinh(v_0 / h)),
+            (math.hypot(h, v_u) - math.hypot(h, v_0)) / w)

@@ -25,25 +25,38 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--seed", type=int, default=0, help="planner and world seed (default 0)")
     p.add_argument("--log", metavar="RUN.csv", help="write the run log here")
     p.add_argument("--rate-hz", type=float, default=20.0, help="control rate (>= 10, default 20)")
-    p.add_argument("--sag-compensation", action="store_true",
-                   help="correct the sensed elevation with the catenary model")
-    p.add_argument("--contact-correction", action="store_true",
-                   help="place contacts on the map edge where the estimated tether wraps")
+    p.add_argument("--sag-compensation", action=argparse.BooleanOptionalAction, default=True,
+                   help="estimate the position through the tether's catenary (default on; "
+                   "--no-sag-compensation flies the straight-tether formulas of the paper)")
+    p.add_argument("--contact-tracking", action=argparse.BooleanOptionalAction, default=True,
+                   help="estimate the contacts from sensing and the map's edges (default on; "
+                   "--no-contact-tracking pushes and pops them at the plan's waypoints)")
+    p.add_argument("--setpoint", choices=("path", "waypoint"), default="path",
+                   help="steer at a point on the path ahead (default) or at the waypoint")
+    p.add_argument("--reel-length", type=float, metavar="M",
+                   help="the simulated reel's capacity (default: the mission's "
+                   "tether.max_length)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from missiond.executor import ExecutorConfig
+    from missiond.executor import ExecutorConfig, plan_fit_problem
     from missiond.mission import default_mission_path, load_map, load_mission, plan_mission
     from missiond.runlog import parse_plan_text, simulate_plan, summarize, to_json
     from planners.errors import InputError
 
     if args.rate_hz < 10.0:
         raise InputError(f"--rate-hz: {args.rate_hz}: the control rate must be at least 10 Hz")
+    if args.reel_length is not None and not args.reel_length > 0:
+        raise InputError(f"--reel-length: {args.reel_length}: expected a length > 0 m")
     mission = None
     if args.mission or not args.plan:
         mission = load_mission(args.mission or default_mission_path())
+    # the vehicle: the mission's, else the bundled studio mission's (the lab's plans are its)
+    vehicle_mission = mission or load_mission(default_mission_path())
+    mission_max = vehicle_mission.max_tether_length_m
+    reel = args.reel_length if args.reel_length is not None else mission_max
     acceptance = mission.acceptance_radius_m if mission is not None else 0.4
     if args.plan:
         path = Path(args.plan)
@@ -75,9 +88,14 @@ def run(args: argparse.Namespace) -> int:
         acceptance_radius_m=acceptance,
         final_acceptance_radius_m=acceptance,
         sag_compensation=args.sag_compensation,
-        contact_correction=args.contact_correction,
+        contact_tracking=args.contact_tracking,
+        setpoint_mode=args.setpoint,
     )
-    flight = simulate_plan(plan, grid, seed=args.seed, executor=cfg)
+    why = plan_fit_problem(plan, mission_max, reel, cfg)
+    if why is not None:
+        raise InputError(f"missiond fly: refused before take-off: {why}")
+    flight = simulate_plan(plan, grid, seed=args.seed, executor=cfg, reel_length_m=reel,
+                           vehicle_radius_m=vehicle_mission.vehicle_radius_m)
     summary = summarize(flight)
     summary["plan"] = planned_by
     summary["seed"] = args.seed
@@ -99,6 +117,11 @@ def run(args: argparse.Namespace) -> int:
           f"max {summary['max_cross_track_m']:.3f} m (true position vs planned path)")
     for depth, err in summary["cross_track_by_contacts_m"].items():
         print(f"  {depth} contact{'s' if depth != 1 else ''}:    mean {err:.3f} m")
+    if summary["collision"]:
+        print(f"COLLISION:     {summary['collision']}")
+    print(f"physics:       {summary['collisions']} collisions, tether penetration "
+          f"{summary['max_tether_penetration_m'] * 1000:.1f} mm max, reel end stop reached "
+          f"{summary['reel_end_stop_hits']} times (reel {reel:.2f} m)")
     print(f"contacts:      executor pushed {summary['contacts_formed']}, popped "
           f"{summary['contacts_relaxed']}; physical tether wrapped "
           f"{summary['tether_wraps_formed']},"

@@ -1,0 +1,190 @@
+"""Where the real tether touches, estimated from what the sensors and the map say.
+
+The executor's position estimate hangs off the top contact point, so it must know the contact
+stack the tether really has, not the one the plan expected at a waypoint index. This tracker
+follows the *estimated* string reel -> contacts -> UAV over the map's box edges, the way a
+taut string behaves: between two estimates the free segment (top -> UAV) sweeps a triangle;
+the first map edge crossing it is where the tether touched (pushed at the measured point on
+that edge, so the contact's height comes from sensing, not from the plan); a contact is
+released once the string has turned away from its edge by more than ``release_sin``
+(hysteresis: no chatter while the tether runs straight past an edge). The plan is the prior:
+it gives the stack to start from (``reset``) and the executor falls back to its stacks when
+the map has no boxes (a voxel-only map has no edges to wrap on).
+
+Vectorised over edges (numpy, pre-filtered by bounding box): the robot side is written apart
+from the simulated world's tether (``hal.sim.tether``), which it must not share.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+FloatArray = npt.NDArray[np.float64]
+Point = tuple[float, float, float]
+
+RELEASE_SIN = 0.01
+_GUARD = 16
+
+
+@dataclass(frozen=True, slots=True)
+class TrackedContact:
+    point_m: Point
+    edge: int      # index into the map's edge list; -1: not on a known edge (held as given)
+    sign: float    # sign of the string's turn around the edge when it formed
+
+
+@dataclass(frozen=True, slots=True)
+class StackChange:
+    kind: str      # "push" | "pop"
+    contact: TrackedContact
+
+
+class ContactTracker:
+    """The estimated contact stack over a map's box edges (``edges_m``: two (n, 3) arrays)."""
+
+    def __init__(self, reel_m: Point, edges_m: tuple[FloatArray, FloatArray],
+                 *, release_sin: float = RELEASE_SIN, snap_m: float = 0.05) -> None:
+        self.reel_m = reel_m
+        self.e0 = np.asarray(edges_m[0], dtype=np.float64)
+        self.e1 = np.asarray(edges_m[1], dtype=np.float64)
+        d = self.e1 - self.e0
+        n = np.linalg.norm(d, axis=1, keepdims=True)
+        self.dir = d / np.where(n > 0.0, n, 1.0)
+        self.lo = np.minimum(self.e0, self.e1)
+        self.hi = np.maximum(self.e0, self.e1)
+        self.release_sin = release_sin
+        self.snap_m = snap_m
+        self.contacts: list[TrackedContact] = []
+
+    # ------------------------------------------------------------ state
+
+    def stack(self) -> tuple[Point, ...]:
+        return (self.reel_m, *[c.point_m for c in self.contacts])
+
+    def reset(self, stack: tuple[Point, ...], uav_m: FloatArray) -> None:
+        """Start from a given stack (reel first), e.g. the plan's or a journal's: each contact
+        is put on its nearest map edge when one is within ``snap_m``."""
+        self.contacts = []
+        pts = list(stack[1:])
+        for i, cp in enumerate(pts):
+            k, q = self._nearest_edge(np.asarray(cp, dtype=np.float64))
+            prev = np.asarray(stack[i], dtype=np.float64)
+            nxt = np.asarray(pts[i + 1], dtype=np.float64) if i + 1 < len(pts) else uav_m
+            if k < 0:
+                self.contacts.append(TrackedContact(cp, -1, 1.0))
+                continue
+            b = _bend(prev, q, nxt, self.dir[k])
+            self.contacts.append(TrackedContact(_pt(q), k, 1.0 if b >= 0.0 else -1.0))
+
+    def _nearest_edge(self, p: FloatArray) -> tuple[int, FloatArray]:
+        if len(self.e0) == 0:
+            return -1, p
+        ab = self.e1 - self.e0
+        den = np.maximum(np.sum(ab * ab, axis=1), 1e-300)
+        u = np.clip(np.sum((p - self.e0) * ab, axis=1) / den, 0.0, 1.0)
+        q = self.e0 + u[:, None] * ab
+        d = np.linalg.norm(q - p, axis=1)
+        k = int(np.argmin(d))
+        if d[k] > self.snap_m:
+            return -1, p
+        return k, q[k]
+
+    # ------------------------------------------------------------ the step
+
+    def update(self, p_prev_m: FloatArray, estimate: _Estimator) -> list[StackChange]:
+        """Follow the string from the last estimate ``p_prev_m`` to the one ``estimate``
+        gives for the current stack (it is called again after every change, since the
+        estimate hangs off the top contact). Returns the changes, in order."""
+        changes: list[StackChange] = []
+        start = np.asarray(p_prev_m, dtype=np.float64)
+        released = -1
+        for _ in range(_GUARD):
+            p = estimate(self.stack())
+            top = np.asarray(self.stack()[-1], dtype=np.float64)
+            skip = self.contacts[-1].edge if self.contacts else -1
+            hit = self._first_crossing(top, start, p, skip, released)
+            if hit is not None:
+                k, t, q = hit
+                sign = float(np.dot(np.cross(q - top, p - start), self.dir[k]))
+                if sign != 0.0:
+                    c = TrackedContact(_pt(q), k, math.copysign(1.0, sign))
+                    self.contacts.append(c)
+                    changes.append(StackChange("push", c))
+                    start = start + t * (p - start)
+                    released = -1
+                    continue
+            if not self.contacts:
+                break
+            c = self.contacts[-1]
+            if c.edge < 0:
+                break
+            below = np.asarray(self.stack()[-2], dtype=np.float64)
+            cp = np.asarray(c.point_m, dtype=np.float64)
+            if _bend(below, cp, p, self.dir[c.edge]) * c.sign > -self.release_sin:
+                break
+            self.contacts.pop()
+            changes.append(StackChange("pop", c))
+            # the string slides from (below, c, UAV) to (below, UAV): sweep from c
+            start = cp
+            released = c.edge
+        return changes
+
+    def _first_crossing(self, c: FloatArray, p0: FloatArray, p1: FloatArray, skip: int,
+                        released: int) -> tuple[int, float, FloatArray] | None:
+        """Earliest map edge crossing the triangle (c, p0, p1) swept by the segment from c,
+        as (edge, sweep fraction, point on the edge)."""
+        if len(self.e0) == 0:
+            return None
+        tri_lo = np.minimum(np.minimum(c, p0), p1) - 1e-9
+        tri_hi = np.maximum(np.maximum(c, p0), p1) + 1e-9
+        near = np.nonzero(np.all((self.hi >= tri_lo) & (self.lo <= tri_hi), axis=1))[0]
+        if len(near) == 0:
+            return None
+        e0, e1 = self.e0[near], self.e1[near]
+        v1 = p0 - c
+        v2 = p1 - p0
+        v3 = -(e1 - e0)                       # (m, 3)
+        r = e0 - c                            # (m, 3)
+        # Cramer's rule on [v1 v2 v3] (a, b, u) = r, per edge
+        det = np.einsum("ij,ij->i", np.broadcast_to(v1, v3.shape), np.cross(v2, v3))
+        ok = np.abs(det) > 1e-14
+        det = np.where(ok, det, 1.0)
+        a = np.einsum("ij,ij->i", r, np.cross(v2, v3)) / det
+        b = np.einsum("ij,ij->i", np.broadcast_to(v1, v3.shape), np.cross(r, v3)) / det
+        u = np.einsum("ij,ij->i", np.broadcast_to(v1, v3.shape),
+                      np.cross(np.broadcast_to(v2, v3.shape), r)) / det
+        valid = ok & (a > 1e-7) & (a <= 1.0) & (u >= 0.0) & (u <= 1.0) & (b >= 0.0) & (b <= a)
+        valid &= near != skip
+        t = np.where(valid, b / np.where(a > 0.0, a, 1.0), 2.0)
+        t = np.where((near == released) & (t < 1e-6), 2.0, t)
+        j = int(np.argmin(t))
+        if t[j] > 1.0:
+            return None
+        k = int(near[j])
+        q = self.e0[k] + u[j] * (self.e1[k] - self.e0[k])
+        return k, float(t[j]), q
+
+
+class _Estimator:
+    """Position of the UAV for a given contact stack (the executor's estimate)."""
+
+    def __call__(self, stack: tuple[Point, ...]) -> FloatArray:  # pragma: no cover - protocol
+        raise NotImplementedError
+
+
+def _bend(a: FloatArray, b: FloatArray, p: FloatArray, e: FloatArray) -> float:
+    """Sine of the string's turn at b around edge direction e (0 when degenerate)."""
+    u = b - a
+    v = p - b
+    den = math.sqrt(float(np.dot(u, u)) * float(np.dot(v, v)))
+    if den <= 1e-15:
+        return 0.0
+    return float(np.dot(np.cross(u, v), e)) / den
+
+
+def _pt(q: FloatArray) -> Point:
+    return (float(q[0]), float(q[1]), float(q[2]))
