@@ -150,17 +150,21 @@ def grid_from_boxes(
     )
 
 
-def inflation_offsets(resolution_m: FloatArray, radius_m: float) -> IntArray:
-    """Voxel offsets k whose cube is within ``radius_m`` of a voxel centre (closed ball).
+def inflation_offsets(resolution_m: FloatArray, radius_m: float, *,
+                      whole_voxel: bool = False) -> IntArray:
+    """Voxel offsets k whose cube is within ``radius_m`` of a voxel centre (closed ball), or,
+    with ``whole_voxel``, of any point of the voxel's cube.
 
     The distance from a voxel centre to the cube of the voxel at offset k is
-    ``|max(|k| - 1/2, 0) * resolution|`` per axis, exactly, for anisotropic voxels too.
+    ``|max(|k| - 1/2, 0) * resolution|`` per axis, exactly, for anisotropic voxels too; from
+    cube to cube it is ``|max(|k| - 1, 0) * resolution|``.
     """
-    reach = np.ceil(radius_m / resolution_m + 0.5).astype(np.int64)
+    half = 1.0 if whole_voxel else 0.5
+    reach = np.ceil(radius_m / resolution_m + half).astype(np.int64)
     axes = [np.arange(-int(n), int(n) + 1) for n in reach]
     kx, ky, kz = np.meshgrid(*axes, indexing="ij")
     ks = np.stack([kx.ravel(), ky.ravel(), kz.ravel()], axis=1)
-    gap = np.maximum(np.abs(ks) - 0.5, 0.0) * resolution_m
+    gap = np.maximum(np.abs(ks) - half, 0.0) * resolution_m
     dist = np.sqrt(np.sum(gap * gap, axis=1))
     return ks[dist <= radius_m + 1e-12]
 
@@ -182,9 +186,11 @@ def offset_boxes(offsets: IntArray) -> list[tuple[int, int, int]]:
     return sorted(keep)
 
 
-def inflate(grid: OccupancyGrid, radius_m: float) -> OccupancyGrid:
-    """The UAV configuration-space grid: a voxel is UAV-free only when its centre is farther
-    than ``radius_m`` from every obstacle voxel (the paper's "inflate original map").
+def inflate(grid: OccupancyGrid, radius_m: float, *, whole_voxel: bool = False
+            ) -> OccupancyGrid:
+    """The UAV configuration-space grid: a voxel is UAV-free only when its centre (with
+    ``whole_voxel``: every point of it) is farther than ``radius_m`` from every obstacle voxel
+    (the paper's "inflate original map").
 
     Equal to a binary dilation by the ball of ``inflation_offsets`` (tested against it and
     against the distance definition), 50-100x faster on large maps: the ball is a union of a
@@ -196,7 +202,8 @@ def inflate(grid: OccupancyGrid, radius_m: float) -> OccupancyGrid:
     name = f"{grid.name}+inflated"
     if radius_m <= 0.0:
         return grid.with_occupied(grid.occupied.copy(), name=name)
-    boxes = offset_boxes(inflation_offsets(grid.resolution_m, radius_m))
+    boxes = offset_boxes(inflation_offsets(grid.resolution_m, radius_m,
+                                           whole_voxel=whole_voxel))
     shape = grid.shape
     out = np.zeros(shape, dtype=np.bool_)
     if grid.boxes:
@@ -243,3 +250,40 @@ def box_edges(boxes: tuple[Box, ...] | list[Box]) -> tuple[FloatArray, FloatArra
     if not starts:
         return np.zeros((0, 3)), np.zeros((0, 3))
     return np.asarray(starts, dtype=np.float64), np.asarray(ends, dtype=np.float64)
+
+
+# Clearance kept beyond the vehicle radius by the planners: the flown path is never exactly the
+# planned one (estimate error, corner rounding, gusts).
+CLEARANCE_MARGIN_M = 0.1
+# The UAV centre keeps this far inside the map's bounds (a ceiling or an outer wall is there in
+# most maps). Small enough that the paper's studio, whose lab flights ran one 0.33 m cell from
+# its walls, plans as before.
+BOUNDS_MARGIN_M = 0.1
+
+
+def uav_space(grid: OccupancyGrid, vehicle_radius_m: float) -> OccupancyGrid:
+    """Where the planners may put the UAV centre: a voxel is free only when *every* point of
+    it keeps ``vehicle_radius_m + CLEARANCE_MARGIN_M`` from every obstacle voxel (so anywhere
+    on a path through free voxels the body clears the obstacles by the margin, not just at
+    voxel centres), and its centre lies ``BOUNDS_MARGIN_M`` inside the map."""
+    return keep_off_map_edges(inflate(grid, vehicle_radius_m + CLEARANCE_MARGIN_M,
+                                      whole_voxel=True))
+
+
+def keep_off_map_edges(inflated: OccupancyGrid, margin_m: float = BOUNDS_MARGIN_M
+                       ) -> OccupancyGrid:
+    """``inflated`` with every voxel whose centre lies within ``margin_m`` of the map's
+    bounds occupied too (slice writes, O(surface))."""
+    occ = inflated.occupied.copy()
+    for axis in range(3):
+        n = int(np.ceil(margin_m / float(inflated.resolution_m[axis]) - 0.5))
+        n = max(0, min(n, occ.shape[axis]))
+        if n == 0:
+            continue
+        lo: list[slice] = [slice(None)] * 3
+        hi: list[slice] = [slice(None)] * 3
+        lo[axis] = slice(0, n)
+        hi[axis] = slice(occ.shape[axis] - n, occ.shape[axis])
+        occ[tuple(lo)] = True
+        occ[tuple(hi)] = True
+    return inflated.with_occupied(occ, name=inflated.name)

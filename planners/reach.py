@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from planners.grid import inflate
+from planners.grid import uav_space
 from planners.plan import PlanningProblem
 from planners.raycast import straight_reachable
 from planners.reach_contact import contact_reachable
@@ -21,7 +21,7 @@ def reachability(problem: PlanningProblem) -> dict[str, Any]:
     model, ``contact_reachable``).
     """
     g = problem.obstacles
-    inflated = inflate(g, problem.vehicle_radius_m)
+    inflated = uav_space(g, problem.vehicle_radius_m)
     uav_free = ~inflated.occupied
     reel = np.asarray(problem.tether_origin_m, dtype=np.float64)
     straight = straight_reachable(g, uav_free, reel, problem.max_tether_length_m)

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from planners.grid import FloatArray, OccupancyGrid, inflate
+from planners.grid import FloatArray, OccupancyGrid, uav_space
 from planners.kinematics import static_tether_length_m
 from planners.plan import Plan, PlanResult, PlanStatus, Point, fmt_point
 from planners.prm import GridMotionValidator, densify, path_length_m
@@ -215,7 +215,7 @@ def plan_return(problem: ReturnProblem, should_stop: StopFlag | None = None) -> 
         return PlanResult(PlanStatus.TIMEOUT, "stopped after retracing the flown path")
 
     # 3. land: the straight tether's sweep and the UAV must stay clear
-    inflated = inflate(g, problem.vehicle_radius_m)
+    inflated = uav_space(g, problem.vehicle_radius_m)
     validator = GridMotionValidator(inflated, fan_obstacles=g,
                                     fan_origin_m=np.asarray(reel, dtype=np.float64))
     home = _pt(flown[0])

@@ -12,7 +12,13 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from planners.grid import FloatArray, OccupancyGrid, inflate
+from planners.grid import (
+    BOUNDS_MARGIN_M,
+    CLEARANCE_MARGIN_M,
+    FloatArray,
+    OccupancyGrid,
+    uav_space,
+)
 from planners.plan import (
     Plan,
     PlanningProblem,
@@ -55,7 +61,8 @@ def point_problem(
     if inflated.occupied[idx]:
         return (
             f"{name} {at} m lies in voxel {idx} of map '{obstacles.name}', "
-            "within the vehicle radius of an obstacle"
+            f"within the vehicle radius + {CLEARANCE_MARGIN_M:g} m of an obstacle or "
+            f"{BOUNDS_MARGIN_M:g} m of the map's bounds"
         )
     return None
 
@@ -67,7 +74,7 @@ def inflate_and_check_points(
     vehicle radius (time in ``timings["inflate_s"]``) and, when the start or a goal is invalid
     for the UAV (``point_problem``), the INVALID_START / INVALID_GOAL result to return."""
     t = time.perf_counter()
-    inflated = inflate(problem.obstacles, problem.vehicle_radius_m)
+    inflated = uav_space(problem.obstacles, problem.vehicle_radius_m)
     timings["inflate_s"] = time.perf_counter() - t
     points = [("start", problem.start_m, PlanStatus.INVALID_START)] + [
         (f"goal {i + 1}", q, PlanStatus.INVALID_GOAL) for i, q in enumerate(problem.goals_m)

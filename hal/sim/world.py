@@ -90,13 +90,15 @@ class SimConfig:
     sensor_rate_hz: float = 10.0
     angle_quantum_rad: float = 0.01
     angle_noise_rad: float = 0.004
-    angle_bias_std_rad: float = 0.015
+    angle_bias_std_rad: float = 0.005
     encoder_tick_m: float = 0.001
     sag: bool = True
     angle_sensor_at_uav: bool = True
     tether_weight_n_per_m: float = NOMINAL_WEIGHT_N_PER_M
     tether_tension_n: float = NOMINAL_TENSION_N   # held by the reel, at the span's lower end
-    sag_spread: float = 0.2               # per-seed relative spread of weight / tension
+    # per-seed relative spread of weight / tension: a datasheet weight and a reel that
+    # regulates its tension are known to a few per cent
+    sag_spread: float = 0.05
     contact_slip_std_m: float = 0.002     # per physics step, along the edge
     contact_slip_max_m: float = 0.1
     faults: tuple[Fault, ...] = ()
