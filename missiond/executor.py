@@ -84,6 +84,12 @@ class ExecutorConfig:
     # "waypoint", the current waypoint itself (the paper's executor)
     setpoint_mode: str = "path"
     lookahead_m: float = 0.3
+    # how the error becomes tether rates: "cartesian", a PID on the 3-D position error mapped
+    # through the tether Jacobian (the UAV moves straight at the setpoint); "axes", one PID per
+    # tether coordinate (the paper's executor: the motion bends where one axis saturates)
+    control_law: str = "cartesian"
+    position_pid: PidGains = PidGains(kp=1.5, ki=0.0, kd=0.0)
+    speed_max_m_s: float = 0.6
     # sag: the span is a catenary (planners.catenary); the sensed angle is its tangent at the
     # UAV end on a Fotokite
     sag_compensation: bool = True
@@ -100,6 +106,9 @@ class ExecutorConfig:
         if self.setpoint_mode not in ("path", "waypoint"):
             raise ValueError(f"setpoint_mode: unknown '{self.setpoint_mode}'; expected path "
                              "or waypoint")
+        if self.control_law not in ("cartesian", "axes"):
+            raise ValueError(f"control_law: unknown '{self.control_law}'; expected cartesian "
+                             "or axes")
         if not self.lookahead_m > 0.0:
             raise ValueError(f"lookahead_m: {self.lookahead_m} must be > 0")
 
@@ -243,6 +252,8 @@ class ExecutorCore:
         self._setpoint: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self._target_m: FloatArray = self.waypoints[0].copy()
         self._rates: tuple[float, float, float] = (0.0, 0.0, 0.0)  # last PID command
+        self._cart_integral = np.zeros(3)
+        self._cart_last: FloatArray | None = None
         self._position = np.asarray(self.reel, dtype=np.float64)
         self._has_estimate = False
         self._health = Health.OK
@@ -312,6 +323,7 @@ class ExecutorCore:
         self.static_length_m = static_tether_length_m(self.stack)
         for pid in self._pids:
             pid.reset()
+        self._cart_last = None
 
     def _track_contacts(self, reading: TetherReading, now: float,
                         events: list[ExecutorEvent]) -> None:
@@ -470,12 +482,23 @@ class ExecutorCore:
         e_el = target[1] - el_m
         e_az = wrap_angle_rad(target[2] - az_m)
         ctl_dt = dt if dt > 0.0 else 1.0 / cfg.control_rate_hz
-        rates = (
-            self._pids[0].update(e_r, r_m, ctl_dt, cfg.length_rate_max_m_s),
-            self._pids[1].update(e_el, el_m, ctl_dt, cfg.elevation_rate_max_rad_s),
-            # unwrap the measurement for the derivative across +-pi
-            self._pids[2].update(e_az, target[2] - e_az, ctl_dt, cfg.azimuth_rate_max_rad_s),
-        )
+        if cfg.control_law == "cartesian":
+            raw = self._cartesian_rates(rel, ctl_dt)
+        else:
+            raw = (
+                self._pids[0].update(e_r, r_m, ctl_dt, math.inf),
+                self._pids[1].update(e_el, el_m, ctl_dt, math.inf),
+                # unwrap the measurement for the derivative across +-pi
+                self._pids[2].update(e_az, target[2] - e_az, ctl_dt, math.inf),
+            )
+        # saturate the three rates together (one factor): clipping each on its own would bend
+        # the motion off the line to the target (near the vertical, an azimuth turn takes
+        # long while the elevation runs away)
+        limits = (cfg.length_rate_max_m_s, cfg.elevation_rate_max_rad_s,
+                  cfg.azimuth_rate_max_rad_s)
+        scale = min([1.0] + [lim / abs(v) for v, lim in zip(raw, limits, strict=True)
+                             if abs(v) > lim])
+        rates = (raw[0] * scale, raw[1] * scale, raw[2] * scale)
         self._rates = rates
         self.events.extend(events)
         sp = TetherSetpoint(  # in the sensors' terms (arc length, sensed angle)
@@ -486,6 +509,34 @@ class ExecutorCore:
             contact_points=self.stack,
         )
         return ExecutorCommand(sp, TetherRates(*rates), False, tuple(events))
+
+    def _cartesian_rates(self, rel: FloatArray, dt: float) -> tuple[float, float, float]:
+        """PID on the position error (world metres) to a velocity, capped at
+        ``speed_max_m_s``, then the tether rates that move the UAV with that velocity:
+        r' = u.v, elevation' = e_el.v / rho, azimuth' = e_az.v / (rho cos el)."""
+        cfg = self.config
+        g = cfg.position_pid
+        err = self._target_m - self._position
+        v = g.kp * err
+        if g.ki > 0.0:
+            self._cart_integral = np.clip(self._cart_integral + err * dt,
+                                          -g.integral_limit / g.ki, g.integral_limit / g.ki)
+            v = v + g.ki * self._cart_integral
+        if g.kd > 0.0 and self._cart_last is not None and dt > 0.0:
+            v = v - g.kd * (self._position - self._cart_last) / dt
+        self._cart_last = self._position.copy()
+        speed = float(np.linalg.norm(v))
+        if speed > cfg.speed_max_m_s:
+            v = v * (cfg.speed_max_m_s / speed)
+        rho = max(float(np.linalg.norm(rel)), 0.05)
+        el = math.atan2(float(rel[2]), math.hypot(float(rel[0]), float(rel[1])))
+        az = math.atan2(float(rel[1]), float(rel[0]))
+        ce, se, ca, sa = math.cos(el), math.sin(el), math.cos(az), math.sin(az)
+        vx, vy, vz = float(v[0]), float(v[1]), float(v[2])
+        r_dot = ce * ca * vx + ce * sa * vy + se * vz
+        el_dot = (-se * ca * vx - se * sa * vy + ce * vz) / rho
+        az_dot = (-sa * vx + ca * vy) / (rho * max(ce, 0.05))
+        return r_dot, el_dot, az_dot
 
     def _advance_progress(self) -> None:
         """Progress along the path: the estimate's projection onto the segments near the
