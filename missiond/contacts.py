@@ -59,6 +59,18 @@ class ContactTracker:
         self.release_sin = release_sin
         self.snap_m = snap_m
         self.contacts: list[TrackedContact] = []
+        self._prior: dict[int, list[FloatArray]] = {}
+
+    def set_prior(self, planned_contacts_m: list[Point]) -> None:
+        """The plan's contact points, by the map edge each lies on: where the tether touches
+        that edge when the UAV flies the planned path. A push on such an edge takes the
+        planned point nearest the measured one (heights along an edge are what the sensors
+        see least: a contact's height hardly changes the readings at the time it forms)."""
+        self._prior = {}
+        for cp in planned_contacts_m:
+            k, q = self._nearest_edge(np.asarray(cp, dtype=np.float64))
+            if k >= 0:
+                self._prior.setdefault(k, []).append(q)
 
     # ------------------------------------------------------------ state
 
@@ -110,6 +122,7 @@ class ContactTracker:
             if hit is not None:
                 k, t, q = hit
                 sign = float(np.dot(np.cross(q - top, p - start), self.dir[k]))
+                q = self._placed(k, q, start, estimate)
                 if sign != 0.0:
                     c = TrackedContact(_pt(q), k, math.copysign(1.0, sign))
                     self.contacts.append(c)
@@ -132,6 +145,45 @@ class ContactTracker:
             start = cp
             released = c.edge
         return changes
+
+    def _placed(self, k: int, q: FloatArray, p_ref: FloatArray, estimate: _Estimator
+                ) -> FloatArray:
+        prior = self._prior.get(k)
+        if prior:
+            return min(prior, key=lambda c: float(np.linalg.norm(c - q)))
+        return self._refine(k, q, p_ref, estimate)
+
+    def _refine(self, k: int, q0: FloatArray, p_ref: FloatArray, estimate: _Estimator
+                ) -> FloatArray:
+        """Where on edge k the new contact sits: the point that keeps the estimate continuous
+        with ``p_ref``, the last estimate before the wrap. The crossing itself is found one
+        reading late, when the estimate off the old top has already jumped (a short new span
+        read through the whole old tether length amplifies its turn), so its height on the
+        edge is unreliable; the geometry after the wrap is not."""
+        e0, d = self.e0[k], self.e1[k] - self.e0[k]
+        stack = self.stack()
+
+        def cost(u: float) -> float:
+            q = e0 + u * d
+            p = estimate((*stack, _pt(q)))
+            return float(np.sum((p - p_ref) ** 2))
+
+        us = np.linspace(0.0, 1.0, 33)
+        costs = [cost(float(u)) for u in us]
+        j = int(np.argmin(costs))
+        lo, hi = float(us[max(0, j - 1)]), float(us[min(len(us) - 1, j + 1)])
+        g = (math.sqrt(5.0) - 1.0) / 2.0
+        for _ in range(30):
+            c1, c2 = hi - g * (hi - lo), lo + g * (hi - lo)
+            if cost(c1) < cost(c2):
+                hi = c2
+            else:
+                lo = c1
+        u = 0.5 * (lo + hi)
+        best = e0 + u * d
+        # keep the crossing's point when the refined one explains the data no better
+        return best if cost(u) <= cost(float(np.dot(q0 - e0, d) / max(float(np.dot(d, d)),
+                                                                        1e-300))) else q0
 
     def _first_crossing(self, c: FloatArray, p0: FloatArray, p1: FloatArray, skip: int,
                         released: int) -> tuple[int, float, FloatArray] | None:
