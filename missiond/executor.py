@@ -71,6 +71,10 @@ class ExecutorConfig:
     waypoint_timeout_s: float = 30.0
     stale_after_s: float = 0.5
     stuck_after_s: float = 1.5
+    # readings frozen this long while commanding motion: stop moving (quietly) until they
+    # change; a sensor that stays frozen for stuck_after_s is then reported stuck. Flying on
+    # for the whole stuck_after_s on a frozen estimate runs the UAV a metre off its path.
+    frozen_hold_s: float = 0.3
     contact_tolerance_m: float = 1e-3
     length_pid: PidGains = PidGains(kp=1.2, ki=0.15, kd=0.05)
     elevation_pid: PidGains = PidGains(kp=1.5, ki=0.2, kd=0.05)
@@ -437,6 +441,9 @@ class ExecutorCore:
         if self.state is ExecutorState.HOLDING:
             self.state = ExecutorState.FLYING
             events.append(ExecutorEvent(now_s, "resume", "", self.index))
+        if self._stuck_since is not None and now_s - self._stuck_since > cfg.frozen_hold_s:
+            self._waypoint_since += dt
+            return self._hold_command(events)
         if self.tracker is not None:
             self._track_contacts(good, now_s, events)
         self._position = self.estimate_position(good)

@@ -31,6 +31,11 @@ LAB = Path(__file__).resolve().parents[1] / "data" / "fotokite-iros2018" / "wayp
 LAB_FILES = ("raycasting.txt", "relaxation.txt", "two-contact-points.txt")
 
 
+# The lab executor's rules: contacts pushed / popped at the plan's waypoint indices, the paper's
+# straight-tether formulas, the waypoint itself as the target (what _perfect_reading assumes).
+LAB_RULE = dict(sag_compensation=False, setpoint_mode="waypoint", contact_tracking=False)
+
+
 def _lab_plan(name: str) -> Plan:
     w, c = parse_legacy((LAB / name).read_text(), source=name)
     return Plan(w, stacks_from_top_contacts(c, LAB_STUDIO_REEL_M), (len(w) - 1,))
@@ -48,7 +53,7 @@ def _perfect_reading(plan: Plan, i: int, t: float) -> TetherReading:
 def test_executor_pushes_and_pops_exactly_as_the_lab_waypoint_files_imply(name: str) -> None:
     plan = _lab_plan(name)
     core = ExecutorCore(plan, ExecutorConfig(acceptance_radius_m=1e-6,
-                                             final_acceptance_radius_m=1e-6))
+                                             final_acceptance_radius_m=1e-6, **LAB_RULE))
     expected: dict[str, list[tuple[str, int]]] = {
         "raycasting.txt": [],
         "relaxation.txt": [("push", 373), ("pop", 518)],
@@ -77,7 +82,7 @@ def test_contacts_compare_within_a_tolerance_not_float_equality() -> None:
     noisy = Plan(plan.waypoints_m, stacks_from_top_contacts(tops, LAB_STUDIO_REEL_M),
                  plan.goal_indices)
     core = ExecutorCore(noisy, ExecutorConfig(acceptance_radius_m=1e-6,
-                                              final_acceptance_radius_m=1e-6))
+                                              final_acceptance_radius_m=1e-6, **LAB_RULE))
     t = 0.0
     for i in range(len(plan.waypoints_m)):
         t += 0.05
@@ -134,13 +139,30 @@ def test_a_dropout_holds_and_an_encoder_spike_is_rejected() -> None:
 
 
 def test_stuck_readings_while_commanding_motion_hold_the_vehicle() -> None:
-    plan = _lab_plan("raycasting.txt")
+    """Frozen readings stop the motion within ``frozen_hold_s`` (the UAV drifts only by the
+    lag of its response and gusts, not for the whole 1.5 s it takes to call them stuck), then
+    the executor holds on 'stuck' and resumes. On the project's own studio plan: the lab's
+    plans run 0.165 m from the walls, where any drift leaves the map."""
+    from missiond.mission import data_dir, load_mission, plan_mission
+
+    mission = load_mission(str(data_dir() / "studio-raycast.yaml"))
+    plan = plan_mission(mission).plan
+    assert plan is not None
     cfg = SimConfig(start_m=tuple(plan.waypoints_m[0]),  # type: ignore[arg-type]
+                    tether_origin_m=mission.tether_origin_m,
                     faults=(Fault(FaultKind.STUCK, start_s=2.0, duration_s=4.0),))
-    world = SimWorld(lab_studio(), config=cfg, seed=3)
-    result = fly_simulated(world, ExecutorCore(plan))
+    world = SimWorld(mission.obstacles, config=cfg, seed=3)
+    at_fault: list[np.ndarray] = []
+
+    def watch(s) -> None:  # type: ignore[no-untyped-def]
+        if 2.0 <= s.t_s <= 3.5:
+            at_fault.append(s.true_m.copy())
+
+    result = fly_simulated(world, ExecutorCore(plan), sample_every=1, on_sample=watch)
     assert any(e.kind == "hold" and "stuck" in e.detail for e in result.events)
-    assert result.completed
+    assert result.completed and result.collision is None
+    drift = float(np.linalg.norm(at_fault[-1] - at_fault[0]))
+    assert drift < 0.4, drift
 
 
 def test_a_waypoint_out_of_reach_times_out_and_aborts() -> None:
@@ -190,18 +212,33 @@ def test_contacts_formed_in_the_simulated_world_match_the_planned_contacts() -> 
             assert abs(p[2] - q[2]) < 0.3
 
 
-def test_contact_correction_puts_the_executor_contacts_on_the_map_edges() -> None:
-    plan = _lab_plan("two-contact-points.txt")
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_contact_tracking_follows_the_physical_tether_not_the_waypoint_index(seed: int) -> None:
+    """With the map's edges the executor pushes when the real tether wraps and pops when it
+    leaves (within a few readings), on the same edge, at a height within 0.1 m; the lab's
+    index rule acts where the plan says, which the acceptance radius moves seconds early."""
+    plan = _lab_plan("relaxation.txt")
     grid = lab_studio()
-    world = SimWorld(grid, config=SimConfig(start_m=tuple(plan.waypoints_m[0])), seed=1)  # type: ignore[arg-type]
-    core = ExecutorCore(plan, ExecutorConfig(sag_compensation=True, contact_correction=True),
-                        edges_m=box_edges(grid.boxes))
-    assert fly_simulated(world, core).completed
-    true = world.contact_points_m()[1:]
-    assert len(core.stack) == 3
-    for c, p in zip(core.stack[1:], true, strict=True):
-        assert math.hypot(c[0] - p[0], c[1] - p[1]) < 1e-9  # on the same edge
-        assert abs(c[2] - p[2]) < 0.3
+    world = SimWorld(grid, config=SimConfig(start_m=tuple(plan.waypoints_m[0])), seed=seed)  # type: ignore[arg-type]
+    core = ExecutorCore(plan, ExecutorConfig(), edges_m=box_edges(grid.boxes))
+    wraps: list[tuple[float, int]] = []
+
+    def watch(s) -> None:  # type: ignore[no-untyped-def]
+        if not wraps or wraps[-1][1] != s.true_depth:
+            wraps.append((s.t_s, s.true_depth))
+        if s.true_depth == 1 == s.depth:  # both wrapped: the same edge, a close height
+            c, p = core.stack[1], world.contact_points_m()[1]
+            assert math.hypot(c[0] - p[0], c[1] - p[1]) < 1e-9
+            assert abs(c[2] - p[2]) < 0.1
+
+    result = fly_simulated(world, core, sample_every=1, on_sample=watch)
+    assert result.completed
+    stack_events = [e for e in result.events if e.kind in ("push", "pop")]
+    assert [e.kind for e in stack_events] == ["push", "pop"]
+    true_changes = [(t, d) for t, d in wraps[1:]]
+    assert [d for _, d in true_changes] == [1, 0]
+    for e, (t_true, _) in zip(stack_events, true_changes, strict=True):
+        assert abs(e.t_s - t_true) <= 0.35, (e, t_true)
 
 
 def test_snapshot_carries_the_telemetry_fields() -> None:
@@ -294,7 +331,7 @@ def test_sim_vehicle_satisfies_the_vehicle_protocol_structurally() -> None:
 def test_resume_at_restarts_mid_plan_with_the_plans_stack() -> None:
     plan = _lab_plan("two-contact-points.txt")
     core = ExecutorCore(plan, ExecutorConfig(acceptance_radius_m=1e-6,
-                                             final_acceptance_radius_m=1e-6))
+                                             final_acceptance_radius_m=1e-6, **LAB_RULE))
     core.resume_at(400)
     assert core.stack == plan.contact_stacks[400] and len(core.stack) == 2
     t = 0.0

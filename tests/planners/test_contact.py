@@ -25,6 +25,7 @@ from planners.grid import (
     inflate,
     inflation_offsets,
     offset_boxes,
+    uav_space,
 )
 from planners.plan import PlannerSettings, PlanningProblem, PlanStatus
 from planners.straight import plan_raycast
@@ -206,7 +207,7 @@ def make_problem(grid: OccupancyGrid, seed: int, relaxation: str, max_len: float
     """A start the reel sees, then goals hidden from it (contacts must form) and a last goal in
     view again (contacts may relax), when the map has such points."""
     rng = np.random.default_rng(seed)
-    inflated = inflate(grid, 0.05)
+    inflated = uav_space(grid, 0.05)  # where the planners accept a start or goal
     reel = free_points(grid, grid, rng, 1)[0]
     cands = free_points(grid, inflated, rng, 60)
     sees = [not segment_blocked(grid.occupied, to_u(grid, reel), to_u(grid, q)) for q in cands]
@@ -234,7 +235,7 @@ def make_straight_problem(grid: OccupancyGrid, seed: int):  # type: ignore[no-un
     problem = make_problem(grid, seed, "paper")
     rng = np.random.default_rng(seed + 1)
     reel = problem.tether_origin_m
-    cands = free_points(grid, inflate(grid, 0.05), rng, 60)
+    cands = free_points(grid, uav_space(grid, 0.05), rng, 60)
     seen = [q for q in cands
             if not segment_blocked(grid.occupied, to_u(grid, reel), to_u(grid, q))]
     assume(len(seen) >= 3)
