@@ -79,6 +79,8 @@ class FotokiteSettings:
     land_length_m: float = 0.3            # reel in to this length, then stop the motors
     motor_stop_repeats: int = 10          # the lab sent MotorStop 50 times at 50 ms
     motor_stop_interval_s: float = 0.05
+    # the reel's capacity (the ground station does not report it): inf, unknown
+    reel_length_m: float = math.inf
 
 
 def settings_from_mapping(values: Mapping[str, Any]) -> FotokiteSettings:
@@ -280,6 +282,10 @@ class FotokiteVehicle:
 
     def phase(self) -> FlightPhase:
         return self._phase
+
+    def reel_length_m(self) -> float:
+        """The ``reel_length_m`` setting (``math.inf``: unknown)."""
+        return self.settings.reel_length_m
 
     async def hold(self) -> None:
         self._target = None

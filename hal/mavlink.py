@@ -156,6 +156,7 @@ class MavlinkSettings:
     source_system: int = 245
     source_component: int = 191                  # MAV_COMP_ID_ONBOARD_COMPUTER
     target_system: int = 0                       # 0: the first autopilot heard
+    reel_length_m: float = math.inf              # the winch's capacity (inf: unknown)
 
     @property
     def origin_m(self) -> Point:
@@ -646,6 +647,11 @@ class MavlinkVehicle:
 
     def phase(self) -> FlightPhase:
         return self._phase
+
+    def reel_length_m(self) -> float:
+        """The ``reel_length_m`` setting (``math.inf``: unknown; MAVLink's WINCH_STATUS does
+        not carry the capacity)."""
+        return self.settings.reel_length_m
 
     async def hold(self) -> None:
         self._stop_stream()

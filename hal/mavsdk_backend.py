@@ -170,6 +170,10 @@ class MavsdkVehicle:
     def phase(self) -> FlightPhase:
         return self._phase
 
+    def reel_length_m(self) -> float:
+        """The ``reel_length_m`` setting (``math.inf``: unknown)."""
+        return self.settings.reel_length_m
+
     async def hold(self) -> None:
         if self._phase in (FlightPhase.FLYING, FlightPhase.TAKING_OFF):
             self._phase = FlightPhase.HOLDING

@@ -85,6 +85,19 @@ def test_settings_come_from_a_flat_mapping_and_unknown_names_are_refused() -> No
     assert settings_from_mapping({"max_length_step_counts": 3}).max_length_step_counts == 3
 
 
+def test_the_reel_length_is_a_setting_unknown_by_default_and_positive_when_given() -> None:
+    assert FotokiteVehicle("tcp://127.0.0.1:1").reel_length_m() == math.inf
+    s = settings_from_mapping({"reel_length_m": 7.5})
+    assert FotokiteVehicle("tcp://127.0.0.1:1", s).reel_length_m() == 7.5
+    for bad, words in ((0, "expected a number > 0, got 0"),
+                       (-2.0, "expected a number > 0, got -2.0"),
+                       ("long", "expected a number, got 'long'"),
+                       (math.inf, "expected a number, got inf"), (True, "expected a number")):
+        with pytest.raises(ValueError) as err:
+            settings_from_mapping({"reel_length_m": bad})
+        assert str(err.value).startswith(f"fotokite setting reel_length_m: {words}"), err.value
+
+
 def test_calibration_is_the_labs_ticks_gravity_elevation_and_phi_lab_azimuth() -> None:
     cal = fp.Calibration(m_per_tick=0.00285, reel_offset_m=0.2)
     assert cal.length_m(100) == pytest.approx(0.485)

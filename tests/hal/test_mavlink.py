@@ -102,6 +102,21 @@ def test_urls_and_settings_are_checked() -> None:
     assert settings_from_mapping({"command_retries": 5}).command_retries == 5
 
 
+def test_the_reel_length_is_a_setting_unknown_by_default_and_positive_when_given() -> None:
+    from hal.mavsdk_backend import MavsdkVehicle
+
+    url = "udpout://127.0.0.1:9"
+    assert MavlinkVehicle(url).reel_length_m() == math.inf
+    assert MavsdkVehicle(url).reel_length_m() == math.inf
+    s = settings_from_mapping({"reel_length_m": 12})
+    assert s.reel_length_m == 12.0 and isinstance(s.reel_length_m, float)
+    assert MavlinkVehicle(url, s).reel_length_m() == 12.0
+    assert MavsdkVehicle(url, s).reel_length_m() == 12.0
+    for bad in (0, -1.5, "12 m", math.nan, False):
+        with pytest.raises(ValueError, match="mavlink setting reel_length_m: expected a number"):
+            settings_from_mapping({"reel_length_m": bad})
+
+
 # ---------------------------------------------------------------- against the peer
 
 

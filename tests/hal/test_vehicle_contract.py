@@ -186,6 +186,13 @@ def test_a_whole_flight_connect_take_off_fly_stream_hold_land(rig: Rig) -> None:
     run(rig, main(), 60.0)
 
 
+def test_the_reel_length_is_positive_and_unknown_is_infinite(rig: Rig) -> None:
+    # the drivers cannot ask the ground station or autopilot for the reel's capacity: it is a
+    # setting (math.inf unless given); the simulated world knows its own reel
+    want = SimConfig().reel_length_m if rig.name == "sim" else math.inf
+    assert rig.vehicle.reel_length_m() == want
+
+
 def test_a_command_before_take_off_is_rejected_with_a_reason(rig: Rig) -> None:
     v = rig.vehicle
 
