@@ -554,7 +554,7 @@ class ExecutorCore:
         arc = self._arc
         s0 = self._progress_m
         i0 = max(0, int(np.searchsorted(arc, s0, side="right")) - 2)
-        i1 = min(len(self.waypoints) - 1, int(np.searchsorted(arc, s0 + 2.0, side="right")) + 1)
+        i1 = min(len(self.waypoints) - 1, int(np.searchsorted(arc, s0 + 1.0, side="right")) + 1)
         a = self.waypoints[i0:i1]
         b = self.waypoints[i0 + 1:i1 + 1]
         if len(a) == 0:
@@ -566,7 +566,10 @@ class ExecutorCore:
         d = np.sum((q - self._position) ** 2, axis=1)
         j = int(np.argmin(d))
         s = float(arc[i0 + j] + u[j] * math.sqrt(float(den[j])))
-        self._progress_m = max(s0, s)
+        # continuous: no faster than the UAV can fly (a path that loops back past the UAV must
+        # not pull the progress, and the carrot, across the loop)
+        step = 2.0 * self.config.speed_max_m_s / self.config.control_rate_hz + 0.02
+        self._progress_m = max(s0, min(s, s0 + step))
 
     def _steer_point(self) -> FloatArray:
         """What to fly at: the waypoint, or the point ``lookahead_m`` ahead of the progress

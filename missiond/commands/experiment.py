@@ -1,6 +1,7 @@
 """`missiond experiment paper [--json]`: the reference paper's exploratory trials in the
-simulated studio, next to its Table I, with the two additions beyond the paper (sag
-compensation, contact-position correction) switched off and on in the same run.
+simulated studio, next to its Table I: the executor as the paper describes it, with each of
+missiond's additions (sag compensation, contact tracking), and missiond's default executor, in
+the same run on the same worlds.
 
 Sets (six trials each, trial seeds 1-6 drive the simulated world):
 1. straight tether: reachable-space reduction by ray casting (``studio-raycast.yaml``);
@@ -49,11 +50,17 @@ SETS = (
              "two-contact-points.txt", 2, 0),
 )
 
-VARIANTS = {
-    "paper": {"sag_compensation": False, "contact_correction": False},
-    "sag": {"sag_compensation": True, "contact_correction": False},
-    "contact": {"sag_compensation": False, "contact_correction": True},
-    "both": {"sag_compensation": True, "contact_correction": True},
+# "paper": the executor as the paper describes it (waypoint targets, one PID per tether
+# coordinate, contacts pushed and popped at the plan's waypoints, straight-tether formulas);
+# "sag" and "contact" add one of missiond's additions each; "missiond" is the default executor
+# (path following, cartesian control, contacts tracked from sensing, sag compensated)
+_PAPER = {"sag_compensation": False, "contact_tracking": False, "setpoint_mode": "waypoint",
+          "control_law": "axes"}
+VARIANTS: dict[str, dict[str, Any]] = {
+    "paper": _PAPER,
+    "sag": {**_PAPER, "sag_compensation": True},
+    "contact": {**_PAPER, "contact_tracking": True},
+    "missiond": {},
 }
 
 
@@ -157,9 +164,10 @@ def run(args: argparse.Namespace) -> int:
             for vname, opts in VARIANTS.items():
                 cfg = ExecutorConfig(acceptance_radius_m=mission.acceptance_radius_m,
                                      final_acceptance_radius_m=mission.acceptance_radius_m,
-                                     sag_compensation=opts["sag_compensation"],
-                                     contact_correction=opts["contact_correction"])
-                s = summarize(simulate_plan(plan, studio, seed=seed, executor=cfg))
+                                     **opts)
+                s = summarize(simulate_plan(plan, studio, seed=seed, executor=cfg,
+                                            reel_length_m=mission.max_tether_length_m,
+                                            vehicle_radius_m=mission.vehicle_radius_m))
                 variants[vname] = {
                     "completed": s["completed"],
                     "mean_cross_track_m": s["mean_cross_track_m"],
@@ -170,6 +178,9 @@ def run(args: argparse.Namespace) -> int:
                     "contacts_relaxed": s["contacts_relaxed"],
                     "tether_wraps_formed": s["tether_wraps_formed"],
                     "tether_wraps_released": s["tether_wraps_released"],
+                    "collisions": s["collisions"],
+                    "collision": s["collision"],
+                    "max_tether_penetration_m": s["max_tether_penetration_m"],
                 }
             base = variants["paper"]
             row.update({
@@ -238,7 +249,9 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(out, indent=1))
     else:
         _print_table(out)
-    return 0 if all(t["completed"] for t in trials) else 1
+    # the exit status judges what missiond flies: its default executor on every trial
+    return 0 if all(t.get("variants", {}).get("missiond", {}).get("completed")
+                    for t in trials) else 1
 
 
 def _print_table(out: dict[str, Any]) -> None:
@@ -270,7 +283,7 @@ def _print_table(out: dict[str, Any]) -> None:
     print("Beyond the paper (set means, m):")
     print(f"{'variant':<34}" + "".join(f"{'set ' + k:>10}" for k in ("1", "2", "3")))
     labels = {"paper": "as in the paper", "sag": "+ sag compensation",
-              "contact": "+ contact-position correction", "both": "+ both"}
+              "contact": "+ contact tracking", "missiond": "missiond executor (default)"}
     for v, label in labels.items():
         print(f"{label:<34}" + "".join(f"{sets[k][f'mean_cross_track_m_{v}']:>10.4f}"
                                        for k in ("1", "2", "3")))
