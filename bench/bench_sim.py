@@ -5,7 +5,9 @@
 Plans the bundled studio relaxation mission once (contact planner; the lab's relaxation
 waypoints when the contact planner is not available or with --plans lab), warms up (numba
 compiles), then flies it ``--runs`` times with different world seeds and prints the median
-speed-up, plus the cost of the parts: world physics step, sensor sample, executor update.
+speed-up, plus the cost of the parts: world physics step (with its collision, sweep and
+reel checks), executor update (with contact tracking and the catenary). Every flight must
+complete without a collision.
 """
 
 from __future__ import annotations
@@ -51,16 +53,16 @@ def main() -> int:
     from missiond.runlog import simulate_plan
 
     plan, studio, what = _plan(args.plans)
-    simulate_plan(plan, studio, seed=0)  # warm-up: numba compile / cache load
+    fly = {"reel_length_m": 8.0, "vehicle_radius_m": 0.2}  # the studio missions'
+    simulate_plan(plan, studio, seed=0, **fly)  # warm-up: numba compile / cache load
     speeds, sims, walls = [], [], []
     for seed in range(1, args.runs + 1):
         t0 = time.perf_counter()
-        flight = simulate_plan(plan, studio, seed=seed,
-                               executor=ExecutorConfig(sag_compensation=True,
-                                                       contact_correction=True))
+        flight = simulate_plan(plan, studio, seed=seed, executor=ExecutorConfig(), **fly)
         wall = time.perf_counter() - t0
         sim = flight.result.duration_s
         assert flight.result.completed, f"seed {seed}: not completed"
+        assert flight.result.collision is None, flight.result.collision
         speeds.append(sim / wall)
         sims.append(sim)
         walls.append(wall)
@@ -71,7 +73,9 @@ def main() -> int:
     t0 = time.perf_counter()
     world.step(60.0)
     physics_us = (time.perf_counter() - t0) / (60.0 * world.config.physics_rate_hz) * 1e6
-    core = ExecutorCore(plan)
+    from planners.grid import box_edges
+
+    core = ExecutorCore(plan, edges_m=box_edges(studio.boxes))
     r = world.step(0.1)[-1]
     t0 = time.perf_counter()
     n = 2000

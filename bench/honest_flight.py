@@ -108,8 +108,8 @@ def main() -> int:
         if r.get("refused"):
             ok = not r["feasible"]
             bad += not ok
-            print(f"{r['mission']:<24} {r['seed']:>4}  refused     ({'expected' if ok else 'WRONG'})"
-                  f" {r['refused']}")
+            verdict = "expected" if ok else "WRONG"
+            print(f"{r['mission']:<24} {r['seed']:>4}  refused     ({verdict}) {r['refused']}")
             continue
         res = "completed" if r["completed"] else "FAILED"
         clean = (r["completed"] and r["world_collisions"] == 0 and r["sphere_violations"] == 0

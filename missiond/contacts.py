@@ -196,29 +196,38 @@ class ContactTracker:
         near = np.nonzero(np.all((self.hi >= tri_lo) & (self.lo <= tri_hi), axis=1))[0]
         if len(near) == 0:
             return None
-        e0, e1 = self.e0[near], self.e1[near]
-        v1 = p0 - c
-        v2 = p1 - p0
-        v3 = -(e1 - e0)                       # (m, 3)
-        r = e0 - c                            # (m, 3)
-        # Cramer's rule on [v1 v2 v3] (a, b, u) = r, per edge
-        det = np.einsum("ij,ij->i", np.broadcast_to(v1, v3.shape), np.cross(v2, v3))
-        ok = np.abs(det) > 1e-14
-        det = np.where(ok, det, 1.0)
-        a = np.einsum("ij,ij->i", r, np.cross(v2, v3)) / det
-        b = np.einsum("ij,ij->i", np.broadcast_to(v1, v3.shape), np.cross(r, v3)) / det
-        u = np.einsum("ij,ij->i", np.broadcast_to(v1, v3.shape),
-                      np.cross(np.broadcast_to(v2, v3.shape), r)) / det
-        valid = ok & (a > 1e-7) & (a <= 1.0) & (u >= 0.0) & (u <= 1.0) & (b >= 0.0) & (b <= a)
-        valid &= near != skip
-        t = np.where(valid, b / np.where(a > 0.0, a, 1.0), 2.0)
-        t = np.where((near == released) & (t < 1e-6), 2.0, t)
-        j = int(np.argmin(t))
-        if t[j] > 1.0:
+        # a handful of candidates: scalar Cramer's rule beats numpy's per-call overhead
+        v1x, v1y, v1z = (float(p0[0] - c[0]), float(p0[1] - c[1]), float(p0[2] - c[2]))
+        v2x, v2y, v2z = (float(p1[0] - p0[0]), float(p1[1] - p0[1]), float(p1[2] - p0[2]))
+        best_k, best_t, best_u = -1, 2.0, 0.0
+        for k in near.tolist():
+            if k == skip:
+                continue
+            a0, a1 = self.e0[k], self.e1[k]
+            v3x, v3y, v3z = (float(a0[0] - a1[0]), float(a0[1] - a1[1]), float(a0[2] - a1[2]))
+            rx, ry, rz = float(a0[0] - c[0]), float(a0[1] - c[1]), float(a0[2] - c[2])
+            cx, cy, cz = (v2y * v3z - v2z * v3y, v2z * v3x - v2x * v3z, v2x * v3y - v2y * v3x)
+            det = v1x * cx + v1y * cy + v1z * cz
+            if abs(det) < 1e-14:
+                continue
+            a = (rx * cx + ry * cy + rz * cz) / det
+            if not 1e-7 < a <= 1.0:
+                continue
+            b = (v1x * (ry * v3z - rz * v3y) + v1y * (rz * v3x - rx * v3z)
+                 + v1z * (rx * v3y - ry * v3x)) / det
+            u = (v1x * (v2y * rz - v2z * ry) + v1y * (v2z * rx - v2x * rz)
+                 + v1z * (v2x * ry - v2y * rx)) / det
+            if not (0.0 <= u <= 1.0 and 0.0 <= b <= a):
+                continue
+            t = b / a
+            if k == released and t < 1e-6:
+                continue
+            if t < best_t:
+                best_k, best_t, best_u = k, t, u
+        if best_k < 0:
             return None
-        k = int(near[j])
-        q = self.e0[k] + u[j] * (self.e1[k] - self.e0[k])
-        return k, float(t[j]), q
+        q = self.e0[best_k] + best_u * (self.e1[best_k] - self.e0[best_k])
+        return best_k, best_t, q
 
 
 class _Estimator:

@@ -50,7 +50,9 @@ def chord_from_span(
         if abs(z_new - z) < 1e-12 and abs(d_new - d) < 1e-12:
             return d_new, z_new
         d, z = d_new, z_new
-    return d, z
+    # no fixed point: a span too heavy for the tension to hold taut; the straight chord is the
+    # bounded answer (the reel check keeps plans far from this)
+    return arc_m * ce, arc_m * se
 
 
 def sag_excess_m(chord_m: float, weight_n_per_m: float, tension_n: float) -> float:

@@ -35,6 +35,23 @@ def span_seen(d_m: float, z_m: float, weight_n_per_m: float, tension_n: float
         el = math.atan2(z_m, d_m)
         return chord, el, el
     w = weight_n_per_m
+    # Newton on the taut branch from the straight string's horizontal tension (a few steps
+    # where the span is taut, the common case); the bracketing search below otherwise
+    h = tension_n * d_m / chord
+    for _ in range(12):
+        if not h > d_m * w / 700.0:
+            break
+        _, _, t0, _ = _shape(d_m, z_m, h, w)
+        dh = 1e-7 * h
+        _, _, t1, _ = _shape(d_m, z_m, h + dh, w)
+        slope = (t1 - t0) / dh
+        if not slope > 0.0:
+            break
+        step = (t0 - tension_n) / slope
+        h -= step
+        if abs(step) < 1e-11 * h and h > 0.0:
+            arc, s_end, _, s_low = _shape(d_m, z_m, h, w)
+            return arc, math.atan(s_end), math.atan(s_low)
     # T0(h) is U-shaped: a slack heavy span (small h) hangs deep and pulls hard at its ends
     # too. The reel holds the taut branch: the root above the minimum (golden section), or the
     # minimum itself when T0 is too weak for the span

@@ -32,6 +32,7 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass, field
+from typing import TextIO
 
 import numpy as np
 import numpy.typing as npt
@@ -43,8 +44,6 @@ from hal.types import Health, TetherRates, TetherReading, TetherSetpoint
 from planners.catenary import NOMINAL_TENSION_N, NOMINAL_WEIGHT_N_PER_M
 from planners.grid import Box, OccupancyGrid
 from planners.kinematics import (
-    cartesian_from_tether,
-    tether_from_cartesian,
     wrap_angle_rad,
 )
 
@@ -102,6 +101,9 @@ class SimConfig:
     contact_slip_std_m: float = 0.002     # per physics step, along the edge
     contact_slip_max_m: float = 0.1
     faults: tuple[Fault, ...] = ()
+    # ground truth for tests that judge a flight from outside (the daemon's): one CSV row per
+    # sensor sample, t_s,true_x,true_y,true_z,true_contacts,collision ("" -> none)
+    truth_log_path: str = ""
 
 
 @dataclass(slots=True)
@@ -168,6 +170,7 @@ class SimWorld:
             1.0 + spread * self.rng.uniform(-1.0, 1.0)
         )
         self.readings_taken = 0
+        self._truth_log: TextIO | None = None
 
     # ------------------------------------------------------------ truth (for scoring, tests)
 
@@ -246,8 +249,10 @@ class SimWorld:
             return  # crashed: nothing moves any more
         top = self.tether.top_m()
         p = self.tether.uav_m
-        r_arr, el_arr, az_arr = tether_from_cartesian(p, top, 0.0)
-        r, el, az = float(r_arr), float(el_arr), float(az_arr)
+        dx, dy, dz = float(p[0] - top[0]), float(p[1] - top[1]), float(p[2] - top[2])
+        r = math.sqrt(dx * dx + dy * dy + dz * dz)
+        el = math.atan2(dz, math.hypot(dx, dy)) if r > 1e-9 else math.pi / 2
+        az = math.atan2(dy, dx) if r > 1e-9 else 0.0
         r_eff = max(0.05, r + float(rates[0]) * dt)
         max_r = cfg.reel_length_m - self.tether.static_length_m() - self._sag_excess_m
         stop = r_eff >= max_r and float(rates[0]) > 0.0
@@ -265,7 +270,10 @@ class SimWorld:
         if cfg.gust_std_m_s > 0.0:
             a = dt / cfg.gust_time_s
             g += -a * g + cfg.gust_std_m_s * math.sqrt(2.0 * a) * self.rng.standard_normal(3)
-        p_new = cartesian_from_tether(r_eff, el_new, az_new, top) + g * dt
+        ce = math.cos(el_new)
+        p_new = np.array([top[0] + r_eff * ce * math.cos(az_new) + g[0] * dt,
+                          top[1] + r_eff * ce * math.sin(az_new) + g[1] * dt,
+                          top[2] + r_eff * math.sin(el_new) + g[2] * dt])
         p_new[2] = max(self.floor_z_m + 0.05, p_new[2])  # resting on the ground is no crash
         why = self._collision_at(p_new)
         if why is not None:
@@ -277,6 +285,16 @@ class SimWorld:
             return
         self.tether.move_uav(p_new)
         self.tether.slip(self.rng, cfg.contact_slip_std_m, cfg.contact_slip_max_m)
+
+    def _log_truth(self) -> None:
+        if self._truth_log is None:
+            self._truth_log = open(self.config.truth_log_path, "a", buffering=1)  # noqa: SIM115
+            if self._truth_log.tell() == 0:
+                self._truth_log.write("t_s,true_x,true_y,true_z,true_contacts,collision\n")
+        p = self.tether.uav_m
+        contacts = "|".join(" ".join(f"{v:.6f}" for v in w.point_m) for w in self.tether.wraps)
+        self._truth_log.write(f"{self.t_s:.3f},{p[0]:.6f},{p[1]:.6f},{p[2]:.6f},{contacts},"
+                              f"{int(self.collision is not None)}\n")
 
     def _collision_at(self, p: FloatArray) -> str | None:
         """Why the UAV body at p is in collision, or None."""
@@ -323,6 +341,8 @@ class SimWorld:
         self._sag_excess_m = max(0.0, arc - math.hypot(d, z))
         pen = polyline_penetration_m(self.tether.polyline_m(), self.boxes_lo_m, self.boxes_hi_m)
         self.max_tether_penetration_m = max(self.max_tether_penetration_m, pen)
+        if cfg.truth_log_path:
+            self._log_truth()
         noise = self.rng.normal(0.0, cfg.angle_noise_rad, size=2)
         el_s = el + self.elevation_bias_rad + float(noise[0])
         az_s = az + self.azimuth_bias_rad + float(noise[1])
