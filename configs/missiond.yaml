@@ -15,8 +15,15 @@ vehicle:
   connect_timeout_s: 10.0
   takeoff_timeout_s: 30.0
   land_timeout_s: 60.0
+  # the reel's capacity in metres (> 0). Every plan (cmd plan, start, --autostart, goto) must
+  # fit min(the mission's tether.max_length, this) with a margin for sag, else it is refused
+  # in one line naming both. null: the backend's reel_length_m setting (fotokite, mavlink,
+  # mavsdk: unknown unless set); for the sim, the simulated reel (default: the mission's
+  # tether.max_length)
+  reel_length_m: null
   # passed to the backend: sim takes time_scale, seed, step_s and hal.sim.world.SimConfig
-  # fields; fotokite and mavlink take their settings dataclass fields
+  # fields; fotokite and mavlink take their settings dataclass fields (reel_length_m among
+  # them; vehicle.reel_length_m above overrides it)
   settings:
     time_scale: 1.0
     seed: 0
@@ -38,6 +45,10 @@ telemetry:
 
 control:
   rate_hz: 20.0
+  # the executor corrects the sensed tether angles for catenary sag (the span's own weight).
+  # Each mission's acceptance_radius (mission YAML, default 0.4 m) is the executor's waypoint
+  # acceptance radius, for the mission's plan and its goto and return plans alike
+  sag_compensation: true
 
 # "" -> $STATE_DIRECTORY (systemd StateDirectory=) or ~/.local/state/missiond
 state_dir: ""

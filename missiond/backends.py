@@ -24,7 +24,8 @@ DEFAULT_BACKEND = "sim"
 def make_vehicle(
     cfg: VehicleConfig, mission: Mission, *, resume_at_m: Point | None = None
 ) -> Vehicle:
-    """The vehicle named by ``cfg.backend``; ``mission`` gives the sim its world.
+    """The vehicle named by ``cfg.backend``; ``mission`` gives the sim its world (and its
+    reel: ``cfg.reel_length_m``, else the mission's tether.max_length).
 
     ``resume_at_m`` is where a restarted daemon's journal says the vehicle is; a real vehicle
     is simply there, the simulated one is created airborne at that point (on the ground at the
@@ -45,10 +46,11 @@ def make_vehicle(
         if name == "fotokite":
             from hal import fotokite
 
-            return fotokite.FotokiteVehicle(cfg.url, fotokite.settings_from_mapping(cfg.settings))
+            return fotokite.FotokiteVehicle(cfg.url, fotokite.settings_from_mapping(
+                _with_reel(cfg.settings, cfg.reel_length_m)))
         from hal import mavlink
 
-        settings = dict(cfg.settings)
+        settings = _with_reel(cfg.settings, cfg.reel_length_m)
         settings.setdefault("tether_origin_m", mission.tether_origin_m)
         mav = mavlink.settings_from_mapping(settings)
         if name == "mavlink":
@@ -73,6 +75,15 @@ _URL_HINT = {
 SIM_SETTINGS = ("time_scale", "seed", "step_s")
 
 
+def _with_reel(settings: dict[str, Any], reel_length_m: float | None) -> dict[str, Any]:
+    """The backend settings with ``vehicle.reel_length_m`` (when set) as ``reel_length_m``:
+    the daemon config's value overrides the backend setting."""
+    out = dict(settings)
+    if reel_length_m is not None:
+        out["reel_length_m"] = reel_length_m
+    return out
+
+
 def _make_sim(cfg: VehicleConfig, mission: Mission, resume_at_m: Point | None) -> Vehicle:
     # lazy: the simulated world pulls in its tether model
     import dataclasses
@@ -94,6 +105,10 @@ def _make_sim(cfg: VehicleConfig, mission: Mission, resume_at_m: Point | None) -
         overrides[key] = settings.pop(key)
     if "faults" in overrides:
         overrides["faults"] = _sim_faults(overrides["faults"])
+    if cfg.reel_length_m is not None:  # vehicle.reel_length_m: the simulated reel
+        overrides["reel_length_m"] = cfg.reel_length_m
+    if "reel_length_m" in overrides:
+        overrides["reel_length_m"] = _positive(overrides["reel_length_m"], "reel_length_m")
     time_scale = _positive(settings.get("time_scale", 1.0), "time_scale")
     step_s = _positive(settings.get("step_s", 0.01), "step_s")
     seed = settings.get("seed", 0)

@@ -48,6 +48,9 @@ class VehicleConfig:
     connect_timeout_s: float = 10.0
     takeoff_timeout_s: float = 30.0
     land_timeout_s: float = 60.0
+    # the reel's capacity in metres (None: the backend's reel_length_m setting, unknown by
+    # default; the sim's is the mission's tether.max_length); plans are checked against it
+    reel_length_m: float | None = None
     # backend-specific settings, passed through to the backend factory unchanged
     settings: dict[str, Any] = field(default_factory=dict)
 
@@ -104,6 +107,8 @@ class DaemonConfig:
     planner_seed: int | None = None
     # how long plan/goto replies wait for the planner before answering "planning: true"
     plan_reply_wait_s: float = 5.0
+    # the executor corrects the tether angles for catenary sag (control.sag_compensation)
+    sag_compensation: bool = True
     failsafe: FailsafeConfig = field(default_factory=FailsafeConfig)
     source: str = "<defaults>"
 
@@ -160,7 +165,8 @@ def _parse(f: Fields, source: str) -> DaemonConfig:
 
     v = f.sub("vehicle", {})
     v.reject_unknown(
-        ("backend", "url", "connect_timeout_s", "takeoff_timeout_s", "land_timeout_s", "settings")
+        ("backend", "url", "connect_timeout_s", "takeoff_timeout_s", "land_timeout_s",
+         "reel_length_m", "settings")
     )
     backend = v.string("backend", "sim")
     # validated against the known backends here so the error names the file and line
@@ -178,6 +184,8 @@ def _parse(f: Fields, source: str) -> DaemonConfig:
         connect_timeout_s=v.number("connect_timeout_s", 10.0, positive=True),
         takeoff_timeout_s=v.number("takeoff_timeout_s", 30.0, positive=True),
         land_timeout_s=v.number("land_timeout_s", 60.0, positive=True),
+        reel_length_m=(v.number("reel_length_m", positive=True)
+                       if v.raw("reel_length_m", None) is not None else None),
         settings=dict(settings),
     )
 
@@ -195,7 +203,7 @@ def _parse(f: Fields, source: str) -> DaemonConfig:
     tel = f.sub("telemetry", {})
     tel.reject_unknown(("rate_hz",))
     ctl = f.sub("control", {})
-    ctl.reject_unknown(("rate_hz",))
+    ctl.reject_unknown(("rate_hz", "sag_compensation"))
     pl = f.sub("planner", {})
     pl.reject_unknown(("seed", "reply_wait_s"))
     seed = pl.raw("seed", None)
@@ -215,6 +223,7 @@ def _parse(f: Fields, source: str) -> DaemonConfig:
         autostart=f.boolean("autostart", False),
         planner_seed=seed,
         plan_reply_wait_s=pl.number("reply_wait_s", 5.0, nonneg=True),
+        sag_compensation=ctl.boolean("sag_compensation", True),
         failsafe=failsafe,
         source=source,
     )

@@ -37,14 +37,15 @@ from typing import Any
 
 import numpy as np
 
-from hal.errors import LinkLost, VehicleError
-from hal.types import Health, TetherReading
+from hal.errors import LinkLost, VehicleError, VehicleRejected
+from hal.types import Health, TetherRates, TetherReading
 from hal.vehicle import Vehicle
 from missiond import statemachine as sm
 from missiond.bus import Command, DaemonBus, error, ok
 from missiond.config import DaemonConfig
-from missiond.executor import ExecutorConfig, ExecutorCore, cross_track_m
+from missiond.executor import ExecutorConfig, ExecutorCore, cross_track_m, plan_fit_problem
 from missiond.failsafe import (
+    COLLISION_DETAIL,
     Action,
     Decision,
     DecisionKind,
@@ -97,6 +98,9 @@ _RETURN_LENGTH_SLACK_M = 0.5
 # the estimated tether must cut obstacles this long before it counts as a contact slip
 _SLIP_PERSIST_S = 3.0
 OVERRIDE_ACTIONS = ("continue", "hold", "return", "land")
+# on SIGTERM with on_sigterm: land, the retrace to a straight tether gets this long (then it
+# lands at once), so that retrace and landing fit systemd's TimeoutStopSec (90 s)
+SIGTERM_RETRACE_S = 20.0
 
 
 @dataclass(slots=True)
@@ -106,6 +110,7 @@ class _PlanJob:
     stop: threading.Event
     done: asyncio.Event = field(default_factory=asyncio.Event)
     result: PlanResult | None = None
+    refusal: str | None = None  # a plan that was found but does not fit the tether
 
 
 @dataclass(slots=True)
@@ -199,6 +204,10 @@ class Daemon:
         self._last_reading_t: float | None = None
         self._fresh_seen = False
         self._penetrating_since: float | None = None
+        # the vehicle's sentence for a collision (terminal) until a mission is loaded/planned
+        self._collision: str | None = None
+        # what the simulated world was built for (map, reel, vehicle radius): rebuilt on change
+        self._sim_key: tuple[Any, ...] | None = None
         # the flown path of this flight (the part restored from the journal, then the reached
         # waypoints of each installed plan), grown as waypoints are reached, and the plan that
         # extends it
@@ -228,7 +237,8 @@ class Daemon:
         )
         self.control_period_s = 1.0 / cfg.control_rate_hz
         self.executor_config = ExecutorConfig(control_rate_hz=max(10.0, cfg.control_rate_hz),
-                                              stale_after_s=cfg.failsafe.policy.stale_after_s)
+                                              stale_after_s=cfg.failsafe.policy.stale_after_s,
+                                              sag_compensation=cfg.sag_compensation)
 
     # ================================================================ lifecycle
 
@@ -288,6 +298,7 @@ class Daemon:
             self._journal_mission()
 
     def _make_vehicle(self, mission: Mission, resume_at: Point | None) -> Vehicle:
+        self._sim_key = self._sim_key_for(mission)
         if self._vehicle_factory is not None:
             return self._vehicle_factory(self.cfg.vehicle, mission, resume_at_m=resume_at)
         from missiond.backends import make_vehicle
@@ -303,17 +314,37 @@ class Daemon:
         if phase in sm.AIRBORNE and action is sm.FailsafeAction.LAND:
             if phase not in (Phase.LANDING, Phase.ABORTING):
                 self._feed(sm.LandRequested(f"{self._stop_reason}: landing before exit"))
-            deadline = self.cfg.vehicle.land_timeout_s + 5.0
-            try:
-                async with asyncio.timeout(deadline):
-                    while self.state.phase in sm.AIRBORNE:  # noqa: ASYNC110 - bounded
-                        await asyncio.sleep(0.05)
-            except TimeoutError:
-                log.error("stop: vehicle not landed within %.0f s; exiting holding", deadline)
+            await self._await_landing_before_exit()
         elif phase in sm.AIRBORNE:
             log.warning("stop: exiting while %s; vehicle holds (on_sigterm=hold), journal "
                         "resumes on restart", phase.value)
             await self._vehicle_call("hold", self._vehicle().hold())
+
+    async def _await_landing_before_exit(self) -> None:
+        """Wait (bounded) until the vehicle is down: the retrace to a straight tether gets
+        ``SIGTERM_RETRACE_S`` (a retrace that stalls, or takes longer, lands at once), the
+        landing itself ``land_timeout_s`` + 5 s."""
+        retrace_until = time.monotonic() + SIGTERM_RETRACE_S
+        land_deadline: float | None = None
+        land_s = self.cfg.vehicle.land_timeout_s + 5.0
+        while self.state.phase in sm.AIRBORNE:
+            now = time.monotonic()
+            p = self.state.phase
+            if p in (Phase.LANDING, Phase.ABORTING):
+                if land_deadline is None:
+                    land_deadline = now + land_s
+                elif now > land_deadline:
+                    log.error("stop: vehicle not landed within %.0f s; exiting holding", land_s)
+                    return
+            else:
+                retracing = p is Phase.RETURNING or (
+                    p is Phase.FAILSAFE and self.state.planning is PlanPurpose.RETURN)
+                if not retracing or now > retrace_until:
+                    why = (f"no retrace within {SIGTERM_RETRACE_S:g} s" if retracing
+                           else f"the retrace stopped ({p.value})")
+                    self._feed(sm.LandRequested(f"{self._stop_reason}: {why}; landing before "
+                                                "exit", emergency=True))
+            await asyncio.sleep(0.05)
 
     async def _close(self) -> None:
         for t in list(self._tasks):
@@ -362,7 +393,12 @@ class Daemon:
     def _feed(self, event: sm.Event) -> tuple[sm.Effect, ...]:
         """Step the machine and carry out its effects; returns them (the caller reads Reject)."""
         before = self.state
+        contacts = max(0, len(self._contacts()) - 1)
+        if contacts != self.state.contacts:  # the machine decides with the current stack
+            self.state, _ = sm.step(self.state, sm.ContactsChanged(contacts))
         self.state, effects = sm.step(self.state, event)
+        if before.phase is Phase.FAILED and self.state.phase is not Phase.FAILED:
+            self._collision = None  # a new mission or plan: the collision is history
         for eff in effects:
             self._apply(eff)
         if self.state != before:
@@ -431,15 +467,29 @@ class Daemon:
         try:
             await self._vehicle().take_off(timeout_s=self.cfg.vehicle.takeoff_timeout_s)
         except VehicleError as exc:
-            self._feed(sm.VehicleFailed(f"take-off: {exc}"))
+            if not self._note_collision(exc):
+                self._feed(sm.VehicleFailed(f"take-off: {exc}"))
             return
+        self._note_take_off_point()
         self._feed(sm.TakeOffDone())
+
+    def _note_take_off_point(self) -> None:
+        """The flown path of a flight starts where the take-off ended, on a straight tether
+        (the sim refuses a take-off otherwise): the retrace ends there, above the reel,
+        rather than at the plan's first waypoint, from which no straight descent may exist."""
+        pos, mission = self._position_or_none(), self.mission
+        if pos is None or mission is None or self._flown_pts:
+            return
+        self._add_flown(pos, (_pt(mission.tether_origin_m),))
+        self._flown_journaled = len(self._flown_pts)
+        self._journal_submit(self.journal.write_flown, self._flown_record())
 
     async def _land(self) -> None:
         try:
             await self._vehicle().land(timeout_s=self.cfg.vehicle.land_timeout_s)
         except VehicleError as exc:
-            self._feed(sm.VehicleFailed(f"land: {exc}"))
+            if not self._note_collision(exc):
+                self._feed(sm.VehicleFailed(f"land: {exc}"))
             return
         self._feed(sm.Landed())
 
@@ -450,8 +500,34 @@ class Daemon:
             self._link_lost_at = time.monotonic()
             self._link_detail = f"{what}: {exc}"
         except VehicleError as exc:
+            if self._note_collision(exc):
+                return
             log.warning("vehicle: %s failed: %s", what, exc)
             self._publish_event({"kind": "warning", "text": f"vehicle {what} failed: {exc}"})
+
+    def _note_collision(self, exc: VehicleError) -> bool:
+        """True when ``exc`` is the vehicle refusing because it collided: its sentence is kept
+        for the failsafe monitor, which fails the mission on the next control tick."""
+        if not (isinstance(exc, VehicleRejected) and exc.reason == "collision"):
+            return False
+        if self._collision is None or self._collision == COLLISION_DETAIL:
+            self._collision = str(exc)
+            log.error("vehicle: collision: %s", exc)
+        return True
+
+    async def _collision_sentence(self, vehicle: Vehicle) -> str:
+        """A reading flags COLLISION: stop (zero rates, or hold) and take the vehicle's own
+        sentence from its refusal; the generic one when it has none."""
+        rates_fn = getattr(vehicle, "command_rates", None)
+        try:
+            if rates_fn is not None:
+                await rates_fn(TetherRates(0.0, 0.0, 0.0))
+            else:
+                await vehicle.hold()
+        except VehicleError as exc:
+            if self._note_collision(exc) and self._collision is not None:
+                return self._collision
+        return self._collision or COLLISION_DETAIL
 
     # ================================================================ planning
 
@@ -490,6 +566,10 @@ class Daemon:
         except Exception as exc:  # a planner bug must not take the daemon down
             log.exception("planning: job %d crashed", job.id)
             result = PlanResult(sm_status_unreachable(), f"planner crashed: {exc}")
+        if result.ok and result.plan is not None and job.purpose is not PlanPurpose.RETURN:
+            # a plan must fit the tether: the mission's length and the vehicle's reel (a
+            # return only winds in)
+            job.refusal = self._fit_problem(result.plan)
         job.result = result
         job.done.set()
         if self._plan_job is not job:
@@ -497,7 +577,11 @@ class Daemon:
             return
         self._plan_job = None
         dt = time.monotonic() - t0
-        if result.ok and result.plan is not None:
+        if job.refusal is not None:
+            log.warning("planning: job %d refused: %s", job.id, job.refusal)
+            self._autostart_pending = False
+            self._feed(sm.PlanFailed(job.purpose, job.refusal))
+        elif result.ok and result.plan is not None:
             self._pending_plans[job.purpose] = result.plan
             n = len(result.plan.waypoints_m)
             log.info("planning: job %d %s in %.2f s, %d waypoints", job.id,
@@ -506,17 +590,41 @@ class Daemon:
                 f"{n} waypoints in {dt:.2f} s", result.detail)))
             if self._autostart_pending and self.state.phase is Phase.PLANNED:
                 self._autostart_pending = False
-                self._feed(sm.StartRequested("autostart"))
+                why = self._start_problem()
+                if why is not None:
+                    log.warning("autostart refused: %s", why)
+                    self._publish_event({"kind": "warning", "text": f"autostart: {why}"})
+                else:
+                    self._feed(sm.StartRequested("autostart"))
         else:
             log.warning("planning: job %d %s: %s", job.id, result.status.value, result.detail)
             self._autostart_pending = False
             self._feed(sm.PlanFailed(job.purpose, f"{result.status.value}: {result.detail}"))
-            if job.purpose is PlanPurpose.RETURN:
+            if job.purpose is PlanPurpose.RETURN and self.state.phase is Phase.FAILSAFE:
+                # a failsafe return (a retrace before a landing lands at once instead)
                 fault = self._return_fault
                 fallback = self.monitor.policy.policy(fault).fallback
                 self._feed(sm.FailsafeAct(CAUSE_OF[fault], sm.FailsafeAction(fallback.value),
                                           f"no return plan ({result.status.value}); "
-                                          f"fallback {fallback.value}"))
+                                          f"fallback {fallback.value}", retrace=False))
+
+    def _fit_problem(self, plan: Plan) -> str | None:
+        """Why ``plan`` does not fit the tether: min(the mission's tether.max_length, the
+        vehicle's reel) with the sag margin (one sentence naming both lengths), or None."""
+        mission, vehicle = self.mission, self.vehicle
+        if mission is None or vehicle is None:
+            return None
+        return plan_fit_problem(plan, mission.max_tether_length_m, vehicle.reel_length_m(),
+                                self._executor_config())
+
+    def _start_problem(self) -> str | None:
+        """Why ``start`` must not take off although the state machine would let it: the plan
+        it flies does not fit the tether. None when it fits (or the machine refuses anyway)."""
+        st = self.state
+        if st.phase not in sm.ON_GROUND or st.phase is Phase.FAILED or st.planning is not None:
+            return None
+        plan = self.mission_plan if self.mission_plan is not None else self.plan
+        return self._fit_problem(plan) if plan is not None else None
 
     def _cancel_planning(self) -> None:
         job = self._plan_job
@@ -559,13 +667,22 @@ class Daemon:
             from planners.grid import box_edges  # the edge list, for contact correction
 
             edges = box_edges(mission.obstacles.boxes)
-        core = ExecutorCore(plan, self.executor_config, edges_m=edges)
+        core = ExecutorCore(plan, self._executor_config(), edges_m=edges)
         if stack is not None or index:
             core.resume_at(index, stack)
         self._note_flown()
         if record:
             self._flown_seg = _Segment(plan, core.index)
         self.core = core
+
+    def _executor_config(self) -> ExecutorConfig:
+        """The executor's parameters for the loaded mission: its acceptance radius (also for
+        goto and return plans)."""
+        mission = self.mission
+        if mission is None:
+            return self.executor_config
+        return replace(self.executor_config, acceptance_radius_m=mission.acceptance_radius_m,
+                       final_acceptance_radius_m=mission.acceptance_radius_m)
 
     # ================================================================ journal
 
@@ -697,6 +814,9 @@ class Daemon:
             if not reading.health & (Health.STALE | Health.DROPOUT):
                 self._last_reading_change = now
                 self._fresh_seen = True
+        if (reading is not None and reading.health & Health.COLLISION
+                and self._collision is None and self.state.phase in sm.AIRBORNE):
+            self._collision = await self._collision_sentence(vehicle)
         self._check_failsafes(reading, now)
         core = self.core
         if core is None:
@@ -772,6 +892,7 @@ class Daemon:
             contact_disagreement_m=self._contact_disagreement_m(now),
             executing=executing,
             waypoint_index=core.index if core is not None else -1,
+            collision=self._collision,
         )
         for d in self.monitor.update(obs, now):
             self._decide(d)
@@ -811,6 +932,8 @@ class Daemon:
             case DecisionKind.ACT:
                 if d.action is Action.RETURN:
                     self._return_fault = d.fault
+                if d.fault is Fault.COLLISION:
+                    self._publish_event({"kind": "collision", "detail": d.detail})
                 self._feed(sm.FailsafeAct(cause, sm.FailsafeAction(d.action.value), d.detail))
             case DecisionKind.CLEARED:
                 self._feed(sm.FailsafeCleared(cause, d.detail))
@@ -930,6 +1053,8 @@ class Daemon:
                        and m.name.lower() not in health]
         health += [CAUSE_OF[f].value for f in self.monitor.active
                    if CAUSE_OF[f].value not in health]
+        if self._collision is not None and "collision" not in health:
+            health.append("collision")  # terminal: stays until a new mission or plan
         if sp is None and rd is not None:
             sp = dict(rd) if self.state.phase in sm.AIRBORNE else None
         return _finite({
@@ -968,6 +1093,7 @@ class Daemon:
             "goal_indices": list(self.plan.goal_indices),
             "max_contact_depth": self.plan.max_contact_depth(),
         }
+        body["reel_length"] = self.vehicle.reel_length_m() if self.vehicle is not None else None
         body["has_mission"] = self.state.has_mission
         body["has_plan"] = self.state.has_plan
         body["loop"] = self.stats.summary(self.control_period_s, loop_since_tick)
@@ -1085,7 +1211,7 @@ class Daemon:
         except ValueError as exc:
             return error(f"{verb}: {exc}")
         allowed = {"status": ("loop_since_tick",), "load": ("path", "yaml"), "plan": ("wait_s",),
-                   "start": (), "pause": (), "resume": (), "abort": (), "land": (),
+                   "start": (), "pause": (), "resume": (), "abort": (), "land": ("emergency",),
                    "goto": ("target", "wait_s"), "override": ("fault", "action")}[verb]
         for k in args:
             if k not in allowed:
@@ -1106,18 +1232,25 @@ class Daemon:
             return await self._cmd_goto(args)
         if verb == "override":
             return self._cmd_override(args)
+        emergency = args.get("emergency", False)
+        if not isinstance(emergency, bool):
+            return error(f"land: emergency: expected true or false, got {_kind(emergency)}")
         events: dict[str, sm.Event] = {
             "start": sm.StartRequested(reason),
             "pause": sm.PauseRequested(reason),
             "resume": sm.ResumeRequested(reason),
             "abort": sm.AbortRequested(reason),
-            "land": sm.LandRequested(reason),
+            "land": sm.LandRequested(reason, emergency=emergency),
         }
         event = events[verb]
         if verb in _LIMITED:
             refused = self._rate_limited(verb)
             if refused is not None:
                 return refused
+        if verb == "start":
+            why = self._start_problem()
+            if why is not None:
+                return error(f"start: {why}")
         return self._answer(verb, self._feed(event))
 
     def _rate_limited(self, verb: str) -> dict[str, Any] | None:
@@ -1167,9 +1300,8 @@ class Daemon:
         refused = self._rate_limited("load")
         if refused is not None:
             return refused
-        cur = self.mission
-        if cur is not None and mission.obstacles.digest() != cur.obstacles.digest() and (
-            self.cfg.vehicle.backend == "sim"
+        if self.cfg.vehicle.backend == "sim" and (
+            self._sim_key_for(mission) != self._sim_key or self._collided()
         ):
             await self._rebuild_sim(mission)
         effects = self._feed(sm.MissionLoaded(mission.name, "load command"))
@@ -1191,8 +1323,25 @@ class Daemon:
         working directory when unset) and the bundled configs."""
         return (self.cfg.missions_dir or str(Path.cwd()), str(data_dir()))
 
+    def _sim_key_for(self, mission: Mission) -> tuple[Any, ...]:
+        """What the simulated world is built from: the map, where the reel is and how much
+        it holds (the mission's tether.max_length unless vehicle.reel_length_m or the sim
+        settings name one) and the vehicle radius."""
+        v = self.cfg.vehicle
+        reel = (v.reel_length_m if v.reel_length_m is not None
+                else v.settings.get("reel_length_m", mission.max_tether_length_m))
+        return (mission.obstacles.digest(), tuple(mission.tether_origin_m), reel,
+                mission.vehicle_radius_m)
+
+    def _collided(self) -> bool:
+        """The vehicle collided (its sentence, or the flag on its newest reading)."""
+        reading = self.vehicle.latest() if self.vehicle is not None else None
+        return self._collision is not None or (
+            reading is not None and bool(reading.health & Health.COLLISION))
+
     async def _rebuild_sim(self, mission: Mission) -> None:
-        # the simulated world is built from the map: a mission on another map needs a new one
+        # the simulated world is built from the mission (map, reel, vehicle radius): another
+        # one needs a new world, and so does a vehicle that collided (terminal)
         old = self._vehicle()
         new = self._make_vehicle(mission, None)
         await new.connect(timeout_s=self.cfg.vehicle.connect_timeout_s)
@@ -1205,6 +1354,10 @@ class Daemon:
         refused = self._rate_limited("plan")
         if refused is not None:
             return refused
+        mission = self.mission
+        if (self.cfg.vehicle.backend == "sim" and mission is not None
+                and (self.state.phase is Phase.FAILED or self._collided())):
+            await self._rebuild_sim(mission)  # the collided simulated vehicle, set up anew
         effects = self._feed(sm.PlanRequested("plan command"))
         refused = _refusal("plan", effects)
         if refused is not None:
@@ -1283,6 +1436,8 @@ class Daemon:
         except TimeoutError:
             return ok(reason=self.state.reason, planning=True, job=job.id, **extra)
         res = job.result
+        if job.refusal is not None:
+            return error(f"{verb}: {job.refusal}", planning=False, **extra)
         if res is None or not res.ok:
             detail = f"{res.status.value}: {res.detail}" if res is not None else "no result"
             return error(f"{verb}: planning failed: {detail}", planning=False, **extra)

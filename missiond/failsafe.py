@@ -25,6 +25,11 @@ Detection (thresholds from ``FailsafePolicy``; ``now_s`` is the clock of the rea
     contact_slip           estimated and geometric tether disagree by more than contact_slip_m
     low_battery, no_tether, emergency_land   the ground station's flags on the reading
     waypoint_timeout       the same waypoint for waypoint_timeout_s while executing
+    collision              a reading flags COLLISION, or the vehicle refused a command with
+                           reason "collision" (``Observation.collision``): terminal
+
+A collision is not configurable and cannot be overridden: its action is ``fail`` (the
+vehicle takes no command any more, so no landing can be attempted; the mission fails).
 
 Faults are only acted on while airborne; on the ground a condition is reported once as a
 warning decision (``DecisionKind.WARN``) so that ``start`` can refuse it.
@@ -58,21 +63,27 @@ class Fault(enum.Enum):
     NO_TETHER = "no_tether"
     EMERGENCY_LAND = "emergency_land"
     WAYPOINT_TIMEOUT = "waypoint_timeout"
+    COLLISION = "collision"  # terminal: the vehicle touched an obstacle or left the map
 
 
 class Action(enum.Enum):
     HOLD = "hold"
     RETURN = "return"  # tether-aware: planners.retrace.plan_return, then land at the reel
     LAND = "land"
+    FAIL = "fail"      # terminal (collision only): nothing can be commanded; the mission fails
 
     @property
     def rank(self) -> int:
         return _RANK[self]
 
 
-_RANK = {Action.HOLD: 0, Action.RETURN: 1, Action.LAND: 2}
-ACTIONS = tuple(a.value for a in Action)
-FAULTS = tuple(f.value for f in Fault)
+_RANK = {Action.HOLD: 0, Action.RETURN: 1, Action.LAND: 2, Action.FAIL: 3}
+# faults whose action is fixed: not in the config, never overridden
+TERMINAL_FAULTS = frozenset({Fault.COLLISION})
+# what the config (failsafe.policy.actions) may name
+ACTIONS = tuple(a.value for a in Action if a is not Action.FAIL)
+FAULTS = tuple(f.value for f in Fault if f not in TERMINAL_FAULTS)
+COLLISION_DETAIL = "the vehicle reports a collision (it touched an obstacle or left the map)"
 
 
 @dataclass(frozen=True, slots=True)
@@ -97,7 +108,8 @@ class FaultPolicy:
 #  - low battery: return now (retracing is the shortest safe way home), land if impossible;
 #  - no tether detected: the vehicle is loose; land after 1 s (a flickering sensor);
 #  - emergency land: land now;
-#  - waypoint timeout: hold 5 s for the operator (wind, a snag), then return.
+#  - waypoint timeout: hold 5 s for the operator (wind, a snag), then return;
+#  - collision: terminal (not configurable): the mission fails, nothing is commanded.
 DEFAULT_FAULT_POLICIES: Mapping[Fault, FaultPolicy] = {
     Fault.STALE_SENSORS: FaultPolicy(Action.LAND, 5.0),
     Fault.STUCK_SENSORS: FaultPolicy(Action.LAND, 5.0),
@@ -109,6 +121,7 @@ DEFAULT_FAULT_POLICIES: Mapping[Fault, FaultPolicy] = {
     Fault.NO_TETHER: FaultPolicy(Action.LAND, 1.0, Action.LAND),
     Fault.EMERGENCY_LAND: FaultPolicy(Action.LAND, 0.0, Action.LAND),
     Fault.WAYPOINT_TIMEOUT: FaultPolicy(Action.RETURN, 5.0, Action.HOLD),
+    Fault.COLLISION: FaultPolicy(Action.FAIL, 0.0, Action.FAIL),
 }
 
 
@@ -126,6 +139,8 @@ class FailsafePolicy:
     waypoint_timeout_s: float = 30.0
 
     def policy(self, fault: Fault) -> FaultPolicy:
+        if fault in TERMINAL_FAULTS:
+            return DEFAULT_FAULT_POLICIES[fault]
         return self.faults.get(fault, DEFAULT_FAULT_POLICIES[fault])
 
 
@@ -137,7 +152,10 @@ class Observation:
     is True while the executor sends non-zero rates (stuck values only count then);
     ``contact_disagreement_m`` is ``stack_disagreement_m`` or ``tether_penetration_m`` (or the
     larger of both), computed by the daemon; ``waypoint_index`` with ``executing`` drives the
-    waypoint clock (it only runs while executing, not while paused or holding).
+    waypoint clock (it only runs while executing, not while paused or holding);
+    ``collision`` is the vehicle's own sentence for a collision (a command it refused with
+    reason "collision"), None when it has reported none (a COLLISION flag on the reading
+    counts as well).
     """
 
     airborne: bool
@@ -149,6 +167,7 @@ class Observation:
     contact_disagreement_m: float = 0.0
     executing: bool = False
     waypoint_index: int = -1
+    collision: str | None = None
 
 
 class DecisionKind(enum.Enum):
@@ -222,6 +241,9 @@ class FailsafeMonitor:
         """The operator's choice for an active fault: ``None`` suppresses it until it clears
         (a new occurrence triggers again); an action is carried out at once instead of the
         configured one. Raises ``InputError`` when the fault is not active."""
+        if fault in TERMINAL_FAULTS:
+            raise InputError(f"override: fault: '{fault.value}' is terminal (the vehicle takes "
+                             "no command after it); nothing to override")
         e = self._episodes.get(fault)
         if e is None:
             active = ", ".join(f.value for f in self._episodes) or "none"
@@ -318,6 +340,10 @@ class FailsafeMonitor:
         timeout = self._waypoint_timeout(obs, dt)
         if timeout is not None:
             found[Fault.WAYPOINT_TIMEOUT] = timeout
+        if obs.collision is not None:
+            found[Fault.COLLISION] = obs.collision
+        elif r is not None and r.health & Health.COLLISION:
+            found[Fault.COLLISION] = COLLISION_DETAIL
         return found
 
     def _stuck(self, r: TetherReading | None, commanding: bool, now_s: float) -> str | None:
@@ -476,6 +502,10 @@ def parse_failsafe_policy(data: Any, source: str, prefix: str = "failsafe.",
     default_delay = f.number("delay_s", None, nonneg=True) if f.has("delay_s") else None
     faults = dict(DEFAULT_FAULT_POLICIES)
     acts = f.sub("actions", {})
+    for name in (t.value for t in TERMINAL_FAULTS):
+        if acts.has(name):
+            raise acts.fail(name, "terminal (the mission fails, the vehicle takes no command "
+                            "after it); not configurable")
     acts.reject_unknown(FAULTS)
     for name in FAULTS:
         if not acts.has(name):
@@ -508,7 +538,8 @@ def parse_failsafe_policy(data: Any, source: str, prefix: str = "failsafe.",
 
 
 __all__ = [
-    "ACTIONS", "DEFAULT_FAULT_POLICIES", "FAULTS", "Action", "Decision", "DecisionKind",
-    "FailsafeMonitor", "FailsafePolicy", "Fault", "FaultPolicy", "Observation",
-    "parse_failsafe_policy", "stack_disagreement_m", "target_problem", "tether_penetration_m",
+    "ACTIONS", "COLLISION_DETAIL", "DEFAULT_FAULT_POLICIES", "FAULTS", "TERMINAL_FAULTS",
+    "Action", "Decision", "DecisionKind", "FailsafeMonitor", "FailsafePolicy", "Fault",
+    "FaultPolicy", "Observation", "parse_failsafe_policy", "stack_disagreement_m",
+    "target_problem", "tether_penetration_m",
 ]

@@ -10,12 +10,30 @@ Phases::
                                   (any airborne phase) -> aborting -> landed
                                   (any airborne phase) -> failsafe -> landing | executing
                                                               failsafe -> returning -> landing
+                                  (any airborne phase) -> returning -> landing  (a landing
+                                                          with the tether wrapped retraces)
+                                  (any airborne phase) -> failed -> loaded | planned
 
 Failsafe actions (``FailsafeAct``; the strongest in force wins, land > return > hold): hold
 enters ``failsafe``; land enters ``landing``; return holds in ``failsafe`` while the
 tether-aware return is planned (``PlanPurpose.RETURN``), then flies it in ``returning`` and
 lands when it completes. A return that cannot be planned leaves the vehicle holding with a
 warning; the daemon then carries out the fault's fallback action.
+
+Landing with a wrapped tether (``MissionState.contacts`` > 0, kept current by the daemon with
+``ContactsChanged``): a land command, the end of the mission (``on_complete: land``) and a
+failsafe landing first retrace the flown path to a straight tether (``returning``, planning
+``PlanPurpose.RETURN`` with ``landing_requested`` set), then land. If no retrace can be
+planned, a failsafe landing lands at once; otherwise the vehicle holds (``paused``: reeling in
+around a contact drags the UAV into the obstacle) until ``land {"emergency": true}``, ``resume``
+or ``goto``. Landing at once: ``LandRequested(emergency=True)``, the
+``emergency_land`` cause, causes that leave nothing to fly the retrace with (stale or stuck
+sensors, the vehicle link, no tether) and the fallback of a return that could not be planned
+(``FailsafeAct(retrace=False)``).
+
+A collision (``FailsafeCause.COLLISION``, action ``FAIL``) is terminal: ``failed``, nothing is
+landed (the vehicle takes no command); ``start`` is refused until a mission is loaded or
+planned again.
 
 Every phase change comes with an ``Announce`` effect carrying its reason; an illegal event
 yields the unchanged state and a single ``Reject`` effect whose text says why. Events that are
@@ -44,13 +62,15 @@ class Phase(enum.Enum):
     ABORTING = "aborting"
     FAILSAFE = "failsafe"
     RETURNING = "returning"  # flying the tether-aware return plan; lands at its end
+    FAILED = "failed"  # terminal (a collision): no command reaches the vehicle; load or plan
 
 
 AIRBORNE = frozenset(
     {Phase.TAKING_OFF, Phase.EXECUTING, Phase.PAUSED, Phase.LANDING, Phase.ABORTING, Phase.FAILSAFE,
      Phase.RETURNING}
 )
-ON_GROUND = frozenset({Phase.IDLE, Phase.LOADED, Phase.PLANNED, Phase.LANDED})
+# where load and plan are legal (failed: the vehicle is wherever it hit, and done)
+ON_GROUND = frozenset({Phase.IDLE, Phase.LOADED, Phase.PLANNED, Phase.LANDED, Phase.FAILED})
 
 
 class FailsafeCause(enum.Enum):
@@ -65,6 +85,7 @@ class FailsafeCause(enum.Enum):
     NO_TETHER = "no_tether"
     EMERGENCY_LAND = "emergency_land"
     WAYPOINT_TIMEOUT = "waypoint_timeout"
+    COLLISION = "collision"
 
 
 class FailsafeAction(enum.Enum):
@@ -72,6 +93,7 @@ class FailsafeAction(enum.Enum):
     LAND = "land"
     WARN = "warn"  # report only, keep flying
     RETURN = "return"  # tether-aware: retrace the flown path, then land above the reel
+    FAIL = "fail"  # terminal: the mission fails (a collision), nothing is commanded any more
 
 
 class PlanPurpose(enum.Enum):
@@ -88,6 +110,10 @@ class MissionState:
     planning: PlanPurpose | None = None
     failsafe_causes: frozenset[FailsafeCause] = frozenset()
     reason: str = "start-up"  # why the current phase was entered
+    # contacts the tether wraps (the executor's stack beyond the reel; ContactsChanged)
+    contacts: int = 0
+    # a landing waits for the retrace to a straight tether (returning, or planning it)
+    landing_requested: bool = False
 
 
 # ------------------------------------------------------------------------------ events
@@ -150,7 +176,18 @@ class MissionComplete:
 
 @dataclass(frozen=True, slots=True)
 class LandRequested:
+    """Land; with the tether wrapped, retrace to a straight tether first unless
+    ``emergency``."""
+
     reason: str = "land requested"
+    emergency: bool = False
+
+
+@dataclass(frozen=True, slots=True)
+class ContactsChanged:
+    """The executor's contact stack now holds ``contacts`` contacts beyond the reel."""
+
+    contacts: int
 
 
 @dataclass(frozen=True, slots=True)
@@ -191,6 +228,9 @@ class FailsafeAct:
     cause: FailsafeCause
     action: FailsafeAction
     detail: str = ""
+    # a land may first retrace a wrapped tether; False: land at once (the fallback of a
+    # return that could not be planned)
+    retrace: bool = True
 
 
 @dataclass(frozen=True, slots=True)
@@ -219,7 +259,7 @@ Event = (
     MissionLoaded | PlanRequested | PlanSucceeded | PlanFailed | StartRequested | TakeOffDone
     | PauseRequested | ResumeRequested | GotoRequested | MissionComplete | LandRequested
     | AbortRequested | Landed | VehicleFailed | FailsafeTriggered | FailsafeCleared | FailsafeAct
-    | FailsafeOverridden | Restored
+    | FailsafeOverridden | Restored | ContactsChanged
 )
 
 # ----------------------------------------------------------------------------- effects
@@ -301,7 +341,13 @@ Effect = (
 Step = tuple[MissionState, tuple[Effect, ...]]
 
 _FLYING = frozenset({Phase.TAKING_OFF, Phase.EXECUTING, Phase.PAUSED})
-_ACTION_RANK = {FailsafeAction.HOLD: 0, FailsafeAction.RETURN: 1, FailsafeAction.LAND: 2}
+_ACTION_RANK = {FailsafeAction.HOLD: 0, FailsafeAction.RETURN: 1, FailsafeAction.LAND: 2,
+                FailsafeAction.FAIL: 3}
+# causes with which a landing does not retrace first: an emergency, or nothing to fly the
+# retrace with (the executor holds on stale or stuck sensors; no link; no tether to unwind)
+LAND_AT_ONCE = frozenset({FailsafeCause.EMERGENCY_LAND, FailsafeCause.STALE_SENSORS,
+                          FailsafeCause.STUCK_SENSORS, FailsafeCause.VEHICLE_LINK_LOST,
+                          FailsafeCause.NO_TETHER})
 
 
 # -------------------------------------------------------------------------------- step
@@ -315,7 +361,8 @@ def step(state: MissionState, event: Event) -> Step:  # noqa: C901 - one table, 
             if p not in ON_GROUND:
                 return _reject(state, f"cannot load a mission while {p.value}; land first")
             cancel: tuple[Effect, ...] = (CancelPlanning(),) if state.planning else ()
-            new = replace(state, has_mission=True, has_plan=False, planning=None)
+            new = replace(state, has_mission=True, has_plan=False, planning=None,
+                          failsafe_causes=frozenset())
             return _go(new, Phase.LOADED, f"{reason}: {name}", cancel)
 
         case PlanRequested(reason=reason):
@@ -333,9 +380,13 @@ def step(state: MissionState, event: Event) -> Step:  # noqa: C901 - one table, 
                 return state, ()  # a cancelled job finishing late
             new = replace(state, planning=None)
             if purpose is PlanPurpose.MISSION:
-                new = replace(new, has_plan=True)
+                new = replace(new, has_plan=True, failsafe_causes=frozenset())
                 return _go(new, Phase.PLANNED, _join("plan ready", detail), (InstallPlan(purpose),))
             if purpose is PlanPurpose.RETURN:
+                if p is Phase.RETURNING:  # the retrace before a landing: fly it now
+                    text = (_join("retrace plan ready", detail)
+                            + "; retracing the flown path, then landing")
+                    return new, (Info(text), InstallPlan(purpose), FollowPlan())
                 return _go(new, Phase.RETURNING, _join("return plan ready", detail)
                            + "; retracing the flown path", (InstallPlan(purpose), FollowPlan()))
             # goto: installed and followed at once (the hold during replanning ends here)
@@ -349,10 +400,20 @@ def step(state: MissionState, event: Event) -> Step:  # noqa: C901 - one table, 
             if purpose is PlanPurpose.GOTO:
                 return new, (Warn(f"goto planning failed, holding: {detail}"),)
             if purpose is PlanPurpose.RETURN:
+                if state.landing_requested and p is Phase.FAILSAFE:  # a failsafe landing
+                    text = f"no retrace plan ({detail}); landing with the tether wrapped"
+                    return _go(new, Phase.LANDING, text, (Warn(text), Land()))
+                if state.landing_requested:  # reeling in around a contact drags the UAV in
+                    text = (f"no retrace plan ({detail}); holding with the tether wrapped "
+                            "(land {\"emergency\": true} lands as it is)")
+                    return _go(new, Phase.PAUSED, text, (Warn(text), Hold()))
                 return new, (Warn(f"return planning failed, holding: {detail}"),)
             return new, (Warn(f"planning failed: {detail}"),)
 
         case StartRequested(reason=reason):
+            if p is Phase.FAILED:
+                return _reject(state, f"cannot start: the mission failed ({_causes(state)}); "
+                               "load or plan a mission first")
             if p in AIRBORNE:
                 return _reject(state, f"cannot start: already flying ({p.value})")
             if state.planning is not None:
@@ -369,7 +430,8 @@ def step(state: MissionState, event: Event) -> Step:  # noqa: C901 - one table, 
 
         case PauseRequested(reason=reason):
             if p is Phase.RETURNING:
-                return _reject(state, "cannot pause while returning; land or abort stop it")
+                return _reject(state, "cannot pause while returning; abort or land "
+                               "{\"emergency\": true} stop it at once")
             if p is Phase.PAUSED:
                 return _reject(state, "already paused")
             if p is not Phase.EXECUTING:
@@ -407,14 +469,28 @@ def step(state: MissionState, event: Event) -> Step:  # noqa: C901 - one table, 
             if p is not Phase.EXECUTING:
                 return state, ()
             if then_land:
+                if state.contacts > 0:
+                    return _retrace_then_land(state, reason)
                 return _go(state, Phase.LANDING, reason, (Land(),))
             return _go(state, Phase.PAUSED, f"{reason}; holding", (Hold(),))
 
-        case LandRequested(reason=reason):
+        case LandRequested(reason=reason, emergency=emergency):
             if p in (Phase.LANDING, Phase.ABORTING):
                 return _reject(state, f"already {p.value}")
+            if p is Phase.FAILED:
+                return _reject(state, f"cannot land: the mission failed ({_causes(state)}); "
+                               "the vehicle takes no command")
             if p not in AIRBORNE:
                 return _reject(state, f"cannot land while {p.value}: not flying")
+            if emergency:
+                reason = f"{reason} (emergency: at once)"
+            elif state.contacts > 0 and not state.failsafe_causes & LAND_AT_ONCE:
+                if p is Phase.RETURNING:  # the return under way ends in a landing
+                    more = "" if state.landing_requested else "; it ends in a landing"
+                    return replace(state, landing_requested=True), (
+                        Info(f"{reason}: retracing to a straight tether first{more} "
+                             "(land {\"emergency\": true} lands at once)"),)
+                return _retrace_then_land(state, reason)
             cancel = (CancelPlanning(),) if state.planning else ()
             return _go(replace(state, planning=None), Phase.LANDING, reason, (*cancel, Land()))
 
@@ -434,7 +510,8 @@ def step(state: MissionState, event: Event) -> Step:  # noqa: C901 - one table, 
                 return state, ()
             # the causes belong to the flight: on the ground a condition still present is a
             # warning again, and re-triggers once airborne
-            new = replace(state, planning=None, failsafe_causes=frozenset())
+            new = replace(state, planning=None, failsafe_causes=frozenset(),
+                          landing_requested=False)
             cancel = (CancelPlanning(),) if state.planning else ()
             return _go(new, Phase.LANDED, reason, cancel)
 
@@ -454,7 +531,10 @@ def step(state: MissionState, event: Event) -> Step:  # noqa: C901 - one table, 
             if action is FailsafeAction.WARN or p not in AIRBORNE:
                 return state, (Warn(f"failsafe condition ({action.value}): {text}"),)
             causes = state.failsafe_causes | {cause}
-            return _act(replace(state, failsafe_causes=causes), action, text)
+            retrace = (action is FailsafeAction.LAND and state.contacts > 0
+                       and not causes & LAND_AT_ONCE
+                       and not (isinstance(event, FailsafeAct) and not event.retrace))
+            return _act(replace(state, failsafe_causes=causes), action, text, retrace=retrace)
 
         case FailsafeOverridden(cause=cause, detail=detail):
             if cause not in state.failsafe_causes:
@@ -482,6 +562,10 @@ def step(state: MissionState, event: Event) -> Step:  # noqa: C901 - one table, 
             if p is not Phase.IDLE:
                 return _reject(state, "restore is only legal at start-up")
             base = replace(state, has_mission=has_mission, has_plan=has_plan and has_mission)
+            if was is Phase.FAILED:
+                base = replace(base, failsafe_causes=frozenset({FailsafeCause.COLLISION}))
+                return _go(base, Phase.FAILED, f"{reason}; load or plan a mission to continue",
+                           ())
             if was in AIRBORNE:
                 return _go(base, Phase.PAUSED, f"{reason}; holding, resume on command", (Hold(),))
             if base.has_plan:
@@ -489,6 +573,9 @@ def step(state: MissionState, event: Event) -> Step:  # noqa: C901 - one table, 
             if base.has_mission:
                 return _go(base, Phase.LOADED, reason, ())
             return base, ()
+
+        case ContactsChanged(contacts=n):
+            return replace(state, contacts=max(0, n)), ()
 
     raise TypeError(f"step: not a mission event: {event!r}")
 
@@ -505,31 +592,64 @@ def in_force(state: MissionState) -> FailsafeAction | None:
     return None
 
 
-def _act(state: MissionState, action: FailsafeAction, text: str) -> Step:
-    """Carry out a failsafe action (airborne, causes already updated), strongest wins."""
+def _act(state: MissionState, action: FailsafeAction, text: str, *,
+         retrace: bool = False) -> Step:
+    """Carry out a failsafe action (airborne, causes already updated), strongest wins.
+    ``retrace``: a land that first retraces the wrapped tether (ranks as a return)."""
     p = state.phase
     current = in_force(state)
-    if current is not None and _ACTION_RANK[action] <= _ACTION_RANK[current]:
+    rank = _ACTION_RANK[FailsafeAction.RETURN if retrace else action]
+    if current is not None and rank <= _ACTION_RANK[current]:
         what = "landing" if current is FailsafeAction.LAND else f"{current.value} in force"
         if p is Phase.ABORTING:
             what = "aborting"
+        if retrace and current is FailsafeAction.RETURN:
+            what = "the return under way ends in a landing"
+            state = replace(state, landing_requested=True)
         return state, (Warn(f"failsafe condition while {p.value}: {text} ({what})"),)
     cancel: tuple[Effect, ...] = (CancelPlanning(),) if state.planning else ()
     new = replace(state, planning=None)
-    if action is FailsafeAction.LAND:
+    if action is FailsafeAction.FAIL:
+        return _go(new, Phase.FAILED, f"failsafe {text}; the mission failed: the vehicle takes "
+                   "no command (no landing attempted); load or plan a mission to continue",
+                   (*cancel, Hold()))
+    if action is FailsafeAction.LAND and not retrace:
         return _go(new, Phase.LANDING, f"failsafe {text}; landing", (*cancel, Land()))
-    if action is FailsafeAction.RETURN:
-        new = replace(new, planning=PlanPurpose.RETURN)
+    if action is FailsafeAction.RETURN or retrace:
+        new = replace(new, planning=PlanPurpose.RETURN, landing_requested=retrace)
         effects = (*cancel, Hold(), StartPlanning(PlanPurpose.RETURN))
-        reason = f"failsafe {text}; holding, planning the tether-aware return"
+        reason = (f"failsafe {text}; holding, planning the retrace to a straight tether "
+                  f"({_contacts(state)}) before landing" if retrace
+                  else f"failsafe {text}; holding, planning the tether-aware return")
         if p is Phase.FAILSAFE:
             return replace(new, reason=reason), (*effects, Info(reason))
         return _go(new, Phase.FAILSAFE, reason, effects)
     return _go(new, Phase.FAILSAFE, f"failsafe {text}; holding", (*cancel, Hold()))
 
 
+def _retrace_then_land(state: MissionState, reason: str) -> Step:
+    """A landing with the tether wrapped: hold and plan the retrace to a straight tether
+    (``returning``); the landing follows at its end, or at once if none can be planned."""
+    cancel: tuple[Effect, ...] = (CancelPlanning(),) if state.planning else ()
+    new = replace(state, planning=PlanPurpose.RETURN, landing_requested=True)
+    text = (f"{reason}; the tether is wrapped ({_contacts(state)}): retracing to a straight "
+            "tether first, then landing")
+    return _go(new, Phase.RETURNING, text, (*cancel, Hold(), StartPlanning(PlanPurpose.RETURN)))
+
+
+def _contacts(state: MissionState) -> str:
+    n = state.contacts
+    return f"{n} contact{'s' if n != 1 else ''}"
+
+
+def _causes(state: MissionState) -> str:
+    return ", ".join(sorted(c.value for c in state.failsafe_causes)) or "no cause recorded"
+
+
 def _go(state: MissionState, to: Phase, reason: str, effects: tuple[Effect, ...]) -> Step:
     new = replace(state, phase=to, reason=reason)
+    if to not in (Phase.RETURNING, Phase.FAILSAFE):  # the landing waited for is over
+        new = replace(new, landing_requested=False)
     return new, (Announce(state.phase, to, reason), *effects)
 
 
@@ -546,8 +666,8 @@ def _fmt(p: tuple[float, float, float]) -> str:
 
 
 __all__ = [
-    "AIRBORNE", "ON_GROUND", "Announce", "CancelPlanning", "Effect", "Event", "FailsafeAct",
-    "FailsafeAction", "FailsafeOverridden", "in_force",
+    "AIRBORNE", "LAND_AT_ONCE", "ON_GROUND", "Announce", "CancelPlanning", "ContactsChanged",
+    "Effect", "Event", "FailsafeAct", "FailsafeAction", "FailsafeOverridden", "in_force",
     "Info", "FailsafeCause", "FollowPlan", "Hold", "InstallPlan", "Land", "MissionState", "Phase",
     "PlanPurpose", "Reject", "StartPlanning", "Step", "TakeOff", "Warn", "step",
 ]

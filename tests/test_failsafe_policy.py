@@ -105,6 +105,7 @@ CASES = [
     (Fault.NO_TETHER, flag(Health.NO_TETHER), 0.05, Action.LAND, 1.0),
     (Fault.EMERGENCY_LAND, flag(Health.EMERGENCY_LAND), 0.05, Action.LAND, 0.0),
     (Fault.WAYPOINT_TIMEOUT, waypoint_stalls, 30.05, Action.RETURN, 5.0),
+    (Fault.COLLISION, flag(Health.COLLISION), 0.05, Action.FAIL, 0.0),
 ]
 
 
@@ -148,6 +149,32 @@ def test_each_fault_is_detected_in_time_and_ends_in_its_configured_action(
     assert monitor.action_in_force() is action
     # a detection that is too early would be a false alarm: not before the threshold
     assert (det if delay_s > 0 else act).t_s - ONSET >= detect_s - 0.05 - 1e-9
+
+
+def test_a_collision_is_terminal_carries_the_vehicles_sentence_and_cannot_be_overridden(
+) -> None:
+    sentence = "collision at t=3.10 s: the UAV body (radius 0.2 m) touches obstacle box 0"
+    m = FailsafeMonitor()
+    said = lambda t: replace(healthy(t), collision=sentence if t >= ONSET else None)  # noqa: E731
+    decisions = run(m, said, ONSET + 1.0)
+    assert [(d.fault, d.kind, d.action) for d in decisions] == [
+        (Fault.COLLISION, DecisionKind.ACT, Action.FAIL)]
+    assert decisions[0].detail == sentence and decisions[0].t_s == ONSET
+    assert m.action_in_force() is Action.FAIL
+    for action in (None, Action.LAND, Action.HOLD):
+        with pytest.raises(InputError, match="'collision' is terminal"):
+            m.override(Fault.COLLISION, ONSET + 1.0, action)
+    # a policy that names the collision does not change it: nothing else can be carried out
+    p = FailsafePolicy(faults={**DEFAULT_FAULT_POLICIES,
+                               Fault.COLLISION: FaultPolicy(Action.LAND, 5.0)})
+    assert p.policy(Fault.COLLISION) == FaultPolicy(Action.FAIL, 0.0, Action.FAIL)
+    # the flag alone gives the generic sentence
+    d = run(FailsafeMonitor(), flag(Health.COLLISION), ONSET)
+    assert d[0].fault is Fault.COLLISION and "reports a collision" in d[0].detail
+
+
+def test_a_reel_at_its_end_stop_is_no_fault_by_itself() -> None:
+    assert run(FailsafeMonitor(), flag(Health.END_STOP), ONSET + 5.0) == []
 
 
 def test_a_fault_that_clears_within_its_delay_only_holds() -> None:
@@ -288,6 +315,11 @@ def test_policy_section_parses_short_and_long_forms() -> None:
     ("stale_after_s: 0\n", "missiond.yaml:1: failsafe.stale_after_s: must be > 0"),
     ("stuck_after_s: fast\n", "failsafe.stuck_after_s: expected a number, got 'fast'"),
     ("[1, 2]\n", "missiond.yaml: failsafe: expected a mapping"),
+    ("actions: {collision: land}\n",
+     "missiond.yaml:1: failsafe.actions.collision: terminal (the mission fails, the vehicle takes "
+     "no command after it); not configurable"),
+    ("actions: {low_battery: fail}\n",
+     "failsafe.actions.low_battery: unknown value 'fail'; expected one of hold, return, land"),
 ])
 def test_policy_section_errors_name_file_line_and_field(text: str, message: str) -> None:
     with pytest.raises(InputError) as exc:

@@ -378,3 +378,213 @@ def test_event_sequences_with_returns_make_only_allowed_transitions(
             assert s.phase in (Phase.FAILSAFE, Phase.RETURNING)
         if sm.StartPlanning(PlanPurpose.RETURN) in out:
             assert new.phase is Phase.FAILSAFE and new.planning is PlanPurpose.RETURN
+
+
+# ------------------------------------------------- landing with a wrapped tether, collision
+
+WRAPPED = replace(EXECUTING, contacts=1)
+WRAPPED_PAUSED = replace(PAUSED, contacts=2)
+RETRACING = replace(PLANNED, phase=Phase.RETURNING, contacts=1, planning=PlanPurpose.RETURN,
+                    landing_requested=True)
+FAILED = replace(PLANNED, phase=Phase.FAILED, failsafe_causes=frozenset({FC.COLLISION}))
+COLLIDED = sm.FailsafeAct(FC.COLLISION, FA.FAIL, "collision at t=1.00 s: the UAV left the map")
+
+# (state, event, expected phase, expected planning, expected landing_requested, effect types)
+WRAPPED_LANDINGS = [
+    # a land command, the mission's end and a failsafe land first retrace the tether
+    (WRAPPED, sm.LandRequested(), Phase.RETURNING, PlanPurpose.RETURN, True,
+     [sm.Announce, sm.Hold, sm.StartPlanning]),
+    (WRAPPED_PAUSED, sm.LandRequested(), Phase.RETURNING, PlanPurpose.RETURN, True,
+     [sm.Announce, sm.Hold, sm.StartPlanning]),
+    (replace(REPLANNING, contacts=1), sm.LandRequested(), Phase.RETURNING, PlanPurpose.RETURN,
+     True, [sm.Announce, sm.CancelPlanning, sm.Hold, sm.StartPlanning]),
+    (WRAPPED, sm.MissionComplete(then_land=True), Phase.RETURNING, PlanPurpose.RETURN, True,
+     [sm.Announce, sm.Hold, sm.StartPlanning]),
+    (WRAPPED, sm.FailsafeAct(FC.GROUND_LINK_LOST, FA.LAND), Phase.FAILSAFE, PlanPurpose.RETURN,
+     True, [sm.Announce, sm.Hold, sm.StartPlanning]),
+    (replace(FAILSAFE, contacts=1, failsafe_causes=frozenset({FC.CONTACT_SLIP})),
+     sm.FailsafeAct(FC.LOW_BATTERY, FA.LAND), Phase.FAILSAFE, PlanPurpose.RETURN, True,
+     [sm.Hold, sm.StartPlanning, sm.Info]),
+    # the retrace's plan: flown at once, still returning; its end lands
+    (RETRACING, sm.PlanSucceeded(PlanPurpose.RETURN, "9 waypoints"), Phase.RETURNING, None, True,
+     [sm.Info, sm.InstallPlan, sm.FollowPlan]),
+    (replace(RETRACING, planning=None), sm.MissionComplete(), Phase.LANDING, None, False,
+     [sm.Announce, sm.Land]),
+    # no retrace plan: hold (reeling in around the contact would drag the UAV into it) ...
+    (RETRACING, sm.PlanFailed(PlanPurpose.RETURN, "INVALID_START: contact slip"),
+     Phase.PAUSED, None, False, [sm.Announce, sm.Warn, sm.Hold]),
+    # ... unless a failsafe asked for the landing: it lands as it is
+    (replace(RETRACING, phase=Phase.FAILSAFE, failsafe_causes=frozenset({FC.GROUND_LINK_LOST})),
+     sm.PlanFailed(PlanPurpose.RETURN, "UNREACHABLE: no clear descent"), Phase.LANDING, None,
+     False, [sm.Announce, sm.Warn, sm.Land]),
+    # a land while the return is under way: it ends in a landing anyway
+    (replace(RETURNING, contacts=1), sm.LandRequested(), Phase.RETURNING, None, True, [sm.Info]),
+    (replace(RETRACING, planning=None), sm.LandRequested(), Phase.RETURNING, None, True,
+     [sm.Info]),
+    # a land requested during a failsafe return: the return ends in a landing
+    (replace(RETURN_PLANNING, contacts=1, failsafe_causes=frozenset({FC.GROUND_LINK_LOST})),
+     sm.FailsafeAct(FC.LOW_BATTERY, FA.LAND), Phase.FAILSAFE, PlanPurpose.RETURN, True,
+     [sm.Warn]),
+    # ... unless a cause in force leaves nothing to fly it with: land at once
+    (replace(RETURN_PLANNING, contacts=1), sm.FailsafeAct(FC.LOW_BATTERY, FA.LAND),
+     Phase.LANDING, None, False, [sm.Announce, sm.CancelPlanning, sm.Land]),
+    # at once: emergency, the emergency_land cause, nothing to fly the retrace with, the
+    # fallback of a return that could not be planned, and a straight tether
+    (WRAPPED, sm.LandRequested(emergency=True), Phase.LANDING, None, False,
+     [sm.Announce, sm.Land]),
+    (RETRACING, sm.LandRequested(emergency=True), Phase.LANDING, None, False,
+     [sm.Announce, sm.CancelPlanning, sm.Land]),
+    (WRAPPED, sm.FailsafeAct(FC.EMERGENCY_LAND, FA.LAND), Phase.LANDING, None, False,
+     [sm.Announce, sm.Land]),
+    (WRAPPED, sm.FailsafeAct(FC.STALE_SENSORS, FA.LAND), Phase.LANDING, None, False,
+     [sm.Announce, sm.Land]),
+    (WRAPPED, sm.FailsafeAct(FC.NO_TETHER, FA.LAND), Phase.LANDING, None, False,
+     [sm.Announce, sm.Land]),
+    (replace(FAILSAFE, contacts=1), sm.LandRequested(), Phase.LANDING, None, False,
+     [sm.Announce, sm.Land]),  # stale sensors: the executor could not fly the retrace
+    (replace(WRAPPED, phase=Phase.FAILSAFE, failsafe_causes=frozenset({FC.GROUND_LINK_LOST})),
+     sm.FailsafeAct(FC.GROUND_LINK_LOST, FA.LAND, "no return plan", retrace=False),
+     Phase.LANDING, None, False, [sm.Announce, sm.Land]),
+    (replace(RETURNING, contacts=1), sm.FailsafeAct(FC.NO_TETHER, FA.LAND), Phase.LANDING,
+     None, False, [sm.Announce, sm.Land]),
+    (EXECUTING, sm.LandRequested(), Phase.LANDING, None, False, [sm.Announce, sm.Land]),
+    (EXECUTING, sm.MissionComplete(then_land=True), Phase.LANDING, None, False,
+     [sm.Announce, sm.Land]),
+    (WRAPPED, sm.MissionComplete(then_land=False), Phase.PAUSED, None, False,
+     [sm.Announce, sm.Hold]),
+]
+
+
+@pytest.mark.parametrize(("state", "event", "phase", "planning", "landing", "effects"),
+                         WRAPPED_LANDINGS)
+def test_a_landing_with_the_tether_wrapped_retraces_first_unless_it_must_land_at_once(
+    state: MissionState, event: sm.Event, phase: Phase, planning: PlanPurpose | None,
+    landing: bool, effects: list[type],
+) -> None:
+    new, out = sm.step(state, event)
+    assert (new.phase, new.planning, new.landing_requested) == (phase, planning, landing)
+    assert kinds(out) == effects
+    if sm.StartPlanning(PlanPurpose.RETURN) in out and new.phase is Phase.RETURNING:
+        assert "retracing to a straight tether first, then landing" in new.reason
+
+
+def test_a_wrapped_landing_runs_retrace_then_land_then_landed() -> None:
+    s = WRAPPED
+    phases = []
+    for ev in (sm.LandRequested("land command"), sm.PlanSucceeded(PlanPurpose.RETURN),
+               sm.ContactsChanged(0), sm.MissionComplete(), sm.Landed()):
+        s, out = sm.step(s, ev)
+        assert not any(isinstance(e, sm.Reject) for e in out), (ev, out)
+        phases.append(s.phase.value)
+    assert phases == ["returning", "returning", "returning", "landing", "landed"]
+    assert not s.landing_requested and s.contacts == 0
+
+
+def test_emergency_land_is_named_in_the_reason() -> None:
+    new, out = sm.step(WRAPPED, sm.LandRequested("land command", emergency=True))
+    assert new.reason == "land command (emergency: at once)"
+
+
+def test_contacts_changed_only_updates_the_count() -> None:
+    new, out = sm.step(EXECUTING, sm.ContactsChanged(2))
+    assert out == () and new == replace(EXECUTING, contacts=2)
+
+
+COLLISIONS = [TAKING_OFF, EXECUTING, PAUSED, FAILSAFE, LANDING, ABORTING, RETURNING,
+              RETURN_PLANNING, RETRACING, REPLANNING]
+
+
+@pytest.mark.parametrize("state", COLLISIONS, ids=[s.phase.value + (f"-{s.planning.value}"
+                                                   if s.planning else "") for s in COLLISIONS])
+def test_a_collision_fails_the_mission_from_any_airborne_phase_without_a_landing(
+    state: MissionState,
+) -> None:
+    new, out = sm.step(state, COLLIDED)
+    assert new.phase is Phase.FAILED and new.planning is None
+    assert FC.COLLISION in new.failsafe_causes and not new.landing_requested
+    assert not any(isinstance(e, sm.Land | sm.TakeOff | sm.StartPlanning) for e in out)
+    assert kinds(out)[0] is sm.Announce and sm.Hold() in out
+    assert (sm.CancelPlanning() in out) is (state.planning is not None)
+    assert "the mission failed" in new.reason and "left the map" in new.reason
+    assert sm.in_force(new) is None
+
+
+@pytest.mark.parametrize(("event", "words"), [
+    (sm.StartRequested(), "cannot start: the mission failed (collision); load or plan"),
+    (sm.LandRequested(), "cannot land: the mission failed (collision)"),
+    (sm.LandRequested(emergency=True), "the vehicle takes no command"),
+    (sm.ResumeRequested(), "cannot resume while failed"),
+    (sm.PauseRequested(), "cannot pause while failed"),
+    (sm.GotoRequested(TARGET), "cannot goto while failed"),
+    (sm.AbortRequested(), "nothing to abort while failed"),
+])
+def test_a_failed_mission_refuses_flight_commands(event: sm.Event, words: str) -> None:
+    new, out = sm.step(FAILED, event)
+    assert new == FAILED and kinds(out) == [sm.Reject]
+    assert words in out[0].reason  # type: ignore[union-attr]
+
+
+def test_a_failed_mission_ignores_vehicle_events_and_further_faults() -> None:
+    for ev in (sm.Landed(), sm.TakeOffDone(), sm.MissionComplete(), COLLIDED,
+               sm.FailsafeAct(FC.LOW_BATTERY, FA.LAND)):
+        new, out = sm.step(FAILED, ev)
+        assert new == FAILED
+        assert all(isinstance(e, sm.Warn) for e in out), (ev, out)
+
+
+def test_after_a_collision_a_new_plan_or_mission_makes_start_legal_again() -> None:
+    s, out = sm.step(FAILED, sm.PlanRequested("plan command"))
+    assert s.phase is Phase.FAILED and s.planning is PlanPurpose.MISSION
+    s, out = sm.step(s, sm.PlanSucceeded(PlanPurpose.MISSION, "12 waypoints"))
+    assert s.phase is Phase.PLANNED and not s.failsafe_causes
+    s, out = sm.step(s, sm.StartRequested())
+    assert s.phase is Phase.TAKING_OFF and sm.TakeOff() in out
+    s, _ = sm.step(FAILED, sm.MissionLoaded("other"))
+    assert s.phase is Phase.LOADED and not s.failsafe_causes and not s.has_plan
+    # a failed plan leaves the mission failed
+    s, _ = sm.step(replace(FAILED, planning=PlanPurpose.MISSION),
+                   sm.PlanFailed(PlanPurpose.MISSION, "x"))
+    assert s.phase is Phase.FAILED and kinds(sm.step(s, sm.StartRequested())[1]) == [sm.Reject]
+
+
+def test_a_failed_mission_is_restored_failed() -> None:
+    new, out = sm.step(IDLE, sm.Restored(Phase.FAILED, True, True))
+    assert new.phase is Phase.FAILED and new.failsafe_causes == {FC.COLLISION}
+    assert kinds(out) == [sm.Announce]
+
+
+HONEST_EVENTS = st.sampled_from([
+    sm.ContactsChanged(0), sm.ContactsChanged(1), sm.LandRequested(emergency=True), COLLIDED,
+    sm.FailsafeAct(FC.GROUND_LINK_LOST, FA.LAND), sm.FailsafeAct(FC.EMERGENCY_LAND, FA.LAND),
+    sm.FailsafeAct(FC.LOW_BATTERY, FA.LAND, retrace=False),
+    sm.PlanSucceeded(PlanPurpose.RETURN), sm.PlanFailed(PlanPurpose.RETURN, "x"),
+])
+HONEST_ALLOWED = RETURN_ALLOWED | {
+    ("executing", "returning"), ("paused", "returning"), ("taking_off", "returning"),
+    ("returning", "paused"),
+    ("failed", "loaded"), ("failed", "planned"),
+} | {(p.value, "failed") for p in sm.AIRBORNE}
+
+
+@settings(max_examples=400, deadline=None)
+@given(st.lists(st.one_of(EVENTS, RETURN_EVENTS, HONEST_EVENTS), max_size=50))
+def test_event_sequences_with_wrapped_landings_and_collisions_stay_honest(
+    events: list[sm.Event],
+) -> None:
+    # walk's checks, and: a failed mission commands nothing until a mission or plan replaces
+    # it; a landing with a wrapped tether goes through the retrace unless it may not
+    for ev, (s, new, out) in zip(events, walk(events, HONEST_ALLOWED), strict=True):
+        if s.phase is Phase.FAILED:
+            assert not any(isinstance(e, sm.Land | sm.TakeOff | sm.FollowPlan) for e in out)
+            assert new.phase in (Phase.FAILED, Phase.LOADED, Phase.PLANNED)
+        if new.phase is Phase.FAILED and s.phase is not Phase.FAILED:
+            assert FC.COLLISION in new.failsafe_causes and isinstance(ev, sm.FailsafeAct)
+        if new.landing_requested:
+            assert new.phase in (Phase.RETURNING, Phase.FAILSAFE)
+        if sm.Land() in out and s.contacts > 0 and s.phase in (Phase.EXECUTING, Phase.PAUSED):
+            at_once = (isinstance(ev, sm.AbortRequested)
+                       or (isinstance(ev, sm.LandRequested) and ev.emergency)
+                       or (isinstance(ev, sm.FailsafeAct | sm.FailsafeTriggered)
+                           and (ev.cause in sm.LAND_AT_ONCE
+                                or (isinstance(ev, sm.FailsafeAct) and not ev.retrace))))
+            assert at_once, (s, ev)

@@ -1,0 +1,234 @@
+"""Honest flight through the real daemon: the real ``missiond run`` process, the real
+simulated world (collisions, reel capacity, a tether that wraps by its own geometry), driven
+only over real Zenoh on loopback.
+
+* a plan that needs more tether than the reel holds is refused on ``plan``, on ``start`` (a
+  plan restored from the journal under a shorter reel) and on ``--autostart``, in one line
+  naming both lengths; the daemon keeps serving;
+* a collision (a sim with violent gusts) fails the mission: a ``collision`` event with the
+  world's sentence, the ``fail`` failsafe action, state ``failed``, ``collision`` in health
+  and failsafe; ``start`` and ``land`` are refused until a mission is loaded or planned;
+* landing with the tether wrapped on the shaft (``land``, the end of the mission, SIGTERM,
+  a failsafe landing) retraces to a straight tether first, then lands; ``land {"emergency":
+  true}`` lands at once, and the vehicle then refuses to take off on the wrapped tether;
+* the mission's acceptance radius reaches the executor.
+
+The flights use a mission on the bundled studio map with the reel 0.6 m from the walls (the
+body of a vehicle climbing from a corner reel is within gust reach of the map's edge) that
+wraps the tether on one shaft edge.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from missiond.bus import Client, events_key
+from missiond.mission import data_dir
+from tests.conftest import DaemonProcess, Status, wait_status
+
+MAP = data_dir() / "studio-map.yaml"
+REEL = [0.6, 0.6, 0.05]
+TIME_SCALE = "6"
+PLAN_WAIT_S = 60.0  # a cold numba cache compiles the planner kernels on the first plan
+
+
+def mission_text(*, name: str = "honest", acceptance: float = 0.3,
+                 goals: str = "[[2.4, 2.3, 1.2]]", max_length: float = 8.0) -> str:
+    return f"""
+name: {name}
+map: {MAP}
+tether: {{origin: {REEL}, max_length: {max_length}}}
+vehicle: {{radius: 0.2}}
+start: [0.6, 0.6, 0.9]
+goals: {goals}
+acceptance_radius: {acceptance}
+planner: {{kind: contact, samples: 300, seed: 0}}
+"""
+
+
+class Events:
+    """Every event the daemon publishes, in arrival order (thread-safe)."""
+
+    def __init__(self, c: Client) -> None:
+        self.items: list[dict[str, Any]] = []
+        self._cond = threading.Condition()
+        c.subscribe(events_key(c.vid), self._add)
+
+    def _add(self, e: dict[str, Any]) -> None:
+        with self._cond:
+            self.items.append(e)
+            self._cond.notify_all()
+
+    def wait(self, pred: Callable[[dict[str, Any]], bool], timeout_s: float,
+             what: str) -> dict[str, Any]:
+        deadline = time.monotonic() + timeout_s
+        with self._cond:
+            while True:
+                for e in self.items:
+                    if pred(e):
+                        return e
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    pytest.fail(f"no {what} event within {timeout_s} s; last events: "
+                                f"{json.dumps(self.items[-6:])}")
+                self._cond.wait(left)
+
+    def transitions(self) -> list[tuple[str, str, str]]:
+        with self._cond:
+            return [(e["from"], e["to"], e["reason"]) for e in self.items
+                    if e["kind"] == "transition"]
+
+
+def to(phase: str) -> Callable[[dict[str, Any]], bool]:
+    return lambda e: e.get("kind") == "transition" and e.get("to") == phase
+
+
+def in_state(*states: str) -> Callable[[Status], bool]:
+    return lambda s: s["state"] in states
+
+
+def config_daemon(daemon: Callable[..., DaemonProcess], tmp_path: Path, config: str = "",
+                  *extra: str) -> DaemonProcess:
+    cfg = tmp_path / f"missiond-{len(list(tmp_path.glob('missiond-*.yaml')))}.yaml"
+    cfg.write_text(config)
+    return daemon(extra_args=["--config", str(cfg), "--time-scale", TIME_SCALE, *extra])
+
+
+def load_and_plan(c: Client, text: str) -> dict[str, Any]:
+    r = c.cmd("load", {"yaml": text})
+    assert r["ok"], r
+    r = c.cmd("plan", {"wait_s": PLAN_WAIT_S}, timeout_s=PLAN_WAIT_S + 10)
+    assert r["ok"] and r["state"] == "planned", r
+    return r
+
+
+def wait_log(d: DaemonProcess, text: str, timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    while text not in d.log():
+        if time.monotonic() > deadline:
+            pytest.fail(f"{text!r} not in the daemon log within {timeout_s} s:\n{d.log()}")
+        time.sleep(0.05)  # polling the log file, bounded by the deadline
+
+
+def fly_until_wrapped(c: Client) -> Status:
+    assert c.cmd("start")["ok"]
+    return wait_status(c, lambda s: s["state"] == "executing" and len(s["contacts"]) >= 2,
+                       90, "the tether wrapping the shaft (a contact on the stack)")
+
+
+def landed_straight(c: Client, timeout_s: float = 120) -> Status:
+    s = wait_status(c, in_state("landed"), timeout_s, "landed")
+    assert len(s["contacts"]) == 1, s  # the reel only: the tether runs straight
+    return s
+
+
+# ------------------------------------------------------------------ reel capacity
+
+
+FIT_WORDS = ("plan needs", "tether.max_length is 8.00 m", "the vehicle's reel holds 2.00 m")
+
+
+def test_a_plan_longer_than_the_reel_is_refused_on_plan_and_the_daemon_keeps_serving(
+    daemon: Callable[..., DaemonProcess], tmp_path: Path,
+) -> None:
+    d = config_daemon(daemon, tmp_path, "vehicle:\n  reel_length_m: 2.0\n")
+    with d.client() as c:
+        events = Events(c)
+        s = c.cmd("status")
+        assert s["reel_length"] == 2.0, s
+        assert c.cmd("load", {"yaml": mission_text()})["ok"]
+        r = c.cmd("plan", {"wait_s": PLAN_WAIT_S}, timeout_s=PLAN_WAIT_S + 10)
+        assert not r["ok"] and r["state"] == "loaded", r
+        assert r["error"].startswith("plan: plan needs") and "\n" not in r["error"], r
+        for words in FIT_WORDS:
+            assert words in r["error"], r
+        warn = events.wait(lambda e: e.get("kind") == "warning"
+                           and "plan needs" in e.get("text", ""), 5, "plan refusal warning")
+        assert "planning failed" in warn["text"]
+        r = c.cmd("start")
+        assert not r["ok"] and "no plan" in r["error"], r
+        # a mission that fits the reel plans (a goal in view of the reel, 1.5 m away)
+        r = c.cmd("load", {"yaml": mission_text(name="near", goals="[[0.7, 1.5, 1.2]]")})
+        assert r["ok"], r
+        r = c.cmd("plan", {"wait_s": PLAN_WAIT_S}, timeout_s=PLAN_WAIT_S + 10)
+        assert r["ok"] and r["state"] == "planned", r
+    assert d.alive()
+
+
+def test_start_refuses_a_journaled_plan_that_a_shorter_reel_no_longer_holds(
+    daemon: Callable[..., DaemonProcess], tmp_path: Path,
+) -> None:
+    """Planned under the mission's 8 m (the sim's default reel), restarted with a 2 m reel."""
+    d = config_daemon(daemon, tmp_path)
+    with d.client() as c:
+        load_and_plan(c, mission_text())
+        planned = c.cmd("status")
+        assert planned["reel_length"] == 8.0
+    assert d.terminate() == 0
+    cfg = tmp_path / "short-reel.yaml"
+    cfg.write_text("vehicle:\n  settings: {reel_length_m: 2.0}\n")
+    d.extra_args = ["--config", str(cfg), "--time-scale", TIME_SCALE]
+    d.start()
+    with d.client() as c:
+        s = c.cmd("status")
+        assert s["state"] == "planned" and s["reel_length"] == 2.0, s
+        r = c.cmd("start")
+        assert not r["ok"] and r["state"] == "planned", r
+        assert r["error"].startswith("start: plan needs"), r
+        for words in FIT_WORDS:
+            assert words in r["error"], r
+        assert c.cmd("status")["vehicle_phase"] == "on_ground"
+    assert d.alive()
+
+
+def test_autostart_refuses_a_plan_longer_than_the_reel(
+    daemon: Callable[..., DaemonProcess], tmp_path: Path,
+) -> None:
+    mission = tmp_path / "honest.yaml"
+    mission.write_text(mission_text())
+    d = config_daemon(daemon, tmp_path, "vehicle:\n  reel_length_m: 2.0\n",
+                      "--mission", str(mission), "--autostart")
+    wait_log(d, "planning: job 1 refused: plan needs", PLAN_WAIT_S + 10)
+    with d.client() as c:
+        s = c.cmd("status")
+        assert s["state"] == "loaded" and not s["has_plan"] and s["planning"] is None, s
+    log = d.log()
+    assert "the vehicle's reel holds 2.00 m" in log
+    assert "taking_off" not in log
+    assert d.alive()
+
+
+# ------------------------------------------------------------------ landing on a wrapped tether
+
+
+def test_land_with_the_tether_wrapped_retraces_to_a_straight_tether_then_lands(
+    daemon: Callable[..., DaemonProcess], tmp_path: Path,
+) -> None:
+    d = config_daemon(daemon, tmp_path)
+    with d.client() as c:
+        events = Events(c)
+        load_and_plan(c, mission_text())
+        wrapped = fly_until_wrapped(c)
+        t0 = time.monotonic()
+        r = c.cmd("land")
+        assert r["ok"] and r["state"] == "returning", r
+        assert "tether is wrapped (1 contact)" in r["reason"], r
+        assert "retracing to a straight tether first, then landing" in r["reason"], r
+        s = landed_straight(c)
+        landed_s = time.monotonic() - t0
+    got = [(a, b) for a, b, _ in events.transitions()]
+    assert got[-3:] == [("executing", "returning"), ("returning", "landing"),
+                        ("landing", "landed")], got
+    reasons = {b: why for _, b, why in events.transitions()}
+    assert reasons["landing"].startswith("return complete"), reasons
+    assert any(e.get("kind") == "info" and "retrace plan ready" in e.get("text", "")
+               for e in events.items), events.items
+    print(json.dumps({"contacts_when_land": len(wrapped["contacts"]) - 1,
+                      "land_to_landed_s": round(landed_s, 2), "contacts_landed": s["contacts"]}))
