@@ -34,7 +34,7 @@ def chord_from_span(
     if arc_m <= 0.0:
         return 0.0, 0.0
     ce, se = math.cos(end_elevation_rad), math.sin(end_elevation_rad)
-    if weight_n_per_m <= 0.0 or tension_n <= 0.0 or abs(ce) < 1e-9:
+    if weight_n_per_m * arc_m <= 1e-6 * tension_n or tension_n <= 0.0 or abs(ce) < 1e-9:
         return arc_m * ce, arc_m * se
     w = weight_n_per_m
     z = arc_m * se
@@ -72,7 +72,7 @@ def chord_from_span_lower(
     if arc_m <= 0.0:
         return 0.0, 0.0
     ce, se = math.cos(low_elevation_rad), math.sin(low_elevation_rad)
-    if weight_n_per_m <= 0.0 or tension_n <= 0.0 or abs(ce) < 1e-9:
+    if weight_n_per_m * arc_m <= 1e-6 * tension_n or tension_n <= 0.0 or abs(ce) < 1e-9:
         return arc_m * ce, arc_m * se
     w = weight_n_per_m
     h = tension_n * ce

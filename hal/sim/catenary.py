@@ -31,7 +31,9 @@ def span_seen(d_m: float, z_m: float, weight_n_per_m: float, tension_n: float
     """(arc length m, tangent elevation at the UAV end, at the lower end; rad, both in the
     direction lower end -> UAV) of the span with chord (d_m >= 0, z_m)."""
     chord = math.hypot(d_m, z_m)
-    if weight_n_per_m <= 0.0 or tension_n <= 0.0 or d_m < 1e-6 * max(chord, 1e-9):
+    # a weightless (or nearly: sag below rounding) span is its chord
+    if (weight_n_per_m * chord <= 1e-6 * tension_n or tension_n <= 0.0
+            or d_m < 1e-6 * max(chord, 1e-9)):
         el = math.atan2(z_m, d_m)
         return chord, el, el
     w = weight_n_per_m
