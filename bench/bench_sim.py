@@ -53,12 +53,14 @@ def main() -> int:
     from missiond.runlog import simulate_plan
 
     plan, studio, what = _plan(args.plans)
-    fly = {"reel_length_m": 8.0, "vehicle_radius_m": 0.2}  # the studio missions'
-    simulate_plan(plan, studio, seed=0, **fly)  # warm-up: numba compile / cache load
+    reel_m, radius_m = 8.0, 0.2  # the studio missions'
+    simulate_plan(plan, studio, seed=0, reel_length_m=reel_m,
+                  vehicle_radius_m=radius_m)  # warm-up: numba compile / cache load
     speeds, sims, walls = [], [], []
     for seed in range(1, args.runs + 1):
         t0 = time.perf_counter()
-        flight = simulate_plan(plan, studio, seed=seed, executor=ExecutorConfig(), **fly)
+        flight = simulate_plan(plan, studio, seed=seed, executor=ExecutorConfig(),
+                               reel_length_m=reel_m, vehicle_radius_m=radius_m)
         wall = time.perf_counter() - t0
         sim = flight.result.duration_s
         assert flight.result.completed, f"seed {seed}: not completed"

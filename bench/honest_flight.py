@@ -62,9 +62,11 @@ def fly_one(job: tuple[str, str, int, float | None]) -> dict[str, Any]:
         planned=True, refused=None, completed=s["completed"], duration_s=s["duration_s"],
         waypoints=s["waypoints"], world_collisions=s["collisions"],
         world_penetration_mm=round(1000 * s["max_tether_penetration_m"], 3),
-        sphere_violations=check["sphere_violations"] + centre["sphere_violations"],
+        sphere_violations=int(check["sphere_violations"])  # type: ignore[call-overload]
+        + int(centre["sphere_violations"]),  # type: ignore[call-overload]
         first_violation=check["first_violation"] or centre["first_violation"],
-        truth_penetration_mm=round(1000 * check["max_tether_penetration_m"], 3),
+        truth_penetration_mm=round(
+            1000 * float(check["max_tether_penetration_m"]), 3),  # type: ignore[arg-type]
         end_stop_hits=s["reel_end_stop_hits"],
         mean_ct_m=s["mean_cross_track_m"], max_ct_m=s["max_cross_track_m"],
         ct_by_contacts_m=s["cross_track_by_contacts_m"],

@@ -18,6 +18,7 @@ from the simulated world's tether (``hal.sim.tether``), which it must not share.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,6 +26,8 @@ import numpy.typing as npt
 
 FloatArray = npt.NDArray[np.float64]
 Point = tuple[float, float, float]
+# Position of the UAV for a given contact stack (the executor's estimate from the reading).
+_Estimator = Callable[[tuple[Point, ...]], FloatArray]
 
 RELEASE_SIN = 0.01
 _GUARD = 16
@@ -230,11 +233,6 @@ class ContactTracker:
         return best_k, best_t, q
 
 
-class _Estimator:
-    """Position of the UAV for a given contact stack (the executor's estimate)."""
-
-    def __call__(self, stack: tuple[Point, ...]) -> FloatArray:  # pragma: no cover - protocol
-        raise NotImplementedError
 
 
 def _bend(a: FloatArray, b: FloatArray, p: FloatArray, e: FloatArray) -> float:

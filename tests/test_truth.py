@@ -151,6 +151,13 @@ def test_length_inside_matches_sampling(case) -> None:
     box, a, b = case
     pts = sample_segment(a, b)
     lo, hi = np.asarray(box[0]), np.asarray(box[1])
+    # a segment lying on a face to within rounding is inside the open box or not by 1e-16,
+    # which sampling cannot resolve: not a case for this comparison
+    d = np.abs(np.asarray(b) - np.asarray(a))
+    near_lo, near_hi = np.abs(np.asarray(a) - lo) < 1e-9, np.abs(np.asarray(a) - hi) < 1e-9
+    on_face = (d < 1e-9) & (near_lo | near_hi)
+    if np.any(on_face):
+        return
     inside = np.all((pts > lo) & (pts < hi), axis=1)
     length = math.dist(a, b)
     step = length / (SAMPLES - 1)

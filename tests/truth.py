@@ -35,7 +35,8 @@ _LINE_PAIRS = np.array([(j, k) for j in range(6) for k in range(j + 1, 6)], dtyp
 
 def boxes_array(boxes: Iterable[Box] | npt.ArrayLike) -> FloatArray:
     """Boxes as an (m, 2, 3) array of [min, max] corners (an empty map gives (0, 2, 3))."""
-    arr = np.asarray(list(boxes) if not isinstance(boxes, np.ndarray) else boxes,
+    arr = np.asarray(boxes if isinstance(boxes, np.ndarray)
+                     else list(boxes),  # type: ignore[arg-type]
                      dtype=np.float64)
     if arr.size == 0:
         return np.zeros((0, 2, 3), dtype=np.float64)
@@ -301,7 +302,7 @@ def check_run_log(csv_text: str, boxes: Iterable[Box] | npt.ArrayLike,
     if len(first):
         i = int(first[0])
         if bad_sphere[i]:
-            why = sphere_collides(uav[i], radius_m, [tuple(map(tuple, x)) for x in b],
+            why = sphere_collides(uav[i], radius_m, b,  # type: ignore[arg-type]
                                   bounds_min, bounds_max)
             result["first_violation"] = f"row {i + 1} t={times[i]:.3f} s: {why}"
         else:
