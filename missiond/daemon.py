@@ -1083,6 +1083,7 @@ class Daemon:
         body["mission"] = None if m is None else {
             "name": m.name, "source": m.source, "map": m.obstacles.name,
             "tether_origin": list(m.tether_origin_m), "max_tether_length": m.max_tether_length_m,
+            "acceptance_radius": m.acceptance_radius_m,
             "start": list(m.start_m), "goals": [list(g) for g in m.goals_m],
             "bounds": [list(map(float, m.obstacles.origin_m)),
                        list(map(float, m.obstacles.max_m))],

@@ -232,3 +232,197 @@ def test_land_with_the_tether_wrapped_retraces_to_a_straight_tether_then_lands(
                for e in events.items), events.items
     print(json.dumps({"contacts_when_land": len(wrapped["contacts"]) - 1,
                       "land_to_landed_s": round(landed_s, 2), "contacts_landed": s["contacts"]}))
+
+
+def test_land_emergency_lands_at_once_with_the_tether_wrapped(
+    daemon: Callable[..., DaemonProcess], tmp_path: Path,
+) -> None:
+    d = config_daemon(daemon, tmp_path, "vehicle:\n  land_timeout_s: 10\n")
+    with d.client() as c:
+        events = Events(c)
+        load_and_plan(c, mission_text())
+        fly_until_wrapped(c)
+        r = c.cmd("land", {"emergency": "yes"})
+        assert not r["ok"] and "land: emergency: expected true or false" in r["error"], r
+        r = c.cmd("land", {"emergency": True})
+        assert r["ok"] and r["state"] == "landing", r
+        assert r["reason"] == "land command (emergency: at once)", r
+        # reeling in around the contact: whatever the simulated world makes of it (down with
+        # the tether wrapped, or dragged into the shaft), there is no retrace
+        s = wait_status(c, lambda s: s["state"] != "landing", 40, "the end of the landing")
+        got = [(a, b) for a, b, _ in events.transitions()]
+        assert ("executing", "landing") in got and ("executing", "returning") not in got, got
+        assert s["state"] in ("landed", "failed", "failsafe"), s
+        if s["state"] == "landed":  # the tether is still wrapped: the vehicle refuses to fly
+            r = c.cmd("start")
+            s = wait_status(c, in_state("failsafe"), 30, "the refused take-off")
+            assert "tether not straight" in s["reason"] or "tether wrapped" in s["reason"], s
+        print(json.dumps({"after_emergency_land": s["state"], "reason": s["reason"]}))
+    assert d.alive()
+
+
+@pytest.mark.slow
+def test_the_mission_ending_with_the_tether_wrapped_retraces_then_lands(
+    daemon: Callable[..., DaemonProcess], tmp_path: Path,
+) -> None:
+    d = config_daemon(daemon, tmp_path)  # failsafe.on_complete: land (the default)
+    with d.client() as c:
+        events = Events(c)
+        load_and_plan(c, mission_text())
+        assert c.cmd("start")["ok"]
+        e = events.wait(to("returning"), 120, "returning at the end of the mission")
+        assert e["from"] == "executing" and e["reason"].startswith("last waypoint reached; the "
+                                                                   "tether is wrapped"), e
+        landed_straight(c)
+    reasons = {b: why for _, b, why in events.transitions()}
+    assert reasons["landing"].startswith("return complete"), reasons
+
+
+@pytest.mark.slow
+def test_sigterm_with_the_tether_wrapped_retraces_lands_and_exits(
+    daemon: Callable[..., DaemonProcess], tmp_path: Path,
+) -> None:
+    d = config_daemon(daemon, tmp_path)
+    with d.client() as c:
+        events = Events(c)
+        load_and_plan(c, mission_text())
+        fly_until_wrapped(c)
+        assert d.proc is not None
+        t0 = time.monotonic()
+        d.proc.terminate()
+        e = events.wait(to("returning"), 10, "returning on SIGTERM")
+        assert "SIGTERM: landing before exit" in e["reason"], e
+        assert "retracing to a straight tether first" in e["reason"], e
+        events.wait(to("landed"), 60, "landed before exit")
+    assert d.terminate(60.0) == 0
+    exit_s = time.monotonic() - t0
+    log = d.log()
+    assert "executing -> returning" in log and "returning -> landing: return complete" in log
+    assert "landing -> landed" in log and "stopped: landed" in log
+    print(json.dumps({"sigterm_to_exit_s": round(exit_s, 2)}))
+
+
+ROBOT = """
+import json, sys, time, zenoh
+c = zenoh.Config()
+c.insert_json5("mode", '"peer"')
+c.insert_json5("listen/endpoints", "[]")
+c.insert_json5("connect/endpoints", json.dumps([sys.argv[1]]))
+c.insert_json5("scouting/multicast/enabled", "false")
+c.insert_json5("scouting/gossip/enabled", "false")
+s = zenoh.open(c)
+tok = s.liveliness().declare_token(sys.argv[2])
+print("ready", flush=True)
+while True:
+    time.sleep(1)
+"""
+
+
+@pytest.mark.slow
+def test_a_failsafe_landing_with_the_tether_wrapped_retraces_first(
+    daemon: Callable[..., DaemonProcess], tmp_path: Path,
+) -> None:
+    import subprocess
+    import sys
+
+    d = config_daemon(daemon, tmp_path, """
+failsafe:
+  policy:
+    actions:
+      ground_robot_link_lost: {action: land, delay_s: 0}
+""")
+    bot = subprocess.Popen([sys.executable, "-c", ROBOT, d.endpoint, "groundrobot/uav/alive"],
+                           stdout=subprocess.PIPE, text=True)
+    try:
+        assert bot.stdout is not None and bot.stdout.readline().strip() == "ready"
+        wait_log(d, "ground link: token groundrobot/uav/alive present", 10)
+        with d.client() as c:
+            events = Events(c)
+            load_and_plan(c, mission_text())
+            fly_until_wrapped(c)
+            bot.kill()
+            bot.wait(10)
+            act = events.wait(lambda e: e.get("kind") == "failsafe"
+                              and e.get("fault") == "ground_robot_link_lost"
+                              and e.get("decision") == "act", 10, "the land decision")
+            assert act["action"] == "land", act
+            held = events.wait(to("failsafe"), 5, "holding for the retrace")
+            assert "planning the retrace to a straight tether (1 contact) before landing" in (
+                held["reason"]), held
+            events.wait(to("returning"), 10, "the retrace")
+            landed_straight(c)
+    finally:
+        if bot.poll() is None:
+            bot.kill()
+            bot.wait(10)
+    reasons = {b: why for _, b, why in events.transitions()}
+    assert reasons["landing"].startswith("return complete"), reasons
+
+
+# ------------------------------------------------------------------ collision
+
+
+def test_a_collision_fails_the_mission_until_a_new_plan_and_the_daemon_stays_up(
+    daemon: Callable[..., DaemonProcess], tmp_path: Path,
+) -> None:
+    # violent gusts (8 m/s) blow the simulated vehicle into a wall or the shaft within seconds
+    d = config_daemon(daemon, tmp_path, "vehicle:\n  settings: {gust_std_m_s: 0.5}\n")
+    with d.client() as c:
+        events = Events(c)
+        load_and_plan(c, mission_text())
+        assert c.cmd("start")["ok"]
+        s = wait_status(c, in_state("failed"), 60, "the collision")
+        assert "collision" in s["health"] and s["failsafe"] == ["collision"], s
+        assert "the mission failed" in s["reason"] and "collision at t=" in s["reason"], s
+        hit = events.wait(lambda e: e.get("kind") == "collision", 5, "collision")
+        assert hit["detail"].startswith("collision at t="), hit
+        assert "left the map" in hit["detail"] or "touches obstacle box" in hit["detail"], hit
+        fs = events.wait(lambda e: e.get("kind") == "failsafe" and e.get("fault") == "collision"
+                         and e.get("decision") == "act", 5, "collision failsafe")
+        assert fs["action"] == "fail" and fs["detail"] == hit["detail"], fs
+        # terminal: nothing is flown, nothing landed, the daemon answers
+        for verb, words in (("start", "cannot start: the mission failed (collision); load or "
+                             "plan a mission first"),
+                            ("land", "cannot land: the mission failed (collision)"),
+                            ("resume", "cannot resume while failed"),
+                            ("override", "nothing to override while failed")):
+            r = c.cmd(verb, {"fault": "collision"} if verb == "override" else None)
+            assert not r["ok"] and words in r["error"] and r["state"] == "failed", (verb, r)
+        got = [b for _, b, _ in events.transitions()]
+        assert "landing" not in got[got.index("failed"):], got
+        failed_from = next(a for a, b, _ in events.transitions() if b == "failed")
+        assert failed_from in ("taking_off", "executing"), events.transitions()
+        time.sleep(1.0)  # the terminal state holds (no timer lands it later)
+        assert c.cmd("status")["state"] == "failed"
+        # a new plan: the simulated vehicle is set up anew and start is legal again
+        r = c.cmd("plan", {"wait_s": PLAN_WAIT_S}, timeout_s=PLAN_WAIT_S + 10)
+        assert r["ok"] and r["state"] == "planned", r
+        s = c.cmd("status")
+        assert s["failsafe"] == [] and "collision" not in s["health"], s
+        assert c.cmd("load", {"yaml": mission_text(name="again")})["ok"]
+    assert d.alive()
+    print(json.dumps({"collision": hit["detail"], "failed_from": failed_from}))
+
+
+# ------------------------------------------------------------------ the executor's parameters
+
+
+def test_the_missions_acceptance_radius_is_the_executors(
+    daemon: Callable[..., DaemonProcess], tmp_path: Path,
+) -> None:
+    """With a 6 m acceptance radius (more than the studio's diagonal) every waypoint is
+    reached where the take-off ends: the mission completes on the first control tick."""
+    d = config_daemon(daemon, tmp_path)
+    with d.client() as c:
+        events = Events(c)
+        load_and_plan(c, mission_text(name="wide", acceptance=6.0))
+        s = c.cmd("status")
+        assert s["mission"]["acceptance_radius"] == 6.0, s["mission"]
+        assert c.cmd("start")["ok"]
+        flying = events.wait(to("executing"), 60, "executing")
+        done = events.wait(lambda e: to("landing")(e) and e["from"] == "executing", 10,
+                           "the mission's end")
+        assert done["reason"] == "last waypoint reached", done
+        assert done["t"] - flying["t"] < 1.0, (flying, done)
+        s = wait_status(c, in_state("landed"), 60, "landed")
+        assert s["waypoint_index"] == s["waypoint_count"] - 1, s  # the last one, reached

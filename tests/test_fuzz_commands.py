@@ -24,7 +24,7 @@ from missiond.daemon import FAULT_OF, OVERRIDE_ACTIONS, VERBS
 FAULT_NAMES = set(FAULT_OF)
 
 ARGS = {"status": (), "load": ("path", "yaml"), "plan": ("wait_s",), "start": (), "pause": (),
-        "resume": (), "abort": (), "land": (), "goto": ("target", "wait_s"),
+        "resume": (), "abort": (), "land": ("emergency",), "goto": ("target", "wait_s"),
         "override": ("fault", "action")}
 REPLY_TIMEOUT_S = 10.0
 
