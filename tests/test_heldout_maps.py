@@ -93,12 +93,21 @@ def test_plan_is_clear_of_obstacles_by_exact_geometry(
     assert result.ok, f"{name} seed {seed}: {result.status.value}: {result.detail}"
     plan = result.plan
     wps = np.asarray(plan.waypoints_m)
-    bad = np.flatnonzero(truth.spheres_violate(wps, h.radius_m, h.boxes, h.bounds_min,
-                                               h.bounds_max))
-    reasons = [f"waypoint {i}: " + str(truth.sphere_collides(wps[i], h.radius_m, h.boxes,
-                                                             h.bounds_min, h.bounds_max))
+    # the planners' promise: the body clears every obstacle by the vehicle radius plus their
+    # 0.1 m margin, and the centre stays inside the map (its bounds are no walls)
+    body = h.radius_m + 0.1
+    far = ((-1e9,) * 3, (1e9,) * 3)
+    bad = np.flatnonzero(truth.spheres_violate(wps, body, h.boxes, *far)
+                         | truth.spheres_violate(wps, 0.0, (), h.bounds_min, h.bounds_max))
+    reasons = [f"waypoint {i}: " + str(truth.sphere_collides(wps[i], body, h.boxes, *far)
+                                       or truth.sphere_collides(wps[i], 0.0, (), h.bounds_min,
+                                                                h.bounds_max))
                for i in bad[:5]]
     assert not len(bad), f"{name} seed {seed}: {len(bad)} waypoints\n" + "\n".join(reasons)
+    # and along the path between waypoints (the validator checks whole motions)
+    dense = np.concatenate([np.linspace(a, b, 8, endpoint=False) for a, b in zip(wps[:-1], wps[1:],
+                                                                                 strict=True)])
+    assert not np.any(truth.spheres_violate(dense, body, h.boxes, *far)), name
     # the planned tether (reel -> contacts -> waypoint) never enters a box
     for i, (stack, wp) in enumerate(zip(plan.contact_stacks, wps, strict=True)):
         assert np.allclose(stack[0], h.reel_m)
