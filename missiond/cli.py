@@ -22,7 +22,8 @@ COMMAND_MODULES = (
     "reach",       # missiond reach MISSION.yaml --json
     "fly",         # missiond fly MISSION.yaml | --plan PLAN.csv
     "experiment",  # missiond experiment paper
-    "replay_log",  # missiond replay-log LOG.txt
+    "replay_log",  # missiond replay-log LOG.txt [--simulate]
+    "calibrate",   # missiond calibrate LOG... -o PARAMS.yaml
     "run",         # missiond run (the daemon)
     "cmd",         # missiond cmd VERB (Zenoh client)
     "simulate",    # missiond simulate fotokite|mavlink

@@ -60,6 +60,9 @@ class PidGains:
     integral_limit: float = 0.2  # bound on ki * integral (same unit as the output rate)
 
 
+CONTROL_LAWS = ("cartesian", "axes", "lab")
+
+
 @dataclass(frozen=True, slots=True)
 class ExecutorConfig:
     """Executor parameters. Rates in m/s and rad/s; the defaults are the paper's and the
@@ -90,10 +93,15 @@ class ExecutorConfig:
     lookahead_m: float = 0.3
     # how the error becomes tether rates: "cartesian", a PID on the 3-D position error mapped
     # through the tether Jacobian (the UAV moves straight at the setpoint); "axes", one PID per
-    # tether coordinate (the paper's executor: the motion bends where one axis saturates)
+    # tether coordinate (the paper's executor: the motion bends where one axis saturates);
+    # "lab", the lab's C++ executor: the reel bang-bang at full speed by the sign of the length
+    # error, elevation and azimuth rates proportional (kp of their PidGains), each clamped
     control_law: str = "cartesian"
     position_pid: PidGains = PidGains(kp=1.5, ki=0.0, kd=0.0)
     speed_max_m_s: float = 0.6
+    # waypoints whose target elevation about their contact lies below this are skipped (the
+    # lab's executor: "Fotokite can only reach elevation angle of 0.5"); None: none skipped
+    min_target_elevation_rad: float | None = None
     # sag: the span is a catenary (planners.catenary); the sensed angle is its tangent at the
     # UAV end on a Fotokite
     sag_compensation: bool = True
@@ -110,11 +118,46 @@ class ExecutorConfig:
         if self.setpoint_mode not in ("path", "waypoint"):
             raise ValueError(f"setpoint_mode: unknown '{self.setpoint_mode}'; expected path "
                              "or waypoint")
-        if self.control_law not in ("cartesian", "axes"):
-            raise ValueError(f"control_law: unknown '{self.control_law}'; expected cartesian "
-                             "or axes")
+        if self.control_law not in CONTROL_LAWS:
+            raise ValueError(f"control_law: unknown '{self.control_law}'; expected one of "
+                             f"{', '.join(CONTROL_LAWS)}")
         if not self.lookahead_m > 0.0:
             raise ValueError(f"lookahead_m: {self.lookahead_m} must be > 0")
+
+
+def lab_executor_config(**overrides: Any) -> ExecutorConfig:
+    """The executor that flew the reference paper's trials (``oredions/Fotokite`` at commit
+    0256bf67, ``Fotokite.cpp`` ``goToWaypoint``; docs/lab-executor.md): the waypoint itself as
+    the target about the row's contact point (pushed and popped at the plan's indices), the
+    straight-tether formulas, ``PosL +-3`` counts each loop (the reel at full speed by the sign
+    of the length error), ``PosV 0.25 * elevation error`` and ``PosH 0.2 * azimuth error`` in
+    rad/s clamped at 0.25 and 0.2, acceptance radius 0.4 m with no dead bands, waypoints below
+    0.5 rad of elevation skipped, and no timeouts, stale or stuck checks."""
+    cfg = {
+        "acceptance_radius_m": 0.4, "final_acceptance_radius_m": 0.4,
+        "setpoint_mode": "waypoint", "control_law": "lab",
+        "sag_compensation": False, "contact_tracking": False,
+        "elevation_pid": PidGains(kp=0.25), "azimuth_pid": PidGains(kp=0.2),
+        "elevation_rate_max_rad_s": 0.25, "azimuth_rate_max_rad_s": 0.2,
+        "length_rate_max_m_s": 3.3,  # 3 counts x 0.00406 m at ~270 loops/s: above any reel
+        "min_target_elevation_rad": 0.5,
+        "waypoint_timeout_s": 3600.0, "stale_after_s": 3600.0, "stuck_after_s": math.inf,
+        "frozen_hold_s": math.inf, "encoder_spike_m": math.inf,
+    }
+    cfg.update(overrides)
+    return ExecutorConfig(**cfg)
+
+
+EXECUTORS = ("missiond", "lab")
+
+
+def executor_config(name: str, **overrides: Any) -> ExecutorConfig:
+    """``missiond`` (the default executor) or ``lab`` (``lab_executor_config``)."""
+    if name == "lab":
+        return lab_executor_config(**overrides)
+    if name == "missiond":
+        return ExecutorConfig(**overrides)
+    raise ValueError(f"executor: unknown '{name}'; expected one of {', '.join(EXECUTORS)}")
 
 
 def plan_fit_problem(plan: Plan, mission_max_m: float, reel_m: float,
@@ -266,6 +309,8 @@ class ExecutorCore:
         self.pushes = 0
         self.pops = 0
         self.events: list[ExecutorEvent] = []
+        self.reached: list[tuple[int, float]] = []  # (waypoint index, time) as reached
+        self.skipped = 0
         self._planned_stack: tuple[Point, ...] = (self.reel,)
         self._apply_planned_contact(0, 0.0, [])
 
@@ -425,6 +470,8 @@ class ExecutorCore:
         self._last_update = now_s
         if self._waypoint_since is None:
             self._waypoint_since = now_s
+            if not self._skip_low_waypoints(now_s, events):
+                return self._hold_command(events)
         if self.state in (ExecutorState.COMPLETED, ExecutorState.ABORTED):
             return self._hold_command(events)
         good = self._accept(reading, now_s)
@@ -461,6 +508,7 @@ class ExecutorCore:
                       and self._arc[self.index] < self._progress_m - radius)
             if dist > radius and not passed:
                 break
+            self.reached.append((self.index, now_s))
             if self.index == last:
                 self.state = ExecutorState.COMPLETED
                 events.append(ExecutorEvent(now_s, "completed", "", self.index))
@@ -468,6 +516,8 @@ class ExecutorCore:
             self.index += 1
             self._waypoint_since = now_s
             self._apply_planned_contact(self.index, now_s, events)
+            if not self._skip_low_waypoints(now_s, events):
+                return self._hold_command(events)
         if now_s - self._waypoint_since > cfg.waypoint_timeout_s:
             self.state = ExecutorState.ABORTED
             events.append(
@@ -492,6 +542,11 @@ class ExecutorCore:
         ctl_dt = dt if dt > 0.0 else 1.0 / cfg.control_rate_hz
         if cfg.control_law == "cartesian":
             raw = self._cartesian_rates(rel, ctl_dt)
+        elif cfg.control_law == "lab":
+            kel, kaz = cfg.elevation_pid.kp, cfg.azimuth_pid.kp
+            lim_el, lim_az = cfg.elevation_rate_max_rad_s, cfg.azimuth_rate_max_rad_s
+            raw = (math.copysign(cfg.length_rate_max_m_s, e_r) if e_r != 0.0 else 0.0,
+                   max(-lim_el, min(lim_el, kel * e_el)), max(-lim_az, min(lim_az, kaz * e_az)))
         else:
             raw = (
                 self._pids[0].update(e_r, r_m, ctl_dt, math.inf),
@@ -545,6 +600,28 @@ class ExecutorCore:
         el_dot = (-se * ca * vx - se * sa * vy + ce * vz) / rho
         az_dot = (-sa * vx + ca * vy) / (rho * max(ce, 0.05))
         return r_dot, el_dot, az_dot
+
+    def _skip_low_waypoints(self, now: float, events: list[ExecutorEvent]) -> bool:
+        """Skip waypoints below ``min_target_elevation_rad`` about their planned contact (the
+        stack still follows each one's contact, as in the lab's executor). False when that
+        skipped the last one: the plan is done."""
+        floor = self.config.min_target_elevation_rad
+        if floor is None:
+            return True
+        last = len(self.waypoints) - 1
+        while True:
+            _, el, _ = tether_from_cartesian(self.waypoints[self.index],
+                                             self.planned_tops[self.index], 0.0)
+            if float(el) >= floor:
+                return True
+            self.skipped += 1
+            if self.index == last:
+                self.state = ExecutorState.COMPLETED
+                events.append(ExecutorEvent(now, "completed", "last waypoints skipped (too low)",
+                                            self.index))
+                return False
+            self.index += 1
+            self._apply_planned_contact(self.index, now, events)
 
     def _advance_progress(self) -> None:
         """Progress along the path: the estimate's projection onto the segments near the

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import enum
 import math
+from collections import deque
 from dataclasses import dataclass, field
 from typing import TextIO
 
@@ -86,7 +87,12 @@ class SimConfig:
     max_elevation_rad: float = 1.55
     gust_std_m_s: float = 0.03
     gust_time_s: float = 2.0
+    # the vehicle's wobble about where it is held: a zero-mean Ornstein-Uhlenbeck offset of the
+    # body (the lab's estimates travel 1.5-2x their target paths); 0: none
+    wobble_std_m: float = 0.0
+    wobble_time_s: float = 1.5
     sensor_rate_hz: float = 10.0
+    sensor_delay_s: float = 0.0           # telemetry latency: a reading arrives this much later
     angle_quantum_rad: float = 0.01
     angle_noise_rad: float = 0.004
     angle_bias_std_rad: float = 0.005
@@ -158,6 +164,7 @@ class SimWorld:
         self._rate_cmd = np.zeros(3)
         self._setpoint: TetherSetpoint | None = None
         self._gust = np.zeros(3)
+        self._wobble = np.zeros(3)
         self._sensor = _Sensor(next_sample_s=1.0 / cfg.sensor_rate_hz)
         # per-seed sensor personality
         self.elevation_bias_rad = float(self.rng.normal(0.0, cfg.angle_bias_std_rad))
@@ -171,6 +178,7 @@ class SimWorld:
         )
         self.readings_taken = 0
         self._truth_log: TextIO | None = None
+        self._in_flight: deque[tuple[float, TetherReading]] = deque()  # delayed readings
 
     # ------------------------------------------------------------ truth (for scoring, tests)
 
@@ -222,7 +230,12 @@ class SimWorld:
                 self._sensor.next_sample_s += 1.0 / cfg.sensor_rate_hz
                 r = self._sample()
                 if r is not None:
-                    out.append(r)
+                    if cfg.sensor_delay_s > 0.0:
+                        self._in_flight.append((self.t_s + cfg.sensor_delay_s, r))
+                    else:
+                        out.append(r)
+            while self._in_flight and self._in_flight[0][0] <= self.t_s + 1e-9:
+                out.append(self._in_flight.popleft()[1])
         return out
 
     def _physics(self, dt: float) -> None:
@@ -274,6 +287,12 @@ class SimWorld:
         p_new = np.array([top[0] + r_eff * ce * math.cos(az_new) + g[0] * dt,
                           top[1] + r_eff * ce * math.sin(az_new) + g[1] * dt,
                           top[2] + r_eff * math.sin(el_new) + g[2] * dt])
+        if cfg.wobble_std_m > 0.0:
+            w = self._wobble
+            a = dt / cfg.wobble_time_s
+            dw = -a * w + cfg.wobble_std_m * math.sqrt(2.0 * a) * self.rng.standard_normal(3)
+            w += dw
+            p_new += dw
         p_new[2] = max(self.floor_z_m + 0.05, p_new[2])  # resting on the ground is no crash
         why = self._collision_at(p_new)
         if why is not None:

@@ -28,6 +28,11 @@ class LogRow:
     position_lab: tuple[float, float, float]
     tether_lab: tuple[float, float, float]   # r, theta, phi_lab
     contact_lab: tuple[float, float, float]
+    stamp: int = 0                             # yyyymmddhhmmss
+    target_lab: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    acceptance_m: float = 0.4
+    distance_m: float = 0.0
+    reached: bool = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -52,7 +57,7 @@ def parse_lab_log(text: str, *, source: str = "log") -> list[LogRow]:
         if len(cells) < 16:
             raise InputError(f"{source}:{n}: expected at least 16 columns, got {len(cells)}")
         vals: list[float] = []
-        for col in range(4, 16):
+        for col in [1, 2, 3, *range(4, 16), *range(16, min(19, len(cells)))]:
             try:
                 v = float(cells[col])
             except ValueError:
@@ -62,12 +67,22 @@ def parse_lab_log(text: str, *, source: str = "log") -> list[LogRow]:
             if not math.isfinite(v):
                 raise InputError(f"{source}:{n}: column {col + 1}: not finite: '{cells[col]}'")
             vals.append(v)
+        try:
+            stamp = int(cells[0])
+        except ValueError:
+            raise InputError(f"{source}:{n}: column 1: not a time stamp: '{cells[0]}'") from None
+        extra = vals[15:] + [0.4, 0.0, 0.0][len(vals) - 15:]
         rows.append(
             LogRow(
                 line=n,
-                position_lab=(vals[0], vals[1], vals[2]),
-                tether_lab=(vals[6], vals[7], vals[8]),
-                contact_lab=(vals[9], vals[10], vals[11]),
+                position_lab=(vals[3], vals[4], vals[5]),
+                tether_lab=(vals[9], vals[10], vals[11]),
+                contact_lab=(vals[12], vals[13], vals[14]),
+                stamp=stamp,
+                target_lab=(vals[0], vals[1], vals[2]),
+                acceptance_m=extra[0],
+                distance_m=extra[1],
+                reached=extra[2] >= 0.5,
             )
         )
     if not rows:
@@ -132,10 +147,58 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     )
     p.add_argument("logs", nargs="+", metavar="LOG.txt")
     p.add_argument("--json", action="store_true", help="print one JSON object per log")
+    p.add_argument("--simulate", action="store_true",
+                   help="fly the log's targets with the lab's executor in the calibrated "
+                   "simulated Fotokite and compare duration, estimate path length, time per "
+                   "waypoint and distance to target with the log")
+    p.add_argument("--params", metavar="PARAMS.yaml",
+                   help="vehicle parameters for --simulate (default: the bundled "
+                   "sim-fotokite.yaml, from missiond calibrate)")
     p.set_defaults(func=run)
 
 
+def default_params_path() -> Path:
+    from missiond.mission import data_dir
+
+    return data_dir() / "sim-fotokite.yaml"
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    from missiond.calibration import load_params
+    from missiond.commands.calibrate import _read_flights, compare
+
+    ppath = Path(args.params) if args.params else default_params_path()
+    try:
+        ptext = ppath.read_text()
+    except OSError as exc:
+        raise InputError(f"{ppath}: cannot read parameters: {exc.strerror}") from None
+    params = load_params(ptext, source=str(ppath))
+    results = []
+    for flight, name in zip(_read_flights(args.logs), args.logs, strict=True):
+        r = compare(flight, params)
+        results.append({"log": name, "params": str(ppath), **r})
+    if args.json:
+        print(json.dumps(results[0] if len(results) == 1 else results, indent=1))
+        return 0
+    keys = (("duration_s", "duration s"), ("estimate_path_m", "estimate path m"),
+            ("waypoint_time_mean_s", "time/waypoint mean s"),
+            ("waypoint_time_p95_s", "time/waypoint p95 s"),
+            ("mean_distance_to_target_m", "distance to target m"))
+    for r in results:
+        print(f"{r['log']}  (simulated with {r['params']})")
+        print(f"  {'':<22} {'logged':>9} {'simulated':>10}")
+        for k, label in keys:
+            print(f"  {label:<22} {r['logged'][k]:>9.3f} {r['simulated'][k]:>10.3f}")
+        print(f"  {'completed':<22} {str(r['logged']['completed']):>9} "
+              f"{str(r['simulated']['completed']):>10}")
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
+    if args.simulate:
+        return _simulate(args)
+    if args.params:
+        raise InputError("--params: only with --simulate")
     results: list[dict[str, Any]] = []
     for name in args.logs:
         path = Path(name)

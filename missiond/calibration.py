@@ -1,0 +1,318 @@
+"""The simulated Fotokite fitted to the lab's real flights (``tests/data/fotokite-iros2018/logs``).
+
+A log holds, one row per sensor reading, the target the lab's executor flew to, its position
+estimate, the tether reading and the top contact. ``log_plan`` turns the log's own target
+sequence and contact column into a plan; ``replay`` flies it with the lab's executor
+(``missiond.executor.lab_executor_config``) in the simulated studio with given vehicle
+parameters, so that a simulated and a logged flight differ only in the vehicle. ``fit`` tunes
+the parameters the logs identify to minimise the stated distance
+
+    sum over logs of  ((sim - log) / log)^2  of the duration and of the estimate's path length
+                    + 0.25 ((sim - log) / max(log, 0.5 s))^2  of the p95 time per waypoint
+
+(Nelder-Mead on the logarithms of the parameters, bounded). An aborted log (the operator
+stopped it before its last target) is replayed for as long as it was flown.
+
+Measured directly from the logs rather than fitted (``LOG_SENSING``): telemetry about once a
+second, angles in 0.01 rad steps, 0.00406 m per encoder count (the 2018 build's scale; a later
+build of the lab recalibrated it to 0.00285 m, so the logs' lengths may read 1.42x long: the
+fit is in the logs' units). Pure apart from nothing: no I/O.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, fields, replace
+from typing import Any
+
+import numpy as np
+
+from hal.sim.scenes import LAB_STUDIO_REEL_M, LAB_STUDIO_SHAFT
+from hal.sim.world import SimConfig, SimWorld
+from missiond.commands.replay_log import LogRow
+from missiond.executor import ExecutorCore, lab_executor_config
+from planners.kinematics import world_from_lab
+from planners.plan import Plan, stacks_from_top_contacts
+
+# What the logs show of the 2018 vehicle's sensing (not fitted).
+LOG_SENSING: dict[str, float] = {
+    "sensor_rate_hz": 1.0,
+    "angle_quantum_rad": 0.01,
+    "encoder_tick_m": 0.00406,
+}
+# The fitted parameters, their starting values and bounds.
+FIT_PARAMETERS: dict[str, tuple[float, float, float]] = {
+    "reel_speed_max_m_s": (0.15, 0.03, 0.6),
+    "response_time_s": (0.8, 0.05, 5.0),
+    "wobble_std_m": (0.06, 0.005, 0.5),
+    "wobble_time_s": (1.5, 0.2, 10.0),
+    "sensor_delay_s": (0.4, 0.0, 2.0),
+}
+WAYPOINT_WEIGHT = 0.25
+# The fitted world's other settings: the lab's straight-tether estimate sees no sag model; the
+# studio's shaft is the only obstacle; the map's bounds are not walls for a replay.
+REPLAY_BASE = SimConfig(tether_origin_m=tuple(float(v) for v in world_from_lab(LAB_STUDIO_REEL_M)),  # type: ignore[arg-type]
+                        vehicle_radius_m=0.15, reel_length_m=12.0, **LOG_SENSING)
+
+
+@dataclass(frozen=True, slots=True)
+class FlightMetrics:
+    """What a flight log says of a flight (one sample per sensor reading)."""
+
+    duration_s: float
+    estimate_path_m: float
+    waypoint_time_mean_s: float
+    waypoint_time_p95_s: float
+    mean_distance_to_target_m: float
+    waypoints: int
+    completed: bool
+
+    def to_dict(self) -> dict[str, Any]:
+        return {f.name: (round(v, 4) if isinstance(v, float) else v)
+                for f in fields(self) for v in [getattr(self, f.name)]}
+
+
+@dataclass(frozen=True, slots=True)
+class LogFlight:
+    """A log reduced to what a replay needs and what it is judged by."""
+
+    name: str
+    plan: Plan
+    start_m: tuple[float, float, float]
+    acceptance_radius_m: float
+    logged: FlightMetrics
+
+
+def row_times_s(rows: Sequence[LogRow]) -> np.ndarray:
+    """Seconds since the first row; rows sharing a one-second stamp are spread evenly over it
+    (the executor logged at a steady loop rate)."""
+    stamps = [r.stamp for r in rows]
+    secs = np.asarray([_stamp_s(s) for s in stamps], dtype=np.float64)
+    out = np.empty(len(rows))
+    i = 0
+    while i < len(rows):
+        j = i
+        while j < len(rows) and stamps[j] == stamps[i]:
+            j += 1
+        out[i:j] = secs[i] + np.arange(j - i) / (j - i)
+        i = j
+    return out - out[0]
+
+
+def _stamp_s(stamp: int) -> float:
+    s = f"{stamp:014d}"
+    hh, mm, ss = int(s[8:10]), int(s[10:12]), int(s[12:14])
+    return float(hh * 3600 + mm * 60 + ss)
+
+
+def metrics_of(times_s: np.ndarray, estimates_m: np.ndarray, target_starts_s: Sequence[float],
+               distances_m: np.ndarray, completed: bool) -> FlightMetrics:
+    """Duration, the estimate's path length (one sample per reading), time per waypoint (mean,
+    p95: from the time a target became current to the next one's) and the mean distance to the
+    current target."""
+    path = float(np.sum(np.linalg.norm(np.diff(estimates_m, axis=0), axis=1))) if len(
+        estimates_m) > 1 else 0.0
+    starts = np.asarray([*target_starts_s, times_s[-1]], dtype=np.float64)
+    per = np.diff(starts) if len(starts) > 1 else np.zeros(1)
+    return FlightMetrics(
+        duration_s=float(times_s[-1] - times_s[0]),
+        estimate_path_m=path,
+        waypoint_time_mean_s=float(np.mean(per)),
+        waypoint_time_p95_s=float(np.percentile(per, 95)),
+        mean_distance_to_target_m=float(np.mean(distances_m)) if len(distances_m) else math.nan,
+        waypoints=len(target_starts_s),
+        completed=completed,
+    )
+
+
+def log_flight(rows: Sequence[LogRow], *, name: str = "log") -> LogFlight:
+    """The log's own target sequence and contact column as a plan (world frame), where it
+    started, and its metrics. A log completed when its last row is flagged reached."""
+    readings = [r for r in rows if r.tether_lab[0] > 0.0]  # the first rows precede telemetry
+    if len(readings) < 2:
+        raise ValueError(f"{name}: fewer than two rows with a tether reading")
+    targets: list[tuple[float, float, float]] = []
+    tops: list[tuple[float, float, float]] = []
+    index: list[int] = []
+    for r in readings:
+        if not targets or r.target_lab != targets[-1]:
+            targets.append(r.target_lab)
+            tops.append(r.contact_lab)
+        index.append(len(targets) - 1)
+    reel = tuple(float(v) for v in world_from_lab(LAB_STUDIO_REEL_M))
+    wps = np.asarray([world_from_lab(t) for t in targets], dtype=np.float64)
+    top_w = np.asarray([world_from_lab(c) for c in tops], dtype=np.float64)
+    stacks = stacks_from_top_contacts(top_w, reel)
+    plan = Plan(waypoints_m=wps, contact_stacks=stacks, goal_indices=(len(wps) - 1,))
+    times = row_times_s(readings)
+    est = np.asarray([world_from_lab(r.position_lab) for r in readings], dtype=np.float64)
+    starts = [float(times[0])] + [float(times[i]) for i in range(1, len(index))
+                                  if index[i] != index[i - 1]]
+    logged = metrics_of(times, est, starts, np.asarray([r.distance_m for r in readings]),
+                        completed=readings[-1].reached)
+    start = tuple(float(v) for v in est[0])
+    return LogFlight(name=name, plan=plan, start_m=start,  # type: ignore[arg-type]
+                     acceptance_radius_m=readings[0].acceptance_m, logged=logged)
+
+
+def sim_config(params: dict[str, float], base: SimConfig = REPLAY_BASE) -> SimConfig:
+    """The replay world's settings with ``params`` (SimConfig fields) applied."""
+    return replace(base, **params)
+
+
+def replay(flight: LogFlight, params: dict[str, float], *, seed: int = 0) -> FlightMetrics:
+    """Fly the log's targets with the lab's executor in the world ``params`` describe; one
+    sample per fresh sensor reading, as the log has. A log that did not complete is flown for
+    as long as it was."""
+    cfg = replace(sim_config(params), start_m=flight.start_m)
+    world = SimWorld(None, config=cfg, seed=seed, boxes=(LAB_STUDIO_SHAFT,))
+    core = ExecutorCore(flight.plan, lab_executor_config(
+        acceptance_radius_m=flight.acceptance_radius_m,
+        final_acceptance_radius_m=flight.acceptance_radius_m))
+    dt = 1.0 / core.config.control_rate_hz
+    limit = flight.logged.duration_s if not flight.logged.completed else max(
+        600.0, 5.0 * flight.logged.duration_s)
+    latest = None
+    times: list[float] = []
+    est: list[np.ndarray] = []
+    dist: list[float] = []
+    # the executor waits for its first reading, as the lab's did: time runs from there
+    while latest is None:
+        fresh = world.step(dt)
+        latest = fresh[-1] if fresh else None
+    t0 = world.t_s
+    while not core.done and not world.collided and world.t_s - t0 <= limit:
+        cmd = core.update(latest, world.t_s)
+        if cmd.hold:
+            world.hold()
+        else:
+            world.command_rates(cmd.rates)
+        times.append(world.t_s - t0)
+        est.append(core._position.copy())  # noqa: SLF001 - the estimate, as the lab logged it
+        dist.append(float(np.linalg.norm(core._position - core.waypoints[core.index])))  # noqa: SLF001
+        fresh = world.step(dt)
+        if fresh:
+            latest = fresh[-1]
+        else:  # one sample per reading, as in the log: keep the last of each run
+            times.pop()
+            est.pop()
+            dist.pop()
+    if len(times) < 2:
+        times, est, dist = [0.0, 0.0], [core._position] * 2, [0.0, 0.0]  # noqa: SLF001
+    starts = [0.0] + [t - t0 for _, t in core.reached[:-1]]
+    return metrics_of(np.asarray(times), np.asarray(est), starts, np.asarray(dist),
+                      completed=core.state.value == "completed")
+
+
+def distance(logged: FlightMetrics, simulated: FlightMetrics) -> float:
+    """The fit's distance for one log (module docstring)."""
+    d = ((simulated.duration_s - logged.duration_s) / max(logged.duration_s, 1.0)) ** 2
+    d += ((simulated.estimate_path_m - logged.estimate_path_m)
+          / max(logged.estimate_path_m, 0.1)) ** 2
+    d += WAYPOINT_WEIGHT * ((simulated.waypoint_time_p95_s - logged.waypoint_time_p95_s)
+                            / max(logged.waypoint_time_p95_s, 0.5)) ** 2
+    return d
+
+
+@dataclass(frozen=True, slots=True)
+class FitResult:
+    params: dict[str, float]
+    objective: float
+    evaluations: int
+    per_log: dict[str, float]
+
+
+def fit(flights: Sequence[LogFlight], *, max_evals: int = 60,
+        start: dict[str, float] | None = None, seed: int = 0) -> FitResult:
+    """Nelder-Mead on the log of each ``FIT_PARAMETERS`` entry (clipped to its bounds)."""
+    from scipy.optimize import minimize
+
+    names = list(FIT_PARAMETERS)
+    lo = np.asarray([FIT_PARAMETERS[n][1] for n in names])
+    hi = np.asarray([FIT_PARAMETERS[n][2] for n in names])
+    x0_lin = np.asarray([(start or {}).get(n, FIT_PARAMETERS[n][0]) for n in names])
+    # sensor_delay_s may be 0: fit log(delay + 0.05)
+    shift = np.asarray([0.05 if n == "sensor_delay_s" else 0.0 for n in names])
+    cache: dict[tuple[float, ...], tuple[float, dict[str, float]]] = {}
+
+    def params_of(x: np.ndarray) -> dict[str, float]:
+        lin = np.clip(np.exp(x) - shift, lo, hi)
+        return {n: float(v) for n, v in zip(names, lin, strict=True)}
+
+    def objective(x: np.ndarray) -> float:
+        key = tuple(np.round(x, 6))
+        if key not in cache:
+            p = params_of(x)
+            per = {f.name: distance(f.logged, replay(f, p, seed=seed)) for f in flights}
+            cache[key] = (sum(per.values()), per)
+        return cache[key][0]
+
+    x0 = np.log(x0_lin + shift)
+    res = minimize(objective, x0, method="Nelder-Mead",
+                   options={"maxfev": max_evals, "xatol": 1e-3, "fatol": 1e-4,
+                            "initial_simplex": _simplex(x0)})
+    best = min(cache.items(), key=lambda kv: kv[1][0])
+    x_best = np.asarray(best[0])
+    return FitResult(params=params_of(x_best), objective=best[1][0],
+                     evaluations=len(cache) if res is not None else 0, per_log=best[1][1])
+
+
+def _simplex(x0: np.ndarray) -> np.ndarray:
+    """A simplex spanning about a factor 2 in each parameter."""
+    pts = [x0]
+    for i in range(len(x0)):
+        p = x0.copy()
+        p[i] += math.log(2.0)
+        pts.append(p)
+    return np.asarray(pts)
+
+
+# ---------------------------------------------------------------- the parameters file
+
+PARAMS_VERSION = 1
+
+
+def params_yaml(result: FitResult, *, logs: Sequence[str], held_out: dict[str, Any],
+                fitted_on: dict[str, Any], date: str) -> str:
+    """The parameters file ``missiond calibrate`` writes: the fitted vehicle, the sensing the
+    logs show, and where both came from."""
+    import yaml
+
+    doc = {
+        "version": PARAMS_VERSION,
+        "provenance": {
+            "what": "simulated Fotokite Pro fitted to the lab's flights by missiond calibrate",
+            "logs": [str(p) for p in logs],
+            "executor": "the lab's (oredions/Fotokite at 0256bf67, Fotokite.cpp goToWaypoint), "
+                        "missiond.executor.lab_executor_config",
+            "distance": "sum over logs of the squared relative errors of duration and estimate "
+                        f"path length, plus {WAYPOINT_WEIGHT} x that of the p95 time per waypoint",
+            "units": "the logs' (0.00406 m per encoder count, the 2018 build's scale)",
+            "fitted": date,
+            "evaluations": result.evaluations,
+            "objective": round(result.objective, 5),
+        },
+        "vehicle": {k: round(v, 5) for k, v in result.params.items()},
+        "sensing": dict(LOG_SENSING),
+        "fit": fitted_on,
+        "held_out": held_out,
+    }
+    return yaml.safe_dump(doc, sort_keys=False, width=100)
+
+
+def load_params(text: str, *, source: str) -> dict[str, float]:
+    """``vehicle`` and ``sensing`` of a parameters file as SimConfig fields; every error names
+    the file and the field."""
+    from missiond.yamlio import Fields, load_yaml
+
+    f = Fields(load_yaml(text, source), source)
+    known = {fl.name for fl in fields(SimConfig) if fl.type in ("float", float)}
+    out: dict[str, float] = {}
+    for section in ("vehicle", "sensing"):
+        sub = f.sub(section)
+        for key in list(sub.data):
+            if key not in known:
+                raise sub.fail(str(key), "not a numeric hal.sim.world.SimConfig field")
+            out[str(key)] = sub.number(str(key), nonneg=True)
+    return out

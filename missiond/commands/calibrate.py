@@ -1,0 +1,114 @@
+"""`missiond calibrate LOG... -o PARAMS.yaml`: fit the simulated Fotokite to the lab's flight logs
+(``missiond.calibration``) and report the fit per log, fitted and held out.
+
+Held out: the logs are dealt into ``--folds`` folds (default 2); each fold's logs are judged
+with the parameters fitted on the other folds. The file gets the parameters fitted on all the
+logs, with the per-log figures of both as its provenance.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+from pathlib import Path
+from typing import Any
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser(
+        "calibrate",
+        help="fit the simulated Fotokite to the lab's flight logs",
+        description="Replay each log's own targets and contact stack in the simulated studio "
+        "with the lab's executor and fit the vehicle's parameters (reel speed, response time, "
+        "wobble, telemetry delay, lowest elevation) to the logged durations, estimate path "
+        "lengths and times per waypoint; write them with their provenance.",
+    )
+    p.add_argument("logs", nargs="+", metavar="LOG.txt")
+    p.add_argument("-o", "--output", required=True, metavar="PARAMS.yaml")
+    p.add_argument("--folds", type=int, default=2,
+                   help="held-out folds (default 2; 1: no held-out report)")
+    p.add_argument("--max-evals", type=int, default=60,
+                   help="simulated flights of all fitted logs per fit (default 60)")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.set_defaults(func=run)
+
+
+def _read_flights(paths: list[str]) -> list[Any]:
+    from missiond.calibration import log_flight
+    from missiond.commands.replay_log import parse_lab_log
+    from planners.errors import InputError
+
+    out = []
+    for name in paths:
+        path = Path(name)
+        try:
+            text = path.read_text()
+        except OSError as exc:
+            raise InputError(f"{path}: cannot read: {exc.strerror}") from None
+        try:
+            out.append(log_flight(parse_lab_log(text, source=str(path)), name=path.stem))
+        except ValueError as exc:
+            raise InputError(f"{path}: {exc}") from None
+    return out
+
+
+def compare(flight: Any, params: dict[str, float]) -> dict[str, Any]:
+    """Logged and simulated metrics of one log, and the relative errors the targets judge."""
+    from missiond.calibration import replay
+
+    sim = replay(flight, params)
+    log = flight.logged
+    return {
+        "logged": log.to_dict(),
+        "simulated": sim.to_dict(),
+        "duration_error": round(sim.duration_s / log.duration_s - 1.0, 4),
+        "path_error": round(sim.estimate_path_m / log.estimate_path_m - 1.0, 4),
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    from missiond.calibration import fit, params_yaml
+    from planners.errors import InputError
+
+    if args.folds < 1 or args.max_evals < 1:
+        raise InputError(f"--folds {args.folds} / --max-evals {args.max_evals}: expected >= 1")
+    flights = _read_flights(args.logs)
+    folds = min(args.folds, len(flights))
+    held_out: dict[str, Any] = {}
+    if folds > 1:
+        for k in range(folds):
+            train = [f for i, f in enumerate(flights) if i % folds != k]
+            test = [f for i, f in enumerate(flights) if i % folds == k]
+            res = fit(train, max_evals=args.max_evals)
+            for f in test:
+                held_out[f.name] = {**compare(f, res.params),
+                                    "fitted_on": [t.name for t in train]}
+    final = fit(flights, max_evals=args.max_evals)
+    fitted_on = {f.name: compare(f, final.params) for f in flights}
+    out = Path(args.output)
+    try:
+        out.write_text(params_yaml(final, logs=args.logs, held_out=held_out,
+                                   fitted_on=fitted_on,
+                                   date=datetime.date.today().isoformat()))
+    except OSError as exc:
+        raise InputError(f"{out}: cannot write: {exc.strerror}") from None
+    report = {"params": final.params, "objective": final.objective,
+              "evaluations": final.evaluations, "fit": fitted_on, "held_out": held_out,
+              "output": str(out)}
+    if args.json:
+        print(json.dumps(report, indent=1))
+        return 0
+    print(f"calibrated on {len(flights)} logs ({final.evaluations} evaluations, distance "
+          f"{final.objective:.4f}): " + ", ".join(f"{k} {v:.4g}" for k, v in
+                                                   final.params.items()))
+    print(f"{'log':<16} {'':>8} {'duration log/sim s':>20} {'error':>7} "
+          f"{'estimate path log/sim m':>25} {'error':>7}")
+    for label, table in (("fit", fitted_on), ("held out", held_out)):
+        for name, r in table.items():
+            lg, sm = r["logged"], r["simulated"]
+            print(f"{name:<16} {label:>8} {lg['duration_s']:>9.1f} / {sm['duration_s']:<8.1f} "
+                  f"{r['duration_error']:>+7.1%} {lg['estimate_path_m']:>12.2f} / "
+                  f"{sm['estimate_path_m']:<10.2f} {r['path_error']:>+7.1%}")
+    print(f"written: {out}")
+    return 0
