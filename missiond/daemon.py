@@ -310,8 +310,10 @@ class Daemon:
         phase = self.state.phase
         self.notifier.stopping(f"stopping ({self._stop_reason}): {phase.value}, "
                                f"on_sigterm={action.value}")
-        self._cancel_planning()
-        if phase in sm.AIRBORNE and action is sm.FailsafeAction.LAND:
+        landing = phase in sm.AIRBORNE and action is sm.FailsafeAction.LAND
+        if not (landing and self.state.planning is PlanPurpose.RETURN):
+            self._cancel_planning()  # (a retrace being planned is what the landing waits for)
+        if landing:
             if phase not in (Phase.LANDING, Phase.ABORTING):
                 self._feed(sm.LandRequested(f"{self._stop_reason}: landing before exit"))
             await self._await_landing_before_exit()
@@ -881,6 +883,10 @@ class Daemon:
         core = self.core
         seen = (replace(reading, t_s=self._last_reading_change)
                 if reading is not None and self._fresh_seen else None)
+        if seen is not None and core is not None and "stuck" in core.snapshot().health:
+            # the executor's verdict: it stops commanding motion (a quiet hold) once readings
+            # freeze, so the monitor's frozen-while-moving check alone would never fire
+            seen = replace(seen, health=seen.health | Health.STUCK)
         executing = self.state.phase is Phase.EXECUTING and self.following
         obs = Observation(
             airborne=self.state.phase in sm.AIRBORNE,

@@ -426,3 +426,32 @@ def test_the_missions_acceptance_radius_is_the_executors(
         assert done["t"] - flying["t"] < 1.0, (flying, done)
         s = wait_status(c, in_state("landed"), 60, "landed")
         assert s["waypoint_index"] == s["waypoint_count"] - 1, s  # the last one, reached
+
+
+def test_frozen_sensors_are_reported_stuck_and_land_although_the_executor_stops_moving(
+    daemon: Callable[..., DaemonProcess], tmp_path: Path,
+) -> None:
+    """The executor holds quietly once readings freeze (it stops commanding motion), so the
+    monitor's frozen-while-moving check alone would never fire: the executor's own stuck
+    verdict reaches the failsafe monitor."""
+    d = config_daemon(daemon, tmp_path, """
+vehicle:
+  settings:
+    faults: [{kind: stuck, start_s: 12.0, duration_s: 1000}]
+failsafe:
+  on_complete: hold
+  policy:
+    actions:
+      stuck_sensors: {action: land, delay_s: 0.5}
+""")
+    with d.client() as c:
+        events = Events(c)
+        load_and_plan(c, mission_text())  # the load sets the simulated world up: its clock
+        assert c.cmd("start")["ok"]
+        det = events.wait(lambda e: e.get("kind") == "failsafe"
+                          and e.get("fault") == "stuck_sensors", 30, "stuck sensors")
+        assert det["decision"] in ("detected", "act"), det
+        act = events.wait(lambda e: e.get("kind") == "failsafe" and e.get("decision") == "act"
+                          and e.get("fault") == "stuck_sensors", 10, "the land decision")
+        assert act["action"] == "land", act
+        events.wait(to("landing"), 5, "landing")

@@ -52,7 +52,7 @@ DEPTH_MISMATCH_S = 3.0       # executor and world may differ in contact count th
 LANDED_SLACK_M = 0.1         # landed: free tether this short (as SimVehicle.land)
 # the harness's phases as the daemon's state machine names them in the journal
 JOURNAL_PHASE = {"executing": "executing", "holding": "failsafe", "returning": "executing",
-                 "landing": "landing", "landed": "landed"}
+                 "landing": "landing", "landed": "landed", "failed": "failed"}
 
 
 @pytest.fixture(scope="module")
@@ -98,7 +98,7 @@ class Harness:
         start = tuple(float(v) for v in plan.waypoints_m[0])
         self.world = SimWorld(mission.obstacles, seed=seed, config=SimConfig(
             tether_origin_m=mission.tether_origin_m, start_m=start,  # type: ignore[arg-type]
-            max_tether_length_m=mission.max_tether_length_m,
+            reel_length_m=mission.max_tether_length_m, vehicle_radius_m=mission.vehicle_radius_m,
             faults=tuple(replace(f, start_s=f.start_s + 0.15) for f in injection.sim_faults)))
         self.edges = box_edges(mission.obstacles.boxes)
         self.plan = plan
@@ -155,6 +155,8 @@ class Harness:
         self.flight.action = action
         if action is Action.HOLD:
             self._go(t, "holding", why)
+        elif action is Action.FAIL:  # a collision: terminal, nothing is commanded any more
+            self._go(t, "failed", why)
         elif action is Action.LAND:
             self._go(t, "landing", why)
         else:
@@ -204,7 +206,7 @@ class Harness:
         t0 = self._t0
         latest = self._raw
         n = 0
-        while w.t_s - t0 < until_s and self.flight.phase != "landed":
+        while w.t_s - t0 < until_s and self.flight.phase not in ("landed", "failed"):
             t = w.t_s - t0
             self._inject(t)
             seen = self._seen(latest, t)
@@ -215,6 +217,10 @@ class Harness:
             ):
                 self.injected_at = t  # the limit (plus margin) is passed now
             core = self.core
+            if seen is not None and "stuck" in core.snapshot().health:
+                # the executor's own verdict, as the daemon passes it on (it stops commanding
+                # motion once readings freeze, so the monitor's own check could not fire)
+                seen = replace(seen, health=seen.health | Health.STUCK)
             obs = Observation(
                 airborne=True, reading=replace(seen, t_s=seen.t_s - t0) if seen else None,
                 commanding_motion=self.flight.phase in ("executing", "returning")
