@@ -205,6 +205,25 @@ def test_autostart_refuses_a_plan_longer_than_the_reel(
     assert d.alive()
 
 
+def test_a_goto_plan_longer_than_the_reel_is_refused_and_the_vehicle_holds(
+    daemon: Callable[..., DaemonProcess], tmp_path: Path,
+) -> None:
+    d = config_daemon(daemon, tmp_path, "vehicle:\n  reel_length_m: 2.2\n")
+    with d.client() as c:
+        load_and_plan(c, mission_text(name="near", goals="[[0.7, 1.5, 1.2]]"))
+        assert c.cmd("start")["ok"]
+        wait_status(c, in_state("executing"), 60, "executing")
+        # behind the shaft: 2.8 m of tether around its edge
+        r = c.cmd("goto", {"target": [2.4, 2.3, 1.2], "wait_s": PLAN_WAIT_S},
+                  timeout_s=PLAN_WAIT_S + 10)
+        assert not r["ok"] and r["error"].startswith("goto: plan needs"), r
+        assert "the vehicle's reel holds 2.20 m" in r["error"] and r["state"] == "paused", r
+        r = c.cmd("resume")
+        assert r["ok"] and r["state"] == "executing", r
+        assert c.cmd("land")["ok"]
+        landed_straight(c)
+
+
 # ------------------------------------------------------------------ landing on a wrapped tether
 
 

@@ -3,6 +3,7 @@
     missiond cmd status
     missiond cmd load missions/studio.yaml        # a local file is sent as an absolute path
     missiond cmd plan | start | pause | resume | abort | land
+    missiond cmd land emergency=true              # at once, even with the tether wrapped
     missiond cmd goto 1.0 2.5 1.2                 # or: goto '{"target": [1, 2.5, 1.2]}'
     missiond cmd telemetry --count 20             # print telemetry samples
     missiond cmd events                           # follow transitions and warnings
