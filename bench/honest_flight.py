@@ -27,6 +27,9 @@ sys.path.insert(0, str(REPO))
 PAPER_STRAIGHT_M = 0.5565  # Table I, straight tether
 
 
+VEHICLE: dict[str, float] = {}  # SimConfig overrides from --vehicle (a calibration's)
+
+
 def fly_one(job: tuple[str, str, int, float | None]) -> dict[str, Any]:
     """Plan and fly one mission with one seed; judge the flight with tests/truth.py."""
     from missiond.executor import ExecutorConfig, plan_fit_problem
@@ -34,7 +37,7 @@ def fly_one(job: tuple[str, str, int, float | None]) -> dict[str, Any]:
     from missiond.runlog import run_log_csv, simulate_plan, summarize
     from tests import heldout, truth
 
-    name, mission_path, seed, reel = job
+    name, mission_path, seed, reel, vehicle = job  # type: ignore[misc]
     ho = {h.name: h for h in heldout.build_all(Path(mission_path).parent)}[name]
     mission = load_mission(mission_path)
     t0 = time.perf_counter()
@@ -51,8 +54,13 @@ def fly_one(job: tuple[str, str, int, float | None]) -> dict[str, Any]:
     if why is not None:
         row.update(planned=True, refused=why)
         return row
+    from dataclasses import replace
+
+    from hal.sim.world import SimConfig
+
     flight = simulate_plan(plan, mission.obstacles, seed=seed, executor=cfg, reel_length_m=reel_m,
-                           vehicle_radius_m=mission.vehicle_radius_m)
+                           vehicle_radius_m=mission.vehicle_radius_m,
+                           sim=replace(SimConfig(), **vehicle))
     s = summarize(flight)
     log = run_log_csv(flight)
     # obstacles: the UAV sphere; the map: its centre (the map bounds are no walls)
@@ -84,7 +92,16 @@ def main() -> int:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--only", help="comma-separated mission names")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--vehicle", metavar="PARAMS.yaml",
+                    help="fly the vehicle of a calibration file (its vehicle section; the "
+                    "sensing stays the world's default)")
     args = ap.parse_args()
+    vehicle: dict[str, float] = {}
+    if args.vehicle:
+        import yaml
+
+        vehicle = {k: float(v) for k, v in
+                   yaml.safe_load(Path(args.vehicle).read_text())["vehicle"].items()}
     from tests import heldout
 
     out = Path(tempfile.mkdtemp(prefix="missiond-heldout-"))
@@ -92,7 +109,7 @@ def main() -> int:
     if args.only:
         keep = set(args.only.split(","))
         missions = [m for m in missions if m.name in keep]
-    jobs = [(m.name, str(m.mission_path), seed, None if m.feasible else m.short_reel_m)
+    jobs = [(m.name, str(m.mission_path), seed, None if m.feasible else m.short_reel_m, vehicle)
             for m in missions for seed in range(args.seeds)]
     with ProcessPoolExecutor(args.jobs) as pool:
         rows = list(pool.map(fly_one, jobs))

@@ -11,7 +11,9 @@ the parameters the logs identify to minimise the stated distance
                     + 0.25 ((sim - log) / max(log, 0.5 s))^2  of the p95 time per waypoint
 
 (Nelder-Mead on the logarithms of the parameters, bounded). An aborted log (the operator
-stopped it before its last target) is replayed for as long as it was flown.
+stopped it before its last target) is replayed for as long as it was flown: the simulated
+vehicle flies the targets the log reached and hovers at the last until the operator's stop, so
+its duration is the operator's and only its path and waypoint times say something.
 
 Measured directly from the logs rather than fitted (``LOG_SENSING``): telemetry about once a
 second, angles in 0.01 rad steps, 0.00406 m per encoder count (the 2018 build's scale; a later
@@ -48,6 +50,7 @@ FIT_PARAMETERS: dict[str, tuple[float, float, float]] = {
     "wobble_std_m": (0.06, 0.005, 0.5),
     "wobble_time_s": (1.5, 0.2, 10.0),
     "sensor_delay_s": (0.4, 0.0, 2.0),
+    "angle_noise_rad": (0.01, 0.001, 0.05),
 }
 WAYPOINT_WEIGHT = 0.25
 # The fitted world's other settings: the lab's straight-tether estimate sees no sag model; the
@@ -182,7 +185,11 @@ def replay(flight: LogFlight, params: dict[str, float], *, seed: int = 0) -> Fli
         fresh = world.step(dt)
         latest = fresh[-1] if fresh else None
     t0 = world.t_s
-    while not core.done and not world.collided and world.t_s - t0 <= limit:
+    aborted = not flight.logged.completed
+    while not world.collided and world.t_s - t0 <= limit:
+        if core.done and not aborted:
+            break
+        # an aborted log's vehicle was still up until the operator stopped it: hover there
         cmd = core.update(latest, world.t_s)
         if cmd.hold:
             world.hold()
@@ -293,7 +300,7 @@ def params_yaml(result: FitResult, *, logs: Sequence[str], held_out: dict[str, A
             "evaluations": result.evaluations,
             "objective": round(result.objective, 5),
         },
-        "vehicle": {k: round(v, 5) for k, v in result.params.items()},
+        "vehicle": dict(result.params),
         "sensing": dict(LOG_SENSING),
         "fit": fitted_on,
         "held_out": held_out,
@@ -301,15 +308,16 @@ def params_yaml(result: FitResult, *, logs: Sequence[str], held_out: dict[str, A
     return yaml.safe_dump(doc, sort_keys=False, width=100)
 
 
-def load_params(text: str, *, source: str) -> dict[str, float]:
-    """``vehicle`` and ``sensing`` of a parameters file as SimConfig fields; every error names
-    the file and the field."""
+def load_params(text: str, *, source: str,
+                sections: tuple[str, ...] = ("vehicle", "sensing")) -> dict[str, float]:
+    """``vehicle`` and ``sensing`` (or just ``sections``) of a parameters file as SimConfig
+    fields; every error names the file and the field."""
     from missiond.yamlio import Fields, load_yaml
 
     f = Fields(load_yaml(text, source), source)
     known = {fl.name for fl in fields(SimConfig) if fl.type in ("float", float)}
     out: dict[str, float] = {}
-    for section in ("vehicle", "sensing"):
+    for section in sections:
         sub = f.sub(section)
         for key in list(sub.data):
             if key not in known:

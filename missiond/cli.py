@@ -7,6 +7,7 @@ input (``planners.errors.InputError``), never a traceback.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import logging
 import os
@@ -67,6 +68,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:  # the reader went away (`missiond fly | head`): nothing to report
+        with contextlib.suppress(OSError):
+            sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - flushed at exit, not by us
+        return 141
     except Exception as exc:  # a bug, not bad input: one line unless -v asks for the trace
         if args.verbose:
             raise

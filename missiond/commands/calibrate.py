@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -67,6 +68,10 @@ def compare(flight: Any, params: dict[str, float]) -> dict[str, Any]:
     }
 
 
+def rounded(params: dict[str, float]) -> dict[str, float]:
+    return {k: round(float(v), 5) for k, v in params.items()}
+
+
 def run(args: argparse.Namespace) -> int:
     from missiond.calibration import fit, params_yaml
     from planners.errors import InputError
@@ -81,10 +86,13 @@ def run(args: argparse.Namespace) -> int:
             train = [f for i, f in enumerate(flights) if i % folds != k]
             test = [f for i, f in enumerate(flights) if i % folds == k]
             res = fit(train, max_evals=args.max_evals)
+            fold_params = rounded(res.params)
             for f in test:
-                held_out[f.name] = {**compare(f, res.params),
-                                    "fitted_on": [t.name for t in train]}
+                held_out[f.name] = {**compare(f, fold_params),
+                                    "fitted_on": [t.name for t in train],
+                                    "params": fold_params}
     final = fit(flights, max_evals=args.max_evals)
+    final = replace(final, params=rounded(final.params))  # what the file holds is what is judged
     fitted_on = {f.name: compare(f, final.params) for f in flights}
     out = Path(args.output)
     try:

@@ -31,8 +31,15 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--contact-tracking", action=argparse.BooleanOptionalAction, default=True,
                    help="estimate the contacts from sensing and the map's edges (default on; "
                    "--no-contact-tracking pushes and pops them at the plan's waypoints)")
+    p.add_argument("--executor", choices=("missiond", "lab"), default="missiond",
+                   help="missiond's executor (default) or the lab's, as it flew the paper's "
+                   "trials (docs/lab-executor.md; ignores the options below but --rate-hz)")
     p.add_argument("--setpoint", choices=("path", "waypoint"), default="path",
                    help="steer at a point on the path ahead (default) or at the waypoint")
+    p.add_argument("--vehicle", metavar="PARAMS.yaml",
+                   help="fly the simulated vehicle of a calibration (missiond calibrate; e.g. "
+                   "configs/sim-fotokite.yaml): its vehicle section, at the world's 10 Hz "
+                   "sensing")
     p.add_argument("--reel-length", type=float, metavar="M",
                    help="the simulated reel's capacity (default: the mission's "
                    "tether.max_length)")
@@ -41,7 +48,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
 
 def run(args: argparse.Namespace) -> int:
-    from missiond.executor import ExecutorConfig, plan_fit_problem
+    from missiond.executor import ExecutorConfig, lab_executor_config, plan_fit_problem
     from missiond.mission import default_mission_path, load_map, load_mission, plan_mission
     from missiond.runlog import parse_plan_text, simulate_plan, summarize, to_json
     from planners.errors import InputError
@@ -83,19 +90,38 @@ def run(args: argparse.Namespace) -> int:
         plan = result.plan
         grid = mission.obstacles
         planned_by = f"{mission.name} ({args.planner or mission.planner.kind} planner)"
-    cfg = ExecutorConfig(
-        control_rate_hz=args.rate_hz,
-        acceptance_radius_m=acceptance,
-        final_acceptance_radius_m=acceptance,
-        sag_compensation=args.sag_compensation,
-        contact_tracking=args.contact_tracking,
-        setpoint_mode=args.setpoint,
-    )
+    if args.executor == "lab":
+        cfg = lab_executor_config(control_rate_hz=args.rate_hz,
+                                  acceptance_radius_m=acceptance,
+                                  final_acceptance_radius_m=acceptance)
+    else:
+        cfg = ExecutorConfig(
+            control_rate_hz=args.rate_hz,
+            acceptance_radius_m=acceptance,
+            final_acceptance_radius_m=acceptance,
+            sag_compensation=args.sag_compensation,
+            contact_tracking=args.contact_tracking,
+            setpoint_mode=args.setpoint,
+        )
     why = plan_fit_problem(plan, mission_max, reel, cfg)
     if why is not None:
         raise InputError(f"missiond fly: refused before take-off: {why}")
+    sim = None
+    if args.vehicle:
+        from dataclasses import replace
+
+        from hal.sim.world import SimConfig
+        from missiond.calibration import load_params
+
+        vpath = Path(args.vehicle)
+        try:
+            vtext = vpath.read_text()
+        except OSError as exc:
+            raise InputError(f"{vpath}: cannot read vehicle parameters: {exc.strerror}") from None
+        sim = replace(SimConfig(), **load_params(vtext, source=str(vpath),
+                                                 sections=("vehicle",)))
     flight = simulate_plan(plan, grid, seed=args.seed, executor=cfg, reel_length_m=reel,
-                           vehicle_radius_m=vehicle_mission.vehicle_radius_m)
+                           vehicle_radius_m=vehicle_mission.vehicle_radius_m, sim=sim)
     summary = summarize(flight)
     summary["plan"] = planned_by
     summary["seed"] = args.seed
