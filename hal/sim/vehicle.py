@@ -143,10 +143,24 @@ class SimVehicle:
             raise VehicleRejected(f"simulated vehicle refused take-off: {reason}",
                                   call="take_off", reason=reason)
         self._phase = FlightPhase.TAKING_OFF
-        self.world.command_rates(TetherRates(0.3, 0.2, 0.0))
+        # a stabilised climb, as a Fotokite takes off: the onboard regulator holds the tether
+        # near the vertical while the reel pays out (open-loop rates drift with the gusts,
+        # out of a map whose reel sits in a corner)
+        last = self._stream.latest
+        az = last.azimuth_rad if last is not None else 0.0
+        self.world.command_setpoint(TetherSetpoint(0.75, self.world.config.max_elevation_rad, az))
         await self._wait(lambda: self.world.tether.length_m() >= 0.7, timeout_s, "take_off")
-        self.world.hold()
+        self._hold_here()
         self._phase = FlightPhase.FLYING
+
+    def _hold_here(self) -> None:
+        """Hover where the vehicle is: the onboard regulator on the latest reading."""
+        last = self._stream.latest
+        if last is None:
+            self.world.hold()
+            return
+        self.world.command_setpoint(TetherSetpoint(last.tether_length_m, last.elevation_rad,
+                                                   last.azimuth_rad))
 
     async def command(self, setpoint: TetherSetpoint) -> None:
         self._require_flying("command")
@@ -179,8 +193,13 @@ class SimVehicle:
         real reel would (the caller retraces to a straight tether first)."""
         self._require_intact("land")
         self._phase = FlightPhase.LANDING
-        self.world.command_rates(TetherRates(-0.3, 0.0, 0.0))
         tether = self.world.tether
+        last = self._stream.latest
+        if last is not None:  # reel in along the tether, the angles held by the regulator
+            self.world.command_setpoint(TetherSetpoint(
+                tether.static_length_m(), last.elevation_rad, last.azimuth_rad))
+        else:
+            self.world.command_rates(TetherRates(-0.3, 0.0, 0.0))
         floor = self.world.floor_z_m
         await self._wait(lambda: self.world.collided
                          or (not tether.wraps

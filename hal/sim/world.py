@@ -3,8 +3,9 @@ sphere, a reel with an encoder, a capacity and an end stop, tether angle sensing
 a physical tether (``hal.sim.tether``) that never passes through an obstacle.
 
 A test instrument first: it is never kinder than physics. The UAV body touching an obstacle
-box or its centre leaving the map is a *collision*: terminal (the UAV stops where it hit,
-every later reading carries ``Health.COLLISION``). The reel pays out at most
+box or leaving the map (the whole body beyond a bound: a map's bounds are where its knowledge
+ends, walls are boxes) is a *collision*: terminal (the UAV stops where it hit, every later
+reading carries ``Health.COLLISION``). The reel pays out at most
 ``reel_length_m`` of arc length; at the stop the readings carry ``Health.END_STOP`` and
 ``end_stop_hits`` counts the arrivals.
 
@@ -280,14 +281,17 @@ class SimWorld:
         az_new = az + float(rates[2]) * dt
         # gusts: Ornstein-Uhlenbeck velocity disturbance
         g = self._gust
-        if cfg.gust_std_m_s > 0.0:
+        airborne = p[2] > self.floor_z_m + 0.1  # a vehicle resting on the ground does not drift
+        if not airborne:
+            g[:] = 0.0
+        elif cfg.gust_std_m_s > 0.0:
             a = dt / cfg.gust_time_s
             g += -a * g + cfg.gust_std_m_s * math.sqrt(2.0 * a) * self.rng.standard_normal(3)
         ce = math.cos(el_new)
         p_new = np.array([top[0] + r_eff * ce * math.cos(az_new) + g[0] * dt,
                           top[1] + r_eff * ce * math.sin(az_new) + g[1] * dt,
                           top[2] + r_eff * math.sin(el_new) + g[2] * dt])
-        if cfg.wobble_std_m > 0.0:
+        if cfg.wobble_std_m > 0.0 and airborne:
             w = self._wobble
             a = dt / cfg.wobble_time_s
             dw = -a * w + cfg.wobble_std_m * math.sqrt(2.0 * a) * self.rng.standard_normal(3)
@@ -318,11 +322,16 @@ class SimWorld:
     def _collision_at(self, p: FloatArray) -> str | None:
         """Why the UAV body at p is in collision, or None."""
         if self.bounds_m is not None:
+            # the map's bounds are where its knowledge ends, not walls (walls are boxes): the
+            # lab's reel sat 3 mm from the studio's corner. Out of the map is the whole body
+            # beyond a bound.
             lo, hi = self.bounds_m
+            r = self.config.vehicle_radius_m
             for i, axis in enumerate("xyz"):
-                if not lo[i] <= p[i] <= hi[i]:
+                if not lo[i] - r <= p[i] <= hi[i] + r:
                     return (f"collision at t={self.t_s:.2f} s: the UAV left the map "
-                            f"({axis} = {p[i]:.3f} m, map {lo[i]:g}..{hi[i]:g} m)")
+                            f"({axis} = {p[i]:.3f} m, map {lo[i]:g}..{hi[i]:g} m, body "
+                            f"radius {r:g} m)")
         k = sphere_hit(p, self.config.vehicle_radius_m, self.boxes_lo_m, self.boxes_hi_m)
         if k >= 0:
             return (f"collision at t={self.t_s:.2f} s: the UAV body (radius "
