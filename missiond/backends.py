@@ -115,8 +115,10 @@ def _make_sim(cfg: VehicleConfig, mission: Mission, resume_at_m: Point | None) -
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ConfigError(f"vehicle.settings.seed: expected an integer >= 0, got {seed!r}")
     origin = mission.tether_origin_m
-    # on the ground: a few centimetres above the reel (below the sim's 0.3 m airborne line)
-    start = resume_at_m if resume_at_m is not None else (origin[0], origin[1], origin[2] + 0.06)
+    # on the ground: on its pad beside the reel, 0.15 m towards the middle of the map and a few
+    # centimetres up (below the sim's 0.3 m airborne line), so the tether leaves the reel at a
+    # defined azimuth (straight above it the angle sensors cannot tell one)
+    start = resume_at_m if resume_at_m is not None else _pad(mission)
     try:
         sim_cfg = SimConfig(
             tether_origin_m=origin,
@@ -128,6 +130,16 @@ def _make_sim(cfg: VehicleConfig, mission: Mission, resume_at_m: Point | None) -
         raise ConfigError(f"vehicle.settings: {exc}") from None
     return SimVehicle(grid=mission.obstacles, config=sim_cfg, seed=seed, realtime=True,
                       time_scale=time_scale, step_s=step_s)
+
+
+def _pad(mission: Mission) -> Point:
+    import math
+
+    o = mission.tether_origin_m
+    g = mission.obstacles
+    mid = 0.5 * (g.origin_m + g.max_m)
+    az = math.atan2(float(mid[1] - o[1]), float(mid[0] - o[0]))
+    return (o[0] + 0.15 * math.cos(az), o[1] + 0.15 * math.sin(az), o[2] + 0.06)
 
 
 def _sim_faults(value: Any) -> tuple[Any, ...]:

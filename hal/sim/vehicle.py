@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import math
 from collections.abc import AsyncIterator
 from dataclasses import replace
 
@@ -146,9 +147,17 @@ class SimVehicle:
         # a stabilised climb, as a Fotokite takes off: the onboard regulator holds the tether
         # near the vertical while the reel pays out (open-loop rates drift with the gusts,
         # out of a map whose reel sits in a corner)
+        # leaning 0.15 rad off the vertical towards the middle of the map: straight above the
+        # reel the azimuth is undefined and a regulator holding it wanders
         last = self._stream.latest
         az = last.azimuth_rad if last is not None else 0.0
-        self.world.command_setpoint(TetherSetpoint(0.75, self.world.config.max_elevation_rad, az))
+        bounds = self.world.bounds_m
+        if bounds is not None:
+            mid = 0.5 * (bounds[0] + bounds[1])
+            reel = self.world.tether.reel_m
+            az = math.atan2(float(mid[1] - reel[1]), float(mid[0] - reel[0]))
+        el = min(self.world.config.max_elevation_rad, 1.42)
+        self.world.command_setpoint(TetherSetpoint(0.75, el, az))
         await self._wait(lambda: self.world.tether.length_m() >= 0.7, timeout_s, "take_off")
         self._hold_here()
         self._phase = FlightPhase.FLYING

@@ -281,7 +281,7 @@ class SimWorld:
         az_new = az + float(rates[2]) * dt
         # gusts: Ornstein-Uhlenbeck velocity disturbance
         g = self._gust
-        airborne = p[2] > self.floor_z_m + 0.1  # a vehicle resting on the ground does not drift
+        airborne = p[2] > self.floor_z_m + 0.2  # a vehicle resting on the ground does not drift
         if not airborne:
             g[:] = 0.0
         elif cfg.gust_std_m_s > 0.0:
