@@ -426,14 +426,15 @@ def test_goto_from_a_position_estimate_outside_the_map_replans_from_the_nearest_
     daemon: Callable[..., DaemonProcess],
 ) -> None:
     """The soak's INVALID_START: near the reel corner the estimate lay up to 0.8 m past a
-    wall. Here a journal puts the restarted (simulated) vehicle 0.4 m outside the map."""
+    wall. Here a journal puts the restarted (simulated) vehicle 0.15 m outside the map (its
+    centre; the honest world calls the whole body beyond a bound a collision, so not 0.4 m)."""
     from missiond.journal import Journal, MissionRecord, Progress
 
     d = daemon(start=False)
     j = Journal(d.state_dir)
     j.write_mission(MissionRecord("e2e-short", "<load yaml>", SHORT_MISSION, str(MAP.parent)))
     j.write_progress(Progress(phase="paused", contact_points=((0.05, 0.05, 0.05),),
-                              position_m=(-0.4, 1.5, 1.0), has_mission=True))
+                              position_m=(-0.15, 1.5, 1.0), has_mission=True))
     d.start()
     with d.client() as c:
         events = EventLog(c)

@@ -265,8 +265,11 @@ class Harness:
         w = self.world
         if t < inj.onset_s or self._injected:
             return
-        if inj.slip_m and not w.tether.wraps:
-            return  # the slip needs a contact: wait for the tether to wrap
+        if inj.slip_m and (not w.tether.wraps
+                           or len(self.core.stack) - 1 < len(w.tether.wraps)):
+            # the slip needs a contact: wait for the tether to wrap, and for the executor,
+            # which tracks contacts from sensing, to have seen it form (a reading or two)
+            return
         self._injected = True
         if inj.tether_limit_m is None:
             self.injected_at = t
