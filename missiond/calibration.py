@@ -56,7 +56,8 @@ WAYPOINT_WEIGHT = 0.25
 # The fitted world's other settings: the lab's straight-tether estimate sees no sag model; the
 # studio's shaft is the only obstacle; the map's bounds are not walls for a replay.
 REPLAY_BASE = SimConfig(tether_origin_m=tuple(float(v) for v in world_from_lab(LAB_STUDIO_REEL_M)),  # type: ignore[arg-type]
-                        vehicle_radius_m=0.15, reel_length_m=12.0, **LOG_SENSING)
+                        vehicle_radius_m=0.15, reel_length_m=12.0,
+                        **LOG_SENSING)  # type: ignore[arg-type]
 
 
 @dataclass(frozen=True, slots=True)
@@ -160,8 +161,9 @@ def log_flight(rows: Sequence[LogRow], *, name: str = "log") -> LogFlight:
 
 
 def sim_config(params: dict[str, float], base: SimConfig = REPLAY_BASE) -> SimConfig:
-    """The replay world's settings with ``params`` (SimConfig fields) applied."""
-    return replace(base, **params)
+    """``base`` (by default the replay world's settings) with ``params`` (numeric SimConfig
+    fields, as ``load_params`` checks them) applied."""
+    return replace(base, **params)  # type: ignore[arg-type]
 
 
 def replay(flight: LogFlight, params: dict[str, float], *, seed: int = 0) -> FlightMetrics:

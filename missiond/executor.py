@@ -133,7 +133,7 @@ def lab_executor_config(**overrides: Any) -> ExecutorConfig:
     of the length error), ``PosV 0.25 * elevation error`` and ``PosH 0.2 * azimuth error`` in
     rad/s clamped at 0.25 and 0.2, acceptance radius 0.4 m with no dead bands, waypoints below
     0.5 rad of elevation skipped, and no timeouts, stale or stuck checks."""
-    cfg = {
+    cfg: dict[str, Any] = {
         "acceptance_radius_m": 0.4, "final_acceptance_radius_m": 0.4,
         "setpoint_mode": "waypoint", "control_law": "lab",
         "sag_compensation": False, "contact_tracking": False,

@@ -108,18 +108,16 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"missiond fly: refused before take-off: {why}")
     sim = None
     if args.vehicle:
-        from dataclasses import replace
-
         from hal.sim.world import SimConfig
-        from missiond.calibration import load_params
+        from missiond.calibration import load_params, sim_config
 
         vpath = Path(args.vehicle)
         try:
             vtext = vpath.read_text()
         except OSError as exc:
             raise InputError(f"{vpath}: cannot read vehicle parameters: {exc.strerror}") from None
-        sim = replace(SimConfig(), **load_params(vtext, source=str(vpath),
-                                                 sections=("vehicle",)))
+        sim = sim_config(load_params(vtext, source=str(vpath), sections=("vehicle",)),
+                         SimConfig())
     flight = simulate_plan(plan, grid, seed=args.seed, executor=cfg, reel_length_m=reel,
                            vehicle_radius_m=vehicle_mission.vehicle_radius_m, sim=sim)
     summary = summarize(flight)
