@@ -25,17 +25,28 @@ NOMINAL_WEIGHT_N_PER_M = 0.05
 NOMINAL_TENSION_N = 3.0
 
 
+def _straight(arc_m: float, elevation_rad: float, weight_n_per_m: float, tension_n: float
+              ) -> tuple[float, float] | None:
+    """The chord when the span is as good as straight (no arc, nearly weightless, vertical, or
+    no tension to model), else None."""
+    if arc_m <= 0.0:
+        return 0.0, 0.0
+    ce, se = math.cos(elevation_rad), math.sin(elevation_rad)
+    if weight_n_per_m * arc_m <= 1e-6 * tension_n or tension_n <= 0.0 or abs(ce) < 1e-9:
+        return arc_m * ce, arc_m * se
+    return None
+
+
 def chord_from_span(
     arc_m: float, end_elevation_rad: float, weight_n_per_m: float, tension_n: float
 ) -> tuple[float, float]:
     """(horizontal, vertical) chord from the span's lower end to the UAV, metres, for an arc
     of ``arc_m`` whose tangent at the UAV end rises at ``end_elevation_rad``; ``tension_n`` is
     the tension at the lower end. Zero weight gives the straight chord."""
-    if arc_m <= 0.0:
-        return 0.0, 0.0
+    straight = _straight(arc_m, end_elevation_rad, weight_n_per_m, tension_n)
+    if straight is not None:
+        return straight
     ce, se = math.cos(end_elevation_rad), math.sin(end_elevation_rad)
-    if weight_n_per_m * arc_m <= 1e-6 * tension_n or tension_n <= 0.0 or abs(ce) < 1e-9:
-        return arc_m * ce, arc_m * se
     w = weight_n_per_m
     z = arc_m * se
     d = arc_m * ce
@@ -69,11 +80,10 @@ def chord_from_span_lower(
 ) -> tuple[float, float]:
     """As ``chord_from_span`` for an angle sensed at the span's lower end (reel or contact),
     where the tension is known: closed form."""
-    if arc_m <= 0.0:
-        return 0.0, 0.0
+    straight = _straight(arc_m, low_elevation_rad, weight_n_per_m, tension_n)
+    if straight is not None:
+        return straight
     ce, se = math.cos(low_elevation_rad), math.sin(low_elevation_rad)
-    if weight_n_per_m * arc_m <= 1e-6 * tension_n or tension_n <= 0.0 or abs(ce) < 1e-9:
-        return arc_m * ce, arc_m * se
     w = weight_n_per_m
     h = tension_n * ce
     v_0 = tension_n * se

@@ -40,6 +40,25 @@ STATUS_BRIEF_KEYS = ("state", "reason", "waypoint_index", "waypoint_count", "pla
                      "failsafe", "health")
 
 
+# A ground robot: a Zenoh peer on the daemon's endpoint (argv[1]) holding the liveliness token
+# argv[2] with a 2 s link lease; kill it to lose the robot.
+ROBOT = """
+import json, sys, time, zenoh
+c = zenoh.Config()
+c.insert_json5("mode", '"peer"')
+c.insert_json5("listen/endpoints", "[]")
+c.insert_json5("connect/endpoints", json.dumps([sys.argv[1]]))
+c.insert_json5("scouting/multicast/enabled", "false")
+c.insert_json5("scouting/gossip/enabled", "false")
+c.insert_json5("transport/link/tx/lease", "2000")
+s = zenoh.open(c)
+tok = s.liveliness().declare_token(sys.argv[2])
+print("ready", flush=True)
+while True:
+    time.sleep(1)
+"""
+
+
 def free_port() -> int:
     """A TCP port on 127.0.0.1 that was free a moment ago (bind to port 0, read, close)."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:

@@ -31,7 +31,7 @@ import pytest
 
 from missiond.bus import Client, events_key
 from missiond.mission import data_dir
-from tests.conftest import DaemonProcess, Status, wait_status
+from tests.conftest import ROBOT, DaemonProcess, Status, wait_status
 
 MAP = data_dir() / "studio-map.yaml"
 REEL = [0.6, 0.6, 0.05]
@@ -321,20 +321,7 @@ def test_sigterm_with_the_tether_wrapped_retraces_lands_and_exits(
     print(json.dumps({"sigterm_to_exit_s": round(exit_s, 2)}))
 
 
-ROBOT = """
-import json, sys, time, zenoh
-c = zenoh.Config()
-c.insert_json5("mode", '"peer"')
-c.insert_json5("listen/endpoints", "[]")
-c.insert_json5("connect/endpoints", json.dumps([sys.argv[1]]))
-c.insert_json5("scouting/multicast/enabled", "false")
-c.insert_json5("scouting/gossip/enabled", "false")
-s = zenoh.open(c)
-tok = s.liveliness().declare_token(sys.argv[2])
-print("ready", flush=True)
-while True:
-    time.sleep(1)
-"""
+
 
 
 @pytest.mark.slow

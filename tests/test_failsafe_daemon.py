@@ -28,24 +28,10 @@ from typing import Any
 import pytest
 
 from missiond.bus import Client, events_key
-from tests.conftest import DaemonProcess, wait_status
+from tests.conftest import ROBOT, DaemonProcess, wait_status
 
 LEASE_S = 2.0
-ROBOT = """
-import json, sys, time, zenoh
-c = zenoh.Config()
-c.insert_json5("mode", '"peer"')
-c.insert_json5("listen/endpoints", "[]")
-c.insert_json5("connect/endpoints", json.dumps([sys.argv[1]]))
-c.insert_json5("scouting/multicast/enabled", "false")
-c.insert_json5("scouting/gossip/enabled", "false")
-c.insert_json5("transport/link/tx/lease", "2000")
-s = zenoh.open(c)
-tok = s.liveliness().declare_token(sys.argv[2])
-print("ready", flush=True)
-while True:
-    time.sleep(1)
-"""
+
 
 
 @pytest.fixture

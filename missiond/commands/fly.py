@@ -67,11 +67,7 @@ def run(args: argparse.Namespace) -> int:
     acceptance = mission.acceptance_radius_m if mission is not None else 0.4
     if args.plan:
         path = Path(args.plan)
-        try:
-            text = path.read_text()
-        except OSError as exc:
-            raise InputError(f"{path}: cannot read plan: {exc.strerror}") from None
-        plan = parse_plan_text(text, source=str(path))
+        plan = parse_plan_text(_read(path, "plan"), source=str(path))
         if args.map:
             grid = load_map(args.map)
         elif mission is not None:
@@ -112,12 +108,8 @@ def run(args: argparse.Namespace) -> int:
         from missiond.calibration import load_params, sim_config
 
         vpath = Path(args.vehicle)
-        try:
-            vtext = vpath.read_text()
-        except OSError as exc:
-            raise InputError(f"{vpath}: cannot read vehicle parameters: {exc.strerror}") from None
-        sim = sim_config(load_params(vtext, source=str(vpath), sections=("vehicle",)),
-                         SimConfig())
+        sim = sim_config(load_params(_read(vpath, "vehicle parameters"), source=str(vpath),
+                                     sections=("vehicle",)), SimConfig())
     flight = simulate_plan(plan, grid, seed=args.seed, executor=cfg, reel_length_m=reel,
                            vehicle_radius_m=vehicle_mission.vehicle_radius_m, sim=sim)
     summary = summarize(flight)
@@ -156,3 +148,12 @@ def run(args: argparse.Namespace) -> int:
     if args.log:
         print(f"run log:       {args.log}")
     return 0 if summary["completed"] else 1
+
+
+def _read(path: Path, what: str) -> str:
+    from planners.errors import InputError
+
+    try:
+        return path.read_text()
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read {what}: {exc.strerror}") from None
