@@ -22,19 +22,21 @@ DEFAULT_BACKEND = "sim"
 
 
 def make_vehicle(
-    cfg: VehicleConfig, mission: Mission, *, resume_at_m: Point | None = None
+    cfg: VehicleConfig, mission: Mission, *, resume_at_m: Point | None = None,
+    resume_contacts_m: tuple[Point, ...] = (),
 ) -> Vehicle:
     """The vehicle named by ``cfg.backend``; ``mission`` gives the sim its world (and its
     reel: ``cfg.reel_length_m``, else the mission's tether.max_length).
 
     ``resume_at_m`` is where a restarted daemon's journal says the vehicle is; a real vehicle
     is simply there, the simulated one is created airborne at that point (on the ground at the
-    reel otherwise). Raises ``ConfigError`` for an unknown backend or one that cannot be
-    imported here.
+    reel otherwise), its tether wrapped on ``resume_contacts_m`` (the journal's contact stack
+    without the reel: the physical tether kept its wraps while the daemon was down). Raises
+    ``ConfigError`` for an unknown backend or one that cannot be imported here.
     """
     name = cfg.backend
     if name == "sim":
-        return _make_sim(cfg, mission, resume_at_m)
+        return _make_sim(cfg, mission, resume_at_m, resume_contacts_m)
     if name not in BACKENDS:
         raise ConfigError(
             f"vehicle.backend: unknown backend '{name}'; expected one of {', '.join(BACKENDS)}"
@@ -84,7 +86,8 @@ def _with_reel(settings: dict[str, Any], reel_length_m: float | None) -> dict[st
     return out
 
 
-def _make_sim(cfg: VehicleConfig, mission: Mission, resume_at_m: Point | None) -> Vehicle:
+def _make_sim(cfg: VehicleConfig, mission: Mission, resume_at_m: Point | None,
+              resume_contacts_m: tuple[Point, ...] = ()) -> Vehicle:
     # lazy: the simulated world pulls in its tether model
     import dataclasses
 
@@ -97,7 +100,8 @@ def _make_sim(cfg: VehicleConfig, mission: Mission, resume_at_m: Point | None) -
     for key in list(settings):
         if key in SIM_SETTINGS:
             continue
-        if key not in sim_fields or key in ("tether_origin_m", "start_m", "vehicle_radius_m"):
+        if key not in sim_fields or key in ("tether_origin_m", "start_m", "vehicle_radius_m",
+                                            "start_contacts_m"):
             raise ConfigError(
                 f"vehicle.settings.{key}: unknown sim setting; expected one of "
                 f"{', '.join(SIM_SETTINGS)} or a hal.sim.world.SimConfig field"
@@ -123,6 +127,7 @@ def _make_sim(cfg: VehicleConfig, mission: Mission, resume_at_m: Point | None) -
         sim_cfg = SimConfig(
             tether_origin_m=origin,
             start_m=start,
+            start_contacts_m=tuple(resume_contacts_m) if resume_at_m is not None else (),
             vehicle_radius_m=mission.vehicle_radius_m,
             **{"reel_length_m": mission.max_tether_length_m, **overrides},
         )

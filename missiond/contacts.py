@@ -142,6 +142,15 @@ class ContactTracker:
             cp = np.asarray(c.point_m, dtype=np.float64)
             if _bend(below, cp, p, self.dir[c.edge]) * c.sign > -self.release_sin:
                 break
+            # the estimate off the contact below must agree: its straight segment may not run
+            # through the edge just released (a contact whose height the sensing got wrong
+            # turns its bend early; released, it would be pushed straight back, re-anchoring
+            # the estimate twice)
+            off = estimate(self.stack()[:-1])
+            below_edge = self.contacts[-2].edge if len(self.contacts) >= 2 else -1
+            again = self._first_crossing(below, cp, off, below_edge, -1)
+            if again is not None and again[0] == c.edge and again[1] > 1e-6:
+                break
             self.contacts.pop()
             changes.append(StackChange("pop", c))
             # the string slides from (below, c, UAV) to (below, UAV): sweep from c

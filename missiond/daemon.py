@@ -287,7 +287,8 @@ class Daemon:
         progress = restored[3] if restored else None
         airborne = progress is not None and Phase(progress.phase) in sm.AIRBORNE
         resume_at = progress.position_m if airborne and progress is not None else None
-        self.vehicle = self._make_vehicle(mission, resume_at)
+        wraps = tuple(progress.contact_points[1:]) if resume_at is not None and progress else ()
+        self.vehicle = self._make_vehicle(mission, resume_at, wraps)
         await self.vehicle.connect(timeout_s=self.cfg.vehicle.connect_timeout_s)
         log.info("vehicle: %s connected (%s)", self.cfg.vehicle.backend,
                  self.vehicle.phase().value)
@@ -297,13 +298,15 @@ class Daemon:
             self._feed(sm.MissionLoaded(mission.name, "mission loaded at start-up"))
             self._journal_mission()
 
-    def _make_vehicle(self, mission: Mission, resume_at: Point | None) -> Vehicle:
+    def _make_vehicle(self, mission: Mission, resume_at: Point | None,
+                      resume_contacts: tuple[Point, ...] = ()) -> Vehicle:
         self._sim_key = self._sim_key_for(mission)
         if self._vehicle_factory is not None:
             return self._vehicle_factory(self.cfg.vehicle, mission, resume_at_m=resume_at)
         from missiond.backends import make_vehicle
 
-        return make_vehicle(self.cfg.vehicle, mission, resume_at_m=resume_at)
+        return make_vehicle(self.cfg.vehicle, mission, resume_at_m=resume_at,
+                            resume_contacts_m=resume_contacts)
 
     async def _shut_down(self) -> None:
         action = self.cfg.failsafe.on_sigterm

@@ -322,6 +322,8 @@ class ExecutorCore:
         i = min(max(0, int(index)), len(self.waypoints) - 1)
         self.index = i
         self._progress_m = float(self._arc[max(0, i - 1)])
+        if i > 0 and not self.reached:  # resumed on the path: the waypoints before are behind
+            self.reached.append((i - 1, math.nan))
         self._planned_stack = tuple(self.plan.contact_stacks[i])
         self.stack = tuple(stack) if stack is not None else tuple(self.plan.contact_stacks[i])
         if self.tracker is not None:
@@ -626,7 +628,7 @@ class ExecutorCore:
     def _advance_progress(self) -> None:
         """Progress along the path: the estimate's projection onto the segments near the
         current progress (never backwards, never more than a few metres ahead at once)."""
-        if self.config.setpoint_mode != "path" or len(self.waypoints) < 2:
+        if self.config.setpoint_mode != "path" or len(self.waypoints) < 2 or not self.reached:
             return
         arc = self._arc
         s0 = self._progress_m
@@ -653,7 +655,9 @@ class ExecutorCore:
         on the path, but never past the current waypoint's acceptance ball."""
         cfg = self.config
         wp = self.waypoints[self.index]
-        if cfg.setpoint_mode != "path" or len(self.waypoints) < 2:
+        if cfg.setpoint_mode != "path" or len(self.waypoints) < 2 or not self.reached:
+            # until the first waypoint is reached the UAV is not on the path yet (it comes
+            # from where it took off): straight at the waypoint, not at a point beyond it
             return wp
         arc = self._arc
         s = min(self._progress_m + cfg.lookahead_m, float(arc[-1]),

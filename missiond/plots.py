@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import csv
 import io
+import math
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -118,6 +119,10 @@ class RunLog:
         return np.column_stack([self.columns[n] for n in names])
 
 
+# run-log columns that hold text, not numbers (``true_contacts``: "x y z|x y z")
+TEXT_COLUMNS = ("true_contacts",)
+
+
 def parse_run_log(text: str, *, source: str = "run log") -> RunLog:
     """Parse a run-log CSV; needs ``t_s`` and one position (``true_*`` or ``est_*``).
     Errors name the line and the column."""
@@ -137,6 +142,9 @@ def parse_run_log(text: str, *, source: str = "run log") -> RunLog:
             raise InputError(f"{source}:{n}: expected {len(header)} columns, got {len(row)}")
         vals = []
         for name, cell in zip(header, row, strict=True):
+            if name in TEXT_COLUMNS:
+                vals.append(math.nan)  # points as text (see missiond.runlog): not plotted
+                continue
             try:
                 vals.append(float(cell))
             except ValueError:

@@ -232,8 +232,12 @@ def test_killed_daemon_restarts_from_its_journal_with_the_same_contact_stack(
     with d.client() as c:
         load_and_plan(c)
         assert c.cmd("start")["ok"]
-        wait_status(c, lambda s: s["state"] == "executing" and len(s["contacts"]) >= 2,
-                    90, "the tether wrapping the shaft (a contact on the stack)")
+        s = wait_status(c, lambda s: s["state"] == "executing" and len(s["contacts"]) >= 2,
+                        90, "the tether wrapping the shaft (a contact on the stack)")
+        # a few waypoints on: the executor pushes when its estimate sweeps the edge, the real
+        # tether follows within a reading or two; the journal should hold a contact both have
+        wait_status(c, lambda t: t["waypoint_index"] >= s["waypoint_index"] + 2
+                    and len(t["contacts"]) >= 2, 30, "the contact formed for real")
         assert c.cmd("pause")["ok"]
         before = c.cmd("status")
         # the journal is written on every change; wait for this one to be on disk

@@ -221,6 +221,34 @@ class PhysicalTether:
             start = start + t * (end_m - start)
         self.guard_hits += 1
 
+    def restore(self, contacts_m: list[Point] | tuple[Point, ...], *, snap_m: float = 0.05
+                ) -> int:
+        """Wrap the string on the given contact points (reel excluded, in order), as a tether
+        already wrapped when the simulation starts (a daemon restarted mid-flight). Each goes
+        on its nearest box edge within ``snap_m``; the bend there sets its sign. Returns the
+        number restored (it stops at the first point with no edge near)."""
+        self.wraps = []
+        for i, cp in enumerate(contacts_m):
+            p = np.asarray(cp, dtype=np.float64)
+            if len(self.edge_start_m) == 0:
+                break
+            ab = self.edge_end_m - self.edge_start_m
+            den = np.maximum(np.sum(ab * ab, axis=1), 1e-300)
+            u = np.clip(np.sum((p - self.edge_start_m) * ab, axis=1) / den, 0.0, 1.0)
+            q = self.edge_start_m + u[:, None] * ab
+            d = np.linalg.norm(q - p, axis=1)
+            k = int(np.argmin(d))
+            if d[k] > snap_m:
+                break
+            prev = self.top_m()
+            nxt = (np.asarray(contacts_m[i + 1], dtype=np.float64) if i + 1 < len(contacts_m)
+                   else self.uav_m)
+            b = _bend(prev, q[k], nxt, self._edge_dir[k])
+            self.wraps.append(WrapPoint(point_m=q[k].copy(), edge_index=k,
+                                        sign=1.0 if b >= 0.0 else -1.0, formed_m=q[k].copy()))
+        self._update_static()
+        return len(self.wraps)
+
     def slip(self, rng: np.random.Generator, step_std_m: float, max_slip_m: float) -> None:
         """Contact-point slip: each wrap point random-walks along its edge, bounded, and stays
         on the edge segment. A step is refused when a neighbouring segment would sweep across

@@ -77,6 +77,8 @@ class SimConfig:
 
     tether_origin_m: Point = (0.0033, 0.0033, 0.0033)
     start_m: Point | None = None          # None: hover 0.7 m above the reel
+    # the tether's wraps at the start (reel excluded): a flight resumed mid-air, wrapped
+    start_contacts_m: tuple[Point, ...] = ()
     reel_length_m: float = 10.0           # reel capacity: the most arc length it pays out
     vehicle_radius_m: float = 0.2         # the UAV body, a sphere
     physics_rate_hz: float = 100.0
@@ -146,6 +148,8 @@ class SimWorld:
             else origin + np.array([0.0, 0.0, 0.7])
         )
         self.tether = PhysicalTether(cfg.tether_origin_m, obstacle_boxes, start)
+        if cfg.start_contacts_m:
+            self.tether.restore(cfg.start_contacts_m)
         self.boxes_lo_m, self.boxes_hi_m = boxes_array(obstacle_boxes)
         if grid is not None:
             self.bounds_m: tuple[FloatArray, FloatArray] | None = (
