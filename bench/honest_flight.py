@@ -27,19 +27,16 @@ sys.path.insert(0, str(REPO))
 PAPER_STRAIGHT_M = 0.5565  # Table I, straight tether
 
 
-VEHICLE: dict[str, float] = {}  # SimConfig overrides from --vehicle (a calibration's)
-
-
-def fly_one(job: tuple[str, str, int, float | None]) -> dict[str, Any]:
+def fly_one(job: tuple[Any, int, float | None, dict[str, float]]) -> dict[str, Any]:
     """Plan and fly one mission with one seed; judge the flight with tests/truth.py."""
     from missiond.executor import ExecutorConfig, plan_fit_problem
     from missiond.mission import load_mission, plan_mission
     from missiond.runlog import run_log_csv, simulate_plan, summarize
-    from tests import heldout, truth
+    from tests import truth
 
-    name, mission_path, seed, reel, vehicle = job  # type: ignore[misc]
-    ho = {h.name: h for h in heldout.build_all(Path(mission_path).parent)}[name]
-    mission = load_mission(mission_path)
+    ho, seed, reel, vehicle = job  # the held-out record, seed, reel override, vehicle
+    name = ho.name
+    mission = load_mission(str(ho.mission_path))
     t0 = time.perf_counter()
     result = plan_mission(mission, seed=seed)
     row: dict[str, Any] = {"mission": name, "seed": seed, "feasible": ho.feasible}
@@ -54,13 +51,12 @@ def fly_one(job: tuple[str, str, int, float | None]) -> dict[str, Any]:
     if why is not None:
         row.update(planned=True, refused=why)
         return row
-    from dataclasses import replace
-
     from hal.sim.world import SimConfig
+    from missiond.calibration import sim_config
 
     flight = simulate_plan(plan, mission.obstacles, seed=seed, executor=cfg, reel_length_m=reel_m,
                            vehicle_radius_m=mission.vehicle_radius_m,
-                           sim=replace(SimConfig(), **vehicle))
+                           sim=sim_config(vehicle, SimConfig()))
     s = summarize(flight)
     log = run_log_csv(flight)
     # obstacles: the UAV sphere; the map: its centre (the map bounds are no walls)
@@ -98,10 +94,10 @@ def main() -> int:
     args = ap.parse_args()
     vehicle: dict[str, float] = {}
     if args.vehicle:
-        import yaml
+        from missiond.calibration import load_params
 
-        vehicle = {k: float(v) for k, v in
-                   yaml.safe_load(Path(args.vehicle).read_text())["vehicle"].items()}
+        vehicle = load_params(Path(args.vehicle).read_text(), source=args.vehicle,
+                              sections=("vehicle",))
     from tests import heldout
 
     out = Path(tempfile.mkdtemp(prefix="missiond-heldout-"))
@@ -109,7 +105,7 @@ def main() -> int:
     if args.only:
         keep = set(args.only.split(","))
         missions = [m for m in missions if m.name in keep]
-    jobs = [(m.name, str(m.mission_path), seed, None if m.feasible else m.short_reel_m, vehicle)
+    jobs = [(m, seed, None if m.feasible else m.short_reel_m, vehicle)
             for m in missions for seed in range(args.seeds)]
     with ProcessPoolExecutor(args.jobs) as pool:
         rows = list(pool.map(fly_one, jobs))

@@ -18,7 +18,7 @@ its duration is the operator's and only its path and waypoint times say somethin
 Measured directly from the logs rather than fitted (``LOG_SENSING``): telemetry about once a
 second, angles in 0.01 rad steps, 0.00406 m per encoder count (the 2018 build's scale; a later
 build of the lab recalibrated it to 0.00285 m, so the logs' lengths may read 1.42x long: the
-fit is in the logs' units). Pure apart from nothing: no I/O.
+fit is in the logs' units). No I/O here: the commands read the logs and write the file.
 """
 
 from __future__ import annotations
@@ -73,8 +73,11 @@ class FlightMetrics:
     completed: bool
 
     def to_dict(self) -> dict[str, Any]:
-        return {f.name: (round(v, 4) if isinstance(v, float) else v)
-                for f in fields(self) for v in [getattr(self, f.name)]}
+        out: dict[str, Any] = {}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            out[f.name] = round(v, 4) if isinstance(v, float) else v
+        return out
 
 
 @dataclass(frozen=True, slots=True)
@@ -197,21 +200,31 @@ def replay(flight: LogFlight, params: dict[str, float], *, seed: int = 0) -> Fli
             world.hold()
         else:
             world.command_rates(cmd.rates)
-        times.append(world.t_s - t0)
-        est.append(core._position.copy())  # noqa: SLF001 - the estimate, as the lab logged it
-        dist.append(float(np.linalg.norm(core._position - core.waypoints[core.index])))  # noqa: SLF001
+        t_now = world.t_s - t0
+        p_now = core._position.copy()  # noqa: SLF001 - the estimate, as the lab logged it
         fresh = world.step(dt)
-        if fresh:
+        if fresh:  # one sample per reading, as in the log: the last estimate before it
             latest = fresh[-1]
-        else:  # one sample per reading, as in the log: keep the last of each run
-            times.pop()
-            est.pop()
-            dist.pop()
+            times.append(t_now)
+            est.append(p_now)
+            dist.append(float(np.linalg.norm(p_now - core.waypoints[core.index])))
     if len(times) < 2:
         times, est, dist = [0.0, 0.0], [core._position] * 2, [0.0, 0.0]  # noqa: SLF001
     starts = [0.0] + [t - t0 for _, t in core.reached[:-1]]
     return metrics_of(np.asarray(times), np.asarray(est), starts, np.asarray(dist),
                       completed=core.state.value == "completed")
+
+
+def compare(flight: LogFlight, params: dict[str, float]) -> dict[str, Any]:
+    """Logged and simulated metrics of one log, and the relative errors the targets judge."""
+    sim = replay(flight, params)
+    log = flight.logged
+    return {
+        "logged": log.to_dict(),
+        "simulated": sim.to_dict(),
+        "duration_error": round(sim.duration_s / log.duration_s - 1.0, 4),
+        "path_error": round(sim.estimate_path_m / log.estimate_path_m - 1.0, 4),
+    }
 
 
 def distance(logged: FlightMetrics, simulated: FlightMetrics) -> float:
@@ -258,13 +271,13 @@ def fit(flights: Sequence[LogFlight], *, max_evals: int = 60,
         return cache[key][0]
 
     x0 = np.log(x0_lin + shift)
-    res = minimize(objective, x0, method="Nelder-Mead",
-                   options={"maxfev": max_evals, "xatol": 1e-3, "fatol": 1e-4,
-                            "initial_simplex": _simplex(x0)})
-    best = min(cache.items(), key=lambda kv: kv[1][0])
-    x_best = np.asarray(best[0])
-    return FitResult(params=params_of(x_best), objective=best[1][0],
-                     evaluations=len(cache) if res is not None else 0, per_log=best[1][1])
+    minimize(objective, x0, method="Nelder-Mead",
+             options={"maxfev": max_evals, "xatol": 1e-3, "fatol": 1e-4,
+                      "initial_simplex": _simplex(x0)})
+    # the best point evaluated (Nelder-Mead's last simplex need not hold it)
+    best_x, (best_value, per_log) = min(cache.items(), key=lambda kv: kv[1][0])
+    return FitResult(params=params_of(np.asarray(best_x)), objective=best_value,
+                     evaluations=len(cache), per_log=per_log)
 
 
 def _simplex(x0: np.ndarray) -> np.ndarray:

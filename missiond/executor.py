@@ -285,14 +285,12 @@ class ExecutorCore:
         self.static_length_m = 0.0
         self.index = 0
         self.state = ExecutorState.FLYING
-        self.edges = edges_m
         self.tracker: ContactTracker | None = None
         if cfg.contact_tracking and edges_m is not None and len(edges_m[0]) > 0:
             self.tracker = ContactTracker(self.reel, edges_m)
             self.tracker.set_prior(sorted({c for st in plan.contact_stacks for c in st[1:]}))
         self._pids = (_Pid(cfg.length_pid), _Pid(cfg.elevation_pid), _Pid(cfg.azimuth_pid))
         self._last_reading: TetherReading | None = None
-        self._last_good_t: float | None = None
         self._stuck_since: float | None = None
         self._last_values: tuple[float, float, float] | None = None
         self._waypoint_since: float | None = None

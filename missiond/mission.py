@@ -90,7 +90,7 @@ class Mission:
 
 
 def load_yaml_map(path: str) -> OccupancyGrid:
-    text = _read(path, "map")
+    text = read_text_file(path, "map")
     return parse_yaml_map(text, shown(path))
 
 
@@ -198,7 +198,7 @@ def load_mission(path: str | os.PathLike[str], *,
     if allowed_dirs is not None:
         check_inside(p, allowed_dirs, "mission file")
     return load_mission_text(
-        _read(p, "mission"), base_dir=str(Path(p).parent), source=shown(p),
+        read_text_file(p, "mission"), base_dir=str(Path(p).parent), source=shown(p),
         allowed_dirs=allowed_dirs,
     )
 
@@ -388,7 +388,8 @@ def shown(path: str) -> str:
     return path if path.isprintable() else repr(path)[1:-1]
 
 
-def _read(path: str, what: str) -> str:
+def read_text_file(path: str, what: str) -> str:
+    """A text file's contents; an unreadable one is an ``InputError`` naming it and ``what``."""
     try:
         with open(path, encoding="utf-8") as fh:
             return fh.read()

@@ -193,20 +193,3 @@ def lab_from_planner_units(p_units: npt.ArrayLike, scale_m: float = LAB_SCALE_M)
     ``(scale*y, scale*z, scale*x)``."""
     p = np.asarray(p_units, dtype=np.float64)
     return scale_m * np.stack([p[..., 1], p[..., 2], p[..., 0]], axis=-1)
-
-
-# ---------------------------------------------------------------- sag (catenary)
-
-
-def sag_elevation_error_rad(
-    span_m: float, elevation_rad: float, weight_n_per_m: float, tension_n: float
-) -> float:
-    """How much lower than the chord the tether leaves its lower end (reel or top contact),
-    for a taut span under its own weight: the small-sag catenary end-angle
-    ``w L cos(elevation) / (2 T)`` (span L, weight per length w, tension T at the UAV).
-
-    This is why the sensed elevation reads low far from the reel (reference paper,
-    "Insights on Implementation"; Xiao et al. 2018)."""
-    if tension_n <= 0.0:
-        return 0.0
-    return weight_n_per_m * span_m * math.cos(elevation_rad) / (2.0 * tension_n)

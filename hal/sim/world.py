@@ -71,6 +71,10 @@ class Fault:
         return self.start_s <= t_s < self.start_s + self.duration_s
 
 
+# Height above the floor at which a vehicle taking off counts as airborne (gusts reach it).
+_LIFTED_M = 0.2
+
+
 @dataclass(frozen=True, slots=True)
 class SimConfig:
     """Parameters of the simulated vehicle and its sensors (SI units, radians)."""
@@ -170,6 +174,7 @@ class SimWorld:
         self._setpoint: TetherSetpoint | None = None
         self._gust = np.zeros(3)
         self._wobble = np.zeros(3)
+        self._grounded = bool(start[2] <= self.floor_z_m + _LIFTED_M)
         self._sensor = _Sensor(next_sample_s=1.0 / cfg.sensor_rate_hz)
         # per-seed sensor personality
         self.elevation_bias_rad = float(self.rng.normal(0.0, cfg.angle_bias_std_rad))
@@ -285,7 +290,7 @@ class SimWorld:
         az_new = az + float(rates[2]) * dt
         # gusts: Ornstein-Uhlenbeck velocity disturbance
         g = self._gust
-        airborne = p[2] > self.floor_z_m + 0.2  # a vehicle resting on the ground does not drift
+        airborne = not self._grounded  # a vehicle resting on the ground does not drift
         if not airborne:
             g[:] = 0.0
         elif cfg.gust_std_m_s > 0.0:
@@ -302,6 +307,11 @@ class SimWorld:
             w += dw
             p_new += dw
         p_new[2] = max(self.floor_z_m + 0.05, p_new[2])  # resting on the ground is no crash
+        # on the ground until it has climbed clear of it; back on it once down at rest height
+        if p_new[2] > self.floor_z_m + _LIFTED_M:
+            self._grounded = False
+        elif p_new[2] <= self.floor_z_m + 0.06:
+            self._grounded = True
         why = self._collision_at(p_new)
         if why is not None:
             self.collision = why

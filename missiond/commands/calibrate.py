@@ -35,50 +35,18 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.set_defaults(func=run)
 
 
-def _read_flights(paths: list[str]) -> list[Any]:
-    from missiond.calibration import log_flight
-    from missiond.commands.replay_log import parse_lab_log
-    from planners.errors import InputError
-
-    out = []
-    for name in paths:
-        path = Path(name)
-        try:
-            text = path.read_text()
-        except OSError as exc:
-            raise InputError(f"{path}: cannot read: {exc.strerror}") from None
-        try:
-            out.append(log_flight(parse_lab_log(text, source=str(path)), name=path.stem))
-        except ValueError as exc:
-            raise InputError(f"{path}: {exc}") from None
-    return out
-
-
-def compare(flight: Any, params: dict[str, float]) -> dict[str, Any]:
-    """Logged and simulated metrics of one log, and the relative errors the targets judge."""
-    from missiond.calibration import replay
-
-    sim = replay(flight, params)
-    log = flight.logged
-    return {
-        "logged": log.to_dict(),
-        "simulated": sim.to_dict(),
-        "duration_error": round(sim.duration_s / log.duration_s - 1.0, 4),
-        "path_error": round(sim.estimate_path_m / log.estimate_path_m - 1.0, 4),
-    }
-
-
 def rounded(params: dict[str, float]) -> dict[str, float]:
     return {k: round(float(v), 5) for k, v in params.items()}
 
 
 def run(args: argparse.Namespace) -> int:
-    from missiond.calibration import fit, params_yaml
+    from missiond.calibration import compare, fit, params_yaml
+    from missiond.commands.replay_log import read_log_flights
     from planners.errors import InputError
 
     if args.folds < 1 or args.max_evals < 1:
         raise InputError(f"--folds {args.folds} / --max-evals {args.max_evals}: expected >= 1")
-    flights = _read_flights(args.logs)
+    flights = read_log_flights(args.logs)
     folds = min(args.folds, len(flights))
     held_out: dict[str, Any] = {}
     if folds > 1:

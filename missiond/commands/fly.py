@@ -49,7 +49,13 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
 def run(args: argparse.Namespace) -> int:
     from missiond.executor import ExecutorConfig, lab_executor_config, plan_fit_problem
-    from missiond.mission import default_mission_path, load_map, load_mission, plan_mission
+    from missiond.mission import (
+        default_mission_path,
+        load_map,
+        load_mission,
+        plan_mission,
+        read_text_file,
+    )
     from missiond.runlog import parse_plan_text, simulate_plan, summarize, to_json
     from planners.errors import InputError
 
@@ -67,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
     acceptance = mission.acceptance_radius_m if mission is not None else 0.4
     if args.plan:
         path = Path(args.plan)
-        plan = parse_plan_text(_read(path, "plan"), source=str(path))
+        plan = parse_plan_text(read_text_file(str(path), "plan"), source=str(path))
         if args.map:
             grid = load_map(args.map)
         elif mission is not None:
@@ -108,7 +114,8 @@ def run(args: argparse.Namespace) -> int:
         from missiond.calibration import load_params, sim_config
 
         vpath = Path(args.vehicle)
-        sim = sim_config(load_params(_read(vpath, "vehicle parameters"), source=str(vpath),
+        sim = sim_config(load_params(read_text_file(str(vpath), "vehicle parameters"),
+                                     source=str(vpath),
                                      sections=("vehicle",)), SimConfig())
     flight = simulate_plan(plan, grid, seed=args.seed, executor=cfg, reel_length_m=reel,
                            vehicle_radius_m=vehicle_mission.vehicle_radius_m, sim=sim)
@@ -149,11 +156,3 @@ def run(args: argparse.Namespace) -> int:
         print(f"run log:       {args.log}")
     return 0 if summary["completed"] else 1
 
-
-def _read(path: Path, what: str) -> str:
-    from planners.errors import InputError
-
-    try:
-        return path.read_text()
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read {what}: {exc.strerror}") from None

@@ -157,6 +157,26 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.set_defaults(func=run)
 
 
+def read_lab_logs(paths: list[str]) -> list[tuple[str, list[LogRow]]]:
+    """Each log's path and parsed rows; unreadable or malformed logs are ``InputError``."""
+    from missiond.mission import read_text_file
+
+    return [(p, parse_lab_log(read_text_file(p, "log"), source=p)) for p in paths]
+
+
+def read_log_flights(paths: list[str]) -> list[Any]:
+    """The logs as ``missiond.calibration.LogFlight`` replays, named by file stem."""
+    from missiond.calibration import log_flight
+
+    out = []
+    for p, rows in read_lab_logs(paths):
+        try:
+            out.append(log_flight(rows, name=Path(p).stem))
+        except ValueError as exc:
+            raise InputError(f"{p}: {exc}") from None
+    return out
+
+
 def default_params_path() -> Path:
     from missiond.mission import data_dir
 
@@ -164,17 +184,13 @@ def default_params_path() -> Path:
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from missiond.calibration import load_params
-    from missiond.commands.calibrate import _read_flights, compare
+    from missiond.calibration import compare, load_params
+    from missiond.mission import read_text_file
 
     ppath = Path(args.params) if args.params else default_params_path()
-    try:
-        ptext = ppath.read_text()
-    except OSError as exc:
-        raise InputError(f"{ppath}: cannot read parameters: {exc.strerror}") from None
-    params = load_params(ptext, source=str(ppath))
+    params = load_params(read_text_file(str(ppath), "parameters"), source=str(ppath))
     results = []
-    for flight, name in zip(_read_flights(args.logs), args.logs, strict=True):
+    for flight, name in zip(read_log_flights(args.logs), args.logs, strict=True):
         r = compare(flight, params)
         results.append({"log": name, "params": str(ppath), **r})
     if args.json:
@@ -200,16 +216,11 @@ def run(args: argparse.Namespace) -> int:
     if args.params:
         raise InputError("--params: only with --simulate")
     results: list[dict[str, Any]] = []
-    for name in args.logs:
-        path = Path(name)
-        try:
-            text = path.read_text()
-        except OSError as exc:
-            raise InputError(f"{path}: cannot read: {exc.strerror}") from None
-        res = replay(parse_lab_log(text, source=str(path)))
+    for name, rows in read_lab_logs(args.logs):
+        res = replay(rows)
         results.append(
             {
-                "log": str(path),
+                "log": name,
                 "rows": res.rows,
                 "worst_residual_m": res.worst_residual_m,
                 "worst_line": res.worst_line,

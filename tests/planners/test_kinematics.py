@@ -162,16 +162,6 @@ def test_lab_log_positions_follow_from_tether_readings_and_contacts(log: Path) -
     assert res.pops <= res.pushes <= 2
 
 
-def test_sag_end_angle_grows_with_the_span_and_vanishes_straight_up() -> None:
-    from planners.kinematics import sag_elevation_error_rad
-
-    near = sag_elevation_error_rad(1.0, 0.3, 0.1, 1.5)
-    far = sag_elevation_error_rad(3.0, 0.3, 0.1, 1.5)
-    assert 0.0 < near < far and far == pytest.approx(3 * near)
-    assert sag_elevation_error_rad(3.0, math.pi / 2, 0.1, 1.5) == pytest.approx(0.0, abs=1e-12)
-    assert sag_elevation_error_rad(3.0, 0.3, 0.1, 0.0) == 0.0
-
-
 def test_angles_below_the_minimum_length_read_straight_up_and_azimuth_zero() -> None:
     """A UAV closer to its contact than 1e-12 m: the angles are undefined, the documented
     values are reported whatever the tiny offset's direction (it used to leak into azimuth)."""
