@@ -58,7 +58,10 @@ def chord_from_span(
         a = h / w
         d_new = a * (math.asinh(v_u / h) - math.asinh(v_0 / h))
         z_new = (math.hypot(h, v_u) - math.hypot(h, v_0)) / w
-        if abs(z_new - z) < 1e-12 and abs(d_new - d) < 1e-12:
+        # converged to rounding: (hypot - hypot) / w carries about eps * T / w of noise, so a
+        # fixed absolute bound is never met by light tethers
+        tol = 1e-9 * (1.0 + arc_m)
+        if abs(z_new - z) < tol and abs(d_new - d) < tol:
             return d_new, z_new
         d, z = d_new, z_new
     # no fixed point: a span too heavy for the tension to hold taut; the straight chord is the
