@@ -62,6 +62,8 @@ class ContactTracker:
         self.release_sin = release_sin
         self.snap_m = snap_m
         self.contacts: list[TrackedContact] = []
+        # (stack, estimate) last computed by ``update``: the caller's estimate for free
+        self.last_estimate_m: tuple[tuple[Point, ...], FloatArray] | None = None
         self._prior: dict[int, list[FloatArray]] = {}
 
     def set_prior(self, planned_contacts_m: list[Point]) -> None:
@@ -117,8 +119,10 @@ class ContactTracker:
         changes: list[StackChange] = []
         start = np.asarray(p_prev_m, dtype=np.float64)
         released = -1
+        self.last_estimate_m = None
         for _ in range(_GUARD):
             p = estimate(self.stack())
+            self.last_estimate_m = (self.stack(), p)
             top = np.asarray(self.stack()[-1], dtype=np.float64)
             skip = self.contacts[-1].edge if self.contacts else -1
             hit = self._first_crossing(top, start, p, skip, released)

@@ -376,12 +376,13 @@ class ExecutorCore:
         self._cart_last = None
 
     def _track_contacts(self, reading: TetherReading, now: float,
-                        events: list[ExecutorEvent]) -> None:
+                        events: list[ExecutorEvent]) -> FloatArray | None:
         """Follow the estimated tether from the last estimate to this one over the map's
-        edges; every push and pop re-anchors the estimate on the new top contact."""
+        edges; every push and pop re-anchors the estimate on the new top contact. Returns the
+        estimate on the final stack when the tracker computed it (None: compute it)."""
         assert self.tracker is not None
         if not self._has_estimate:
-            return
+            return None
         changes = self.tracker.update(self._position,
                                       lambda st: self.estimate_position(reading, st))
         for ch in changes:
@@ -393,6 +394,8 @@ class ExecutorCore:
             self._set_stack(stack, now, self.index, events, ch.kind, detail)
         self.stack = self.tracker.stack()
         self.static_length_m = static_tether_length_m(self.stack)
+        last = self.tracker.last_estimate_m
+        return last[1] if last is not None and last[0] == self.stack else None
 
     # ------------------------------------------------------------ sensing
 
@@ -492,8 +495,10 @@ class ExecutorCore:
             self._waypoint_since += dt
             return self._hold_command(events)
         if self.tracker is not None:
-            self._track_contacts(good, now_s, events)
-        self._position = self.estimate_position(good)
+            tracked = self._track_contacts(good, now_s, events)
+        else:
+            tracked = None
+        self._position = tracked if tracked is not None else self.estimate_position(good)
         self._has_estimate = True
         # sequencing: advance through every waypoint already inside the acceptance ball (and,
         # following the path, every one the estimate's progress has left behind)
