@@ -74,9 +74,11 @@ def test_a_log_becomes_its_own_target_plan_and_metrics() -> None:
     est = np.asarray([[float(v) for v in c[4:7]] for c in fresh])
     path = float(np.sum(np.linalg.norm(np.diff(est, axis=0), axis=1)))
     assert flight.logged.estimate_path_m == pytest.approx(path)  # a rotation keeps lengths
-    secs = sorted({int(c[0]) for c in fresh})
-    assert flight.logged.duration_s == pytest.approx(secs[-1] % 100 - secs[0] % 100 + 60 * (
-        (secs[-1] // 100) % 100 - (secs[0] // 100) % 100), abs=1.0)
+    import datetime
+
+    stamps = [datetime.datetime.strptime(c[0], "%Y%m%d%H%M%S") for c in fresh]
+    span_s = (stamps[-1] - stamps[0]).total_seconds()
+    assert flight.logged.duration_s == pytest.approx(span_s, abs=1.0)  # 1 s stamps
     assert flight.logged.completed is False  # the operator stopped it
     assert flight.acceptance_radius_m == pytest.approx(0.4)
 
