@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from hal.sim.world import SimConfig, SimWorld
@@ -153,9 +153,10 @@ def test_the_tether_never_passes_through_a_box(scene) -> None:  # type: ignore[n
     cfg = SimConfig(tether_origin_m=(0.1, 0.1, 0.05), start_m=(0.4, 0.3, 0.9),
                     contact_slip_std_m=0.005, reel_length_m=12.0)
     world = SimWorld(None, config=cfg, seed=seed, boxes=tuple(boxes))
-    if world._collision_at(world.uav_m) is not None:  # noqa: SLF001 - a start inside a box
-        return
     tb = [(b.min_m, b.max_m) for b in boxes]
+    # a start inside a box proves nothing (judged by the independent checker, not the world)
+    assume(truth.sphere_collides(world.uav_m, cfg.vehicle_radius_m, tb, (-1e9,) * 3,
+                                 (1e9,) * 3) is None)
     for rate in rates:
         world.command_rates(TetherRates(*rate))
         for _ in range(20):
