@@ -226,6 +226,7 @@ class SimVehicle:
                 await self._task
             self._task = None
         self._connected = False
+        self.world.close()
 
     # ------------------------------------------------------------ helpers
 

@@ -323,6 +323,12 @@ class SimWorld:
         self.tether.move_uav(p_new)
         self.tether.slip(self.rng, cfg.contact_slip_std_m, cfg.contact_slip_max_m)
 
+    def close(self) -> None:
+        """Release the truth log, if one is open (the world may be stepped on afterwards)."""
+        if self._truth_log is not None:
+            self._truth_log.close()
+            self._truth_log = None
+
     def _log_truth(self) -> None:
         if self._truth_log is None:
             self._truth_log = open(self.config.truth_log_path, "a", buffering=1)  # noqa: SIM115
