@@ -19,14 +19,14 @@ provenance:
   units: the logs' (0.00406 m per encoder count, the 2018 build's scale)
   fitted: '2026-12-17'
   evaluations: 40
-  objective: 4.23972
+  objective: 4.07943
 vehicle:
-  reel_speed_max_m_s: 0.14497
-  response_time_s: 0.73417
-  wobble_std_m: 0.06622
-  wobble_time_s: 1.56708
-  sensor_delay_s: 0.45889
-  angle_noise_rad: 0.01682
+  reel_speed_max_m_s: 0.1345
+  response_time_s: 1.06274
+  wobble_std_m: 0.03963
+  wobble_time_s: 1.73164
+  sensor_delay_s: 0.54445
+  angle_noise_rad: 0.01571
 sensing:
   sensor_rate_hz: 1.0
   angle_quantum_rad: 0.01
@@ -42,15 +42,15 @@ fit:
       waypoints: 454
       completed: true
     simulated:
-      duration_s: 74.0
-      estimate_path_m: 14.0505
-      waypoint_time_mean_s: 0.1651
+      duration_s: 79.0
+      estimate_path_m: 12.7835
+      waypoint_time_mean_s: 0.1761
       waypoint_time_p95_s: 1.0
-      mean_distance_to_target_m: 0.4843
+      mean_distance_to_target_m: 0.4884
       waypoints: 454
       completed: true
-    duration_error: -0.1183
-    path_error: -0.0748
+    duration_error: -0.0587
+    path_error: -0.1583
   '20180208184356':
     logged:
       duration_s: 77.9333
@@ -61,15 +61,15 @@ fit:
       waypoints: 454
       completed: true
     simulated:
-      duration_s: 65.0
-      estimate_path_m: 13.1935
-      waypoint_time_mean_s: 0.1453
+      duration_s: 70.0
+      estimate_path_m: 11.5083
+      waypoint_time_mean_s: 0.1563
       waypoint_time_p95_s: 1.0
-      mean_distance_to_target_m: 0.4571
+      mean_distance_to_target_m: 0.4789
       waypoints: 454
       completed: true
-    duration_error: -0.166
-    path_error: -0.1855
+    duration_error: -0.1018
+    path_error: -0.2895
   '20180208185804':
     logged:
       duration_s: 74.9231
@@ -80,15 +80,15 @@ fit:
       waypoints: 454
       completed: true
     simulated:
-      duration_s: 68.0
-      estimate_path_m: 13.5749
-      waypoint_time_mean_s: 0.1519
+      duration_s: 85.0
+      estimate_path_m: 12.7899
+      waypoint_time_mean_s: 0.1893
       waypoint_time_p95_s: 1.0
-      mean_distance_to_target_m: 0.48
+      mean_distance_to_target_m: 0.4712
       waypoints: 454
       completed: true
-    duration_error: -0.0924
-    path_error: 0.0249
+    duration_error: 0.1345
+    path_error: -0.0344
   '20180208190140':
     logged:
       duration_s: 82.0
@@ -100,14 +100,14 @@ fit:
       completed: false
     simulated:
       duration_s: 81.0
-      estimate_path_m: 13.9666
+      estimate_path_m: 11.1203
       waypoint_time_mean_s: 0.3847
-      waypoint_time_p95_s: 2.0
-      mean_distance_to_target_m: 0.2836
+      waypoint_time_p95_s: 1.0
+      mean_distance_to_target_m: 0.2778
       waypoints: 213
       completed: true
     duration_error: -0.0122
-    path_error: -0.2671
+    path_error: -0.4164
   '20180208190525':
     logged:
       duration_s: 70.9375
@@ -118,15 +118,15 @@ fit:
       waypoints: 454
       completed: true
     simulated:
-      duration_s: 67.0
-      estimate_path_m: 13.6093
-      waypoint_time_mean_s: 0.1497
+      duration_s: 68.0
+      estimate_path_m: 10.9726
+      waypoint_time_mean_s: 0.1519
       waypoint_time_p95_s: 1.0
-      mean_distance_to_target_m: 0.4582
+      mean_distance_to_target_m: 0.467
       waypoints: 454
       completed: true
-    duration_error: -0.0555
-    path_error: 0.047
+    duration_error: -0.0414
+    path_error: -0.1559
   '20180208191030':
     logged:
       duration_s: 71.8571
@@ -137,15 +137,15 @@ fit:
       waypoints: 454
       completed: true
     simulated:
-      duration_s: 74.0
-      estimate_path_m: 14.634
-      waypoint_time_mean_s: 0.1651
+      duration_s: 83.0
+      estimate_path_m: 12.8912
+      waypoint_time_mean_s: 0.1849
       waypoint_time_p95_s: 1.0
-      mean_distance_to_target_m: 0.5075
+      mean_distance_to_target_m: 0.4823
       waypoints: 454
       completed: true
-    duration_error: 0.0298
-    path_error: 0.0973
+    duration_error: 0.1551
+    path_error: -0.0334
   '20180208191449':
     logged:
       duration_s: 76.9444
@@ -156,15 +156,15 @@ fit:
       waypoints: 454
       completed: true
     simulated:
-      duration_s: 65.0
-      estimate_path_m: 12.7768
-      waypoint_time_mean_s: 0.1453
+      duration_s: 63.0
+      estimate_path_m: 10.0367
+      waypoint_time_mean_s: 0.1409
       waypoint_time_p95_s: 1.0
-      mean_distance_to_target_m: 0.4541
+      mean_distance_to_target_m: 0.4459
       waypoints: 454
       completed: true
-    duration_error: -0.1552
-    path_error: -0.0827
+    duration_error: -0.1812
+    path_error: -0.2794
   '20180208192547':
     logged:
       duration_s: 29.0
@@ -175,15 +175,15 @@ fit:
       waypoints: 203
       completed: false
     simulated:
-      duration_s: 27.0
-      estimate_path_m: 5.1435
-      waypoint_time_mean_s: 0.1377
+      duration_s: 28.0
+      estimate_path_m: 4.4321
+      waypoint_time_mean_s: 0.1462
       waypoint_time_p95_s: 1.0
-      mean_distance_to_target_m: 0.4703
-      waypoints: 203
-      completed: true
-    duration_error: -0.069
-    path_error: -0.3581
+      mean_distance_to_target_m: 0.4563
+      waypoints: 198
+      completed: false
+    duration_error: -0.0345
+    path_error: -0.4469
   '20180208193007':
     logged:
       duration_s: 77.9524
@@ -194,15 +194,15 @@ fit:
       waypoints: 493
       completed: true
     simulated:
-      duration_s: 66.0
-      estimate_path_m: 14.2884
-      waypoint_time_mean_s: 0.1358
+      duration_s: 83.0
+      estimate_path_m: 14.8672
+      waypoint_time_mean_s: 0.1703
       waypoint_time_p95_s: 1.0
-      mean_distance_to_target_m: 0.5876
+      mean_distance_to_target_m: 0.5456
       waypoints: 493
       completed: true
-    duration_error: -0.1533
-    path_error: -0.3006
+    duration_error: 0.0648
+    path_error: -0.2723
   '20180208193507':
     logged:
       duration_s: 59.0
@@ -214,14 +214,14 @@ fit:
       completed: false
     simulated:
       duration_s: 58.0
-      estimate_path_m: 6.7642
+      estimate_path_m: 5.5231
       waypoint_time_mean_s: 0.2498
       waypoint_time_p95_s: 1.0
-      mean_distance_to_target_m: 0.4395
+      mean_distance_to_target_m: 0.4521
       waypoints: 236
       completed: true
     duration_error: -0.0169
-    path_error: -0.4917
+    path_error: -0.5849
   '20180208200116':
     logged:
       duration_s: 48.0
@@ -233,14 +233,14 @@ fit:
       completed: false
     simulated:
       duration_s: 47.0
-      estimate_path_m: 10.5367
+      estimate_path_m: 8.3488
       waypoint_time_mean_s: 0.8562
-      waypoint_time_p95_s: 2.5
-      mean_distance_to_target_m: 0.9236
+      waypoint_time_p95_s: 2.25
+      mean_distance_to_target_m: 0.9274
       waypoints: 56
       completed: true
     duration_error: -0.0208
-    path_error: -0.2348
+    path_error: -0.3937
 held_out:
   '20180208183103':
     logged:
@@ -414,15 +414,15 @@ held_out:
       waypoints: 454
       completed: true
     simulated:
-      duration_s: 78.0
-      estimate_path_m: 15.3339
-      waypoint_time_mean_s: 0.1739
+      duration_s: 69.0
+      estimate_path_m: 13.7822
+      waypoint_time_mean_s: 0.1541
       waypoint_time_p95_s: 1.0
-      mean_distance_to_target_m: 0.4858
+      mean_distance_to_target_m: 0.4692
       waypoints: 454
       completed: true
-    duration_error: 0.0009
-    path_error: -0.0533
+    duration_error: -0.1146
+    path_error: -0.1491
     fitted_on:
     - '20180208183103'
     - '20180208185804'

@@ -313,7 +313,9 @@ def test_sigterm_with_the_tether_wrapped_retraces_lands_and_exits(
         assert "SIGTERM: landing before exit" in e["reason"], e
         assert "retracing to a straight tether first" in e["reason"], e
         events.wait(to("landed"), 60, "landed before exit")
-    assert d.terminate(60.0) == 0
+    # the one SIGTERM above does it: a second one (terminate()) could land after the daemon
+    # has put its signal handlers away to exit, and kill it
+    assert d.proc.wait(60.0) == 0
     exit_s = time.monotonic() - t0
     log = d.log()
     assert "executing -> returning" in log and "returning -> landing: return complete" in log
