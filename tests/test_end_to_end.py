@@ -272,7 +272,7 @@ def test_sigterm_lands_and_exits_cleanly(daemon: Callable[..., DaemonProcess]) -
         # still answering while it lands before exiting
         s = wait_status(c, in_state("landing"), 10, "landing on SIGTERM")
         assert "SIGTERM" in s["reason"]
-    assert d.terminate(90.0) == 0
+    assert d.proc.wait(90.0) == 0  # that one SIGTERM: a second could race the exit
     log = d.log()
     assert "executing -> landing" in log and "landing -> landed" in log
 
