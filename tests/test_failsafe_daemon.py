@@ -174,7 +174,13 @@ STALE_DELAY_S = 1.0
 def test_stale_sensors_in_the_sim_hold_at_once_and_land_after_the_configured_delay(
     daemon, tmp_path,
 ) -> None:
+    # the straight-tether studio mission: blind, a landing reels the tether straight in (with
+    # the tether wrapped it would drag the UAV into the shaft, which the honest world calls a
+    # collision, whenever the dropout struck after the wrap)
+    from missiond.mission import data_dir
+
     d = configured_daemon(daemon, tmp_path, f"""
+mission: {data_dir() / "studio-raycast.yaml"}
 vehicle:
   settings:
     time_scale: 2.0
