@@ -277,6 +277,13 @@ class FotokiteVehicle:
     def readings(self) -> AsyncIterator[TetherReading]:
         return self._stream.subscribe()
 
+    async def steer(self, rates: TetherRates, setpoint: TetherSetpoint | None) -> None:
+        """The ground station takes rates natively."""
+        await self.command_rates(rates)
+
+    def clock(self) -> float:
+        return time.monotonic()  # the event loop's clock, which stamps the readings
+
     def latest(self) -> TetherReading | None:
         return self._stream.latest
 

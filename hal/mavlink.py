@@ -35,6 +35,7 @@ import asyncio
 import collections
 import contextlib
 import math
+import time
 import urllib.parse
 from collections.abc import AsyncIterator, Callable, Mapping
 from dataclasses import dataclass, fields, replace
@@ -45,7 +46,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from hal._settings import field_kinds, setting_number
 from hal._streams import ReadingFanout
 from hal.errors import LinkLost, VehicleRejected, VehicleTimeout
-from hal.types import FlightPhase, Health, TetherReading, TetherSetpoint
+from hal.types import FlightPhase, Health, TetherRates, TetherReading, TetherSetpoint
 from hal.vehicle import Vehicle
 from planners.kinematics import cartesian_from_tether
 
@@ -641,6 +642,14 @@ class MavlinkVehicle:
 
     def readings(self) -> AsyncIterator[TetherReading]:
         return self.link.readings()
+
+    async def steer(self, rates: TetherRates, setpoint: TetherSetpoint | None) -> None:
+        """The autopilot takes position setpoints, not tether rates."""
+        if setpoint is not None:
+            await self.command(setpoint)
+
+    def clock(self) -> float:
+        return time.monotonic()  # the event loop's clock, which stamps the readings
 
     def latest(self) -> TetherReading | None:
         return self.link.latest()

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import time
 from collections.abc import AsyncIterator, Awaitable, Mapping
 from dataclasses import replace
 from typing import Any, TypeVar
@@ -39,7 +40,7 @@ from hal.mavlink import (
     settings_from_mapping,
     yaw_deg_from_azimuth,
 )
-from hal.types import FlightPhase, TetherReading, TetherSetpoint
+from hal.types import FlightPhase, TetherRates, TetherReading, TetherSetpoint
 from hal.vehicle import Vehicle
 
 T = TypeVar("T")
@@ -163,6 +164,14 @@ class MavsdkVehicle:
 
     def readings(self) -> AsyncIterator[TetherReading]:
         return self.link.readings()
+
+    async def steer(self, rates: TetherRates, setpoint: TetherSetpoint | None) -> None:
+        """The autopilot takes position setpoints, not tether rates."""
+        if setpoint is not None:
+            await self.command(setpoint)
+
+    def clock(self) -> float:
+        return time.monotonic()  # the event loop's clock, which stamps the readings
 
     def latest(self) -> TetherReading | None:
         return self.link.latest()

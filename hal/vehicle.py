@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import AsyncIterator
 from typing import Protocol
 
-from hal.types import FlightPhase, TetherReading, TetherSetpoint
+from hal.types import FlightPhase, TetherRates, TetherReading, TetherSetpoint
 
 
 class Vehicle(Protocol):
@@ -25,11 +25,20 @@ class Vehicle(Protocol):
     async def command(self, setpoint: TetherSetpoint) -> None:
         """Fly towards a tether-coordinate setpoint (non-blocking: sets the target)."""
 
+    async def steer(self, rates: TetherRates, setpoint: TetherSetpoint | None) -> None:
+        """One control-loop command in the form this vehicle takes: the tether rates where it
+        takes rates (the Fotokite ground station, the simulated world), else the setpoint
+        (MAVLink autopilots; ``None``: nothing to send this tick)."""
+
     def readings(self) -> AsyncIterator[TetherReading]:
         """Stream of sensor readings as they arrive (reel length, elevation, azimuth, t)."""
 
     def latest(self) -> TetherReading | None:
         """The newest reading, or None before the first one."""
+
+    def clock(self) -> float:
+        """Now, in seconds on the clock the readings' ``t_s`` are stamped with (the event loop's
+        monotonic clock on hardware, simulated time in the simulated world)."""
 
     def phase(self) -> FlightPhase:
         """What the vehicle reports it is doing."""

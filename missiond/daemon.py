@@ -521,14 +521,10 @@ class Daemon:
         return True
 
     async def _collision_sentence(self, vehicle: Vehicle) -> str:
-        """A reading flags COLLISION: stop (zero rates, or hold) and take the vehicle's own
-        sentence from its refusal; the generic one when it has none."""
-        rates_fn = getattr(vehicle, "command_rates", None)
+        """A reading flags COLLISION: stop (zero rates) and take the vehicle's own sentence
+        from its refusal; the generic one when it has none."""
         try:
-            if rates_fn is not None:
-                await rates_fn(TetherRates(0.0, 0.0, 0.0))
-            else:
-                await vehicle.hold()
+            await vehicle.steer(TetherRates(0.0, 0.0, 0.0), None)
         except VehicleError as exc:
             if self._note_collision(exc) and self._collision is not None:
                 return self._collision
@@ -839,11 +835,7 @@ class Daemon:
                 r = cmd.rates
                 self._commanding = max(abs(r.length_rate_m_s), abs(r.elevation_rate_rad_s),
                                        abs(r.azimuth_rate_rad_s)) > _MOTION_EPS
-                rates_fn = getattr(vehicle, "command_rates", None)
-                if rates_fn is not None:
-                    await self._vehicle_call("command_rates", rates_fn(cmd.rates))
-                elif cmd.setpoint is not None:
-                    await self._vehicle_call("command", vehicle.command(cmd.setpoint))
+                await self._vehicle_call("steer", vehicle.steer(cmd.rates, cmd.setpoint))
             for ev in cmd.events:
                 self._executor_event(ev.kind, ev.detail, ev.waypoint_index)
         else:
@@ -869,10 +861,7 @@ class Daemon:
             self._publish_event({"kind": "warning", "text": f"executor {kind}: {detail}"})
 
     def _vehicle_clock(self) -> float:
-        clock = getattr(self.vehicle, "clock", None)
-        if callable(clock):
-            return float(clock())
-        return asyncio.get_running_loop().time()
+        return self._vehicle().clock()
 
     # ================================================================ failsafes
 

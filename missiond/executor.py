@@ -876,7 +876,6 @@ async def run_executor(
     loop = asyncio.get_running_loop()
     now = clock or loop.time
     period = 1.0 / core.config.control_rate_hz
-    command_rates = getattr(vehicle, "command_rates", None)
     holding = False
     next_t = now()
     while not core.done:
@@ -887,10 +886,7 @@ async def run_executor(
                 holding = True
         else:
             holding = False
-            if command_rates is not None:
-                await command_rates(cmd.rates)
-            elif cmd.setpoint is not None:
-                await vehicle.command(cmd.setpoint)
+            await vehicle.steer(cmd.rates, cmd.setpoint)
         if on_snapshot is not None:
             on_snapshot(core.snapshot())
         next_t += period

@@ -183,6 +183,10 @@ class SimVehicle:
         self._phase = FlightPhase.FLYING
         self.world.command_rates(rates)
 
+    async def steer(self, rates: TetherRates, setpoint: TetherSetpoint | None) -> None:
+        """The simulated Fotokite takes rates, as the real ground station does."""
+        await self.command_rates(rates)
+
     def readings(self) -> AsyncIterator[TetherReading]:
         return self._stream.subscribe()
 
