@@ -17,24 +17,26 @@ from pathlib import Path
 from typing import Any
 
 from missiond.failsafe import (
+    ACTIONS,
+    DEFAULT_FAULT_POLICIES,
+    FAULTS,
+    TERMINAL_FAULTS,
     Action,
     FailsafePolicy,
     Fault,
     FaultPolicy,
-    parse_failsafe_policy,
 )
-from missiond.statemachine import FailsafeAction
+from missiond.thresholds import FlightThresholds
 from missiond.yamlio import Fields, load_yaml
 from planners.errors import InputError
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 ZENOH_MODES = ("peer", "client", "router")
 _ID_RE = re.compile(r"^[a-z0-9][a-z0-9_-]{0,63}$")
-# the shorthand keys of the failsafe section, each naming one fault of the policy
-_LEGACY_FAULTS = {"stale_sensors": Fault.STALE_SENSORS,
-                  "tether_over_length": Fault.TETHER_OVER_LENGTH,
-                  "vehicle_link_lost": Fault.VEHICLE_LINK_LOST,
-                  "ground_link_lost": Fault.GROUND_ROBOT_LINK_LOST}
+# the shorthand keys of the failsafe section: four faults by their cause names
+_LEGACY_FAULTS = {f.cause_name: f for f in (Fault.STALE_SENSORS, Fault.TETHER_OVER_LENGTH,
+                                             Fault.VEHICLE_LINK_LOST,
+                                             Fault.GROUND_ROBOT_LINK_LOST)}
 
 
 class ConfigError(InputError):
@@ -75,18 +77,18 @@ class FailsafeConfig:
     already folded into it and kept here as written (None: not written)."""
 
     policy: FailsafePolicy = field(default_factory=FailsafePolicy)
-    stale_sensors: FailsafeAction | None = None
-    tether_over_length: FailsafeAction | None = None
-    vehicle_link_lost: FailsafeAction | None = None
-    ground_link_lost: FailsafeAction | None = None
+    stale_sensors: Action | None = None
+    tether_over_length: Action | None = None
+    vehicle_link_lost: Action | None = None
+    ground_link_lost: Action | None = None
     # the ground robot's liveliness token; "{id}" is replaced by the vehicle id. Empty: not watched.
     ground_token: str = "groundrobot/{id}/alive"
-    on_sigterm: FailsafeAction = FailsafeAction.LAND
-    on_complete: FailsafeAction = FailsafeAction.LAND
+    on_sigterm: Action = Action.LAND
+    on_complete: Action = Action.LAND
 
     @property
     def stale_sensors_s(self) -> float:
-        return self.policy.stale_after_s
+        return self.policy.thresholds.stale_after_s
 
     @property
     def tether_margin_m(self) -> float:
@@ -236,8 +238,68 @@ def _rate(f: Fields, default: float) -> float:
     return rate
 
 
-def _action(f: Fields, key: str, default: str, choices: tuple[str, ...]) -> FailsafeAction:
-    return FailsafeAction(f.string(key, default, choices=choices))
+def _action(f: Fields, key: str, default: str, choices: tuple[str, ...]) -> Action:
+    return Action(f.string(key, default, choices=choices))
+
+
+def parse_failsafe_policy(data: Any, source: str, prefix: str = "failsafe.",
+                          line: int = 0) -> FailsafePolicy:
+    """A ``FailsafePolicy`` from a YAML mapping (as loaded by ``missiond.yamlio``)::
+
+        stale_after_s: 0.5
+        stuck_after_s: 1.5
+        tether_margin_m: 0.2
+        contact_slip_m: 0.5
+        waypoint_timeout_s: 30
+        delay_s: 5                       # default delay for faults that name no delay
+        actions:
+          ground_robot_link_lost: return            # action only
+          low_battery: {action: return, delay_s: 0, fallback: land}
+
+    Errors are ``InputError`` naming the file, line and dotted field."""
+    f = Fields(data, source, prefix, line)
+    f.reject_unknown(("stale_after_s", "stuck_after_s", "tether_margin_m", "contact_slip_m",
+                      "waypoint_timeout_s", "delay_s", "actions"))
+    d = FailsafePolicy()
+    default_delay = f.number("delay_s", None, nonneg=True) if f.has("delay_s") else None
+    acts = f.sub("actions", {})
+    for name in (t.value for t in TERMINAL_FAULTS):
+        if acts.has(name):
+            raise acts.fail(name, "terminal (the mission fails, the vehicle takes no command "
+                            "after it); not configurable")
+    acts.reject_unknown(FAULTS)
+    faults = {Fault(name): _fault_policy(acts, name, default_delay) for name in FAULTS}
+    t = d.thresholds
+    stale_s = f.number("stale_after_s", t.stale_after_s, positive=True)
+    stuck_s = f.number("stuck_after_s", t.stuck_after_s, positive=True)
+    margin_m = f.number("tether_margin_m", d.tether_margin_m, nonneg=True)
+    slip_m = f.number("contact_slip_m", d.contact_slip_m, positive=True)
+    timeout_s = f.number("waypoint_timeout_s", t.waypoint_timeout_s, positive=True)
+    return FailsafePolicy(
+        faults=dict(DEFAULT_FAULT_POLICIES) | faults,
+        thresholds=FlightThresholds(stale_after_s=stale_s, stuck_after_s=stuck_s,
+                                    waypoint_timeout_s=timeout_s),
+        tether_margin_m=margin_m,
+        contact_slip_m=slip_m,
+    )
+
+
+def _fault_policy(acts: Fields, name: str, default_delay: float | None) -> FaultPolicy:
+    """One fault's entry of ``policy.actions`` (an action name, or a mapping), over the
+    defaults; ``default_delay``: the section's ``delay_s`` for entries that name none."""
+    base = DEFAULT_FAULT_POLICIES[Fault(name)]
+    delay = default_delay if default_delay is not None else base.delay_s
+    if not acts.has(name):
+        return replace(base, delay_s=delay)
+    if isinstance(acts.raw(name), str):
+        return FaultPolicy(Action(acts.string(name, choices=ACTIONS)), delay, base.fallback)
+    sub = acts.sub(name)
+    sub.reject_unknown(("action", "delay_s", "fallback"))
+    return FaultPolicy(
+        Action(sub.string("action", base.action.value, choices=ACTIONS)),
+        sub.number("delay_s", delay, nonneg=True),
+        Action(sub.string("fallback", base.fallback.value, choices=("hold", "land"))),
+    )
 
 
 def _failsafe(fs: Fields, source: str) -> FailsafeConfig:
@@ -250,7 +312,7 @@ def _failsafe(fs: Fields, source: str) -> FailsafeConfig:
     policy = parse_failsafe_policy(raw_policy, source, f"{fs.prefix}policy.", line)
     named = raw_policy.get("actions") if isinstance(raw_policy, dict) else None
     named = named if isinstance(named, dict) else {}
-    legacy: dict[str, FailsafeAction | None] = {}
+    legacy: dict[str, Action | None] = {}
     faults = dict(policy.faults)
     for key, fault in _LEGACY_FAULTS.items():
         if not fs.has(key):
@@ -261,15 +323,16 @@ def _failsafe(fs: Fields, source: str) -> FailsafeConfig:
             raise fs.fail(key, f"also set as policy.actions.{fault.value}; set it in one place")
         legacy[key] = act
         # the shorthand acts at once, as it always did; the fallback of a return stays
-        faults[fault] = FaultPolicy(Action(act.value), 0.0, policy.policy(fault).fallback)
-    thresholds: dict[str, float] = {}
+        faults[fault] = FaultPolicy(act, 0.0, policy.policy(fault).fallback)
+    policy = replace(policy, faults=faults)
     for key, name, nonneg in (("stale_sensors_s", "stale_after_s", False),
                               ("tether_margin_m", "tether_margin_m", True)):
         if fs.has(key):
             if isinstance(raw_policy, dict) and name in raw_policy:
                 raise fs.fail(key, f"also set as policy.{name}; set it in one place")
-            thresholds[name] = fs.number(key, positive=not nonneg, nonneg=nonneg)
-    policy = replace(policy, faults=faults, **thresholds)
+            value = fs.number(key, positive=not nonneg, nonneg=nonneg)
+            policy = (replace(policy, tether_margin_m=value) if nonneg else replace(
+                policy, thresholds=replace(policy.thresholds, stale_after_s=value)))
     return FailsafeConfig(
         policy=policy,
         stale_sensors=legacy["stale_sensors"],

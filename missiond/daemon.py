@@ -46,14 +46,13 @@ from missiond.config import DaemonConfig
 from missiond.executor import ExecutorConfig, ExecutorCore, cross_track_m, plan_fit_problem
 from missiond.failsafe import (
     COLLISION_DETAIL,
+    MONITORED_FAULTS,
     Action,
     Decision,
     DecisionKind,
     FailsafeMonitor,
     Fault,
     Observation,
-    target_problem,
-    tether_penetration_m,
 )
 from missiond.journal import Journal, MissionRecord, PlanRecord, Progress
 from missiond.mission import (
@@ -66,12 +65,13 @@ from missiond.mission import (
 )
 from missiond.ratelimit import RateLimiter
 from missiond.sdnotify import Notifier, watchdog_period_s
-from missiond.statemachine import FailsafeCause, MissionState, Phase, PlanPurpose
+from missiond.statemachine import MissionState, Phase, PlanPurpose
 from planners.errors import InputError
 from planners.grid import OccupancyGrid, inflate
 from planners.kinematics import cartesian_from_tether, static_tether_length_m
 from planners.plan import Plan, PlanResult, fmt_point
 from planners.retrace import ReturnProblem, plan_return
+from planners.tether_checks import target_problem, tether_penetration_m
 
 log = logging.getLogger("missiond.daemon")
 
@@ -85,12 +85,6 @@ _LIMITED = frozenset({"load", "plan", "goto", "start", "resume"})
 _MAX_TICK_ERRORS = 5
 _STARTUP_WAIT_S = 8.0
 _DEFAULT_WINDOW_TICKS = 1200
-# the state machine's name for each fault of the failsafe policy
-CAUSE_OF: dict[Fault, FailsafeCause] = {
-    f: FailsafeCause.GROUND_LINK_LOST if f is Fault.GROUND_ROBOT_LINK_LOST
-    else FailsafeCause(f.value) for f in Fault
-}
-FAULT_OF = {c.value: f for f, c in CAUSE_OF.items()} | {f.value: f for f in Fault}
 # rates below this (m/s, rad/s) do not count as commanded motion for stuck-sensor detection
 _MOTION_EPS = 0.02
 # a return only winds the tether in: it may use what is paid out now, plus this
@@ -236,9 +230,7 @@ class Daemon:
             ground_token_key=cfg.ground_token_key, on_ground_link=self._on_ground_link,
         )
         self.control_period_s = 1.0 / cfg.control_rate_hz
-        self.executor_config = ExecutorConfig(control_rate_hz=max(10.0, cfg.control_rate_hz),
-                                              stale_after_s=cfg.failsafe.policy.stale_after_s,
-                                              sag_compensation=cfg.sag_compensation)
+        self.executor_config = executor_config(cfg)
 
     # ================================================================ lifecycle
 
@@ -313,7 +305,7 @@ class Daemon:
         phase = self.state.phase
         self.notifier.stopping(f"stopping ({self._stop_reason}): {phase.value}, "
                                f"on_sigterm={action.value}")
-        landing = phase in sm.AIRBORNE and action is sm.FailsafeAction.LAND
+        landing = phase in sm.AIRBORNE and action is Action.LAND
         if not (landing and self.state.planning is PlanPurpose.RETURN):
             self._cancel_planning()  # (a retrace being planned is what the landing waits for)
         if landing:
@@ -605,7 +597,7 @@ class Daemon:
                 # a failsafe return (a retrace before a landing lands at once instead)
                 fault = self._return_fault
                 fallback = self.monitor.policy.policy(fault).fallback
-                self._feed(sm.FailsafeAct(CAUSE_OF[fault], sm.FailsafeAction(fallback.value),
+                self._feed(sm.FailsafeAct(fault, fallback,
                                           f"no return plan ({result.status.value}); "
                                           f"fallback {fallback.value}", retrace=False))
 
@@ -853,7 +845,7 @@ class Daemon:
                                  "contacts": [list(c) for c in self._contacts()]})
             log.info("contact: %s at waypoint %d: %s", kind, index, detail)
         elif kind == "completed":
-            then_land = self.cfg.failsafe.on_complete is sm.FailsafeAction.LAND
+            then_land = self.cfg.failsafe.on_complete is Action.LAND
             self._feed(sm.MissionComplete(then_land=then_land))
         elif kind == "timeout":
             self._feed(sm.VehicleFailed(f"executor: {detail}"))
@@ -918,7 +910,7 @@ class Daemon:
 
     def _decide(self, d: Decision) -> None:
         """Carry out one failsafe decision through the state machine."""
-        cause = CAUSE_OF[d.fault]
+        cause = d.fault
         body = d.to_dict()
         del body["t"]  # the monitor's clock is monotonic; the event carries Unix time
         self._publish_event({"kind": "failsafe", **body})
@@ -926,19 +918,19 @@ class Daemon:
         log_fn("failsafe: %s %s (%s): %s", d.fault.value, d.kind.value, d.action.value, d.detail)
         match d.kind:
             case DecisionKind.DETECTED:
-                self._feed(sm.FailsafeTriggered(cause, sm.FailsafeAction.HOLD, d.detail))
+                self._feed(sm.FailsafeTriggered(cause, Action.HOLD, d.detail))
             case DecisionKind.ACT:
                 if d.action is Action.RETURN:
                     self._return_fault = d.fault
                 if d.fault is Fault.COLLISION:
                     self._publish_event({"kind": "collision", "detail": d.detail})
-                self._feed(sm.FailsafeAct(cause, sm.FailsafeAction(d.action.value), d.detail))
+                self._feed(sm.FailsafeAct(cause, d.action, d.detail))
             case DecisionKind.CLEARED:
                 self._feed(sm.FailsafeCleared(cause, d.detail))
             case DecisionKind.OVERRIDDEN:
                 self._feed(sm.FailsafeOverridden(cause, d.detail))
             case DecisionKind.WARN:
-                self._feed(sm.FailsafeTriggered(cause, sm.FailsafeAction.WARN, d.detail))
+                self._feed(sm.FailsafeTriggered(cause, Action.WARN, d.detail))
 
     def _on_ground_link(self, alive: bool) -> None:
         key = self.cfg.ground_token_key
@@ -1049,8 +1041,7 @@ class Daemon:
             health += [m.name.lower() for m in Health
                        if m.value and m.name and (reading.health & m) == m
                        and m.name.lower() not in health]
-        health += [CAUSE_OF[f].value for f in self.monitor.active
-                   if CAUSE_OF[f].value not in health]
+        health += [f.cause_name for f in self.monitor.active if f.cause_name not in health]
         if self._collision is not None and "collision" not in health:
             health.append("collision")  # terminal: stays until a new mission or plan
         if sp is None and rd is not None:
@@ -1070,7 +1061,7 @@ class Daemon:
             "cross_track": xt,
             "health": health or ["ok"],
             "planning": self.state.planning.value if self.state.planning else None,
-            "failsafe": sorted(c.value for c in self.state.failsafe_causes),
+            "failsafe": sorted(c.cause_name for c in self.state.failsafe_causes),
             "executor": executor_state,
             "vehicle_phase": self.vehicle.phase().value if self.vehicle is not None else None,
         })
@@ -1111,7 +1102,7 @@ class Daemon:
         if s.planning:
             parts.append(f"planning {s.planning.value}")
         if s.failsafe_causes:
-            parts.append("failsafe " + ",".join(sorted(c.value for c in s.failsafe_causes)))
+            parts.append("failsafe " + ",".join(sorted(c.cause_name for c in s.failsafe_causes)))
         return ", ".join(parts)
 
     def _send_status(self, *, force: bool = False) -> None:
@@ -1404,9 +1395,10 @@ class Daemon:
         ``continue`` suppresses it for this episode (during its delay the mission goes on),
         ``hold`` / ``return`` / ``land`` carry that out now instead of the configured action."""
         name = args.get("fault")
-        if not isinstance(name, str) or name not in FAULT_OF:
-            return error(f"override: fault: expected one of {', '.join(f.value for f in Fault)}, "
-                         f"got {_kind(name)}")
+        fault = Fault.named(name) if isinstance(name, str) else None
+        if fault is None:
+            names = ", ".join(f.value for f in MONITORED_FAULTS)
+            return error(f"override: fault: expected one of {names}, got {_kind(name)}")
         action = args.get("action", "continue")
         if not isinstance(action, str) or action not in OVERRIDE_ACTIONS:
             return error(f"override: action: expected one of {', '.join(OVERRIDE_ACTIONS)}, "
@@ -1414,7 +1406,7 @@ class Daemon:
         if self.state.phase not in sm.AIRBORNE:
             return error(f"override: nothing to override while {self.state.phase.value}")
         chosen = None if action == "continue" else Action(action)
-        decisions = self.monitor.override(FAULT_OF[name], time.monotonic(), chosen)
+        decisions = self.monitor.override(fault, time.monotonic(), chosen)
         for d in decisions:
             self._decide(d)
         return ok(reason=self.state.reason, decisions=[d.to_dict() for d in decisions])
@@ -1610,6 +1602,17 @@ def _finite(obj: Any) -> Any:
 # How long a thread running Python code (the planner's glue, Zenoh callbacks) keeps the GIL
 # before the control loop may take it: Python's default 5 ms is a tenth of a 20 Hz period.
 GIL_SWITCH_INTERVAL_S = 0.001
+
+
+def executor_config(cfg: DaemonConfig) -> ExecutorConfig:
+    """The executor's parameters from the daemon config: the control rate, the sag setting
+    and the failsafe policy's stale, stuck and waypoint-timeout thresholds (one set for the
+    executor and the failsafe monitor)."""
+    t = cfg.failsafe.policy.thresholds
+    return ExecutorConfig(control_rate_hz=max(10.0, cfg.control_rate_hz),
+                          sag_compensation=cfg.sag_compensation,
+                          stale_after_s=t.stale_after_s, stuck_after_s=t.stuck_after_s,
+                          waypoint_timeout_s=t.waypoint_timeout_s)
 
 
 async def run_daemon(cfg: DaemonConfig, **kwargs: Any) -> int:

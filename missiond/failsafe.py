@@ -14,7 +14,8 @@ happens; the mission state machine then waits for ``resume``. An action already 
 undone when its fault clears. With several faults active the strongest action wins
 (land > return > hold).
 
-Detection (thresholds from ``FailsafePolicy``; ``now_s`` is the clock of the readings)::
+Detection (thresholds from ``FailsafePolicy``, the stale, stuck and waypoint limits from its
+``thresholds``; ``now_s`` is the clock of the readings)::
 
     stale_sensors          newest reading older than stale_after_s, or none at all
     stuck_sensors          (length, elevation, azimuth) unchanged for stuck_after_s while the
@@ -39,20 +40,24 @@ from __future__ import annotations
 
 import enum
 import math
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-import numpy.typing as npt
-
 from hal.types import Health, TetherReading
-from missiond.yamlio import Fields
+from missiond.thresholds import DEFAULT_THRESHOLDS, FlightThresholds
 from planners.errors import InputError
-from planners.grid import OccupancyGrid
 
 
 class Fault(enum.Enum):
+    """Why the mission is in failsafe: the one vocabulary of the failsafe monitor, the mission
+    state machine (``MissionState.failsafe_causes``) and the config.
+
+    ``value`` is the fault's name in ``failsafe.policy.actions`` and in the monitor's
+    decisions (the ``fault`` of a failsafe event); ``cause_name`` its name among the mission
+    state's causes (telemetry ``failsafe`` and ``health``, transition reasons). They differ
+    for one fault only: ``ground_robot_link_lost`` is the cause ``ground_link_lost``."""
+
     STALE_SENSORS = "stale_sensors"
     STUCK_SENSORS = "stuck_sensors"
     VEHICLE_LINK_LOST = "vehicle_link_lost"
@@ -64,25 +69,47 @@ class Fault(enum.Enum):
     EMERGENCY_LAND = "emergency_land"
     WAYPOINT_TIMEOUT = "waypoint_timeout"
     COLLISION = "collision"  # terminal: the vehicle touched an obstacle or left the map
+    # a vehicle command (take-off, land) raised: the state machine's own cause, not monitored
+    VEHICLE_ERROR = "vehicle_error"
+
+    @property
+    def cause_name(self) -> str:
+        return _CAUSE_NAMES.get(self, self.value)
+
+    @classmethod
+    def named(cls, name: str) -> Fault | None:
+        """The monitored fault called ``name`` (its ``value`` or its ``cause_name``), or None."""
+        return _BY_NAME.get(name)
 
 
 class Action(enum.Enum):
+    """What a failsafe does: the monitor's decisions, the state machine's ``FailsafeAct``, the
+    config's ``failsafe.policy.actions``, ``on_sigterm`` and ``on_complete``."""
+
     HOLD = "hold"
     RETURN = "return"  # tether-aware: planners.retrace.plan_return, then land at the reel
     LAND = "land"
     FAIL = "fail"      # terminal (collision only): nothing can be commanded; the mission fails
+    WARN = "warn"      # report only, keep flying (a fault condition on the ground)
 
     @property
     def rank(self) -> int:
+        """Strongest wins: land > return > hold (fail above all; warn below all)."""
         return _RANK[self]
 
 
-_RANK = {Action.HOLD: 0, Action.RETURN: 1, Action.LAND: 2, Action.FAIL: 3}
+_RANK = {Action.WARN: -1, Action.HOLD: 0, Action.RETURN: 1, Action.LAND: 2, Action.FAIL: 3}
+_CAUSE_NAMES = {Fault.GROUND_ROBOT_LINK_LOST: "ground_link_lost"}
 # faults whose action is fixed: not in the config, never overridden
 TERMINAL_FAULTS = frozenset({Fault.COLLISION})
+# what the monitor detects, in the order it reports them
+MONITORED_FAULTS = tuple(f for f in Fault if f is not Fault.VEHICLE_ERROR)
+_BY_NAME = {f.value: f for f in MONITORED_FAULTS} | {f.cause_name: f for f in MONITORED_FAULTS}
+# what ``override`` accepts as a fault: each monitored fault's value or cause name
+FAULT_NAMES = frozenset(_BY_NAME)
 # what the config (failsafe.policy.actions) may name
-ACTIONS = tuple(a.value for a in Action if a is not Action.FAIL)
-FAULTS = tuple(f.value for f in Fault if f not in TERMINAL_FAULTS)
+ACTIONS = tuple(a.value for a in (Action.HOLD, Action.RETURN, Action.LAND))
+FAULTS = tuple(f.value for f in MONITORED_FAULTS if f not in TERMINAL_FAULTS)
 COLLISION_DETAIL = "the vehicle reports a collision (it touched an obstacle or left the map)"
 
 
@@ -132,11 +159,10 @@ class FailsafePolicy:
     faults: Mapping[Fault, FaultPolicy] = field(
         default_factory=lambda: dict(DEFAULT_FAULT_POLICIES)
     )
-    stale_after_s: float = 0.5
-    stuck_after_s: float = 1.5
+    # stale, stuck and waypoint-timeout limits, shared with the executor
+    thresholds: FlightThresholds = DEFAULT_THRESHOLDS
     tether_margin_m: float = 0.2
     contact_slip_m: float = 0.5
-    waypoint_timeout_s: float = 30.0
 
     def policy(self, fault: Fault) -> FaultPolicy:
         if fault in TERMINAL_FAULTS:
@@ -150,9 +176,10 @@ class Observation:
 
     ``reading`` is the newest ``TetherReading`` (None before the first); ``commanding_motion``
     is True while the executor sends non-zero rates (stuck values only count then);
-    ``contact_disagreement_m`` is ``stack_disagreement_m`` or ``tether_penetration_m`` (or the
-    larger of both), computed by the daemon; ``waypoint_index`` with ``executing`` drives the
-    waypoint clock (it only runs while executing, not while paused or holding);
+    ``contact_disagreement_m`` is ``stack_disagreement_m`` or ``tether_penetration_m``
+    (``planners.tether_checks``; or the larger of both), computed by the daemon;
+    ``waypoint_index`` with ``executing`` drives the waypoint clock (it only runs while
+    executing, not while paused or holding);
     ``collision`` is the vehicle's own sentence for a collision (a command it refused with
     reason "collision"), None when it has reported none (a COLLISION flag on the reading
     counts as well).
@@ -266,7 +293,7 @@ class FailsafeMonitor:
         self._last_now_s = now_s
         conditions = self._conditions(obs, now_s, dt)
         out: list[Decision] = []
-        for fault in Fault:
+        for fault in MONITORED_FAULTS:
             detail = conditions.get(fault)
             e = self._episodes.get(fault)
             if detail is None:
@@ -307,9 +334,9 @@ class FailsafeMonitor:
         r = obs.reading
         if r is None:
             found[Fault.STALE_SENSORS] = "no tether reading yet"
-        elif now_s - r.t_s > pol.stale_after_s:
+        elif now_s - r.t_s > pol.thresholds.stale_after_s:
             found[Fault.STALE_SENSORS] = (f"newest tether reading is {now_s - r.t_s:.2f} s old "
-                                          f"(limit {pol.stale_after_s:g} s)")
+                                          f"(limit {pol.thresholds.stale_after_s:g} s)")
         stuck = self._stuck(r, obs.commanding_motion, now_s)
         if stuck is not None:
             found[Fault.STUCK_SENSORS] = stuck
@@ -367,9 +394,9 @@ class FailsafeMonitor:
         if self._stuck_first_t is not None and r.t_s <= self._stuck_first_t:
             return None  # no newer sample at all: that is staleness, not a stuck sensor
         frozen = now_s - (self._stuck_since_s if self._stuck_since_s is not None else now_s)
-        if frozen >= self.policy.stuck_after_s:
+        if frozen >= self.policy.thresholds.stuck_after_s:
             return (f"tether readings frozen for {frozen:.2f} s while commanded to move "
-                    f"(limit {self.policy.stuck_after_s:g} s)")
+                    f"(limit {self.policy.thresholds.stuck_after_s:g} s)")
         return None
 
     def _waypoint_timeout(self, obs: Observation, dt: float) -> str | None:
@@ -381,165 +408,14 @@ class FailsafeMonitor:
             self._waypoint_clock_s += dt
         elif Fault.WAYPOINT_TIMEOUT not in self._episodes:
             return None
-        if obs.waypoint_index >= 0 and self._waypoint_clock_s > self.policy.waypoint_timeout_s:
-            return (f"waypoint {obs.waypoint_index} not reached in "
-                    f"{self.policy.waypoint_timeout_s:g} s of flight")
+        limit_s = self.policy.thresholds.waypoint_timeout_s
+        if obs.waypoint_index >= 0 and self._waypoint_clock_s > limit_s:
+            return (f"waypoint {obs.waypoint_index} not reached in {limit_s:g} s of flight")
         return None
 
 
-# ----------------------------------------------------------------- tether disagreement
-
-
-def stack_disagreement_m(
-    estimated: Sequence[Sequence[float]], measured: Sequence[Sequence[float]]
-) -> float:
-    """How far the executor's contact stack is from another account of it (the simulated
-    world's true contacts, a perception system's): the largest distance between paired
-    contacts; a different number of contacts is infinitely far."""
-    if len(estimated) != len(measured):
-        return math.inf
-    if not estimated:
-        return 0.0
-    a = np.asarray(estimated, dtype=np.float64)
-    b = np.asarray(measured, dtype=np.float64)
-    return float(np.max(np.linalg.norm(a - b, axis=1)))
-
-
-def tether_penetration_m(
-    obstacles: OccupancyGrid,
-    contacts_m: Sequence[Sequence[float]],
-    position_m: npt.ArrayLike,
-    *,
-    step_m: float | None = None,
-) -> float:
-    """Length of the tether chain reel -> contacts -> UAV that lies inside obstacles, sampled
-    every ``step_m`` (default a quarter voxel). Zero for a consistent estimate; a contact that
-    slipped (or one that formed unnoticed) makes the estimated tether cut through an obstacle.
-    """
-    chain = np.asarray([*contacts_m, np.asarray(position_m, dtype=np.float64)], dtype=np.float64)
-    step = step_m if step_m is not None else float(np.min(obstacles.resolution_m)) / 4.0
-    inside = 0.0
-    g = obstacles
-    shape = np.asarray(g.shape)
-    for a, b in zip(chain[:-1], chain[1:], strict=True):
-        length = float(np.linalg.norm(b - a))
-        if length == 0.0:
-            continue
-        n = max(int(math.ceil(length / step)), 1)
-        # midpoints of n equal pieces: endpoints on obstacle faces (contacts) do not count
-        t = (np.arange(n) + 0.5) / n
-        pts = a + (b - a) * t[:, None]
-        idx = g.world_to_voxel(pts)
-        ok = np.all((idx >= 0) & (idx < shape), axis=1)
-        occ = np.zeros(n, dtype=np.bool_)
-        occ[ok] = g.occupied[idx[ok, 0], idx[ok, 1], idx[ok, 2]]
-        inside += float(occ.sum()) * length / n
-    return inside
-
-
-# ------------------------------------------------------------------- command guard
-
-
-def target_problem(
-    obstacles: OccupancyGrid,
-    target_m: Sequence[float],
-    *,
-    tether_origin_m: Sequence[float],
-    max_tether_length_m: float,
-    inflated: OccupancyGrid | None = None,
-) -> str | None:
-    """Why a commanded target (``goto``) is unsafe before any planning, or None.
-
-    Checks, each with its own message: finite coordinates; inside the map bounds; not in an
-    obstacle; not within the vehicle radius of one (``inflated``: the map inflated by the
-    vehicle radius, e.g. ``planners.grid.inflate``; cache it per mission); no farther from the
-    reel than the tether reaches even taut and straight (a lower bound: the planner checks the
-    length along the contacts it needs)."""
-    q = np.asarray(target_m, dtype=np.float64).reshape(-1)
-    if q.shape != (3,) or not np.all(np.isfinite(q)):
-        return f"target: expected 3 finite coordinates in metres, got {list(target_m)!r}"
-    g = obstacles
-    pt = f"({q[0]:.2f}, {q[1]:.2f}, {q[2]:.2f}) m"
-    if not bool(g.contains(q)):
-        lo, hi = g.origin_m, g.max_m
-        return (f"target {pt} lies outside the map bounds ({lo[0]:.2f}, {lo[1]:.2f}, "
-                f"{lo[2]:.2f})-({hi[0]:.2f}, {hi[1]:.2f}, {hi[2]:.2f}) m of map '{g.name}'")
-    idx = tuple(int(v) for v in np.minimum(g.world_to_voxel(q), np.asarray(g.shape) - 1))
-    if g.occupied[idx]:
-        return f"target {pt} lies inside an obstacle (voxel {idx} of map '{g.name}')"
-    if inflated is not None and inflated.occupied[idx]:
-        return (f"target {pt} lies within the vehicle radius of an obstacle (voxel {idx} of map "
-                f"'{g.name}')")
-    reach = float(np.linalg.norm(q - np.asarray(tether_origin_m, dtype=np.float64)))
-    if reach > max_tether_length_m:
-        return (f"target {pt} is {reach:.2f} m from the reel, beyond tether.max_length "
-                f"{max_tether_length_m:.2f} m")
-    return None
-
-
-# ----------------------------------------------------------------------- config
-
-
-def parse_failsafe_policy(data: Any, source: str, prefix: str = "failsafe.",
-                          line: int = 0) -> FailsafePolicy:
-    """A ``FailsafePolicy`` from a YAML mapping (as loaded by ``missiond.yamlio``)::
-
-        stale_after_s: 0.5
-        stuck_after_s: 1.5
-        tether_margin_m: 0.2
-        contact_slip_m: 0.5
-        waypoint_timeout_s: 30
-        delay_s: 5                       # default delay for faults that name no delay
-        actions:
-          ground_robot_link_lost: return            # action only
-          low_battery: {action: return, delay_s: 0, fallback: land}
-
-    Errors are ``InputError`` naming the file, line and dotted field."""
-    f = Fields(data, source, prefix, line)
-    f.reject_unknown(("stale_after_s", "stuck_after_s", "tether_margin_m", "contact_slip_m",
-                      "waypoint_timeout_s", "delay_s", "actions"))
-    d = FailsafePolicy()
-    default_delay = f.number("delay_s", None, nonneg=True) if f.has("delay_s") else None
-    faults = dict(DEFAULT_FAULT_POLICIES)
-    acts = f.sub("actions", {})
-    for name in (t.value for t in TERMINAL_FAULTS):
-        if acts.has(name):
-            raise acts.fail(name, "terminal (the mission fails, the vehicle takes no command "
-                            "after it); not configurable")
-    acts.reject_unknown(FAULTS)
-    for name in FAULTS:
-        if not acts.has(name):
-            if default_delay is not None:
-                faults[Fault(name)] = replace(faults[Fault(name)], delay_s=default_delay)
-            continue
-        base = faults[Fault(name)]
-        raw = acts.raw(name)
-        if isinstance(raw, str):
-            action = Action(acts.string(name, choices=ACTIONS))
-            delay = default_delay if default_delay is not None else base.delay_s
-            faults[Fault(name)] = FaultPolicy(action, delay, base.fallback)
-            continue
-        sub = acts.sub(name)
-        sub.reject_unknown(("action", "delay_s", "fallback"))
-        action = Action(sub.string("action", base.action.value, choices=ACTIONS))
-        delay = sub.number("delay_s", default_delay if default_delay is not None
-                           else base.delay_s, nonneg=True)
-        fallback = Action(sub.string("fallback", base.fallback.value,
-                                     choices=("hold", "land")))
-        faults[Fault(name)] = FaultPolicy(action, delay, fallback)
-    return FailsafePolicy(
-        faults=faults,
-        stale_after_s=f.number("stale_after_s", d.stale_after_s, positive=True),
-        stuck_after_s=f.number("stuck_after_s", d.stuck_after_s, positive=True),
-        tether_margin_m=f.number("tether_margin_m", d.tether_margin_m, nonneg=True),
-        contact_slip_m=f.number("contact_slip_m", d.contact_slip_m, positive=True),
-        waypoint_timeout_s=f.number("waypoint_timeout_s", d.waypoint_timeout_s, positive=True),
-    )
-
-
 __all__ = [
-    "ACTIONS", "COLLISION_DETAIL", "DEFAULT_FAULT_POLICIES", "FAULTS", "TERMINAL_FAULTS",
-    "Action", "Decision", "DecisionKind", "FailsafeMonitor", "FailsafePolicy", "Fault",
-    "FaultPolicy", "Observation", "parse_failsafe_policy", "stack_disagreement_m",
-    "target_problem", "tether_penetration_m",
+    "ACTIONS", "COLLISION_DETAIL", "DEFAULT_FAULT_POLICIES", "FAULTS", "FAULT_NAMES",
+    "MONITORED_FAULTS", "TERMINAL_FAULTS", "Action", "Decision", "DecisionKind",
+    "FailsafeMonitor", "FailsafePolicy", "Fault", "FaultPolicy", "Observation",
 ]

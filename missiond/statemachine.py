@@ -31,7 +31,7 @@ or ``goto``. Landing at once: ``LandRequested(emergency=True)``, the
 sensors, the vehicle link, no tether) and the fallback of a return that could not be planned
 (``FailsafeAct(retrace=False)``).
 
-A collision (``FailsafeCause.COLLISION``, action ``FAIL``) is terminal: ``failed``, nothing is
+A collision (``Fault.COLLISION``, action ``FAIL``) is terminal: ``failed``, nothing is
 landed (the vehicle takes no command); ``start`` is refused until a mission is loaded or
 planned again.
 
@@ -39,7 +39,7 @@ Every phase change comes with an ``Announce`` effect carrying its reason; an ill
 yields the unchanged state and a single ``Reject`` effect whose text says why. Events that are
 merely stale (the result of a planning job that was cancelled) yield no effects at all.
 
-Failsafe causes (``FailsafeCause``) accumulate in ``MissionState.failsafe_causes``; ``resume``
+Failsafe causes (``Fault``) accumulate in ``MissionState.failsafe_causes``; ``resume``
 out of ``failsafe`` is legal only once every cause has cleared, so a vehicle never continues on
 its own after a fault: it holds (or lands, per the failsafe config) and continues on command.
 """
@@ -48,6 +48,8 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass, replace
+
+from missiond.failsafe import Action, Fault
 
 
 class Phase(enum.Enum):
@@ -73,29 +75,6 @@ AIRBORNE = frozenset(
 ON_GROUND = frozenset({Phase.IDLE, Phase.LOADED, Phase.PLANNED, Phase.LANDED, Phase.FAILED})
 
 
-class FailsafeCause(enum.Enum):
-    STALE_SENSORS = "stale_sensors"
-    TETHER_OVER_LENGTH = "tether_over_length"
-    VEHICLE_LINK_LOST = "vehicle_link_lost"
-    GROUND_LINK_LOST = "ground_link_lost"
-    VEHICLE_ERROR = "vehicle_error"
-    STUCK_SENSORS = "stuck_sensors"
-    CONTACT_SLIP = "contact_slip"
-    LOW_BATTERY = "low_battery"
-    NO_TETHER = "no_tether"
-    EMERGENCY_LAND = "emergency_land"
-    WAYPOINT_TIMEOUT = "waypoint_timeout"
-    COLLISION = "collision"
-
-
-class FailsafeAction(enum.Enum):
-    HOLD = "hold"
-    LAND = "land"
-    WARN = "warn"  # report only, keep flying
-    RETURN = "return"  # tether-aware: retrace the flown path, then land above the reel
-    FAIL = "fail"  # terminal: the mission fails (a collision), nothing is commanded any more
-
-
 class PlanPurpose(enum.Enum):
     MISSION = "mission"  # the loaded mission's goals, from its start
     GOTO = "goto"        # a new target from the current position and contact stack
@@ -108,7 +87,7 @@ class MissionState:
     has_mission: bool = False
     has_plan: bool = False
     planning: PlanPurpose | None = None
-    failsafe_causes: frozenset[FailsafeCause] = frozenset()
+    failsafe_causes: frozenset[Fault] = frozenset()
     reason: str = "start-up"  # why the current phase was entered
     # contacts the tether wraps (the executor's stack beyond the reel; ContactsChanged)
     contacts: int = 0
@@ -209,14 +188,14 @@ class VehicleFailed:
 
 @dataclass(frozen=True, slots=True)
 class FailsafeTriggered:
-    cause: FailsafeCause
-    action: FailsafeAction
+    cause: Fault
+    action: Action
     detail: str = ""
 
 
 @dataclass(frozen=True, slots=True)
 class FailsafeCleared:
-    cause: FailsafeCause
+    cause: Fault
     detail: str = ""
 
 
@@ -225,8 +204,8 @@ class FailsafeAct:
     """Carry out ``action`` for ``cause`` now (the failsafe delay is over, or the operator
     chose it); the cause is recorded if it was not. Weaker than what is in force: noted only."""
 
-    cause: FailsafeCause
-    action: FailsafeAction
+    cause: Fault
+    action: Action
     detail: str = ""
     # a land may first retrace a wrapped tether; False: land at once (the fallback of a
     # return that could not be planned)
@@ -238,7 +217,7 @@ class FailsafeOverridden:
     """The operator suppressed ``cause`` for this episode: it no longer blocks ``resume``; in
     ``failsafe`` with no other cause the mission continues at once."""
 
-    cause: FailsafeCause
+    cause: Fault
     detail: str = ""
 
 
@@ -341,13 +320,11 @@ Effect = (
 Step = tuple[MissionState, tuple[Effect, ...]]
 
 _FLYING = frozenset({Phase.TAKING_OFF, Phase.EXECUTING, Phase.PAUSED})
-_ACTION_RANK = {FailsafeAction.HOLD: 0, FailsafeAction.RETURN: 1, FailsafeAction.LAND: 2,
-                FailsafeAction.FAIL: 3}
 # causes with which a landing does not retrace first: an emergency, or nothing to fly the
 # retrace with (the executor holds on stale or stuck sensors; no link; no tether to unwind)
-LAND_AT_ONCE = frozenset({FailsafeCause.EMERGENCY_LAND, FailsafeCause.STALE_SENSORS,
-                          FailsafeCause.STUCK_SENSORS, FailsafeCause.VEHICLE_LINK_LOST,
-                          FailsafeCause.NO_TETHER})
+LAND_AT_ONCE = frozenset({Fault.EMERGENCY_LAND, Fault.STALE_SENSORS,
+                          Fault.STUCK_SENSORS, Fault.VEHICLE_LINK_LOST,
+                          Fault.NO_TETHER})
 
 
 # -------------------------------------------------------------------------------- step
@@ -441,7 +418,7 @@ def step(state: MissionState, event: Event) -> Step:  # noqa: C901 - one table, 
         case ResumeRequested(reason=reason):
             if p is Phase.FAILSAFE:
                 if state.failsafe_causes:
-                    active = ", ".join(sorted(c.value for c in state.failsafe_causes))
+                    active = _names(state.failsafe_causes)
                     return _reject(state, f"cannot resume: failsafe still active ({active})")
                 return _go(state, Phase.EXECUTING, reason, (FollowPlan(),))
             if p is not Phase.PAUSED:
@@ -518,7 +495,7 @@ def step(state: MissionState, event: Event) -> Step:  # noqa: C901 - one table, 
         case VehicleFailed(detail=detail):
             if p not in AIRBORNE:
                 return state, (Warn(f"vehicle error on the ground: {detail}"),)
-            causes = state.failsafe_causes | {FailsafeCause.VEHICLE_ERROR}
+            causes = state.failsafe_causes | {Fault.VEHICLE_ERROR}
             new = replace(state, failsafe_causes=causes)
             return _go(new, Phase.FAILSAFE, f"vehicle error: {detail}; holding", (Hold(),))
 
@@ -527,11 +504,11 @@ def step(state: MissionState, event: Event) -> Step:  # noqa: C901 - one table, 
 
         case (FailsafeTriggered(cause=cause, action=action, detail=detail)
               | FailsafeAct(cause=cause, action=action, detail=detail)):
-            text = _join(cause.value, detail)
-            if action is FailsafeAction.WARN or p not in AIRBORNE:
+            text = _join(cause.cause_name, detail)
+            if action is Action.WARN or p not in AIRBORNE:
                 return state, (Warn(f"failsafe condition ({action.value}): {text}"),)
             causes = state.failsafe_causes | {cause}
-            retrace = (action is FailsafeAction.LAND and state.contacts > 0
+            retrace = (action is Action.LAND and state.contacts > 0
                        and not causes & LAND_AT_ONCE
                        and not (isinstance(event, FailsafeAct) and not event.retrace))
             return _act(replace(state, failsafe_causes=causes), action, text, retrace=retrace)
@@ -540,9 +517,9 @@ def step(state: MissionState, event: Event) -> Step:  # noqa: C901 - one table, 
             if cause not in state.failsafe_causes:
                 return state, ()
             new = replace(state, failsafe_causes=state.failsafe_causes - {cause})
-            text = f"operator override: {_join(cause.value, detail)}"
+            text = f"operator override: {_join(cause.cause_name, detail)}"
             if p is not Phase.FAILSAFE or new.failsafe_causes:
-                more = (f"; still active: {', '.join(sorted(c.value for c in new.failsafe_causes))}"
+                more = (f"; still active: {_names(new.failsafe_causes)}"
                         if new.failsafe_causes else "")
                 return new, (Info(f"{text}{more}"),)
             cancel = (CancelPlanning(),) if state.planning else ()
@@ -556,14 +533,14 @@ def step(state: MissionState, event: Event) -> Step:  # noqa: C901 - one table, 
             more = "; resume on command" if p is Phase.FAILSAFE and not new.failsafe_causes else ""
             if p is Phase.RETURNING:
                 more = "; the return continues"
-            return new, (Info(f"failsafe cleared: {_join(cause.value, detail)}{more}"),)
+            return new, (Info(f"failsafe cleared: {_join(cause.cause_name, detail)}{more}"),)
 
         case Restored(phase=was, has_mission=has_mission, has_plan=has_plan, reason=reason):
             if p is not Phase.IDLE:
                 return _reject(state, "restore is only legal at start-up")
             base = replace(state, has_mission=has_mission, has_plan=has_plan and has_mission)
             if was is Phase.FAILED:
-                base = replace(base, failsafe_causes=frozenset({FailsafeCause.COLLISION}))
+                base = replace(base, failsafe_causes=frozenset({Fault.COLLISION}))
                 return _go(base, Phase.FAILED, f"{reason}; load or plan a mission to continue",
                            ())
             if was in AIRBORNE:
@@ -580,42 +557,42 @@ def step(state: MissionState, event: Event) -> Step:  # noqa: C901 - one table, 
     raise TypeError(f"step: not a mission event: {event!r}")
 
 
-def in_force(state: MissionState) -> FailsafeAction | None:
+def in_force(state: MissionState) -> Action | None:
     """The failsafe action the phase carries out (None: none), for strongest-wins."""
     p = state.phase
     if p in (Phase.LANDING, Phase.ABORTING):
-        return FailsafeAction.LAND
+        return Action.LAND
     if p is Phase.RETURNING or (p is Phase.FAILSAFE and state.planning is PlanPurpose.RETURN):
-        return FailsafeAction.RETURN
+        return Action.RETURN
     if p is Phase.FAILSAFE:
-        return FailsafeAction.HOLD
+        return Action.HOLD
     return None
 
 
-def _act(state: MissionState, action: FailsafeAction, text: str, *,
+def _act(state: MissionState, action: Action, text: str, *,
          retrace: bool = False) -> Step:
     """Carry out a failsafe action (airborne, causes already updated), strongest wins.
     ``retrace``: a land that first retraces the wrapped tether (ranks as a return)."""
     p = state.phase
     current = in_force(state)
-    rank = _ACTION_RANK[FailsafeAction.RETURN if retrace else action]
-    if current is not None and rank <= _ACTION_RANK[current]:
-        what = "landing" if current is FailsafeAction.LAND else f"{current.value} in force"
+    rank = (Action.RETURN if retrace else action).rank
+    if current is not None and rank <= current.rank:
+        what = "landing" if current is Action.LAND else f"{current.value} in force"
         if p is Phase.ABORTING:
             what = "aborting"
-        if retrace and current is FailsafeAction.RETURN:
+        if retrace and current is Action.RETURN:
             what = "the return under way ends in a landing"
             state = replace(state, landing_requested=True)
         return state, (Warn(f"failsafe condition while {p.value}: {text} ({what})"),)
     cancel: tuple[Effect, ...] = (CancelPlanning(),) if state.planning else ()
     new = replace(state, planning=None)
-    if action is FailsafeAction.FAIL:
+    if action is Action.FAIL:
         return _go(new, Phase.FAILED, f"failsafe {text}; the mission failed: the vehicle takes "
                    "no command (no landing attempted); load or plan a mission to continue",
                    (*cancel, Hold()))
-    if action is FailsafeAction.LAND and not retrace:
+    if action is Action.LAND and not retrace:
         return _go(new, Phase.LANDING, f"failsafe {text}; landing", (*cancel, Land()))
-    if action is FailsafeAction.RETURN or retrace:
+    if action is Action.RETURN or retrace:
         new = replace(new, planning=PlanPurpose.RETURN, landing_requested=retrace)
         effects = (*cancel, Hold(), StartPlanning(PlanPurpose.RETURN))
         reason = (f"failsafe {text}; holding, planning the retrace to a straight tether "
@@ -643,7 +620,12 @@ def _contacts(state: MissionState) -> str:
 
 
 def _causes(state: MissionState) -> str:
-    return ", ".join(sorted(c.value for c in state.failsafe_causes)) or "no cause recorded"
+    return _names(state.failsafe_causes) or "no cause recorded"
+
+
+def _names(causes: frozenset[Fault]) -> str:
+    """The causes' names, sorted, comma-separated (as telemetry's ``failsafe`` lists them)."""
+    return ", ".join(sorted(c.cause_name for c in causes))
 
 
 def _go(state: MissionState, to: Phase, reason: str, effects: tuple[Effect, ...]) -> Step:
@@ -667,7 +649,7 @@ def _fmt(p: tuple[float, float, float]) -> str:
 
 __all__ = [
     "AIRBORNE", "LAND_AT_ONCE", "ON_GROUND", "Announce", "CancelPlanning", "ContactsChanged",
-    "Effect", "Event", "FailsafeAct", "FailsafeAction", "FailsafeOverridden", "in_force",
-    "Info", "FailsafeCause", "FollowPlan", "Hold", "InstallPlan", "Land", "MissionState", "Phase",
+    "Effect", "Event", "FailsafeAct", "FailsafeOverridden", "in_force",
+    "Info", "FollowPlan", "Hold", "InstallPlan", "Land", "MissionState", "Phase",
     "PlanPurpose", "Reject", "StartPlanning", "Step", "TakeOff", "Warn", "step",
 ]

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from hal.types import Health, TetherReading
+from missiond.config import parse_failsafe_policy
 from missiond.failsafe import (
     DEFAULT_FAULT_POLICIES,
     Action,
@@ -22,14 +23,11 @@ from missiond.failsafe import (
     Fault,
     FaultPolicy,
     Observation,
-    parse_failsafe_policy,
-    stack_disagreement_m,
-    target_problem,
-    tether_penetration_m,
 )
 from missiond.yamlio import load_yaml
 from planners.errors import InputError
 from planners.grid import Box, grid_from_boxes, inflate
+from planners.tether_checks import stack_disagreement_m, target_problem, tether_penetration_m
 
 DT = 0.05  # the daemon's 20 Hz control loop
 ONSET = 2.0
@@ -297,7 +295,7 @@ def test_policy_section_parses_short_and_long_forms() -> None:
         "  ground_robot_link_lost: land\n"
         "  low_battery: {action: return, delay_s: 0, fallback: land}\n"
     )
-    assert p.stale_after_s == 0.8
+    assert p.thresholds.stale_after_s == 0.8
     assert p.policy(Fault.GROUND_ROBOT_LINK_LOST) == FaultPolicy(Action.LAND, 3.0, Action.LAND)
     assert p.policy(Fault.LOW_BATTERY) == FaultPolicy(Action.RETURN, 0.0, Action.LAND)
     assert p.policy(Fault.STALE_SENSORS).delay_s == 3.0

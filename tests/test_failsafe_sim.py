@@ -38,13 +38,13 @@ from missiond.failsafe import (
     FailsafePolicy,
     Fault,
     Observation,
-    stack_disagreement_m,
 )
 from missiond.journal import Journal, Progress
 from missiond.mission import Mission, load_mission, plan_mission
 from planners.grid import box_edges
 from planners.plan import Plan
 from planners.retrace import ReturnProblem, plan_return
+from planners.tether_checks import stack_disagreement_m
 
 REPO = Path(__file__).resolve().parent.parent
 DT = 0.05                    # the daemon's 20 Hz control step

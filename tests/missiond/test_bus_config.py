@@ -17,7 +17,7 @@ from missiond.config import (
     parse_config,
     with_overrides,
 )
-from missiond.statemachine import FailsafeAction
+from missiond.failsafe import Action as FailsafeAction
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "configs" / "missiond.yaml"
 
@@ -94,7 +94,7 @@ def test_failsafe_policy_section_and_shorthands_fold_into_one_policy() -> None:
                        "      low_battery: {action: land, delay_s: 2}\n"
                        "  ground_link_lost: land\n", "m.yaml")
     pol = cfg.failsafe.policy
-    assert pol.stale_after_s == 0.3 and cfg.failsafe.stale_sensors_s == 0.3
+    assert pol.thresholds.stale_after_s == 0.3 and cfg.failsafe.stale_sensors_s == 0.3
     assert pol.policy(Fault.LOW_BATTERY).action is Action.LAND
     assert pol.policy(Fault.LOW_BATTERY).delay_s == 2.0
     # the shorthand acts at once, keeping the return's fallback

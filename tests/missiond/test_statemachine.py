@@ -10,9 +10,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from missiond import statemachine as sm
-from missiond.statemachine import FailsafeAction as FA
-from missiond.statemachine import FailsafeCause as FC
+from missiond.failsafe import Action as FA
+from missiond.failsafe import Fault as FC
 from missiond.statemachine import MissionState, Phase, PlanPurpose
+
+GROUND_LOST = FC.GROUND_ROBOT_LINK_LOST  # the cause ground_link_lost
 
 IDLE = MissionState()
 LOADED = MissionState(Phase.LOADED, has_mission=True)
@@ -56,7 +58,7 @@ LEGAL = [
     (PAUSED, sm.AbortRequested(), Phase.ABORTING, [sm.Hold, sm.Land]),
     (LANDING, sm.AbortRequested(), Phase.ABORTING, [sm.Hold, sm.Land]),
     (EXECUTING, sm.FailsafeTriggered(FC.STALE_SENSORS, FA.HOLD), Phase.FAILSAFE, [sm.Hold]),
-    (PAUSED, sm.FailsafeTriggered(FC.GROUND_LINK_LOST, FA.HOLD), Phase.FAILSAFE, [sm.Hold]),
+    (PAUSED, sm.FailsafeTriggered(GROUND_LOST, FA.HOLD), Phase.FAILSAFE, [sm.Hold]),
     (EXECUTING, sm.FailsafeTriggered(FC.TETHER_OVER_LENGTH, FA.LAND), Phase.LANDING, [sm.Land]),
     (TAKING_OFF, sm.VehicleFailed("timeout"), Phase.FAILSAFE, [sm.Hold]),
     (REPLANNING, sm.PlanSucceeded(PlanPurpose.GOTO), Phase.EXECUTING,
@@ -162,9 +164,9 @@ def test_landing_cancels_replanning() -> None:
 
 
 def test_failsafe_holds_until_cleared_then_resumes_only_on_command() -> None:
-    s, _ = sm.step(EXECUTING, sm.FailsafeTriggered(FC.GROUND_LINK_LOST, FA.HOLD, "token gone"))
+    s, _ = sm.step(EXECUTING, sm.FailsafeTriggered(GROUND_LOST, FA.HOLD, "token gone"))
     assert s.phase is Phase.FAILSAFE
-    s, out = sm.step(s, sm.FailsafeCleared(FC.GROUND_LINK_LOST))
+    s, out = sm.step(s, sm.FailsafeCleared(GROUND_LOST))
     assert s.phase is Phase.FAILSAFE and not s.failsafe_causes
     assert isinstance(out[0], sm.Info) and "resume on command" in out[0].text
     s, out = sm.step(s, sm.ResumeRequested())
@@ -178,7 +180,7 @@ def test_repeated_failsafe_detection_is_reported_once() -> None:
 
 def test_failsafe_on_the_ground_or_with_warn_action_only_warns() -> None:
     for state, action in ((PLANNED, FA.HOLD), (EXECUTING, FA.WARN)):
-        new, out = sm.step(state, sm.FailsafeTriggered(FC.GROUND_LINK_LOST, action))
+        new, out = sm.step(state, sm.FailsafeTriggered(GROUND_LOST, action))
         assert new.phase is state.phase
         assert kinds(out) == [sm.Warn]
 
@@ -280,7 +282,7 @@ def test_any_event_sequence_makes_only_allowed_transitions_each_announced(
 
 RETURN_PLANNING = replace(FAILSAFE, planning=PlanPurpose.RETURN)
 RETURNING = replace(PLANNED, phase=Phase.RETURNING,
-                    failsafe_causes=frozenset({FC.GROUND_LINK_LOST}))
+                    failsafe_causes=frozenset({GROUND_LOST}))
 
 # (state, event, expected phase, expected planning, expected effect types in order)
 ACTIONS = [
@@ -288,7 +290,7 @@ ACTIONS = [
      [sm.Announce, sm.Hold, sm.StartPlanning]),
     (FAILSAFE, sm.FailsafeAct(FC.STALE_SENSORS, FA.RETURN), Phase.FAILSAFE, PlanPurpose.RETURN,
      [sm.Hold, sm.StartPlanning, sm.Info]),
-    (REPLANNING, sm.FailsafeAct(FC.GROUND_LINK_LOST, FA.RETURN), Phase.FAILSAFE,
+    (REPLANNING, sm.FailsafeAct(GROUND_LOST, FA.RETURN), Phase.FAILSAFE,
      PlanPurpose.RETURN, [sm.Announce, sm.CancelPlanning, sm.Hold, sm.StartPlanning]),
     (FAILSAFE, sm.FailsafeAct(FC.STALE_SENSORS, FA.LAND), Phase.LANDING, None,
      [sm.Announce, sm.Land]),
@@ -313,7 +315,7 @@ ACTIONS = [
      [sm.Announce, sm.Land]),
     (RETURNING, sm.LandRequested(), Phase.LANDING, None, [sm.Announce, sm.Land]),
     (RETURNING, sm.Landed(), Phase.LANDED, None, [sm.Announce]),
-    (RETURNING, sm.FailsafeCleared(FC.GROUND_LINK_LOST), Phase.RETURNING, None, [sm.Info]),
+    (RETURNING, sm.FailsafeCleared(GROUND_LOST), Phase.RETURNING, None, [sm.Info]),
     # operator override: suppressing the last cause continues the mission at once
     (FAILSAFE, sm.FailsafeOverridden(FC.STALE_SENSORS), Phase.EXECUTING, None,
      [sm.Announce, sm.FollowPlan]),
@@ -321,7 +323,7 @@ ACTIONS = [
      [sm.Announce, sm.CancelPlanning, sm.FollowPlan]),
     (replace(FAILSAFE, failsafe_causes=frozenset({FC.STALE_SENSORS, FC.LOW_BATTERY})),
      sm.FailsafeOverridden(FC.STALE_SENSORS), Phase.FAILSAFE, None, [sm.Info]),
-    (RETURNING, sm.FailsafeOverridden(FC.GROUND_LINK_LOST), Phase.RETURNING, None, [sm.Info]),
+    (RETURNING, sm.FailsafeOverridden(GROUND_LOST), Phase.RETURNING, None, [sm.Info]),
     (FAILSAFE, sm.FailsafeOverridden(FC.LOW_BATTERY), Phase.FAILSAFE, None, []),
 ]
 
@@ -359,7 +361,7 @@ RETURN_EVENTS = st.sampled_from([
     sm.FailsafeAct(FC.LOW_BATTERY, FA.RETURN), sm.FailsafeAct(FC.STALE_SENSORS, FA.LAND),
     sm.FailsafeAct(FC.CONTACT_SLIP, FA.HOLD), sm.PlanSucceeded(PlanPurpose.RETURN),
     sm.PlanFailed(PlanPurpose.RETURN, "x"), sm.FailsafeOverridden(FC.LOW_BATTERY),
-    sm.FailsafeCleared(FC.LOW_BATTERY), sm.FailsafeTriggered(FC.GROUND_LINK_LOST, FA.RETURN),
+    sm.FailsafeCleared(FC.LOW_BATTERY), sm.FailsafeTriggered(GROUND_LOST, FA.RETURN),
 ])
 RETURN_ALLOWED = ALLOWED | {
     ("failsafe", "returning"), ("returning", "landing"), ("returning", "landed"),
@@ -400,7 +402,7 @@ WRAPPED_LANDINGS = [
      True, [sm.Announce, sm.CancelPlanning, sm.Hold, sm.StartPlanning]),
     (WRAPPED, sm.MissionComplete(then_land=True), Phase.RETURNING, PlanPurpose.RETURN, True,
      [sm.Announce, sm.Hold, sm.StartPlanning]),
-    (WRAPPED, sm.FailsafeAct(FC.GROUND_LINK_LOST, FA.LAND), Phase.FAILSAFE, PlanPurpose.RETURN,
+    (WRAPPED, sm.FailsafeAct(GROUND_LOST, FA.LAND), Phase.FAILSAFE, PlanPurpose.RETURN,
      True, [sm.Announce, sm.Hold, sm.StartPlanning]),
     (replace(FAILSAFE, contacts=1, failsafe_causes=frozenset({FC.CONTACT_SLIP})),
      sm.FailsafeAct(FC.LOW_BATTERY, FA.LAND), Phase.FAILSAFE, PlanPurpose.RETURN, True,
@@ -414,7 +416,7 @@ WRAPPED_LANDINGS = [
     (RETRACING, sm.PlanFailed(PlanPurpose.RETURN, "INVALID_START: contact slip"),
      Phase.PAUSED, None, False, [sm.Announce, sm.Warn, sm.Hold]),
     # ... unless a failsafe asked for the landing: it lands as it is
-    (replace(RETRACING, phase=Phase.FAILSAFE, failsafe_causes=frozenset({FC.GROUND_LINK_LOST})),
+    (replace(RETRACING, phase=Phase.FAILSAFE, failsafe_causes=frozenset({GROUND_LOST})),
      sm.PlanFailed(PlanPurpose.RETURN, "UNREACHABLE: no clear descent"), Phase.LANDING, None,
      False, [sm.Announce, sm.Warn, sm.Land]),
     # a land while the return is under way: it ends in a landing anyway
@@ -422,7 +424,7 @@ WRAPPED_LANDINGS = [
     (replace(RETRACING, planning=None), sm.LandRequested(), Phase.RETURNING, None, True,
      [sm.Info]),
     # a land requested during a failsafe return: the return ends in a landing
-    (replace(RETURN_PLANNING, contacts=1, failsafe_causes=frozenset({FC.GROUND_LINK_LOST})),
+    (replace(RETURN_PLANNING, contacts=1, failsafe_causes=frozenset({GROUND_LOST})),
      sm.FailsafeAct(FC.LOW_BATTERY, FA.LAND), Phase.FAILSAFE, PlanPurpose.RETURN, True,
      [sm.Warn]),
     # ... unless a cause in force leaves nothing to fly it with: land at once
@@ -442,8 +444,8 @@ WRAPPED_LANDINGS = [
      [sm.Announce, sm.Land]),
     (replace(FAILSAFE, contacts=1), sm.LandRequested(), Phase.LANDING, None, False,
      [sm.Announce, sm.Land]),  # stale sensors: the executor could not fly the retrace
-    (replace(WRAPPED, phase=Phase.FAILSAFE, failsafe_causes=frozenset({FC.GROUND_LINK_LOST})),
-     sm.FailsafeAct(FC.GROUND_LINK_LOST, FA.LAND, "no return plan", retrace=False),
+    (replace(WRAPPED, phase=Phase.FAILSAFE, failsafe_causes=frozenset({GROUND_LOST})),
+     sm.FailsafeAct(GROUND_LOST, FA.LAND, "no return plan", retrace=False),
      Phase.LANDING, None, False, [sm.Announce, sm.Land]),
     (replace(RETURNING, contacts=1), sm.FailsafeAct(FC.NO_TETHER, FA.LAND), Phase.LANDING,
      None, False, [sm.Announce, sm.Land]),
@@ -555,7 +557,7 @@ def test_a_failed_mission_is_restored_failed() -> None:
 
 HONEST_EVENTS = st.sampled_from([
     sm.ContactsChanged(0), sm.ContactsChanged(1), sm.LandRequested(emergency=True), COLLIDED,
-    sm.FailsafeAct(FC.GROUND_LINK_LOST, FA.LAND), sm.FailsafeAct(FC.EMERGENCY_LAND, FA.LAND),
+    sm.FailsafeAct(GROUND_LOST, FA.LAND), sm.FailsafeAct(FC.EMERGENCY_LAND, FA.LAND),
     sm.FailsafeAct(FC.LOW_BATTERY, FA.LAND, retrace=False),
     sm.PlanSucceeded(PlanPurpose.RETURN), sm.PlanFailed(PlanPurpose.RETURN, "x"),
 ])

@@ -1,0 +1,106 @@
+"""Tether and target checks against the map: pure geometry, no clock, no I/O.
+
+The daemon's failsafe monitor and its ``goto`` guard ask these questions of the occupancy
+grid; the simulated-flight tests ask them of the simulated world's true contacts. They live
+with the planners because they are map geometry, not failsafe policy.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+import numpy.typing as npt
+
+from planners.grid import OccupancyGrid
+
+
+def stack_disagreement_m(
+    estimated: Sequence[Sequence[float]], measured: Sequence[Sequence[float]]
+) -> float:
+    """How far the executor's contact stack is from another account of it (the simulated
+    world's true contacts, a perception system's): the largest distance between paired
+    contacts; a different number of contacts is infinitely far."""
+    if len(estimated) != len(measured):
+        return math.inf
+    if not estimated:
+        return 0.0
+    a = np.asarray(estimated, dtype=np.float64)
+    b = np.asarray(measured, dtype=np.float64)
+    return float(np.max(np.linalg.norm(a - b, axis=1)))
+
+
+def tether_penetration_m(
+    obstacles: OccupancyGrid,
+    contacts_m: Sequence[Sequence[float]],
+    position_m: npt.ArrayLike,
+    *,
+    step_m: float | None = None,
+) -> float:
+    """Length of the tether chain reel -> contacts -> UAV that lies inside obstacles, sampled
+    every ``step_m`` (default a quarter voxel). Zero for a consistent estimate; a contact that
+    slipped (or one that formed unnoticed) makes the estimated tether cut through an obstacle.
+    """
+    chain = np.asarray([*contacts_m, np.asarray(position_m, dtype=np.float64)], dtype=np.float64)
+    step = step_m if step_m is not None else float(np.min(obstacles.resolution_m)) / 4.0
+    inside = 0.0
+    g = obstacles
+    shape = np.asarray(g.shape)
+    for a, b in zip(chain[:-1], chain[1:], strict=True):
+        length = float(np.linalg.norm(b - a))
+        if length == 0.0:
+            continue
+        n = max(int(math.ceil(length / step)), 1)
+        # midpoints of n equal pieces: endpoints on obstacle faces (contacts) do not count
+        t = (np.arange(n) + 0.5) / n
+        pts = a + (b - a) * t[:, None]
+        idx = g.world_to_voxel(pts)
+        ok = np.all((idx >= 0) & (idx < shape), axis=1)
+        occ = np.zeros(n, dtype=np.bool_)
+        occ[ok] = g.occupied[idx[ok, 0], idx[ok, 1], idx[ok, 2]]
+        inside += float(occ.sum()) * length / n
+    return inside
+
+
+# ------------------------------------------------------------------- command guard
+
+
+def target_problem(
+    obstacles: OccupancyGrid,
+    target_m: Sequence[float],
+    *,
+    tether_origin_m: Sequence[float],
+    max_tether_length_m: float,
+    inflated: OccupancyGrid | None = None,
+) -> str | None:
+    """Why a commanded target (``goto``) is unsafe before any planning, or None.
+
+    Checks, each with its own message: finite coordinates; inside the map bounds; not in an
+    obstacle; not within the vehicle radius of one (``inflated``: the map inflated by the
+    vehicle radius, e.g. ``planners.grid.inflate``; cache it per mission); no farther from the
+    reel than the tether reaches even taut and straight (a lower bound: the planner checks the
+    length along the contacts it needs)."""
+    q = np.asarray(target_m, dtype=np.float64).reshape(-1)
+    if q.shape != (3,) or not np.all(np.isfinite(q)):
+        return f"target: expected 3 finite coordinates in metres, got {list(target_m)!r}"
+    g = obstacles
+    pt = f"({q[0]:.2f}, {q[1]:.2f}, {q[2]:.2f}) m"
+    if not bool(g.contains(q)):
+        lo, hi = g.origin_m, g.max_m
+        return (f"target {pt} lies outside the map bounds ({lo[0]:.2f}, {lo[1]:.2f}, "
+                f"{lo[2]:.2f})-({hi[0]:.2f}, {hi[1]:.2f}, {hi[2]:.2f}) m of map '{g.name}'")
+    idx = tuple(int(v) for v in np.minimum(g.world_to_voxel(q), np.asarray(g.shape) - 1))
+    if g.occupied[idx]:
+        return f"target {pt} lies inside an obstacle (voxel {idx} of map '{g.name}')"
+    if inflated is not None and inflated.occupied[idx]:
+        return (f"target {pt} lies within the vehicle radius of an obstacle (voxel {idx} of map "
+                f"'{g.name}')")
+    reach = float(np.linalg.norm(q - np.asarray(tether_origin_m, dtype=np.float64)))
+    if reach > max_tether_length_m:
+        return (f"target {pt} is {reach:.2f} m from the reel, beyond tether.max_length "
+                f"{max_tether_length_m:.2f} m")
+    return None
+
+
+__all__ = ["stack_disagreement_m", "target_problem", "tether_penetration_m"]
