@@ -16,7 +16,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from missiond.failsafe import (
+from missiond.daemon.failsafe import (
     ACTIONS,
     DEFAULT_FAULT_POLICIES,
     FAULTS,
@@ -70,7 +70,7 @@ class ZenohConfig:
 
 @dataclass(frozen=True, slots=True)
 class FailsafeConfig:
-    """Failsafe choices. ``policy`` (``failsafe.policy``, ``missiond.failsafe``) decides
+    """Failsafe choices. ``policy`` (``failsafe.policy``, ``missiond.daemon.failsafe``) decides
     which fault leads to which action after what delay; the shorthand keys
     ``stale_sensors``, ``tether_over_length``, ``vehicle_link_lost`` and ``ground_link_lost``
     (hold | land | return, acting at once) and ``stale_sensors_s`` / ``tether_margin_m`` are

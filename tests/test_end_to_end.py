@@ -349,7 +349,7 @@ def test_sigterm_with_on_sigterm_hold_exits_holding_and_the_restart_resumes_paus
 def test_endpoint_in_use_is_a_clear_error_and_leaves_the_journal_alone(
     daemon: Callable[..., DaemonProcess],
 ) -> None:
-    from missiond.journal import Journal, MissionRecord, Progress
+    from missiond.daemon.journal import Journal, MissionRecord, Progress
 
     d = daemon(start=False)
     j = Journal(d.state_dir)
@@ -370,7 +370,7 @@ def test_endpoint_in_use_is_a_clear_error_and_leaves_the_journal_alone(
 def test_a_burst_of_commands_is_rate_limited_but_land_and_status_never_are(
     daemon: Callable[..., DaemonProcess],
 ) -> None:
-    from missiond.ratelimit import DEFAULT_LIMITS
+    from missiond.daemon.ratelimit import DEFAULT_LIMITS
 
     d = daemon()
     with d.client() as c:
@@ -432,7 +432,7 @@ def test_goto_from_a_position_estimate_outside_the_map_replans_from_the_nearest_
     """The soak's INVALID_START: near the reel corner the estimate lay up to 0.8 m past a
     wall. Here a journal puts the restarted (simulated) vehicle 0.15 m outside the map (its
     centre; the honest world calls the whole body beyond a bound a collision, so not 0.4 m)."""
-    from missiond.journal import Journal, MissionRecord, Progress
+    from missiond.daemon.journal import Journal, MissionRecord, Progress
 
     d = daemon(start=False)
     j = Journal(d.state_dir)

@@ -1,6 +1,6 @@
-"""Failsafe policy (missiond.failsafe): every fault detected within its stated time and ending
-in its configured action after its delay; overrides, clearing, priorities, the config section,
-the command guard and the tether-disagreement measures. Pure: simulated time at 20 Hz."""
+"""Failsafe policy (missiond.daemon.failsafe): every fault detected within its stated time and
+ending in its configured action after its delay; overrides, clearing, priorities, the config
+section, the command guard and the tether-disagreement measures. Pure: simulated time at 20 Hz."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import pytest
 
 from hal.types import Health, TetherReading
 from missiond.config import parse_failsafe_policy
-from missiond.failsafe import (
+from missiond.daemon.failsafe import (
     DEFAULT_FAULT_POLICIES,
     Action,
     Decision,

@@ -30,8 +30,7 @@ import pytest
 from hal.sim.world import Fault as SimFault
 from hal.sim.world import FaultKind, SimConfig, SimWorld
 from hal.types import Health, TetherRates, TetherReading
-from missiond.executor import ExecutorConfig, ExecutorCore, ExecutorState
-from missiond.failsafe import (
+from missiond.daemon.failsafe import (
     Action,
     DecisionKind,
     FailsafeMonitor,
@@ -39,7 +38,8 @@ from missiond.failsafe import (
     Fault,
     Observation,
 )
-from missiond.journal import Journal, Progress
+from missiond.daemon.journal import Journal, Progress
+from missiond.executor import ExecutorConfig, ExecutorCore, ExecutorState
 from missiond.mission import Mission, load_mission, plan_mission
 from planners.grid import box_edges
 from planners.plan import Plan

@@ -19,8 +19,8 @@ from hypothesis import HealthCheck, given, note, settings
 from hypothesis import strategies as st
 
 from missiond.bus import cmd_key
-from missiond.daemon import OVERRIDE_ACTIONS, VERBS
-from missiond.failsafe import FAULT_NAMES
+from missiond.daemon.api import OVERRIDE_ACTIONS, VERBS
+from missiond.daemon.failsafe import FAULT_NAMES
 
 ARGS = {"status": (), "load": ("path", "yaml"), "plan": ("wait_s",), "start": (), "pause": (),
         "resume": (), "abort": (), "land": ("emergency",), "goto": ("target", "wait_s"),

@@ -1,4 +1,4 @@
-"""Command rate limiting (missiond.ratelimit): token buckets with an explicit clock."""
+"""Command rate limiting (missiond.daemon.ratelimit): token buckets with an explicit clock."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from missiond.ratelimit import DEFAULT_LIMITS, Limit, RateLimiter, TokenBucket
+from missiond.daemon.ratelimit import DEFAULT_LIMITS, Limit, RateLimiter, TokenBucket
 
 
 def test_a_burst_beyond_the_bucket_is_refused_with_a_retry_time() -> None:

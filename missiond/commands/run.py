@@ -1,4 +1,4 @@
-"""`missiond run`: the daemon (one asyncio process; see ``missiond.daemon``)."""
+"""`missiond run`: the daemon (one asyncio process; see ``missiond.daemon.service``)."""
 
 from __future__ import annotations
 
@@ -41,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
     import asyncio
 
     from missiond.config import load_config, with_overrides
-    from missiond.daemon import run_daemon
+    from missiond.daemon.service import run_daemon
 
     _journald_logging()
     cfg = with_overrides(

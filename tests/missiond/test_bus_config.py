@@ -17,7 +17,7 @@ from missiond.config import (
     parse_config,
     with_overrides,
 )
-from missiond.failsafe import Action as FailsafeAction
+from missiond.daemon.failsafe import Action as FailsafeAction
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "configs" / "missiond.yaml"
 
@@ -88,7 +88,7 @@ def test_failsafe_actions_and_zenoh_session_config() -> None:
 
 def test_failsafe_policy_section_and_shorthands_fold_into_one_policy() -> None:
     from missiond.config import ConfigError, DaemonConfig
-    from missiond.failsafe import Action, Fault
+    from missiond.daemon.failsafe import Action, Fault
 
     cfg = parse_config("failsafe:\n  policy:\n    stale_after_s: 0.3\n    actions:\n"
                        "      low_battery: {action: land, delay_s: 2}\n"

@@ -8,7 +8,14 @@ from pathlib import Path
 
 import pytest
 
-from missiond.journal import FORMAT, Journal, MissionRecord, PlanRecord, Progress, atomic_write
+from missiond.daemon.journal import (
+    FORMAT,
+    Journal,
+    MissionRecord,
+    PlanRecord,
+    Progress,
+    atomic_write,
+)
 
 STACK = ((0.05, 0.05, 0.05), (1.3, 1.67, 1.2))
 

@@ -8,7 +8,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numba
 
-from missiond.daemon import leave_a_core_to_the_loop, planner_threads
+from missiond.daemon.planning import leave_a_core_to_the_loop, planner_threads
 
 
 def test_the_planner_keeps_one_core_free_and_never_drops_below_one_thread() -> None:

@@ -13,7 +13,7 @@ import pytest
 
 from missiond.backends import make_vehicle
 from missiond.config import ConfigError, DaemonConfig, VehicleConfig, parse_config
-from missiond.daemon import Daemon
+from missiond.daemon.service import Daemon
 from missiond.mission import Mission, data_dir, load_mission
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "configs" / "missiond.yaml"
@@ -92,8 +92,8 @@ def daemon_of(tmp_path: Path) -> Iterator[list[Daemon]]:
     yield made
     for d in made:  # never run: only its executors and the bus writer thread to release
         d.bus.close()
-        d._journal_exec.shutdown()
-        d._plan_exec.shutdown()
+        d.journal.close()
+        d.planner.close()
 
 
 def test_the_executor_flies_with_the_missions_acceptance_radius_and_the_sag_setting(
@@ -106,9 +106,9 @@ def test_the_executor_flies_with_the_missions_acceptance_radius_and_the_sag_sett
                            f"  sag_compensation: {str(sag).lower()}\n", "m.yaml")
         d = Daemon(cfg)
         daemon_of.append(d)
-        assert d._executor_config().sag_compensation is sag
+        assert d.executor_config().sag_compensation is sag
         for radius in (0.25, 0.6):
-            d.mission = replace(mission, acceptance_radius_m=radius)
-            ex = d._executor_config()
+            d.flight.mission = replace(mission, acceptance_radius_m=radius)
+            ex = d.executor_config()
             assert ex.acceptance_radius_m == radius and ex.final_acceptance_radius_m == radius
             assert ex.sag_compensation is sag

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from missiond.sdnotify import Notifier, watchdog_period_s
+from missiond.daemon.sdnotify import Notifier, watchdog_period_s
 
 
 @pytest.fixture

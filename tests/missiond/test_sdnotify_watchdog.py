@@ -15,8 +15,8 @@ import pytest
 
 from hal.types import FlightPhase, TetherReading, TetherSetpoint
 from missiond.config import DaemonConfig, ZenohConfig
-from missiond.daemon import Daemon
-from missiond.sdnotify import Notifier
+from missiond.daemon.sdnotify import Notifier
+from missiond.daemon.service import Daemon
 from tests.conftest import free_endpoint
 
 

@@ -9,10 +9,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from missiond import statemachine as sm
-from missiond.failsafe import Action as FA
-from missiond.failsafe import Fault as FC
-from missiond.statemachine import MissionState, Phase, PlanPurpose
+from missiond.daemon import statemachine as sm
+from missiond.daemon.failsafe import Action as FA
+from missiond.daemon.failsafe import Fault as FC
+from missiond.daemon.statemachine import MissionState, Phase, PlanPurpose
 
 GROUND_LOST = FC.GROUND_ROBOT_LINK_LOST  # the cause ground_link_lost
 

@@ -23,11 +23,13 @@ import json
 import logging
 import os
 import tempfile
-from dataclasses import asdict, dataclass, field
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from missiond.statemachine import Phase
+from missiond.daemon.statemachine import Phase
 
 log = logging.getLogger("missiond.journal")
 
@@ -231,3 +233,52 @@ def _point(v: Any) -> Point:
     if not isinstance(v, list | tuple) or len(v) != 3:
         raise ValueError(f"expected [x, y, z], got {v!r}")
     return (float(v[0]), float(v[1]), float(v[2]))
+
+
+class JournalWriter:
+    """Writes the journal behind the event loop: one worker thread, in order; a failed write
+    is logged and the record before it stands. After ``close`` writes happen synchronously
+    (the last progress at exit)."""
+
+    def __init__(self, journal: Journal) -> None:
+        self.journal = journal
+        self._thread = ThreadPoolExecutor(1, thread_name_prefix="missiond-journal")
+        self.last = Progress()  # the progress last written (or read at start-up)
+
+    @property
+    def seq(self) -> int:
+        return self.last.seq
+
+    def mission(self, rec: MissionRecord | None) -> None:
+        """A new mission: its record, and no plan yet."""
+        self.submit(self.journal.write_mission, rec)
+        self.submit(self.journal.write_plan, None)
+
+    def plan(self, rec: PlanRecord | None) -> None:
+        self.submit(self.journal.write_plan, rec)
+
+    def flown(self, rec: PlanRecord | None) -> None:
+        self.submit(self.journal.write_flown, rec)
+
+    def progress(self, p: Progress, *, force: bool = False) -> None:
+        """Write ``p`` (numbered next) unless only its position changed, or ``force``."""
+        if not force and p.same_content(self.last):
+            return
+        self.last = replace(p, seq=self.last.seq + 1)
+        self.submit(self.journal.write_progress, self.last)
+
+    def submit(self, fn: Callable[..., None], *args: Any) -> None:
+        def run() -> None:
+            try:
+                fn(*args)
+            except OSError as exc:
+                log.error("journal: %s to %s failed: %s", fn.__name__, self.journal.dir, exc)
+
+        try:
+            self._thread.submit(run)
+        except RuntimeError:  # shut down: write synchronously (last progress at exit)
+            run()
+
+    def close(self) -> None:
+        """Wait for the writes queued."""
+        self._thread.shutdown(wait=True)

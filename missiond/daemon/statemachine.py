@@ -49,7 +49,7 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass, replace
 
-from missiond.failsafe import Action, Fault
+from missiond.daemon.failsafe import Action, Fault
 
 
 class Phase(enum.Enum):

@@ -1,0 +1,351 @@
+"""The command verbs of ``missiond/<id>/cmd/<verb>``: the table and the one dispatch.
+
+Each verb names its arguments, its handler and whether it is rate limited (the verbs that
+may cost a planner run or move the vehicle; ``missiond.daemon.ratelimit``). A handler checks
+its arguments and returns either the reply (an error, or a query's answer) or the step that
+takes effect; the dispatch applies the rate limit between the two, in one place, so a
+malformed command is answered with what is wrong with it and costs no token.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import re
+import time
+from collections.abc import Awaitable, Callable
+from dataclasses import dataclass
+from functools import partial
+from pathlib import Path
+from typing import Any, Protocol
+
+from missiond import mission as missions
+from missiond.bus import Command, error, ok
+from missiond.config import DaemonConfig
+from missiond.daemon import statemachine as sm
+from missiond.daemon.actions import VehicleActions
+from missiond.daemon.failsafe import MONITORED_FAULTS, Action, Decision, FailsafeMonitor, Fault
+from missiond.daemon.flight import Flight, Point
+from missiond.daemon.journal import MissionRecord
+from missiond.daemon.planning import Planner
+from missiond.daemon.ratelimit import RateLimiter
+from missiond.daemon.statemachine import Phase
+from missiond.mission import Mission
+from planners.errors import InputError
+from planners.tether_checks import target_problem
+
+log = logging.getLogger("missiond.daemon")
+
+Reply = dict[str, Any]
+# what a handler returns: the reply now, or the step that takes effect (after the rate limit)
+Outcome = Reply | Callable[[], Awaitable[Reply]]
+OVERRIDE_ACTIONS = ("continue", "hold", "return", "land")
+_STARTUP_WAIT_S = 8.0
+
+
+class Controller(Protocol):
+    """What the verbs act on (the daemon's service)."""
+
+    cfg: DaemonConfig
+    flight: Flight
+    planner: Planner
+    monitor: FailsafeMonitor
+    actions: VehicleActions
+
+    def feed(self, event: sm.Event) -> tuple[sm.Effect, ...]: ...
+    def status(self, *, loop_since_tick: int = 0) -> Reply: ...
+    def start_problem(self) -> str | None: ...
+    def decide(self, d: Decision) -> None: ...
+    def mission_loaded(self, mission: Mission, rec: MissionRecord) -> None: ...
+
+
+Handler = Callable[["Api", dict[str, Any]], Awaitable[Outcome]]
+
+
+@dataclass(frozen=True, slots=True)
+class Verb:
+    args: tuple[str, ...]
+    handler: Handler
+    limited: bool = False
+
+
+class Api:
+    """Answers every command exactly once (``answer``)."""
+
+    def __init__(self, ctl: Controller, ready: asyncio.Event,
+                 limiter: RateLimiter | None = None) -> None:
+        self._ctl = ctl
+        self._ready = ready
+        # per-verb token buckets; status, land, abort, pause, override unlimited
+        self.ratelimit = limiter or RateLimiter()
+
+    async def answer(self, cmd: Command) -> Reply:
+        """The reply to ``cmd``; queries that arrive during start-up wait for it."""
+        try:
+            if not self._ready.is_set():
+                try:
+                    async with asyncio.timeout(_STARTUP_WAIT_S):
+                        await self._ready.wait()
+                except TimeoutError:
+                    body = error(f"{cmd.verb}: daemon still starting up; retry")
+                    body.setdefault("state", self._ctl.flight.state.phase.value)
+                    return body
+            body = await self._dispatch(cmd)
+        except InputError as exc:
+            body = error(str(exc))
+        except Exception as exc:  # a bug: answer, log, keep running
+            log.exception("cmd %s: internal error", cmd.verb)
+            body = error(f"internal error: {type(exc).__name__}: {exc}")
+        body.setdefault("state", self._ctl.flight.state.phase.value)
+        return body
+
+    async def _dispatch(self, cmd: Command) -> Reply:
+        verb = cmd.verb
+        spec = VERB_TABLE.get(verb)
+        if spec is None:
+            return error(f"unknown verb '{_short(verb)}'; expected one of {', '.join(VERBS)}")
+        try:
+            args = cmd.args()
+        except ValueError as exc:
+            return error(f"{verb}: {exc}")
+        for k in args:
+            if k not in spec.args:
+                what = ", ".join(spec.args) if spec.args else "no arguments"
+                return error(f"{verb}: unknown argument '{_short(str(k))}'; expected {what}")
+        outcome = await spec.handler(self, args)
+        if isinstance(outcome, dict):
+            return outcome
+        if spec.limited:
+            rd = self.ratelimit.check(verb, time.monotonic())
+            if not rd.allowed:
+                return error(f"{verb}: {rd.detail}", retry_after_s=round(rd.retry_after_s, 3))
+        return await outcome()
+
+    # ------------------------------------------------------------------ helpers
+
+    def _answer(self, verb: str, effects: tuple[sm.Effect, ...], **extra: Any) -> Reply:
+        refused = refusal(verb, effects)
+        return refused if refused is not None else ok(reason=self._reason(), **extra)
+
+    def _reason(self) -> str:
+        return self._ctl.flight.state.reason
+
+    def _feed(self, verb: str, event: sm.Event) -> Reply | None:
+        """Step ``event``; the refusal if the state machine rejected it."""
+        return refusal(verb, self._ctl.feed(event))
+
+    def _wait_arg(self, args: dict[str, Any]) -> float:
+        w = args.get("wait_s", self._ctl.cfg.plan_reply_wait_s)
+        if isinstance(w, bool) or not isinstance(w, int | float) or not 0 <= w <= 60:
+            raise InputError(f"wait_s: expected seconds between 0 and 60, got {_kind(w)}")
+        return float(w)
+
+    # ----------------------------------------------------------------- handlers
+
+    async def _status(self, args: dict[str, Any]) -> Outcome:
+        since = args.get("loop_since_tick", 0)
+        if isinstance(since, bool) or not isinstance(since, int) or since < 0:
+            return error(f"status: loop_since_tick: expected a tick number >= 0, "
+                         f"got {_kind(since)}")
+        return ok(**self._ctl.status(loop_since_tick=since))
+
+    async def _event(self, verb: str, make: Callable[[str], sm.Event],
+                     args: dict[str, Any]) -> Outcome:
+        """start, pause, resume, abort: one state-machine event each."""
+        event = make(f"{verb} command")
+
+        async def act() -> Reply:
+            if verb == "start":
+                why = self._ctl.start_problem()
+                if why is not None:
+                    return error(f"start: {why}")
+            return self._answer(verb, self._ctl.feed(event))
+
+        return act
+
+    async def _land(self, args: dict[str, Any]) -> Outcome:
+        emergency = args.get("emergency", False)
+        if not isinstance(emergency, bool):
+            return error(f"land: emergency: expected true or false, got {_kind(emergency)}")
+        return partial(self._event_now, "land", sm.LandRequested("land command",
+                                                                 emergency=emergency))
+
+    async def _event_now(self, verb: str, event: sm.Event) -> Reply:
+        return self._answer(verb, self._ctl.feed(event))
+
+    async def _load(self, args: dict[str, Any]) -> Outcome:
+        ctl = self._ctl
+        if ("path" in args) == ("yaml" in args):
+            return error("load: expected exactly one of {\"path\": FILE} or {\"yaml\": TEXT}")
+        if ctl.flight.state.phase not in sm.ON_GROUND:
+            return error(f"load: cannot load a mission while {ctl.flight.state.phase.value}; "
+                         "land first")
+        base = ctl.cfg.missions_dir or str(Path.cwd())
+        # a load reads files on the command's behalf: only inside the mission directory and
+        # the bundled configs (a map named by a mission too), never echoing what it read
+        allowed = load_dirs(ctl.cfg)
+        try:
+            if "path" in args:
+                path = args["path"]
+                if not isinstance(path, str) or not path:
+                    return error(f"load: path: expected a file name string, got {_kind(path)}")
+                full = path if Path(path).is_absolute() else str(Path(base) / path)
+                mission = await asyncio.to_thread(partial(missions.load_mission, full,
+                                                          allowed_dirs=allowed))
+                rec = MissionRecord(mission.name, mission.source, mission.text,
+                                    str(Path(full).parent))
+            else:
+                text = args["yaml"]
+                if not isinstance(text, str) or not text.strip():
+                    return error(f"load: yaml: expected mission YAML text, got {_kind(text)}")
+                mission = await asyncio.to_thread(partial(
+                    missions.load_mission_text, text, base, "<load yaml>", allowed_dirs=allowed))
+                rec = MissionRecord(mission.name, mission.source, mission.text, base)
+        except InputError as exc:
+            return error(_redact(str(exc)))
+        if ctl.flight.state.phase not in sm.ON_GROUND:  # a start may have won the race
+            return error(f"load: cannot load a mission while {ctl.flight.state.phase.value}; "
+                         "land first")
+
+        async def act() -> Reply:
+            await ctl.actions.renew_sim(mission, loading=True)
+            refused = self._feed("load", sm.MissionLoaded(mission.name, "load command"))
+            if refused is not None:
+                return refused
+            ctl.mission_loaded(mission, rec)
+            return ok(reason=self._reason(), mission=mission.name,
+                      goals=[list(g) for g in mission.goals_m])
+
+        return act
+
+    async def _plan(self, args: dict[str, Any]) -> Outcome:
+        wait_s = self._wait_arg(args)
+
+        async def act() -> Reply:
+            ctl = self._ctl
+            if ctl.flight.mission is not None:  # the collided simulated vehicle, set up anew
+                await ctl.actions.renew_sim(ctl.flight.mission, loading=False)
+            refused = self._feed("plan", sm.PlanRequested("plan command"))
+            if refused is not None:
+                return refused
+            return await ctl.planner.reply("plan", wait_s, self._reason)
+
+        return act
+
+    async def _goto(self, args: dict[str, Any]) -> Outcome:
+        ctl = self._ctl
+        wait_s = self._wait_arg(args)
+        if "target" not in args:
+            return error("goto: missing target; expected {\"target\": [x, y, z]} in metres")
+        target = _point_arg(args["target"], "goto: target")
+        mission = ctl.flight.mission
+        if mission is None:
+            return error("goto: no mission loaded (the map is needed to check the target)")
+        inflated = await asyncio.to_thread(ctl.planner.inflated_map, mission)
+        why = target_problem(mission.obstacles, target, tether_origin_m=mission.tether_origin_m,
+                             max_tether_length_m=mission.max_tether_length_m, inflated=inflated)
+        if why:
+            return error(f"goto: {why}")
+        if ctl.flight.state.phase in (Phase.EXECUTING, Phase.PAUSED) and (
+            ctl.flight.position_or_none() is None
+        ):
+            return error("goto: no position estimate yet (no tether reading)")
+
+        async def act() -> Reply:
+            refused = self._feed("goto", sm.GotoRequested(target, "goto command"))
+            if refused is not None:
+                return refused
+            return await ctl.planner.reply("goto", wait_s, self._reason, target=list(target))
+
+        return act
+
+    async def _override(self, args: dict[str, Any]) -> Outcome:
+        """The operator's choice for an active fault (``FailsafeMonitor.override``):
+        ``continue`` suppresses it for this episode (during its delay the mission goes on),
+        ``hold`` / ``return`` / ``land`` carry that out now instead of the configured action."""
+        ctl = self._ctl
+        name = args.get("fault")
+        fault = Fault.named(name) if isinstance(name, str) else None
+        if fault is None:
+            names = ", ".join(f.value for f in MONITORED_FAULTS)
+            return error(f"override: fault: expected one of {names}, got {_kind(name)}")
+        action = args.get("action", "continue")
+        if not isinstance(action, str) or action not in OVERRIDE_ACTIONS:
+            return error(f"override: action: expected one of {', '.join(OVERRIDE_ACTIONS)}, "
+                         f"got {_kind(action)}")
+        if not ctl.flight.airborne:
+            return error(f"override: nothing to override while {ctl.flight.state.phase.value}")
+        chosen = None if action == "continue" else Action(action)
+        decisions = ctl.monitor.override(fault, time.monotonic(), chosen)
+        for d in decisions:
+            ctl.decide(d)
+        return ok(reason=self._reason(), decisions=[d.to_dict() for d in decisions])
+
+
+def _events(verb: str, make: Callable[[str], sm.Event]) -> Handler:
+    return lambda api, args: api._event(verb, make, args)
+
+
+# verb -> its arguments, its handler, rate limited or not; the order is the one replies name
+VERB_TABLE: dict[str, Verb] = {
+    "status": Verb(("loop_since_tick",), Api._status),
+    "load": Verb(("path", "yaml"), Api._load, limited=True),
+    "plan": Verb(("wait_s",), Api._plan, limited=True),
+    "start": Verb((), _events("start", sm.StartRequested), limited=True),
+    "pause": Verb((), _events("pause", sm.PauseRequested)),
+    "resume": Verb((), _events("resume", sm.ResumeRequested), limited=True),
+    "abort": Verb((), _events("abort", sm.AbortRequested)),
+    "land": Verb(("emergency",), Api._land),
+    "goto": Verb(("target", "wait_s"), Api._goto, limited=True),
+    "override": Verb(("fault", "action"), Api._override),
+}
+VERBS = tuple(VERB_TABLE)
+
+
+def load_dirs(cfg: DaemonConfig) -> tuple[str, ...]:
+    """Directories ``load`` may read mission and map files from: ``missions_dir`` (the
+    working directory when unset) and the bundled configs."""
+    return (cfg.missions_dir or str(Path.cwd()), str(missions.data_dir()))
+
+
+def refusal(verb: str, effects: tuple[sm.Effect, ...]) -> Reply | None:
+    """The error reply for the first Reject among ``effects``, else None."""
+    for e in effects:
+        if isinstance(e, sm.Reject):
+            return error(f"{verb}: {e.reason}")
+    return None
+
+
+def _point_arg(v: Any, what: str) -> Point:
+    if (not isinstance(v, list) or len(v) != 3
+            or any(isinstance(x, bool) or not isinstance(x, int | float) for x in v)):
+        raise InputError(f"{what}: expected [x, y, z] in metres, got {_kind(v)}")
+    p = (float(v[0]), float(v[1]), float(v[2]))
+    if not all(math.isfinite(x) for x in p):
+        raise InputError(f"{what}: expected finite numbers, got {_kind(v)}")
+    return p
+
+
+_GOT = re.compile(r"\bgot .*?(?=; |$)")
+
+
+def _redact(message: str) -> str:
+    """A loader error without the value it found: the value is the file's content (a load
+    by path may name any file the daemon could read), the file, line and field stay."""
+    return _GOT.sub("got a value not shown", message)
+
+
+def _kind(v: Any) -> str:
+    text = repr(v)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _short(s: str) -> str:
+    if not s.isprintable():  # a line break in a key must not split the reply or the log line
+        s = repr(s)
+    return s if len(s) <= 40 else s[:37] + "..."
+
+
+__all__ = ["OVERRIDE_ACTIONS", "VERBS", "VERB_TABLE", "Api", "Controller", "Verb",
+           "load_dirs", "refusal"]

@@ -1,0 +1,115 @@
+"""What is being flown: the mission state, the mission, its plans, the vehicle and the executor.
+
+One ``Flight`` is shared by the daemon's parts (the command verbs, the planner glue, the
+control tick, telemetry); each reads it and the daemon's service changes it. Event loop only.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from hal.types import Health, TetherReading
+from hal.vehicle import Vehicle
+from missiond.daemon.failsafe import Fault
+from missiond.daemon.journal import MissionRecord, Progress
+from missiond.daemon.statemachine import AIRBORNE, MissionState, PlanPurpose
+from missiond.daemon.steering import Steering
+from missiond.executor import ExecutorCore
+from missiond.mission import Mission
+from planners.errors import InputError
+from planners.kinematics import cartesian_from_tether, static_tether_length_m
+from planners.plan import Plan
+
+Point = tuple[float, float, float]
+
+
+class Flight:
+    """The shared state of one vehicle's mission (see the module docstring)."""
+
+    def __init__(self) -> None:
+        self.state = MissionState()
+        self.mission: Mission | None = None
+        self.mission_rec: MissionRecord | None = None
+        self.vehicle: Vehicle | None = None
+        self.plan: Plan | None = None
+        self.plan_purpose: PlanPurpose | None = None
+        # the mission's own plan: what ``start`` flies (a goto plan replaces ``plan`` only)
+        self.mission_plan: Plan | None = None
+        self.core: ExecutorCore | None = None
+        self.steering: Steering | None = None  # steps ``core``; rebuilt with it
+        # the executor's waypoints are being sequenced (FollowPlan; a Hold ends it)
+        self.following = False
+        # the vehicle's sentence for a collision (terminal) until a mission is loaded/planned
+        self.collision: str | None = None
+        # whose fallback applies if a failsafe return cannot be planned
+        self.return_fault = Fault.STALE_SENSORS
+        # the progress last journaled (or restored): its contacts stand in while no core
+        self.journaled = Progress()
+
+    @property
+    def airborne(self) -> bool:
+        return self.state.phase in AIRBORNE
+
+    def connected(self) -> Vehicle:
+        """The vehicle; raises before ``connect``."""
+        if self.vehicle is None:
+            raise RuntimeError("vehicle not connected")
+        return self.vehicle
+
+    def reading(self) -> TetherReading | None:
+        return self.vehicle.latest() if self.vehicle is not None else None
+
+    def contacts(self) -> tuple[Point, ...]:
+        """The contact stack, reel first: the executor's, else the journaled one, else the
+        mission's reel."""
+        if self.core is not None:
+            return tuple(pt(c) for c in self.core.stack)
+        if self.journaled.contact_points:
+            return self.journaled.contact_points
+        if self.mission is not None:
+            return (self.mission.tether_origin_m,)
+        return ()
+
+    def position_or_none(self) -> Point | None:
+        """The UAV's position estimate (metres): the executor's, else from the newest usable
+        reading about the last contact; None before any reading."""
+        core = self.core
+        reading = self.reading()
+        if core is not None:
+            pos = core.position_m  # None until the core has seen a reading
+            if pos is not None:
+                return pos
+            if reading is None:
+                return None
+        if reading is None or not usable(reading):
+            return None
+        contacts = self.contacts()
+        if not contacts:
+            return None
+        p = cartesian_from_tether(reading.tether_length_m, reading.elevation_rad,
+                                  reading.azimuth_rad, contacts[-1],
+                                  static_tether_length_m(contacts))
+        return pt(p)
+
+    def position(self) -> Point:
+        p = self.position_or_none()
+        if p is None:
+            raise InputError("no position estimate yet (no tether reading)")
+        return p
+
+    def collided(self) -> bool:
+        """The vehicle collided (its sentence, or the flag on its newest reading)."""
+        reading = self.reading()
+        return self.collision is not None or (
+            reading is not None and bool(reading.health & Health.COLLISION))
+
+
+def pt(p: Any) -> Point:
+    return (float(p[0]), float(p[1]), float(p[2]))
+
+
+def usable(r: TetherReading) -> bool:
+    """All three tether values are finite."""
+    return math.isfinite(r.tether_length_m) and math.isfinite(r.elevation_rad) and math.isfinite(
+        r.azimuth_rad)

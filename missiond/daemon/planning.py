@@ -1,0 +1,249 @@
+"""The daemon's planner: one worker thread, one job at a time, cancellable, answered on the loop.
+
+A job plans the mission, a goto or the tether-aware return (``PlanPurpose``) with the
+planners; the thread polls the job's stop flag, so a cancelled job ends early and its late
+result is dropped. The inflated map (the UAV-free voxels) is cached per mission.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import os
+import threading
+import time
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field, replace
+from functools import partial
+from typing import Any
+
+import numba
+import numpy as np
+
+from missiond.bus import error, ok
+from missiond.daemon.flight import Flight, Point, pt, usable
+from missiond.daemon.flown import FlownPath, return_problem
+from missiond.daemon.statemachine import PlanPurpose
+from missiond.mission import Mission, plan_mission
+from planners.errors import InputError
+from planners.grid import OccupancyGrid, inflate
+from planners.plan import Plan, PlanResult, PlanStatus, fmt_point
+from planners.retrace import plan_return
+
+log = logging.getLogger("missiond.daemon")
+
+
+@dataclass(slots=True)
+class PlanJob:
+    id: int
+    purpose: PlanPurpose
+    stop: threading.Event
+    done: asyncio.Event = field(default_factory=asyncio.Event)
+    result: PlanResult | None = None
+    refusal: str | None = None  # a plan that was found but does not fit the tether
+    seconds: float = 0.0  # how long it planned
+
+
+FitCheck = Callable[[Plan], "str | None"]
+
+
+class Planner:
+    """Runs planning jobs in the planner thread (module docstring). Event loop only, except
+    ``inflated_map`` (any thread)."""
+
+    def __init__(self, seed: int | None) -> None:
+        self._seed = seed
+        self._thread = ThreadPoolExecutor(1, thread_name_prefix="missiond-planner",
+                                          initializer=leave_a_core_to_the_loop)
+        self.job: PlanJob | None = None  # the job running now (None: none, or cancelled)
+        self._seq = 0
+        # finished plans waiting for the state machine's InstallPlan
+        self.finished: dict[PlanPurpose, Plan] = {}
+        self._inflated: tuple[Mission, OccupancyGrid] | None = None
+
+    def job_for(self, purpose: PlanPurpose, target: Point | None, flight: Flight,
+                flown: FlownPath) -> tuple[PlanJob, Callable[[], PlanResult]]:
+        """A new job (cancelling the running one) and what the planner thread runs for it."""
+        mission = flight.mission
+        if mission is None:  # the state machine only plans with a mission loaded
+            raise RuntimeError(f"planning {purpose.value} without a mission")
+        self.cancel()
+        self._seq += 1
+        job = PlanJob(self._seq, purpose, threading.Event())
+        self.job = job
+        kwargs: dict[str, Any] = {"seed": self._seed, "should_stop": job.stop.is_set}
+        if purpose is PlanPurpose.GOTO:
+            if target is None:
+                raise RuntimeError("planning goto without a target")
+            kwargs.update(start_m=flight.position(), goals_m=(target,),
+                          initial_contacts_m=flight.contacts())
+            core = flight.core
+            fallback = pt(core.waypoints[core.index]) if core is not None else None
+            return job, partial(plan_goto, mission, kwargs, fallback,
+                                partial(self.inflated_map, mission))
+        if purpose is PlanPurpose.RETURN:
+            reading = flight.connected().latest()
+            paid_out = reading.tether_length_m if reading is not None and usable(reading) else None
+            problem = return_problem(mission, flown, paid_out_m=paid_out,
+                                     position_m=flight.position(), contacts_m=flight.contacts())
+            return job, partial(plan_return, problem, job.stop.is_set)
+        return job, partial(plan_mission, mission, **kwargs)
+
+    async def run(self, job: PlanJob, fn: Callable[[], PlanResult], fits: FitCheck) -> bool:
+        """Plan in the thread; a found plan (not a return: it only winds in) must pass
+        ``fits``. True when ``job`` is still the current one (its result is to be acted on)."""
+        loop = asyncio.get_running_loop()
+        t0 = time.monotonic()
+        try:
+            result = await loop.run_in_executor(self._thread, fn)
+        except InputError as exc:
+            result = PlanResult(PlanStatus.UNREACHABLE, f"bad planning input: {exc}")
+        except Exception as exc:  # a planner bug must not take the daemon down
+            log.exception("planning: job %d (%s) crashed", job.id, job.purpose.value)
+            result = PlanResult(PlanStatus.UNREACHABLE, f"planner crashed: {exc}")
+        if result.ok and result.plan is not None and job.purpose is not PlanPurpose.RETURN:
+            job.refusal = fits(result.plan)
+        job.result = result
+        job.seconds = time.monotonic() - t0
+        job.done.set()
+        if self.job is not job:
+            log.info("planning: job %d finished after cancellation; dropped", job.id)
+            return False
+        self.job = None
+        return True
+
+    def cancel(self) -> None:
+        job = self.job
+        if job is not None:
+            job.stop.set()
+            self.job = None
+            log.info("planning: job %d cancelled", job.id)
+
+    def take(self, purpose: PlanPurpose) -> Plan:
+        """The finished plan of ``purpose``, for installing."""
+        plan = self.finished.pop(purpose, None)
+        if plan is None:
+            raise RuntimeError(f"no finished {purpose.value} plan to install")
+        return plan
+
+    async def reply(self, verb: str, wait_s: float, reason: Callable[[], str],
+                    **extra: Any) -> dict[str, Any]:
+        """The reply to ``plan`` / ``goto``: the result if the job ends within ``wait_s``,
+        else ``planning: true`` with the job id."""
+        job = self.job
+        if job is None:  # finished synchronously, which cannot happen, or cancelled
+            return ok(reason=reason(), planning=False, **extra)
+        try:
+            async with asyncio.timeout(wait_s):
+                await job.done.wait()
+        except TimeoutError:
+            return ok(reason=reason(), planning=True, job=job.id, **extra)
+        res = job.result
+        if job.refusal is not None:
+            return error(f"{verb}: {job.refusal}", planning=False, **extra)
+        if res is None or not res.ok:
+            detail = f"{res.status.value}: {res.detail}" if res is not None else "no result"
+            return error(f"{verb}: planning failed: {detail}", planning=False, **extra)
+        n = len(res.plan.waypoints_m) if res.plan is not None else 0
+        return ok(reason=reason(), planning=False, waypoint_count=n, **extra)
+
+    def inflated_map(self, mission: Mission) -> OccupancyGrid:
+        """The mission's map inflated by its vehicle radius (UAV-free voxels), computed once
+        per mission. Any thread (the tuple swap is atomic)."""
+        cached = self._inflated
+        if cached is not None and cached[0] is mission:
+            return cached[1]
+        grid = inflate(mission.obstacles, mission.vehicle_radius_m)
+        self._inflated = (mission, grid)
+        return grid
+
+    def close(self) -> None:
+        """Drop the queued jobs; a running one finishes in its thread."""
+        self._thread.shutdown(wait=False, cancel_futures=True)
+
+
+def plan_goto(mission: Mission, kwargs: dict[str, Any], fallback_m: Point | None,
+              inflated: Callable[[], OccupancyGrid]) -> PlanResult:
+    """Plan a goto from the current position. A position estimate outside the map (near the
+    reel in a corner the estimate can lie up to 0.8 m past a wall) is replaced by the nearest
+    UAV-free voxel centre to it clamped into the map, and the result's detail says so. If the
+    start is still refused (a gust or sensor noise put the estimate inside the vehicle-radius
+    margin of an obstacle), plan from the waypoint being flown to instead: it is valid by
+    construction, holds the same contact stack, and is at most one waypoint spacing away.
+    Runs in the planner thread."""
+    start = kwargs["start_m"]
+    note = ""
+    if not bool(mission.obstacles.contains(np.asarray(start, dtype=np.float64))):
+        free = nearest_free_point(inflated(), start)
+        if free is not None:
+            note = (f"from the nearest free point {fmt_point(free)} m inside the map (the "
+                    f"position estimate {fmt_point(start)} m lies outside it)")
+            kwargs = {**kwargs, "start_m": free}
+    result = plan_mission(mission, **kwargs)
+    if note:
+        result = replace(result, detail=join_detail(result.detail, note))
+    if result.status is not PlanStatus.INVALID_START or fallback_m is None:
+        return result
+    retry = plan_mission(mission, **{**kwargs, "start_m": fallback_m})
+    if retry.ok:
+        return replace(retry, detail=join_detail(
+            retry.detail, f"from the current waypoint {fmt_point(fallback_m)} m "
+            f"({result.detail})"))
+    return result
+
+
+def planner_threads(cores: int) -> int:
+    """Threads the daemon's planner may use: every core but one, which stays with the
+    control loop (a 2-core ground station plans on one thread while it flies)."""
+    return max(1, cores - 1)
+
+
+def leave_a_core_to_the_loop() -> None:
+    """Initializer of the planning thread: numba's thread count is per calling thread, so
+    this bounds the planner's parallel kernels and leaves the rest of the process alone."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    numba.set_num_threads(min(numba.get_num_threads(), planner_threads(cores or 1)))
+
+
+def nearest_free_point(inflated: OccupancyGrid, p: Point) -> Point | None:
+    """The centre of the UAV-free voxel of ``inflated`` nearest to ``p`` clamped into the
+    map bounds (None when no voxel is free). Searches boxes of growing half-width around the
+    clamped voxel; once one holds a free voxel at distance d, a box of half-width d settles
+    the nearest."""
+    g = inflated
+    shape = np.asarray(g.shape)
+    q = np.clip(np.asarray(p, dtype=np.float64), g.origin_m, g.max_m)
+    idx = np.minimum(g.world_to_voxel(q), shape - 1)
+    res = np.asarray(g.resolution_m, dtype=np.float64)
+
+    def best_in(half: int) -> tuple[float, Point] | None:
+        lo = np.maximum(idx - half, 0)
+        hi = np.minimum(idx + half + 1, shape)
+        free = np.argwhere(~g.occupied[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]]) + lo
+        if len(free) == 0:
+            return None
+        centres = g.origin_m + (free + 0.5) * res
+        d = np.linalg.norm(centres - q, axis=1)
+        k = int(np.argmin(d))
+        return float(d[k]), pt(centres[k])
+
+    half = 0
+    top = int(shape.max())
+    while half <= top:
+        found = best_in(half)
+        if found is not None:
+            reach = int(math.ceil(found[0] / float(res.min()))) + 1
+            wider = best_in(max(half, reach))
+            return wider[1] if wider is not None else found[1]
+        half = max(1, half * 2)
+    return None
+
+
+def join_detail(a: str, b: str) -> str:
+    return f"{a}; {b}" if a else b
+
+
+__all__ = ["PlanJob", "Planner", "join_detail", "leave_a_core_to_the_loop",
+           "nearest_free_point", "plan_goto", "planner_threads"]

@@ -1,0 +1,603 @@
+"""The missiond daemon: one asyncio process that owns the vehicle, the mission and the bus.
+
+The composition root and the imperative shell around the pure parts: ``statemachine.step``
+decides, ``Daemon.feed`` carries out its effects (plan in the planner thread, take off,
+follow the plan with ``missiond.executor.ExecutorCore``, hold, land); the control tick reads
+the vehicle, steps the failsafe monitor and steers; the parts it wires are the verbs
+(``api``), the planner (``planning``), the flown path (``flown``), the monitor's inputs
+(``senses``), telemetry and systemd (``telemetry``) and the journal (``journal``).
+
+Loop affinity: everything here runs on the one event loop, except the planner (a worker
+thread polling a stop flag), the journal writes (a worker thread, in order) and the Zenoh
+sends (the bus writer thread).
+
+Restart safety: if the journal says the vehicle was airborne, the daemon comes back ``paused``
+(holding) with the journaled plan, waypoint index and contact stack; it continues only on
+``resume`` (or ``goto``).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import signal
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from hal.types import Health
+from missiond.bus import Command, DaemonBus
+from missiond.config import DaemonConfig
+from missiond.daemon import statemachine as sm
+from missiond.daemon.actions import VehicleActions
+from missiond.daemon.api import Api
+from missiond.daemon.failsafe import (
+    Action,
+    Decision,
+    DecisionKind,
+    FailsafeMonitor,
+    Fault,
+)
+from missiond.daemon.flight import Flight, Point, pt, usable
+from missiond.daemon.flown import FlownPath
+from missiond.daemon.journal import Journal, JournalWriter, MissionRecord, PlanRecord, Progress
+from missiond.daemon.lifecycle import Life, Tasks, VehicleFactory, Vehicles, closing
+from missiond.daemon.planning import PlanJob, Planner, join_detail
+from missiond.daemon.restore import read_journal
+from missiond.daemon.sdnotify import Notifier
+from missiond.daemon.senses import Senses
+from missiond.daemon.statemachine import Phase, PlanPurpose
+from missiond.daemon.steering import Steering
+from missiond.daemon.telemetry import (
+    Events,
+    LoopStats,
+    Systemd,
+    status_body,
+    status_line,
+    telemetry_loop,
+    telemetry_sample,
+    worth_logging,
+)
+from missiond.executor import ExecutorConfig, ExecutorCore, plan_fit_problem
+from missiond.mission import Mission, default_mission_path, load_mission
+from planners.grid import box_edges
+from planners.plan import Plan, PlanResult, fmt_point
+
+log = logging.getLogger("missiond.daemon")
+
+# rates below this (m/s, rad/s) do not count as commanded motion for stuck-sensor detection
+_MOTION_EPS = 0.02
+# on SIGTERM with on_sigterm: land, the retrace to a straight tether gets this long (then it
+# lands at once), so that retrace and landing fit systemd's TimeoutStopSec (90 s)
+SIGTERM_RETRACE_S = 20.0
+# How long a thread running Python code (the planner's glue, Zenoh callbacks) keeps the GIL
+# before the control loop may take it: Python's default 5 ms is a tenth of a 20 Hz period.
+GIL_SWITCH_INTERVAL_S = 0.001
+
+
+def executor_config(cfg: DaemonConfig, mission: Mission | None = None) -> ExecutorConfig:
+    """The executor's parameters: the control rate, the sag setting, the failsafe policy's
+    stale, stuck and waypoint-timeout thresholds (one set for the executor and the monitor)
+    and the loaded mission's acceptance radius (also for goto and return plans)."""
+    t = cfg.failsafe.policy.thresholds
+    ex = ExecutorConfig(control_rate_hz=max(10.0, cfg.control_rate_hz),
+                        sag_compensation=cfg.sag_compensation,
+                        stale_after_s=t.stale_after_s, stuck_after_s=t.stuck_after_s,
+                        waypoint_timeout_s=t.waypoint_timeout_s)
+    if mission is None:
+        return ex
+    return replace(ex, acceptance_radius_m=mission.acceptance_radius_m,
+                   final_acceptance_radius_m=mission.acceptance_radius_m)
+
+
+class Daemon:
+    """One vehicle's mission controller. ``await Daemon(cfg).run()`` until SIGTERM/SIGINT."""
+
+    def __init__(self, cfg: DaemonConfig, *, vehicle_factory: VehicleFactory | None = None,
+                 notifier: Notifier | None = None) -> None:
+        self.cfg = cfg
+        self.flight = Flight()
+        self.life = Life(autostart_pending=cfg.autostart)
+        self.systemd = Systemd(notifier or Notifier())
+        self.journal = JournalWriter(Journal(cfg.resolved_state_dir()))
+        self.planner = Planner(cfg.planner_seed)
+        self.monitor = FailsafeMonitor(cfg.failsafe.policy)
+        self.senses = Senses(cfg.failsafe.policy, cfg.ground_token_key)
+        self.flown = FlownPath()
+        self.stats = LoopStats()
+        self.tasks = Tasks()
+        self.bus = DaemonBus(
+            cfg.zenoh, cfg.id, on_command=self._on_command,
+            ground_token_key=cfg.ground_token_key,
+            on_ground_link=self.senses.ground_link,
+        )
+        self.events = Events(self.bus, lambda: self.flight.state.phase.value)
+        self.actions = VehicleActions(
+            cfg.vehicle, self.flight, Vehicles(cfg.vehicle, vehicle_factory), senses=self.senses,
+            events=self.events, feed=self.feed, airborne=self._note_take_off_point)
+        self.api = Api(self, self.life.ready)
+
+    # ================================================================ lifecycle
+
+    async def run(self) -> int:
+        """Start up, serve until asked to stop, shut down per ``failsafe.on_sigterm``; every
+        part set up is closed in reverse order, a failure to close logged."""
+        loop = asyncio.get_running_loop()
+        async with contextlib.AsyncExitStack() as stack:
+            stack.callback(closing, "systemd notifier", self.systemd.notifier.close)
+            stack.callback(closing, "bus", self.bus.close)
+            stack.callback(closing, "planner", self.planner.close)
+            stack.callback(closing, "journal", self.journal.close)
+            for sig in (signal.SIGTERM, signal.SIGINT):
+                loop.add_signal_handler(sig, self.request_stop, sig.name)
+                stack.callback(loop.remove_signal_handler, sig)
+            stack.push_async_callback(self._close_vehicle)
+            stack.callback(self._final_progress)
+            stack.push_async_callback(self.tasks.cancel_all)
+            await self._start_up()
+            self.tasks.spawn(self._control_loop(), "control")
+            self.tasks.spawn(telemetry_loop(self.bus, self.telemetry,
+                                            self.cfg.telemetry_rate_hz), "telemetry")
+            self.life.ready.set()
+            self.systemd.notifier.ready(self._status_line())
+            log.info("ready: %s, state dir %s", self._status_line(), self.journal.journal.dir)
+            if self.systemd.watchdog_period_s is not None:
+                log.info("watchdog: WATCHDOG=1 every %.2f s from the control loop while healthy",
+                         self.systemd.watchdog_period_s)
+            if self.life.autostart_pending and self.flight.state.phase is Phase.LOADED:
+                self.feed(sm.PlanRequested("autostart"))
+            await self.life.stop.wait()
+            await self._shut_down()
+        log.info("stopped: %s", self.flight.state.phase.value)
+        return 0
+
+    def request_stop(self, reason: str = "stop requested") -> None:
+        if not self.life.stop.is_set():
+            log.info("stop: %s received; on_sigterm=%s", reason,
+                     self.cfg.failsafe.on_sigterm.value)
+            self.life.reason = reason
+            self.life.stop.set()
+
+    async def _start_up(self) -> None:
+        self.bus.open()
+        restored = read_journal(self.journal.journal)
+        mission = restored.mission if restored else None
+        if restored is not None:
+            self.flight.mission_rec = restored.rec
+        if mission is None:
+            path = self.cfg.mission or str(default_mission_path())
+            mission = await asyncio.to_thread(load_mission, path)
+            self.flight.mission_rec = MissionRecord(mission.name, mission.source, mission.text,
+                                                    str(Path(mission.source).parent))
+        self.flight.mission = mission
+        progress = restored.progress if restored else None
+        airborne = progress is not None and Phase(progress.phase) in sm.AIRBORNE
+        resume_at = progress.position_m if airborne and progress is not None else None
+        wraps = tuple(progress.contact_points[1:]) if resume_at is not None and progress else ()
+        self.flight.vehicle = self.actions.vehicles.make(mission, resume_at, wraps)
+        vehicle = self.flight.vehicle
+        await vehicle.connect(timeout_s=self.cfg.vehicle.connect_timeout_s)
+        log.info("vehicle: %s connected (%s)", self.cfg.vehicle.backend, vehicle.phase().value)
+        if restored:
+            self._restore(restored.mission, restored.plan, restored.purpose, restored.progress)
+        else:
+            self.feed(sm.MissionLoaded(mission.name, "mission loaded at start-up"))
+            self._journal_mission()
+
+    async def _shut_down(self) -> None:
+        action, phase = self.cfg.failsafe.on_sigterm, self.flight.state.phase
+        reason = self.life.reason
+        self.systemd.notifier.stopping(f"stopping ({reason}): {phase.value}, "
+                                       f"on_sigterm={action.value}")
+        landing = phase in sm.AIRBORNE and action is Action.LAND
+        if not (landing and self.flight.state.planning is PlanPurpose.RETURN):
+            self.planner.cancel()  # (a retrace being planned is what the landing waits for)
+        if landing:
+            if phase not in (Phase.LANDING, Phase.ABORTING):
+                self.feed(sm.LandRequested(f"{reason}: landing before exit"))
+            await self._await_landing_before_exit()
+        elif phase in sm.AIRBORNE:
+            log.warning("stop: exiting while %s; vehicle holds (on_sigterm=hold), journal "
+                        "resumes on restart", phase.value)
+            await self.actions.call("hold", self.flight.connected().hold())
+
+    async def _await_landing_before_exit(self) -> None:
+        """Wait (bounded) until the vehicle is down: the retrace to a straight tether gets
+        ``SIGTERM_RETRACE_S`` (a retrace that stalls, or takes longer, lands at once), the
+        landing itself ``land_timeout_s`` + 5 s."""
+        retrace_until = time.monotonic() + SIGTERM_RETRACE_S
+        land_deadline: float | None = None
+        land_s = self.cfg.vehicle.land_timeout_s + 5.0
+        while self.flight.airborne:
+            now = time.monotonic()
+            st = self.flight.state
+            if st.phase in (Phase.LANDING, Phase.ABORTING):
+                if land_deadline is None:
+                    land_deadline = now + land_s
+                elif now > land_deadline:
+                    log.error("stop: vehicle not landed within %.0f s; exiting holding", land_s)
+                    return
+            else:
+                retracing = st.phase is Phase.RETURNING or (
+                    st.phase is Phase.FAILSAFE and st.planning is PlanPurpose.RETURN)
+                if not retracing or now > retrace_until:
+                    why = (f"no retrace within {SIGTERM_RETRACE_S:g} s" if retracing
+                           else f"the retrace stopped ({st.phase.value})")
+                    self.feed(sm.LandRequested(f"{self.life.reason}: {why}; landing before "
+                                               "exit", emergency=True))
+            await asyncio.sleep(0.05)
+
+    def _final_progress(self) -> None:
+        if self.life.ready.is_set():  # a failed start-up must not overwrite the journal it read
+            closing("journal: final progress", self._write_progress, force=True)
+
+    async def _close_vehicle(self) -> None:
+        vehicle = self.flight.vehicle
+        if vehicle is not None:
+            try:
+                await vehicle.close()
+            except Exception as exc:
+                log.warning("stop: vehicle.close() of %s failed: %s: %s",
+                            self.cfg.vehicle.backend, type(exc).__name__, exc)
+
+    # ================================================================ state machine
+
+    def feed(self, event: sm.Event) -> tuple[sm.Effect, ...]:
+        """Step the machine and carry out its effects; returns them (the caller reads Reject)."""
+        flight = self.flight
+        before = flight.state
+        contacts = max(0, len(flight.contacts()) - 1)
+        if contacts != flight.state.contacts:  # the machine decides with the current stack
+            flight.state, _ = sm.step(flight.state, sm.ContactsChanged(contacts))
+        flight.state, effects = sm.step(flight.state, event)
+        if before.phase is Phase.FAILED and flight.state.phase is not Phase.FAILED:
+            flight.collision = None  # a new mission or plan: the collision is history
+        for eff in effects:
+            self._apply(eff)
+        if flight.state != before:
+            self._write_progress()
+        return effects
+
+    def _apply(self, eff: sm.Effect) -> None:
+        flight = self.flight
+        match eff:
+            case sm.Announce(from_phase=a, to_phase=b, reason=reason):
+                log.info("transition: %s -> %s: %s", a.value, b.value, reason)
+                self.events.publish({"kind": "transition", "from": a.value, "to": b.value,
+                                     "reason": reason})
+                self.systemd.status(self._status_line, force=True)
+            case sm.Warn(text=text):
+                log.warning("mission: %s", text)
+                self.events.warning(text)
+            case sm.Info(text=text):
+                log.info("mission: %s", text)
+                self.events.publish({"kind": "info", "text": text})
+            case sm.Reject():
+                pass  # the command handler answers ok:false
+            case sm.StartPlanning(purpose=purpose, target_m=target):
+                job, fn = self.planner.job_for(purpose, target, flight, self.flown)
+                log.info("planning: job %d (%s) started", job.id, purpose.value)
+                self.tasks.spawn(self._planning(job, fn), f"plan-{job.id}")
+            case sm.CancelPlanning():
+                self.planner.cancel()
+            case sm.TakeOff():
+                if flight.mission_plan is not None and flight.plan is not flight.mission_plan:
+                    flight.plan, flight.plan_purpose = flight.mission_plan, PlanPurpose.MISSION
+                    self._journal_plan(flight.plan, PlanPurpose.MISSION)
+                self.flown.new_flight()
+                self._install_core(flight.plan)
+                flight.following = False
+                self.tasks.action("take_off", self.actions.take_off())
+            case sm.InstallPlan(purpose=purpose):
+                self._install_plan(purpose)
+            case sm.FollowPlan():
+                flight.following = True
+                flight.steering = None  # a new hold is sent again
+            case sm.Hold():
+                flight.following = False
+                self.tasks.cancel_action()
+                self.tasks.spawn(self.actions.call("hold", flight.connected().hold()), "hold")
+            case sm.Land():
+                flight.following = False
+                self.tasks.action("land", self.actions.land())
+
+    # ================================================================ planning, plans
+
+    async def _planning(self, job: PlanJob, fn: Callable[[], PlanResult]) -> None:
+        if not await self.planner.run(job, fn, self._fit_problem):
+            return
+        result = job.result
+        assert result is not None  # set by Planner.run
+        if job.refusal is not None:
+            log.warning("planning: job %d refused: %s", job.id, job.refusal)
+            self.life.autostart_pending = False
+            self.feed(sm.PlanFailed(job.purpose, job.refusal))
+        elif result.ok and result.plan is not None:
+            self.planner.finished[job.purpose] = result.plan
+            n = len(result.plan.waypoints_m)
+            log.info("planning: job %d %s in %.2f s, %d waypoints", job.id,
+                     result.status.value, job.seconds, n)
+            self.feed(sm.PlanSucceeded(job.purpose, join_detail(
+                f"{n} waypoints in {job.seconds:.2f} s", result.detail)))
+            if self.life.autostart_pending and self.flight.state.phase is Phase.PLANNED:
+                self._autostart()
+        else:
+            log.warning("planning: job %d %s: %s", job.id, result.status.value, result.detail)
+            self.life.autostart_pending = False
+            self.feed(sm.PlanFailed(job.purpose, f"{result.status.value}: {result.detail}"))
+            if job.purpose is PlanPurpose.RETURN and self.flight.state.phase is Phase.FAILSAFE:
+                # a failsafe return (a retrace before a landing lands at once instead)
+                fault = self.flight.return_fault
+                fallback = self.monitor.policy.policy(fault).fallback
+                self.feed(sm.FailsafeAct(fault, fallback,
+                                         f"no return plan ({result.status.value}); "
+                                         f"fallback {fallback.value}", retrace=False))
+
+    def _autostart(self) -> None:
+        self.life.autostart_pending = False
+        why = self.start_problem()
+        if why is not None:
+            log.warning("autostart refused: %s", why)
+            self.events.warning(f"autostart: {why}")
+        else:
+            self.feed(sm.StartRequested("autostart"))
+
+    def _fit_problem(self, plan: Plan) -> str | None:
+        """Why ``plan`` does not fit the tether: min(the mission's tether.max_length, the
+        vehicle's reel) with the sag margin (one sentence naming both lengths), or None."""
+        mission, vehicle = self.flight.mission, self.flight.vehicle
+        if mission is None or vehicle is None:
+            return None
+        return plan_fit_problem(plan, mission.max_tether_length_m, vehicle.reel_length_m(),
+                                self.executor_config())
+
+    def start_problem(self) -> str | None:
+        """Why ``start`` must not take off although the state machine would let it: the plan
+        it flies does not fit the tether. None when it fits (or the machine refuses anyway)."""
+        f = self.flight
+        st = f.state
+        if st.phase not in sm.ON_GROUND or st.phase is Phase.FAILED or st.planning is not None:
+            return None
+        plan = f.mission_plan if f.mission_plan is not None else f.plan
+        return self._fit_problem(plan) if plan is not None else None
+
+    def _install_plan(self, purpose: PlanPurpose) -> None:
+        f = self.flight
+        plan = self.planner.take(purpose)
+        start_stack = f.contacts() if purpose is not PlanPurpose.MISSION else None
+        f.plan, f.plan_purpose = plan, purpose
+        if purpose is PlanPurpose.MISSION:
+            f.mission_plan = plan
+        self._install_core(plan, stack=start_stack, record=purpose is not PlanPurpose.RETURN)
+        self._journal_plan(plan, purpose)
+
+    def _install_core(self, plan: Plan | None, *, stack: tuple[Point, ...] | None = None,
+                      index: int = 0, record: bool = True) -> None:
+        """Make ``plan`` the executor's, from waypoint ``index`` with the contact ``stack``;
+        ``record``: its reached waypoints count as flown (not so for the return itself)."""
+        f = self.flight
+        f.steering = None
+        if plan is None:
+            f.core = None
+            return
+        mission = f.mission
+        # the edge list, for contact correction
+        edges = box_edges(mission.obstacles.boxes) if mission and mission.obstacles.boxes else None
+        core = ExecutorCore(plan, self.executor_config(), edges_m=edges)
+        if stack is not None or index:
+            core.resume_at(index, stack)
+        self._note_flown()
+        if record:
+            self.flown.follow(plan, core.index)
+        f.core = core
+
+    def executor_config(self) -> ExecutorConfig:
+        return executor_config(self.cfg, self.flight.mission)
+
+    def mission_loaded(self, mission: Mission, rec: MissionRecord) -> None:
+        """``load`` succeeded: the new mission, no plan yet, journaled."""
+        f = self.flight
+        f.mission, f.mission_rec = mission, rec
+        f.plan = f.mission_plan = None
+        f.core, f.steering = None, None
+        self.planner.finished.clear()
+        self._journal_mission()
+
+    # ================================================================ journal
+
+    def _restore(self, mission: Mission, plan: Plan | None, purpose: PlanPurpose,
+                 progress: Progress) -> None:
+        f = self.flight
+        self.journal.last = f.journaled = progress
+        airborne = Phase(progress.phase) in sm.AIRBORNE
+        if plan is not None and not airborne and purpose is not PlanPurpose.MISSION:
+            plan = None  # a goto plan starts mid-air: on the ground the mission needs a plan
+        if plan is not None:
+            f.plan, f.plan_purpose = plan, purpose
+            if purpose is PlanPurpose.MISSION:
+                f.mission_plan = plan
+            if airborne:
+                flown = self.journal.journal.read_flown()
+                if flown is not None:
+                    self.flown.restore(flown)
+            self._install_core(plan, stack=progress.contact_points or None,
+                               index=progress.waypoint_index,
+                               record=purpose is not PlanPurpose.RETURN)
+        log.info("journal: restored %s mission %s at waypoint %d/%d, %d contact(s): %s",
+                 progress.phase, mission.name, progress.waypoint_index, progress.waypoint_count,
+                 max(0, len(progress.contact_points) - 1),
+                 " ".join(fmt_point(c) for c in progress.contact_points))
+        self.feed(sm.Restored(Phase(progress.phase), True, plan is not None,
+                              f"restored from journal (was {progress.phase})"))
+
+    def _journal_mission(self) -> None:
+        self.journal.mission(self.flight.mission_rec)
+        self._write_progress(force=True)
+
+    def _journal_plan(self, plan: Plan, purpose: PlanPurpose) -> None:
+        self.journal.plan(PlanRecord(
+            purpose=purpose.value,
+            waypoints_m=tuple(pt(w) for w in plan.waypoints_m),
+            contact_stacks=tuple(tuple(pt(c) for c in s) for s in plan.contact_stacks),
+            goal_indices=tuple(int(i) for i in plan.goal_indices),
+        ))
+
+    def _write_progress(self, *, force: bool = False) -> None:
+        f = self.flight
+        core = f.core
+        self.journal.progress(Progress(
+            phase=f.state.phase.value,
+            waypoint_index=core.index if core else 0,
+            waypoint_count=len(core.waypoints) if core else 0,
+            contact_points=f.contacts(),
+            position_m=f.position_or_none(),
+            has_mission=f.state.has_mission,
+            has_plan=f.state.has_plan,
+        ), force=force)
+        f.journaled = self.journal.last
+
+    def _note_take_off_point(self) -> None:
+        """The flown path starts where the take-off ended (``FlownPath.start_at``)."""
+        pos, mission = self.flight.position_or_none(), self.flight.mission
+        if pos is not None and mission is not None and self.flown.start_at(
+                pos, pt(mission.tether_origin_m)):
+            self.journal.flown(self.flown.record())
+
+    def _note_flown(self) -> None:
+        """Extend the flown path by the waypoints reached since the last call; journal it
+        when it grew."""
+        if self.flown.advance(self.flight.core):
+            self.journal.flown(self.flown.record())
+
+    # ================================================================ control loop
+
+    async def _control_loop(self) -> None:
+        loop = asyncio.get_running_loop()
+        period = self.control_period_s
+        stats = self.stats
+        next_t = loop.time()
+        last_start: float | None = None
+        while True:
+            start = loop.time()
+            try:
+                await self._tick()
+                stats.errors_in_a_row = 0
+            except Exception as exc:
+                stats.errors += 1
+                stats.errors_in_a_row += 1
+                if worth_logging(stats.errors_in_a_row):  # 1, 2, 4, ... not 20 a second
+                    log.exception("control: tick failed (%d in a row): %s",
+                                  stats.errors_in_a_row, exc)
+            end = loop.time()
+            stats.ticks += 1
+            if last_start is not None:
+                stats.samples.append((stats.ticks, start - last_start, end - start))
+            last_start = start
+            self.systemd.pet_watchdog(end, stats.errors_in_a_row)
+            next_t += period
+            if next_t < end:  # overrun: skip the missed ticks instead of bursting
+                stats.overruns += 1
+                next_t = end + period
+            await asyncio.sleep(next_t - loop.time())
+
+    @property
+    def control_period_s(self) -> float:
+        return 1.0 / self.cfg.control_rate_hz
+
+    async def _tick(self) -> None:
+        """One control step: read, watch (failsafes), steer, record."""
+        f = self.flight
+        vehicle = f.connected()
+        reading = vehicle.latest()
+        now = time.monotonic()
+        self.senses.see(reading, now)
+        if (reading is not None and reading.health & Health.COLLISION
+                and f.collision is None and f.airborne):
+            f.collision = await self.actions.collision_sentence(vehicle)
+        for d in self.monitor.update(self.senses.observation(f, now), now):
+            self.decide(d)
+        core = f.core
+        if core is None:
+            return
+        if f.following and f.state.phase in (Phase.EXECUTING, Phase.RETURNING):
+            if f.steering is None:
+                f.steering = Steering(vehicle, core, self.actions.call, motion_eps=_MOTION_EPS)
+            cmd = await f.steering.step(reading, vehicle.clock())
+            self.senses.commanding = f.steering.commanding
+            for ev in cmd.events:
+                self._executor_event(ev.kind, ev.detail, ev.waypoint_index)
+        else:
+            self.senses.commanding = False
+            if reading is not None and usable(reading):
+                core.observe(reading)
+        self._note_flown()
+        self._write_progress()
+        self.systemd.status(self._status_line)
+
+    def _executor_event(self, kind: str, detail: str, index: int) -> None:
+        if kind in ("push", "pop"):
+            self.events.publish({"kind": "contact", "action": kind, "detail": detail,
+                                 "waypoint_index": index,
+                                 "contacts": [list(c) for c in self.flight.contacts()]})
+            log.info("contact: %s at waypoint %d: %s", kind, index, detail)
+        elif kind == "completed":
+            then_land = self.cfg.failsafe.on_complete is Action.LAND
+            self.feed(sm.MissionComplete(then_land=then_land))
+        elif kind == "timeout":
+            self.feed(sm.VehicleFailed(f"executor: {detail}"))
+        elif kind in ("hold", "resume"):
+            self.events.warning(f"executor {kind}: {detail}")
+
+    def decide(self, d: Decision) -> None:
+        """Carry out one failsafe decision through the state machine."""
+        body = d.to_dict()
+        del body["t"]  # the monitor's clock is monotonic; the event carries Unix time
+        self.events.publish({"kind": "failsafe", **body})
+        log_fn = log.info if d.kind in (DecisionKind.CLEARED, DecisionKind.WARN) else log.warning
+        log_fn("failsafe: %s %s (%s): %s", d.fault.value, d.kind.value, d.action.value, d.detail)
+        match d.kind:
+            case DecisionKind.DETECTED:
+                self.feed(sm.FailsafeTriggered(d.fault, Action.HOLD, d.detail))
+            case DecisionKind.ACT:
+                if d.action is Action.RETURN:
+                    self.flight.return_fault = d.fault
+                if d.fault is Fault.COLLISION:
+                    self.events.publish({"kind": "collision", "detail": d.detail})
+                self.feed(sm.FailsafeAct(d.fault, d.action, d.detail))
+            case DecisionKind.CLEARED:
+                self.feed(sm.FailsafeCleared(d.fault, d.detail))
+            case DecisionKind.OVERRIDDEN:
+                self.feed(sm.FailsafeOverridden(d.fault, d.detail))
+            case DecisionKind.WARN:
+                self.feed(sm.FailsafeTriggered(d.fault, Action.WARN, d.detail))
+
+    # ================================================================ telemetry, commands
+
+    def telemetry(self) -> dict[str, Any]:
+        return telemetry_sample(self.cfg.id, self.flight, self.monitor.active)
+
+    def status(self, *, loop_since_tick: int = 0) -> dict[str, Any]:
+        return status_body(self.telemetry(), self.flight,
+                           loop=self.stats.summary(self.control_period_s, loop_since_tick),
+                           telemetry_dropped=self.bus.dropped_telemetry,
+                           journal_seq=self.journal.seq)
+
+    def _status_line(self) -> str:
+        return status_line(self.flight)
+
+    def _on_command(self, cmd: Command) -> None:
+        """Called on the loop by the bus for every query; answers exactly once."""
+        self.tasks.spawn(self._reply(cmd), f"cmd-{cmd.verb}"[:40])
+
+    async def _reply(self, cmd: Command) -> None:
+        self.bus.reply(cmd, await self.api.answer(cmd))
+
+
+async def run_daemon(cfg: DaemonConfig, **kwargs: Any) -> int:
+    """Entry for ``missiond run``: build the daemon and run it to a clean exit."""
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
+    return await Daemon(cfg, **kwargs).run()
