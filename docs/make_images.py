@@ -90,7 +90,9 @@ def dashboard_svg(path: Path) -> Path:
     """One 80 x 24 dashboard frame from ``RECORDED``, as SVG (times shown in UTC)."""
     from rich.console import Console
 
-    from missiond.dashboard import Snapshot, render
+    from missiond.bus import DEFAULT_GROUND_TOKEN, ground_token_key
+    from missiond.ui.frame import render
+    from missiond.ui.model import Snapshot
 
     os.environ["TZ"] = "UTC"
     time.tzset()
@@ -99,7 +101,8 @@ def dashboard_svg(path: Path) -> Path:
         cross_track_history_m=tuple(RECORDED["cross_track_history_m"]),
         events=tuple((float(e["t"]), e) for e in RECORDED["events"]),
         # no ground robot took part in the recording: the frame says so
-        daemon_alive=True, ground_alive=None, ground_key="groundrobot/uav/alive",
+        daemon_alive=True, ground_alive=None,
+        ground_key=ground_token_key(DEFAULT_GROUND_TOKEN, "uav"),
     )
     console = Console(width=80, height=24, record=True, force_terminal=True,
                       color_system="truecolor", file=io.StringIO())
@@ -111,7 +114,7 @@ def dashboard_svg(path: Path) -> Path:
 def make_images(out_dir: Path, configs: Path = REPO / "configs",
                 missions: tuple[str, ...] = MISSIONS) -> list[Path]:
     """Write the pictures into ``out_dir``; returns their paths."""
-    from missiond.progress import track
+    from missiond.ui.progress import track
 
     out_dir.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []

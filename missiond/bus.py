@@ -1,4 +1,6 @@
-"""The Zenoh side of missiond: key names, session config, the daemon's bus, a client.
+"""The Zenoh side of missiond, the one wire contract: key names, the default endpoint, the
+JSON codec, session config, the daemon's bus and a client (``missiond cmd``, the dashboard,
+tests and bench all use it).
 
 Keys (``<id>`` is the vehicle id, ``uav`` by default; see ``docs/protocol.md``)::
 
@@ -26,13 +28,12 @@ import json
 import logging
 import threading
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import zenoh
 
-from missiond.config import ZenohConfig
 from planners.errors import MissiondError
 
 log = logging.getLogger("missiond.bus")
@@ -41,9 +42,20 @@ TELEMETRY_QUEUE = 4    # samples; the oldest is dropped when the writer falls be
 COMMAND_QUEUE = 256    # queries waiting for the event loop; beyond this: ok:false "busy"
 MAX_PAYLOAD = 1 << 20  # bytes; a larger query payload is refused before parsing
 
+DEFAULT_VEHICLE_ID = "uav"
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"  # where the daemon listens and clients connect
+# the ground robot's liveliness token the daemon watches; "{id}" stands for the vehicle id
+DEFAULT_GROUND_TOKEN = "groundrobot/{id}/alive"
+# how a client re-dials a daemon that went away: soon at first, then every second at most
+# (Zenoh's "retry" is null by default, so it is inserted whole)
+CONNECT_RETRY = {"period_init_ms": 250, "period_max_ms": 1000, "period_increase_factor": 2}
+
 
 class BusError(MissiondError, ConnectionError):
     """The Zenoh session could not be opened (endpoint in use, bad config file)."""
+
+
+# ------------------------------------------------------------------------- keys
 
 
 def telemetry_key(vid: str) -> str:
@@ -62,32 +74,12 @@ def alive_key(vid: str) -> str:
     return f"missiond/{vid}/alive"
 
 
-def session_config(
-    *,
-    mode: str = "peer",
-    listen: Iterable[str] = (),
-    connect: Iterable[str] = (),
-    config_file: str = "",
-    multicast_scouting: bool = False,
-    lease_ms: int | None = None,
-) -> zenoh.Config:
-    """A Zenoh config; multicast scouting and gossip are off unless asked for."""
-    cfg = zenoh.Config.from_file(config_file) if config_file else zenoh.Config()
-    cfg.insert_json5("mode", json.dumps(mode))
-    cfg.insert_json5("listen/endpoints", json.dumps(list(listen)))
-    cfg.insert_json5("connect/endpoints", json.dumps(list(connect)))
-    cfg.insert_json5("scouting/multicast/enabled", json.dumps(multicast_scouting))
-    cfg.insert_json5("scouting/gossip/enabled", json.dumps(multicast_scouting))
-    if lease_ms is not None:
-        cfg.insert_json5("transport/link/tx/lease", json.dumps(lease_ms))
-    return cfg
+def ground_token_key(template: str, vid: str) -> str:
+    """The ground robot's token key for a vehicle (``template`` as ``DEFAULT_GROUND_TOKEN``)."""
+    return template.replace("{id}", vid)
 
 
-def daemon_session_config(z: ZenohConfig) -> zenoh.Config:
-    return session_config(
-        mode=z.mode, listen=z.listen, connect=z.connect, config_file=z.config_file,
-        multicast_scouting=z.multicast_scouting, lease_ms=z.lease_ms,
-    )
+# ------------------------------------------------------------------------ codec
 
 
 def ok(**fields: Any) -> dict[str, Any]:
@@ -100,6 +92,97 @@ def error(message: str, **fields: Any) -> dict[str, Any]:
 
 def encode(obj: dict[str, Any]) -> bytes:
     return json.dumps(obj, separators=(",", ":"), allow_nan=False).encode()
+
+
+def decode(data: bytes) -> Any:
+    """The JSON value in a payload; ``ValueError`` (``JSONDecodeError``) when it is not JSON."""
+    return json.loads(data)
+
+
+# --------------------------------------------------------------------- sessions
+
+
+class SessionSettings(Protocol):
+    """What the daemon's session is opened with (``missiond.config.ZenohConfig`` is one)."""
+
+    @property
+    def mode(self) -> str: ...
+    @property
+    def listen(self) -> Sequence[str]: ...
+    @property
+    def connect(self) -> Sequence[str]: ...
+    @property
+    def config_file(self) -> str: ...
+    @property
+    def multicast_scouting(self) -> bool: ...
+    @property
+    def lease_ms(self) -> int | None: ...
+
+
+def session_config(
+    *,
+    mode: str = "peer",
+    listen: Iterable[str] = (),
+    connect: Iterable[str] = (),
+    config_file: str = "",
+    multicast_scouting: bool = False,
+    lease_ms: int | None = None,
+    retry_connect: bool = False,
+) -> zenoh.Config:
+    """A Zenoh config; multicast scouting and gossip are off unless asked for.
+
+    ``retry_connect``: keep re-dialling ``connect`` (``CONNECT_RETRY``), so a restarted daemon
+    is found again within a second.
+    """
+    cfg = zenoh.Config.from_file(config_file) if config_file else zenoh.Config()
+    cfg.insert_json5("mode", json.dumps(mode))
+    cfg.insert_json5("listen/endpoints", json.dumps(list(listen)))
+    cfg.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    cfg.insert_json5("scouting/multicast/enabled", json.dumps(multicast_scouting))
+    cfg.insert_json5("scouting/gossip/enabled", json.dumps(multicast_scouting))
+    if lease_ms is not None:
+        cfg.insert_json5("transport/link/tx/lease", json.dumps(lease_ms))
+    if retry_connect:
+        cfg.insert_json5("connect/retry", json.dumps(CONNECT_RETRY))
+    return cfg
+
+
+def daemon_session_config(z: SessionSettings) -> zenoh.Config:
+    return session_config(
+        mode=z.mode, listen=z.listen, connect=z.connect, config_file=z.config_file,
+        multicast_scouting=z.multicast_scouting, lease_ms=z.lease_ms,
+    )
+
+
+# -------------------------------------------------------------- Zenoh threads
+
+
+def call_on_loop(loop: asyncio.AbstractEventLoop | None, fn: Callable[..., None],
+                 *args: Any) -> bool:
+    """From a Zenoh thread, hand ``fn(*args)`` to the event loop without blocking or calling
+    back into Zenoh; False when there is no loop to hand it to (not open, or shut down)."""
+    if loop is None or loop.is_closed():
+        return False
+    try:
+        loop.call_soon_threadsafe(fn, *args)
+    except RuntimeError:  # the loop closed between the check and the call
+        return False
+    return True
+
+
+def is_alive(sample: zenoh.Sample) -> bool:
+    """A liveliness sample: True when the token appeared, False when it went away."""
+    return bool(sample.kind == zenoh.SampleKind.PUT)
+
+
+def undeclare_all(decls: list[Any]) -> None:
+    """Undeclare in reverse order of declaration; a failure is logged and the rest go on."""
+    for d in reversed(decls):
+        try:
+            d.undeclare()
+        except Exception as exc:
+            log.debug("undeclare %s failed: %s: %s", type(d).__name__, type(exc).__name__, exc)
+    decls.clear()
 
 
 @dataclass(slots=True)
@@ -119,7 +202,7 @@ class Command:
         if not self.payload.strip():
             return {}
         try:
-            value = json.loads(self.payload)
+            value = decode(self.payload)
         except (json.JSONDecodeError, UnicodeDecodeError) as exc:
             raise ValueError(f"payload is not JSON: {exc}") from None
         if not isinstance(value, dict):
@@ -187,7 +270,7 @@ class DaemonBus:
 
     def __init__(
         self,
-        cfg: ZenohConfig,
+        cfg: SessionSettings,
         vehicle_id: str,
         *,
         on_command: Callable[[Command], None],
@@ -284,24 +367,12 @@ class DaemonBus:
                 query.drop()
             return
         cmd = Command(verb=verb, payload=payload, query=query)
-        loop = self._loop
-        if loop is None or loop.is_closed():
-            query.drop()
-            return
-        try:
-            loop.call_soon_threadsafe(self._on_command, cmd)
-        except RuntimeError:  # loop closed between the check and the call
+        if not call_on_loop(self._loop, self._on_command, cmd):
             query.drop()
 
     def _liveliness_callback(self, sample: zenoh.Sample) -> None:
-        alive = sample.kind == zenoh.SampleKind.PUT
-        loop = self._loop
-        cb = self._on_ground_link
-        if loop is not None and cb is not None and not loop.is_closed():
-            try:
-                loop.call_soon_threadsafe(cb, alive)
-            except RuntimeError:
-                pass
+        if self._on_ground_link is not None:
+            call_on_loop(self._loop, self._on_ground_link, is_alive(sample))
 
     # ------------------------------------------------------------ event loop
 
@@ -347,12 +418,7 @@ class DaemonBus:
         if self._writer is not None:
             self._writer.close()
             self._writer = None
-        for d in reversed(self._decls):
-            try:
-                d.undeclare()
-            except Exception as exc:
-                log.debug("undeclare failed: %s", exc)
-        self._decls.clear()
+        undeclare_all(self._decls)
         if self._session is not None:
             self._session.close()
             self._session = None
@@ -362,25 +428,28 @@ class DaemonBus:
 
 
 class Client:
-    """A blocking client for one daemon: commands, telemetry, events (tests, cmd, bench).
+    """A blocking client for one daemon: commands, telemetry, events, liveliness (``missiond
+    cmd``, the dashboard, tests, bench).
 
     Opens its own peer session that connects to ``connect`` (and listens nowhere by default).
+    Callbacks given to ``subscribe*`` and ``watch_liveliness`` run on Zenoh threads.
     """
 
     def __init__(
         self,
-        vehicle_id: str = "uav",
+        vehicle_id: str = DEFAULT_VEHICLE_ID,
         *,
-        connect: Iterable[str] = ("tcp/127.0.0.1:7447",),
+        connect: Iterable[str] = (DEFAULT_ENDPOINT,),
         listen: Iterable[str] = (),
         mode: str = "peer",
         config_file: str = "",
         lease_ms: int | None = None,
+        retry_connect: bool = False,
     ) -> None:
         self.vid = vehicle_id
         self.session = zenoh.open(
             session_config(mode=mode, listen=listen, connect=connect, config_file=config_file,
-                           lease_ms=lease_ms)
+                           lease_ms=lease_ms, retry_connect=retry_connect)
         )
         self._decls: list[Any] = []
 
@@ -391,12 +460,7 @@ class Client:
         self.close()
 
     def close(self) -> None:
-        for d in reversed(self._decls):
-            try:
-                d.undeclare()
-            except Exception:
-                pass
-        self._decls.clear()
+        undeclare_all(self._decls)
         self.session.close()
 
     def wait_for_daemon(self, timeout_s: float = 10.0) -> bool:
@@ -413,7 +477,8 @@ class Client:
     def raw(
         self, verb: str, payload: bytes | str | None = None, *, timeout_s: float = 10.0
     ) -> dict[str, Any]:
-        """Send one query and decode the single JSON reply.
+        """Send one query and decode the single JSON reply (a reply that is not a JSON object
+        comes back as an ``error``).
 
         Raises ``TimeoutError`` when no reply arrives within ``timeout_s``.
         """
@@ -424,7 +489,9 @@ class Client:
         replies = self.session.get(cmd_key(self.vid, verb), **kwargs)
         for r in replies:
             if r.ok is not None:
-                body: dict[str, Any] = json.loads(r.ok.payload.to_bytes())
+                body = decode(r.ok.payload.to_bytes())
+                if not isinstance(body, dict):
+                    return error(f"reply is not a JSON object: {body!r}")
                 return body
             if r.err is not None:
                 text = r.err.payload.to_string()
@@ -438,20 +505,60 @@ class Client:
             timeout_s: float = 10.0) -> dict[str, Any]:
         return self.raw(verb, json.dumps(args) if args else None, timeout_s=timeout_s)
 
-    def subscribe(
-        self, key: str, callback: Callable[[dict[str, Any]], None]
-    ) -> None:
-        """Call ``callback`` (on a Zenoh thread) with every JSON sample on ``key``."""
+    def subscribe_payload(self, key: str, callback: Callable[[bytes], object]) -> None:
+        """Call ``callback`` (on a Zenoh thread) with the payload of every sample on ``key``;
+        an exception it raises is logged, never passed back into Zenoh."""
 
         def on_sample(sample: zenoh.Sample) -> None:
             try:
-                callback(json.loads(sample.payload.to_bytes()))
+                callback(sample.payload.to_bytes())
             except Exception as exc:
                 log.warning("%s: bad sample: %s", key, exc)
 
         self._decls.append(self.session.declare_subscriber(key, on_sample))
 
+    def subscribe(
+        self, key: str, callback: Callable[[dict[str, Any]], None]
+    ) -> None:
+        """Call ``callback`` (on a Zenoh thread) with every JSON sample on ``key``."""
+        self.subscribe_payload(key, lambda payload: callback(decode(payload)))
+
+    def subscribe_latest(self, key: str, depth: int) -> LatestSamples:
+        """Keep the newest ``depth`` samples on ``key`` for a reader that polls (a reader that
+        falls behind loses the oldest, which is what a display wants)."""
+        sub = self.session.declare_subscriber(key, zenoh.handlers.RingChannel(depth))
+        self._decls.append(sub)
+        return LatestSamples(sub)
+
+    def watch_liveliness(self, key: str, callback: Callable[[bool], object]) -> None:
+        """Call ``callback`` (on a Zenoh thread) with True when a token on ``key`` appears
+        (including one already there) and False when it goes away."""
+        self._decls.append(self.session.liveliness().declare_subscriber(
+            key, lambda sample: callback(is_alive(sample)), history=True))
+
     def declare_token(self, key: str) -> Any:
         tok = self.session.liveliness().declare_token(key)
         self._decls.append(tok)
         return tok
+
+
+class LatestSamples:
+    """A subscription's newest samples, held by Zenoh until ``drain`` takes them."""
+
+    def __init__(self, subscriber: Any) -> None:
+        self._subscriber = subscriber
+
+    def drain(self) -> list[dict[str, Any]]:
+        """The JSON objects received since the last call (oldest first); never blocks, and
+        skips samples that are not JSON objects."""
+        out: list[dict[str, Any]] = []
+        while True:
+            sample = self._subscriber.try_recv()
+            if sample is None:
+                return out
+            try:
+                value = decode(sample.payload.to_bytes())
+            except ValueError:
+                continue
+            if isinstance(value, dict):
+                out.append(value)

@@ -14,14 +14,10 @@ import pytest
 import zenoh
 from rich.console import Console
 
-from missiond.dashboard import (
-    DashboardModel,
-    Snapshot,
-    ZenohLink,
-    describe_event,
-    render,
-    sparkline,
-)
+from missiond.bus import alive_key, cmd_key, events_key, telemetry_key
+from missiond.ui.frame import describe_event, render, sparkline
+from missiond.ui.link import ZenohLink
+from missiond.ui.model import DashboardModel, Snapshot
 from tests.hal.drivers import until
 
 
@@ -201,16 +197,16 @@ class FakeDaemon:
         self.session = peer([endpoint])
         self.vid = vid
         self.commands: list[str] = []
-        self.tel = self.session.declare_publisher(f"missiond/{vid}/telemetry")
-        self.evt = self.session.declare_publisher(f"missiond/{vid}/events")
-        self.token = self.session.liveliness().declare_token(f"missiond/{vid}/alive")
+        self.tel = self.session.declare_publisher(telemetry_key(vid))
+        self.evt = self.session.declare_publisher(events_key(vid))
+        self.token = self.session.liveliness().declare_token(alive_key(vid))
 
         def on_query(q: zenoh.Query) -> None:
             verb = str(q.key_expr).rsplit("/", 1)[-1]
             self.commands.append(verb)
             q.reply(q.key_expr, json.dumps({"ok": True, "state": "paused"}))
 
-        self.qbl = self.session.declare_queryable(f"missiond/{vid}/cmd/*", on_query)
+        self.qbl = self.session.declare_queryable(cmd_key(vid, "*"), on_query)
 
     def close(self) -> None:
         for d in (self.qbl, self.token, self.evt, self.tel):

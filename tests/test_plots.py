@@ -12,7 +12,7 @@ import pytest
 from PIL import Image
 
 from missiond.cli import main
-from missiond.plots import default_chain_indices, parse_run_log
+from missiond.ui.plots import default_chain_indices, parse_run_log
 from planners.errors import InputError
 from planners.plan import Plan
 

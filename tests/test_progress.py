@@ -1,10 +1,10 @@
-"""missiond.progress: bars on a terminal, silence elsewhere."""
+"""missiond.ui.progress: bars on a terminal, silence elsewhere."""
 
 from __future__ import annotations
 
 import io
 
-from missiond.progress import bars_enabled, progress, track
+from missiond.ui.progress import bars_enabled, progress, track
 
 
 class FakeTty(io.StringIO):

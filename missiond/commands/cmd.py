@@ -20,6 +20,7 @@ import os
 import sys
 from typing import Any
 
+from missiond.bus import DEFAULT_ENDPOINT, DEFAULT_VEHICLE_ID
 from planners.errors import InputError
 
 STREAMS = ("telemetry", "events")
@@ -37,9 +38,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    "telemetry, events")
     p.add_argument("args", nargs="*", metavar="ARGS",
                    help="a JSON object, key=value pairs, 'load PATH' or 'goto X Y Z'")
-    p.add_argument("--id", dest="vehicle_id", default="uav", help="vehicle id (default uav)")
+    p.add_argument("--id", dest="vehicle_id", default=DEFAULT_VEHICLE_ID,
+                   help=f"vehicle id (default {DEFAULT_VEHICLE_ID})")
     p.add_argument("--connect", action="append", metavar="ENDPOINT",
-                   help="daemon endpoint (default tcp/127.0.0.1:7447)")
+                   help=f"daemon endpoint (default {DEFAULT_ENDPOINT})")
     p.add_argument("--timeout", type=float, default=10.0, metavar="S",
                    help="reply deadline in seconds (default 10)")
     p.add_argument("--raw", action="store_true", help="send ARGS verbatim as the payload")
@@ -86,7 +88,7 @@ def build_payload(verb: str, args: list[str]) -> dict[str, Any] | None:
 def run(args: argparse.Namespace) -> int:
     from missiond.bus import Client
 
-    connect = args.connect or ["tcp/127.0.0.1:7447"]
+    connect = args.connect or [DEFAULT_ENDPOINT]
     indent = None if args.compact else 2
     with Client(args.vehicle_id, connect=connect) as client:
         if args.verb in STREAMS:

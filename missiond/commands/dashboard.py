@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from missiond.bus import DEFAULT_ENDPOINT, DEFAULT_GROUND_TOKEN, DEFAULT_VEHICLE_ID
+
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser(
@@ -11,15 +13,16 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         help="live terminal view of a running daemon over Zenoh (keys: p pause, r resume, "
         "l land, q quit)",
     )
-    p.add_argument("--id", default="uav", help="vehicle id of the daemon (default: uav)")
+    p.add_argument("--id", default=DEFAULT_VEHICLE_ID,
+                   help=f"vehicle id of the daemon (default: {DEFAULT_VEHICLE_ID})")
     p.add_argument(
         "--connect", action="append", metavar="ENDPOINT",
-        help="Zenoh endpoint of the daemon, repeatable (default: tcp/127.0.0.1:7447)",
+        help=f"Zenoh endpoint of the daemon, repeatable (default: {DEFAULT_ENDPOINT})",
     )
     p.add_argument(
         "--ground-token", default=None, metavar="KEY",
         help="the ground robot's liveliness key, '{id}' is the vehicle id "
-        "(default: groundrobot/{id}/alive; '' to not watch it)",
+        f"(default: {DEFAULT_GROUND_TOKEN}; '' to not watch it)",
     )
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="quit after S seconds (for demos and tests)")
@@ -30,7 +33,7 @@ def run(args: argparse.Namespace) -> int:
     import asyncio
     import sys
 
-    from missiond.dashboard import DEFAULT_ENDPOINT, run_dashboard
+    from missiond.ui.dashboard import run_dashboard
     from planners.errors import InputError
 
     if not sys.stdout.isatty():

@@ -63,8 +63,8 @@ def run(args: argparse.Namespace) -> int:
 
     matplotlib.use("Agg")  # headless whatever the environment says
 
-    from missiond import plots
     from missiond.mission import load_mission, plan_mission
+    from missiond.ui import plots
     from planners.errors import InputError
 
     plots.check_output(args.output)  # fail before any planning work

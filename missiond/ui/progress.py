@@ -4,7 +4,7 @@ A command wraps its loop in ``progress(...)`` and calls ``advance()``; when stde
 terminal (CI, pipes, systemd, ``--json`` consumers) the same calls do nothing, so the command's
 output is byte-identical with or without a terminal::
 
-    from missiond.progress import progress
+    from missiond.ui.progress import progress
 
     with progress("planning trials", total=len(seeds)) as bar:
         for seed in seeds:
