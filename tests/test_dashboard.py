@@ -5,19 +5,19 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import json
-import socket
 import time
-from collections.abc import Iterator
+from collections.abc import AsyncIterator, Iterator
 from typing import Any
 
 import pytest
 import zenoh
 from rich.console import Console
 
-from missiond.bus import alive_key, cmd_key, events_key, telemetry_key
+from missiond.bus import session_config
 from missiond.ui.frame import describe_event, render, sparkline
-from missiond.ui.link import ZenohLink
+from missiond.ui.link import ZenohLink, event_from_payload
 from missiond.ui.model import DashboardModel, Snapshot
+from tests.conftest import free_endpoint
 from tests.hal.drivers import until
 
 
@@ -149,6 +149,12 @@ def test_describe_event_handles_transitions_and_warnings() -> None:
         "warning: reading stale")
 
 
+def test_an_event_that_is_not_a_json_object_is_shown_as_its_text() -> None:
+    assert event_from_payload(b'{"kind": "warning"}') == {"kind": "warning"}
+    assert event_from_payload(b"not json") == {"kind": "event", "message": "not json"}
+    assert event_from_payload(b"[1, 2]") == {"kind": "event", "message": "[1, 2]"}
+
+
 def test_sparkline_scales_to_the_largest_value() -> None:
     assert sparkline([0.0, 0.5, 1.0], 10) == "▁▅█"
     assert sparkline([0.0, 0.0], 10) == "▁▁"
@@ -175,38 +181,24 @@ def test_keys_ask_for_confirmation_before_sending() -> None:
 # --------------------------------------------------------- zenoh, real peers
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def peer(listen: list[str]) -> zenoh.Session:
-    c = zenoh.Config()
-    c.insert_json5("mode", json.dumps("peer"))
-    c.insert_json5("listen/endpoints", json.dumps(listen))
-    c.insert_json5("scouting/multicast/enabled", "false")
-    c.insert_json5("scouting/gossip/enabled", "false")
-    return zenoh.open(c)
-
-
 class FakeDaemon:
-    """What the dashboard needs of missiond: telemetry, events, a token and a queryable."""
+    """What the dashboard needs of missiond: telemetry, events, a token and a queryable, on
+    keys written out as ``docs/protocol.md`` has them (so they pin the wire, not bus.py)."""
 
     def __init__(self, endpoint: str, vid: str = "uav") -> None:
-        self.session = peer([endpoint])
+        self.session = zenoh.open(session_config(listen=[endpoint]))
         self.vid = vid
         self.commands: list[str] = []
-        self.tel = self.session.declare_publisher(telemetry_key(vid))
-        self.evt = self.session.declare_publisher(events_key(vid))
-        self.token = self.session.liveliness().declare_token(alive_key(vid))
+        self.tel = self.session.declare_publisher(f"missiond/{vid}/telemetry")
+        self.evt = self.session.declare_publisher(f"missiond/{vid}/events")
+        self.token = self.session.liveliness().declare_token(f"missiond/{vid}/alive")
 
         def on_query(q: zenoh.Query) -> None:
             verb = str(q.key_expr).rsplit("/", 1)[-1]
             self.commands.append(verb)
             q.reply(q.key_expr, json.dumps({"ok": True, "state": "paused"}))
 
-        self.qbl = self.session.declare_queryable(cmd_key(vid, "*"), on_query)
+        self.qbl = self.session.declare_queryable(f"missiond/{vid}/cmd/*", on_query)
 
     def close(self) -> None:
         for d in (self.qbl, self.token, self.evt, self.tel):
@@ -215,9 +207,22 @@ class FakeDaemon:
         self.session.close()
 
 
+@contextlib.asynccontextmanager
+async def opened_link(model: DashboardModel, endpoint: str,
+                      ground_key: str) -> AsyncIterator[ZenohLink]:
+    """A ``ZenohLink`` open on the running loop, feeding ``model``; closed on the way out."""
+    link = ZenohLink("uav", [endpoint], ground_key)
+    link.open(asyncio.get_running_loop(), on_event=model.on_event,
+              on_daemon_alive=model.on_daemon_alive, on_ground_alive=model.on_ground_alive)
+    try:
+        yield link
+    finally:
+        await asyncio.to_thread(link.close)
+
+
 @pytest.fixture
 def endpoint() -> str:
-    return f"tcp/127.0.0.1:{free_port()}"
+    return free_endpoint()
 
 
 @pytest.fixture
@@ -233,12 +238,8 @@ def test_link_receives_telemetry_events_liveliness_and_answers_commands(
     fake_daemon: FakeDaemon, endpoint: str
 ) -> None:
     async def main() -> None:
-        loop = asyncio.get_running_loop()
         m = DashboardModel()
-        link = ZenohLink("uav", [endpoint], "groundrobot/uav/alive")
-        link.open(loop, on_event=m.on_event, on_daemon_alive=m.on_daemon_alive,
-                  on_ground_alive=m.on_ground_alive)
-        try:
+        async with opened_link(m, endpoint, "groundrobot/uav/alive") as link:
             await until(lambda: m.daemon_alive is True, 5.0, "daemon liveliness")
             # a put sent before the subscription has propagated is lost: keep publishing
             got: list[dict[str, Any]] = []
@@ -261,27 +262,19 @@ def test_link_receives_telemetry_events_liveliness_and_answers_commands(
             assert fake_daemon.commands == ["pause"]
             fake_daemon.token.undeclare()
             await until(lambda: m.daemon_alive is False, 5.0, "daemon loss")
-        finally:
-            await asyncio.to_thread(link.close)
 
     asyncio.run(main())
 
 
 def test_command_without_a_daemon_times_out(endpoint: str) -> None:
     async def main() -> None:
-        loop = asyncio.get_running_loop()
         m = DashboardModel()
-        link = ZenohLink("uav", [endpoint], "")
-        link.open(loop, on_event=m.on_event, on_daemon_alive=m.on_daemon_alive,
-                  on_ground_alive=m.on_ground_alive)
-        try:
+        async with opened_link(m, endpoint, "") as link:
             t0 = time.monotonic()
             with pytest.raises(TimeoutError):
                 await asyncio.to_thread(link.command, "pause", 0.5)
             assert time.monotonic() - t0 < 3.0
             assert m.daemon_alive is None
-        finally:
-            await asyncio.to_thread(link.close)
 
     asyncio.run(main())
 

@@ -16,25 +16,28 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     pp.add_argument("--mission", required=True, help="the mission YAML the plan is for")
     pp.add_argument("--at", help="waypoint indices (0-based, comma separated) whose tether "
                     "chain is drawn (default: around each contact change and the last)")
-    pp.add_argument("--title", help="figure title")
-    pp.add_argument("-o", "--output", required=True, help="OUT.png | OUT.svg | OUT.pdf")
-    pp.set_defaults(func=run)
+    _figure_output(pp, title=True)
 
     pr = kinds.add_parser("run", help="planned vs flown path and cross-track error over time")
     pr.add_argument("run_log", metavar="RUN.csv", help="run log from 'missiond fly --log'")
     pr.add_argument("--plan", help="the plan that was flown (JSON, CSV or legacy)")
     pr.add_argument("--mission", help="mission YAML: draws its map; without --plan, plans it "
                     "(deterministic for the mission's seed)")
-    pr.add_argument("--title", help="figure title")
-    pr.add_argument("-o", "--output", required=True, help="OUT.png | OUT.svg | OUT.pdf")
-    pr.set_defaults(func=run)
+    _figure_output(pr, title=True)
 
     pz = kinds.add_parser("reach", help="reachability slices, straight vs kinked tether")
     pz.add_argument("mission", help="mission YAML")
     pz.add_argument("--heights", default="0.5,1.5",
                     help="slice heights in metres, comma separated (default 0.5,1.5)")
-    pz.add_argument("-o", "--output", required=True, help="OUT.png | OUT.svg | OUT.pdf")
-    pz.set_defaults(func=run)
+    _figure_output(pz, title=False)
+
+
+def _figure_output(kind: argparse.ArgumentParser, *, title: bool) -> None:
+    """The options every kind of plot ends with: its title (where it has one), the file."""
+    if title:
+        kind.add_argument("--title", help="figure title")
+    kind.add_argument("-o", "--output", required=True, help="OUT.png | OUT.svg | OUT.pdf")
+    kind.set_defaults(func=run)
 
 
 def _numbers(text: str, what: str) -> list[float]:

@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import threading
+from collections.abc import Iterator
+from typing import Any
 
 from missiond.bus import COMMAND_QUEUE, Client, Command, DaemonBus, error, ok, telemetry_key
 from missiond.config import ZenohConfig
@@ -18,9 +21,24 @@ async def _wait_until(pred, timeout_s: float = 5.0) -> None:  # type: ignore[no-
             await asyncio.sleep(0.01)
 
 
-def test_commands_are_answered_from_the_event_loop_with_json() -> None:
+@contextlib.contextmanager
+def bus_and_client(vid: str, **bus_args: Any) -> Iterator[tuple[DaemonBus, Client]]:
+    """An open ``DaemonBus`` listening on a free port and a ``Client`` connected to it; call
+    from the event loop. The client closes first, then the bus."""
     ep = free_endpoint()
+    bus = DaemonBus(ZenohConfig(listen=(ep,)), vid, **bus_args)
+    bus.open()
+    try:
+        client = Client(vid, connect=[ep])
+        try:
+            yield bus, client
+        finally:
+            client.close()
+    finally:
+        bus.close()
 
+
+def test_commands_are_answered_from_the_event_loop_with_json() -> None:
     async def main() -> None:
         loop_thread = threading.get_ident()
         seen: list[tuple[str, int]] = []
@@ -33,36 +51,23 @@ def test_commands_are_answered_from_the_event_loop_with_json() -> None:
             except ValueError as exc:
                 bus.reply(cmd, error(str(exc)))
 
-        bus = DaemonBus(ZenohConfig(listen=(ep,)), "t1", on_command=on_command)
-        bus.open()
-        try:
-            client = Client("t1", connect=[ep])
-            try:
-                assert await asyncio.to_thread(client.wait_for_daemon, 5.0)
-                r = await asyncio.to_thread(client.cmd, "goto", {"target": [1, 2, 3]})
-                assert r == {"ok": True, "verb": "goto", "args": {"target": [1, 2, 3]}}
-                r = await asyncio.to_thread(client.raw, "load", b"not json", timeout_s=5.0)
-                assert r["ok"] is False and "not JSON" in r["error"]
-                r = await asyncio.to_thread(client.raw, "load", b"[1]", timeout_s=5.0)
-                assert r["ok"] is False and "JSON object" in r["error"]
-            finally:
-                client.close()
-        finally:
-            bus.close()
+        with bus_and_client("t1", on_command=on_command) as (bus, client):
+            assert await asyncio.to_thread(client.wait_for_daemon, 5.0)
+            r = await asyncio.to_thread(client.cmd, "goto", {"target": [1, 2, 3]})
+            assert r == {"ok": True, "verb": "goto", "args": {"target": [1, 2, 3]}}
+            r = await asyncio.to_thread(client.raw, "load", b"not json", timeout_s=5.0)
+            assert r["ok"] is False and "not JSON" in r["error"]
+            r = await asyncio.to_thread(client.raw, "load", b"[1]", timeout_s=5.0)
+            assert r["ok"] is False and "JSON object" in r["error"]
         assert all(tid == loop_thread for _, tid in seen)
 
     asyncio.run(main())
 
 
 def test_full_command_queue_answers_busy_instead_of_dropping() -> None:
-    ep = free_endpoint()
-
     async def main() -> None:
         held: list[Command] = []
-        bus = DaemonBus(ZenohConfig(listen=(ep,)), "t2", on_command=held.append)
-        bus.open()
-        client = Client("t2", connect=[ep])
-        try:
+        with bus_and_client("t2", on_command=held.append) as (bus, client):
             assert await asyncio.to_thread(client.wait_for_daemon, 5.0)
             n = COMMAND_QUEUE + 20
             session = client.session
@@ -78,23 +83,15 @@ def test_full_command_queue_answers_busy_instead_of_dropping() -> None:
             bodies = await asyncio.to_thread(collect)
             assert len(bodies) == n
             assert sum(1 for b in bodies if b.get("error", "").startswith("busy")) == 20
-        finally:
-            client.close()
-            bus.close()
 
     asyncio.run(main())
 
 
 def test_telemetry_and_events_reach_a_subscriber() -> None:
-    ep = free_endpoint()
-
     async def main() -> None:
-        bus = DaemonBus(ZenohConfig(listen=(ep,)), "t3", on_command=lambda c: None)
-        bus.open()
-        client = Client("t3", connect=[ep])
         got: asyncio.Queue[dict] = asyncio.Queue()  # type: ignore[type-arg]
         loop = asyncio.get_running_loop()
-        try:
+        with bus_and_client("t3", on_command=lambda c: None) as (bus, client):
             assert await asyncio.to_thread(client.wait_for_daemon, 5.0)
             client.subscribe(telemetry_key("t3"),
                              lambda d: loop.call_soon_threadsafe(got.put_nowait, d))
@@ -105,30 +102,20 @@ def test_telemetry_and_events_reach_a_subscriber() -> None:
             bus.publish_telemetry({"t": 1.0, "state": "idle"})
             async with asyncio.timeout(5.0):
                 assert await got.get() == {"t": 1.0, "state": "idle"}
-        finally:
-            client.close()
-            bus.close()
 
     asyncio.run(main())
 
 
 def test_ground_robot_token_appearing_and_vanishing_is_reported_on_the_loop() -> None:
-    ep = free_endpoint()
-
     async def main() -> None:
         changes: list[bool] = []
-        bus = DaemonBus(ZenohConfig(listen=(ep,)), "t4", on_command=lambda c: None,
-                        ground_token_key="groundrobot/t4/alive", on_ground_link=changes.append)
-        bus.open()
-        client = Client("t4", connect=[ep])
-        try:
+        with bus_and_client("t4", on_command=lambda c: None,
+                            ground_token_key="groundrobot/t4/alive",
+                            on_ground_link=changes.append) as (_bus, client):
             assert await asyncio.to_thread(client.wait_for_daemon, 5.0)
             tok = client.session.liveliness().declare_token("groundrobot/t4/alive")
             await _wait_until(lambda: changes == [True])
             tok.undeclare()
             await _wait_until(lambda: changes == [True, False])
-        finally:
-            client.close()
-            bus.close()
 
     asyncio.run(main())

@@ -3,14 +3,21 @@ and errors that name file:line: field."""
 
 from __future__ import annotations
 
+import json
 import re
 from pathlib import Path
 
 import pytest
 
-from missiond.bus import daemon_session_config
+from missiond.bus import (
+    CONNECT_RETRY,
+    DEFAULT_ENDPOINT,
+    DEFAULT_GROUND_TOKEN,
+    daemon_session_config,
+    ground_token_key,
+    session_config,
+)
 from missiond.config import (
-    DEFAULT_LISTEN,
     ConfigError,
     DaemonConfig,
     load_config,
@@ -26,7 +33,7 @@ def test_example_config_spells_out_the_embedded_defaults() -> None:
     cfg = load_config(str(EXAMPLE))
     d = DaemonConfig()
     assert cfg.id == d.id == "uav"
-    assert cfg.zenoh == d.zenoh and cfg.zenoh.listen == (DEFAULT_LISTEN,)
+    assert cfg.zenoh == d.zenoh and cfg.zenoh.listen == (DEFAULT_ENDPOINT,)
     assert cfg.failsafe == d.failsafe
     assert cfg.telemetry_rate_hz == d.telemetry_rate_hz == 20.0
     assert cfg.vehicle.backend == "sim"
@@ -112,3 +119,16 @@ def test_failsafe_policy_section_and_shorthands_fold_into_one_policy() -> None:
     ):
         with pytest.raises(ConfigError, match=re.escape(words)):
             parse_config(text, "m.yaml")
+
+
+def test_the_wire_defaults_are_the_documented_ones() -> None:
+    # docs/protocol.md: the daemon listens on tcp/127.0.0.1:7447; groundrobot/<id>/alive
+    assert DEFAULT_ENDPOINT == "tcp/127.0.0.1:7447"
+    assert ground_token_key(DEFAULT_GROUND_TOKEN, "uav2") == "groundrobot/uav2/alive"
+    assert DaemonConfig().ground_token_key == ground_token_key(DEFAULT_GROUND_TOKEN, "uav")
+
+
+def test_only_a_session_that_asks_keeps_redialling() -> None:
+    assert session_config(connect=[DEFAULT_ENDPOINT]).get_json("connect/retry") == "null"
+    retry = session_config(connect=[DEFAULT_ENDPOINT], retry_connect=True)
+    assert json.loads(retry.get_json("connect/retry")) == CONNECT_RETRY
