@@ -28,6 +28,7 @@ from missiond.ui.model import DashboardModel
 FRAME_PERIOD_S = 0.25          # 4 Hz redraw: plenty for a human, cheap over ssh
 QUIT_KEYS = ("q", "Q", "\x03")  # q, Q, or a ctrl-c byte that reaches stdin as a key
 
+
 # ---------------------------------------------------------------------------- keys
 
 

@@ -68,7 +68,7 @@ def render(snap: Snapshot) -> RenderableType:
 
 
 def _header(snap: Snapshot) -> Text:
-    t = Text(no_wrap=True, overflow="ellipsis")
+    t = _line()
     t.append(" missiond ", style="bold reverse")
     t.append(f" {snap.vehicle_id} @ {snap.endpoint}", style="bold")
     tel = snap.telemetry or {}
@@ -80,13 +80,20 @@ def _header(snap: Snapshot) -> Text:
     return t
 
 
+def _line(label: str = "") -> Text:
+    """One screen line, cut with an ellipsis rather than wrapped, opening on a dim ``label``."""
+    t = Text(no_wrap=True, overflow="ellipsis")
+    if label:
+        t.append(label, style="dim")
+    return t
+
+
 def _daemon_lost(snap: Snapshot) -> bool:
     return snap.daemon_alive is False
 
 
 def _state(snap: Snapshot, tel: Mapping[str, Any]) -> RenderableType:
-    line1 = Text(no_wrap=True, overflow="ellipsis")
-    line1.append(" state ", style="dim")
+    line1 = _line(" state ")
     if _daemon_lost(snap):
         line1.append(" daemon lost ", style="bold white on red")
         last = tel.get("state")
@@ -162,8 +169,7 @@ def _tether(tel: Mapping[str, Any]) -> Panel:
         if err is not None and deg:
             err = (err + 180.0) % 360.0 - 180.0
         table.add_row(label, fmt_number(a), fmt_number(b), fmt_number(err, signed=True))
-    pos = Text(no_wrap=True, overflow="ellipsis")
-    pos.append("pos m  ", style="dim")
+    pos = _line("pos m  ")
     pos.append(fmt_point(tel.get("position")))
     return Panel(Group(table, pos), title="tether", title_align="left", padding=(0, 1))
 
@@ -187,7 +193,7 @@ def _contacts(tel: Mapping[str, Any]) -> Panel:
         labelled = [labelled[0], (f"… {hidden - 1} more", None), *labelled[-(room - 2):]]
     for k, (label, p) in enumerate(labelled):
         is_top = k == len(labelled) - 1 and len(stack) > 1
-        line = Text(no_wrap=True, overflow="ellipsis")
+        line = _line()
         line.append(f"{label:<5}", style="bold cyan" if is_top else "dim")
         if p is not None:
             line.append(fmt_point(p))
@@ -212,8 +218,7 @@ def sparkline(values: Sequence[float], width: int) -> str:
 
 def _cross_track(snap: Snapshot, tel: Mapping[str, Any]) -> Text:
     ct = as_number(tel.get("cross_track"))
-    t = Text(no_wrap=True, overflow="ellipsis")
-    t.append(" cross-track ", style="dim")
+    t = _line(" cross-track ")
     style = "green" if ct is not None and abs(ct) < 0.5 else "yellow" if ct is not None else ""
     t.append(f"{fmt_number(ct)} m ", style=style)
     hist = snap.cross_track_history_m
@@ -230,8 +235,7 @@ def _dot(alive: bool | None) -> tuple[str, str]:
 
 
 def _health(snap: Snapshot, tel: Mapping[str, Any]) -> RenderableType:
-    l1 = Text(no_wrap=True, overflow="ellipsis")
-    l1.append(" daemon ", style="dim")
+    l1 = _line(" daemon ")
     if _daemon_lost(snap):
         l1.append("✗ daemon lost", style="bold red")
     else:
@@ -246,8 +250,7 @@ def _health(snap: Snapshot, tel: Mapping[str, Any]) -> RenderableType:
         l1.append(f"STALE {age:.1f} s", style="bold red")
     else:
         l1.append(f"{age:.2f} s old", style="green")
-    l2 = Text(no_wrap=True, overflow="ellipsis")
-    l2.append(" health ", style="dim")
+    l2 = _line(" health ")
     l2.append_text(_health_text(tel.get("health")))
     for key, label in (("vehicle_phase", "vehicle"), ("executor", "executor")):
         value = tel.get(key)
@@ -298,7 +301,7 @@ def _health_text(h: Any) -> Text:
 def _events(snap: Snapshot) -> Panel:
     lines: list[Text] = []
     for wall_s, ev in snap.events[-20:]:
-        line = Text(no_wrap=True, overflow="ellipsis")
+        line = _line()
         line.append(time.strftime("%H:%M:%S ", time.localtime(wall_s)), style="dim")
         line.append_text(describe_event(ev))
         lines.append(line)
@@ -344,7 +347,7 @@ def describe_event(ev: Mapping[str, Any]) -> Text:
 
 
 def _footer(snap: Snapshot) -> Text:
-    t = Text(no_wrap=True, overflow="ellipsis")
+    t = _line()
     if snap.prompt:
         t.append(f" {snap.prompt} ", style="bold black on yellow")
         t.append("  y to send, any other key cancels", style="dim")
