@@ -23,8 +23,8 @@ sys.path.insert(0, str(ROOT))
 
 
 def _plan(source: str):  # type: ignore[no-untyped-def]
+    from missiond.executor.runlog import parse_plan_text
     from missiond.mission import data_dir, load_map, load_mission, plan_mission
-    from missiond.runlog import parse_plan_text
 
     studio = load_map(str(data_dir() / "studio-map.yaml"))
     if source in ("auto", "project"):
@@ -49,8 +49,9 @@ def main() -> int:
 
     from hal.sim.world import SimConfig, SimWorld
     from hal.types import TetherRates
-    from missiond.executor import ExecutorConfig, ExecutorCore
-    from missiond.runlog import simulate_plan
+    from missiond.executor.config import ExecutorConfig
+    from missiond.executor.core import ExecutorCore
+    from missiond.executor.runlog import simulate_plan
 
     plan, studio, what = _plan(args.plans)
     reel_m, radius_m = 8.0, 0.2  # the studio missions'

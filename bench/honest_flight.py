@@ -29,9 +29,9 @@ PAPER_STRAIGHT_M = 0.5565  # Table I, straight tether
 
 def fly_one(job: tuple[Any, int, float | None, dict[str, float]]) -> dict[str, Any]:
     """Plan and fly one mission with one seed; judge the flight with tests/truth.py."""
-    from missiond.executor import ExecutorConfig, plan_fit_problem
+    from missiond.executor.config import ExecutorConfig, plan_fit_problem
+    from missiond.executor.runlog import run_log_csv, simulate_plan, summarize
     from missiond.mission import load_mission, plan_mission
-    from missiond.runlog import run_log_csv, simulate_plan, summarize
     from tests import truth
 
     ho, seed, reel, vehicle = job  # the held-out record, seed, reel override, vehicle

@@ -23,17 +23,23 @@ fit is in the logs' units). No I/O here: the commands read the logs and write th
 
 from __future__ import annotations
 
+import asyncio
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, fields, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from hal.sim.scenes import LAB_STUDIO_REEL_M, LAB_STUDIO_SHAFT
 from hal.sim.world import SimConfig, SimWorld
-from missiond.commands.replay_log import LogRow
-from missiond.executor import ExecutorCore, lab_executor_config
+from missiond.executor.config import lab_executor_config
+from missiond.executor.core import ExecutorCore
+from missiond.executor.loop import Steering
+from missiond.executor.simulated import WorldControls
+from missiond.lablog import LogRow, read_lab_logs
+from planners.errors import InputError
 from planners.kinematics import world_from_lab
 from planners.plan import Plan, stacks_from_top_contacts
 
@@ -163,6 +169,18 @@ def log_flight(rows: Sequence[LogRow], *, name: str = "log") -> LogFlight:
                      acceptance_radius_m=readings[0].acceptance_m, logged=logged)
 
 
+def read_log_flights(paths: list[str]) -> list[LogFlight]:
+    """The logs as replays, named by file stem; unreadable or malformed logs are
+    ``InputError``."""
+    out = []
+    for p, rows in read_lab_logs(paths):
+        try:
+            out.append(log_flight(rows, name=Path(p).stem))
+        except ValueError as exc:
+            raise InputError(f"{p}: {exc}") from None
+    return out
+
+
 def sim_config(params: dict[str, float], base: SimConfig = REPLAY_BASE) -> SimConfig:
     """``base`` (by default the replay world's settings) with ``params`` (numeric SimConfig
     fields, as ``load_params`` checks them) applied."""
@@ -178,9 +196,13 @@ def replay(flight: LogFlight, params: dict[str, float], *, seed: int = 0) -> Fli
     core = ExecutorCore(flight.plan, lab_executor_config(
         acceptance_radius_m=flight.acceptance_radius_m,
         final_acceptance_radius_m=flight.acceptance_radius_m))
+    return asyncio.run(_replay(world, core, flight.logged))
+
+
+async def _replay(world: SimWorld, core: ExecutorCore, logged: FlightMetrics) -> FlightMetrics:
+    steering = Steering(WorldControls(world), core)
     dt = 1.0 / core.config.control_rate_hz
-    limit = flight.logged.duration_s if not flight.logged.completed else max(
-        600.0, 5.0 * flight.logged.duration_s)
+    limit = logged.duration_s if not logged.completed else max(600.0, 5.0 * logged.duration_s)
     latest = None
     times: list[float] = []
     est: list[np.ndarray] = []
@@ -190,18 +212,14 @@ def replay(flight: LogFlight, params: dict[str, float], *, seed: int = 0) -> Fli
         fresh = world.step(dt)
         latest = fresh[-1] if fresh else None
     t0 = world.t_s
-    aborted = not flight.logged.completed
+    aborted = not logged.completed
     while not world.collided and world.t_s - t0 <= limit:
         if core.done and not aborted:
             break
         # an aborted log's vehicle was still up until the operator stopped it: hover there
-        cmd = core.update(latest, world.t_s)
-        if cmd.hold:
-            world.hold()
-        else:
-            world.command_rates(cmd.rates)
+        await steering.step(latest, world.t_s)
         t_now = world.t_s - t0
-        p_now = core._position.copy()  # noqa: SLF001 - the estimate, as the lab logged it
+        p_now = core.estimate_m.copy()  # the estimate, as the lab logged it
         fresh = world.step(dt)
         if fresh:  # one sample per reading, as in the log: the last estimate before it
             latest = fresh[-1]
@@ -209,7 +227,7 @@ def replay(flight: LogFlight, params: dict[str, float], *, seed: int = 0) -> Fli
             est.append(p_now)
             dist.append(float(np.linalg.norm(p_now - core.waypoints[core.index])))
     if len(times) < 2:
-        times, est, dist = [0.0, 0.0], [core._position] * 2, [0.0, 0.0]  # noqa: SLF001
+        times, est, dist = [0.0, 0.0], [core.estimate_m] * 2, [0.0, 0.0]
     starts = [0.0] + [t - t0 for _, t in core.reached[:-1]]
     return metrics_of(np.asarray(times), np.asarray(est), starts, np.asarray(dist),
                       completed=core.state.value == "completed")

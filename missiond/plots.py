@@ -77,7 +77,7 @@ def check_output(path: str | os.PathLike[str]) -> str:
 def load_plan_file(path: str, tether_origin_m: Sequence[float] | None = None) -> Plan:
     """A plan from a file: the plan JSON (full stacks), the 6-D CSV (a JSON beside it is
     preferred, it has the full stacks) or the lab's legacy waypoint file."""
-    from missiond.runlog import parse_plan_text
+    from missiond.executor.runlog import parse_plan_text
 
     base, suffix = os.path.splitext(path)
     if suffix.lower() == ".csv" and os.path.exists(base + ".json"):

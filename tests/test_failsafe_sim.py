@@ -30,7 +30,8 @@ import pytest
 from hal.sim.world import Fault as SimFault
 from hal.sim.world import FaultKind, SimConfig, SimWorld
 from hal.types import Health, TetherRates, TetherReading
-from missiond.executor import ExecutorConfig, ExecutorCore, ExecutorState
+from missiond.executor.config import ExecutorConfig
+from missiond.executor.core import ExecutorCore, ExecutorState
 from missiond.failsafe import (
     Action,
     DecisionKind,
@@ -178,7 +179,7 @@ class Harness:
             max_tether_length_m=limit, vehicle_radius_m=self.mission.vehicle_radius_m,
             flown_waypoints_m=self.plan.waypoints_m[:reached],
             flown_stacks=self.plan.contact_stacks[:reached],
-            position_m=tuple(float(v) for v in core._position),  # type: ignore[arg-type]
+            position_m=tuple(float(v) for v in core.estimate_m),  # type: ignore[arg-type]
             contacts_m=core.stack,
         )
         res = plan_return(rp)
@@ -248,7 +249,7 @@ class Harness:
             self._journal(t)
             if n % 2 == 0:
                 tp = w.uav_m
-                self.flight.samples.append((t, *tp, *core._position, len(core.stack) - 1,
+                self.flight.samples.append((t, *tp, *core.estimate_m, len(core.stack) - 1,
                                             len(w.tether.wraps)))
             n += 1
             for r in w.step(DT):
@@ -323,7 +324,7 @@ class Harness:
         self.journal.write_progress(Progress(
             phase=JOURNAL_PHASE[self.flight.phase], waypoint_index=core.index,
             waypoint_count=len(core.waypoints), contact_points=core.stack,
-            position_m=tuple(float(v) for v in core._position),  # type: ignore[arg-type]
+            position_m=tuple(float(v) for v in core.estimate_m),  # type: ignore[arg-type]
             has_mission=True, has_plan=True, seq=self.flight.journal_writes,
             extra={"t": t, "action": self.flight.action.value if self.flight.action else None,
                    "harness_phase": self.flight.phase},

@@ -40,8 +40,7 @@ def rounded(params: dict[str, float]) -> dict[str, float]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from missiond.calibration import compare, fit, params_yaml
-    from missiond.commands.replay_log import read_log_flights
+    from missiond.calibration import compare, fit, params_yaml, read_log_flights
     from planners.errors import InputError
 
     if args.folds < 1 or args.max_evals < 1:

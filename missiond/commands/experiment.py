@@ -116,9 +116,9 @@ def _project_plan(ts: TrialSet, mission: Mission, seed: int,
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from missiond.executor import ExecutorConfig
+    from missiond.executor.config import ExecutorConfig
+    from missiond.executor.runlog import parse_plan_text, simulate_plan, summarize
     from missiond.mission import data_dir, load_map, load_mission
-    from missiond.runlog import parse_plan_text, simulate_plan, summarize
     from planners.errors import InputError
 
     source = args.plans

@@ -48,7 +48,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
 
 def run(args: argparse.Namespace) -> int:
-    from missiond.executor import ExecutorConfig, lab_executor_config, plan_fit_problem
+    from missiond.executor.config import ExecutorConfig, lab_executor_config, plan_fit_problem
+    from missiond.executor.runlog import parse_plan_text, simulate_plan, summarize, to_json
     from missiond.mission import (
         default_mission_path,
         load_map,
@@ -56,7 +57,6 @@ def run(args: argparse.Namespace) -> int:
         plan_mission,
         read_text_file,
     )
-    from missiond.runlog import parse_plan_text, simulate_plan, summarize, to_json
     from planners.errors import InputError
 
     if args.rate_hz < 10.0:
@@ -123,7 +123,7 @@ def run(args: argparse.Namespace) -> int:
     summary["plan"] = planned_by
     summary["seed"] = args.seed
     if args.log:
-        from missiond.runlog import run_log_csv
+        from missiond.executor.runlog import run_log_csv
 
         try:
             Path(args.log).write_text(run_log_csv(flight))

@@ -1,38 +1,21 @@
 """`missiond replay-log LOG.txt [--json]`: re-derive a lab flight log's positions from its
-tether readings and contact column (validates ``planners.kinematics`` against real data).
-
-Log format (``oredions/Fotokite`` executor, 2018): space separated, executor frame y-up;
-columns 5-7 the estimated position, 11-13 the tether reading (r incl. static length, theta,
-phi_lab), 14-16 the top contact point (``0.0033 0.0033 0.0033`` is the reel).
+tether readings and contact column (validates ``planners.kinematics`` against real data); the
+log format is ``missiond.lablog``'s. With ``--simulate``: fly the log's targets in the
+calibrated simulated Fotokite (``missiond.calibration``) and compare.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from missiond.lablog import LAB_REEL, LogRow, read_lab_logs
 from planners.errors import InputError
-
-LAB_REEL = (0.0033, 0.0033, 0.0033)
-
-
-@dataclass(frozen=True, slots=True)
-class LogRow:
-    line: int
-    position_lab: tuple[float, float, float]
-    tether_lab: tuple[float, float, float]   # r, theta, phi_lab
-    contact_lab: tuple[float, float, float]
-    stamp: int = 0                             # yyyymmddhhmmss
-    target_lab: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    acceptance_m: float = 0.4
-    distance_m: float = 0.0
-    reached: bool = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -45,49 +28,6 @@ class ReplayResult:
     pops: int
     max_depth: int
     contacts_lab: tuple[tuple[float, float, float], ...]
-
-
-def parse_lab_log(text: str, *, source: str = "log") -> list[LogRow]:
-    """Parse the lab's executor log; errors name the line and column."""
-    rows: list[LogRow] = []
-    for n, line in enumerate(text.splitlines(), start=1):
-        cells = line.split()
-        if not cells:
-            continue
-        if len(cells) < 16:
-            raise InputError(f"{source}:{n}: expected at least 16 columns, got {len(cells)}")
-        vals: list[float] = []
-        for col in [1, 2, 3, *range(4, 16), *range(16, min(19, len(cells)))]:
-            try:
-                v = float(cells[col])
-            except ValueError:
-                raise InputError(
-                    f"{source}:{n}: column {col + 1}: not a number: '{cells[col]}'"
-                ) from None
-            if not math.isfinite(v):
-                raise InputError(f"{source}:{n}: column {col + 1}: not finite: '{cells[col]}'")
-            vals.append(v)
-        try:
-            stamp = int(cells[0])
-        except ValueError:
-            raise InputError(f"{source}:{n}: column 1: not a time stamp: '{cells[0]}'") from None
-        extra = vals[15:] + [0.4, 0.0, 0.0][len(vals) - 15:]
-        rows.append(
-            LogRow(
-                line=n,
-                position_lab=(vals[3], vals[4], vals[5]),
-                tether_lab=(vals[9], vals[10], vals[11]),
-                contact_lab=(vals[12], vals[13], vals[14]),
-                stamp=stamp,
-                target_lab=(vals[0], vals[1], vals[2]),
-                acceptance_m=extra[0],
-                distance_m=extra[1],
-                reached=extra[2] >= 0.5,
-            )
-        )
-    if not rows:
-        raise InputError(f"{source}: no rows")
-    return rows
 
 
 def replay(rows: list[LogRow], *, tolerance_m: float = 1e-3) -> ReplayResult:
@@ -157,26 +97,6 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.set_defaults(func=run)
 
 
-def read_lab_logs(paths: list[str]) -> list[tuple[str, list[LogRow]]]:
-    """Each log's path and parsed rows; unreadable or malformed logs are ``InputError``."""
-    from missiond.mission import read_text_file
-
-    return [(p, parse_lab_log(read_text_file(p, "log"), source=p)) for p in paths]
-
-
-def read_log_flights(paths: list[str]) -> list[Any]:
-    """The logs as ``missiond.calibration.LogFlight`` replays, named by file stem."""
-    from missiond.calibration import log_flight
-
-    out = []
-    for p, rows in read_lab_logs(paths):
-        try:
-            out.append(log_flight(rows, name=Path(p).stem))
-        except ValueError as exc:
-            raise InputError(f"{p}: {exc}") from None
-    return out
-
-
 def default_params_path() -> Path:
     from missiond.mission import data_dir
 
@@ -184,7 +104,7 @@ def default_params_path() -> Path:
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from missiond.calibration import compare, load_params
+    from missiond.calibration import compare, load_params, read_log_flights
     from missiond.mission import read_text_file
 
     ppath = Path(args.params) if args.params else default_params_path()

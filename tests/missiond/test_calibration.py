@@ -14,8 +14,9 @@ import pytest
 from hal.types import TetherReading
 from missiond import calibration
 from missiond.cli import main
-from missiond.commands.replay_log import parse_lab_log
-from missiond.executor import ExecutorCore, lab_executor_config
+from missiond.executor.config import lab_executor_config
+from missiond.executor.core import ExecutorCore
+from missiond.lablog import parse_lab_log
 from planners.errors import InputError
 from planners.kinematics import tether_from_cartesian
 from planners.plan import Plan

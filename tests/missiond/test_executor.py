@@ -15,14 +15,12 @@ from hal.sim.scenes import LAB_STUDIO_REEL_M, lab_studio
 from hal.sim.vehicle import SimVehicle
 from hal.sim.world import Fault, FaultKind, SimConfig, SimWorld
 from hal.types import TetherReading
-from missiond.executor import (
-    ExecutorConfig,
-    ExecutorCore,
-    ExecutorState,
-    cross_track_m,
-    fly_simulated,
-    run_executor,
-)
+from missiond.executor.config import ExecutorConfig
+from missiond.executor.core import ExecutorCore, ExecutorState
+from missiond.executor.loop import run_executor
+from missiond.executor.path import cross_track_m
+from missiond.executor.simulated import fly_simulated
+from missiond.thresholds import FlightThresholds
 from planners.grid import box_edges
 from planners.kinematics import tether_from_cartesian
 from planners.plan import Plan, parse_legacy, stacks_from_top_contacts
@@ -175,7 +173,8 @@ def test_a_waypoint_out_of_reach_times_out_and_aborts() -> None:
     plan = _short_plan()
     cfg = SimConfig(start_m=(1.0, 0.4, 1.0), reel_speed_max_m_s=0.0, elevation_rate_max_rad_s=0.0)
     world = SimWorld(None, config=cfg, seed=0)
-    core = ExecutorCore(plan, ExecutorConfig(waypoint_timeout_s=3.0, acceptance_radius_m=0.1,
+    core = ExecutorCore(plan, ExecutorConfig(thresholds=FlightThresholds(waypoint_timeout_s=3.0),
+                                             acceptance_radius_m=0.1,
                                              final_acceptance_radius_m=0.1))
     result = fly_simulated(world, core)
     assert not result.completed and core.state is ExecutorState.ABORTED
@@ -275,7 +274,8 @@ def test_the_async_shell_flies_a_sim_vehicle_in_real_time() -> None:
         try:
             core = ExecutorCore(plan, ExecutorConfig(acceptance_radius_m=0.15,
                                                      final_acceptance_radius_m=0.15,
-                                                     stale_after_s=0.5))
+                                                     thresholds=FlightThresholds(
+                                                         stale_after_s=0.5)))
             snaps = []
             async with asyncio.timeout(20.0):
                 state = await run_executor(vehicle, core, on_snapshot=snaps.append)

@@ -11,7 +11,8 @@ import pytest
 from hypothesis import assume, event, given, settings
 from hypothesis import strategies as st
 
-from missiond.commands.replay_log import parse_lab_log, replay
+from missiond.commands.replay_log import replay
+from missiond.lablog import parse_lab_log
 from planners.kinematics import (
     StackAction,
     azimuth_from_lab,

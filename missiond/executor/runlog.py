@@ -14,7 +14,9 @@ from typing import Any
 import numpy as np
 
 from hal.sim.world import SimConfig, SimWorld
-from missiond.executor import ExecutorConfig, ExecutorCore, FlightResult, fly_simulated
+from missiond.executor.config import ExecutorConfig
+from missiond.executor.core import ExecutorCore
+from missiond.executor.simulated import FlightResult, fly_simulated
 from planners.errors import InputError
 from planners.grid import FloatArray, OccupancyGrid, box_edges
 from planners.plan import (
