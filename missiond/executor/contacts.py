@@ -24,6 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from missiond.executor.path import project_on_segments
+
 FloatArray = npt.NDArray[np.float64]
 Point = tuple[float, float, float]
 # Position of the UAV for a given contact stack (the executor's estimate from the reading).
@@ -100,10 +102,7 @@ class ContactTracker:
     def _nearest_edge(self, p: FloatArray) -> tuple[int, FloatArray]:
         if len(self.e0) == 0:
             return -1, p
-        ab = self.e1 - self.e0
-        den = np.maximum(np.sum(ab * ab, axis=1), 1e-300)
-        u = np.clip(np.sum((p - self.e0) * ab, axis=1) / den, 0.0, 1.0)
-        q = self.e0 + u[:, None] * ab
+        q, _, _ = project_on_segments(p, self.e0, self.e1)
         d = np.linalg.norm(q - p, axis=1)
         k = int(np.argmin(d))
         if d[k] > self.snap_m:

@@ -50,10 +50,7 @@ class PathTracker:
         b = self.waypoints_m[i0 + 1:i1 + 1]
         if len(a) == 0:
             return
-        ab = b - a
-        den = np.maximum(np.sum(ab * ab, axis=1), 1e-300)
-        u = np.clip(np.sum((position_m - a) * ab, axis=1) / den, 0.0, 1.0)
-        q = a + u[:, None] * ab
+        q, u, den = project_on_segments(position_m, a, b)
         d = np.sum((q - position_m) ** 2, axis=1)
         j = int(np.argmin(d))
         s = float(arc[i0 + j] + u[j] * math.sqrt(float(den[j])))
@@ -79,6 +76,16 @@ class PathTracker:
         return np.asarray(w[j] + u * (w[j + 1] - w[j]), dtype=np.float64)
 
 
+def project_on_segments(p: FloatArray, a: FloatArray,
+                        b: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The point of each segment a[i] -> b[i] nearest to ``p``: (points, their fractions along
+    the segments, the segments' squared lengths); vectorised over segments."""
+    ab = b - a
+    den = np.maximum(np.sum(ab * ab, axis=1), 1e-300)
+    u = np.clip(np.sum((p - a) * ab, axis=1) / den, 0.0, 1.0)
+    return a + u[:, None] * ab, u, den
+
+
 def cross_track_m(p: npt.ArrayLike, path_m: FloatArray) -> float:
     """Distance from point(s) p to the polyline ``path_m`` (n, 3); vectorised over segments."""
     pt = np.asarray(p, dtype=np.float64)
@@ -86,8 +93,5 @@ def cross_track_m(p: npt.ArrayLike, path_m: FloatArray) -> float:
     b = path_m[1:]
     if len(a) == 0:
         return float(np.linalg.norm(pt - path_m[0]))
-    ab = b - a
-    den = np.maximum(np.sum(ab * ab, axis=1), 1e-300)
-    u = np.clip(np.sum((pt - a) * ab, axis=1) / den, 0.0, 1.0)
-    q = a + u[:, None] * ab
+    q, _, _ = project_on_segments(pt, a, b)
     return float(np.sqrt(np.min(np.sum((q - pt) ** 2, axis=1))))
