@@ -18,6 +18,7 @@ reach the next waypoint (waypoint timeout).
 
 from __future__ import annotations
 
+import asyncio
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -32,6 +33,8 @@ from hal.sim.world import FaultKind, SimConfig, SimWorld
 from hal.types import Health, TetherRates, TetherReading
 from missiond.executor.config import ExecutorConfig
 from missiond.executor.core import ExecutorCore, ExecutorState
+from missiond.executor.loop import Steering
+from missiond.executor.simulated import WorldControls
 from missiond.failsafe import (
     Action,
     DecisionKind,
@@ -49,6 +52,7 @@ from planners.retrace import ReturnProblem, plan_return
 
 REPO = Path(__file__).resolve().parent.parent
 DT = 0.05                    # the daemon's 20 Hz control step
+MOTION_EPS = 0.02            # the daemon's: a rate above this is commanding motion
 DEPTH_MISMATCH_S = 3.0       # executor and world may differ in contact count this long
 LANDED_SLACK_M = 0.1         # landed: free tether this short (as SimVehicle.land)
 # the harness's phases as the daemon's state machine names them in the journal
@@ -104,6 +108,7 @@ class Harness:
         self.edges = box_edges(mission.obstacles.boxes)
         self.plan = plan
         self.core = ExecutorCore(plan, ExecutorConfig(), edges_m=self.edges)
+        self.steering = self._steering()
         self.monitor = FailsafeMonitor(policy)
         self.journal = Journal(state_dir)
         self.flight = Flight()
@@ -116,6 +121,10 @@ class Harness:
         self._acting_fault = Fault.STALE_SENSORS
         self._injected = False
         self.injected_at: float | None = None  # when the fault took effect
+
+    def _steering(self) -> Steering:
+        """The daemon's control step on the executor flying now."""
+        return Steering(WorldControls(self.world), self.core, motion_eps=MOTION_EPS)
 
     # ------------------------------------------------------------------ sensing
 
@@ -192,6 +201,7 @@ class Harness:
         self.flight.return_plan = res.plan
         self.core = ExecutorCore(res.plan, ExecutorConfig(), edges_m=self.edges)
         self.core.resume_at(0, core.stack)
+        self.steering = self._steering()
         self._go(t, "returning", why)
 
     # ------------------------------------------------------------------ the loop
@@ -199,6 +209,9 @@ class Harness:
     def run(self, until_s: float) -> Flight:
         """Fly until landed or ``until_s`` of simulated time after take-off (may be called
         again to continue)."""
+        return asyncio.run(self._run(until_s))
+
+    async def _run(self, until_s: float) -> Flight:
         w = self.world
         if self._t0 is None:
             for r in w.step(0.15):
@@ -225,7 +238,7 @@ class Harness:
             obs = Observation(
                 airborne=True, reading=replace(seen, t_s=seen.t_s - t0) if seen else None,
                 commanding_motion=self.flight.phase in ("executing", "returning")
-                and any(abs(v) > 0.02 for v in getattr(core, "_rates", (0.0, 0.0, 0.0))),
+                and self.steering.commanding,
                 vehicle_link_ok=not (self.inj.link_lost and t >= self.inj.onset_s),
                 ground_robot_alive=not (self.inj.ground_lost and t >= self.inj.onset_s),
                 max_tether_length_m=self._tether_limit(t),
@@ -243,7 +256,7 @@ class Harness:
                     self._acting_fault = d.fault
                     self._act(t, d.action, f"failsafe {d.fault.value}: {d.action.value}")
             index_before = self.core.index
-            self._fly(seen, t)
+            await self._fly(seen, t)
             if self.core.index != index_before:
                 self._record(t, "waypoint", index=self.core.index)
             self._journal(t)
@@ -287,7 +300,7 @@ class Harness:
                                gust_std_m_s=0.0)
             w._gust = np.zeros(3)
 
-    def _fly(self, seen: TetherReading | None, t: float) -> None:
+    async def _fly(self, seen: TetherReading | None, t: float) -> None:
         w = self.world
         phase = self.flight.phase
         if self.inj.link_lost and t >= self.inj.onset_s:
@@ -295,11 +308,7 @@ class Harness:
             w.hold()
             return
         if phase in ("executing", "returning"):
-            cmd = self.core.update(seen, w.t_s)
-            if cmd.hold:
-                w.hold()
-            else:
-                w.command_rates(cmd.rates)
+            await self.steering.step(seen, w.t_s)
             if self.core.state is ExecutorState.COMPLETED:
                 self._go(t, "landing", "plan complete" if phase == "executing"
                          else "return complete: above the reel")
