@@ -209,9 +209,10 @@ class Harness:
     def run(self, until_s: float) -> Flight:
         """Fly until landed or ``until_s`` of simulated time after take-off (may be called
         again to continue)."""
-        return asyncio.run(self._run(until_s))
+        asyncio.run(self._run(until_s))  # not its result: asyncio.run would repr it
+        return self.flight
 
-    async def _run(self, until_s: float) -> Flight:
+    async def _run(self, until_s: float) -> None:
         w = self.world
         if self._t0 is None:
             for r in w.step(0.15):
@@ -268,7 +269,6 @@ class Harness:
             for r in w.step(DT):
                 latest = r
             self._raw = latest
-        return self.flight
 
     def _tether_limit(self, t: float) -> float:
         lim = self.inj.tether_limit_m

@@ -97,15 +97,17 @@ def fly_simulated(
 
     The executor runs at its control rate; the world integrates physics in between and
     delivers its 10 Hz readings; every ``sample_every``-th control step is recorded."""
-    return asyncio.run(_fly(world, core, max_duration_s, sample_every, on_sample))
+    result = FlightResult(completed=False, duration_s=0.0)
+    # filled in, not returned: asyncio.run would repr its result (every sample) on the way out
+    asyncio.run(_fly(world, core, result, max_duration_s, sample_every, on_sample))
+    return result
 
 
-async def _fly(world: SimWorld, core: ExecutorCore, max_duration_s: float, sample_every: int,
-               on_sample: Callable[[FlightSample], None] | None) -> FlightResult:
+async def _fly(world: SimWorld, core: ExecutorCore, result: FlightResult, max_duration_s: float,
+               sample_every: int, on_sample: Callable[[FlightSample], None] | None) -> None:
     steering = Steering(WorldControls(world), core)
     dt = 1.0 / core.config.control_rate_hz
     latest: TetherReading | None = None
-    result = FlightResult(completed=False, duration_s=0.0)
     t0 = world.t_s
     for r in world.step(FIRST_READING_S):
         latest = r
@@ -132,4 +134,3 @@ async def _fly(world: SimWorld, core: ExecutorCore, max_duration_s: float, sampl
     result.contacts_relaxed = core.pops
     result.true_contacts_formed = world.tether.formed
     result.true_contacts_relaxed = world.tether.relaxed
-    return result
