@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Any
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -48,7 +49,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
 
 def run(args: argparse.Namespace) -> int:
-    from missiond.executor.config import ExecutorConfig, lab_executor_config, plan_fit_problem
+    from missiond.executor.config import executor_config, plan_fit_problem
     from missiond.executor.runlog import parse_plan_text, simulate_plan, summarize, to_json
     from missiond.mission import (
         default_mission_path,
@@ -92,19 +93,13 @@ def run(args: argparse.Namespace) -> int:
         plan = result.plan
         grid = mission.obstacles
         planned_by = f"{mission.name} ({args.planner or mission.planner.kind} planner)"
-    if args.executor == "lab":
-        cfg = lab_executor_config(control_rate_hz=args.rate_hz,
-                                  acceptance_radius_m=acceptance,
-                                  final_acceptance_radius_m=acceptance)
-    else:
-        cfg = ExecutorConfig(
-            control_rate_hz=args.rate_hz,
-            acceptance_radius_m=acceptance,
-            final_acceptance_radius_m=acceptance,
-            sag_compensation=args.sag_compensation,
-            contact_tracking=args.contact_tracking,
-            setpoint_mode=args.setpoint,
-        )
+    # the lab's executor ignores missiond's own options
+    own: dict[str, Any] = {} if args.executor == "lab" else {
+        "sag_compensation": args.sag_compensation, "contact_tracking": args.contact_tracking,
+        "setpoint_mode": args.setpoint}
+    cfg = executor_config(args.executor, control_rate_hz=args.rate_hz,
+                          acceptance_radius_m=acceptance, final_acceptance_radius_m=acceptance,
+                          **own)
     why = plan_fit_problem(plan, mission_max, reel, cfg)
     if why is not None:
         raise InputError(f"missiond fly: refused before take-off: {why}")

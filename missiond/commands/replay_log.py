@@ -10,12 +10,14 @@ import argparse
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from missiond.lablog import LAB_REEL, LogRow, read_lab_logs
 from planners.errors import InputError
+
+if TYPE_CHECKING:
+    from missiond.lablog import LogRow
 
 
 @dataclass(frozen=True, slots=True)
@@ -33,6 +35,7 @@ class ReplayResult:
 def replay(rows: list[LogRow], *, tolerance_m: float = 1e-3) -> ReplayResult:
     """Rebuild the contact stack and static length from the contact column (the lab's push /
     pop rule) and re-derive every position from the tether reading, in the project frame."""
+    from missiond.lablog import LAB_REEL
     from planners.kinematics import (
         StackAction,
         azimuth_from_lab,
@@ -131,6 +134,8 @@ def _simulate(args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
+    from missiond.lablog import read_lab_logs
+
     if args.simulate:
         return _simulate(args)
     if args.params:
