@@ -37,11 +37,12 @@ from hal.sim.world import SimConfig, SimWorld
 from missiond.executor.config import lab_executor_config
 from missiond.executor.core import ExecutorCore
 from missiond.executor.loop import Steering
+from missiond.executor.runlog import plan_from_top_contacts
 from missiond.executor.simulated import WorldControls
 from missiond.lablog import LogRow, read_lab_logs
 from planners.errors import InputError
 from planners.kinematics import world_from_lab
-from planners.plan import Plan, stacks_from_top_contacts
+from planners.plan import Plan
 
 # What the logs show of the 2018 vehicle's sensing (not fitted).
 LOG_SENSING: dict[str, float] = {
@@ -156,8 +157,7 @@ def log_flight(rows: Sequence[LogRow], *, name: str = "log") -> LogFlight:
     reel = tuple(float(v) for v in world_from_lab(LAB_STUDIO_REEL_M))
     wps = np.asarray([world_from_lab(t) for t in targets], dtype=np.float64)
     top_w = np.asarray([world_from_lab(c) for c in tops], dtype=np.float64)
-    stacks = stacks_from_top_contacts(top_w, reel)
-    plan = Plan(waypoints_m=wps, contact_stacks=stacks, goal_indices=(len(wps) - 1,))
+    plan = plan_from_top_contacts(wps, top_w, reel)  # type: ignore[arg-type]
     times = row_times_s(readings)
     est = np.asarray([world_from_lab(r.position_lab) for r in readings], dtype=np.float64)
     starts = [float(times[0])] + [float(times[i]) for i in range(1, len(index))

@@ -62,6 +62,14 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "contact": {**_PAPER, "contact_tracking": True},
     "missiond": {},
 }
+# what each variant reports of its flight (``runlog.summarize``), and what the trial's row
+# takes from the paper's variant
+VARIANT_FIELDS = ("completed", "mean_cross_track_m", "max_cross_track_m",
+                  "cross_track_by_contacts_m", "duration_s", "contacts_formed",
+                  "contacts_relaxed", "tether_wraps_formed", "tether_wraps_released",
+                  "collisions", "collision", "max_tether_penetration_m")
+TRIAL_FIELDS = ("completed", "mean_cross_track_m", "max_cross_track_m", "contacts_formed",
+                "contacts_relaxed")
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -168,27 +176,10 @@ def run(args: argparse.Namespace) -> int:
                 s = summarize(simulate_plan(plan, studio, seed=seed, executor=cfg,
                                             reel_length_m=mission.max_tether_length_m,
                                             vehicle_radius_m=mission.vehicle_radius_m))
-                variants[vname] = {
-                    "completed": s["completed"],
-                    "mean_cross_track_m": s["mean_cross_track_m"],
-                    "max_cross_track_m": s["max_cross_track_m"],
-                    "cross_track_by_contacts_m": s["cross_track_by_contacts_m"],
-                    "duration_s": s["duration_s"],
-                    "contacts_formed": s["contacts_formed"],
-                    "contacts_relaxed": s["contacts_relaxed"],
-                    "tether_wraps_formed": s["tether_wraps_formed"],
-                    "tether_wraps_released": s["tether_wraps_released"],
-                    "collisions": s["collisions"],
-                    "collision": s["collision"],
-                    "max_tether_penetration_m": s["max_tether_penetration_m"],
-                }
+                variants[vname] = {k: s[k] for k in VARIANT_FIELDS}
             base = variants["paper"]
             row.update({
-                "completed": base["completed"],
-                "mean_cross_track_m": base["mean_cross_track_m"],
-                "max_cross_track_m": base["max_cross_track_m"],
-                "contacts_formed": base["contacts_formed"],
-                "contacts_relaxed": base["contacts_relaxed"],
+                **{k: base[k] for k in TRIAL_FIELDS},
                 "planned_contacts_formed": plan.contacts_formed,
                 "planned_contacts_relaxed": plan.contacts_relaxed,
                 "waypoints": int(len(plan.waypoints_m)),

@@ -48,12 +48,21 @@ def parse_plan_text(text: str, *, source: str, tether_origin_m: tuple[float, flo
         waypoints, tops = parse_legacy(text, source=source)
     reel = tether_origin_m if tether_origin_m is not None else (
         float(tops[0][0]), float(tops[0][1]), float(tops[0][2]))
-    stacks = stacks_from_top_contacts(tops, reel)
+    return plan_from_top_contacts(waypoints, tops, reel)
+
+
+def plan_from_top_contacts(waypoints_m: FloatArray, tops_m: FloatArray,
+                           reel_m: tuple[float, float, float]) -> Plan:
+    """A plan from its waypoints and each one's top contact: the stacks rebuilt with the lab's
+    push / pop rule from the reel, the contacts formed and relaxed counted, the last waypoint
+    the goal."""
+    stacks = stacks_from_top_contacts(tops_m, reel_m)
     depth = [len(s) for s in stacks]
     formed = sum(1 for a, b in zip(depth[:-1], depth[1:], strict=True) if b > a)
     relaxed = sum(1 for a, b in zip(depth[:-1], depth[1:], strict=True) if b < a)
-    return Plan(waypoints_m=waypoints, contact_stacks=stacks, goal_indices=(len(waypoints) - 1,),
-                contacts_formed=formed, contacts_relaxed=relaxed)
+    return Plan(waypoints_m=waypoints_m, contact_stacks=stacks,
+                goal_indices=(len(waypoints_m) - 1,), contacts_formed=formed,
+                contacts_relaxed=relaxed)
 
 
 @dataclass(frozen=True, slots=True)
