@@ -43,7 +43,10 @@ from hal.vehicle import Vehicle
 from missiond import statemachine as sm
 from missiond.bus import Command, DaemonBus, error, ok
 from missiond.config import DaemonConfig
-from missiond.executor import ExecutorConfig, ExecutorCore, cross_track_m, plan_fit_problem
+from missiond.executor.config import ExecutorConfig, plan_fit_problem
+from missiond.executor.core import ExecutorCore
+from missiond.executor.loop import Steering
+from missiond.executor.path import cross_track_m
 from missiond.failsafe import (
     COLLISION_DETAIL,
     Action,
@@ -67,6 +70,7 @@ from missiond.mission import (
 from missiond.ratelimit import RateLimiter
 from missiond.sdnotify import Notifier, watchdog_period_s
 from missiond.statemachine import FailsafeCause, MissionState, Phase, PlanPurpose
+from missiond.thresholds import FlightThresholds
 from planners.errors import InputError
 from planners.grid import OccupancyGrid, inflate
 from planners.kinematics import cartesian_from_tether, static_tether_length_m
@@ -192,7 +196,7 @@ class Daemon:
         self._stop = asyncio.Event()
         self._ready = asyncio.Event()
         self._stop_reason = ""
-        self._holding_sent = False
+        self._steering: Steering | None = None
         self.monitor = FailsafeMonitor(cfg.failsafe.policy)
         self._return_fault = Fault.STALE_SENSORS  # whose fallback applies if no return plan
         self._commanding = False
@@ -237,7 +241,8 @@ class Daemon:
         )
         self.control_period_s = 1.0 / cfg.control_rate_hz
         self.executor_config = ExecutorConfig(control_rate_hz=max(10.0, cfg.control_rate_hz),
-                                              stale_after_s=cfg.failsafe.policy.stale_after_s,
+                                              thresholds=FlightThresholds(
+                                                  stale_after_s=cfg.failsafe.policy.stale_after_s),
                                               sag_compensation=cfg.sag_compensation)
 
     # ================================================================ lifecycle
@@ -443,7 +448,8 @@ class Daemon:
                 self._install_plan(purpose)
             case sm.FollowPlan():
                 self.following = True
-                self._holding_sent = False
+                if self._steering is not None:
+                    self._steering.release()
             case sm.Hold():
                 self.following = False
                 self._cancel_action()
@@ -824,18 +830,13 @@ class Daemon:
             return
         flying = self.state.phase in (Phase.EXECUTING, Phase.RETURNING)
         if self.following and flying:
-            cmd = core.update(reading, self._vehicle_clock())
-            if cmd.hold:
-                self._commanding = False
-                if not self._holding_sent:
-                    self._holding_sent = True
-                    await self._vehicle_call("hold", vehicle.hold())
-            else:
-                self._holding_sent = False
-                r = cmd.rates
-                self._commanding = max(abs(r.length_rate_m_s), abs(r.elevation_rate_rad_s),
-                                       abs(r.azimuth_rate_rad_s)) > _MOTION_EPS
-                await self._vehicle_call("steer", vehicle.steer(cmd.rates, cmd.setpoint))
+            steering = self._steering
+            if steering is None or steering.vehicle is not vehicle:
+                steering = self._steering = Steering(vehicle, core, self._vehicle_call,
+                                                     motion_eps=_MOTION_EPS)
+            steering.core = core
+            cmd = await steering.step(reading, vehicle.clock())
+            self._commanding = steering.commanding
             for ev in cmd.events:
                 self._executor_event(ev.kind, ev.detail, ev.waypoint_index)
         else:
