@@ -581,10 +581,5 @@ class FotokiteVehicle:
             )
 
 
-def from_config(url: str, settings: Mapping[str, Any] | None = None) -> FotokiteVehicle:
-    """The composition root's entry: ``vehicle.url`` and ``vehicle.settings``."""
-    return FotokiteVehicle(url, settings_from_mapping(settings or {}))
-
-
 def _satisfies_the_vehicle_protocol(v: FotokiteVehicle) -> Vehicle:
     return v  # mypy checks the structural match here

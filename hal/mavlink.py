@@ -695,10 +695,5 @@ class MavlinkVehicle:
             self._streamer = None
 
 
-def from_config(url: str, settings: Mapping[str, Any] | None = None) -> MavlinkVehicle:
-    """The composition root's entry: ``vehicle.url`` and ``vehicle.settings``."""
-    return MavlinkVehicle(url, settings_from_mapping(settings or {}))
-
-
 def _satisfies_the_vehicle_protocol(v: MavlinkVehicle) -> Vehicle:
     return v  # mypy checks the structural match here

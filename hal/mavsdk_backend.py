@@ -25,7 +25,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import time
-from collections.abc import AsyncIterator, Awaitable, Mapping
+from collections.abc import AsyncIterator, Awaitable
 from dataclasses import replace
 from typing import Any, TypeVar
 
@@ -37,7 +37,6 @@ from hal.mavlink import (
     ned_from_world,
     parse_udp_url,
     position_from_setpoint,
-    settings_from_mapping,
     yaw_deg_from_azimuth,
 )
 from hal.types import FlightPhase, TetherRates, TetherReading, TetherSetpoint
@@ -235,14 +234,6 @@ class MavsdkVehicle:
         except TimeoutError:
             raise VehicleTimeout(f"{call}: MAVSDK got no answer from {self.url} within "
                                  f"{limit:.1f} s", call=call) from None
-
-
-def from_config(url: str, settings: Mapping[str, Any] | None = None) -> MavsdkVehicle:
-    """The composition root's entry: ``vehicle.url`` and ``vehicle.settings``."""
-    return MavsdkVehicle(url, settings_from_mapping(settings or {}))
-
-
-__all__ = ["MavsdkVehicle", "from_config"]
 
 
 def _satisfies_the_vehicle_protocol(v: MavsdkVehicle) -> Vehicle:

@@ -1,14 +1,16 @@
-"""The composition root for vehicles: one function turns a backend name into a ``Vehicle``.
+"""The composition root for vehicles: one function turns the daemon's vehicle config into a
+``Vehicle``: the simulated world built from the mission here, every driver through
+``hal.backends.make_driver``.
 
 Backends are imported lazily, so a ground station without MAVSDK can still run the simulated
-vehicle, and ``missiond --help`` stays fast. Add a backend by adding its name to ``BACKENDS``
-and a branch to ``make_vehicle``.
+vehicle, and ``missiond --help`` stays fast. A new driver goes in ``hal.backends``.
 """
 
 from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
+from hal.backends import BACKENDS, SIM, URL_HINTS, make_driver
 from missiond.config import ConfigError, VehicleConfig
 
 if TYPE_CHECKING:
@@ -16,9 +18,6 @@ if TYPE_CHECKING:
     from missiond.mission import Mission
 
 Point = tuple[float, float, float]
-
-BACKENDS = ("sim", "fotokite", "mavlink", "mavsdk")
-DEFAULT_BACKEND = "sim"
 
 
 def make_vehicle(
@@ -35,43 +34,23 @@ def make_vehicle(
     ``ConfigError`` for an unknown backend or one that cannot be imported here.
     """
     name = cfg.backend
-    if name == "sim":
+    if name == SIM:
         return _make_sim(cfg, mission, resume_at_m, resume_contacts_m)
     if name not in BACKENDS:
         raise ConfigError(
             f"vehicle.backend: unknown backend '{name}'; expected one of {', '.join(BACKENDS)}"
         )
     if not cfg.url:
-        raise ConfigError(f"vehicle.url: backend '{name}' needs a URL ({_URL_HINT[name]}); "
+        raise ConfigError(f"vehicle.url: backend '{name}' needs a URL ({URL_HINTS[name]}); "
                           "set vehicle.url or pass --vehicle-url")
     try:
-        if name == "fotokite":
-            from hal import fotokite
-
-            return fotokite.FotokiteVehicle(cfg.url, fotokite.settings_from_mapping(
-                _with_reel(cfg.settings, cfg.reel_length_m)))
-        from hal import mavlink
-
-        settings = _with_reel(cfg.settings, cfg.reel_length_m)
-        settings.setdefault("tether_origin_m", mission.tether_origin_m)
-        mav = mavlink.settings_from_mapping(settings)
-        if name == "mavlink":
-            return mavlink.MavlinkVehicle(cfg.url, mav)
-        from hal.mavsdk_backend import MavsdkVehicle
-
-        return MavsdkVehicle(cfg.url, mav)
+        return make_driver(name, cfg.url, _with_reel(cfg.settings, cfg.reel_length_m),
+                           tether_origin_m=mission.tether_origin_m)
     except ImportError as exc:
         raise ConfigError(f"vehicle.backend: backend '{name}' cannot be imported here: "
                           f"{exc}") from None
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"vehicle: backend '{name}': {exc}") from None
-
-
-_URL_HINT = {
-    "fotokite": "tcp://host:port or serial:///dev/ttyACM0?baud=115200",
-    "mavlink": "udpin://0.0.0.0:14540 or udpout://host:port",
-    "mavsdk": "udpout://host:port",
-}
 
 
 SIM_SETTINGS = ("time_scale", "seed", "step_s")

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from hal.backends import BACKENDS
 from missiond.failsafe import (
     Action,
     FailsafePolicy,
@@ -170,8 +171,6 @@ def _parse(f: Fields, source: str) -> DaemonConfig:
     )
     backend = v.string("backend", "sim")
     # validated against the known backends here so the error names the file and line
-    from missiond.backends import BACKENDS
-
     if backend not in BACKENDS:
         raise v.fail("backend", f"unknown backend '{backend}'; expected one of "
                      f"{', '.join(BACKENDS)}")
@@ -310,8 +309,6 @@ def with_overrides(
         raise ConfigError(f"--id: '{vehicle_id}' is not a key chunk; use lowercase letters, "
                           "digits, - and _")
     if backend is not None:
-        from missiond.backends import BACKENDS
-
         if backend not in BACKENDS:
             raise ConfigError(f"--backend: unknown backend '{backend}'; expected one of "
                               f"{', '.join(BACKENDS)}")
