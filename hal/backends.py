@@ -44,11 +44,13 @@ def make_driver(name: str, url: str, settings: Mapping[str, Any], *,
 
         return fotokite.FotokiteVehicle(url, fotokite.settings_from_mapping(settings))
     if name in ("mavlink", "mavsdk"):
-        from hal import mavlink
+        from hal.mavlink_link import settings_from_mapping
 
-        mav = mavlink.settings_from_mapping({"tether_origin_m": tether_origin_m, **settings})
+        mav = settings_from_mapping({"tether_origin_m": tether_origin_m, **settings})
         if name == "mavlink":
-            return mavlink.MavlinkVehicle(url, mav)
+            from hal.mavlink import MavlinkVehicle
+
+            return MavlinkVehicle(url, mav)
         from hal.mavsdk_backend import MavsdkVehicle
 
         return MavsdkVehicle(url, mav)

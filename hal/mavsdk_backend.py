@@ -1,6 +1,6 @@
 """``MavsdkVehicle``: the ``hal.vehicle.Vehicle`` backend for a PX4 vehicle with a reel, flown
 with MAVSDK 4 (the native binding: ``Mavsdk``, ``add_any_connection``, ``first_autopilot``,
-``ActionAsync``, ``OffboardAsync``), and pymavlink (``hal.mavlink.MavlinkLink``) alongside for
+``ActionAsync``, ``OffboardAsync``), and pymavlink (``hal.mavlink_link.MavlinkLink``) alongside for
 what MAVSDK does not carry: the reel length (``WINCH_STATUS``), the tether angles (the
 ``NAMED_VALUE_FLOAT`` convention of ``hal.mavlink``), the vehicle's ``STATUSTEXT`` reasons and
 the heartbeat watchdog that declares link loss.
@@ -24,22 +24,19 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import time
-from collections.abc import AsyncIterator, Awaitable
+from collections.abc import Awaitable
 from dataclasses import replace
 from typing import Any, TypeVar
 
 from hal.errors import LinkLost, VehicleRejected, VehicleTimeout
-from hal.mavlink import (
+from hal.mavlink_conventions import (
     OFFBOARD,
-    MavlinkLink,
-    MavlinkSettings,
     ned_from_world,
-    parse_udp_url,
     position_from_setpoint,
     yaw_deg_from_azimuth,
 )
-from hal.types import FlightPhase, TetherRates, TetherReading, TetherSetpoint
+from hal.mavlink_link import LinkedVehicle, MavlinkLink, MavlinkSettings, parse_udp_url
+from hal.types import FlightPhase, TetherSetpoint
 from hal.vehicle import Vehicle
 
 T = TypeVar("T")
@@ -57,7 +54,7 @@ def _swallow_mavsdk_logs() -> None:
     _LOGS_SWALLOWED = True
 
 
-class MavsdkVehicle:
+class MavsdkVehicle(LinkedVehicle):
     """A PX4 vehicle through MAVSDK 4 plus a pymavlink side channel (see the module doc)."""
 
     def __init__(self, url: str, settings: MavlinkSettings | None = None) -> None:
@@ -160,27 +157,6 @@ class MavsdkVehicle:
         self._offboard_active = True
         # MAVSDK stops streaming unless the heartbeat shows OFFBOARD within 3 s
         await self.link.wait_offboard("command")
-
-    def readings(self) -> AsyncIterator[TetherReading]:
-        return self.link.readings()
-
-    async def steer(self, rates: TetherRates, setpoint: TetherSetpoint | None) -> None:
-        """The autopilot takes position setpoints, not tether rates."""
-        if setpoint is not None:
-            await self.command(setpoint)
-
-    def clock(self) -> float:
-        return time.monotonic()  # the event loop's clock, which stamps the readings
-
-    def latest(self) -> TetherReading | None:
-        return self.link.latest()
-
-    def phase(self) -> FlightPhase:
-        return self._phase
-
-    def reel_length_m(self) -> float:
-        """The ``reel_length_m`` setting (``math.inf``: unknown)."""
-        return self.settings.reel_length_m
 
     async def hold(self) -> None:
         if self._phase in (FlightPhase.FLYING, FlightPhase.TAKING_OFF):

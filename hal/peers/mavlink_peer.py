@@ -11,7 +11,7 @@ from a peer, ``docs/drivers.md``):
   UNSUPPORTED); a refusal is a ``STATUSTEXT`` with the reason, then the ack;
 * on each fresh sensor sample (10 Hz): ``LOCAL_POSITION_NED`` (truth, about the reel),
   ``EXTENDED_SYS_STATE``, ``WINCH_STATUS`` (sensed reel length) and ``NAMED_VALUE_FLOAT``
-  ``TETH_EL`` then ``TETH_AZ`` (sensed angles), the convention of ``hal.mavlink``.
+  ``TETH_EL`` then ``TETH_AZ`` (sensed angles), the convention of ``hal.mavlink_conventions``.
 
 It flies ``SET_POSITION_TARGET_LOCAL_NED`` in OFFBOARD (holding if setpoints stop for
 ``offboard_loss_s``, as PX4's ``COM_OF_LOSS_T``), takes off to AUTO_LOITER and lands to
@@ -32,7 +32,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from hal.mavlink import (
+from hal.mavlink_conventions import (
     AUTO_LAND,
     AUTO_LOITER,
     AUTO_TAKEOFF,
@@ -40,11 +40,12 @@ from hal.mavlink import (
     NAME_ELEVATION,
     OFFBOARD,
     POSCTL,
-    drop_partial_frame,
+    POSITION_IGNORED,
     ned_from_world,
     px4_custom_mode,
     world_from_ned,
 )
+from hal.mavlink_link import drop_partial_frame
 from hal.peers._thread import PeerThread
 from hal.peers.model import FlightModel
 from hal.types import FlightPhase, TetherReading
@@ -187,7 +188,8 @@ class MavlinkPeer(PeerThread[MavlinkPeerConfig]):
                 return
             self.setpoints_received += 1
             self._last_setpoint_s = time.monotonic()
-            if not (msg.type_mask & 0x7) and msg.coordinate_frame == M.MAV_FRAME_LOCAL_NED:
+            position = not msg.type_mask & POSITION_IGNORED
+            if position and msg.coordinate_frame == M.MAV_FRAME_LOCAL_NED:
                 self._setpoint_ned = (float(msg.x), float(msg.y), float(msg.z))
                 if self.custom_mode == OFFBOARD:
                     self._fly_setpoint()

@@ -15,19 +15,16 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from hal.errors import LinkLost, VehicleRejected, VehicleTimeout
-from hal.mavlink import (
-    MavlinkLink,
-    MavlinkSettings,
-    MavlinkVehicle,
+from hal.mavlink import MavlinkVehicle
+from hal.mavlink_conventions import (
     ned_from_world,
-    parse_udp_url,
     position_from_setpoint,
     px4_custom_mode,
     px4_mode_name,
-    settings_from_mapping,
     world_from_ned,
     yaw_deg_from_azimuth,
 )
+from hal.mavlink_link import MavlinkLink, MavlinkSettings, parse_udp_url, settings_from_mapping
 from hal.peers.mavlink_peer import MavlinkPeer, MavlinkPeerConfig
 from hal.peers.model import FlightModel
 from hal.sim.scenes import LAB_STUDIO_REEL_M

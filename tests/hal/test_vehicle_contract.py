@@ -27,7 +27,8 @@ import pytest
 from hal import fotokite_protocol as fp
 from hal.errors import LinkLost, VehicleRejected
 from hal.fotokite import FotokiteSettings, FotokiteVehicle
-from hal.mavlink import MavlinkSettings, MavlinkVehicle
+from hal.mavlink import MavlinkVehicle
+from hal.mavlink_link import MavlinkSettings
 from hal.peers.fotokite_peer import FotokitePeer, PeerConfig
 from hal.peers.mavlink_peer import MavlinkPeer, MavlinkPeerConfig
 from hal.peers.model import FlightModel, ModelConfig
