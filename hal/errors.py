@@ -2,16 +2,28 @@
 
 from __future__ import annotations
 
+import functools
+import inspect
+from collections.abc import Callable, Coroutine, Mapping
+from typing import Any, ParamSpec, TypeVar
+
 from planners.errors import MissiondError
+
+P = ParamSpec("P")
+R = TypeVar("R")
 
 
 class VehicleError(MissiondError):
-    """A vehicle command failed; carries the call and the vehicle's own reason."""
+    """A vehicle command failed; carries the call (``"take_off"``), what it was asked
+    (``arguments``: ``{"timeout_s": 30.0}``; None when raised outside a vehicle command) and the
+    vehicle's own reason."""
 
-    def __init__(self, message: str, *, call: str = "", reason: str = "") -> None:
+    def __init__(self, message: str, *, call: str = "", reason: str = "",
+                 arguments: Mapping[str, object] | None = None) -> None:
         super().__init__(message)
         self.call = call
         self.reason = reason
+        self.arguments = dict(arguments) if arguments is not None else None
 
 
 class VehicleTimeout(VehicleError, TimeoutError):
@@ -24,3 +36,27 @@ class VehicleRejected(VehicleError):
 
 class LinkLost(VehicleError, ConnectionError):
     """The link to the vehicle is gone (heartbeat or telemetry timeout, closed port)."""
+
+
+def carries_arguments(
+    command: Callable[P, Coroutine[Any, Any, R]],
+) -> Callable[P, Coroutine[Any, Any, R]]:
+    """Decorate a backend's vehicle command: a ``VehicleError`` it raises carries the
+    arguments the command was called with (and its name, when the raise site gave none). The
+    innermost decorated command wins (``steer`` failing in ``command`` names ``command`` and
+    its setpoint). Costs nothing until an error."""
+    signature = inspect.signature(command)
+
+    @functools.wraps(command)
+    async def asked(*args: P.args, **kwargs: P.kwargs) -> R:
+        try:
+            return await command(*args, **kwargs)
+        except VehicleError as exc:
+            if exc.arguments is None:
+                bound = signature.bind(*args, **kwargs)
+                bound.apply_defaults()
+                exc.arguments = {k: v for k, v in bound.arguments.items() if k != "self"}
+                exc.call = exc.call or command.__name__
+            raise
+
+    return asked

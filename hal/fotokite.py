@@ -35,7 +35,7 @@ from typing import Any
 from hal import fotokite_protocol as fp
 from hal._settings import field_kinds, setting_number
 from hal._streams import ReadingFanout
-from hal.errors import LinkLost, VehicleError, VehicleRejected, VehicleTimeout
+from hal.errors import LinkLost, VehicleError, VehicleRejected, VehicleTimeout, carries_arguments
 from hal.types import FlightPhase, Health, TetherRates, TetherReading, TetherSetpoint
 from hal.vehicle import Vehicle
 
@@ -173,6 +173,7 @@ class FotokiteVehicle:
 
     # ------------------------------------------------------------ the Vehicle protocol
 
+    @carries_arguments
     async def connect(self, *, timeout_s: float) -> None:
         loop = asyncio.get_running_loop()
         deadline = loop.time() + timeout_s
@@ -212,6 +213,7 @@ class FotokiteVehicle:
             FlightPhase.FLYING if mode in _AIRBORNE_MODES else FlightPhase.ON_GROUND
         )
 
+    @carries_arguments
     async def take_off(self, *, timeout_s: float) -> None:
         self._require_link("take_off")
         self._refuse_if_refusing("take_off")
@@ -245,7 +247,8 @@ class FotokiteVehicle:
                             call="take_off", reason=fp.flight_mode_name(mode),
                         )
         except TimeoutError:
-            self._phase = FlightPhase.ON_GROUND if self._mode() == 1 else self._phase
+            if self._mode() == fp.FlightMode.IDLE:
+                self._phase = FlightPhase.ON_GROUND
             raise VehicleTimeout(
                 f"take-off not complete within {timeout_s} s (flight mode "
                 f"{fp.flight_mode_name(self._mode())})",
@@ -255,11 +258,13 @@ class FotokiteVehicle:
         await self._send(fp.Command("Pcommit"), call="take_off")
         self._phase = FlightPhase.HOLDING
 
+    @carries_arguments
     async def command(self, setpoint: TetherSetpoint) -> None:
         self._require_flying("command")
         self._target = setpoint
         self._phase = FlightPhase.FLYING
 
+    @carries_arguments
     async def command_rates(self, rates: TetherRates) -> None:
         """Send one ``Pos`` now: rates clamped to the lab's limits; the reel rate becomes a
         length step in counts over the time since the previous rate command."""
@@ -277,6 +282,7 @@ class FotokiteVehicle:
     def readings(self) -> AsyncIterator[TetherReading]:
         return self._stream.subscribe()
 
+    @carries_arguments
     async def steer(self, rates: TetherRates, setpoint: TetherSetpoint | None) -> None:
         """The ground station takes rates natively."""
         await self.command_rates(rates)
@@ -294,6 +300,7 @@ class FotokiteVehicle:
         """The ``reel_length_m`` setting (``math.inf``: unknown)."""
         return self.settings.reel_length_m
 
+    @carries_arguments
     async def hold(self) -> None:
         self._target = None
         self._last_rates_t = None
@@ -302,6 +309,7 @@ class FotokiteVehicle:
         if self._writer is not None and self._link_lost is None:
             await self._send(fp.pos(0.0, 0.0, 0), call="hold")
 
+    @carries_arguments
     async def land(self, *, timeout_s: float) -> None:
         self._require_link("land")
         if self._phase in (FlightPhase.ON_GROUND, FlightPhase.LANDED):
@@ -316,7 +324,7 @@ class FotokiteVehicle:
                 await self._send(fp.Command("Pcommit"), call="land")
                 while True:
                     r = await self._next_pos("land")
-                    if r.tether_length_m <= s.land_length_m or self._mode() == 1:
+                    if r.tether_length_m <= s.land_length_m or self._mode() == fp.FlightMode.IDLE:
                         break
                     await self._send(fp.pos(0.0, 0.0, -s.max_length_step_counts), call="land")
                 await self.motor_stop()
@@ -335,6 +343,7 @@ class FotokiteVehicle:
             self._landing = False
         self._phase = FlightPhase.LANDED
 
+    @carries_arguments
     async def motor_stop(self) -> None:
         """Stop the propellers now, wherever the vehicle is (``MotorStop``, repeated as the lab
         did). An emergency action: a vehicle in the air falls."""
@@ -345,11 +354,13 @@ class FotokiteVehicle:
         self._target = None
         self._phase = FlightPhase.LANDED
 
+    @carries_arguments
     async def yaw_rate(self, rate_rad_s: float) -> None:
         """Vehicle yaw rate (``Yaw``), clamped to ``max_yaw_rate_rad_s``."""
         lim = self.settings.max_yaw_rate_rad_s
         await self._send(fp.yaw(round(max(-lim, min(lim, rate_rad_s)), 4)), call="yaw_rate")
 
+    @carries_arguments
     async def gimbal_rates(self, pitch_rate_rad_s: float, roll_rate_rad_s: float) -> None:
         """Gimbal rates (``Gimbal pitch,roll``), clamped to ``max_gimbal_rate_rad_s``."""
         lim = self.settings.max_gimbal_rate_rad_s
@@ -510,7 +521,8 @@ class FotokiteVehicle:
                 h |= Health.LOW_BATTERY
             if flags & fp.FlightFlag.NO_TETHER_DETECTED:
                 h |= Health.NO_TETHER
-            if flags & fp.FlightFlag.EMERGENCY_LAND or fs.flight_mode == 48:
+            emergency = fs.flight_mode == fp.FlightMode.EMERGENCY_LAND
+            if flags & fp.FlightFlag.EMERGENCY_LAND or emergency:
                 h |= Health.EMERGENCY_LAND
         return h
 
@@ -548,7 +560,8 @@ class FotokiteVehicle:
     # ------------------------------------------------------------ helpers
 
     def _mode(self) -> int:
-        return self.flight_status.flight_mode if self.flight_status is not None else 0
+        fs = self.flight_status
+        return fs.flight_mode if fs is not None else fp.NO_FLIGHT_MODE
 
     async def _next_pos(self, call: str) -> TetherReading:
         self._pos_event.clear()

@@ -66,6 +66,10 @@ class FlightFlag(enum.IntFlag):
     FLYAWAY_CANDIDATE = 1 << 12
 
 
+# What the driver reads as the flight mode before the first ``!FlightStatus`` (no mode has 0).
+NO_FLIGHT_MODE = 0
+
+
 def flight_mode_name(mode: int) -> str:
     """``'BATTERY_TOO_LOW_TO_START (53)'``, or ``'unknown (7)'``."""
     try:
@@ -313,6 +317,11 @@ _COMMANDS: dict[str, str | None] = {
     "RemoteControl": None,
     "GSLowControl": None,
 }
+
+# ``Pos2``'s reel velocity in counts/s: the reel stands still at -160 and does not move within
+# 80 counts/s of that.
+POS2_REEL_STOP_COUNTS_S = -160.0
+POS2_REEL_DEAD_ZONE_COUNTS_S = 80.0
 
 # Parameter ids used by the lab.
 PARAM_TELEMETRY_RATE_HZ = 117

@@ -11,6 +11,7 @@ import asyncio
 import contextlib
 import math
 
+from hal.errors import carries_arguments
 from hal.mavlink_conventions import (
     AUTO_LOITER,
     OFFBOARD,
@@ -43,6 +44,7 @@ class MavlinkVehicle(LinkedVehicle):
     def url(self) -> str:
         return self.link.url
 
+    @carries_arguments
     async def connect(self, *, timeout_s: float) -> None:
         loop = asyncio.get_running_loop()
         deadline = loop.time() + timeout_s
@@ -51,6 +53,7 @@ class MavlinkVehicle(LinkedVehicle):
         await self.link.wait_reading(max(0.0, deadline - loop.time()))
         self._phase = self.link.landed_phase()
 
+    @carries_arguments
     async def take_off(self, *, timeout_s: float) -> None:
         link = self.link
         link.require_link("take_off")
@@ -70,6 +73,7 @@ class MavlinkVehicle(LinkedVehicle):
         await link.wait_loitering_in_air(max(0.0, deadline - loop.time()))
         self._phase = FlightPhase.HOLDING
 
+    @carries_arguments
     async def command(self, setpoint: TetherSetpoint) -> None:
         self.link.require_flying(self._phase, "command")
         p = position_from_setpoint(setpoint, self.settings.tether_origin_m)
@@ -95,6 +99,7 @@ class MavlinkVehicle(LinkedVehicle):
                     self.link.send_position_target(self._target_ned, self._target_yaw_rad)
             await asyncio.sleep(period)
 
+    @carries_arguments
     async def hold(self) -> None:
         self._stop_stream()
         if self._phase in (FlightPhase.FLYING, FlightPhase.TAKING_OFF):
@@ -104,6 +109,7 @@ class MavlinkVehicle(LinkedVehicle):
                 M.MAV_CMD_DO_SET_MODE, set_mode_params(AUTO_LOITER), call="hold"
             )
 
+    @carries_arguments
     async def land(self, *, timeout_s: float) -> None:
         link = self.link
         link.require_link("land")

@@ -29,7 +29,7 @@ from typing import Any
 
 from hal._settings import field_kinds, setting_number
 from hal._streams import ReadingFanout
-from hal.errors import LinkLost, VehicleRejected, VehicleTimeout
+from hal.errors import LinkLost, VehicleRejected, VehicleTimeout, carries_arguments
 from hal.mavlink_conventions import (
     AUTO_LOITER,
     NAME_AZIMUTH,
@@ -498,6 +498,7 @@ class LinkedVehicle:
     async def command(self, setpoint: TetherSetpoint) -> None:
         raise NotImplementedError
 
+    @carries_arguments
     async def steer(self, rates: TetherRates, setpoint: TetherSetpoint | None) -> None:
         """The autopilot takes position setpoints, not tether rates."""
         if setpoint is not None:

@@ -28,7 +28,7 @@ from collections.abc import Awaitable
 from dataclasses import replace
 from typing import Any, TypeVar
 
-from hal.errors import LinkLost, VehicleRejected, VehicleTimeout
+from hal.errors import LinkLost, VehicleRejected, VehicleTimeout, carries_arguments
 from hal.mavlink_conventions import (
     OFFBOARD,
     ned_from_world,
@@ -80,6 +80,7 @@ class MavsdkVehicle(LinkedVehicle):
 
     # ------------------------------------------------------------ the Vehicle protocol
 
+    @carries_arguments
     async def connect(self, *, timeout_s: float) -> None:
         from mavsdk.asyncio import ComponentType, Configuration, Mavsdk, MavsdkConnectionError
         from mavsdk.asyncio.plugins.action import ActionAsync
@@ -110,6 +111,7 @@ class MavsdkVehicle(LinkedVehicle):
         await self.link.wait_reading(max(0.0, deadline - loop.time()))
         self._phase = self.link.landed_phase()
 
+    @carries_arguments
     async def take_off(self, *, timeout_s: float) -> None:
         from mavsdk.asyncio.plugins.action import ActionError
 
@@ -134,6 +136,7 @@ class MavsdkVehicle(LinkedVehicle):
         await link.wait_loitering_in_air(max(0.0, deadline - loop.time()))
         self._phase = FlightPhase.HOLDING
 
+    @carries_arguments
     async def command(self, setpoint: TetherSetpoint) -> None:
         from mavsdk.asyncio.plugins.offboard import OffboardError, PositionNedYaw
 
@@ -158,6 +161,7 @@ class MavsdkVehicle(LinkedVehicle):
         # MAVSDK stops streaming unless the heartbeat shows OFFBOARD within 3 s
         await self.link.wait_offboard("command")
 
+    @carries_arguments
     async def hold(self) -> None:
         if self._phase in (FlightPhase.FLYING, FlightPhase.TAKING_OFF):
             self._phase = FlightPhase.HOLDING
@@ -170,6 +174,7 @@ class MavsdkVehicle(LinkedVehicle):
         else:
             await self._bounded(self._action.hold(), "hold")
 
+    @carries_arguments
     async def land(self, *, timeout_s: float) -> None:
         from mavsdk.asyncio.plugins.action import ActionError
 

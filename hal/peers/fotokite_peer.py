@@ -287,8 +287,9 @@ class FotokitePeer(PeerThread[PeerConfig]):
         elif verb == "Pos2":
             self._elev_rate, self._azim_rate = float(a[0]), float(a[1])
             # the reel's zero speed sits at -160 counts/s with an 80-count dead zone
-            c = float(a[2]) + 160.0
-            c = 0.0 if abs(c) <= 80.0 else c - math.copysign(80.0, c)
+            c = float(a[2]) - fp.POS2_REEL_STOP_COUNTS_S
+            dead = fp.POS2_REEL_DEAD_ZONE_COUNTS_S
+            c = 0.0 if abs(c) <= dead else c - math.copysign(dead, c)
             self._reel_velocity_m_s = c * self.cal.m_per_tick
             self._reel_target_m = None
         self._last_rate_cmd_s = now

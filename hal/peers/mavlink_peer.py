@@ -52,6 +52,7 @@ from hal.types import FlightPhase, TetherReading
 
 M = mavlink
 _CLIENT_TTL_S = 5.0
+_TEMPERATURE_UNKNOWN = 32767  # WINCH_STATUS.temperature: INT16_MAX, "unknown"
 
 
 @dataclass(frozen=True, slots=True)
@@ -306,7 +307,8 @@ class MavlinkPeer(PeerThread[MavlinkPeerConfig]):
         self._mav.local_position_ned_send(t_ms, *ned, *vel)
         self._mav.extended_sys_state_send(M.MAV_VTOL_STATE_MC, self.landed_state())
         self._mav.winch_status_send(
-            t_ms * 1000, r.tether_length_m, 0.0, math.nan, math.nan, math.nan, 32767,
+            t_ms * 1000, r.tether_length_m, 0.0, math.nan, math.nan, math.nan,
+            _TEMPERATURE_UNKNOWN,
             M.MAV_WINCH_STATUS_HEALTHY,
         )
         self._mav.named_value_float_send(t_ms, NAME_ELEVATION.encode(), r.elevation_rad)

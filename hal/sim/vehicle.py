@@ -21,7 +21,7 @@ from collections.abc import AsyncIterator
 from dataclasses import replace
 
 from hal._streams import ReadingFanout
-from hal.errors import LinkLost, VehicleRejected, VehicleTimeout
+from hal.errors import LinkLost, VehicleRejected, VehicleTimeout, carries_arguments
 from hal.sim.world import SimConfig, SimWorld
 from hal.types import FlightPhase, TetherRates, TetherReading, TetherSetpoint
 from planners.grid import OccupancyGrid
@@ -107,6 +107,7 @@ class SimVehicle:
 
     # ------------------------------------------------------------ the Vehicle protocol
 
+    @carries_arguments
     async def connect(self, *, timeout_s: float) -> None:
         if self._connected:
             return
@@ -131,6 +132,7 @@ class SimVehicle:
     def reel_length_m(self) -> float:
         return self.world.config.reel_length_m
 
+    @carries_arguments
     async def take_off(self, *, timeout_s: float) -> None:
         self._require_connected("take_off")
         self._require_intact("take_off")
@@ -171,11 +173,13 @@ class SimVehicle:
         self.world.command_setpoint(TetherSetpoint(last.tether_length_m, last.elevation_rad,
                                                    last.azimuth_rad))
 
+    @carries_arguments
     async def command(self, setpoint: TetherSetpoint) -> None:
         self._require_flying("command")
         self._require_intact("command")
         self.world.command_setpoint(setpoint)
 
+    @carries_arguments
     async def command_rates(self, rates: TetherRates) -> None:
         """Rate command (the Fotokite ground station's native form)."""
         self._require_flying("command_rates")
@@ -183,6 +187,7 @@ class SimVehicle:
         self._phase = FlightPhase.FLYING
         self.world.command_rates(rates)
 
+    @carries_arguments
     async def steer(self, rates: TetherRates, setpoint: TetherSetpoint | None) -> None:
         """The simulated Fotokite takes rates, as the real ground station does."""
         await self.command_rates(rates)
@@ -196,11 +201,13 @@ class SimVehicle:
     def phase(self) -> FlightPhase:
         return self._phase
 
+    @carries_arguments
     async def hold(self) -> None:
         self.world.hold()
         if self._phase is FlightPhase.FLYING:
             self._phase = FlightPhase.HOLDING
 
+    @carries_arguments
     async def land(self, *, timeout_s: float) -> None:
         """Reel in. With the tether wrapped this pulls the UAV towards the top contact, as a
         real reel would (the caller retraces to a straight tether first)."""

@@ -35,7 +35,7 @@ from hal.peers.model import FlightModel, ModelConfig
 from hal.sim.scenes import LAB_STUDIO_REEL_M, lab_studio
 from hal.sim.vehicle import SimVehicle
 from hal.sim.world import SimConfig
-from hal.types import FlightPhase, Health, TetherReading, TetherSetpoint
+from hal.types import FlightPhase, Health, TetherRates, TetherReading, TetherSetpoint
 from hal.vehicle import Vehicle
 from tests.hal import drivers
 
@@ -241,5 +241,58 @@ def test_link_loss_is_detected_within_the_stated_time(rig: Rig) -> None:
         with pytest.raises(LinkLost) as err:
             await v.take_off(timeout_s=2.0)
         assert "lost" in str(err.value)
+
+    run(rig, main())
+
+
+def _rates_towards(r: TetherReading, sp: TetherSetpoint, gain_per_s: float = 1.0) -> TetherRates:
+    return TetherRates(gain_per_s * (sp.tether_length_m - r.tether_length_m),
+                       gain_per_s * (sp.elevation_rad - r.elevation_rad),
+                       gain_per_s * math.remainder(sp.azimuth_rad - r.azimuth_rad, 2 * math.pi))
+
+
+def test_steer_flies_in_the_form_the_vehicle_takes_on_the_readings_clock(rig: Rig) -> None:
+    # rates on the Fotokite and the simulated world, the setpoint on MAVLink: the control loop
+    # hands both and each backend flies the one it takes
+    v = rig.vehicle
+
+    async def main() -> None:
+        await v.connect(timeout_s=5.0)
+        first = v.latest()
+        assert first is not None
+        assert abs(v.clock() - first.t_s) < 1.0  # the clock the readings are stamped with
+        await v.take_off(timeout_s=15.0)
+        try:
+            async with asyncio.timeout(15.0):
+                while not near(r := v.latest(), TARGET):  # type: ignore[arg-type]
+                    await v.steer(_rates_towards(r, TARGET), TARGET)  # type: ignore[arg-type]
+                    await asyncio.sleep(0.1)
+        except TimeoutError:
+            raise AssertionError(f"{rig.name}: steer to {TARGET}: {v.latest()}") from None
+        assert v.phase() is FlightPhase.FLYING
+        latest = v.latest()
+        assert latest is not None and v.clock() >= latest.t_s
+        await v.hold()
+        await v.land(timeout_s=20.0)
+
+    run(rig, main(), 60.0)
+
+
+def test_a_refused_command_carries_the_call_and_what_it_was_asked(rig: Rig) -> None:
+    v = rig.vehicle
+    rates = TetherRates(0.1, 0.0, 0.0)
+
+    async def main() -> None:
+        await v.connect(timeout_s=5.0)
+        with pytest.raises(VehicleRejected) as err:
+            await v.steer(rates, TARGET)
+        takes_rates = rig.name == "sim" or rig.name.startswith("fotokite")
+        if takes_rates:
+            assert (err.value.call, err.value.arguments) == ("command_rates", {"rates": rates})
+        else:
+            assert (err.value.call, err.value.arguments) == ("command", {"setpoint": TARGET})
+        with pytest.raises(VehicleRejected) as err:
+            await v.command(TARGET)
+        assert err.value.arguments == {"setpoint": TARGET}
 
     run(rig, main())
