@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 from planners.kinematics import wrap_angle_rad
 
@@ -230,7 +230,7 @@ def encode_telemetry(msg: Telemetry) -> bytes:
         return f"!Param {msg.text}\r\n".encode("ascii")
     header = _HEADER_OF[type(msg)]
     _, kinds = _TELEMETRY[header]
-    values = [getattr(msg, name) for name in msg.__slots__]  # type: ignore[attr-defined]
+    values = [getattr(msg, f.name) for f in fields(msg)]
     body = ",".join(
         _fmt_int(v) if k == "i" else _fmt_float(v) for v, k in zip(values, kinds, strict=True)
     )

@@ -286,14 +286,14 @@ class MavlinkPeer(PeerThread[MavlinkPeerConfig]):
         )
 
     def landed_state(self) -> int:
-        return {
+        return int({
             FlightPhase.ON_GROUND: M.MAV_LANDED_STATE_ON_GROUND,
             FlightPhase.LANDED: M.MAV_LANDED_STATE_ON_GROUND,
             FlightPhase.TAKING_OFF: M.MAV_LANDED_STATE_TAKEOFF,
             FlightPhase.LANDING: M.MAV_LANDED_STATE_LANDING,
             FlightPhase.FLYING: M.MAV_LANDED_STATE_IN_AIR,
             FlightPhase.HOLDING: M.MAV_LANDED_STATE_IN_AIR,
-        }[self.model.phase]
+        }[self.model.phase])
 
     def _telemetry(self, r: TetherReading, now: float) -> None:
         t_ms = self._time_boot_ms()
