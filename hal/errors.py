@@ -7,6 +7,7 @@ import inspect
 from collections.abc import Callable, Coroutine, Mapping
 from typing import Any, ParamSpec, TypeVar
 
+from hal.types import FlightPhase
 from planners.errors import MissiondError
 
 P = ParamSpec("P")
@@ -36,6 +37,25 @@ class VehicleRejected(VehicleError):
 
 class LinkLost(VehicleError, ConnectionError):
     """The link to the vehicle is gone (heartbeat or telemetry timeout, closed port)."""
+
+
+def require_link(call: str, endpoint: object, *, connected: bool, lost: str | None) -> None:
+    """``LinkLost`` naming ``call`` unless the link to ``endpoint`` is open (``connected``) and
+    not lost (``lost``: why it was, or None)."""
+    if not connected:
+        raise LinkLost(f"{call}: {endpoint} is not connected", call=call, reason="not connected")
+    if lost is not None:
+        raise LinkLost(f"{call}: link to {endpoint} lost: {lost}", call=call, reason=lost)
+
+
+# the phases in which a vehicle takes a setpoint or rates: in the air, not taking off or landing
+AIRBORNE = (FlightPhase.FLYING, FlightPhase.HOLDING)
+
+
+def require_airborne(call: str, phase: FlightPhase) -> None:
+    """``VehicleRejected`` naming ``call`` and ``phase`` unless ``phase`` is in ``AIRBORNE``."""
+    if phase not in AIRBORNE:
+        raise VehicleRejected(f"cannot {call} while {phase.value}", call=call, reason=phase.value)
 
 
 def carries_arguments(

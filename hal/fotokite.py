@@ -35,7 +35,15 @@ from typing import Any
 from hal import fotokite_protocol as fp
 from hal._settings import field_kinds, setting_number
 from hal._streams import ReadingFanout
-from hal.errors import LinkLost, VehicleError, VehicleRejected, VehicleTimeout, carries_arguments
+from hal.errors import (
+    LinkLost,
+    VehicleError,
+    VehicleRejected,
+    VehicleTimeout,
+    carries_arguments,
+    require_airborne,
+    require_link,
+)
 from hal.types import FlightPhase, Health, TetherRates, TetherReading, TetherSetpoint
 from hal.vehicle import Vehicle
 
@@ -571,12 +579,8 @@ class FotokiteVehicle:
         return self._stream.latest
 
     def _require_link(self, call: str) -> None:
-        if self._writer is None:
-            raise LinkLost(f"{call}: {self.endpoint} is not connected", call=call,
-                           reason="not connected")
-        if self._link_lost is not None:
-            raise LinkLost(f"{call}: link to {self.endpoint} lost: {self._link_lost}",
-                           call=call, reason=self._link_lost)
+        require_link(call, self.endpoint, connected=self._writer is not None,
+                     lost=self._link_lost)
 
     def _refuse_if_refusing(self, call: str) -> None:
         mode = self._mode()
@@ -588,10 +592,7 @@ class FotokiteVehicle:
 
     def _require_flying(self, call: str) -> None:
         self._require_link(call)
-        if self._phase not in (FlightPhase.FLYING, FlightPhase.HOLDING):
-            raise VehicleRejected(
-                f"cannot {call} while {self._phase.value}", call=call, reason=self._phase.value
-            )
+        require_airborne(call, self._phase)
 
 
 def _satisfies_the_vehicle_protocol(v: FotokiteVehicle) -> Vehicle:

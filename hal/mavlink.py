@@ -53,25 +53,15 @@ class MavlinkVehicle(LinkedVehicle):
         await self.link.wait_reading(max(0.0, deadline - loop.time()))
         self._phase = self.link.landed_phase()
 
-    @carries_arguments
-    async def take_off(self, *, timeout_s: float) -> None:
-        link = self.link
-        link.require_link("take_off")
-        if self._phase in (FlightPhase.FLYING, FlightPhase.HOLDING):
-            return
-        loop = asyncio.get_running_loop()
-        deadline = loop.time() + timeout_s
-        await link.command_long(M.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), call="take_off")
-        await link.command_long(
+    async def _start_take_off(self, deadline_s: float) -> None:
+        await self.link.command_long(M.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), call="take_off")
+        await self.link.command_long(
             M.MAV_CMD_NAV_TAKEOFF,
             # NaN position and altitude: here, at the vehicle's own take-off altitude
             # (PX4 MIS_TAKEOFF_ALT), as MAVSDK's Action.takeoff sends it
             (0.0, 0.0, 0.0, math.nan, math.nan, math.nan, math.nan),
             call="take_off",
         )
-        self._phase = FlightPhase.TAKING_OFF
-        await link.wait_loitering_in_air(max(0.0, deadline - loop.time()))
-        self._phase = FlightPhase.HOLDING
 
     @carries_arguments
     async def command(self, setpoint: TetherSetpoint) -> None:
@@ -109,19 +99,9 @@ class MavlinkVehicle(LinkedVehicle):
                 M.MAV_CMD_DO_SET_MODE, set_mode_params(AUTO_LOITER), call="hold"
             )
 
-    @carries_arguments
-    async def land(self, *, timeout_s: float) -> None:
-        link = self.link
-        link.require_link("land")
-        if self._phase in (FlightPhase.ON_GROUND, FlightPhase.LANDED):
-            return
+    async def _start_landing(self, deadline_s: float) -> None:
         self._stop_stream()
-        loop = asyncio.get_running_loop()
-        deadline = loop.time() + timeout_s
-        await link.command_long(M.MAV_CMD_NAV_LAND, (), call="land")
-        self._phase = FlightPhase.LANDING
-        await link.wait_landed_disarmed(max(0.0, deadline - loop.time()))
-        self._phase = FlightPhase.LANDED
+        await self.link.command_long(M.MAV_CMD_NAV_LAND, (), call="land")
 
     async def close(self) -> None:
         self._stop_stream()

@@ -29,7 +29,14 @@ from typing import Any
 
 from hal._settings import field_kinds, setting_number
 from hal._streams import ReadingFanout
-from hal.errors import LinkLost, VehicleRejected, VehicleTimeout, carries_arguments
+from hal.errors import (
+    AIRBORNE,
+    VehicleRejected,
+    VehicleTimeout,
+    carries_arguments,
+    require_airborne,
+    require_link,
+)
 from hal.mavlink_conventions import (
     AUTO_LOITER,
     NAME_AZIMUTH,
@@ -367,12 +374,8 @@ class MavlinkLink:
     # ------------------------------------------------------------ commands
 
     def require_link(self, call: str) -> None:
-        if self._transport is None:
-            raise LinkLost(f"{call}: {self.endpoint} is not open", call=call,
-                           reason="not connected")
-        if self.link_lost is not None:
-            raise LinkLost(f"{call}: link to {self.endpoint} lost: {self.link_lost}",
-                           call=call, reason=self.link_lost)
+        require_link(call, self.endpoint, connected=self._transport is not None,
+                     lost=self.link_lost)
 
     def reason_since(self, t0: float) -> str:
         texts = [t for (ts, t) in self.statustexts if ts >= t0 - 0.05]
@@ -473,9 +476,7 @@ class MavlinkLink:
         """``LinkLost`` without a link; ``VehicleRejected`` unless ``phase`` is FLYING or
         HOLDING (a setpoint needs a vehicle in the air)."""
         self.require_link(call)
-        if phase not in (FlightPhase.FLYING, FlightPhase.HOLDING):
-            raise VehicleRejected(f"cannot {call} while {phase.value}", call=call,
-                                  reason=phase.value)
+        require_airborne(call, phase)
 
     def send_position_target(self, ned_m: Point, yaw_rad: float) -> None:
         self._mav.set_position_target_local_ned_send(
@@ -486,10 +487,11 @@ class MavlinkLink:
 
 
 class LinkedVehicle:
-    """What the two PX4 backends answer alike from their ``MavlinkLink``: the readings, the
-    clock, the phase, the reel and ``steer`` (an autopilot takes position setpoints, not tether
-    rates). A subclass sets ``settings``, ``link`` and ``_phase`` and does the rest of the
-    ``Vehicle`` protocol."""
+    """What the two PX4 backends do alike over their ``MavlinkLink``: the readings, the clock,
+    the phase, the reel, ``steer`` (an autopilot takes position setpoints, not tether rates),
+    and take-off and landing but for asking the autopilot (``_start_take_off``,
+    ``_start_landing``). A subclass sets ``settings``, ``link`` and ``_phase`` and does the
+    rest of the ``Vehicle`` protocol."""
 
     settings: MavlinkSettings
     link: MavlinkLink
@@ -497,6 +499,40 @@ class LinkedVehicle:
 
     async def command(self, setpoint: TetherSetpoint) -> None:
         raise NotImplementedError
+
+    async def _start_take_off(self, deadline_s: float) -> None:
+        """Ask the autopilot to arm and take off, by the loop-time deadline ``deadline_s``."""
+        raise NotImplementedError
+
+    async def _start_landing(self, deadline_s: float) -> None:
+        """Ask the autopilot to land, by the loop-time deadline ``deadline_s``."""
+        raise NotImplementedError
+
+    @carries_arguments
+    async def take_off(self, *, timeout_s: float) -> None:
+        """Arm and take off (the autopilot's own take-off); returns in AUTO_LOITER in the air."""
+        self.link.require_link("take_off")
+        if self._phase in AIRBORNE:
+            return
+        loop = asyncio.get_running_loop()
+        deadline_s = loop.time() + timeout_s
+        await self._start_take_off(deadline_s)
+        self._phase = FlightPhase.TAKING_OFF
+        await self.link.wait_loitering_in_air(max(0.0, deadline_s - loop.time()))
+        self._phase = FlightPhase.HOLDING
+
+    @carries_arguments
+    async def land(self, *, timeout_s: float) -> None:
+        """Land (the autopilot's own landing); returns on the ground and disarmed."""
+        self.link.require_link("land")
+        if self._phase in (FlightPhase.ON_GROUND, FlightPhase.LANDED):
+            return
+        loop = asyncio.get_running_loop()
+        deadline_s = loop.time() + timeout_s
+        await self._start_landing(deadline_s)
+        self._phase = FlightPhase.LANDING
+        await self.link.wait_landed_disarmed(max(0.0, deadline_s - loop.time()))
+        self._phase = FlightPhase.LANDED
 
     @carries_arguments
     async def steer(self, rates: TetherRates, setpoint: TetherSetpoint | None) -> None:

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-from collections.abc import Awaitable
+from collections.abc import Awaitable, Callable
 from dataclasses import replace
 from typing import Any, TypeVar
 
@@ -111,34 +111,14 @@ class MavsdkVehicle(LinkedVehicle):
         await self.link.wait_reading(max(0.0, deadline - loop.time()))
         self._phase = self.link.landed_phase()
 
-    @carries_arguments
-    async def take_off(self, *, timeout_s: float) -> None:
-        from mavsdk.asyncio.plugins.action import ActionError
-
-        link = self.link
-        link.require_link("take_off")
-        if self._phase in (FlightPhase.FLYING, FlightPhase.HOLDING):
-            return
+    async def _start_take_off(self, deadline_s: float) -> None:
         loop = asyncio.get_running_loop()
-        deadline = loop.time() + timeout_s
-        for call, step in (("arm", self._action.arm), ("takeoff", self._action.takeoff)):
-            t0 = loop.time()
-            try:
-                await self._bounded(step(), "take_off", max(0.1, deadline - loop.time()))
-            except ActionError as exc:
-                await asyncio.sleep(0.05)  # the STATUSTEXT may trail the ack
-                reason = link.reason_since(t0) or exc.result.name
-                raise VehicleRejected(
-                    f"take_off: {self.url} refused {call}: {reason} (MAVSDK {exc.result.name})",
-                    call="take_off", reason=reason,
-                ) from exc
-        self._phase = FlightPhase.TAKING_OFF
-        await link.wait_loitering_in_air(max(0.0, deadline - loop.time()))
-        self._phase = FlightPhase.HOLDING
+        for what, step in (("arm", self._action.arm), ("takeoff", self._action.takeoff)):
+            await self._refusable(step, "take_off", what, max(0.1, deadline_s - loop.time()))
 
     @carries_arguments
     async def command(self, setpoint: TetherSetpoint) -> None:
-        from mavsdk.asyncio.plugins.offboard import OffboardError, PositionNedYaw
+        from mavsdk.asyncio.plugins.offboard import PositionNedYaw
 
         self.link.require_flying(self._phase, "command")
         p = position_from_setpoint(setpoint, self.settings.tether_origin_m)
@@ -148,15 +128,7 @@ class MavsdkVehicle(LinkedVehicle):
         self._phase = FlightPhase.FLYING
         if self._offboard_active and self.link.custom_mode() == OFFBOARD:
             return
-        loop = asyncio.get_running_loop()
-        t0 = loop.time()
-        try:
-            await self._bounded(self._offboard.start(), "command")
-        except OffboardError as exc:
-            await asyncio.sleep(0.05)
-            reason = self.link.reason_since(t0) or exc.result.name
-            raise VehicleRejected(f"command: {self.url} refused offboard: {reason}",
-                                  call="command", reason=reason) from exc
+        await self._refusable(self._offboard.start, "command", "offboard")
         self._offboard_active = True
         # MAVSDK stops streaming unless the heartbeat shows OFFBOARD within 3 s
         await self.link.wait_offboard("command")
@@ -174,27 +146,11 @@ class MavsdkVehicle(LinkedVehicle):
         else:
             await self._bounded(self._action.hold(), "hold")
 
-    @carries_arguments
-    async def land(self, *, timeout_s: float) -> None:
-        from mavsdk.asyncio.plugins.action import ActionError
-
-        link = self.link
-        link.require_link("land")
-        if self._phase in (FlightPhase.ON_GROUND, FlightPhase.LANDED):
-            return
+    async def _start_landing(self, deadline_s: float) -> None:
         loop = asyncio.get_running_loop()
-        deadline = loop.time() + timeout_s
-        t0 = loop.time()
-        try:
-            await self._bounded(self._action.land(), "land", max(0.1, deadline - loop.time()))
-        except ActionError as exc:
-            reason = link.reason_since(t0) or exc.result.name
-            raise VehicleRejected(f"land: {self.url} refused: {reason}", call="land",
-                                  reason=reason) from exc
+        await self._refusable(self._action.land, "land", "land",
+                              max(0.1, deadline_s - loop.time()))
         self._offboard_active = False
-        self._phase = FlightPhase.LANDING
-        await link.wait_landed_disarmed(max(0.0, deadline - loop.time()))
-        self._phase = FlightPhase.LANDED
 
     async def close(self) -> None:
         await self.link.close()
@@ -205,6 +161,25 @@ class MavsdkVehicle(LinkedVehicle):
                 m.destroy()
 
     # ------------------------------------------------------------ helpers
+
+    async def _refusable(self, step: Callable[[], Awaitable[object]], call: str, what: str,
+                         timeout_s: float | None = None) -> None:
+        """Run a MAVSDK action or offboard ``step`` for ``call``, bounded; a refusal (MAVSDK's
+        ``ActionError`` / ``OffboardError``) becomes ``VehicleRejected`` with the vehicle's
+        ``STATUSTEXT`` as the reason (MAVSDK's result name when it sent none)."""
+        from mavsdk.asyncio.plugins.action import ActionError
+        from mavsdk.asyncio.plugins.offboard import OffboardError
+
+        t0 = asyncio.get_running_loop().time()
+        try:
+            await self._bounded(step(), call, timeout_s)
+        except (ActionError, OffboardError) as exc:
+            await asyncio.sleep(0.05)  # the STATUSTEXT may trail the ack
+            reason = self.link.reason_since(t0) or exc.result.name
+            raise VehicleRejected(
+                f"{call}: {self.url} refused {what}: {reason} (MAVSDK {exc.result.name})",
+                call=call, reason=reason,
+            ) from exc
 
     async def _bounded(self, aw: Awaitable[T], call: str, timeout_s: float | None = None) -> T:
         s = self.settings
