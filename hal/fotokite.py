@@ -35,6 +35,7 @@ from typing import Any
 from hal import fotokite_protocol as fp
 from hal._settings import field_kinds, setting_number
 from hal._streams import ReadingFanout
+from hal._tasks import cancel_tasks
 from hal.errors import (
     LinkLost,
     VehicleError,
@@ -386,12 +387,7 @@ class FotokiteVehicle:
                 w.write(fp.encode_command(fp.Command("stop")))
                 async with asyncio.timeout(self.settings.write_timeout_s):
                     await w.drain()
-        for t in self._tasks:
-            t.cancel()
-        for t in self._tasks:
-            with contextlib.suppress(asyncio.CancelledError, Exception):
-                await t
-        self._tasks.clear()
+        await cancel_tasks(self._tasks, self.endpoint)
         if w is not None:
             w.close()
             with contextlib.suppress(Exception):

@@ -29,6 +29,7 @@ from typing import Any
 
 from hal._settings import field_kinds, setting_number
 from hal._streams import ReadingFanout
+from hal._tasks import cancel_tasks
 from hal.errors import (
     AIRBORNE,
     VehicleRejected,
@@ -240,12 +241,7 @@ class MavlinkLink:
             ) from None
 
     async def close(self) -> None:
-        for t in self._tasks:
-            t.cancel()
-        for t in self._tasks:
-            with contextlib.suppress(asyncio.CancelledError, Exception):
-                await t
-        self._tasks.clear()
+        await cancel_tasks(self._tasks, self.endpoint)
         for fut in self._acks.values():
             if not fut.done():
                 fut.cancel()
