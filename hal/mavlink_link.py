@@ -18,7 +18,6 @@ Call from one event loop only.
 from __future__ import annotations
 
 import asyncio
-import collections
 import contextlib
 import math
 import time
@@ -28,7 +27,6 @@ from dataclasses import dataclass, fields, replace
 from typing import Any
 
 from hal._settings import field_kinds, setting_number
-from hal._streams import ReadingFanout
 from hal._tasks import cancel_tasks
 from hal.errors import (
     AIRBORNE,
@@ -50,7 +48,8 @@ from hal.mavlink_conventions import (
     px4_mode_name,
     result_name,
 )
-from hal.types import FlightPhase, Health, TetherRates, TetherReading, TetherSetpoint
+from hal.mavlink_state import AutopilotReport, TetherStream
+from hal.types import FlightPhase, TetherRates, TetherReading, TetherSetpoint
 
 
 def drop_partial_frame(parser: Any) -> None:
@@ -168,21 +167,12 @@ class MavlinkLink:
         self._tasks: list[asyncio.Task[None]] = []
         self.target_system = self.settings.target_system
         self.target_component = M.MAV_COMP_ID_AUTOPILOT1
-        self.heartbeat: Any = None
-        self.last_heartbeat_t = -math.inf
-        self.heartbeat_event = asyncio.Event()
-        self.statustexts: collections.deque[tuple[float, str]] = collections.deque(maxlen=32)
-        self.local_position: Any = None
-        self.landed_state = M.MAV_LANDED_STATE_UNDEFINED
-        self.winch: Any = None
-        self._last_winch_t = -math.inf
-        self._elevation: tuple[int, float] | None = None
+        self.autopilot = AutopilotReport()
+        self.tether = TetherStream(self.settings.telemetry_timeout_s)
         self._acks: dict[int, asyncio.Future[Any]] = {}
-        self._stream = ReadingFanout()
         self.link_lost: str | None = None
         self.on_link_change: Callable[[bool], None] | None = None
         self.stats: dict[str, int] = {"messages": 0, "bad": 0}
-        self._reading_event = asyncio.Event()
 
     # ------------------------------------------------------------ the file pymavlink writes to
 
@@ -193,6 +183,11 @@ class MavlinkLink:
     @property
     def mav(self) -> Any:
         return self._mav
+
+    @property
+    def heartbeat(self) -> Any:
+        """The autopilot's last ``HEARTBEAT`` (None before the first)."""
+        return self.autopilot.heartbeat
 
     # ------------------------------------------------------------ lifecycle
 
@@ -216,9 +211,9 @@ class MavlinkLink:
     async def wait_heartbeat(self, timeout_s: float) -> None:
         try:
             async with asyncio.timeout(timeout_s):
-                while self.heartbeat is None:
-                    self.heartbeat_event.clear()
-                    await self.heartbeat_event.wait()
+                while self.autopilot.heartbeat is None:
+                    self.autopilot.heard.clear()
+                    await self.autopilot.heard.wait()
         except TimeoutError:
             raise VehicleTimeout(
                 f"no HEARTBEAT from an autopilot on {self.endpoint} within {timeout_s} s; is "
@@ -229,9 +224,9 @@ class MavlinkLink:
     async def wait_reading(self, timeout_s: float) -> None:
         try:
             async with asyncio.timeout(timeout_s):
-                while self._stream.latest is None:
-                    self._reading_event.clear()
-                    await self._reading_event.wait()
+                while self.tether.latest() is None:
+                    self.tether.changed.clear()
+                    await self.tether.changed.wait()
         except TimeoutError:
             raise VehicleTimeout(
                 f"no tether reading (WINCH_STATUS + NAMED_VALUE_FLOAT {NAME_ELEVATION}/"
@@ -283,9 +278,7 @@ class MavlinkLink:
                 return
             if not self.target_system:
                 self.target_system = src_sys
-            self.heartbeat = msg
-            self.last_heartbeat_t = now
-            self.heartbeat_event.set()
+            self.autopilot.beat(msg, now)
             if self.link_lost is not None:
                 self.link_lost = None
                 if self.on_link_change:
@@ -295,50 +288,23 @@ class MavlinkLink:
             if fut is not None and not fut.done() and msg.result != M.MAV_RESULT_IN_PROGRESS:
                 fut.set_result(msg)
         elif kind == "STATUSTEXT":
-            text = msg.text if isinstance(msg.text, str) else msg.text.decode(errors="replace")
-            self.statustexts.append((now, text.rstrip("\x00")))
+            self.autopilot.statustext(msg, now)
         elif kind == "LOCAL_POSITION_NED":
-            self.local_position = msg
+            self.autopilot.local_position = msg
         elif kind == "EXTENDED_SYS_STATE":
-            self.landed_state = msg.landed_state
+            self.autopilot.landed_state = msg.landed_state
         elif kind == "WINCH_STATUS":
-            self.winch = msg
-            self._last_winch_t = now
+            self.tether.winch_status(msg, now)
         elif kind == "NAMED_VALUE_FLOAT":
-            name = msg.name if isinstance(msg.name, str) else msg.name.decode(errors="replace")
-            name = name.rstrip("\x00")
-            if name == NAME_ELEVATION:
-                self._elevation = (msg.time_boot_ms, float(msg.value))
-            elif name == NAME_AZIMUTH:
-                el = self._elevation
-                if el is not None and el[0] == msg.time_boot_ms:
-                    self._tether_sample(el[1], float(msg.value), now)
-
-    def _tether_sample(self, elevation_rad: float, azimuth_rad: float, now: float) -> None:
-        h = Health.OK
-        w = self.winch
-        length = float(w.line_length) if w is not None else math.nan
-        if not math.isfinite(length):
-            h |= Health.DROPOUT
-        elif now - self._last_winch_t > self.settings.telemetry_timeout_s:
-            h |= Health.STALE
-        if w is not None and not (w.status & M.MAV_WINCH_STATUS_HEALTHY):
-            h |= Health.DROPOUT
-        if self.link_lost is not None:
-            h |= Health.LINK_LOST
-        self._publish(TetherReading(now, length, elevation_rad, azimuth_rad, h))
-
-    def _publish(self, r: TetherReading) -> None:
-        self._stream.publish(r)
-        self._reading_event.set()
+            self.tether.named_value(msg, now, link_lost=self.link_lost is not None)
 
     # ------------------------------------------------------------ readings
 
     def latest(self) -> TetherReading | None:
-        return self._stream.latest
+        return self.tether.latest()
 
     def readings(self) -> AsyncIterator[TetherReading]:
-        return self._stream.subscribe()
+        return self.tether.readings()
 
     # ------------------------------------------------------------ periodic
 
@@ -356,14 +322,13 @@ class MavlinkLink:
         timeout = self.settings.heartbeat_timeout_s
         while True:
             await asyncio.sleep(min(0.05, timeout / 10))
-            if self.heartbeat is None or self.link_lost is not None:
+            if self.autopilot.heartbeat is None or self.link_lost is not None:
                 continue
-            silent = loop.time() - self.last_heartbeat_t
+            silent = loop.time() - self.autopilot.heartbeat_t
             if silent > timeout:
                 self.link_lost = f"no HEARTBEAT from {self.endpoint} for {timeout} s"
-                self._stream.publish_link_lost(loop.time())
-                self.heartbeat_event.set()
-                self._reading_event.set()
+                self.tether.link_lost(loop.time())
+                self.autopilot.heard.set()
                 if self.on_link_change:
                     self.on_link_change(False)
 
@@ -374,8 +339,7 @@ class MavlinkLink:
                      lost=self.link_lost)
 
     def reason_since(self, t0: float) -> str:
-        texts = [t for (ts, t) in self.statustexts if ts >= t0 - 0.05]
-        return texts[-1] if texts else ""
+        return self.autopilot.reason_since(t0)
 
     async def command_long(
         self, command: int, params: tuple[float, ...], *, call: str,
@@ -419,11 +383,10 @@ class MavlinkLink:
         )
 
     def custom_mode(self) -> int:
-        return int(self.heartbeat.custom_mode) if self.heartbeat is not None else -1
+        return self.autopilot.custom_mode()
 
     def armed(self) -> bool:
-        hb = self.heartbeat
-        return bool(hb is not None and hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+        return self.autopilot.armed()
 
     async def wait_for(self, cond: Callable[[], bool], timeout_s: float, what: str,
                        call: str) -> None:
@@ -446,14 +409,13 @@ class MavlinkLink:
     async def wait_loitering_in_air(self, timeout_s: float) -> None:
         """The end of a take-off: AUTO_LOITER with the vehicle in the air."""
         await self.wait_for(
-            lambda: self.custom_mode() == AUTO_LOITER
-            and self.landed_state == M.MAV_LANDED_STATE_IN_AIR,
+            lambda: self.custom_mode() == AUTO_LOITER and self.autopilot.in_air(),
             timeout_s, "AUTO_LOITER in the air after take-off", "take_off",
         )
 
     async def wait_landed_disarmed(self, timeout_s: float) -> None:
         """The end of a landing: on the ground and disarmed."""
-        await self.wait_for(lambda: self.landed_state == M.MAV_LANDED_STATE_ON_GROUND
+        await self.wait_for(lambda: self.autopilot.landed_state == M.MAV_LANDED_STATE_ON_GROUND
                             and not self.armed(),
                             timeout_s, "landed and disarmed", "land")
 
@@ -465,8 +427,7 @@ class MavlinkLink:
 
     def landed_phase(self) -> FlightPhase:
         """The phase a vehicle found on connect is in: FLYING when in the air."""
-        in_air = self.landed_state == M.MAV_LANDED_STATE_IN_AIR
-        return FlightPhase.FLYING if in_air else FlightPhase.ON_GROUND
+        return self.autopilot.landed_phase()
 
     def require_flying(self, phase: FlightPhase, call: str) -> None:
         """``LinkLost`` without a link; ``VehicleRejected`` unless ``phase`` is FLYING or
