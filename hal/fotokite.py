@@ -16,7 +16,7 @@ azimuth) and the reel to ``max_length_step_counts`` per command.
 Timeouts everywhere (the lab's executor waited forever): the first telemetry, every write,
 take-off, landing; no ``!Pos`` for ``telemetry_timeout_s`` is link loss (readings carry
 ``Health.LINK_LOST``, commands raise ``LinkLost``) until telemetry resumes. Malformed or
-truncated lines are counted in ``stats`` and skipped.
+truncated lines are counted in ``telemetry.stats`` and skipped.
 
 Call from one event loop only.
 """
@@ -34,7 +34,6 @@ from typing import Any
 
 from hal import fotokite_protocol as fp
 from hal._settings import field_kinds, setting_number
-from hal._streams import ReadingFanout
 from hal._tasks import cancel_tasks
 from hal.errors import (
     LinkLost,
@@ -45,7 +44,8 @@ from hal.errors import (
     require_airborne,
     require_link,
 )
-from hal.types import FlightPhase, Health, TetherRates, TetherReading, TetherSetpoint
+from hal.fotokite_state import GroundStationTelemetry, ReelSteps
+from hal.types import FlightPhase, TetherRates, TetherReading, TetherSetpoint
 from hal.vehicle import Vehicle
 
 # Flight modes in which the vehicle will not (or can no longer) fly.
@@ -149,36 +149,28 @@ def parse_url(url: str) -> Endpoint:
 
 
 class FotokiteVehicle:
-    """A Fotokite Pro through its ground station. ``stats`` counts lines by kind
-    (``malformed`` lines and ``overlong`` runs included)."""
+    """A Fotokite Pro through its ground station. ``telemetry`` is what it last said
+    (``hal.fotokite_state.GroundStationTelemetry``: values, readings, line counts)."""
 
     def __init__(self, url: str, settings: FotokiteSettings | None = None) -> None:
         self.url = url
         self.endpoint = parse_url(url)
         self.settings = settings or FotokiteSettings()
-        self.cal = self.settings.calibration
-        self.stats: dict[str, int] = {"lines": 0, "malformed": 0, "text": 0, "pos": 0}
-        self.last_malformed: fp.Malformed | None = None
-        self.gs_status: fp.GSStatus | None = None
-        self.flight_status: fp.FlightStatus | None = None
-        self.attitude: fp.Attitude | None = None
-        self.gimbal: fp.Gimbal | None = None
+        self.telemetry = GroundStationTelemetry(self.settings.calibration,
+                                                self.settings.telemetry_timeout_s)
+        self.reel = ReelSteps()
         self._reader: asyncio.StreamReader | None = None
         self._writer: asyncio.StreamWriter | None = None
         self._tasks: list[asyncio.Task[None]] = []
-        self._splitter = fp.LineSplitter()
-        self._stream = ReadingFanout()
-        self._last_pos_t = -math.inf
-        self._last_gs_t = -math.inf
-        self._pos_event = asyncio.Event()        # a fresh !Pos reading (or link loss)
-        self._telemetry_event = asyncio.Event()  # any telemetry line (connect waits on it)
         self._phase = FlightPhase.ON_GROUND
         self._link_lost: str | None = None
         self._target: TetherSetpoint | None = None
-        self._length_residual_counts = 0.0
-        self._last_rates_t: float | None = None
         self._landing = False
         self._closed = False
+
+    @property
+    def cal(self) -> fp.Calibration:
+        return self.settings.calibration
 
     # ------------------------------------------------------------ the Vehicle protocol
 
@@ -196,28 +188,29 @@ class FotokiteVehicle:
         except OSError as exc:
             raise LinkLost(f"cannot open {self.endpoint}: {exc}", call="connect",
                            reason=str(exc)) from exc
+        tm = self.telemetry
         self._tasks.append(loop.create_task(self._read_loop(), name="fotokite-reader"))
         for cmd in fp.startup_sequence(self.settings.telemetry_rate_hz):
             await self._send(cmd, call="connect")
             await asyncio.sleep(self.settings.startup_line_interval_s)
         try:
             async with asyncio.timeout(max(0.0, deadline - loop.time())):
-                while self._stream.latest is None or self.flight_status is None:
+                while tm.latest() is None or tm.flight_status is None:
                     if self._link_lost is not None:
                         raise LinkLost(f"connect: {self.endpoint}: {self._link_lost}",
                                        call="connect", reason=self._link_lost)
-                    self._telemetry_event.clear()
-                    await self._telemetry_event.wait()
+                    tm.any_line.clear()
+                    await tm.any_line.wait()
         except TimeoutError:
-            what = "!Pos" if self._stream.latest is None else "!FlightStatus"
+            what = "!Pos" if tm.latest() is None else "!FlightStatus"
             raise VehicleTimeout(
                 f"no {what} telemetry from {self.endpoint} within {timeout_s} s; is the ground "
-                f"station in remote-control mode? ({self.stats['lines']} lines received, "
-                f"{self.stats['malformed']} malformed)",
+                f"station in remote-control mode? ({tm.stats['lines']} lines received, "
+                f"{tm.stats['malformed']} malformed)",
                 call="connect",
             ) from None
         self._tasks.append(loop.create_task(self._watchdog(), name="fotokite-watchdog"))
-        mode = self.flight_status.flight_mode
+        mode = tm.flight_mode()
         self._phase = (
             FlightPhase.FLYING if mode in _AIRBORNE_MODES else FlightPhase.ON_GROUND
         )
@@ -281,15 +274,14 @@ class FotokiteVehicle:
         self._target = None
         self._phase = FlightPhase.FLYING
         now = asyncio.get_running_loop().time()
-        dt = 0.1 if self._last_rates_t is None else min(0.25, max(0.0, now - self._last_rates_t))
-        self._last_rates_t = now
+        dt = self.reel.interval_s(now)
         await self._send_rates(
             rates.elevation_rate_rad_s, rates.azimuth_rate_rad_s, rates.length_rate_m_s * dt,
             call="command_rates",
         )
 
     def readings(self) -> AsyncIterator[TetherReading]:
-        return self._stream.subscribe()
+        return self.telemetry.readings()
 
     @carries_arguments
     async def steer(self, rates: TetherRates, setpoint: TetherSetpoint | None) -> None:
@@ -300,7 +292,7 @@ class FotokiteVehicle:
         return time.monotonic()  # the event loop's clock, which stamps the readings
 
     def latest(self) -> TetherReading | None:
-        return self._stream.latest
+        return self.telemetry.latest()
 
     def phase(self) -> FlightPhase:
         return self._phase
@@ -312,7 +304,7 @@ class FotokiteVehicle:
     @carries_arguments
     async def hold(self) -> None:
         self._target = None
-        self._last_rates_t = None
+        self.reel.restart()
         if self._phase in (FlightPhase.FLYING, FlightPhase.TAKING_OFF):
             self._phase = FlightPhase.HOLDING
         if self._writer is not None and self._link_lost is None:
@@ -341,7 +333,7 @@ class FotokiteVehicle:
                 while self._mode() != fp.FlightMode.IDLE:
                     await self._next_pos("land")
         except TimeoutError:
-            last = self._stream.latest
+            last = self.telemetry.latest()
             raise VehicleTimeout(
                 f"landing not complete within {timeout_s} s (tether "
                 f"{last.tether_length_m if last else math.nan:.2f} m, flight "
@@ -431,10 +423,7 @@ class FotokiteVehicle:
         s = self.settings
         er = max(-s.max_elevation_rate_rad_s, min(s.max_elevation_rate_rad_s, elevation_rate))
         ar = max(-s.max_azimuth_rate_rad_s, min(s.max_azimuth_rate_rad_s, azimuth_rate))
-        counts = length_delta_m / self.cal.m_per_tick + self._length_residual_counts
-        step = max(-s.max_length_step_counts, min(s.max_length_step_counts, round(counts)))
-        # keep the sub-count remainder so slow reel rates still move the reel
-        self._length_residual_counts = (counts - step) if abs(counts) < 1.0 else 0.0
+        step = self.reel.step(length_delta_m, self.cal.m_per_tick, s.max_length_step_counts)
         if not (math.isfinite(er) and math.isfinite(ar)):
             raise VehicleRejected(f"non-finite rate command ({elevation_rate}, {azimuth_rate})",
                                   call=call, reason="non-finite rate")
@@ -451,57 +440,26 @@ class FotokiteVehicle:
                 if not data:
                     self._lose_link("the ground station closed the connection")
                     return
-                before = self._splitter.overlong
-                for line in self._splitter.feed(data):
+                for line in self.telemetry.lines(data):
                     await self._line(line)
-                self.stats["malformed"] += self._splitter.overlong - before
         except (ConnectionError, OSError) as exc:
             self._lose_link(f"read failed: {exc}")
 
     async def _line(self, line: bytes) -> None:
-        self.stats["lines"] += 1
-        self._telemetry_event.set()
-        msg = fp.decode_telemetry(line)
-        loop = asyncio.get_running_loop()
-        if isinstance(msg, fp.Malformed):
-            self.stats["malformed"] += 1
-            self.last_malformed = msg
-        elif isinstance(msg, fp.Text):
-            self.stats["text"] += 1
-        elif isinstance(msg, fp.GSStatus):
-            self.gs_status = msg
-            self._last_gs_t = loop.time()
-        elif isinstance(msg, fp.FlightStatus):
-            self.flight_status = msg
+        now = asyncio.get_running_loop().time()
+        msg = self.telemetry.line(line, now)
+        if isinstance(msg, fp.FlightStatus):
             self._reconcile_phase(msg.flight_mode)
-        elif isinstance(msg, fp.Attitude):
-            self.attitude = msg
-        elif isinstance(msg, fp.Gimbal):
-            self.gimbal = msg
         elif isinstance(msg, fp.Pos):
-            self.stats["pos"] += 1
-            await self._on_pos(msg, loop.time())
-
-    async def _on_pos(self, msg: fp.Pos, now: float) -> None:
-        if self.gs_status is None:
-            return  # no length yet: not a reading
-        self._last_pos_t = now
-        self._link_lost = None
-        health = self._health(now)
-        r = TetherReading(
-            t_s=now,
-            tether_length_m=self.cal.length_m(self.gs_status.tether_length_counts),
-            elevation_rad=self.cal.elevation_rad(msg.elevation_rad),
-            azimuth_rad=self.cal.azimuth_rad(msg.azimuth_rad),
-            health=health,
-        )
-        self._stream.publish(r)
-        self._pos_event.set()
-        if self._target is not None and not self._landing:
-            try:
-                await self._control(r, self._target)
-            except VehicleError:
-                pass  # the watchdog reports a dead link; the next !Pos retries
+            r = self.telemetry.reading(msg, now)
+            if r is None:
+                return  # no length yet: not a reading
+            self._link_lost = None
+            if self._target is not None and not self._landing:
+                try:
+                    await self._control(r, self._target)
+                except VehicleError:
+                    pass  # the watchdog reports a dead link; the next !Pos retries
 
     async def _control(self, r: TetherReading, sp: TetherSetpoint) -> None:
         s = self.settings
@@ -514,28 +472,12 @@ class FotokiteVehicle:
             s.kp_length_per_s * e_len * dt, call="command",
         )
 
-    def _health(self, now: float) -> Health:
-        h = Health.OK
-        if now - self._last_gs_t > self.settings.telemetry_timeout_s:
-            h |= Health.STALE  # the length is old even though the angles are fresh
-        fs = self.flight_status
-        if fs is not None:
-            flags = fs.flags
-            if flags & (fp.FlightFlag.LOW_BATT | fp.FlightFlag.CRIT_LOW_BATT):
-                h |= Health.LOW_BATTERY
-            if flags & fp.FlightFlag.NO_TETHER_DETECTED:
-                h |= Health.NO_TETHER
-            emergency = fs.flight_mode == fp.FlightMode.EMERGENCY_LAND
-            if flags & fp.FlightFlag.EMERGENCY_LAND or emergency:
-                h |= Health.EMERGENCY_LAND
-        return h
-
     async def _watchdog(self) -> None:
         period = min(0.05, self.settings.telemetry_timeout_s / 4)
         loop = asyncio.get_running_loop()
         while True:
             await asyncio.sleep(period)
-            silent_s = loop.time() - self._last_pos_t
+            silent_s = loop.time() - self.telemetry.reading_t
             if self._link_lost is None and silent_s > self.settings.telemetry_timeout_s:
                 self._lose_link(
                     f"no !Pos telemetry from {self.endpoint} for "
@@ -551,9 +493,7 @@ class FotokiteVehicle:
             now = asyncio.get_running_loop().time()
         except RuntimeError:
             pass
-        self._stream.publish_link_lost(now)
-        self._pos_event.set()
-        self._telemetry_event.set()
+        self.telemetry.link_lost(now)
 
     def _reconcile_phase(self, mode: int) -> None:
         if mode == fp.FlightMode.IDLE and self._phase in (
@@ -564,15 +504,16 @@ class FotokiteVehicle:
     # ------------------------------------------------------------ helpers
 
     def _mode(self) -> int:
-        fs = self.flight_status
-        return fs.flight_mode if fs is not None else fp.NO_FLIGHT_MODE
+        return self.telemetry.flight_mode()
 
     async def _next_pos(self, call: str) -> TetherReading:
-        self._pos_event.clear()
-        await self._pos_event.wait()
+        fresh = self.telemetry.fresh_reading
+        fresh.clear()
+        await fresh.wait()
         self._require_link(call)
-        assert self._stream.latest is not None
-        return self._stream.latest
+        latest = self.telemetry.latest()
+        assert latest is not None
+        return latest
 
     def _require_link(self, call: str) -> None:
         require_link(call, self.endpoint, connected=self._writer is not None,

@@ -129,7 +129,7 @@ def test_the_start_up_sequence_reaches_the_ground_station_in_order(peer: Fotokit
 
     run(v, main())
     # the shell prompt glued onto the first line and the !Param echoes are no noise
-    assert v.stats["malformed"] == 0 and v.stats["pos"] >= 2
+    assert v.telemetry.stats["malformed"] == 0 and v.telemetry.stats["pos"] >= 2
     assert peer.received[: len(fp.startup_sequence())] == fp.startup_sequence()
     # close() ends remote control
     assert peer.wait_until(lambda: peer.received[-1] == fp.Command("stop"), 2.0)
@@ -205,13 +205,13 @@ def test_garbage_on_the_line_is_counted_and_skipped_never_fatal(peer: FotokitePe
 
     async def main() -> None:
         await v.connect(timeout_s=5.0)
-        before = v.stats["pos"]
+        before = v.telemetry.stats["pos"]
         for chunk in noise:
             peer.inject(chunk)
         await asyncio.sleep(1.0)
-        assert v.stats["malformed"] >= 5
-        assert v.stats["text"] >= 1
-        assert v.stats["pos"] >= before + 5   # telemetry kept flowing
+        assert v.telemetry.stats["malformed"] >= 5
+        assert v.telemetry.stats["text"] >= 1
+        assert v.telemetry.stats["pos"] >= before + 5   # telemetry kept flowing
         assert not lost(v)
         assert v.latest() is not None and v.latest().health == Health.OK  # type: ignore[union-attr]
 
@@ -225,13 +225,13 @@ def test_a_line_cut_in_half_then_silence_is_link_loss_and_the_torn_line_is_skipp
 
     async def main() -> float:
         await v.connect(timeout_s=5.0)
-        malformed = v.stats["malformed"]
+        malformed = v.telemetry.stats["malformed"]
         peer.drop_mid_line()
         detected_s = await until(lambda: lost(v), TIMEOUT_S + 2.0, "LINK_LOST")
         peer.set_silent(False)
         await until(lambda: not lost(v), 2.0, "link back")
         # the torn half joined with the next line's start: one malformed line, then clean
-        assert v.stats["malformed"] == malformed + 1
+        assert v.telemetry.stats["malformed"] == malformed + 1
         return detected_s
 
     assert run(v, main()) <= TIMEOUT_S + MARGIN_S
@@ -259,7 +259,7 @@ def test_a_serial_url_with_a_baud_rate_opens_the_pty_through_pyserial() -> None:
 
         async def main() -> None:
             await v.connect(timeout_s=5.0)
-            assert v.latest() is not None and v.gs_status is not None
+            assert v.latest() is not None and v.telemetry.gs_status is not None
 
         run(v, main())
 
@@ -317,5 +317,5 @@ def test_the_driver_reads_every_good_pos_whatever_the_noise_and_read_boundaries(
         await v._read_loop()  # returns at EOF, having declared the link lost
 
     asyncio.run(main())
-    assert v.stats["pos"] == good + noise_pos
+    assert v.telemetry.stats["pos"] == good + noise_pos
     assert v._link_lost == "the ground station closed the connection"
