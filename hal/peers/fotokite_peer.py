@@ -32,7 +32,7 @@ import select
 import socket
 import time
 import tty
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from hal import fotokite_protocol as fp
 from hal.peers._thread import PeerThread
@@ -52,6 +52,39 @@ class PeerConfig:
     time_scale: float = 1.0
 
 
+@dataclass
+class _Port:
+    """The peer's end of the byte stream: a TCP listener and its one client, or a pty."""
+
+    listener: socket.socket | None = None
+    client: socket.socket | None = None
+    pty_master: int | None = None
+    pty_slave: int | None = None
+    url: str = ""
+
+
+@dataclass
+class _Rates:
+    """The rates as last commanded (the ground station's frame) and the reel's target."""
+
+    elevation_rad_s: float = 0.0
+    azimuth_rad_s: float = 0.0
+    reel_velocity_m_s: float | None = None
+    reel_target_m: float | None = None
+    commanded_s: float = -math.inf   # monotonic time of the last rate command
+
+
+@dataclass
+class _Faults:
+    """What the tests made the ground station do wrong."""
+
+    silent: bool = False                 # send nothing (the port stays open)
+    cut_next: bool = False               # cut the next telemetry line in half, then silence
+    inject: list[bytes] = field(default_factory=list)  # raw bytes to send
+    flags: int = 0                       # !FlightStatus flag bits
+    refuse_mode: int | None = None       # refuse take-off showing this flight mode
+
+
 class FotokitePeer(PeerThread[PeerConfig]):
     """One simulated ground station; serves one client at a time. Use as a context manager or
     ``start()`` / ``stop()``; ``stop()`` re-raises an exception of the peer thread."""
@@ -63,12 +96,7 @@ class FotokitePeer(PeerThread[PeerConfig]):
         self.model = model
         self.config = config or PeerConfig()
         self.cal = self.config.calibration
-        # transport
-        self._listener: socket.socket | None = None
-        self._client: socket.socket | None = None
-        self._pty_master: int | None = None
-        self._pty_slave: int | None = None
-        self.url = ""
+        self._port = _Port()
         # protocol state
         self._splitter = fp.LineSplitter()
         self.remote_controlled = False
@@ -77,19 +105,14 @@ class FotokitePeer(PeerThread[PeerConfig]):
         self.gs_tether_controller = True
         self.received: list[fp.Command] = []
         self.malformed_commands = 0
-        # rates as last commanded (GS frame) and the reel target
-        self._elev_rate = 0.0
-        self._azim_rate = 0.0
-        self._reel_velocity_m_s: float | None = None
-        self._reel_target_m: float | None = None
-        self._last_rate_cmd_s = -math.inf
+        self._rates = _Rates()
         self._started_s = time.monotonic()
-        # faults
-        self._silent = False
-        self._cut_next = False
-        self._inject: list[bytes] = []
-        self._flags = 0
-        self._refuse_mode: int | None = None
+        self._faults = _Faults()
+
+    @property
+    def url(self) -> str:
+        """Where a driver connects: ``tcp://host:port`` or the pty's path ("" before)."""
+        return self._port.url
 
     # ------------------------------------------------------------ transports
 
@@ -100,8 +123,8 @@ class FotokitePeer(PeerThread[PeerConfig]):
         s.bind((host, port))
         s.listen(1)
         s.setblocking(False)
-        self._listener = s
-        self.url = f"tcp://{host}:{s.getsockname()[1]}"
+        self._port.listener = s
+        self._port.url = f"tcp://{host}:{s.getsockname()[1]}"
         return self.url
 
     def open_pty(self) -> str:
@@ -111,8 +134,8 @@ class FotokitePeer(PeerThread[PeerConfig]):
         tty.setraw(slave)
         tty.setraw(master)
         os.set_blocking(master, False)
-        self._pty_master, self._pty_slave = master, slave
-        self.url = os.ttyname(slave)
+        self._port.pty_master, self._port.pty_slave = master, slave
+        self._port.url = os.ttyname(slave)
         return self.url
 
     # ------------------------------------------------------------ lifecycle (PeerThread)
@@ -122,82 +145,82 @@ class FotokitePeer(PeerThread[PeerConfig]):
             self.listen_tcp()
 
     def _close(self) -> None:
-        for s in (self._client, self._listener):
+        for s in (self._port.client, self._port.listener):
             if s is not None:
                 with contextlib.suppress(OSError):
                     s.close()
-        for fd in (self._pty_master, self._pty_slave):
+        for fd in (self._port.pty_master, self._port.pty_slave):
             if fd is not None:
                 with contextlib.suppress(OSError):
                     os.close(fd)
-        self._client = self._listener = None
-        self._pty_master = self._pty_slave = None
+        self._port.client = self._port.listener = None
+        self._port.pty_master = self._port.pty_slave = None
 
     # ------------------------------------------------------------ faults
 
     def set_silent(self, silent: bool = True) -> None:
         with self._lock:
-            self._silent = silent
+            self._faults.silent = silent
 
     def inject(self, data: bytes) -> None:
         with self._lock:
-            self._inject.append(data)
+            self._faults.inject.append(data)
 
     def drop_mid_line(self) -> None:
         """Send the first half of the next telemetry line, then fall silent."""
         with self._lock:
-            self._cut_next = True
+            self._faults.cut_next = True
 
     def set_flags(self, flags: int) -> None:
         with self._lock:
-            self._flags = int(flags)
+            self._faults.flags = int(flags)
 
     def refuse_takeoff(self, mode: fp.FlightMode | None) -> None:
         """Refuse ``StartTakeoff`` showing flight mode ``mode`` (None: accept again)."""
         with self._lock:
-            self._refuse_mode = None if mode is None else int(mode)
+            self._faults.refuse_mode = None if mode is None else int(mode)
             self.model.refuse_takeoff = None if mode is None else fp.flight_mode_name(mode)
 
     # ------------------------------------------------------------ the thread
 
     def _fds(self) -> list[int]:
         fds = []
-        if self._pty_master is not None:
-            fds.append(self._pty_master)
-        if self._listener is not None:
-            fds.append(self._listener.fileno())
-        if self._client is not None:
-            fds.append(self._client.fileno())
+        if self._port.pty_master is not None:
+            fds.append(self._port.pty_master)
+        if self._port.listener is not None:
+            fds.append(self._port.listener.fileno())
+        if self._port.client is not None:
+            fds.append(self._port.client.fileno())
         return fds
 
     def _io(self, timeout_s: float) -> None:
         readable, _, _ = select.select(self._fds(), [], [], timeout_s)
         for fd in readable:
-            if self._listener is not None and fd == self._listener.fileno():
-                conn, _ = self._listener.accept()
+            if self._port.listener is not None and fd == self._port.listener.fileno():
+                conn, _ = self._port.listener.accept()
                 conn.setblocking(False)
                 conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-                if self._client is not None:
-                    self._client.close()
-                self._client = conn
+                if self._port.client is not None:
+                    self._port.client.close()
+                self._port.client = conn
                 with self._lock:
                     self._new_session()
-            elif self._client is not None and fd == self._client.fileno():
+            elif self._port.client is not None and fd == self._port.client.fileno():
                 try:
-                    data = self._client.recv(4096)
+                    data = self._port.client.recv(4096)
                 except (BlockingIOError, InterruptedError):
                     continue
                 except OSError:
                     data = b""
                 if not data:
-                    self._client.close()
-                    self._client = None
+                    self._port.client.close()
+                    self._port.client = None
                     with self._lock:
                         self._new_session()
                     continue
                 with self._lock:
                     self._received(data)
-            elif fd == self._pty_master:
+            elif fd == self._port.pty_master:
                 try:
                     data = os.read(fd, 4096)
                 except (BlockingIOError, InterruptedError):
@@ -212,10 +235,10 @@ class FotokitePeer(PeerThread[PeerConfig]):
         if not data:
             return
         try:
-            if self._client is not None:
-                self._client.sendall(data)
-            elif self._pty_master is not None:
-                os.write(self._pty_master, data)
+            if self._port.client is not None:
+                self._port.client.sendall(data)
+            elif self._port.pty_master is not None:
+                os.write(self._port.pty_master, data)
         except (BlockingIOError, BrokenPipeError, ConnectionResetError, OSError):
             pass  # a client that does not read loses telemetry, as on a real serial port
 
@@ -227,8 +250,8 @@ class FotokitePeer(PeerThread[PeerConfig]):
         self._splitter = fp.LineSplitter()
         self.remote_controlled = False
         self.streams = set()
-        self._silent = False
-        self._cut_next = False
+        self._faults.silent = False
+        self._faults.cut_next = False
         self._zero_rates()
 
     def _received(self, data: bytes) -> None:
@@ -241,9 +264,9 @@ class FotokitePeer(PeerThread[PeerConfig]):
             self._handle(cmd)
 
     def _zero_rates(self) -> None:
-        self._elev_rate = self._azim_rate = 0.0
-        self._reel_velocity_m_s = None
-        self._reel_target_m = None
+        self._rates.elevation_rad_s = self._rates.azimuth_rad_s = 0.0
+        self._rates.reel_velocity_m_s = None
+        self._rates.reel_target_m = None
 
     def _handle(self, cmd: fp.Command) -> None:
         v, a = cmd.verb, cmd.args
@@ -276,67 +299,67 @@ class FotokitePeer(PeerThread[PeerConfig]):
     def _rate_command(self, verb: str, a: tuple[float | int, ...], now: float) -> None:
         length = self.model.latest.tether_length_m if self.model.latest else 0.0
         if verb == "Pos":
-            self._elev_rate, self._azim_rate = float(a[0]), float(a[1])
+            self._rates.elevation_rad_s, self._rates.azimuth_rad_s = float(a[0]), float(a[1])
             self._reel_by(int(a[2]), length)
         elif verb == "PosV":
-            self._elev_rate = float(a[0])
+            self._rates.elevation_rad_s = float(a[0])
         elif verb == "PosH":
-            self._azim_rate = float(a[0])
+            self._rates.azimuth_rad_s = float(a[0])
         elif verb == "PosL":
             self._reel_by(int(a[0]), length)
         elif verb == "Pos2":
-            self._elev_rate, self._azim_rate = float(a[0]), float(a[1])
+            self._rates.elevation_rad_s, self._rates.azimuth_rad_s = float(a[0]), float(a[1])
             # the reel's zero speed sits at -160 counts/s with an 80-count dead zone
             c = float(a[2]) - fp.POS2_REEL_STOP_COUNTS_S
             dead = fp.POS2_REEL_DEAD_ZONE_COUNTS_S
             c = 0.0 if abs(c) <= dead else c - math.copysign(dead, c)
-            self._reel_velocity_m_s = c * self.cal.m_per_tick
-            self._reel_target_m = None
-        self._last_rate_cmd_s = now
+            self._rates.reel_velocity_m_s = c * self.cal.m_per_tick
+            self._rates.reel_target_m = None
+        self._rates.commanded_s = now
         if self.model.phase in (FlightPhase.FLYING, FlightPhase.HOLDING):
             self._apply_rates()
 
     def _reel_by(self, delta_counts: int, length_m: float) -> None:
-        if delta_counts == 0 and self._reel_target_m is None:
+        if delta_counts == 0 and self._rates.reel_target_m is None:
             return
-        base = self._reel_target_m if self._reel_target_m is not None else length_m
-        self._reel_target_m = base + delta_counts * self.cal.m_per_tick
-        self._reel_velocity_m_s = None
+        base = self._rates.reel_target_m if self._rates.reel_target_m is not None else length_m
+        self._rates.reel_target_m = base + delta_counts * self.cal.m_per_tick
+        self._rates.reel_velocity_m_s = None
 
     def _apply_rates(self) -> None:
         length = self.model.latest.tether_length_m if self.model.latest else 0.0
-        if self._reel_velocity_m_s is not None:
-            length_rate = self._reel_velocity_m_s
-        elif self._reel_target_m is not None:
-            length_rate = self.config.reel_gain_per_s * (self._reel_target_m - length)
+        if self._rates.reel_velocity_m_s is not None:
+            length_rate = self._rates.reel_velocity_m_s
+        elif self._rates.reel_target_m is not None:
+            length_rate = self.config.reel_gain_per_s * (self._rates.reel_target_m - length)
         else:
             length_rate = 0.0
-        self.model.command_rates(
-            TetherRates(length_rate, self._elev_rate, self.cal.azimuth_sign * self._azim_rate)
-        )
+        rates = self._rates
+        self.model.command_rates(TetherRates(
+            length_rate, rates.elevation_rad_s, self.cal.azimuth_sign * rates.azimuth_rad_s))
 
     def _step(self, dt_s: float, now: float) -> None:
         readings = self.model.step(dt_s)
         flying = self.model.phase in (FlightPhase.FLYING, FlightPhase.HOLDING)
-        if flying and self._last_rate_cmd_s > -math.inf:
-            if now - self._last_rate_cmd_s > self.config.command_timeout_s:
+        if flying and self._rates.commanded_s > -math.inf:
+            if now - self._rates.commanded_s > self.config.command_timeout_s:
                 self._zero_rates()
-                self._last_rate_cmd_s = -math.inf
+                self._rates.commanded_s = -math.inf
                 self.model.hold()
             else:
                 self._apply_rates()
-        for data in self._inject:
+        for data in self._faults.inject:
             self._send(data)
-        self._inject.clear()
+        self._faults.inject.clear()
         if readings and self.remote_controlled and self.telemetry_rate_hz > 0:
             self._telemetry(readings[-1], now)
 
     def flight_mode(self) -> int:
-        if self._refuse_mode is not None and self.model.phase in (
+        if self._faults.refuse_mode is not None and self.model.phase in (
             FlightPhase.ON_GROUND,
             FlightPhase.LANDED,
         ):
-            return self._refuse_mode
+            return self._faults.refuse_mode
         return {
             FlightPhase.ON_GROUND: fp.FlightMode.IDLE,
             FlightPhase.LANDED: fp.FlightMode.IDLE,
@@ -347,12 +370,12 @@ class FotokitePeer(PeerThread[PeerConfig]):
         }[self.model.phase]
 
     def _telemetry(self, r: TetherReading, now: float) -> None:
-        if self._silent:
+        if self._faults.silent:
             return
         cal = self.cal
         runtime = round(now - self._started_s, 2)
-        flags = self._flags
-        if self._last_rate_cmd_s == -math.inf and self.model.phase is FlightPhase.HOLDING:
+        flags = self._faults.flags
+        if self._rates.commanded_s == -math.inf and self.model.phase is FlightPhase.HOLDING:
             flags |= fp.FlightFlag.NO_SYNC_CMDS
         out: list[fp.Telemetry] = []
         if "Get_GroundStatus" in self.streams:
@@ -381,9 +404,9 @@ class FotokitePeer(PeerThread[PeerConfig]):
                 fp.FlightStatus(self.flight_mode(), runtime, self.config.backup_battery_v, flags)
             )
         data = b"".join(fp.encode_telemetry(m) for m in out)
-        if self._cut_next and data:
+        if self._faults.cut_next and data:
             self._send(data[: max(1, len(data) // 2 - 3)])
-            self._cut_next = False
-            self._silent = True
+            self._faults.cut_next = False
+            self._faults.silent = True
             return
         self._send(data)

@@ -27,7 +27,7 @@ import math
 import select
 import socket
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
@@ -64,6 +64,40 @@ class MavlinkPeerConfig:
     time_scale: float = 1.0
 
 
+@dataclass
+class _Port:
+    """The peer's UDP socket and the clients heard from (address -> monotonic time)."""
+
+    sock: socket.socket | None = None
+    clients: dict[tuple[str, int], float] = field(default_factory=dict)
+    url: str = ""
+
+
+@dataclass
+class _Setpoint:
+    """The last offboard position setpoint, local NED metres, and when it came."""
+
+    ned_m: tuple[float, float, float] | None = None
+    received_s: float = -math.inf
+
+
+@dataclass
+class _Velocity:
+    """The last position sent, for the velocity of the next ``LOCAL_POSITION_NED``."""
+
+    ned_m: tuple[float, float, float] | None = None
+    t_s: float = 0.0
+
+
+@dataclass
+class _Faults:
+    """What the tests made the autopilot do wrong."""
+
+    heartbeat: bool = True              # False: the heartbeat stopped
+    silent: bool = False                # send nothing at all
+    refuse_arming: str | None = None    # deny arming with this STATUSTEXT
+
+
 class MavlinkPeer(PeerThread[MavlinkPeerConfig]):
     """One simulated autopilot. ``start()`` / ``stop()`` or a context manager; ``stop()``
     re-raises an exception of the peer thread."""
@@ -75,27 +109,25 @@ class MavlinkPeer(PeerThread[MavlinkPeerConfig]):
         self.model = model
         self.config = config or MavlinkPeerConfig()
         self.origin_m = model.reel_m()
-        self._sock: socket.socket | None = None
-        self._clients: dict[tuple[str, int], float] = {}
-        self.url = ""
-        self._mav = M.MAVLink(self, self.config.system_id, 1)
+        self._port = _Port()
+        self._mav = M.MAVLink(self, self.config.system_id, M.MAV_COMP_ID_AUTOPILOT1)
         self._parser = M.MAVLink(None)
         self._parser.robust_parsing = True
         self.custom_mode = POSCTL
         self.armed = False
         self._t0 = time.monotonic()
         self._next_heartbeat = 0.0
-        self._last_setpoint_s = -math.inf
-        self._setpoint_ned: tuple[float, float, float] | None = None
-        self._last_pos: tuple[float, float, float] | None = None
-        self._last_pos_t = 0.0
+        self._setpoint = _Setpoint()
+        self._velocity = _Velocity()
         self.commands: list[tuple[int, int]] = []   # (command, result) as answered
         self.setpoints_received = 0
         self.modes_seen: set[int] = set()          # custom modes as heartbeats showed them
-        # faults
-        self._heartbeat = True
-        self._silent = False
-        self._refuse_arming: str | None = None
+        self._faults = _Faults()
+
+    @property
+    def url(self) -> str:
+        """``udpout://host:port`` for the drivers ("" before ``listen``)."""
+        return self._port.url
 
     # ------------------------------------------------------------ lifecycle
 
@@ -104,66 +136,66 @@ class MavlinkPeer(PeerThread[MavlinkPeerConfig]):
         s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         s.bind((host, port))
         s.setblocking(False)
-        self._sock = s
-        self.url = f"udpout://{host}:{s.getsockname()[1]}"
+        self._port.sock = s
+        self._port.url = f"udpout://{host}:{s.getsockname()[1]}"
         return self.url
 
     def _open_default(self) -> None:
-        if self._sock is None:
+        if self._port.sock is None:
             self.listen()
 
     def _close(self) -> None:
-        if self._sock is not None:
+        if self._port.sock is not None:
             with contextlib.suppress(OSError):
-                self._sock.close()
-            self._sock = None
+                self._port.sock.close()
+            self._port.sock = None
 
     # ------------------------------------------------------------ faults
 
     def stop_heartbeat(self, stopped: bool = True) -> None:
         with self._lock:
-            self._heartbeat = not stopped
+            self._faults.heartbeat = not stopped
 
     def set_silent(self, silent: bool = True) -> None:
         with self._lock:
-            self._silent = silent
+            self._faults.silent = silent
 
     def refuse_arming(self, reason: str | None) -> None:
         """Deny arming with this ``STATUSTEXT`` (None: arm again)."""
         with self._lock:
-            self._refuse_arming = reason
+            self._faults.refuse_arming = reason
 
     # ------------------------------------------------------------ I/O
 
     def write(self, buf: bytes) -> None:
         """pymavlink's output file: one datagram to every live client."""
-        if self._sock is None or self._silent:
+        if self._port.sock is None or self._faults.silent:
             return
         now = time.monotonic()
-        for addr, seen in list(self._clients.items()):
+        for addr, seen in list(self._port.clients.items()):
             if now - seen > _CLIENT_TTL_S:
-                del self._clients[addr]
+                del self._port.clients[addr]
                 continue
             with contextlib.suppress(OSError):
-                self._sock.sendto(buf, addr)
+                self._port.sock.sendto(buf, addr)
 
     def _io(self, timeout_s: float) -> None:
-        assert self._sock is not None
-        readable, _, _ = select.select([self._sock], [], [], timeout_s)
+        assert self._port.sock is not None
+        readable, _, _ = select.select([self._port.sock], [], [], timeout_s)
         if readable:
             self._receive()
 
     def _receive(self) -> None:
-        assert self._sock is not None
+        assert self._port.sock is not None
         while True:
             try:
-                data, addr = self._sock.recvfrom(65535)
+                data, addr = self._port.sock.recvfrom(65535)
             except (BlockingIOError, InterruptedError):
                 return
             except OSError:  # ICMP unreachable from a client that went away
                 continue
             with self._lock:
-                self._clients[(str(addr[0]), int(addr[1]))] = time.monotonic()
+                self._port.clients[(str(addr[0]), int(addr[1]))] = time.monotonic()
                 try:
                     msgs = self._parser.parse_buffer(data) or []
                 except Exception:
@@ -188,10 +220,10 @@ class MavlinkPeer(PeerThread[MavlinkPeerConfig]):
             if msg.target_system not in (0, self.config.system_id):
                 return
             self.setpoints_received += 1
-            self._last_setpoint_s = time.monotonic()
+            self._setpoint.received_s = time.monotonic()
             position = not msg.type_mask & POSITION_IGNORED
             if position and msg.coordinate_frame == M.MAV_FRAME_LOCAL_NED:
-                self._setpoint_ned = (float(msg.x), float(msg.y), float(msg.z))
+                self._setpoint.ned_m = (float(msg.x), float(msg.y), float(msg.z))
                 if self.custom_mode == OFFBOARD:
                     self._fly_setpoint()
 
@@ -205,7 +237,7 @@ class MavlinkPeer(PeerThread[MavlinkPeerConfig]):
         c = msg.command
         if c == M.MAV_CMD_DO_SET_MODE:
             mode = px4_custom_mode(int(msg.param2), int(msg.param3))
-            if mode == OFFBOARD and time.monotonic() - self._last_setpoint_s > 0.5:
+            if mode == OFFBOARD and time.monotonic() - self._setpoint.received_s > 0.5:
                 self._ack(c, M.MAV_RESULT_DENIED, "Offboard: no setpoints received")
                 return
             self._ack(c, M.MAV_RESULT_ACCEPTED)
@@ -218,8 +250,8 @@ class MavlinkPeer(PeerThread[MavlinkPeerConfig]):
                 self.model.land()
         elif c == M.MAV_CMD_COMPONENT_ARM_DISARM:
             if msg.param1 >= 0.5:
-                if self._refuse_arming is not None:
-                    self._ack(c, M.MAV_RESULT_DENIED, self._refuse_arming)
+                if self._faults.refuse_arming is not None:
+                    self._ack(c, M.MAV_RESULT_DENIED, self._faults.refuse_arming)
                     return
                 self.armed = True
             else:
@@ -248,10 +280,10 @@ class MavlinkPeer(PeerThread[MavlinkPeerConfig]):
             self._ack(c, M.MAV_RESULT_UNSUPPORTED)
 
     def _fly_setpoint(self) -> None:
-        if self._setpoint_ned is None or not self.armed:
+        if self._setpoint.ned_m is None or not self.armed:
             return
         if self.model.phase in (FlightPhase.FLYING, FlightPhase.HOLDING):
-            self.model.command_position(world_from_ned(self._setpoint_ned, self.origin_m))
+            self.model.command_position(world_from_ned(self._setpoint.ned_m, self.origin_m))
 
     def _step(self, dt_s: float, now: float) -> None:
         readings = self.model.step(dt_s)
@@ -263,12 +295,12 @@ class MavlinkPeer(PeerThread[MavlinkPeerConfig]):
             self.armed = False
             self.custom_mode = AUTO_LOITER
         if self.custom_mode == OFFBOARD:
-            if now - self._last_setpoint_s > self.config.offboard_loss_s:
+            if now - self._setpoint.received_s > self.config.offboard_loss_s:
                 self.custom_mode = AUTO_LOITER  # COM_OF_LOSS_T failsafe: hold
                 self.model.hold()
-            elif phase is FlightPhase.HOLDING and self._setpoint_ned is not None:
+            elif phase is FlightPhase.HOLDING and self._setpoint.ned_m is not None:
                 self._fly_setpoint()
-        if self._heartbeat and now >= self._next_heartbeat:
+        if self._faults.heartbeat and now >= self._next_heartbeat:
             self._next_heartbeat = now + 1.0 / self.config.heartbeat_rate_hz
             self._send_heartbeat()
         if readings:
@@ -298,12 +330,12 @@ class MavlinkPeer(PeerThread[MavlinkPeerConfig]):
     def _telemetry(self, r: TetherReading, now: float) -> None:
         t_ms = self._time_boot_ms()
         ned = ned_from_world(self.model.position_m(), self.origin_m)
-        if self._last_pos is not None and now > self._last_pos_t:
-            dt = now - self._last_pos_t
-            vel = tuple((a - b) / dt for a, b in zip(ned, self._last_pos, strict=True))
+        if self._velocity.ned_m is not None and now > self._velocity.t_s:
+            dt = now - self._velocity.t_s
+            vel = tuple((a - b) / dt for a, b in zip(ned, self._velocity.ned_m, strict=True))
         else:
             vel = (0.0, 0.0, 0.0)
-        self._last_pos, self._last_pos_t = ned, now
+        self._velocity.ned_m, self._velocity.t_s = ned, now
         self._mav.local_position_ned_send(t_ms, *ned, *vel)
         self._mav.extended_sys_state_send(M.MAV_VTOL_STATE_MC, self.landed_state())
         self._mav.winch_status_send(
