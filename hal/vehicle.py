@@ -13,7 +13,8 @@ class Vehicle(Protocol):
 
     Call from one event loop only. Every command completes or raises ``hal.errors.VehicleError``
     (``VehicleTimeout`` when the vehicle does not answer in time, ``VehicleRejected`` with the
-    vehicle's reason, ``LinkLost`` when the link is gone).
+    vehicle's reason, ``LinkLost`` when the link is gone), which carries the ``call``, the
+    ``arguments`` it was asked and the vehicle's ``reason``.
     """
 
     async def connect(self, *, timeout_s: float) -> None:
