@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 from planners.kinematics import wrap_angle_rad
 
@@ -64,6 +64,10 @@ class FlightFlag(enum.IntFlag):
     HARD_KILL = 1 << 10
     OPTOFORCE_TEMP_INVALID = 1 << 11
     FLYAWAY_CANDIDATE = 1 << 12
+
+
+# What the driver reads as the flight mode before the first ``!FlightStatus`` (no mode has 0).
+NO_FLIGHT_MODE = 0
 
 
 def flight_mode_name(mode: int) -> str:
@@ -226,7 +230,7 @@ def encode_telemetry(msg: Telemetry) -> bytes:
         return f"!Param {msg.text}\r\n".encode("ascii")
     header = _HEADER_OF[type(msg)]
     _, kinds = _TELEMETRY[header]
-    values = [getattr(msg, name) for name in msg.__slots__]  # type: ignore[attr-defined]
+    values = [getattr(msg, f.name) for f in fields(msg)]
     body = ",".join(
         _fmt_int(v) if k == "i" else _fmt_float(v) for v, k in zip(values, kinds, strict=True)
     )
@@ -313,6 +317,11 @@ _COMMANDS: dict[str, str | None] = {
     "RemoteControl": None,
     "GSLowControl": None,
 }
+
+# ``Pos2``'s reel velocity in counts/s: the reel stands still at -160 and does not move within
+# 80 counts/s of that.
+POS2_REEL_STOP_COUNTS_S = -160.0
+POS2_REEL_DEAD_ZONE_COUNTS_S = 80.0
 
 # Parameter ids used by the lab.
 PARAM_TELEMETRY_RATE_HZ = 117
