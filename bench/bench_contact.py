@@ -24,10 +24,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from scenes import WAREHOUSE_REEL_M, warehouse  # noqa: E402
 
 from missiond.mission import data_dir, load_mission  # noqa: E402
+from planners.collision import segment_is_free  # noqa: E402
 from planners.contact import plan_contact  # noqa: E402
 from planners.grid import inflate  # noqa: E402
 from planners.plan import PlannerSettings, PlanningProblem, PlanResult  # noqa: E402
-from planners.raycast import segment_is_free, straight_reachable  # noqa: E402
+from planners.raycast import straight_reachable  # noqa: E402
 from planners.reach_contact import contact_reachable  # noqa: E402
 
 MISSIONS = ("studio-raycast", "studio-relaxation", "studio-two-contacts")

@@ -33,18 +33,11 @@ from bench.scenes import (  # noqa: E402
     studio_fine,
     warehouse,
 )
+from planners.collision import segments_hit_voxels  # noqa: E402
 from planners.grid import OccupancyGrid, inflate  # noqa: E402
-from planners.prm import (  # noqa: E402
-    GridMotionValidator,
-    build_roadmap,
-    path_length_m,
-    query_path,
-)
-from planners.raycast import (  # noqa: E402
-    segments_hit_voxels,
-    straight_reachable,
-    straight_reachable_walk,
-)
+from planners.prm import build_roadmap, path_length_m, query_path  # noqa: E402
+from planners.raycast import straight_reachable, straight_reachable_walk  # noqa: E402
+from planners.validity import GridMotionValidator  # noqa: E402
 
 ROWS: list[tuple[str, str, str, str]] = []
 

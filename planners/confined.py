@@ -5,13 +5,14 @@ Everything here works in *voxel coordinates* ``u = (p - origin) / resolution``: 
 so planes, triangles, segment parameters and "farther along a ray" are preserved; only lengths
 change, and no kernel here measures one.
 
-Collision semantics are those of ``planners.raycast``, whose walk ``segment_blocked`` is: a
+Collision semantics are those of ``planners.collision``, whose walk ``segment_blocked`` is: a
 segment is blocked when it crosses the interior of an occupied voxel or leaves the grid;
 touching a face, edge or corner is allowed, but a segment running *along* a face or edge shared
 only by occupied voxels is inside the obstacle. Tether segments between contacts on voxel edges
 do run along grid planes, so this matters.
 
-Three questions, one kernel each:
+Two questions, one kernel each (with ``planners.collision.last_exit``: where a segment last
+leaves an occupied voxel interior):
 
 ``sweep_first_block(occ, c, p, w)``
     The tether pivots at ``c`` while its far end moves along ``p -> w``: the first parameter
@@ -28,9 +29,6 @@ Three questions, one kernel each:
     overlaps the closed projected triangle (exact 2-D separating-axis tests), so a voxel the
     triangle only touches at a vertex or along an edge (the obstacle a contact point rests on)
     is not confined, and a thin triangle crossing a voxel is.
-
-``last_exit(occ, a, b)``
-    The segment parameter where ``a -> b`` last leaves an occupied voxel interior.
 """
 
 from __future__ import annotations
@@ -38,50 +36,14 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from planners.collision import PLANE_EPS, last_exit, segment_blocked
 from planners.grid import BoolArray, FloatArray, IntArray
-from planners.raycast import _PLANE_EPS, _first_crossing, _piece_hits, _walk_hits
 
 # segment-parameter gap below which two events are the same
 _T_EPS = 1e-12
 # voxel-coordinate margin by which a projected voxel must overlap a projected triangle to be
 # confined: far below any real overlap, far above the round-off of a snapped contact point
 _CONFINE_EPS = 1e-7
-
-
-@numba.njit(cache=True, nogil=True)
-def segment_blocked(occ: BoolArray, a: FloatArray, b: FloatArray) -> bool:
-    """True when the voxel-coordinate segment a-b crosses an occupied voxel interior or leaves
-    the grid: ``planners.raycast``'s exact walk (endpoints canonicalised for symmetry)."""
-    return _walk_hits(occ, a[0], a[1], a[2], b[0], b[1], b[2])
-
-
-@numba.njit(cache=True, nogil=True)
-def last_exit(occ: BoolArray, a: FloatArray, b: FloatArray) -> float:
-    """Largest parameter t in [0, 1] at which a + t (b - a) leaves an occupied interior (or the
-    grid); -1 when the segment is free. Same pieces and rule as ``segment_blocked``
-    (``planners.raycast._piece_hits``), walked in the given direction to the end."""
-    d0 = b[0] - a[0]
-    d1 = b[1] - a[1]
-    d2 = b[2] - a[2]
-    tn0, td0 = _first_crossing(a[0], d0)
-    tn1, td1 = _first_crossing(a[1], d1)
-    tn2, td2 = _first_crossing(a[2], d2)
-    t = 0.0
-    out = -1.0
-    while t < 1.0:
-        t1 = min(tn0, tn1, tn2, 1.0)
-        if t1 - t > _T_EPS:
-            tm = 0.5 * (t + t1)
-            if _piece_hits(occ, a[0] + d0 * tm, a[1] + d1 * tm, a[2] + d2 * tm):
-                out = t1
-        t = t1
-        while tn0 <= t1 + _T_EPS:
-            tn0 += td0
-        while tn1 <= t1 + _T_EPS:
-            tn1 += td1
-        while tn2 <= t1 + _T_EPS:
-            tn2 += td2
-    return out
 
 
 @numba.njit(cache=True, nogil=True)
@@ -93,7 +55,7 @@ def _edge_occupied(occ: BoolArray, ax: int, xa: float, ib: int, ic: int) -> bool
     cx = (ax + 2) % 3
     ka = int(np.floor(xa))
     lo_a = ka
-    if abs(xa - np.round(xa)) < _PLANE_EPS:
+    if abs(xa - np.round(xa)) < PLANE_EPS:
         ka = int(np.round(xa))
         lo_a = ka - 1
     idx = np.empty(3, dtype=np.int64)

@@ -37,7 +37,7 @@ is no longer than ``max_tether_length_m`` (otherwise the result is UNREACHABLE a
 
 Obstacles are the occupied voxels of ``problem.obstacles``; for a map rasterised from boxes
 aligned with the voxel grid, their surfaces are the boxes' faces. Tether segments use the
-collision rule of ``planners.raycast`` (a segment running along a face shared by two occupied
+collision rule of ``planners.collision`` (a segment running along a face shared by two occupied
 voxels is inside the obstacle), through ``planners.confined.segment_blocked``.
 
 Measured (``bench/bench_contact.py``): on the bundled studio missions (20 seeds each), 30
@@ -53,12 +53,13 @@ triangle (``test_paper_rule_keeps_a_confined_contact_that_taut_relaxes``).
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from planners.confined import is_obstacle_confined, segment_blocked, sweep_first_block
+from planners.collision import segment_blocked, segment_is_free
+from planners.confined import is_obstacle_confined, sweep_first_block
 from planners.grid import BoolArray, FloatArray, OccupancyGrid
 from planners.kinematics import static_tether_length_m
 from planners.plan import (
@@ -67,23 +68,19 @@ from planners.plan import (
     PlanResult,
     PlanStatus,
     Point,
+    StopFlag,
     fmt_point,
+    never_stop,
 )
-from planners.prm import GridMotionValidator, path_length_m
-from planners.raycast import segment_is_free
-from planners.straight import inflate_and_check_points, multi_leg_path
-
-StopFlag = Callable[[], bool]
+from planners.prm import multi_leg_path, path_length_m
+from planners.problem_check import check_problem
+from planners.validity import GridMotionValidator
 
 RELAXATIONS = ("paper", "taut")
 # a single waypoint step wrapping more edges than this is treated as a placement failure
 MAX_WRAPS_PER_STEP = 64
 # how often the walk polls should_stop (waypoints)
 _STOP_POLL = 256
-
-
-def _never() -> bool:
-    return False
 
 
 # ---------------------------------------------------------------- the contact walk
@@ -124,7 +121,7 @@ def walk_contacts(
     """
     if relaxation not in RELAXATIONS:
         raise ValueError(f"relaxation: expected one of {RELAXATIONS}, got '{relaxation}'")
-    stop = should_stop or _never
+    stop = should_stop or never_stop
     occ = obstacles.occupied
     origin = obstacles.origin_m
     res = obstacles.resolution_m
@@ -232,20 +229,31 @@ def _initial_stack(problem: PlanningProblem) -> list[Point]:
     return [reel, *given]
 
 
-def _chain_problem(problem: PlanningProblem, stack: list[Point]) -> str | None:
+def contact_tether_problem(problem: PlanningProblem, name: str, p: Point) -> str | None:
+    """Why the tether, resting on ``problem.initial_contacts_m``, cannot hold the UAV at a
+    point, or None: the reel outside the map, a segment of the chain reel -> contacts -> point
+    crossing an obstacle, or the chain longer than the tether. The contact planner's start
+    ``TetherCheck``."""
     g = problem.obstacles
+    stack = _initial_stack(problem)
     reel = np.asarray(stack[0])
     if not bool(g.contains(reel)):
         return f"tether origin {fmt_point(stack[0])} m lies outside the map '{g.name}'"
-    pts = [*stack, _to_point(np.asarray(problem.start_m, dtype=np.float64))]
+    pts = [*stack, _to_point(np.asarray(p, dtype=np.float64))]
     for a, b in zip(pts[:-1], pts[1:], strict=True):
         if not segment_is_free(g, a, b):
-            what = "start" if b is pts[-1] else "contact"
+            what = name if b is pts[-1] else "contact"
             return (
                 f"the tether from {fmt_point(a)} m to the {what} {fmt_point(b)} m crosses an "
                 f"obstacle of map '{g.name}'; give the contacts the tether rests on at the start "
                 "(initial contacts)"
             )
+    length = static_tether_length_m([*stack, p])
+    if length > problem.max_tether_length_m:
+        return (
+            f"{name} {fmt_point(p)} m needs {length:.2f} m of tether, beyond "
+            f"tether.max_length {problem.max_tether_length_m:.2f} m"
+        )
     return None
 
 
@@ -259,39 +267,18 @@ def plan_contact(problem: PlanningProblem, should_stop: StopFlag | None = None) 
     returns True. Pure: no I/O; randomness from ``settings.seed`` only. CPU-bound: run it in a
     worker thread.
     """
-    stop = should_stop or _never
+    stop = should_stop or never_stop
     s = problem.settings
     if s.relaxation not in RELAXATIONS:
         raise ValueError(f"relaxation: expected one of {RELAXATIONS}, got '{s.relaxation}'")
     timings: dict[str, float] = {}
     t_all = time.perf_counter()
     g = problem.obstacles
-    reel = np.asarray(problem.tether_origin_m, dtype=np.float64)
-    inflated, invalid = inflate_and_check_points(problem, timings)
+    inflated, invalid = check_problem(problem, timings, start_tether=contact_tether_problem)
     if invalid is not None:
         return invalid
     stack0 = _initial_stack(problem)
-    why = _chain_problem(problem, stack0)
-    if why:
-        return PlanResult(PlanStatus.INVALID_START, why, timings_s=timings)
     max_len = problem.max_tether_length_m
-    start_len = static_tether_length_m([*stack0, problem.start_m])
-    if start_len > max_len:
-        return PlanResult(
-            PlanStatus.INVALID_START,
-            f"start {fmt_point(problem.start_m)} m needs {start_len:.2f} m of tether, beyond "
-            f"tether.max_length {max_len:.2f} m",
-            timings_s=timings,
-        )
-    for i, q in enumerate(problem.goals_m):
-        d = float(np.linalg.norm(np.asarray(q) - reel))
-        if d > max_len:
-            return PlanResult(
-                PlanStatus.UNREACHABLE,
-                f"goal {i + 1} {fmt_point(q)} m is {d:.2f} m from the reel, beyond "
-                f"tether.max_length {max_len:.2f} m",
-                timings_s=timings,
-            )
     # walk every motion: on large maps the clearance map costs more than it saves in one plan
     validator = GridMotionValidator(inflated, clearance_shortcut=False)
     rng = np.random.default_rng(s.seed)

@@ -76,13 +76,19 @@ class OccupancyGrid:
         p = np.asarray(points_m, dtype=np.float64)
         return np.all((p >= self.origin_m) & (p <= self.max_m), axis=-1)
 
+    def voxel_of(self, point_m: npt.ArrayLike) -> tuple[int, int, int]:
+        """Index of the voxel holding a point inside the grid (``contains``); a point on the
+        grid's upper bound belongs to the last voxel."""
+        top = np.asarray(self.shape) - 1
+        i, j, k = (int(v) for v in np.minimum(self.world_to_voxel(point_m), top))
+        return (i, j, k)
+
     def is_occupied_at(self, point_m: npt.ArrayLike) -> bool:
         """Occupancy of the voxel containing the point; outside the grid counts as occupied."""
         p = np.asarray(point_m, dtype=np.float64)
         if not bool(self.contains(p)):
             return True
-        idx = np.minimum(self.world_to_voxel(p), np.asarray(self.shape) - 1)
-        return bool(self.occupied[idx[0], idx[1], idx[2]])
+        return bool(self.occupied[self.voxel_of(p)])
 
     def digest(self) -> str:
         """Content hash (sha256 over shape, origin, resolution and occupancy)."""

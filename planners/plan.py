@@ -9,7 +9,7 @@ import enum
 import io
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -17,8 +17,15 @@ import numpy as np
 
 from planners.errors import InputError
 from planners.grid import FloatArray, OccupancyGrid
+from planners.kinematics import Point, static_tether_length_m, update_contact_stack
 
-Point = tuple[float, float, float]
+# Polled by a planner between its steps: True asks it to stop (the result is then TIMEOUT).
+StopFlag = Callable[[], bool]
+
+
+def never_stop() -> bool:
+    """The ``StopFlag`` of a planner nobody stops."""
+    return False
 
 
 class PlanStatus(enum.Enum):
@@ -72,7 +79,7 @@ class Plan:
         return np.asarray([stack[-1] for stack in self.contact_stacks], dtype=np.float64)
 
     def static_lengths_m(self) -> FloatArray:
-        return np.asarray([chain_length_m(stack) for stack in self.contact_stacks])
+        return np.asarray([static_tether_length_m(stack) for stack in self.contact_stacks])
 
     def tether_lengths_m(self) -> FloatArray:
         top = self.top_contacts()
@@ -93,14 +100,6 @@ class PlanResult:
     @property
     def ok(self) -> bool:
         return self.status is PlanStatus.EXACT and self.plan is not None
-
-
-def chain_length_m(stack: Sequence[Sequence[float]]) -> float:
-    """Length of the polyline reel -> CP1 -> ... -> CPn (the static tether length)."""
-    pts = np.asarray(stack, dtype=np.float64)
-    if len(pts) < 2:
-        return 0.0
-    return float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
 
 
 def fmt_point(p: Sequence[float]) -> str:
@@ -159,24 +158,12 @@ def stacks_from_top_contacts(
     rule (its ``updateContactPoints``): the current top changes nothing, the point second from
     the top pops (relaxation), any other point is pushed. Points compare within a tolerance."""
     reel: Point = (float(tether_origin_m[0]), float(tether_origin_m[1]), float(tether_origin_m[2]))
-    stack: list[Point] = [reel]
+    stack: tuple[Point, ...] = (reel,)
     out: list[tuple[Point, ...]] = []
     for cp in np.asarray(top_contacts_m, dtype=np.float64):
-        p: Point = (float(cp[0]), float(cp[1]), float(cp[2]))
-        if _close(p, stack[-1], tolerance_m):
-            pass
-        elif len(stack) >= 2 and _close(p, stack[-2], tolerance_m):
-            stack.pop()
-        elif len(stack) == 1 and _close(p, reel, tolerance_m):
-            pass
-        else:
-            stack.append(p)
-        out.append(tuple(stack))
+        stack, _ = update_contact_stack(stack, cp, tolerance_m=tolerance_m)
+        out.append(stack)
     return tuple(out)
-
-
-def _close(a: Sequence[float], b: Sequence[float], tol: float) -> bool:
-    return bool(np.linalg.norm(np.asarray(a) - np.asarray(b)) <= tol)
 
 
 def plan_metadata(
@@ -231,7 +218,7 @@ def plan_metadata(
                     {
                         "p": [round(float(v), 4) for v in wp],
                         "contacts": [[round(float(v), 4) for v in c] for c in stack],
-                        "static_length_m": round(chain_length_m(stack), 4),
+                        "static_length_m": round(static_tether_length_m(stack), 4),
                     }
                     for wp, stack in zip(plan.waypoints_m, plan.contact_stacks, strict=True)
                 ],

@@ -1,11 +1,8 @@
-"""Exact segment-vs-grid collision (Amanatides-Woo 1987 voxel traversal) and the paper's
-reachable-space reduction by ray casting from the tether reel.
+"""The paper's reachable-space reduction by ray casting from the tether reel: the UAV-free
+voxels whose centre the reel sees along a straight tether within its length.
 
-Collision semantics: a segment collides when it passes through the *interior* of the
-obstacles (the union of occupied voxels) or leaves the grid: through an occupied voxel's
-interior, or along a face shared by two occupied voxels (an edge shared by four). Touching the
-obstacles' surface (a face, edge or corner) is allowed (the tether may rest on it). The check
-is symmetric by construction: both endpoint orders walk the same canonical direction.
+Sight lines use the exact voxel walk of ``planners.collision`` (touching an obstacle's surface
+is allowed; crossing its interior or leaving the grid is not).
 """
 
 from __future__ import annotations
@@ -16,232 +13,8 @@ import numba
 import numpy as np
 import numpy.typing as npt
 
+from planners.collision import walk_hits
 from planners.grid import BoolArray, FloatArray, OccupancyGrid
-
-# Interval length in segment parameter below which a traversal step is a mere touch.
-_T_EPS = 1e-12
-# Voxel-coordinate distance to a boundary plane below which a point lies on the plane.
-_PLANE_EPS = 1e-9
-# A piece whose midpoint is provably farther than this from every plane skips the plane test
-# (10x _PLANE_EPS: room for the round-off of the stepped crossing parameters).
-_FAST_MARGIN = 1e-8
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _first_crossing(u: float, d: float) -> tuple[float, float]:
-    """Segment parameter of the first voxel boundary crossed from u along d, and the step."""
-    if d > 0.0:
-        return (np.floor(u) + 1.0 - u) / d, 1.0 / d
-    if d < 0.0:
-        return (np.ceil(u) - 1.0 - u) / d, -1.0 / d
-    return np.inf, np.inf
-
-
-@numba.njit(cache=True, nogil=True)
-def _inside_solid(occ: BoolArray, m0: float, m1: float, m2: float) -> bool:
-    """True when every voxel around a point lying on voxel boundary planes is an occupied
-    voxel of the grid (2 voxels on a face, 4 on an edge, 8 at a corner)."""
-    n0, n1, n2 = occ.shape
-    r0 = np.floor(m0 + 0.5)
-    r1 = np.floor(m1 + 0.5)
-    r2 = np.floor(m2 + 0.5)
-    p0 = abs(m0 - r0) < _PLANE_EPS
-    p1 = abs(m1 - r1) < _PLANE_EPS
-    p2 = abs(m2 - r2) < _PLANE_EPS
-    i0 = int(r0) - 1 if p0 else int(np.floor(m0))
-    j0 = int(r1) - 1 if p1 else int(np.floor(m1))
-    k0 = int(r2) - 1 if p2 else int(np.floor(m2))
-    i1 = i0 + 1 if p0 else i0
-    j1 = j0 + 1 if p1 else j0
-    k1 = k0 + 1 if p2 else k0
-    if i0 < 0 or j0 < 0 or k0 < 0 or i1 >= n0 or j1 >= n1 or k1 >= n2:
-        return False
-    for i in range(i0, i1 + 1):
-        for j in range(j0, j1 + 1):
-            for k in range(k0, k1 + 1):
-                if not occ[i, j, k]:
-                    return False
-    return True
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _piece_hits(occ: BoolArray, m0: float, m1: float, m2: float) -> bool:
-    """Is the piece of a walk whose midpoint is m (voxel coordinates) blocked: inside an
-    occupied voxel or outside the grid, or, on a boundary plane, outside the grid or inside the
-    obstacle (``_inside_solid``)? The general test of every walk's piece."""
-    n0, n1, n2 = occ.shape
-    on_plane = (
-        abs(m0 - np.floor(m0 + 0.5)) < _PLANE_EPS
-        or abs(m1 - np.floor(m1 + 0.5)) < _PLANE_EPS
-        or abs(m2 - np.floor(m2 + 0.5)) < _PLANE_EPS
-    )
-    if not on_plane:
-        i = int(np.floor(m0))
-        j = int(np.floor(m1))
-        k = int(np.floor(m2))
-        if i < 0 or j < 0 or k < 0 or i >= n0 or j >= n1 or k >= n2:
-            return True
-        return bool(occ[i, j, k])
-    # on a boundary plane: outside the grid still counts, touching faces does not
-    if m0 < -_PLANE_EPS or m1 < -_PLANE_EPS or m2 < -_PLANE_EPS:
-        return True
-    if m0 > n0 + _PLANE_EPS or m1 > n1 + _PLANE_EPS or m2 > n2 + _PLANE_EPS:
-        return True
-    # ... but a face shared by two occupied voxels (an edge shared by four) lies inside the
-    # obstacle: sliding along it crosses its interior
-    return _inside_solid(occ, m0, m1, m2)
-
-
-@numba.njit(cache=True, nogil=True)
-def _walk_hits(
-    occ: BoolArray,
-    ua0: float, ua1: float, ua2: float,
-    ub0: float, ub1: float, ub2: float,
-) -> bool:
-    """True when the segment between two points in voxel coordinates enters an occupied
-    voxel's interior or leaves the grid interior. Endpoints are canonicalised first."""
-    # canonical order: lexicographically smaller endpoint first, for exact symmetry
-    swap = False
-    if ub0 < ua0:
-        swap = True
-    elif ub0 == ua0:
-        if ub1 < ua1:
-            swap = True
-        elif ub1 == ua1 and ub2 < ua2:
-            swap = True
-    if swap:
-        ua0, ub0 = ub0, ua0
-        ua1, ub1 = ub1, ua1
-        ua2, ub2 = ub2, ua2
-    n0, n1, n2 = occ.shape
-    d0 = ub0 - ua0
-    d1 = ub1 - ua1
-    d2 = ub2 - ua2
-    # scalars rather than small arrays: no heap allocation per walk (same arithmetic)
-    tn0, td0 = _first_crossing(ua0, d0)
-    tn1, td1 = _first_crossing(ua1, d1)
-    tn2, td2 = _first_crossing(ua2, d2)
-    # The voxel of each piece is tracked by stepping (Amanatides-Woo) and used directly when
-    # the piece's midpoint is provably > 1e-8 voxels from every boundary plane (half its
-    # parameter length times |d| per axis; an axis with d = 0 keeps its coordinate); the
-    # midpoint and plane tests of the general case are computed only otherwise, so the
-    # answer is the same as computing them for every piece.
-    s0 = 1 if d0 > 0.0 else -1
-    s1 = 1 if d1 > 0.0 else -1
-    s2 = 1 if d2 > 0.0 else -1
-    i = int(np.floor(ua0)) if d0 >= 0.0 else int(np.ceil(ua0)) - 1
-    j = int(np.floor(ua1)) if d1 >= 0.0 else int(np.ceil(ua1)) - 1
-    k = int(np.floor(ua2)) if d2 >= 0.0 else int(np.ceil(ua2)) - 1
-    a0 = abs(d0)
-    a1 = abs(d1)
-    a2 = abs(d2)
-    # an axis the segment does not move along is off every plane once and for all, or never
-    off0 = d0 != 0.0 or abs(ua0 - np.floor(ua0 + 0.5)) >= _PLANE_EPS
-    off1 = d1 != 0.0 or abs(ua1 - np.floor(ua1 + 0.5)) >= _PLANE_EPS
-    off2 = d2 != 0.0 or abs(ua2 - np.floor(ua2 + 0.5)) >= _PLANE_EPS
-    t = 0.0
-    while t < 1.0:
-        t1 = min(tn0, tn1, tn2, 1.0)
-        if t1 - t > _T_EPS:
-            h = 0.5 * (t1 - t)
-            clear_of_planes = (
-                h > 2.0 * _T_EPS
-                and off0 and off1 and off2
-                and (d0 == 0.0 or a0 * h > _FAST_MARGIN)
-                and (d1 == 0.0 or a1 * h > _FAST_MARGIN)
-                and (d2 == 0.0 or a2 * h > _FAST_MARGIN)
-            )
-            if clear_of_planes:
-                if i < 0 or j < 0 or k < 0 or i >= n0 or j >= n1 or k >= n2:
-                    return True
-                if occ[i, j, k]:
-                    return True
-            else:
-                tm = 0.5 * (t + t1)
-                if _piece_hits(occ, ua0 + d0 * tm, ua1 + d1 * tm, ua2 + d2 * tm):
-                    return True
-        t = t1
-        while tn0 <= t1 + _T_EPS:
-            tn0 += td0
-            i += s0
-        while tn1 <= t1 + _T_EPS:
-            tn1 += td1
-            j += s1
-        while tn2 <= t1 + _T_EPS:
-            tn2 += td2
-            k += s2
-    return False
-
-
-@numba.njit(cache=True, nogil=True)
-def segment_hits_voxels(
-    occ: BoolArray, origin: FloatArray, res: FloatArray, a: FloatArray, b: FloatArray
-) -> bool:
-    """World-metre segment a-b against the grid (see module docstring for semantics)."""
-    return _walk_hits(
-        occ,
-        (a[0] - origin[0]) / res[0], (a[1] - origin[1]) / res[1], (a[2] - origin[2]) / res[2],
-        (b[0] - origin[0]) / res[0], (b[1] - origin[1]) / res[1], (b[2] - origin[2]) / res[2],
-    )
-
-
-@numba.njit(cache=True, parallel=True, nogil=True)
-def segments_hit_voxels(
-    occ: BoolArray, origin: FloatArray, res: FloatArray, a: FloatArray, b: FloatArray
-) -> BoolArray:
-    """Batch form: ``a`` and ``b`` are (n, 3) world-metre endpoints; True where blocked."""
-    n = a.shape[0]
-    out = np.empty(n, dtype=np.bool_)
-    for s in numba.prange(n):
-        out[s] = segment_hits_voxels(occ, origin, res, a[s], b[s])
-    return out
-
-
-@numba.njit(cache=True, nogil=True)
-def _segments_hit_serial(
-    occ: BoolArray, origin: FloatArray, res: FloatArray, a: FloatArray, b: FloatArray
-) -> BoolArray:
-    n = a.shape[0]
-    out = np.empty(n, dtype=np.bool_)
-    for s in range(n):
-        out[s] = segment_hits_voxels(occ, origin, res, a[s], b[s])
-    return out
-
-
-# Below this many segments one thread is as fast as two: a parallel region costs ~10 us and,
-# on a busy 2-core machine, can wait milliseconds for its second thread.
-PARALLEL_MIN_SEGMENTS = 20_000
-
-
-def segments_hit(
-    occ: BoolArray, origin: FloatArray, res: FloatArray, a: FloatArray, b: FloatArray
-) -> BoolArray:
-    """``segments_hit_voxels``, run on one thread for small batches."""
-    if a.shape[0] < PARALLEL_MIN_SEGMENTS:
-        return _segments_hit_serial(occ, origin, res, a, b)
-    return segments_hit_voxels(occ, origin, res, a, b)
-
-
-def segment_is_free(grid: OccupancyGrid, a_m: npt.ArrayLike, b_m: npt.ArrayLike) -> bool:
-    """True when the straight segment a-b crosses no occupied voxel interior."""
-    a = np.ascontiguousarray(a_m, dtype=np.float64)
-    b = np.ascontiguousarray(b_m, dtype=np.float64)
-    return not bool(segment_hits_voxels(grid.occupied, grid.origin_m, grid.resolution_m, a, b))
-
-
-def segments_are_free(
-    grid: OccupancyGrid, a_m: npt.ArrayLike, b_m: npt.ArrayLike
-) -> npt.NDArray[np.bool_]:
-    """Vectorised ``segment_is_free`` over (n, 3) endpoint arrays."""
-    a = np.ascontiguousarray(np.atleast_2d(a_m), dtype=np.float64)
-    b = np.ascontiguousarray(np.atleast_2d(b_m), dtype=np.float64)
-    a, b = np.broadcast_arrays(a, b)
-    a = np.ascontiguousarray(a)
-    b = np.ascontiguousarray(b)
-    return ~segments_hit(grid.occupied, grid.origin_m, grid.resolution_m, a, b)
-
-
-# ---------------------------------------------------------------- reachability
 
 # Box faces are moved by this many voxels to get a set of rays surely clear of a box (grown
 # box) and one surely blocked by it (shrunk box); rays in between are walked exactly. It is far
@@ -528,7 +301,7 @@ def _sweep_row(
             wz = (k + 0.5) * res[2] + origin[2] - reel[2]
             if h2 + wz * wz > max2:
                 continue
-            if state[k] == 0 or not _walk_hits(occ, rx, ry, rz, i + 0.5, j + 0.5, k + 0.5):
+            if state[k] == 0 or not walk_hits(occ, rx, ry, rz, i + 0.5, j + 0.5, k + 0.5):
                 out[i, j, k] = True
 
 
@@ -598,7 +371,7 @@ def _reachable_kernel(
                 dz = (k + 0.5) * res[2] + origin[2] - reel[2]
                 if dx * dx + dy * dy + dz * dz > max2:
                     continue
-                if not _walk_hits(occ, ur0, ur1, ur2, i + 0.5, j + 0.5, k + 0.5):
+                if not walk_hits(occ, ur0, ur1, ur2, i + 0.5, j + 0.5, k + 0.5):
                     out[i, j, k] = True
     return out
 

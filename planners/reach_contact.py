@@ -9,7 +9,7 @@ centre (a taut string that may wrap obstacles: the geodesic distance in the free
 Distance approximation, and its error
 -------------------------------------
 * Voxels whose centre the reel sees along a straight segment (the exact voxel walk of
-  ``planners.raycast``) get the exact Euclidean distance.
+  ``planners.collision``) get the exact Euclidean distance.
 * Every other free voxel gets its shortest-path distance in the 26-neighbour graph of free
   voxels, seeded with those exact distances (multi-source from the visible voxels); computed
   exactly by fast sweeping plus a checked repair (``geodesic_sweeps``). Each 26-neighbour
@@ -250,8 +250,7 @@ def contact_reachable(
     start = np.asarray(start_m, dtype=np.float64)
     if not bool(obstacles.contains(start)):
         return out
-    s_idx = tuple(int(v) for v in np.minimum(obstacles.world_to_voxel(start),
-                                             np.asarray(obstacles.shape) - 1))
+    s_idx = obstacles.voxel_of(start)
     if not free_uav[s_idx]:
         return out
     labels, _ = ndimage.label(free_uav, structure=np.ones((3, 3, 3), dtype=np.bool_))

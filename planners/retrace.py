@@ -16,7 +16,7 @@ be dragged across them, or snag. The return here unwinds the tether the way it w
 
 The result is checked like any plan (``check_plan``): at every waypoint each tether segment
 reel -> CP1 -> ... -> CPn -> UAV crosses no occupied voxel interior of the original map
-(``planners.raycast.segment_is_free`` semantics: touching a face is allowed) and the chain is
+(``planners.collision.segment_is_free`` semantics: touching a face is allowed) and the chain is
 no longer than the tether. Planning outcomes are values: a ``PlanResult`` whose status says
 why a return is impossible (the current stack disagrees with the flown path: a contact
 slipped; no clear landing approach; the tether too short), never an exception for bad
@@ -26,19 +26,19 @@ geometry. Pure: no clock, no I/O, no randomness.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 
+from planners.collision import segments_are_free
 from planners.grid import FloatArray, OccupancyGrid, uav_space
 from planners.kinematics import static_tether_length_m
-from planners.plan import Plan, PlanResult, PlanStatus, Point, fmt_point
-from planners.prm import GridMotionValidator, densify, path_length_m
-from planners.raycast import segments_are_free
+from planners.plan import Plan, PlanResult, PlanStatus, Point, StopFlag, fmt_point, never_stop
+from planners.prm import densify, path_length_m
+from planners.validity import GridMotionValidator
 
-StopFlag = Callable[[], bool]
 Stack = tuple[Point, ...]
 
 # contact points (and the reel) compare equal within this distance
@@ -76,10 +76,6 @@ class ReturnProblem:
             return self.landing_point_m
         r = self.tether_origin_m
         return (r[0], r[1], r[2] + self.landing_height_m)
-
-
-def _never() -> bool:
-    return False
 
 
 def _pt(p: npt.ArrayLike) -> Point:
@@ -153,7 +149,7 @@ def plan_return(problem: ReturnProblem, should_stop: StopFlag | None = None) -> 
     approach to the landing point, or the checked plan breaks a tether invariant (the detail
     names the waypoint). TIMEOUT: ``should_stop`` returned True.
     """
-    stop = should_stop or _never
+    stop = should_stop or never_stop
     t0 = time.perf_counter()
     g = problem.obstacles
     reel = _pt(problem.tether_origin_m)

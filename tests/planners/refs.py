@@ -1,5 +1,5 @@
 """Independent references for the planner tests: plain numpy, no numba, no shared code with
-``planners.raycast`` beyond the grid definition."""
+``planners.collision`` beyond the grid definition."""
 
 from __future__ import annotations
 

@@ -12,11 +12,8 @@ from hypothesis import HealthCheck, assume, given, note, settings
 from hypothesis import strategies as st
 from scipy import ndimage
 
-from planners.confined import (
-    is_obstacle_confined,
-    segment_blocked,
-    sweep_first_block,
-)
+from planners.collision import segment_blocked
+from planners.confined import is_obstacle_confined, sweep_first_block
 from planners.contact import plan_contact, walk_contacts
 from planners.grid import (
     Box,

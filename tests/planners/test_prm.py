@@ -9,15 +9,15 @@ from hypothesis import event, given, settings
 from hypothesis import strategies as st
 
 from planners.grid import Box, OccupancyGrid, grid_from_boxes
+from planners.knn import knn_earlier
 from planners.prm import (
-    GridMotionValidator,
     build_roadmap,
     densify,
-    knn_earlier,
     path_length_m,
     query_path,
     shortcut,
 )
+from planners.validity import GridMotionValidator
 from tests.planners.refs import segment_blocked_ref
 
 
@@ -115,12 +115,12 @@ def test_component_labels_are_scipys_partition(seed, n, m) -> None:
     from scipy import sparse
     from scipy.sparse import csgraph
 
-    from planners.prm import _components
+    from planners.roadmap import connected_components
 
     rng = np.random.default_rng(seed)
     rows = rng.integers(0, n, m)
     cols = rng.integers(0, n, m)
-    ours = _components(n, rows, cols)
+    ours = connected_components(n, rows, cols)
     count, labels = csgraph.connected_components(
         sparse.coo_matrix((np.ones(m), (rows, cols)), shape=(n, n)), directed=False)
     assert len(set(zip(labels.tolist(), ours.tolist(), strict=True))) == count
@@ -220,7 +220,7 @@ def test_densify_keeps_every_vertex_and_bounds_the_step() -> None:
 @settings(max_examples=40, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1))
 def test_the_shortcuts_answer_as_the_exact_walk(seed) -> None:
-    from planners.raycast import segments_hit_voxels
+    from planners.collision import segments_hit_voxels
 
     rng = np.random.default_rng(seed)
     shape = tuple(int(v) for v in rng.integers(1, 40, size=3))

@@ -7,13 +7,9 @@ import pytest
 from hypothesis import event, given, settings
 from hypothesis import strategies as st
 
+from planners.collision import segment_is_free, segments_are_free
 from planners.grid import OccupancyGrid
-from planners.raycast import (
-    segment_is_free,
-    segments_are_free,
-    straight_reachable,
-    straight_reachable_walk,
-)
+from planners.raycast import straight_reachable, straight_reachable_walk
 from tests.planners.refs import sampled_hit, segment_blocked_ref
 
 SEEDS = st.integers(0, 2**32 - 1)

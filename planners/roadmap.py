@@ -1,0 +1,221 @@
+"""The roadmap graph: nodes and weighted edges, connected components, and the compiled
+Dijkstra a query runs (numba kernels; no sampling or validity here).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numba
+import numpy as np
+import numpy.typing as npt
+from scipy import sparse
+from scipy.spatial import cKDTree
+
+from planners.grid import FloatArray, IntArray
+
+
+@dataclass(frozen=True, slots=True)
+class Roadmap:
+    """Nodes (n, 3) in world metres and an undirected weighted graph over them."""
+
+    nodes_m: FloatArray
+    edges: IntArray  # (m, 2), i < j
+    graph: sparse.csr_matrix
+    component: IntArray  # connected-component label per node
+    _cache: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
+
+    def nearest_tree(self) -> cKDTree:
+        """A k-d tree over the nodes, made on the first query and kept (a multi-leg plan
+        queries one roadmap once per leg)."""
+        if "tree" not in self._cache:
+            self._cache["tree"] = cKDTree(self.nodes_m)
+        out: cKDTree = self._cache["tree"]
+        return out
+
+    def adjacency(self) -> tuple[IntArray, IntArray, FloatArray]:
+        """Both directions of every edge as CSR (indptr, indices, weights), made on the
+        first query and kept."""
+        if "adjacency" not in self._cache:
+            g = self.graph.tocsr()
+            self._cache["adjacency"] = _symmetric_csr(
+                len(self.nodes_m), g.indptr.astype(np.int64), g.indices.astype(np.int64),
+                g.data.astype(np.float64))
+        out: tuple[IntArray, IntArray, FloatArray] = self._cache["adjacency"]
+        return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _symmetric_csr(
+    n: int, indptr: IntArray, indices: IntArray, data: FloatArray
+) -> tuple[IntArray, IntArray, FloatArray]:
+    """CSR of a graph stored one direction per edge, with every edge in both directions."""
+    degree = np.zeros(n + 1, dtype=np.int64)
+    for i in range(n):
+        for e in range(indptr[i], indptr[i + 1]):
+            degree[i + 1] += 1
+            degree[indices[e] + 1] += 1
+    for i in range(n):
+        degree[i + 1] += degree[i]
+    fill = degree[:-1].copy()
+    out_idx = np.empty(degree[n], dtype=np.int64)
+    out_w = np.empty(degree[n])
+    for i in range(n):
+        for e in range(indptr[i], indptr[i + 1]):
+            j = indices[e]
+            out_idx[fill[i]] = j
+            out_w[fill[i]] = data[e]
+            fill[i] += 1
+            out_idx[fill[j]] = i
+            out_w[fill[j]] = data[e]
+            fill[j] += 1
+    return degree, out_idx, out_w
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _heap_swap(heap: IntArray, pos: IntArray, a: int, b: int) -> None:
+    va = heap[a]
+    vb = heap[b]
+    heap[a] = vb
+    heap[b] = va
+    pos[vb] = a
+    pos[va] = b
+
+
+@numba.njit(cache=True, nogil=True)
+def dijkstra_to_goal(
+    indptr: IntArray, indices: IntArray, weights: FloatArray,
+    start_nodes: IntArray, start_d: FloatArray, goal_d: FloatArray,
+) -> tuple[float, int, IntArray]:
+    """Shortest path from a start joined to ``start_nodes`` (at ``start_d``) to a goal joined
+    to every node v with a finite ``goal_d[v]``: (length, last roadmap node, predecessors;
+    -1 marks a node reached from the start). Stops once no shorter path can exist. An
+    indexed binary heap (memory O(n)); compiled without the GIL, so a daemon's control loop
+    keeps running while a large roadmap is searched."""
+    n = indptr.shape[0] - 1
+    dist = np.full(n, np.inf)
+    pred = np.full(n, -1, dtype=np.int64)
+    heap = np.empty(n, dtype=np.int64)
+    pos = np.full(n, -1, dtype=np.int64)  # -1 never queued, -2 settled
+    size = 0
+    best = np.inf
+    best_v = -1
+    for s in range(start_nodes.shape[0]):
+        v = start_nodes[s]
+        if start_d[s] >= dist[v]:
+            continue
+        dist[v] = start_d[s]
+        if pos[v] == -1:
+            heap[size] = v
+            pos[v] = size
+            size += 1
+        i = pos[v]
+        while i > 0 and dist[heap[(i - 1) // 2]] > dist[heap[i]]:
+            _heap_swap(heap, pos, i, (i - 1) // 2)
+            i = (i - 1) // 2
+    while size > 0:
+        u = heap[0]
+        du = dist[u]
+        if du >= best:
+            break
+        size -= 1
+        pos[u] = -2
+        if size > 0:
+            heap[0] = heap[size]
+            pos[heap[0]] = 0
+            i = 0
+            while True:
+                c = 2 * i + 1
+                if c >= size:
+                    break
+                if c + 1 < size and dist[heap[c + 1]] < dist[heap[c]]:
+                    c += 1
+                if dist[heap[c]] >= dist[heap[i]]:
+                    break
+                _heap_swap(heap, pos, i, c)
+                i = c
+        if du + goal_d[u] < best:
+            best = du + goal_d[u]
+            best_v = u
+        for e in range(indptr[u], indptr[u + 1]):
+            v = indices[e]
+            nd = du + weights[e]
+            if pos[v] == -2 or nd >= dist[v]:
+                continue
+            dist[v] = nd
+            pred[v] = u
+            if pos[v] == -1:
+                heap[size] = v
+                pos[v] = size
+                size += 1
+            i = pos[v]
+            while i > 0 and dist[heap[(i - 1) // 2]] > dist[heap[i]]:
+                _heap_swap(heap, pos, i, (i - 1) // 2)
+                i = (i - 1) // 2
+    return best, best_v, pred
+
+
+
+@numba.njit(cache=True, nogil=True)
+def csr_rows(
+    neighbours: IntArray, dist: FloatArray, valid: npt.NDArray[np.bool_]
+) -> tuple[IntArray, IntArray, IntArray, FloatArray]:
+    """The valid entries of the neighbour lists as a CSR graph, row i holding node i's
+    edges: (indptr, column, row, weight) with weights floored at 1e-12 (csgraph reads an
+    explicit zero as no edge)."""
+    n, k = neighbours.shape
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    for i in range(n):
+        c = 0
+        for q in range(k):
+            if valid[i, q]:
+                c += 1
+        indptr[i + 1] = indptr[i] + c
+    m = indptr[n]
+    cols = np.empty(m, dtype=np.int64)
+    rows = np.empty(m, dtype=np.int64)
+    weights = np.empty(m)
+    w = 0
+    for i in range(n):
+        for q in range(k):
+            if valid[i, q]:
+                cols[w] = neighbours[i, q]
+                rows[w] = i
+                weights[w] = max(dist[i, q], 1e-12)
+                w += 1
+    return indptr, cols, rows, weights
+
+
+@numba.njit(cache=True, nogil=True)
+def connected_components(n: int, rows: IntArray, cols: IntArray) -> IntArray:
+    """Connected-component labels 0, 1, ... in order of each component's first node
+    (union-find with path halving)."""
+    parent = np.arange(n)
+    for e in range(rows.shape[0]):
+        x = rows[e]
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        y = cols[e]
+        while parent[y] != y:
+            parent[y] = parent[parent[y]]
+            y = parent[y]
+        if x != y:
+            if x < y:
+                parent[y] = x
+            else:
+                parent[x] = y
+    labels = np.empty(n, dtype=np.int64)
+    count = 0
+    for v in range(n):
+        x = v
+        while parent[x] != x:
+            x = parent[x]
+        if x == v:
+            labels[v] = count
+            count += 1
+        else:
+            labels[v] = labels[x]
+    return labels
+

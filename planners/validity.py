@@ -1,0 +1,378 @@
+"""State and motion validity over a voxel configuration space (OMPL's StateValidityChecker
+and MotionValidator in one object): planners only ever ask a validator.
+
+A ``MotionValidator`` answers "is this state / this straight motion valid?" in batches (so
+Python never runs per voxel or per edge); ``GridMotionValidator`` answers from an occupancy
+grid with the exact voxel walk of ``planners.collision``, after cheaper proofs of freedom
+(a free bounding box, clearance balls) that give the walk's answer.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numba
+import numpy as np
+import numpy.typing as npt
+from scipy import ndimage
+
+from planners.collision import segments_hit, walk_hits
+from planners.grid import FloatArray, IntArray, OccupancyGrid
+from planners.knn import spatial_order
+
+
+class MotionValidator(Protocol):
+    """Batch validity of states and straight motions in world metres."""
+
+    def states_valid(self, points_m: FloatArray) -> npt.NDArray[np.bool_]: ...
+
+    def motions_valid(self, a_m: FloatArray, b_m: FloatArray) -> npt.NDArray[np.bool_]: ...
+
+    def roadmap_motions_valid(
+        self, nodes_m: FloatArray, neighbours: IntArray
+    ) -> npt.NDArray[np.bool_]:
+        """(n, k): is the motion from node i to node ``neighbours[i, q]`` valid (False where
+        the index is -1)? A roadmap's candidate edges in one batch, without (m, 3) copies of
+        their endpoints."""
+        ...
+
+
+@dataclass(frozen=True, slots=True)
+class GridMotionValidator:
+    """States are valid in free voxels of ``cspace``; motions when the exact voxel walk crosses
+    no occupied voxel interior of ``cspace``. Optionally every state along a motion must also
+    see ``fan_origin_m`` through ``fan_obstacles`` (the straight-tether sweep of the ray-casting
+    planner), checked with a fan of exact rays spaced ``fan_step_m`` apart.
+
+    A short motion whose voxel bounding box is free, or a motion covered by a chain of
+    clearance balls (lower bounds on the distance to the nearest occupied voxel, from a
+    distance transform of a coarsened ``cspace`` made on first use), is free without a walk;
+    the answer is the walk's either way. With ``clearance_shortcut=False`` no clearance map
+    is made (it costs ~95 ms on a 16 M-voxel map, more than one contact plan's whole roadmap
+    there): motions are walked (a roadmap's after the box test)."""
+
+    cspace: OccupancyGrid
+    fan_obstacles: OccupancyGrid | None = None
+    fan_origin_m: FloatArray | None = None
+    fan_step_m: float = 0.0
+    clearance_shortcut: bool = True
+    _cache: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
+
+    def clearance(self) -> tuple[FloatArray, FloatArray]:
+        """(clearance per coarse cell in metres, coarse cell size in metres), cached."""
+        if "clear" not in self._cache:
+            self._cache["clear"] = clearance_map(self.cspace)
+        out: tuple[FloatArray, FloatArray] = self._cache["clear"]
+        return out
+
+    def states_valid(self, points_m: FloatArray) -> npt.NDArray[np.bool_]:
+        p = np.ascontiguousarray(np.atleast_2d(points_m), dtype=np.float64)
+        g = self.cspace
+        ok = _states_free(g.occupied, g.origin_m, g.resolution_m, g.max_m, p)
+        if self.fan_obstacles is not None and self.fan_origin_m is not None and ok.any():
+            fo = self.fan_obstacles
+            reel = np.broadcast_to(self.fan_origin_m, p.shape).copy()
+            blocked = segments_hit(
+                fo.occupied, fo.origin_m, fo.resolution_m, np.ascontiguousarray(reel),
+                np.ascontiguousarray(p),
+            )
+            ok &= ~blocked
+        return np.asarray(ok)
+
+    def _shortcut_map(self) -> tuple[FloatArray, FloatArray]:
+        """(clearance map, its cells per metre) for ``_motion_hits``: without the shortcut a
+        single cell of clearance 0, so every ball test fails."""
+        if self.clearance_shortcut:
+            clear, cell_m = self.clearance()
+            return clear, 1.0 / cell_m
+        g = self.cspace
+        return np.zeros((1, 1, 1)), 1.0 / (g.max_m - g.origin_m)
+
+    def motions_valid(self, a_m: FloatArray, b_m: FloatArray) -> npt.NDArray[np.bool_]:
+        a = np.ascontiguousarray(np.atleast_2d(a_m), dtype=np.float64)
+        b = np.ascontiguousarray(np.atleast_2d(b_m), dtype=np.float64)
+        g = self.cspace
+        if self.clearance_shortcut:
+            clear, cells_per_m = self._shortcut_map()
+            ok = ~_motions_hit(g.occupied, g.origin_m, g.resolution_m, clear, cells_per_m,
+                               g.max_m, a, b)
+        else:  # the plain walk (one thread for the small batches that come here)
+            ok = ~segments_hit(g.occupied, g.origin_m, g.resolution_m, a, b)
+        if self.fan_obstacles is not None and self.fan_origin_m is not None and ok.any():
+            ok &= self._fan_clear(a, b)
+        return np.asarray(ok)
+
+    def roadmap_motions_valid(
+        self, nodes_m: FloatArray, neighbours: IntArray
+    ) -> npt.NDArray[np.bool_]:
+        nodes = np.ascontiguousarray(nodes_m, dtype=np.float64)
+        g = self.cspace
+        clear, cells_per_m = self._shortcut_map()
+        order = spatial_order(nodes)
+        parallel = neighbours.size >= PARALLEL_MIN_MOTIONS and numba.get_num_threads() > 1
+        hit = np.ones(neighbours.shape, dtype=np.bool_)
+        args = (g.occupied, g.origin_m, g.resolution_m, clear, cells_per_m, g.max_m, nodes,
+                np.ascontiguousarray(neighbours, dtype=np.int64), order, hit)
+        if parallel:
+            _roadmap_runs_parallel(*args, numba.get_num_threads())
+        else:
+            _roadmap_runs(*args, 0, 1)
+        valid = ~hit
+        if self.fan_obstacles is not None and self.fan_origin_m is not None and valid.any():
+            rows, slots = np.nonzero(valid)
+            a = np.ascontiguousarray(nodes[rows])
+            b = np.ascontiguousarray(nodes[neighbours[rows, slots]])
+            valid[rows, slots] = self._fan_clear(a, b)
+        return valid
+
+    def _fan_clear(self, a: FloatArray, b: FloatArray) -> npt.NDArray[np.bool_]:
+        assert self.fan_obstacles is not None and self.fan_origin_m is not None
+        fo = self.fan_obstacles
+        step = self.fan_step_m if self.fan_step_m > 0 else float(np.min(fo.resolution_m)) / 2
+        reel = np.ascontiguousarray(self.fan_origin_m, dtype=np.float64)
+        return ~_fan_blocked(fo.occupied, fo.origin_m, fo.resolution_m, reel, a, b, step)
+
+
+@numba.njit(cache=True, nogil=True)
+def _states_free(
+    occ: npt.NDArray[np.bool_], origin: FloatArray, res: FloatArray, top: FloatArray,
+    p: FloatArray,
+) -> npt.NDArray[np.bool_]:
+    """True where a point lies inside the closed bounds [origin, top] in a free voxel (a
+    point on an upper bound belongs to the last voxel), as ``OccupancyGrid.contains`` and
+    ``world_to_voxel`` say."""
+    out = np.zeros(p.shape[0], dtype=np.bool_)
+    for s in range(p.shape[0]):
+        inside = True
+        for ax in range(3):
+            if not (origin[ax] <= p[s, ax] <= top[ax]):
+                inside = False
+        if inside:
+            i = min(int(np.floor((p[s, 0] - origin[0]) / res[0])), occ.shape[0] - 1)
+            j = min(int(np.floor((p[s, 1] - origin[1]) / res[1])), occ.shape[1] - 1)
+            k = min(int(np.floor((p[s, 2] - origin[2]) / res[2])), occ.shape[2] - 1)
+            out[s] = not occ[max(i, 0), max(j, 0), max(k, 0)]
+    return out
+
+
+# The coarse clearance map has at most about this many cells (its distance transform is made
+# once per validator: ~10 ms at this size).
+CLEARANCE_MAX_CELLS = 300_000
+
+
+def clearance_map(grid: OccupancyGrid) -> tuple[FloatArray, FloatArray]:
+    """Lower bounds on the distance (m) from any point of a coarse cell to the nearest
+    occupied voxel, and the coarse cell size (m). Cells are blocks of b x b x b voxels, b the
+    smallest that keeps the map under ``CLEARANCE_MAX_CELLS`` cells; a point in cell c is at
+    least EDT(c) - (cell diagonal) from any occupied voxel, EDT(c) being the distance from
+    c's centre to the nearest occupied cell's centre."""
+    occ = grid.occupied
+    b = max(1, int(np.ceil((occ.size / CLEARANCE_MAX_CELLS) ** (1.0 / 3.0))))
+    shape = tuple(-(-int(n) // b) for n in occ.shape)
+    padded = np.zeros(tuple(n * b for n in shape), dtype=np.bool_)
+    padded[: occ.shape[0], : occ.shape[1], : occ.shape[2]] = occ
+    coarse = padded.reshape(shape[0], b, shape[1], b, shape[2], b).any(axis=(1, 3, 5))
+    cell_m = np.asarray(grid.resolution_m, dtype=np.float64) * b
+    if not coarse.any():
+        return np.full(shape, np.inf), cell_m
+    edt = ndimage.distance_transform_edt(~coarse, sampling=cell_m)
+    diag = float(np.sqrt(np.sum(cell_m * cell_m)))
+    clear = np.asarray(edt, dtype=np.float64) - diag * (1.0 + 1e-6)
+    return np.ascontiguousarray(clear), cell_m
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _clearance_at(
+    clear: FloatArray, cells_per_m: FloatArray, origin: FloatArray, top: FloatArray,
+    p0: float, p1: float, p2: float,
+) -> float:
+    """Clearance (m) at a point; 0 outside the grid (so the caller walks). A point within
+    round-off of a cell boundary may be given the neighbour's value: the bounds keep a
+    margin (``clearance_map``) far above that."""
+    if not (origin[0] <= p0 <= top[0] and origin[1] <= p1 <= top[1]
+            and origin[2] <= p2 <= top[2]):
+        return 0.0
+    i = min(int((p0 - origin[0]) * cells_per_m[0]), clear.shape[0] - 1)
+    j = min(int((p1 - origin[1]) * cells_per_m[1]), clear.shape[1] - 1)
+    k = min(int((p2 - origin[2]) * cells_per_m[2]), clear.shape[2] - 1)
+    return clear[i, j, k]
+
+
+# A motion whose voxel bounding box holds at most this many voxels, all free, is free
+# without a walk (measured: 27 beats 8 and 64 on the bench scenes; a PRM motion there spans
+# 1-12 voxels).
+SHORT_MOTION_BOX_VOXELS = 27
+
+
+@numba.njit(cache=True, nogil=True)
+def _motion_hits(
+    occ: npt.NDArray[np.bool_],
+    origin: FloatArray,
+    res: FloatArray,
+    clear: FloatArray,
+    cells_per_m: FloatArray,
+    top: FloatArray,
+    a0: float, a1: float, a2: float,
+    b0: float, b1: float, b2: float,
+) -> bool:
+    """One segment of ``_motions_hit`` (scalars: an array view per motion costs a reference
+    count that two threads fight over). With both ends in the grid, a motion covered by the
+    clearance balls around a and b is free; so is a short motion whose voxel bounding box is
+    free (every voxel interior it enters is in that box); then sphere tracing from a, then
+    the walk."""
+    d0 = b0 - a0
+    d1 = b1 - a1
+    d2 = b2 - a2
+    length = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    # the balls below prove a motion clear of occupied voxels; leaving the grid is a hit too
+    both_inside = (origin[0] <= b0 <= top[0] and origin[1] <= b1 <= top[1]
+                   and origin[2] <= b2 <= top[2] and origin[0] <= a0 <= top[0]
+                   and origin[1] <= a1 <= top[1] and origin[2] <= a2 <= top[2])
+    c = 0.0
+    c_b = 0.0
+    if both_inside:
+        c = _clearance_at(clear, cells_per_m, origin, top, a0, a1, a2)
+        if c > length:
+            return False
+        # the obstacle-free balls around a and b together cover the motion
+        c_b = _clearance_at(clear, cells_per_m, origin, top, b0, b1, b2)
+        if max(c, 0.0) + max(c_b, 0.0) > length:
+            return False
+    ua0 = (a0 - origin[0]) / res[0]
+    ua1 = (a1 - origin[1]) / res[1]
+    ua2 = (a2 - origin[2]) / res[2]
+    ub0 = (b0 - origin[0]) / res[0]
+    ub1 = (b1 - origin[1]) / res[1]
+    ub2 = (b2 - origin[2]) / res[2]
+    i0 = int(np.floor(min(ua0, ub0)))
+    j0 = int(np.floor(min(ua1, ub1)))
+    k0 = int(np.floor(min(ua2, ub2)))
+    i1 = int(np.floor(max(ua0, ub0)))
+    j1 = int(np.floor(max(ua1, ub1)))
+    k1 = int(np.floor(max(ua2, ub2)))
+    box_voxels = (i1 - i0 + 1) * (j1 - j0 + 1) * (k1 - k0 + 1)
+    if (i0 >= 0 and j0 >= 0 and k0 >= 0 and i1 < occ.shape[0] and j1 < occ.shape[1]
+            and k1 < occ.shape[2] and box_voxels <= SHORT_MOTION_BOX_VOXELS):
+        free = True
+        for i in range(i0, i1 + 1):
+            for j in range(j0, j1 + 1):
+                for k in range(k0, k1 + 1):
+                    free = free and not occ[i, j, k]
+        if free:
+            return False
+    min_step = 0.5 * min(res[0], min(res[1], res[2]))
+    if c >= min_step and c_b > 0.0:
+        t = c  # distance travelled from a
+        for _ in range(63):
+            f = t / length
+            c = _clearance_at(clear, cells_per_m, origin, top,
+                              a0 + d0 * f, a1 + d1 * f, a2 + d2 * f)
+            if c > length - t:
+                return False
+            if c < min_step:
+                break
+            t += c
+    return walk_hits(occ, ua0, ua1, ua2, ub0, ub1, ub2)
+
+
+@numba.njit(cache=True, nogil=True)
+def _motions_hit(
+    occ: npt.NDArray[np.bool_],
+    origin: FloatArray,
+    res: FloatArray,
+    clear: FloatArray,
+    cells_per_m: FloatArray,
+    top: FloatArray,
+    a: FloatArray,
+    b: FloatArray,
+) -> npt.NDArray[np.bool_]:
+    """True where the straight motion a[s]-b[s] is blocked: ``segments_hit_voxels``'s answer,
+    with ``_motion_hits``'s shortcuts first. Serial: these batches are a query's connections
+    and shortcut attempts (a roadmap's motions go through ``_roadmap_runs``)."""
+    n = a.shape[0]
+    out = np.empty(n, dtype=np.bool_)
+    for s in range(n):
+        out[s] = _motion_hits(occ, origin, res, clear, cells_per_m, top,
+                              a[s, 0], a[s, 1], a[s, 2], b[s, 0], b[s, 1], b[s, 2])
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _roadmap_runs(
+    occ: npt.NDArray[np.bool_], origin: FloatArray, res: FloatArray, clear: FloatArray,
+    cells_per_m: FloatArray, top: FloatArray, nodes: FloatArray, neighbours: IntArray,
+    order: IntArray, hit: npt.NDArray[np.bool_], first_run: int, every: int,
+) -> None:
+    """Fill ``hit[i, q]`` (is the motion node i -> node neighbours[i, q] blocked?) for the
+    nodes of runs first_run, first_run + every, ... of ``ROADMAP_CHUNK`` consecutive nodes
+    of ``order`` (space-filling: consecutive walks read nearby voxels); each motion as in
+    ``_motions_hit``. Entries with index -1 are left as they are."""
+    n, k = neighbours.shape
+    runs = (n + ROADMAP_CHUNK - 1) // ROADMAP_CHUNK
+    for run in range(first_run, runs, every):
+        for p in range(run * ROADMAP_CHUNK, min((run + 1) * ROADMAP_CHUNK, n)):
+            i = order[p]
+            for q in range(k):
+                j = neighbours[i, q]
+                if j >= 0:
+                    hit[i, q] = _motion_hits(occ, origin, res, clear, cells_per_m, top,
+                                             nodes[i, 0], nodes[i, 1], nodes[i, 2],
+                                             nodes[j, 0], nodes[j, 1], nodes[j, 2])
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _roadmap_runs_parallel(
+    occ: npt.NDArray[np.bool_], origin: FloatArray, res: FloatArray, clear: FloatArray,
+    cells_per_m: FloatArray, top: FloatArray, nodes: FloatArray, neighbours: IntArray,
+    order: IntArray, hit: npt.NDArray[np.bool_], threads: int,
+) -> None:
+    """``_roadmap_runs`` over every run, the runs dealt out to threads in turn (clutter is
+    not spread evenly, so halves of the map would not balance)."""
+    for t in numba.prange(threads):
+        _roadmap_runs(occ, origin, res, clear, cells_per_m, top, nodes, neighbours, order, hit,
+                      t, threads)
+
+
+# Nodes a thread takes at a time in ``_roadmap_runs_parallel``: enough for the walks to stay
+# in nearby voxels, few enough to balance threads on uneven clutter.
+ROADMAP_CHUNK = 64
+
+# From this many roadmap motions the batch is checked on every thread: on an idle 2-core
+# machine two threads check 20k-100k roadmap motions 1.7-2.4x faster than one. Under heavy
+# load from other processes a parallel region can cost more than it saves (measured 1.5-2.5x
+# slower earlier), so small roadmaps stay on one thread.
+PARALLEL_MIN_MOTIONS = 4096
+
+
+@numba.njit(cache=True, nogil=True)
+def _fan_blocked(
+    occ: npt.NDArray[np.bool_],
+    origin: FloatArray,
+    res: FloatArray,
+    reel: FloatArray,
+    a: FloatArray,
+    b: FloatArray,
+    step_m: float,
+) -> npt.NDArray[np.bool_]:
+    """True where some point of motion a-b (both ends included, at most ``step_m`` apart)
+    is hidden from the reel (exact walk reel -> point)."""
+    n = a.shape[0]
+    out = np.zeros(n, dtype=np.bool_)
+    ur0 = (reel[0] - origin[0]) / res[0]
+    ur1 = (reel[1] - origin[1]) / res[1]
+    ur2 = (reel[2] - origin[2]) / res[2]
+    for s in range(n):  # serial: batches are small and the plan path starts no threads
+        d0 = b[s, 0] - a[s, 0]
+        d1 = b[s, 1] - a[s, 1]
+        d2 = b[s, 2] - a[s, 2]
+        count = max(int(np.ceil(np.sqrt(d0 * d0 + d1 * d1 + d2 * d2) / step_m)), 1)
+        for q in range(count + 1):
+            f = q / count
+            u0 = (a[s, 0] + d0 * f - origin[0]) / res[0]
+            u1 = (a[s, 1] + d1 * f - origin[1]) / res[1]
+            u2 = (a[s, 2] + d2 * f - origin[2]) / res[2]
+            if walk_hits(occ, ur0, ur1, ur2, u0, u1, u2):
+                out[s] = True
+                break
+    return out
