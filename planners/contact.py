@@ -61,13 +61,12 @@ import numpy as np
 from planners.collision import segment_blocked, segment_is_free
 from planners.confined import is_obstacle_confined, sweep_first_block
 from planners.grid import BoolArray, FloatArray, OccupancyGrid
-from planners.kinematics import static_tether_length_m
+from planners.kinematics import Point, static_tether_length_m
 from planners.plan import (
     Plan,
     PlanningProblem,
     PlanResult,
     PlanStatus,
-    Point,
     StopFlag,
     fmt_point,
     never_stop,

@@ -74,7 +74,8 @@ class OccupancyGrid:
     def contains(self, points_m: npt.ArrayLike) -> npt.NDArray[np.bool_]:
         """True where a point lies inside the closed grid bounds."""
         p = np.asarray(points_m, dtype=np.float64)
-        return np.all((p >= self.origin_m) & (p <= self.max_m), axis=-1)
+        inside: npt.NDArray[np.bool_] = np.all((p >= self.origin_m) & (p <= self.max_m), axis=-1)
+        return inside
 
     def voxel_of(self, point_m: npt.ArrayLike) -> tuple[int, int, int]:
         """Index of the voxel holding a point inside the grid (``contains``); a point on the
@@ -172,7 +173,8 @@ def inflation_offsets(resolution_m: FloatArray, radius_m: float, *,
     ks = np.stack([kx.ravel(), ky.ravel(), kz.ravel()], axis=1)
     gap = np.maximum(np.abs(ks) - half, 0.0) * resolution_m
     dist = np.sqrt(np.sum(gap * gap, axis=1))
-    return ks[dist <= radius_m + 1e-12]
+    within: IntArray = ks[dist <= radius_m + 1e-12]
+    return within
 
 
 def offset_boxes(offsets: IntArray) -> list[tuple[int, int, int]]:

@@ -83,7 +83,9 @@ class Plan:
 
     def tether_lengths_m(self) -> FloatArray:
         top = self.top_contacts()
-        return self.static_lengths_m() + np.linalg.norm(self.waypoints_m - top, axis=1)
+        lengths: FloatArray = self.static_lengths_m() + np.linalg.norm(self.waypoints_m - top,
+                                                                       axis=1)
+        return lengths
 
     def max_contact_depth(self) -> int:
         return max((len(s) - 1 for s in self.contact_stacks), default=0)

@@ -13,7 +13,8 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from planners.grid import BOUNDS_MARGIN_M, CLEARANCE_MARGIN_M, OccupancyGrid, uav_space
-from planners.plan import PlanningProblem, PlanResult, PlanStatus, Point, fmt_point
+from planners.kinematics import Point
+from planners.plan import PlanningProblem, PlanResult, PlanStatus, fmt_point
 
 # Why a planner's tether cannot hold the UAV at a named point of a problem (the name is
 # "start" or "goal 2"), or None.

@@ -34,8 +34,8 @@ import numpy.typing as npt
 
 from planners.collision import segments_are_free
 from planners.grid import FloatArray, OccupancyGrid, uav_space
-from planners.kinematics import static_tether_length_m
-from planners.plan import Plan, PlanResult, PlanStatus, Point, StopFlag, fmt_point, never_stop
+from planners.kinematics import Point, static_tether_length_m
+from planners.plan import Plan, PlanResult, PlanStatus, StopFlag, fmt_point, never_stop
 from planners.prm import densify, path_length_m
 from planners.validity import GridMotionValidator
 

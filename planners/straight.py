@@ -12,12 +12,12 @@ import time
 import numpy as np
 
 from planners.collision import segment_is_free
+from planners.kinematics import Point
 from planners.plan import (
     Plan,
     PlanningProblem,
     PlanResult,
     PlanStatus,
-    Point,
     StopFlag,
     fmt_point,
     never_stop,

@@ -196,7 +196,7 @@ def _clearance_at(
     i = min(int((p0 - origin[0]) * cells_per_m[0]), clear.shape[0] - 1)
     j = min(int((p1 - origin[1]) * cells_per_m[1]), clear.shape[1] - 1)
     k = min(int((p2 - origin[2]) * cells_per_m[2]), clear.shape[2] - 1)
-    return clear[i, j, k]
+    return float(clear[i, j, k])
 
 
 # A motion whose voxel bounding box holds at most this many voxels, all free, is free

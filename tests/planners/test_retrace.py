@@ -14,7 +14,8 @@ from hypothesis import strategies as st
 from planners.collision import segment_is_free
 from planners.contact import plan_contact
 from planners.grid import Box, OccupancyGrid, grid_from_boxes, inflate
-from planners.plan import Plan, PlannerSettings, PlanningProblem, PlanStatus, Point
+from planners.kinematics import Point
+from planners.plan import Plan, PlannerSettings, PlanningProblem, PlanStatus
 from planners.retrace import ReturnProblem, check_plan, flown_path, plan_return, stacks_equal
 from planners.straight import plan_raycast
 
