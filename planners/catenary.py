@@ -37,6 +37,13 @@ def _straight(arc_m: float, elevation_rad: float, weight_n_per_m: float, tension
     return None
 
 
+def _catenary_chord(h: float, v_0: float, v_u: float, w: float) -> tuple[float, float]:
+    """(horizontal, vertical) chord of a catenary span with horizontal tension ``h``, vertical
+    tension ``v_0`` at its lower end and ``v_u`` at its upper end, weight ``w`` per metre."""
+    return (h / w * (math.asinh(v_u / h) - math.asinh(v_0 / h)),
+            (math.hypot(h, v_u) - math.hypot(h, v_0)) / w)
+
+
 def chord_from_span(
     arc_m: float, end_elevation_rad: float, weight_n_per_m: float, tension_n: float
 ) -> tuple[float, float]:
@@ -55,9 +62,7 @@ def chord_from_span(
         h = t_u * ce
         v_u = t_u * se
         v_0 = v_u - w * arc_m
-        a = h / w
-        d_new = a * (math.asinh(v_u / h) - math.asinh(v_0 / h))
-        z_new = (math.hypot(h, v_u) - math.hypot(h, v_0)) / w
+        d_new, z_new = _catenary_chord(h, v_0, v_u, w)
         # converged to rounding: (hypot - hypot) / w carries about eps * T / w of noise, so a
         # fixed absolute bound is never met by light tethers
         tol = 1e-9 * (1.0 + arc_m)
@@ -91,5 +96,4 @@ def chord_from_span_lower(
     h = tension_n * ce
     v_0 = tension_n * se
     v_u = v_0 + w * arc_m
-    return (h / w * (math.asinh(v_u / h) - math.asinh(v_0 / h)),
-            (math.hypot(h, v_u) - math.hypot(h, v_0)) / w)
+    return _catenary_chord(h, v_0, v_u, w)

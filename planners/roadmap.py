@@ -83,6 +83,21 @@ def _heap_swap(heap: IntArray, pos: IntArray, a: int, b: int) -> None:
     pos[va] = b
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _queue(heap: IntArray, pos: IntArray, dist: FloatArray, v: int, size: int) -> int:
+    """Queue node v in the indexed heap, or move it up after its distance dropped; returns the
+    heap's new size."""
+    if pos[v] == -1:
+        heap[size] = v
+        pos[v] = size
+        size += 1
+    i = pos[v]
+    while i > 0 and dist[heap[(i - 1) // 2]] > dist[heap[i]]:
+        _heap_swap(heap, pos, i, (i - 1) // 2)
+        i = (i - 1) // 2
+    return size
+
+
 @numba.njit(cache=True, nogil=True)
 def dijkstra_to_goal(
     indptr: IntArray, indices: IntArray, weights: FloatArray,
@@ -106,14 +121,7 @@ def dijkstra_to_goal(
         if start_d[s] >= dist[v]:
             continue
         dist[v] = start_d[s]
-        if pos[v] == -1:
-            heap[size] = v
-            pos[v] = size
-            size += 1
-        i = pos[v]
-        while i > 0 and dist[heap[(i - 1) // 2]] > dist[heap[i]]:
-            _heap_swap(heap, pos, i, (i - 1) // 2)
-            i = (i - 1) // 2
+        size = _queue(heap, pos, dist, v, size)
     while size > 0:
         u = heap[0]
         du = dist[u]
@@ -145,16 +153,8 @@ def dijkstra_to_goal(
                 continue
             dist[v] = nd
             pred[v] = u
-            if pos[v] == -1:
-                heap[size] = v
-                pos[v] = size
-                size += 1
-            i = pos[v]
-            while i > 0 and dist[heap[(i - 1) // 2]] > dist[heap[i]]:
-                _heap_swap(heap, pos, i, (i - 1) // 2)
-                i = (i - 1) // 2
+            size = _queue(heap, pos, dist, v, size)
     return best, best_v, pred
-
 
 
 @numba.njit(cache=True, nogil=True)
