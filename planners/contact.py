@@ -61,7 +61,7 @@ import numpy as np
 from planners.collision import segment_blocked, segment_is_free
 from planners.confined import is_obstacle_confined, sweep_first_block
 from planners.grid import BoolArray, FloatArray, OccupancyGrid
-from planners.kinematics import Point, static_tether_length_m
+from planners.kinematics import Point, as_point, static_tether_length_m
 from planners.plan import (
     Plan,
     PlanningProblem,
@@ -98,10 +98,6 @@ class ContactWalk:
     sweeps: int = 0
 
 
-def _to_point(p: FloatArray) -> Point:
-    return (float(p[0]), float(p[1]), float(p[2]))
-
-
 def walk_contacts(
     obstacles: OccupancyGrid,
     waypoints_m: FloatArray,
@@ -129,7 +125,7 @@ def walk_contacts(
         np.ascontiguousarray((np.asarray(c, dtype=np.float64) - origin) / res)
         for c in initial_stack_m
     ]
-    stack_w: list[Point] = [_to_point(np.asarray(c, dtype=np.float64)) for c in initial_stack_m]
+    stack_w: list[Point] = [as_point(c) for c in initial_stack_m]
     walk = ContactWalk()
     current: tuple[Point, ...] = tuple(stack_w)
     prev: FloatArray | None = None
@@ -154,7 +150,7 @@ def walk_contacts(
             if not relaxed_now and segment_blocked(occ, stack_u[-1], w):
                 why = _wrap(occ, origin, res, stack_u, stack_w, prev, w, walk)
                 if why:
-                    walk.failure = f"waypoint {n} {fmt_point(_to_point(waypoints_m[n]))} m: {why}"
+                    walk.failure = f"waypoint {n} {fmt_point(as_point(waypoints_m[n]))} m: {why}"
                     walk.failed_at = n
                     return walk
                 changed = True
@@ -204,11 +200,11 @@ def _wrap(
             segment_blocked(occ, x, a_new)
         ):
             return (
-                f"wrap point {fmt_point(_to_point(origin + x * res))} m from contact "
+                f"wrap point {fmt_point(as_point(origin + x * res))} m from contact "
                 f"{fmt_point(stack_w[-1])} m is not a valid tether vertex"
             )
         stack_u.append(x)
-        stack_w.append(_to_point(origin + x * res))
+        stack_w.append(as_point(origin + x * res))
         walk.formed += 1
         if not segment_blocked(occ, x, w):
             return ""
@@ -221,8 +217,8 @@ def _wrap(
 
 def _initial_stack(problem: PlanningProblem) -> list[Point]:
     """Reel, then ``problem.initial_contacts_m`` (which may or may not repeat the reel)."""
-    reel = _to_point(np.asarray(problem.tether_origin_m, dtype=np.float64))
-    given = [_to_point(np.asarray(c, dtype=np.float64)) for c in problem.initial_contacts_m]
+    reel = as_point(problem.tether_origin_m)
+    given = [as_point(c) for c in problem.initial_contacts_m]
     if given and np.linalg.norm(np.asarray(given[0]) - np.asarray(reel)) <= 1e-6:
         given = given[1:]
     return [reel, *given]
@@ -238,7 +234,7 @@ def contact_tether_problem(problem: PlanningProblem, name: str, p: Point) -> str
     reel = np.asarray(stack[0])
     if not bool(g.contains(reel)):
         return f"tether origin {fmt_point(stack[0])} m lies outside the map '{g.name}'"
-    pts = [*stack, _to_point(np.asarray(p, dtype=np.float64))]
+    pts = [*stack, as_point(p)]
     for a, b in zip(pts[:-1], pts[1:], strict=True):
         if not segment_is_free(g, a, b):
             what = name if b is pts[-1] else "contact"
@@ -306,7 +302,7 @@ def plan_contact(problem: PlanningProblem, should_stop: StopFlag | None = None) 
         return PlanResult(
             PlanStatus.UNREACHABLE,
             f"goal {leg + 1} {fmt_point(problem.goals_m[leg])} m: at waypoint {n} "
-            f"{fmt_point(_to_point(dense[n]))} m the tether needs {lengths[n]:.2f} m "
+            f"{fmt_point(as_point(dense[n]))} m the tether needs {lengths[n]:.2f} m "
             f"(contacts {via}), beyond tether.max_length {max_len:.2f} m",
             timings_s=timings,
         )

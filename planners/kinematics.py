@@ -35,6 +35,12 @@ LAB_SCALE_M = 0.33
 _R_MIN_M = 1e-12
 
 
+def as_point(p: npt.ArrayLike) -> Point:
+    """A position (any sequence or array of three numbers) as a ``Point`` of floats."""
+    a = np.asarray(p, dtype=np.float64)
+    return (float(a[0]), float(a[1]), float(a[2]))
+
+
 def wrap_angle_rad(a: float) -> float:
     """Wrap an angle to (-pi, pi]."""
     w = math.remainder(a, 2.0 * math.pi)
@@ -118,7 +124,7 @@ def update_contact_stack(
     (relaxation), any other point is pushed. ``stack`` is reel first and never empties."""
     if not stack:
         raise ValueError("contact stack must hold at least the reel")
-    p: Point = (float(contact_m[0]), float(contact_m[1]), float(contact_m[2]))
+    p = as_point(contact_m)
     if _dist(p, stack[-1]) <= tolerance_m:
         return stack, StackAction.KEEP
     if len(stack) >= 2 and _dist(p, stack[-2]) <= tolerance_m:

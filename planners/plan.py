@@ -17,7 +17,7 @@ import numpy as np
 
 from planners.errors import InputError
 from planners.grid import FloatArray, OccupancyGrid
-from planners.kinematics import Point, static_tether_length_m, update_contact_stack
+from planners.kinematics import Point, as_point, static_tether_length_m, update_contact_stack
 
 # Polled by a planner between its steps: True asks it to stop (the result is then TIMEOUT).
 StopFlag = Callable[[], bool]
@@ -159,7 +159,7 @@ def stacks_from_top_contacts(
     """Rebuild per-waypoint contact stacks from a top-of-stack column with the lab executor's
     rule (its ``updateContactPoints``): the current top changes nothing, the point second from
     the top pops (relaxation), any other point is pushed. Points compare within a tolerance."""
-    reel: Point = (float(tether_origin_m[0]), float(tether_origin_m[1]), float(tether_origin_m[2]))
+    reel = as_point(tether_origin_m)
     stack: tuple[Point, ...] = (reel,)
     out: list[tuple[Point, ...]] = []
     for cp in np.asarray(top_contacts_m, dtype=np.float64):
@@ -324,7 +324,7 @@ def required_tether_length_m(plan: Plan) -> float:
     waypoint)."""
     best = 0.0
     for p, stack in zip(plan.waypoints_m, plan.contact_stacks, strict=True):
-        chain = [*stack, (float(p[0]), float(p[1]), float(p[2]))]
+        chain = [*stack, as_point(p)]
         length = sum(math.dist(a, b) for a, b in zip(chain[:-1], chain[1:], strict=True))
         best = max(best, length)
     return best

@@ -30,11 +30,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 
 from planners.collision import segments_are_free
 from planners.grid import FloatArray, OccupancyGrid, uav_space
-from planners.kinematics import Point, static_tether_length_m
+from planners.kinematics import Point, as_point, static_tether_length_m
 from planners.plan import Plan, PlanResult, PlanStatus, StopFlag, fmt_point, never_stop
 from planners.prm import densify, path_length_m
 from planners.validity import GridMotionValidator
@@ -78,11 +77,6 @@ class ReturnProblem:
         return (r[0], r[1], r[2] + self.landing_height_m)
 
 
-def _pt(p: npt.ArrayLike) -> Point:
-    a = np.asarray(p, dtype=np.float64)
-    return (float(a[0]), float(a[1]), float(a[2]))
-
-
 def stacks_equal(a: Sequence[Sequence[float]], b: Sequence[Sequence[float]],
                  tolerance_m: float = STACK_TOLERANCE_M) -> bool:
     if len(a) != len(b):
@@ -115,7 +109,7 @@ def check_plan(
         if not stack or float(np.linalg.norm(np.asarray(stack[0]) - reel)) > STACK_TOLERANCE_M:
             first = fmt_point(stack[0]) if stack else "nothing"
             return (f"waypoint {i} {fmt_point(wp)} m: its contact stack starts at {first} m, "
-                    f"not at the reel {fmt_point(_pt(reel))} m")
+                    f"not at the reel {fmt_point(as_point(reel))} m")
         chain = np.asarray([*stack, wp], dtype=np.float64)
         length = static_tether_length_m(chain)
         if length > max_tether_length_m + LENGTH_TOLERANCE_M:
@@ -133,7 +127,7 @@ def check_plan(
         k = int(bad[0])
         i, s = owner[k]
         return (f"waypoint {i} {fmt_point(plan.waypoints_m[i])} m: tether segment {s} "
-                f"{fmt_point(_pt(a_list[k]))}-{fmt_point(_pt(b_list[k]))} m crosses an "
+                f"{fmt_point(as_point(a_list[k]))}-{fmt_point(as_point(b_list[k]))} m crosses an "
                 f"obstacle of map '{obstacles.name}'")
     return None
 
@@ -152,15 +146,15 @@ def plan_return(problem: ReturnProblem, should_stop: StopFlag | None = None) -> 
     stop = should_stop or never_stop
     t0 = time.perf_counter()
     g = problem.obstacles
-    reel = _pt(problem.tether_origin_m)
+    reel = as_point(problem.tether_origin_m)
     flown = np.asarray(problem.flown_waypoints_m, dtype=np.float64).reshape(-1, 3)
-    stacks = tuple(tuple(_pt(c) for c in st) for st in problem.flown_stacks)
+    stacks = tuple(tuple(as_point(c) for c in st) for st in problem.flown_stacks)
     if len(stacks) != len(flown):
         raise ValueError(
             f"flown_stacks has {len(stacks)} stacks for {len(flown)} flown waypoints"
         )
-    current = _pt(problem.position_m)
-    cur_stack: Stack = tuple(_pt(c) for c in problem.contacts_m) or (reel,)
+    current = as_point(problem.position_m)
+    cur_stack: Stack = tuple(as_point(c) for c in problem.contacts_m) or (reel,)
     if not stacks_equal(cur_stack[:1], (reel,)):
         return PlanResult(
             PlanStatus.INVALID_START,
@@ -193,18 +187,18 @@ def plan_return(problem: ReturnProblem, should_stop: StopFlag | None = None) -> 
     point_stacks: list[Stack] = [cur_stack]
     # 1. back to the last reached waypoint, densified; keep the current stack while its last
     #    segment stays free, then take the waypoint's own (outbound) stack
-    leg, _ = densify(np.asarray([current, _pt(flown[-1])]), spacing)
+    leg, _ = densify(np.asarray([current, as_point(flown[-1])]), spacing)
     use_current = True
     for p in leg[1:-1]:
         if use_current and not bool(
             segments_are_free(g, np.asarray([cur_stack[-1]]), np.asarray([p]))[0]
         ):
             use_current = False
-        points.append(_pt(p))
+        points.append(as_point(p))
         point_stacks.append(cur_stack if use_current else last_stack)
     # 2. every reached waypoint in reverse, with its outbound stack
     for wp, st in zip(flown[::-1], stacks[::-1], strict=True):
-        points.append(_pt(wp))
+        points.append(as_point(wp))
         point_stacks.append(st)
     home_index = len(points) - 1
     if stop():
@@ -214,7 +208,7 @@ def plan_return(problem: ReturnProblem, should_stop: StopFlag | None = None) -> 
     inflated = uav_space(g, problem.vehicle_radius_m)
     validator = GridMotionValidator(inflated, fan_obstacles=g,
                                     fan_origin_m=np.asarray(reel, dtype=np.float64))
-    home = _pt(flown[0])
+    home = as_point(flown[0])
     landing = problem.landing_m
     why = _landing_problem(landing, g, inflated, reel)
     if why:
@@ -230,7 +224,7 @@ def plan_return(problem: ReturnProblem, should_stop: StopFlag | None = None) -> 
     for a, b in zip(approach[:-1], approach[1:], strict=True):
         dense, _ = densify(np.asarray([a, b]), spacing)
         for p in dense[1:]:
-            points.append(_pt(p))
+            points.append(as_point(p))
             point_stacks.append((reel,))
 
     waypoints, final_stacks, home_index = _dedupe(points, point_stacks, home_index)
@@ -262,8 +256,8 @@ def _landing_problem(
     q = np.asarray(landing, dtype=np.float64)
     if not bool(g.contains(q)):
         return (f"landing point {fmt_point(landing)} m lies outside the map bounds "
-                f"{fmt_point(_pt(g.origin_m))}-{fmt_point(_pt(g.max_m))}")
-    idx = tuple(int(v) for v in np.minimum(g.world_to_voxel(q), np.asarray(g.shape) - 1))
+                f"{fmt_point(as_point(g.origin_m))}-{fmt_point(as_point(g.max_m))}")
+    idx = g.voxel_of(q)
     if inflated.occupied[idx]:
         return (f"landing point {fmt_point(landing)} m above the reel lies within the vehicle "
                 f"radius of an obstacle (voxel {idx} of map '{g.name}')")
@@ -343,7 +337,7 @@ def flown_path(segments: Sequence[tuple[Plan, int]]) -> tuple[FloatArray, tuple[
         n = max(0, min(int(reached), len(plan.waypoints_m)))
         for wp, st in zip(plan.waypoints_m[:n], plan.contact_stacks[:n], strict=True):
             p = np.asarray(wp, dtype=np.float64)
-            stack = tuple(_pt(c) for c in st)
+            stack = tuple(as_point(c) for c in st)
             if points and float(np.linalg.norm(points[-1] - p)) <= 1e-9 and stacks_equal(
                 stacks[-1], stack
             ):

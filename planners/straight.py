@@ -12,7 +12,7 @@ import time
 import numpy as np
 
 from planners.collision import segment_is_free
-from planners.kinematics import Point
+from planners.kinematics import Point, as_point
 from planners.plan import (
     Plan,
     PlanningProblem,
@@ -51,7 +51,7 @@ def plan_raycast(problem: PlanningProblem, should_stop: StopFlag | None = None) 
     status, detail, dense, goal_idx = multi_leg_path(validator, problem, rng, stop, timings)
     if dense is None:
         return PlanResult(status, detail, timings_s=timings)
-    stack: tuple[Point, ...] = ((float(reel[0]), float(reel[1]), float(reel[2])),)
+    stack: tuple[Point, ...] = (as_point(reel),)
     plan = Plan(
         waypoints_m=dense,
         contact_stacks=tuple(stack for _ in range(len(dense))),
