@@ -1,5 +1,6 @@
 """Probabilistic roadmap (Kavraki et al. 1996) over a voxel configuration space: sampling,
-building, querying and smoothing.
+building, querying and smoothing, and the multi-leg path (start -> goal 1 -> goal 2 ...) both
+planners fly.
 
 One object per question, as in OMPL: a ``planners.validity.MotionValidator`` answers "is this
 state / this straight motion valid?" in batches, the roadmap (``planners.roadmap``) is built
@@ -189,6 +190,7 @@ def densify(path_m: FloatArray, step_m: float) -> tuple[FloatArray, IntArray]:
 
 
 def path_length_m(path_m: FloatArray) -> float:
+    """Length of a polyline (metres)."""
     p = np.asarray(path_m, dtype=np.float64)
     return float(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1))) if len(p) > 1 else 0.0
 
