@@ -74,15 +74,22 @@ class OccupancyGrid:
     def contains(self, points_m: npt.ArrayLike) -> npt.NDArray[np.bool_]:
         """True where a point lies inside the closed grid bounds."""
         p = np.asarray(points_m, dtype=np.float64)
-        return np.all((p >= self.origin_m) & (p <= self.max_m), axis=-1)
+        inside: npt.NDArray[np.bool_] = np.all((p >= self.origin_m) & (p <= self.max_m), axis=-1)
+        return inside
+
+    def voxel_of(self, point_m: npt.ArrayLike) -> tuple[int, int, int]:
+        """Index of the voxel holding a point inside the grid (``contains``); a point on the
+        grid's upper bound belongs to the last voxel."""
+        top = np.asarray(self.shape) - 1
+        i, j, k = (int(v) for v in np.minimum(self.world_to_voxel(point_m), top))
+        return (i, j, k)
 
     def is_occupied_at(self, point_m: npt.ArrayLike) -> bool:
         """Occupancy of the voxel containing the point; outside the grid counts as occupied."""
         p = np.asarray(point_m, dtype=np.float64)
         if not bool(self.contains(p)):
             return True
-        idx = np.minimum(self.world_to_voxel(p), np.asarray(self.shape) - 1)
-        return bool(self.occupied[idx[0], idx[1], idx[2]])
+        return bool(self.occupied[self.voxel_of(p)])
 
     def digest(self) -> str:
         """Content hash (sha256 over shape, origin, resolution and occupancy)."""
@@ -166,7 +173,8 @@ def inflation_offsets(resolution_m: FloatArray, radius_m: float, *,
     ks = np.stack([kx.ravel(), ky.ravel(), kz.ravel()], axis=1)
     gap = np.maximum(np.abs(ks) - half, 0.0) * resolution_m
     dist = np.sqrt(np.sum(gap * gap, axis=1))
-    return ks[dist <= radius_m + 1e-12]
+    within: IntArray = ks[dist <= radius_m + 1e-12]
+    return within
 
 
 def offset_boxes(offsets: IntArray) -> list[tuple[int, int, int]]:
