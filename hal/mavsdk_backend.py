@@ -1,6 +1,6 @@
 """``MavsdkVehicle``: the ``hal.vehicle.Vehicle`` backend for a PX4 vehicle with a reel, flown
 with MAVSDK 4 (the native binding: ``Mavsdk``, ``add_any_connection``, ``first_autopilot``,
-``ActionAsync``, ``OffboardAsync``), and pymavlink (``hal.mavlink.MavlinkLink``) alongside for
+``ActionAsync``, ``OffboardAsync``), and pymavlink (``hal.mavlink_link.MavlinkLink``) alongside for
 what MAVSDK does not carry: the reel length (``WINCH_STATUS``), the tether angles (the
 ``NAMED_VALUE_FLOAT`` convention of ``hal.mavlink``), the vehicle's ``STATUSTEXT`` reasons and
 the heartbeat watchdog that declares link loss.
@@ -24,23 +24,19 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import time
-from collections.abc import AsyncIterator, Awaitable, Mapping
+from collections.abc import Awaitable, Callable
 from dataclasses import replace
 from typing import Any, TypeVar
 
-from hal.errors import LinkLost, VehicleRejected, VehicleTimeout
-from hal.mavlink import (
+from hal.errors import LinkLost, VehicleRejected, VehicleTimeout, carries_arguments
+from hal.mavlink_conventions import (
     OFFBOARD,
-    MavlinkLink,
-    MavlinkSettings,
     ned_from_world,
-    parse_udp_url,
     position_from_setpoint,
-    settings_from_mapping,
     yaw_deg_from_azimuth,
 )
-from hal.types import FlightPhase, TetherRates, TetherReading, TetherSetpoint
+from hal.mavlink_link import LinkedVehicle, MavlinkLink, MavlinkSettings, parse_udp_url
+from hal.types import FlightPhase, TetherSetpoint
 from hal.vehicle import Vehicle
 
 T = TypeVar("T")
@@ -58,7 +54,7 @@ def _swallow_mavsdk_logs() -> None:
     _LOGS_SWALLOWED = True
 
 
-class MavsdkVehicle:
+class MavsdkVehicle(LinkedVehicle):
     """A PX4 vehicle through MAVSDK 4 plus a pymavlink side channel (see the module doc)."""
 
     def __init__(self, url: str, settings: MavlinkSettings | None = None) -> None:
@@ -84,6 +80,7 @@ class MavsdkVehicle:
 
     # ------------------------------------------------------------ the Vehicle protocol
 
+    @carries_arguments
     async def connect(self, *, timeout_s: float) -> None:
         from mavsdk.asyncio import ComponentType, Configuration, Mavsdk, MavsdkConnectionError
         from mavsdk.asyncio.plugins.action import ActionAsync
@@ -114,32 +111,14 @@ class MavsdkVehicle:
         await self.link.wait_reading(max(0.0, deadline - loop.time()))
         self._phase = self.link.landed_phase()
 
-    async def take_off(self, *, timeout_s: float) -> None:
-        from mavsdk.asyncio.plugins.action import ActionError
-
-        link = self.link
-        link.require_link("take_off")
-        if self._phase in (FlightPhase.FLYING, FlightPhase.HOLDING):
-            return
+    async def _start_take_off(self, deadline_s: float) -> None:
         loop = asyncio.get_running_loop()
-        deadline = loop.time() + timeout_s
-        for call, step in (("arm", self._action.arm), ("takeoff", self._action.takeoff)):
-            t0 = loop.time()
-            try:
-                await self._bounded(step(), "take_off", max(0.1, deadline - loop.time()))
-            except ActionError as exc:
-                await asyncio.sleep(0.05)  # the STATUSTEXT may trail the ack
-                reason = link.reason_since(t0) or exc.result.name
-                raise VehicleRejected(
-                    f"take_off: {self.url} refused {call}: {reason} (MAVSDK {exc.result.name})",
-                    call="take_off", reason=reason,
-                ) from exc
-        self._phase = FlightPhase.TAKING_OFF
-        await link.wait_loitering_in_air(max(0.0, deadline - loop.time()))
-        self._phase = FlightPhase.HOLDING
+        for what, step in (("arm", self._action.arm), ("takeoff", self._action.takeoff)):
+            await self._refusable(step, "take_off", what, max(0.1, deadline_s - loop.time()))
 
+    @carries_arguments
     async def command(self, setpoint: TetherSetpoint) -> None:
-        from mavsdk.asyncio.plugins.offboard import OffboardError, PositionNedYaw
+        from mavsdk.asyncio.plugins.offboard import PositionNedYaw
 
         self.link.require_flying(self._phase, "command")
         p = position_from_setpoint(setpoint, self.settings.tether_origin_m)
@@ -149,40 +128,12 @@ class MavsdkVehicle:
         self._phase = FlightPhase.FLYING
         if self._offboard_active and self.link.custom_mode() == OFFBOARD:
             return
-        loop = asyncio.get_running_loop()
-        t0 = loop.time()
-        try:
-            await self._bounded(self._offboard.start(), "command")
-        except OffboardError as exc:
-            await asyncio.sleep(0.05)
-            reason = self.link.reason_since(t0) or exc.result.name
-            raise VehicleRejected(f"command: {self.url} refused offboard: {reason}",
-                                  call="command", reason=reason) from exc
+        await self._refusable(self._offboard.start, "command", "offboard")
         self._offboard_active = True
         # MAVSDK stops streaming unless the heartbeat shows OFFBOARD within 3 s
         await self.link.wait_offboard("command")
 
-    def readings(self) -> AsyncIterator[TetherReading]:
-        return self.link.readings()
-
-    async def steer(self, rates: TetherRates, setpoint: TetherSetpoint | None) -> None:
-        """The autopilot takes position setpoints, not tether rates."""
-        if setpoint is not None:
-            await self.command(setpoint)
-
-    def clock(self) -> float:
-        return time.monotonic()  # the event loop's clock, which stamps the readings
-
-    def latest(self) -> TetherReading | None:
-        return self.link.latest()
-
-    def phase(self) -> FlightPhase:
-        return self._phase
-
-    def reel_length_m(self) -> float:
-        """The ``reel_length_m`` setting (``math.inf``: unknown)."""
-        return self.settings.reel_length_m
-
+    @carries_arguments
     async def hold(self) -> None:
         if self._phase in (FlightPhase.FLYING, FlightPhase.TAKING_OFF):
             self._phase = FlightPhase.HOLDING
@@ -195,26 +146,11 @@ class MavsdkVehicle:
         else:
             await self._bounded(self._action.hold(), "hold")
 
-    async def land(self, *, timeout_s: float) -> None:
-        from mavsdk.asyncio.plugins.action import ActionError
-
-        link = self.link
-        link.require_link("land")
-        if self._phase in (FlightPhase.ON_GROUND, FlightPhase.LANDED):
-            return
+    async def _start_landing(self, deadline_s: float) -> None:
         loop = asyncio.get_running_loop()
-        deadline = loop.time() + timeout_s
-        t0 = loop.time()
-        try:
-            await self._bounded(self._action.land(), "land", max(0.1, deadline - loop.time()))
-        except ActionError as exc:
-            reason = link.reason_since(t0) or exc.result.name
-            raise VehicleRejected(f"land: {self.url} refused: {reason}", call="land",
-                                  reason=reason) from exc
+        await self._refusable(self._action.land, "land", "land",
+                              max(0.1, deadline_s - loop.time()))
         self._offboard_active = False
-        self._phase = FlightPhase.LANDING
-        await link.wait_landed_disarmed(max(0.0, deadline - loop.time()))
-        self._phase = FlightPhase.LANDED
 
     async def close(self) -> None:
         await self.link.close()
@@ -226,6 +162,25 @@ class MavsdkVehicle:
 
     # ------------------------------------------------------------ helpers
 
+    async def _refusable(self, step: Callable[[], Awaitable[object]], call: str, what: str,
+                         timeout_s: float | None = None) -> None:
+        """Run a MAVSDK action or offboard ``step`` for ``call``, bounded; a refusal (MAVSDK's
+        ``ActionError`` / ``OffboardError``) becomes ``VehicleRejected`` with the vehicle's
+        ``STATUSTEXT`` as the reason (MAVSDK's result name when it sent none)."""
+        from mavsdk.asyncio.plugins.action import ActionError
+        from mavsdk.asyncio.plugins.offboard import OffboardError
+
+        t0 = asyncio.get_running_loop().time()
+        try:
+            await self._bounded(step(), call, timeout_s)
+        except (ActionError, OffboardError) as exc:
+            await asyncio.sleep(0.05)  # the STATUSTEXT may trail the ack
+            reason = self.link.reason_since(t0) or exc.result.name
+            raise VehicleRejected(
+                f"{call}: {self.url} refused {what}: {reason} (MAVSDK {exc.result.name})",
+                call=call, reason=reason,
+            ) from exc
+
     async def _bounded(self, aw: Awaitable[T], call: str, timeout_s: float | None = None) -> T:
         s = self.settings
         limit = timeout_s if timeout_s is not None else s.command_timeout_s * s.command_retries
@@ -235,14 +190,6 @@ class MavsdkVehicle:
         except TimeoutError:
             raise VehicleTimeout(f"{call}: MAVSDK got no answer from {self.url} within "
                                  f"{limit:.1f} s", call=call) from None
-
-
-def from_config(url: str, settings: Mapping[str, Any] | None = None) -> MavsdkVehicle:
-    """The composition root's entry: ``vehicle.url`` and ``vehicle.settings``."""
-    return MavsdkVehicle(url, settings_from_mapping(settings or {}))
-
-
-__all__ = ["MavsdkVehicle", "from_config"]
 
 
 def _satisfies_the_vehicle_protocol(v: MavsdkVehicle) -> Vehicle:

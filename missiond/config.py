@@ -16,6 +16,13 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from hal.backends import BACKENDS
+from missiond.bus import (
+    DEFAULT_ENDPOINT,
+    DEFAULT_GROUND_TOKEN,
+    DEFAULT_VEHICLE_ID,
+    ground_token_key,
+)
 from missiond.daemon.failsafe import (
     ACTIONS,
     DEFAULT_FAULT_POLICIES,
@@ -30,7 +37,6 @@ from missiond.thresholds import FlightThresholds
 from missiond.yamlio import Fields, load_yaml
 from planners.errors import InputError
 
-DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 ZENOH_MODES = ("peer", "client", "router")
 _ID_RE = re.compile(r"^[a-z0-9][a-z0-9_-]{0,63}$")
 # the shorthand keys of the failsafe section: four faults by their cause names
@@ -60,7 +66,7 @@ class VehicleConfig:
 @dataclass(frozen=True, slots=True)
 class ZenohConfig:
     mode: str = "peer"
-    listen: tuple[str, ...] = (DEFAULT_LISTEN,)
+    listen: tuple[str, ...] = (DEFAULT_ENDPOINT,)
     connect: tuple[str, ...] = ()
     config_file: str = ""  # a Zenoh json5/YAML config; listen/connect/mode still apply on top
     multicast_scouting: bool = False
@@ -82,7 +88,7 @@ class FailsafeConfig:
     vehicle_link_lost: Action | None = None
     ground_link_lost: Action | None = None
     # the ground robot's liveliness token; "{id}" is replaced by the vehicle id. Empty: not watched.
-    ground_token: str = "groundrobot/{id}/alive"
+    ground_token: str = DEFAULT_GROUND_TOKEN
     on_sigterm: Action = Action.LAND
     on_complete: Action = Action.LAND
 
@@ -97,7 +103,7 @@ class FailsafeConfig:
 
 @dataclass(frozen=True, slots=True)
 class DaemonConfig:
-    id: str = "uav"
+    id: str = DEFAULT_VEHICLE_ID
     vehicle: VehicleConfig = field(default_factory=VehicleConfig)
     zenoh: ZenohConfig = field(default_factory=ZenohConfig)
     telemetry_rate_hz: float = 20.0
@@ -116,7 +122,7 @@ class DaemonConfig:
 
     @property
     def ground_token_key(self) -> str:
-        return self.failsafe.ground_token.replace("{id}", self.id)
+        return ground_token_key(self.failsafe.ground_token, self.id)
 
     def resolved_state_dir(self) -> Path:
         if self.state_dir:
@@ -172,8 +178,6 @@ def _parse(f: Fields, source: str) -> DaemonConfig:
     )
     backend = v.string("backend", "sim")
     # validated against the known backends here so the error names the file and line
-    from missiond.backends import BACKENDS
-
     if backend not in BACKENDS:
         raise v.fail("backend", f"unknown backend '{backend}'; expected one of "
                      f"{', '.join(BACKENDS)}")
@@ -195,7 +199,7 @@ def _parse(f: Fields, source: str) -> DaemonConfig:
     z.reject_unknown(("mode", "listen", "connect", "config_file", "multicast_scouting", "lease_ms"))
     zenoh_cfg = ZenohConfig(
         mode=z.string("mode", "peer", choices=ZENOH_MODES),
-        listen=_endpoints(z, "listen", (DEFAULT_LISTEN,)),
+        listen=_endpoints(z, "listen", (DEFAULT_ENDPOINT,)),
         connect=_endpoints(z, "connect", ()),
         config_file=z.string("config_file", ""),
         multicast_scouting=z.boolean("multicast_scouting", False),
@@ -339,7 +343,7 @@ def _failsafe(fs: Fields, source: str) -> FailsafeConfig:
         tether_over_length=legacy["tether_over_length"],
         vehicle_link_lost=legacy["vehicle_link_lost"],
         ground_link_lost=legacy["ground_link_lost"],
-        ground_token=fs.string("ground_token", "groundrobot/{id}/alive"),
+        ground_token=fs.string("ground_token", DEFAULT_GROUND_TOKEN),
         on_sigterm=_action(fs, "on_sigterm", "land", ("land", "hold")),
         on_complete=_action(fs, "on_complete", "land", ("land", "hold")),
     )
@@ -350,7 +354,7 @@ def _endpoints(f: Fields, key: str, default: tuple[str, ...]) -> tuple[str, ...]
     if isinstance(value, str):
         value = [value]
     if not isinstance(value, list) or not all(isinstance(e, str) and "/" in e for e in value):
-        raise f.fail(key, f"expected Zenoh endpoints like '{DEFAULT_LISTEN}', got {value!r}")
+        raise f.fail(key, f"expected Zenoh endpoints like '{DEFAULT_ENDPOINT}', got {value!r}")
     return tuple(value)
 
 
@@ -373,15 +377,14 @@ def with_overrides(
         raise ConfigError(f"--id: '{vehicle_id}' is not a key chunk; use lowercase letters, "
                           "digits, - and _")
     if backend is not None:
-        from missiond.backends import BACKENDS
-
         if backend not in BACKENDS:
             raise ConfigError(f"--backend: unknown backend '{backend}'; expected one of "
                               f"{', '.join(BACKENDS)}")
     for flag, eps in (("--listen", listen), ("--connect", connect)):
         for e in eps or ():
             if "/" not in e:
-                raise ConfigError(f"{flag}: '{e}' is not a Zenoh endpoint like '{DEFAULT_LISTEN}'")
+                raise ConfigError(f"{flag}: '{e}' is not a Zenoh endpoint like "
+                                  f"'{DEFAULT_ENDPOINT}'")
     if telemetry_rate_hz is not None and not 0 < telemetry_rate_hz <= 1000:
         raise ConfigError(f"--rate: {telemetry_rate_hz:g} Hz: expected 0 < rate <= 1000")
     if sim_time_scale is not None and not sim_time_scale > 0:

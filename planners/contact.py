@@ -37,7 +37,7 @@ is no longer than ``max_tether_length_m`` (otherwise the result is UNREACHABLE a
 
 Obstacles are the occupied voxels of ``problem.obstacles``; for a map rasterised from boxes
 aligned with the voxel grid, their surfaces are the boxes' faces. Tether segments use the
-collision rule of ``planners.raycast`` (a segment running along a face shared by two occupied
+collision rule of ``planners.collision`` (a segment running along a face shared by two occupied
 voxels is inside the obstacle), through ``planners.confined.segment_blocked``.
 
 Measured (``bench/bench_contact.py``): on the bundled studio missions (20 seeds each), 30
@@ -53,37 +53,33 @@ triangle (``test_paper_rule_keeps_a_confined_contact_that_taut_relaxes``).
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from planners.confined import is_obstacle_confined, segment_blocked, sweep_first_block
+from planners.collision import segment_blocked, segment_is_free
+from planners.confined import is_obstacle_confined, sweep_first_block
 from planners.grid import BoolArray, FloatArray, OccupancyGrid
-from planners.kinematics import static_tether_length_m
+from planners.kinematics import Point, as_point, static_tether_length_m
 from planners.plan import (
     Plan,
     PlanningProblem,
     PlanResult,
     PlanStatus,
-    Point,
+    StopFlag,
     fmt_point,
+    never_stop,
 )
-from planners.prm import GridMotionValidator, path_length_m
-from planners.raycast import segment_is_free
-from planners.straight import inflate_and_check_points, multi_leg_path
-
-StopFlag = Callable[[], bool]
+from planners.prm import multi_leg_path, path_length_m
+from planners.problem_check import check_problem
+from planners.validity import GridMotionValidator
 
 RELAXATIONS = ("paper", "taut")
 # a single waypoint step wrapping more edges than this is treated as a placement failure
 MAX_WRAPS_PER_STEP = 64
 # how often the walk polls should_stop (waypoints)
 _STOP_POLL = 256
-
-
-def _never() -> bool:
-    return False
 
 
 # ---------------------------------------------------------------- the contact walk
@@ -100,10 +96,6 @@ class ContactWalk:
     failed_at: int = -1
     confined_checks: int = 0
     sweeps: int = 0
-
-
-def _to_point(p: FloatArray) -> Point:
-    return (float(p[0]), float(p[1]), float(p[2]))
 
 
 def walk_contacts(
@@ -124,7 +116,7 @@ def walk_contacts(
     """
     if relaxation not in RELAXATIONS:
         raise ValueError(f"relaxation: expected one of {RELAXATIONS}, got '{relaxation}'")
-    stop = should_stop or _never
+    stop = should_stop or never_stop
     occ = obstacles.occupied
     origin = obstacles.origin_m
     res = obstacles.resolution_m
@@ -133,7 +125,7 @@ def walk_contacts(
         np.ascontiguousarray((np.asarray(c, dtype=np.float64) - origin) / res)
         for c in initial_stack_m
     ]
-    stack_w: list[Point] = [_to_point(np.asarray(c, dtype=np.float64)) for c in initial_stack_m]
+    stack_w: list[Point] = [as_point(c) for c in initial_stack_m]
     walk = ContactWalk()
     current: tuple[Point, ...] = tuple(stack_w)
     prev: FloatArray | None = None
@@ -158,7 +150,7 @@ def walk_contacts(
             if not relaxed_now and segment_blocked(occ, stack_u[-1], w):
                 why = _wrap(occ, origin, res, stack_u, stack_w, prev, w, walk)
                 if why:
-                    walk.failure = f"waypoint {n} {fmt_point(_to_point(waypoints_m[n]))} m: {why}"
+                    walk.failure = f"waypoint {n} {fmt_point(as_point(waypoints_m[n]))} m: {why}"
                     walk.failed_at = n
                     return walk
                 changed = True
@@ -208,11 +200,11 @@ def _wrap(
             segment_blocked(occ, x, a_new)
         ):
             return (
-                f"wrap point {fmt_point(_to_point(origin + x * res))} m from contact "
+                f"wrap point {fmt_point(as_point(origin + x * res))} m from contact "
                 f"{fmt_point(stack_w[-1])} m is not a valid tether vertex"
             )
         stack_u.append(x)
-        stack_w.append(_to_point(origin + x * res))
+        stack_w.append(as_point(origin + x * res))
         walk.formed += 1
         if not segment_blocked(occ, x, w):
             return ""
@@ -225,27 +217,38 @@ def _wrap(
 
 def _initial_stack(problem: PlanningProblem) -> list[Point]:
     """Reel, then ``problem.initial_contacts_m`` (which may or may not repeat the reel)."""
-    reel = _to_point(np.asarray(problem.tether_origin_m, dtype=np.float64))
-    given = [_to_point(np.asarray(c, dtype=np.float64)) for c in problem.initial_contacts_m]
+    reel = as_point(problem.tether_origin_m)
+    given = [as_point(c) for c in problem.initial_contacts_m]
     if given and np.linalg.norm(np.asarray(given[0]) - np.asarray(reel)) <= 1e-6:
         given = given[1:]
     return [reel, *given]
 
 
-def _chain_problem(problem: PlanningProblem, stack: list[Point]) -> str | None:
+def contact_tether_problem(problem: PlanningProblem, name: str, p: Point) -> str | None:
+    """Why the tether, resting on ``problem.initial_contacts_m``, cannot hold the UAV at a
+    point, or None: the reel outside the map, a segment of the chain reel -> contacts -> point
+    crossing an obstacle, or the chain longer than the tether. The contact planner's start
+    ``TetherCheck``."""
     g = problem.obstacles
+    stack = _initial_stack(problem)
     reel = np.asarray(stack[0])
     if not bool(g.contains(reel)):
         return f"tether origin {fmt_point(stack[0])} m lies outside the map '{g.name}'"
-    pts = [*stack, _to_point(np.asarray(problem.start_m, dtype=np.float64))]
+    pts = [*stack, as_point(p)]
     for a, b in zip(pts[:-1], pts[1:], strict=True):
         if not segment_is_free(g, a, b):
-            what = "start" if b is pts[-1] else "contact"
+            what = name if b is pts[-1] else "contact"
             return (
                 f"the tether from {fmt_point(a)} m to the {what} {fmt_point(b)} m crosses an "
                 f"obstacle of map '{g.name}'; give the contacts the tether rests on at the start "
                 "(initial contacts)"
             )
+    length = static_tether_length_m([*stack, p])
+    if length > problem.max_tether_length_m:
+        return (
+            f"{name} {fmt_point(p)} m needs {length:.2f} m of tether, beyond "
+            f"tether.max_length {problem.max_tether_length_m:.2f} m"
+        )
     return None
 
 
@@ -259,39 +262,18 @@ def plan_contact(problem: PlanningProblem, should_stop: StopFlag | None = None) 
     returns True. Pure: no I/O; randomness from ``settings.seed`` only. CPU-bound: run it in a
     worker thread.
     """
-    stop = should_stop or _never
+    stop = should_stop or never_stop
     s = problem.settings
     if s.relaxation not in RELAXATIONS:
         raise ValueError(f"relaxation: expected one of {RELAXATIONS}, got '{s.relaxation}'")
     timings: dict[str, float] = {}
     t_all = time.perf_counter()
     g = problem.obstacles
-    reel = np.asarray(problem.tether_origin_m, dtype=np.float64)
-    inflated, invalid = inflate_and_check_points(problem, timings)
+    inflated, invalid = check_problem(problem, timings, start_tether=contact_tether_problem)
     if invalid is not None:
         return invalid
     stack0 = _initial_stack(problem)
-    why = _chain_problem(problem, stack0)
-    if why:
-        return PlanResult(PlanStatus.INVALID_START, why, timings_s=timings)
     max_len = problem.max_tether_length_m
-    start_len = static_tether_length_m([*stack0, problem.start_m])
-    if start_len > max_len:
-        return PlanResult(
-            PlanStatus.INVALID_START,
-            f"start {fmt_point(problem.start_m)} m needs {start_len:.2f} m of tether, beyond "
-            f"tether.max_length {max_len:.2f} m",
-            timings_s=timings,
-        )
-    for i, q in enumerate(problem.goals_m):
-        d = float(np.linalg.norm(np.asarray(q) - reel))
-        if d > max_len:
-            return PlanResult(
-                PlanStatus.UNREACHABLE,
-                f"goal {i + 1} {fmt_point(q)} m is {d:.2f} m from the reel, beyond "
-                f"tether.max_length {max_len:.2f} m",
-                timings_s=timings,
-            )
     # walk every motion: on large maps the clearance map costs more than it saves in one plan
     validator = GridMotionValidator(inflated, clearance_shortcut=False)
     rng = np.random.default_rng(s.seed)
@@ -320,7 +302,7 @@ def plan_contact(problem: PlanningProblem, should_stop: StopFlag | None = None) 
         return PlanResult(
             PlanStatus.UNREACHABLE,
             f"goal {leg + 1} {fmt_point(problem.goals_m[leg])} m: at waypoint {n} "
-            f"{fmt_point(_to_point(dense[n]))} m the tether needs {lengths[n]:.2f} m "
+            f"{fmt_point(as_point(dense[n]))} m the tether needs {lengths[n]:.2f} m "
             f"(contacts {via}), beyond tether.max_length {max_len:.2f} m",
             timings_s=timings,
         )

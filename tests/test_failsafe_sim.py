@@ -18,6 +18,7 @@ reach the next waypoint (waypoint timeout).
 
 from __future__ import annotations
 
+import asyncio
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -39,7 +40,10 @@ from missiond.daemon.failsafe import (
     Observation,
 )
 from missiond.daemon.journal import Journal, Progress
-from missiond.executor import ExecutorConfig, ExecutorCore, ExecutorState
+from missiond.executor.config import ExecutorConfig
+from missiond.executor.core import ExecutorCore, ExecutorState
+from missiond.executor.loop import Steering
+from missiond.executor.simulated import WorldControls
 from missiond.mission import Mission, load_mission, plan_mission
 from planners.grid import box_edges
 from planners.plan import Plan
@@ -48,6 +52,7 @@ from planners.tether_checks import stack_disagreement_m
 
 REPO = Path(__file__).resolve().parent.parent
 DT = 0.05                    # the daemon's 20 Hz control step
+MOTION_EPS = 0.02            # the daemon's: a rate above this is commanding motion
 DEPTH_MISMATCH_S = 3.0       # executor and world may differ in contact count this long
 LANDED_SLACK_M = 0.1         # landed: free tether this short (as SimVehicle.land)
 # the harness's phases as the daemon's state machine names them in the journal
@@ -103,6 +108,7 @@ class Harness:
         self.edges = box_edges(mission.obstacles.boxes)
         self.plan = plan
         self.core = ExecutorCore(plan, ExecutorConfig(), edges_m=self.edges)
+        self.steering = self._steering()
         self.monitor = FailsafeMonitor(policy)
         self.journal = Journal(state_dir)
         self.flight = Flight()
@@ -115,6 +121,10 @@ class Harness:
         self._acting_fault = Fault.STALE_SENSORS
         self._injected = False
         self.injected_at: float | None = None  # when the fault took effect
+
+    def _steering(self) -> Steering:
+        """The daemon's control step on the executor flying now."""
+        return Steering(WorldControls(self.world), self.core, motion_eps=MOTION_EPS)
 
     # ------------------------------------------------------------------ sensing
 
@@ -178,7 +188,7 @@ class Harness:
             max_tether_length_m=limit, vehicle_radius_m=self.mission.vehicle_radius_m,
             flown_waypoints_m=self.plan.waypoints_m[:reached],
             flown_stacks=self.plan.contact_stacks[:reached],
-            position_m=tuple(float(v) for v in core._position),  # type: ignore[arg-type]
+            position_m=tuple(float(v) for v in core.estimate_m),  # type: ignore[arg-type]
             contacts_m=core.stack,
         )
         res = plan_return(rp)
@@ -191,6 +201,7 @@ class Harness:
         self.flight.return_plan = res.plan
         self.core = ExecutorCore(res.plan, ExecutorConfig(), edges_m=self.edges)
         self.core.resume_at(0, core.stack)
+        self.steering = self._steering()
         self._go(t, "returning", why)
 
     # ------------------------------------------------------------------ the loop
@@ -198,6 +209,10 @@ class Harness:
     def run(self, until_s: float) -> Flight:
         """Fly until landed or ``until_s`` of simulated time after take-off (may be called
         again to continue)."""
+        asyncio.run(self._run(until_s))  # not its result: asyncio.run would repr it
+        return self.flight
+
+    async def _run(self, until_s: float) -> None:
         w = self.world
         if self._t0 is None:
             for r in w.step(0.15):
@@ -224,7 +239,7 @@ class Harness:
             obs = Observation(
                 airborne=True, reading=replace(seen, t_s=seen.t_s - t0) if seen else None,
                 commanding_motion=self.flight.phase in ("executing", "returning")
-                and any(abs(v) > 0.02 for v in getattr(core, "_rates", (0.0, 0.0, 0.0))),
+                and self.steering.commanding,
                 vehicle_link_ok=not (self.inj.link_lost and t >= self.inj.onset_s),
                 ground_robot_alive=not (self.inj.ground_lost and t >= self.inj.onset_s),
                 max_tether_length_m=self._tether_limit(t),
@@ -242,19 +257,18 @@ class Harness:
                     self._acting_fault = d.fault
                     self._act(t, d.action, f"failsafe {d.fault.value}: {d.action.value}")
             index_before = self.core.index
-            self._fly(seen, t)
+            await self._fly(seen, t)
             if self.core.index != index_before:
                 self._record(t, "waypoint", index=self.core.index)
             self._journal(t)
             if n % 2 == 0:
                 tp = w.uav_m
-                self.flight.samples.append((t, *tp, *core._position, len(core.stack) - 1,
+                self.flight.samples.append((t, *tp, *core.estimate_m, len(core.stack) - 1,
                                             len(w.tether.wraps)))
             n += 1
             for r in w.step(DT):
                 latest = r
             self._raw = latest
-        return self.flight
 
     def _tether_limit(self, t: float) -> float:
         lim = self.inj.tether_limit_m
@@ -286,7 +300,7 @@ class Harness:
                                gust_std_m_s=0.0)
             w._gust = np.zeros(3)
 
-    def _fly(self, seen: TetherReading | None, t: float) -> None:
+    async def _fly(self, seen: TetherReading | None, t: float) -> None:
         w = self.world
         phase = self.flight.phase
         if self.inj.link_lost and t >= self.inj.onset_s:
@@ -294,11 +308,7 @@ class Harness:
             w.hold()
             return
         if phase in ("executing", "returning"):
-            cmd = self.core.update(seen, w.t_s)
-            if cmd.hold:
-                w.hold()
-            else:
-                w.command_rates(cmd.rates)
+            await self.steering.step(seen, w.t_s)
             if self.core.state is ExecutorState.COMPLETED:
                 self._go(t, "landing", "plan complete" if phase == "executing"
                          else "return complete: above the reel")
@@ -323,7 +333,7 @@ class Harness:
         self.journal.write_progress(Progress(
             phase=JOURNAL_PHASE[self.flight.phase], waypoint_index=core.index,
             waypoint_count=len(core.waypoints), contact_points=core.stack,
-            position_m=tuple(float(v) for v in core._position),  # type: ignore[arg-type]
+            position_m=tuple(float(v) for v in core.estimate_m),  # type: ignore[arg-type]
             has_mission=True, has_plan=True, seq=self.flight.journal_writes,
             extra={"t": t, "action": self.flight.action.value if self.flight.action else None,
                    "harness_phase": self.flight.phase},

@@ -14,8 +14,8 @@ from hal.vehicle import Vehicle
 from missiond.daemon.failsafe import Fault
 from missiond.daemon.journal import MissionRecord, Progress
 from missiond.daemon.statemachine import AIRBORNE, MissionState, PlanPurpose
-from missiond.daemon.steering import Steering
-from missiond.executor import ExecutorCore
+from missiond.executor.core import ExecutorCore
+from missiond.executor.loop import Steering
 from missiond.mission import Mission
 from planners.errors import InputError
 from planners.kinematics import cartesian_from_tether, static_tether_length_m
@@ -37,7 +37,8 @@ class Flight:
         # the mission's own plan: what ``start`` flies (a goto plan replaces ``plan`` only)
         self.mission_plan: Plan | None = None
         self.core: ExecutorCore | None = None
-        self.steering: Steering | None = None  # steps ``core``; rebuilt with it
+        # the one control step (``missiond.executor.loop``) on ``vehicle``; its core follows
+        self.steering: Steering | None = None
         # the executor's waypoints are being sequenced (FollowPlan; a Hold ends it)
         self.following = False
         # the vehicle's sentence for a collision (terminal) until a mission is loaded/planned

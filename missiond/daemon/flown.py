@@ -14,7 +14,7 @@ import numpy as np
 
 from missiond.daemon.flight import Point, pt
 from missiond.daemon.journal import PlanRecord
-from missiond.executor import ExecutorCore
+from missiond.executor.core import ExecutorCore
 from missiond.mission import Mission
 from planners.plan import Plan
 from planners.retrace import ReturnProblem

@@ -51,7 +51,6 @@ from missiond.daemon.restore import read_journal
 from missiond.daemon.sdnotify import Notifier
 from missiond.daemon.senses import Senses
 from missiond.daemon.statemachine import Phase, PlanPurpose
-from missiond.daemon.steering import Steering
 from missiond.daemon.telemetry import (
     Events,
     LoopStats,
@@ -62,7 +61,9 @@ from missiond.daemon.telemetry import (
     telemetry_sample,
     worth_logging,
 )
-from missiond.executor import ExecutorConfig, ExecutorCore, plan_fit_problem
+from missiond.executor.config import ExecutorConfig, plan_fit_problem
+from missiond.executor.core import ExecutorCore
+from missiond.executor.loop import Steering
 from missiond.mission import Mission, default_mission_path, load_mission
 from planners.grid import box_edges
 from planners.plan import Plan, PlanResult, fmt_point
@@ -83,11 +84,9 @@ def executor_config(cfg: DaemonConfig, mission: Mission | None = None) -> Execut
     """The executor's parameters: the control rate, the sag setting, the failsafe policy's
     stale, stuck and waypoint-timeout thresholds (one set for the executor and the monitor)
     and the loaded mission's acceptance radius (also for goto and return plans)."""
-    t = cfg.failsafe.policy.thresholds
     ex = ExecutorConfig(control_rate_hz=max(10.0, cfg.control_rate_hz),
                         sag_compensation=cfg.sag_compensation,
-                        stale_after_s=t.stale_after_s, stuck_after_s=t.stuck_after_s,
-                        waypoint_timeout_s=t.waypoint_timeout_s)
+                        thresholds=cfg.failsafe.policy.thresholds)
     if mission is None:
         return ex
     return replace(ex, acceptance_radius_m=mission.acceptance_radius_m,
@@ -296,7 +295,8 @@ class Daemon:
                 self._install_plan(purpose)
             case sm.FollowPlan():
                 flight.following = True
-                flight.steering = None  # a new hold is sent again
+                if flight.steering is not None:
+                    flight.steering.release()  # a new hold is sent again
             case sm.Hold():
                 flight.following = False
                 self.tasks.cancel_action()
@@ -380,7 +380,6 @@ class Daemon:
         """Make ``plan`` the executor's, from waypoint ``index`` with the contact ``stack``;
         ``record``: its reached waypoints count as flown (not so for the return itself)."""
         f = self.flight
-        f.steering = None
         if plan is None:
             f.core = None
             return
@@ -403,7 +402,7 @@ class Daemon:
         f = self.flight
         f.mission, f.mission_rec = mission, rec
         f.plan = f.mission_plan = None
-        f.core, f.steering = None, None
+        f.core = None
         self.planner.finished.clear()
         self._journal_mission()
 
@@ -524,10 +523,13 @@ class Daemon:
         if core is None:
             return
         if f.following and f.state.phase in (Phase.EXECUTING, Phase.RETURNING):
-            if f.steering is None:
-                f.steering = Steering(vehicle, core, self.actions.call, motion_eps=_MOTION_EPS)
-            cmd = await f.steering.step(reading, vehicle.clock())
-            self.senses.commanding = f.steering.commanding
+            steering = f.steering
+            if steering is None or steering.vehicle is not vehicle:
+                steering = f.steering = Steering(vehicle, core, self.actions.call,
+                                                 motion_eps=_MOTION_EPS)
+            steering.core = core
+            cmd = await steering.step(reading, vehicle.clock())
+            self.senses.commanding = steering.commanding
             for ev in cmd.events:
                 self._executor_event(ev.kind, ev.detail, ev.waypoint_index)
         else:

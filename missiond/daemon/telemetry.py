@@ -23,7 +23,7 @@ from missiond.bus import DaemonBus
 from missiond.daemon.failsafe import Fault
 from missiond.daemon.flight import Flight
 from missiond.daemon.sdnotify import Notifier, watchdog_period_s
-from missiond.executor import cross_track_m
+from missiond.executor.path import cross_track_m
 from planners.kinematics import static_tether_length_m
 
 log = logging.getLogger("missiond.daemon")
