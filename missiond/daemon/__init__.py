@@ -1,5 +1,10 @@
-"""The missiond daemon (``missiond run``): ``service`` wires the parts and runs the control tick;
-``api`` answers the command verbs; ``planning`` runs the planner thread; ``flown`` keeps the
-flown path; ``senses`` feeds the failsafe monitor (``failsafe``); ``statemachine`` decides;
-``telemetry`` publishes; ``journal`` survives restarts; ``ratelimit`` and ``sdnotify`` guard
-the verbs and talk to systemd."""
+"""The missiond daemon (``missiond run``), one file per job.
+
+``service`` wires the parts, runs the lifecycle and the one control tick and carries out the
+state machine's effects; ``api`` is the verb table and the one dispatch; ``planning`` the
+planner thread; ``flown`` the flown path and the return along it; ``senses`` what the failsafe
+monitor (``failsafe``) is shown; ``statemachine`` decides; ``actions`` commands the vehicle;
+``flight`` is the state they share; ``telemetry`` publishes; ``journal`` and ``restore``
+survive restarts; ``lifecycle`` holds its life, tasks and vehicle factory; ``ratelimit`` and
+``sdnotify`` guard the verbs and talk to systemd.
+"""
