@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import re
+import zipfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from importlib import resources
@@ -16,20 +17,25 @@ from pathlib import Path
 
 import numpy as np
 
-from missiond.yamlio import Fields, load_yaml
+from missiond.limits import (
+    MAX_MAP_ARRAY_BYTES,
+    MAX_MAP_VECTOR_LEN,
+    MAX_NPZ_FILE_BYTES,
+    MAX_PLANNER_TIMEOUT_S,
+    MAX_TEXT_FILE_BYTES,
+    MIN_WAYPOINT_SPACING_M,
+    PLANNER_LIMITS,
+    check_planner_setting,
+    check_voxels,
+)
+from missiond.safefile import open_bounded, read_bounded_text, shown
+from missiond.yamlio import Fields, content_hidden, load_yaml
 from planners.errors import InputError
 from planners.grid import Box, OccupancyGrid, grid_from_boxes
 from planners.plan import PlannerSettings, PlanningProblem, PlanResult, PlanStatus, fmt_point
 
 PLANNER_KINDS = ("raycast", "contact")
 RELAXATION_RULES = ("paper", "taut")
-MAX_VOXELS = 200_000_000
-# upper bounds of planner settings: a mission from the network must not exhaust memory or
-# pin the planner thread (PRM memory grows with samples * k_nearest)
-PLANNER_LIMITS = {"samples": 200_000, "k_nearest": 100, "smoothing_attempts": 100_000,
-                  "seed": 2**32 - 1}
-MAX_PLANNER_TIMEOUT_S = 600.0
-MIN_WAYPOINT_SPACING_M = 0.005
 
 StopFlag = Callable[[], bool]
 
@@ -71,7 +77,8 @@ class Mission:
             settings = replace(settings, kind=planner)
         if seed is not None:
             settings = replace(settings, seed=seed)
-        if samples is not None:
+        if samples is not None:  # an override (CLI flag, command) has the file's bound
+            check_planner_setting("samples", samples, "samples")
             settings = replace(settings, samples=samples)
         if relaxation is not None:
             settings = replace(settings, relaxation=relaxation)
@@ -89,8 +96,9 @@ class Mission:
 # ---------------------------------------------------------------- maps
 
 
-def load_yaml_map(path: str) -> OccupancyGrid:
-    text = read_text_file(path, "map")
+def load_yaml_map(path: str, allowed_dirs: Sequence[str | os.PathLike[str]] | None = None,
+                  ) -> OccupancyGrid:
+    text = read_text_file(path, "map", allowed_dirs)
     return parse_yaml_map(text, shown(path))
 
 
@@ -112,9 +120,8 @@ def parse_yaml_map(text: str, source: str) -> OccupancyGrid:
     lo, hi = b.point("min"), b.point("max")
     if any(h <= low for low, h in zip(lo, hi, strict=True)):
         raise b.fail("max", f"must exceed bounds.min {list(lo)} on every axis, got {list(hi)}")
-    voxels = np.prod([(h - low) / r for low, h, r in zip(lo, hi, res, strict=True)])
-    if voxels > MAX_VOXELS:
-        raise f.fail("resolution", f"{res} gives {voxels:.3g} voxels (limit {MAX_VOXELS:.0e})")
+    voxels = float(np.prod([(h - low) / r for low, h, r in zip(lo, hi, res, strict=True)]))
+    check_voxels(voxels, f.where("resolution"), f"resolution: {res}")
     boxes: list[Box] = []
     obstacles = f.raw("obstacles", [])
     if not isinstance(obstacles, list):
@@ -134,32 +141,79 @@ def parse_yaml_map(text: str, source: str) -> OccupancyGrid:
     )
 
 
-def load_npz_map(path: str) -> OccupancyGrid:
-    """Dense map: ``occupancy`` (3-D bool), ``origin`` (3, m), ``resolution`` (3 or 1, m)."""
+def load_npz_map(path: str, allowed_dirs: Sequence[str | os.PathLike[str]] | None = None,
+                 ) -> OccupancyGrid:
+    """Dense map: ``occupancy`` (3-D bool or numbers, non-zero occupied), ``origin`` (3, m),
+    ``resolution`` (3 or 1, m). Each array's header (dtype, shape) is read and checked
+    against the voxel and memory budget before the array is allocated."""
     name = shown(path)
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            missing = [k for k in ("occupancy", "origin", "resolution") if k not in data]
-            if missing:
-                raise InputError(
-                    f"{name}: {missing[0]}: missing array (need occupancy, origin, resolution)"
-                )
-            occ = np.asarray(data["occupancy"])
-            origin = np.asarray(data["origin"], dtype=np.float64).reshape(-1)
-            res = np.asarray(data["resolution"], dtype=np.float64).reshape(-1)
-    except (OSError, ValueError) as exc:
-        raise InputError(f"{name}: not a readable .npz map ({exc})") from None
-    if occ.ndim != 3 or min(occ.shape) < 1:
-        raise InputError(f"{name}: occupancy: expected a 3-D array, got shape {occ.shape}")
+    fd = open_bounded(path, "map", MAX_NPZ_FILE_BYTES, allowed_dirs)
+    with os.fdopen(fd, "rb") as fh:
+        try:
+            with zipfile.ZipFile(fh) as archive:
+                arrays = {k: _npz_array(archive, k, name)
+                          for k in ("occupancy", "origin", "resolution")}
+        except (zipfile.BadZipFile, zipfile.LargeZipFile, EOFError):
+            raise InputError(f"{name}: not an .npz map (a zip of .npy arrays)") from None
+        except (OSError, ValueError, NotImplementedError, RuntimeError) as exc:
+            reason = " ".join(str(exc).split())[:100]
+            raise InputError(f"{name}: not a readable .npz map ({reason})") from None
+    occ = arrays["occupancy"]
+    origin = arrays["origin"].astype(np.float64).reshape(-1)
+    res = arrays["resolution"].astype(np.float64).reshape(-1)
     if origin.shape != (3,) or not np.all(np.isfinite(origin)):
         raise InputError(f"{name}: origin: expected 3 finite numbers, got {origin.tolist()}")
     if res.shape == (1,):
         res = np.repeat(res, 3)
-    if res.shape != (3,) or not np.all(res > 0):
+    if res.shape != (3,) or not np.all(res > 0) or not np.all(np.isfinite(res)):
         raise InputError(f"{name}: resolution: expected 3 positive numbers, got {res.tolist()}")
+    if occ.dtype.kind == "f" and not np.all(np.isfinite(occ)):
+        raise InputError(f"{name}: occupancy: expected finite numbers (non-zero: occupied)")
     return OccupancyGrid(
         occupied=occ.astype(np.bool_), origin_m=origin, resolution_m=res, name=Path(path).stem
     )
+
+
+_NPZ_KINDS = {"b": "bool", "u": "unsigned integer", "i": "integer", "f": "float"}
+
+
+def _npz_array(archive: zipfile.ZipFile, key: str, name: str) -> np.ndarray:
+    """One array of an .npz archive, its header checked before its data is read: a plain
+    numeric dtype (no strings, objects, structured records) and, for ``occupancy``, a 3-D
+    shape within ``MAX_VOXELS`` and ``MAX_MAP_ARRAY_BYTES``."""
+    try:
+        member = archive.open(f"{key}.npy")
+    except KeyError:
+        raise InputError(f"{name}: {key}: missing array (need occupancy, origin, "
+                         "resolution)") from None
+    with member:
+        version = np.lib.format.read_magic(member)
+        if version == (1, 0):
+            shape, fortran, dtype = np.lib.format.read_array_header_1_0(member)
+        elif version in ((2, 0), (3, 0)):
+            shape, fortran, dtype = np.lib.format.read_array_header_2_0(member)
+        else:
+            raise InputError(f"{name}: {key}: unsupported .npy version {version}")
+        if dtype.fields is not None or dtype.kind not in _NPZ_KINDS or dtype.subdtype:
+            raise InputError(f"{name}: {key}: expected an array of numbers or booleans, got "
+                             f"dtype {dtype.str if dtype.fields is None else 'structured'}")
+        if key == "occupancy":
+            if len(shape) != 3 or min(shape, default=0) < 1:
+                raise InputError(f"{name}: occupancy: expected a 3-D array, got shape {shape}")
+            voxels = float(np.prod([float(n) for n in shape]))
+            check_voxels(voxels, name, f"occupancy: shape {shape}")
+            if voxels * dtype.itemsize > MAX_MAP_ARRAY_BYTES:
+                raise InputError(f"{name}: occupancy: {dtype.str} of shape {shape} is above the "
+                                 f"limit {MAX_MAP_ARRAY_BYTES} bytes (store it as bool)")
+        elif int(np.prod(shape)) > MAX_MAP_VECTOR_LEN:
+            raise InputError(f"{name}: {key}: expected at most {MAX_MAP_VECTOR_LEN} numbers, "
+                             f"got shape {shape}")
+        count = int(np.prod(shape))
+        data = member.read(count * dtype.itemsize + 1)
+    if len(data) != count * dtype.itemsize:
+        raise InputError(f"{name}: {key}: array data does not match its header {shape}")
+    array = np.frombuffer(data, dtype=dtype, count=count)
+    return array.reshape(shape[::-1]).transpose() if fortran else array.reshape(shape)
 
 
 def save_npz_map(grid: OccupancyGrid) -> dict[str, np.ndarray]:
@@ -167,7 +221,9 @@ def save_npz_map(grid: OccupancyGrid) -> dict[str, np.ndarray]:
     return {"occupancy": grid.occupied, "origin": grid.origin_m, "resolution": grid.resolution_m}
 
 
-MAP_LOADERS: dict[str, Callable[[str], OccupancyGrid]] = {
+# a loader takes the path and, when reading on a command's behalf, the allowed directories
+MAP_LOADERS: dict[str, Callable[[str, Sequence[str | os.PathLike[str]] | None],
+                                OccupancyGrid]] = {
     ".yaml": load_yaml_map,
     ".yml": load_yaml_map,
     ".npz": load_npz_map,
@@ -175,7 +231,8 @@ MAP_LOADERS: dict[str, Callable[[str], OccupancyGrid]] = {
 }
 
 
-def load_map(path: str) -> OccupancyGrid:
+def load_map(path: str, allowed_dirs: Sequence[str | os.PathLike[str]] | None = None,
+             ) -> OccupancyGrid:
     suffix = Path(path).suffix.lower()
     loader = MAP_LOADERS.get(suffix)
     if loader is None:
@@ -183,7 +240,7 @@ def load_map(path: str) -> OccupancyGrid:
             f"{shown(path)}: unknown map format '{suffix}'; expected one of "
             f"{', '.join(MAP_LOADERS)}"
         )
-    return loader(path)
+    return loader(path, allowed_dirs)
 
 
 # ---------------------------------------------------------------- missions
@@ -195,12 +252,15 @@ def load_mission(path: str | os.PathLike[str], *,
     must lie inside one of them (after resolving ``..`` and symbolic links), else
     ``InputError`` before anything is read."""
     p = str(path)
-    if allowed_dirs is not None:
-        check_inside(p, allowed_dirs, "mission file")
-    return load_mission_text(
-        read_text_file(p, "mission"), base_dir=str(Path(p).parent), source=shown(p),
-        allowed_dirs=allowed_dirs,
-    )
+    if allowed_dirs is None:
+        return load_mission_text(read_text_file(p, "mission"), base_dir=str(Path(p).parent),
+                                 source=shown(p))
+    check_inside(p, allowed_dirs, "mission file")
+    with content_hidden():  # read on a command's behalf: errors never show the file
+        return load_mission_text(
+            read_text_file(p, "mission", allowed_dirs), base_dir=str(Path(p).parent),
+            source=shown(p), allowed_dirs=allowed_dirs,
+        )
 
 
 def check_inside(path: str, allowed_dirs: Sequence[str | os.PathLike[str]], what: str) -> None:
@@ -232,7 +292,11 @@ def load_mission_text(text: str, base_dir: str, source: str = "<mission>", *,
             raise f.fail("map", str(exc)) from None
     if not os.path.exists(map_path):
         raise f.fail("map", f"no such file '{shown(map_path)}'")
-    grid = load_map(map_path)
+    if allowed_dirs is None:
+        grid = load_map(map_path)
+    else:
+        with content_hidden():
+            grid = load_map(map_path, allowed_dirs)
     t = f.sub("tether")
     t.reject_unknown(("origin", "max_length"))
     origin = t.point("origin")
@@ -258,10 +322,8 @@ def load_mission_text(text: str, base_dir: str, source: str = "<mission>", *,
         timeout_s=pl.number("timeout_s", 30.0, positive=True),
         smoothing_attempts=pl.integer("smoothing_attempts", 200, minimum=0),
     )
-    for key, most in PLANNER_LIMITS.items():
-        value = getattr(settings, key)
-        if value > most:
-            raise pl.fail(key, f"{value} is above the limit {most}")
+    for key in PLANNER_LIMITS:
+        check_planner_setting(key, getattr(settings, key), f"{pl.where(key)}: {pl.prefix}{key}")
     if settings.timeout_s > MAX_PLANNER_TIMEOUT_S:
         raise pl.fail("timeout_s", f"{settings.timeout_s:g} s is above the limit "
                       f"{MAX_PLANNER_TIMEOUT_S:g} s")
@@ -383,19 +445,10 @@ def default_mission_path() -> Path:
     return data_dir() / "studio-relaxation.yaml"
 
 
-def shown(path: str) -> str:
-    """A path as messages show it: control characters escaped, so a message stays one line."""
-    return path if path.isprintable() else repr(path)[1:-1]
-
-
-def read_text_file(path: str, what: str) -> str:
-    """A text file's contents; an unreadable one is an ``InputError`` naming it and ``what``."""
-    try:
-        with open(path, encoding="utf-8") as fh:
-            return fh.read()
-    except FileNotFoundError:
-        raise InputError(f"{shown(path)}: no such {what} file") from None
-    except IsADirectoryError:
-        raise InputError(f"{shown(path)}: is a directory, expected a {what} file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"{shown(path)}: cannot read {what} file ({exc})") from None
+def read_text_file(path: str, what: str,
+                   allowed_dirs: Sequence[str | os.PathLike[str]] | None = None) -> str:
+    """A text file's contents, opened once and bounded (``missiond.safefile``): a regular
+    file of at most ``MAX_TEXT_FILE_BYTES``, refused before it is read otherwise; with
+    ``allowed_dirs``, the opened file must lie inside one of them. An unreadable one is an
+    ``InputError`` naming it and ``what``."""
+    return read_bounded_text(path, what, MAX_TEXT_FILE_BYTES, allowed_dirs)

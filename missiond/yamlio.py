@@ -3,13 +3,31 @@ file, the line, the field and the value (``studio.yaml:7: tether.max_length: ...
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import math
-from collections.abc import Sequence
+import re
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 import yaml
 
+from missiond.limits import MAX_NESTING_DEPTH, MAX_YAML_NODES, MAX_YAML_TEXT_CHARS
 from planners.errors import InputError
+
+# False while reading a file on someone else's behalf (the daemon's ``load``): messages
+# then name the line and the field's position, never a key or a value from the file
+_ECHO_CONTENT = contextvars.ContextVar("echo_content", default=True)
+
+
+@contextlib.contextmanager
+def content_hidden() -> Iterator[None]:
+    """Within this block, ``Fields`` and ``load_yaml`` errors show no file content."""
+    token = _ECHO_CONTENT.set(False)
+    try:
+        yield
+    finally:
+        _ECHO_CONTENT.reset(token)
 
 
 class LineDict(dict[str, Any]):
@@ -23,8 +41,57 @@ class LineList(list[Any]):
     line: int = 0
 
 
+class _BudgetExceeded(yaml.MarkedYAMLError):
+    """Nesting or alias expansion beyond its budget (raised while composing)."""
+
+
 class _Loader(yaml.SafeLoader):
-    pass
+    """The safe loader with a budget: nesting depth and nodes after alias expansion are
+    counted while the node graph is composed, before anything is constructed or walked."""
+
+    def __init__(self, stream: str) -> None:
+        super().__init__(stream)
+        self.depth = 0
+        self.expanded_nodes = 0
+        self.subtree_nodes: dict[int, int] = {}  # id(node) -> nodes it stands for
+
+    def _spend(self, nodes: int, mark: Any) -> None:
+        self.expanded_nodes += nodes
+        if self.expanded_nodes > MAX_YAML_NODES:
+            raise _BudgetExceeded(problem=f"more than {MAX_YAML_NODES} nodes after alias "
+                                  "expansion", problem_mark=mark)
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        if self.check_event(yaml.AliasEvent):
+            event = self.peek_event()
+            node = self.anchors.get(event.anchor)
+            if node is not None:
+                size = self.subtree_nodes.get(id(node))
+                if size is None:  # an alias inside the node it names
+                    raise _BudgetExceeded(problem="recursive alias",
+                                          problem_mark=event.start_mark)
+                self._spend(size, event.start_mark)
+            return super().compose_node(parent, index)
+        event = self.peek_event()
+        self.depth += 1
+        if self.depth > MAX_NESTING_DEPTH:
+            raise _BudgetExceeded(problem=f"nested deeper than {MAX_NESTING_DEPTH} levels",
+                                  problem_mark=event.start_mark)
+        before = self.expanded_nodes
+        self._spend(1, event.start_mark)
+        node = super().compose_node(parent, index)
+        self.depth -= 1
+        self.subtree_nodes[id(node)] = self.expanded_nodes - before
+        return node
+
+
+# YAML 1.2 floats that YAML 1.1 reads as strings: ``1e-4``, ``1E5``, ``2.5e3`` (no dot or
+# no exponent sign); a user writing them means the number
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."),
+)
 
 
 def _construct_mapping(loader: _Loader, node: yaml.MappingNode) -> LineDict:
@@ -54,7 +121,12 @@ _Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_SEQUENCE_TAG, _constr
 
 
 def load_yaml(text: str, source: str) -> Any:
-    """Parse YAML; syntax errors become one-line ``InputError`` with file and line."""
+    """Parse YAML within the budget of ``missiond.limits`` (text length, nesting depth,
+    nodes after alias expansion); syntax errors and budget refusals become one-line
+    ``InputError`` with file and line."""
+    if len(text) > MAX_YAML_TEXT_CHARS:
+        raise InputError(f"{source}: {len(text)} characters is above the limit "
+                         f"{MAX_YAML_TEXT_CHARS}")
     try:
         # the reader rejects control characters already here (yaml.reader.ReaderError)
         loader = _Loader(text)
@@ -63,11 +135,20 @@ def load_yaml(text: str, source: str) -> Any:
     loader.name = source
     try:
         return loader.get_single_data()
+    except _BudgetExceeded as exc:
+        mark = exc.problem_mark
+        line = f":{mark.line + 1}" if mark is not None else ""
+        raise InputError(f"{source}{line}: YAML refused: {exc.problem}") from None
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         line = f":{mark.line + 1}" if mark is not None else ""
         what = (exc.problem or exc.context or "invalid YAML").strip()
+        if not _ECHO_CONTENT.get():
+            what = _QUOTED.sub("(not shown)", what)
         raise InputError(f"{source}{line}: YAML syntax error: {' '.join(what.split())}") from None
+    except (ValueError, OverflowError) as exc:  # e.g. an integer of more than 4300 digits
+        what = type(exc).__name__ if not _ECHO_CONTENT.get() else str(exc)[:80]
+        raise InputError(f"{source}: YAML value refused: {' '.join(what.split())}") from None
     except yaml.YAMLError as exc:
         raise InputError(f"{source}: YAML error: {' '.join(str(exc).split())}") from None
     finally:
@@ -143,7 +224,8 @@ class Fields:
         if not isinstance(value, str):
             raise self.fail(key, f"expected a string, got {_show(value)}")
         if choices and value not in choices:
-            raise self.fail(key, f"unknown value '{value}'; expected one of {', '.join(choices)}")
+            raise self.fail(key, f"unknown value {_show(value)}; expected one of "
+                            f"{', '.join(choices)}")
         return value
 
     def boolean(self, key: str, default: Any = ...) -> bool:
@@ -169,8 +251,12 @@ class Fields:
         return out
 
     def reject_unknown(self, allowed: Sequence[str]) -> None:
-        for key in self.data:
+        for n, key in enumerate(self.data):
             if key not in allowed:
+                if not _ECHO_CONTENT.get():  # the key is the file's content: its position
+                    field = f"{self.prefix.rstrip('.') or 'document'}: key {n + 1}"
+                    raise InputError(f"{self.where(key)}: {field}: unknown key (not shown); "
+                                     f"expected one of {', '.join(allowed)}")
                 raise InputError(
                     f"{self.where(key)}: {self.prefix}{_key(key)}: unknown key; expected one of "
                     f"{', '.join(allowed)}"
@@ -201,13 +287,39 @@ def _key(key: str) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
+_QUOTED = re.compile(r"'[^']*'|\"[^\"]*\"")
+_SHOWN_ITEMS = 8  # a list is shown by its first items only (never walked whole)
+
+
 def _show(value: Any) -> str:
+    """A value as one short line. Bounded work whatever the value: a list (maybe an expanded
+    alias structure) is shown by its first items, a nested one as ``[...]``."""
+    if not _ECHO_CONTENT.get():
+        return "a value not shown"
     if isinstance(value, dict):
         return "a mapping"
     if isinstance(value, str):
         if not value.isprintable():  # keep the message on one line
-            text = repr(value)
+            text = repr(value[:60])
             return text if len(text) < 60 else text[:57] + "..."
         return f"'{value}'" if len(value) < 60 else f"'{value[:57]}...'"
-    text = repr(list(value) if isinstance(value, list) else value)
+    if isinstance(value, list | tuple):
+        items = [_show_item(v) for v in value[:_SHOWN_ITEMS]]
+        if len(value) > _SHOWN_ITEMS:
+            items.append("...")
+        text = "[" + ", ".join(items) + "]"
+    elif isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 256:
+        text = f"an integer of {len(str(value)) if value.bit_length() < 13000 else 'many'} digits"
+    else:
+        text = repr(value)
     return text if len(text) < 80 else text[:77] + "..."
+
+
+def _show_item(value: Any) -> str:
+    if isinstance(value, list | tuple):
+        return "[...]" if value else "[]"
+    if isinstance(value, dict):
+        return "{...}"
+    if isinstance(value, str):
+        return repr(value[:20] + "..." if len(value) > 20 else value)
+    return _show(value)
