@@ -57,7 +57,20 @@ def check_planner_setting(name: str, value: int, where: str) -> None:
         raise InputError(f"{where}: {value} is above the limit {most}")
 
 
+# what cannot nest, removed before the brackets are counted: strings, and for YAML comments
 _JSON_NOISE = re.compile(r'"(?:[^"\\]|\\.)*"|[^\[\]{}"]+')
+_YAML_NOISE = re.compile(r"""'[^']*'|"(?:[^"\\]|\\.)*"|(?:^|(?<=\s))#[^\n]*|[^\[\]{}'"#]+|['"#]""")
+
+
+def _check_bracket_depth(text: str, noise: re.Pattern[str], source: str, max_depth: int) -> None:
+    depth = 0
+    for ch in noise.sub("", text):
+        if ch in "[{":
+            depth += 1
+            if depth > max_depth:
+                raise InputError(f"{source}: nested deeper than {max_depth} levels")
+        elif ch in "]}":
+            depth -= 1
 
 
 def check_json_depth(text: str, source: str, max_depth: int = MAX_NESTING_DEPTH) -> None:
@@ -67,11 +80,11 @@ def check_json_depth(text: str, source: str, max_depth: int = MAX_NESTING_DEPTH)
     if len(text) > MAX_JSON_TEXT_CHARS:
         raise InputError(f"{source}: {len(text)} characters is above the limit "
                          f"{MAX_JSON_TEXT_CHARS}")
-    depth = 0
-    for ch in _JSON_NOISE.sub("", text):
-        if ch in "[{":
-            depth += 1
-            if depth > max_depth:
-                raise InputError(f"{source}: nested deeper than {max_depth} levels")
-        elif ch in "]}":
-            depth -= 1
+    _check_bracket_depth(text, _JSON_NOISE, source, max_depth)
+
+
+def check_yaml_flow_depth(text: str, source: str, max_depth: int = MAX_NESTING_DEPTH) -> None:
+    """A fast refusal of YAML flow collections (``[``, ``{``) nested deeper than
+    ``max_depth``, before the scanner looks ahead through them (quadratic in the nesting).
+    Quoted strings and comments are skipped; block nesting is counted while composing."""
+    _check_bracket_depth(text, _YAML_NOISE, source, max_depth)

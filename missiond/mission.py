@@ -153,6 +153,8 @@ def load_npz_map(path: str, allowed_dirs: Sequence[str | os.PathLike[str]] | Non
             with zipfile.ZipFile(fh) as archive:
                 arrays = {k: _npz_array(archive, k, name)
                           for k in ("occupancy", "origin", "resolution")}
+        except InputError:
+            raise
         except (zipfile.BadZipFile, zipfile.LargeZipFile, EOFError):
             raise InputError(f"{name}: not an .npz map (a zip of .npy arrays)") from None
         except (OSError, ValueError, NotImplementedError, RuntimeError) as exc:

@@ -12,7 +12,12 @@ from typing import Any
 
 import yaml
 
-from missiond.limits import MAX_NESTING_DEPTH, MAX_YAML_NODES, MAX_YAML_TEXT_CHARS
+from missiond.limits import (
+    MAX_NESTING_DEPTH,
+    MAX_YAML_NODES,
+    MAX_YAML_TEXT_CHARS,
+    check_yaml_flow_depth,
+)
 from planners.errors import InputError
 
 # False while reading a file on someone else's behalf (the daemon's ``load``): messages
@@ -127,6 +132,7 @@ def load_yaml(text: str, source: str) -> Any:
     if len(text) > MAX_YAML_TEXT_CHARS:
         raise InputError(f"{source}: {len(text)} characters is above the limit "
                          f"{MAX_YAML_TEXT_CHARS}")
+    check_yaml_flow_depth(text, source)
     try:
         # the reader rejects control characters already here (yaml.reader.ReaderError)
         loader = _Loader(text)
