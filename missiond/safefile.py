@@ -26,8 +26,14 @@ _KINDS = (
 )
 
 
+MAX_SHOWN_PATH_CHARS = 160
+
+
 def shown(path: str) -> str:
-    """A path as messages show it: control characters escaped, so a message stays one line."""
+    """A path as messages show it: control characters escaped, so a message stays one line,
+    and a very long one cut in the middle, so it stays short."""
+    if len(path) > MAX_SHOWN_PATH_CHARS:
+        path = path[:100] + "..." + path[-(MAX_SHOWN_PATH_CHARS - 103):]
     return path if path.isprintable() else repr(path)[1:-1]
 
 

@@ -168,7 +168,7 @@ class Fields:
         if not isinstance(data, dict):
             where = f"{source}:{line}" if line else source
             what = prefix.rstrip(".") or "document"
-            raise InputError(f"{where}: {what}: expected a mapping, got {_show(data)}")
+            raise InputError(f"{where}: {what}: expected a mapping, got {show_value(data)}")
         self.data = data
         self.source = source
         self.prefix = prefix
@@ -204,23 +204,23 @@ class Fields:
     ) -> float:
         value = self.raw(key, default)
         if isinstance(value, bool) or not isinstance(value, int | float):
-            raise self.fail(key, f"expected a number, got {_show(value)}")
+            raise self.fail(key, f"expected a number, got {show_value(value)}")
         try:
             v = float(value)
         except OverflowError:  # an integer beyond the float range
             v = math.inf
         if not math.isfinite(v):
-            raise self.fail(key, f"expected a finite number, got {_show(value)}")
+            raise self.fail(key, f"expected a finite number, got {show_value(value)}")
         if positive and v <= 0:
-            raise self.fail(key, f"must be > 0, got {_show(value)}")
+            raise self.fail(key, f"must be > 0, got {show_value(value)}")
         if nonneg and v < 0:
-            raise self.fail(key, f"must be >= 0, got {_show(value)}")
+            raise self.fail(key, f"must be >= 0, got {show_value(value)}")
         return v
 
     def integer(self, key: str, default: Any = ..., *, minimum: int | None = None) -> int:
         value = self.raw(key, default)
         if isinstance(value, bool) or not isinstance(value, int):
-            raise self.fail(key, f"expected an integer, got {_show(value)}")
+            raise self.fail(key, f"expected an integer, got {show_value(value)}")
         if minimum is not None and value < minimum:
             raise self.fail(key, f"must be >= {minimum}, got {value}")
         return int(value)
@@ -228,16 +228,16 @@ class Fields:
     def string(self, key: str, default: Any = ..., *, choices: Sequence[str] = ()) -> str:
         value = self.raw(key, default)
         if not isinstance(value, str):
-            raise self.fail(key, f"expected a string, got {_show(value)}")
+            raise self.fail(key, f"expected a string, got {show_value(value)}")
         if choices and value not in choices:
-            raise self.fail(key, f"unknown value {_show(value)}; expected one of "
+            raise self.fail(key, f"unknown value {show_value(value)}; expected one of "
                             f"{', '.join(choices)}")
         return value
 
     def boolean(self, key: str, default: Any = ...) -> bool:
         value = self.raw(key, default)
         if not isinstance(value, bool):
-            raise self.fail(key, f"expected true or false, got {_show(value)}")
+            raise self.fail(key, f"expected true or false, got {show_value(value)}")
         return value
 
     def point(self, key: str, default: Any = ...) -> tuple[float, float, float]:
@@ -247,7 +247,7 @@ class Fields:
         value = self.raw(key)
         if not isinstance(value, list) or not value:
             raise self.fail(
-                key, f"expected a non-empty list of [x, y, z] points, got {_show(value)}"
+                key, f"expected a non-empty list of [x, y, z] points, got {show_value(value)}"
             )
         out = []
         for i, v in enumerate(value):
@@ -275,13 +275,13 @@ def point_value(value: Any, where: str, field: str) -> tuple[float, float, float
         or len(value) != 3
         or any(isinstance(v, bool) or not isinstance(v, int | float) for v in value)
     ):
-        raise InputError(f"{where}: {field}: expected [x, y, z] in metres, got {_show(value)}")
+        raise InputError(f"{where}: {field}: expected [x, y, z] in metres, got {show_value(value)}")
     try:
         out = (float(value[0]), float(value[1]), float(value[2]))
     except OverflowError:  # an integer beyond the float range
         out = (math.inf, math.inf, math.inf)
     if not all(math.isfinite(v) for v in out):
-        raise InputError(f"{where}: {field}: expected finite numbers, got {_show(value)}")
+        raise InputError(f"{where}: {field}: expected finite numbers, got {show_value(value)}")
     return out
 
 
@@ -297,9 +297,10 @@ _QUOTED = re.compile(r"'[^']*'|\"[^\"]*\"")
 _SHOWN_ITEMS = 8  # a list is shown by its first items only (never walked whole)
 
 
-def _show(value: Any) -> str:
-    """A value as one short line. Bounded work whatever the value: a list (maybe an expanded
-    alias structure) is shown by its first items, a nested one as ``[...]``."""
+def show_value(value: Any) -> str:
+    """A value as one short line, for messages (the config and failsafe readers' too).
+    Bounded work whatever the value: a list (maybe an expanded alias structure) is shown by
+    its first items, a nested one as ``[...]``."""
     if not _ECHO_CONTENT.get():
         return "a value not shown"
     if isinstance(value, dict):
@@ -328,4 +329,4 @@ def _show_item(value: Any) -> str:
         return "{...}"
     if isinstance(value, str):
         return repr(value[:20] + "..." if len(value) > 20 else value)
-    return _show(value)
+    return show_value(value)

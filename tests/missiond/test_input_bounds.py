@@ -28,7 +28,7 @@ from missiond.mission import (
     plan_mission,
     read_text_file,
 )
-from missiond.yamlio import Fields, _show, load_yaml
+from missiond.yamlio import Fields, load_yaml, show_value
 from planners.errors import InputError
 
 REPO = Path(__file__).resolve().parents[2]
@@ -99,12 +99,12 @@ def test_row1_aliases_within_the_budget_still_work() -> None:
 
 
 def test_row1_show_never_walks_an_expanded_structure() -> None:
-    """``_show`` of a structure standing for 10^9 leaves (shared references) is instant."""
+    """``show_value`` of a structure standing for 10^9 leaves (shared references) is instant."""
     leaf: list[Any] = ["x"] * 10
     for _ in range(8):
         leaf = [leaf] * 10
     t0 = time.perf_counter()
-    text = _show(leaf)
+    text = show_value(leaf)
     assert time.perf_counter() - t0 < 0.01 and len(text) < 80, text
     message = refused(lambda: Fields({"start": leaf}, "m.yaml").point("start"), seconds=0.05)
     assert message.startswith("m.yaml: start: expected [x, y, z] in metres, got [[...]")
