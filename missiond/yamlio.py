@@ -50,6 +50,9 @@ class _BudgetExceeded(yaml.MarkedYAMLError):
     """Nesting or alias expansion beyond its budget (raised while composing)."""
 
 
+_YAML11 = yaml.resolver.Resolver()  # how YAML 1.1 resolves a plain scalar
+
+
 class _Loader(yaml.SafeLoader):
     """The safe loader with a budget: nesting depth and nodes after alias expansion are
     counted while the node graph is composed, before anything is constructed or walked."""
@@ -106,6 +109,10 @@ def _construct_mapping(loader: _Loader, node: yaml.MappingNode) -> LineDict:
     out.key_lines = {}
     for key_node, value_node in node.value:
         key = loader.construct_object(key_node, deep=True)
+        if isinstance(key, float) and _YAML11.resolve(
+            yaml.ScalarNode, key_node.value, (True, False)
+        ) == "tag:yaml.org,2002:str":  # a key like ``1e5``: YAML 1.1 (and its writers) a string
+            key = key_node.value
         if not isinstance(key, str):
             raise InputError(
                 f"{loader.name}:{key_node.start_mark.line + 1}: keys must be strings, got {key!r}"
@@ -152,6 +159,8 @@ def load_yaml(text: str, source: str) -> Any:
         if not _ECHO_CONTENT.get():
             what = _QUOTED.sub("(not shown)", what)
         raise InputError(f"{source}{line}: YAML syntax error: {' '.join(what.split())}") from None
+    except InputError:
+        raise
     except (ValueError, OverflowError) as exc:  # e.g. an integer of more than 4300 digits
         what = type(exc).__name__ if not _ECHO_CONTENT.get() else str(exc)[:80]
         raise InputError(f"{source}: YAML value refused: {' '.join(what.split())}") from None
