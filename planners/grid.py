@@ -8,11 +8,14 @@ its centre is at ``origin + (index + 0.5) * resolution``.
 from __future__ import annotations
 
 import hashlib
+import math
 from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 from scipy import ndimage
+
+from planners.errors import InputError
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -22,6 +25,9 @@ IntArray = npt.NDArray[np.int64]
 # lying on it, so that a box given as 0.3 m on a 0.1 m grid occupies exactly three voxels even
 # though 0.3 / 0.1 = 2.9999999999999996 in binary floating point.
 BOUNDARY_EPS_VOXELS = 1e-6
+# Most voxels along one axis a grid may have: far beyond any map that fits in memory, small
+# enough that every voxel index and every product of them stays inside int64.
+MAX_VOXELS_PER_AXIS = 1 << 24
 
 
 @dataclass(frozen=True, slots=True)
@@ -64,7 +70,7 @@ class OccupancyGrid:
         """
         p = np.asarray(points_m, dtype=np.float64)
         u = (p - self.origin_m) / self.resolution_m
-        return np.floor(u).astype(np.int64)
+        return _to_index(u, self.shape)
 
     def voxel_centre(self, index: npt.ArrayLike) -> FloatArray:
         """World position of voxel centres."""
@@ -79,9 +85,9 @@ class OccupancyGrid:
 
     def voxel_of(self, point_m: npt.ArrayLike) -> tuple[int, int, int]:
         """Index of the voxel holding a point inside the grid (``contains``); a point on the
-        grid's upper bound belongs to the last voxel."""
+        grid's upper bound belongs to the last voxel (a point outside: the nearest voxel)."""
         top = np.asarray(self.shape) - 1
-        i, j, k = (int(v) for v in np.minimum(self.world_to_voxel(point_m), top))
+        i, j, k = (int(v) for v in np.clip(self.world_to_voxel(point_m), 0, top))
         return (i, j, k)
 
     def is_occupied_at(self, point_m: npt.ArrayLike) -> bool:
@@ -111,6 +117,19 @@ class OccupancyGrid:
         )
 
 
+def _to_index(u: FloatArray, shape: tuple[int, int, int], offset: float = 0.0,
+              *, ceil: bool = False) -> IntArray:
+    """Voxel coordinates ``u`` (+ ``offset``) rounded down (``ceil``: up) to int64 indices,
+    clamped to [-1, shape + 1] *before* the conversion, so that a huge coordinate cannot
+    overflow into a wrong index (an out-of-range index still says "outside"); NaN counts
+    as outside (-1)."""
+    lo = -1.0
+    hi = np.asarray(shape, dtype=np.float64) + 1.0
+    v = np.clip(np.nan_to_num(np.asarray(u, dtype=np.float64) + offset, nan=lo), lo, hi)
+    r = np.ceil(v) if ceil else np.floor(v)
+    return r.astype(np.int64)
+
+
 def box_voxel_range(
     box: Box, origin_m: FloatArray, resolution_m: FloatArray, shape: tuple[int, int, int]
 ) -> tuple[IntArray, IntArray]:
@@ -119,10 +138,15 @@ def box_voxel_range(
     Faces within ``BOUNDARY_EPS_VOXELS`` of a voxel boundary snap to it, so a box aligned with
     voxel boundaries occupies exactly those voxels despite floating-point round-off.
     """
-    u_min = (np.asarray(box.min_m) - origin_m) / resolution_m
-    u_max = (np.asarray(box.max_m) - origin_m) / resolution_m
-    lo = np.floor(u_min + BOUNDARY_EPS_VOXELS).astype(np.int64)
-    hi = np.ceil(u_max - BOUNDARY_EPS_VOXELS).astype(np.int64)
+    b_min = np.asarray(box.min_m, dtype=np.float64)
+    b_max = np.asarray(box.max_m, dtype=np.float64)
+    if not (np.all(np.isfinite(b_min)) and np.all(np.isfinite(b_max))):
+        raise InputError(f"obstacle box: expected finite coordinates, got min "
+                         f"{b_min.tolist()} max {b_max.tolist()}")
+    u_min = (b_min - origin_m) / resolution_m
+    u_max = (b_max - origin_m) / resolution_m
+    lo = _to_index(u_min, shape, BOUNDARY_EPS_VOXELS)
+    hi = _to_index(u_max, shape, -BOUNDARY_EPS_VOXELS, ceil=True)
     dims = np.asarray(shape, dtype=np.int64)
     return np.clip(lo, 0, dims), np.clip(hi, 0, dims)
 
@@ -145,16 +169,61 @@ def grid_from_boxes(
     boxes: tuple[Box, ...] | list[Box],
     name: str = "map",
 ) -> OccupancyGrid:
-    """Rasterise boxes into a grid covering the bounds (rounded to whole voxels)."""
-    origin = np.asarray(bounds_min_m, dtype=np.float64)
+    """Rasterise boxes into a grid covering the bounds (rounded to whole voxels).
+
+    Every coordinate is checked before any integer conversion: non-finite bounds, resolution
+    or box coordinates, a resolution <= 0 and more than ``MAX_VOXELS_PER_AXIS`` voxels on an
+    axis are an ``InputError`` naming the field. A box reaching far beyond the map is kept
+    clamped to the map grown by its own extent on every side (``clamp_box``): it covers the
+    map up to the edge as before, and every number derived from it stays small."""
+    origin = _finite_point("bounds.min", bounds_min_m)
+    top = _finite_point("bounds.max", bounds_max_m)
     res = np.broadcast_to(np.asarray(resolution_m, dtype=np.float64), (3,)).copy()
-    extent = (np.asarray(bounds_max_m, dtype=np.float64) - origin) / res
+    if not (np.all(np.isfinite(res)) and np.all(res > 0)):
+        raise InputError(f"resolution: expected finite numbers > 0, got {res.tolist()}")
+    extent = (top - origin) / res
+    if not np.all(extent <= MAX_VOXELS_PER_AXIS):
+        raise InputError(f"bounds: {origin.tolist()}-{top.tolist()} at resolution "
+                         f"{res.tolist()} m is over {MAX_VOXELS_PER_AXIS} voxels on an axis")
     shape_arr = np.maximum(np.ceil(extent - BOUNDARY_EPS_VOXELS).astype(np.int64), 1)
     shape = (int(shape_arr[0]), int(shape_arr[1]), int(shape_arr[2]))
-    occupied = _rasterise([box_voxel_range(box, origin, res, shape) for box in boxes], shape)
+    grid_top = origin + res * shape_arr
+    kept: list[Box] = []
+    for i, box in enumerate(boxes):
+        _finite_point(f"obstacles[{i}].box.min", box.min_m)
+        _finite_point(f"obstacles[{i}].box.max", box.max_m)
+        kept.append(clamp_box(box, origin, grid_top))
+    occupied = _rasterise([box_voxel_range(box, origin, res, shape) for box in kept], shape)
     return OccupancyGrid(
-        occupied=occupied, origin_m=origin, resolution_m=res, name=name, boxes=tuple(boxes)
+        occupied=occupied, origin_m=origin, resolution_m=res, name=name, boxes=tuple(kept)
     )
+
+
+def _finite_point(name: str, value: npt.ArrayLike) -> FloatArray:
+    """``value`` as 3 finite floats, else an ``InputError`` naming ``name``."""
+    p = np.asarray(value, dtype=np.float64).reshape(-1)
+    if p.shape != (3,) or not np.all(np.isfinite(p)):
+        raise InputError(f"{name}: expected 3 finite numbers in metres, got {p.tolist()}")
+    return p
+
+
+def clamp_box(box: Box, lo_m: FloatArray, hi_m: FloatArray) -> Box:
+    """``box`` with its coordinates clamped to the map [lo_m, hi_m] grown by the map's extent
+    on every side: a box within that reach is returned unchanged (the same object); a box
+    reaching farther still covers the map up to its edge, with its faces and edges outside
+    the map where neither the UAV nor the tether goes."""
+    span = hi_m - lo_m
+    b_min = np.asarray(box.min_m, dtype=np.float64)
+    b_max = np.asarray(box.max_m, dtype=np.float64)
+    c_min = np.clip(b_min, lo_m - span, hi_m + span)
+    c_max = np.clip(b_max, lo_m - span, hi_m + span)
+    if np.array_equal(c_min, b_min) and np.array_equal(c_max, b_max):
+        return box
+    return Box(_triple(c_min), _triple(c_max))
+
+
+def _triple(v: FloatArray) -> tuple[float, float, float]:
+    return (float(v[0]), float(v[1]), float(v[2]))
 
 
 def inflation_offsets(resolution_m: FloatArray, radius_m: float, *,
@@ -166,6 +235,8 @@ def inflation_offsets(resolution_m: FloatArray, radius_m: float, *,
     ``|max(|k| - 1/2, 0) * resolution|`` per axis, exactly, for anisotropic voxels too; from
     cube to cube it is ``|max(|k| - 1, 0) * resolution|``.
     """
+    if not (math.isfinite(radius_m) and radius_m >= 0.0):
+        raise InputError(f"inflation radius: expected a finite length >= 0 m, got {radius_m}")
     half = 1.0 if whole_voxel else 0.5
     reach = np.ceil(radius_m / resolution_m + half).astype(np.int64)
     axes = [np.arange(-int(n), int(n) + 1) for n in reach]
@@ -208,8 +279,13 @@ def inflate(grid: OccupancyGrid, radius_m: float, *, whole_voxel: bool = False
     maximum filters (O(voxels) per pass).
     """
     name = f"{grid.name}+inflated"
+    if not (math.isfinite(radius_m) and radius_m >= 0.0):
+        raise InputError(f"inflation radius: expected a finite length >= 0 m, got {radius_m}")
     if radius_m <= 0.0:
         return grid.with_occupied(grid.occupied.copy(), name=name)
+    diagonal_m = float(np.linalg.norm(grid.max_m - grid.origin_m))
+    if radius_m >= diagonal_m:  # every voxel is within the radius of every other one
+        return grid.with_occupied(np.full(grid.shape, bool(grid.occupied.any())), name=name)
     boxes = offset_boxes(inflation_offsets(grid.resolution_m, radius_m,
                                            whole_voxel=whole_voxel))
     shape = grid.shape

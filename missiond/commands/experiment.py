@@ -93,6 +93,11 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.set_defaults(func=run)
 
 
+# Most --trials and --attempts: each trial flies three variants, each attempt plans once; and
+# the planner seed trial + 1000 * attempt stays below planner.seed's limit.
+MAX_TRIALS_OR_ATTEMPTS = 1000
+
+
 def _lab_dir(arg: str | None) -> Path:
     if arg:
         return Path(arg)
@@ -128,7 +133,11 @@ def run(args: argparse.Namespace) -> int:
     from missiond.executor.runlog import parse_plan_text, simulate_plan, summarize
     from missiond.mission import data_dir, load_map, load_mission
     from planners.errors import InputError
+    from planners.plan_check import plan_problem
 
+    for flag, value in (("--trials", args.trials), ("--attempts", args.attempts)):
+        if not 1 <= value <= MAX_TRIALS_OR_ATTEMPTS:
+            raise InputError(f"{flag}: expected 1 to {MAX_TRIALS_OR_ATTEMPTS}, got {value}")
     source = args.plans
     if source == "auto":
         try:
@@ -153,6 +162,13 @@ def run(args: argparse.Namespace) -> int:
     trials: list[dict[str, Any]] = []
     for ts in SETS:
         mission = load_mission(data_dir() / ts.mission)
+        if source == "lab":
+            why = plan_problem(lab_plans[ts.number], studio,
+                               vehicle_radius_m=mission.vehicle_radius_m,
+                               max_tether_length_m=mission.max_tether_length_m)
+            if why is not None:
+                raise InputError(f"{_lab_dir(args.lab_dir) / ts.lab_file}: refused before "
+                                 f"take-off: {why}")
         for trial in range(1, args.trials + 1):
             seed = trial
             if source == "lab":

@@ -8,6 +8,10 @@ from pathlib import Path
 from typing import Any
 
 
+# Most control steps per simulated second: the simulated flight's work grows with it.
+MAX_RATE_HZ = 1000.0
+
+
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser(
         "fly",
@@ -49,6 +53,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
 
 def run(args: argparse.Namespace) -> int:
+    from missiond.commands.plan import planner_limits_problem
     from missiond.executor.config import executor_config, plan_fit_problem
     from missiond.executor.runlog import parse_plan_text, simulate_plan, summarize, to_json
     from missiond.mission import (
@@ -59,9 +64,16 @@ def run(args: argparse.Namespace) -> int:
         read_text_file,
     )
     from planners.errors import InputError
+    from planners.plan_check import plan_problem
 
-    if args.rate_hz < 10.0:
+    if not args.rate_hz >= 10.0:
         raise InputError(f"--rate-hz: {args.rate_hz}: the control rate must be at least 10 Hz")
+    if args.rate_hz > MAX_RATE_HZ:
+        raise InputError(f"--rate-hz: {args.rate_hz}: the control rate must be at most "
+                         f"{MAX_RATE_HZ:g} Hz (steps per simulated second)")
+    if args.seed < 0:
+        raise InputError(f"--seed: must be >= 0, got {args.seed}")
+    planner_limits_problem({"--seed": args.seed})
     if args.reel_length is not None and not args.reel_length > 0:
         raise InputError(f"--reel-length: {args.reel_length}: expected a length > 0 m")
     mission = None
@@ -83,6 +95,10 @@ def run(args: argparse.Namespace) -> int:
             from missiond.mission import data_dir
 
             grid = load_map(str(data_dir() / "studio-map.yaml"))
+        why = plan_problem(plan, grid, vehicle_radius_m=vehicle_mission.vehicle_radius_m,
+                           max_tether_length_m=mission_max)
+        if why is not None:
+            raise InputError(f"missiond fly: {path}: refused before take-off: {why}")
         planned_by = str(path)
     else:
         assert mission is not None

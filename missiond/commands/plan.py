@@ -32,6 +32,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--seed: must be >= 0, got {args.seed}")
     if args.samples is not None and args.samples < 10:
         raise InputError(f"--samples: must be >= 10, got {args.samples}")
+    planner_limits_problem({"--seed": args.seed, "--samples": args.samples})
     t0 = time.perf_counter()
     mission = load_mission(args.mission)
     # one set of overrides for the planning and for the metadata's problem, so they cannot drift
@@ -79,6 +80,19 @@ def run(args: argparse.Namespace) -> int:
             + (f" -> {args.output}" if args.output else "")
         )
     return 0
+
+
+def planner_limits_problem(flags: dict[str, int | None]) -> None:
+    """Refuse a CLI flag above the limit a mission's planner setting of the same name has
+    (``missiond.mission.PLANNER_LIMITS``: the one definition), with the mission's words:
+    ``--samples 100000000`` is as much work as ``planner.samples: 100000000``."""
+    from missiond.mission import PLANNER_LIMITS
+    from planners.errors import InputError
+
+    for flag, value in flags.items():
+        most = PLANNER_LIMITS[flag.removeprefix("--").replace("-", "_")]
+        if value is not None and value > most:
+            raise InputError(f"{flag}: {value} is above the limit {most}")
 
 
 def _write(path: str, text: str) -> None:
