@@ -15,6 +15,7 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
+import numpy.typing as npt
 
 from planners.collision import segments_are_free
 from planners.grid import CLEARANCE_MARGIN_M, FloatArray, OccupancyGrid, uav_space
@@ -69,7 +70,7 @@ def plan_problem(
 
 
 def _chains_clear(w: FloatArray, stacks: Sequence[Sequence[Sequence[float]]],
-                  obstacles: OccupancyGrid) -> np.ndarray:
+                  obstacles: OccupancyGrid) -> npt.NDArray[np.bool_]:
     """Per waypoint: does the chain stack[i] -> waypoint i cross no obstacle voxel?"""
     a: list[Sequence[float]] = []
     b: list[Sequence[float]] = []

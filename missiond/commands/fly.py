@@ -7,7 +7,6 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-
 # Most control steps per simulated second: the simulated flight's work grows with it.
 MAX_RATE_HZ = 1000.0
 

@@ -81,4 +81,5 @@ def test_fly_refuses_a_lab_plan_edited_to_put_a_waypoint_inside_the_shaft(
     assert np.allclose(w2[40], shaft_centre, atol=1e-3)
     assert main(["fly", "--plan", str(bad), "--json"]) == 2
     err = one_line_error(capsys)
-    assert f"{bad}: refused before take-off: waypoint 40 (1.49, 1.49, 1.20) m lies in occupied" in err
+    assert (f"{bad}: refused before take-off: waypoint 40 (1.49, 1.49, 1.20) m lies in "
+            "occupied") in err
