@@ -30,6 +30,7 @@ COMMAND_MODULES = (
     "simulate",    # missiond simulate fotokite|mavlink
     "dashboard",   # missiond dashboard
     "plot",        # missiond plot
+    "install_service",  # missiond install-service [--stdout | -o PATH]
 )
 
 
