@@ -8,6 +8,7 @@ test keeps the two identical. Anywhere else, run this command from the venv that
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import subprocess
 import sys
@@ -224,7 +225,7 @@ def spec_for_this_install(args: argparse.Namespace) -> UnitSpec:
     pythonpath = ""
     if checkout is not None and not importable_without_path(python, package_dir):
         pythonpath = str(checkout)
-    readable = (working_dir, sys.prefix, sys.base_prefix,
+    readable: tuple[str, ...] = (working_dir, sys.prefix, sys.base_prefix,
                 os.path.dirname(os.path.realpath(python)), os.path.dirname(config))
     if pythonpath:
         readable += (pythonpath,)
@@ -285,7 +286,8 @@ def write_unit(text: str, output: str, *, force: bool) -> None:
         tmp.chmod(0o644)
         os.replace(tmp, path)
     except OSError as exc:
-        tmp.unlink(missing_ok=True)
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
         raise InputError(f"{output}: cannot write the unit: {exc.strerror or exc}; run as "
                          "root, pick another --output, or print it with --stdout") from None
 
