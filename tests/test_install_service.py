@@ -67,12 +67,13 @@ def test_generated_unit_runs_this_interpreter_from_this_checkout_with_limits(cap
 def test_flags_reach_the_unit(capsys, tmp_path: Path) -> None:
     k = keys(generated(capsys, "--user", "pilot", "--state-dir", "/srv/missiond",
                        "--config", "/etc/missiond/field.yaml", "--memory-max", "512M",
-                       "--tasks-max", "128"))
+                       "--tasks-max", "128", "--tls-key", "/etc/missiond/tls/missiond.key"))
     assert k["ExecStart"][0].endswith(
         "run --config /etc/missiond/field.yaml --state-dir /srv/missiond")
     assert k["User"] == ["pilot"] and "DynamicUser" not in k
     assert k["ReadWritePaths"] == ["/srv/missiond"] and "StateDirectory" not in k
     assert k["MemoryMax"] == ["512M"] and k["TasksMax"] == ["128"]
+    assert k["LoadCredential"] == ["missiond.key:/etc/missiond/tls/missiond.key"]
 
 
 @pytest.mark.parametrize("flags, says", [
@@ -114,7 +115,8 @@ def test_generated_unit_verifies_with_empty_output(capsys, tmp_path: Path) -> No
 def test_generated_home_venv_and_static_user_units_verify_with_empty_output(
         capsys, tmp_path: Path) -> None:
     spec = UnitSpec(python=sys.executable, working_dir="/home/pilot/missiond", user="pilot",
-                    state_dir="/srv/missiond", hidden_paths=("/home/pilot/missiond",))
+                    state_dir="/srv/missiond", hidden_paths=("/home/pilot/missiond",),
+                    tls_key="/etc/missiond/tls/missiond.key", pythonpath="/home/pilot/missiond")
     rc, out = verify(render_unit(spec), tmp_path)
     assert out == "" and rc == 0
 
@@ -205,3 +207,45 @@ def test_zenoh_configs_are_installed_as_package_data(tmp_path: Path) -> None:
     installed = Path(r.stdout.strip())
     assert installed == lib / "missiond" / "data" / "zenoh" / "daemon-mtls.json5"
     assert installed.read_bytes() == (REPO / "configs" / "zenoh" / "daemon-mtls.json5").read_bytes()
+
+
+# ------------------------------------------------ the unit's command as systemd runs it
+
+
+def test_the_units_command_starts_the_daemon_as_systemd_would(capsys, tmp_path: Path) -> None:
+    # no PID-1 systemd here: run ExecStart= in WorkingDirectory= with the unit's Environment=
+    # and what systemd adds (STATE_DIRECTORY, CACHE_DIRECTORY, NOTIFY_SOCKET), and wait for
+    # READY=1 on the notify socket; then SIGTERM, as `systemctl stop` sends
+    import os
+    import shlex
+    import signal
+    import socket
+
+    from tests.conftest import free_endpoint
+
+    config = tmp_path / "missiond.yaml"
+    config.write_text(f"zenoh:\n  listen: [{free_endpoint()}]\n")
+    k = keys(generated(capsys, "--config", str(config)))
+    argv = shlex.split(k["ExecStart"][0])
+    env = {"PATH": "/usr/bin:/bin", "STATE_DIRECTORY": str(tmp_path / "state"),
+           "CACHE_DIRECTORY": os.environ.get("NUMBA_CACHE_DIR", str(tmp_path / "cache"))}
+    env.update(v.split("=", 1) for v in k["Environment"])
+    (tmp_path / "state").mkdir()
+    sock_path = str(tmp_path / "notify.sock")
+    with socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM) as sock:
+        sock.bind(sock_path)
+        sock.settimeout(90)
+        env["NOTIFY_SOCKET"] = sock_path
+        log = (tmp_path / "daemon.log").open("wb")
+        proc = subprocess.Popen(argv, cwd=k["WorkingDirectory"][0], env=env,
+                                stdout=log, stderr=subprocess.STDOUT)
+        try:
+            messages = [sock.recv(4096).decode()]
+            while not any("READY=1" in m.split("\n") for m in messages):
+                messages.append(sock.recv(4096).decode())  # STATUS= lines may come first
+        finally:
+            proc.send_signal(signal.SIGTERM)
+            rc = proc.wait(timeout=60)
+            log.close()
+    assert rc == 0, (tmp_path / "daemon.log").read_text()
+    assert any((tmp_path / "state").iterdir())  # the journal went to STATE_DIRECTORY

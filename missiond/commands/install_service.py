@@ -46,6 +46,7 @@ class UnitSpec:
     state_dir: str = DEFAULT_STATE_DIR
     pythonpath: str = ""           # set when the checkout is not installed into the venv
     hidden_paths: tuple[str, ...] = ()  # under HOME_ROOTS: bound read-only into the sandbox
+    tls_key: str = ""              # the Zenoh TLS private key, passed as a credential
     memory_max: str = DEFAULT_MEMORY_MAX
     tasks_max: int = DEFAULT_TASKS_MAX
 
@@ -121,6 +122,10 @@ def render_unit(spec: UnitSpec) -> str:
         lines += ["# the journal lives here (made and owned by the operator; see docs/service.md)",
                   f"ReadWritePaths={spec.state_dir}"]
     lines += ["CacheDirectory=missiond", "ConfigurationDirectory=missiond"]
+    if spec.tls_key:
+        lines += ["# the Zenoh TLS key stays root-only on disk; the daemon reads its copy at",
+                  "# /run/credentials/<unit name>/missiond.key (name it in the Zenoh config)",
+                  f"LoadCredential=missiond.key:{spec.tls_key}"]
     if spec.user:
         lines += [f"User={spec.user}"]
     else:
@@ -229,9 +234,10 @@ def spec_for_this_install(args: argparse.Namespace) -> UnitSpec:
                 os.path.dirname(os.path.realpath(python)), os.path.dirname(config))
     if pythonpath:
         readable += (pythonpath,)
+    tls_key = _absolute(args.tls_key, "--tls-key") if args.tls_key else ""
     return UnitSpec(python=python, working_dir=working_dir, config=config, user=args.user or "",
                     state_dir=state_dir, pythonpath=pythonpath, hidden_paths=home_paths(readable),
-                    memory_max=args.memory_max, tasks_max=args.tasks_max)
+                    tls_key=tls_key, memory_max=args.memory_max, tasks_max=args.tasks_max)
 
 
 def _absolute(path: str, flag: str) -> str:
@@ -318,6 +324,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    help="the daemon's working directory (default: this checkout)")
     p.add_argument("--python", default="", metavar="PATH",
                    help="the interpreter (default: the one running this command)")
+    p.add_argument("--tls-key", default="", metavar="FILE",
+                   help="the Zenoh TLS private key, handed to the daemon as a credential "
+                   "(LoadCredential=; see docs/security.md)")
     p.add_argument("--memory-max", default=DEFAULT_MEMORY_MAX, metavar="SIZE",
                    help=f"MemoryMax= (default {DEFAULT_MEMORY_MAX})")
     p.add_argument("--tasks-max", type=int, default=DEFAULT_TASKS_MAX, metavar="N",
