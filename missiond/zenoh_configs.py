@@ -8,8 +8,11 @@ package, so a unit or a config written once keeps working across reinstalls.
 
 from __future__ import annotations
 
+import json
+from collections.abc import Iterable
 from importlib import resources
 from pathlib import Path
+from typing import Protocol
 
 from planners.errors import InputError
 
@@ -41,3 +44,42 @@ def resolve_zenoh_config_file(value: str) -> str:
         raise InputError(f"zenoh.config_file: no shipped Zenoh config {value!r}; "
                          f"expected one of {names}")
     return str(path)
+
+
+class JsonConfig(Protocol):
+    """What the warning reads of a ``zenoh.Config``."""
+
+    def get_json(self, key: str) -> str: ...
+
+
+def _setting(cfg: JsonConfig, key: str) -> object:
+    try:
+        return json.loads(cfg.get_json(key))
+    except (ValueError, TypeError):
+        return None  # absent or unreadable: counts as not configured
+
+
+def is_authenticated(cfg: JsonConfig) -> bool:
+    """Whether only a CA-signed peer gets a link and access control decides what it may do:
+    TLS as the only link protocol, mutual TLS, and access control on (daemon-mtls.json5)."""
+    return (_setting(cfg, "transport/link/protocols") == ["tls"]
+            and _setting(cfg, "transport/link/tls/enable_mtls") is True
+            and _setting(cfg, "access_control/enabled") is True)
+
+
+def unauthenticated_warning(cfg: JsonConfig, endpoints: Iterable[str],
+                            ground_token_key: str) -> str | None:
+    """The one start-up warning line for a session anyone can command (None when
+    ``is_authenticated``); ``endpoints``: the daemon's listen and connect endpoints,
+    ``ground_token_key``: the watched token ("" when not watched)."""
+    if is_authenticated(cfg):
+        return None
+    where = ", ".join(endpoints) or "its Zenoh session"
+    if ground_token_key:
+        return (f"zenoh: commands and the ground-robot token {ground_token_key} are "
+                f"unauthenticated: any peer that reaches {where} can command the vehicle, and "
+                f"by declaring then dropping {ground_token_key} trigger the "
+                "ground_robot_link_lost failsafe; use mutual TLS "
+                f"({BUNDLED_PREFIX}daemon-mtls.json5, docs/service.md)")
+    return (f"zenoh: commands are unauthenticated: any peer that reaches {where} can command "
+            f"the vehicle; use mutual TLS ({BUNDLED_PREFIX}daemon-mtls.json5, docs/service.md)")

@@ -249,3 +249,27 @@ def test_the_units_command_starts_the_daemon_as_systemd_would(capsys, tmp_path: 
             log.close()
     assert rc == 0, (tmp_path / "daemon.log").read_text()
     assert any((tmp_path / "state").iterdir())  # the journal went to STATE_DIRECTORY
+
+
+def test_the_default_session_warns_that_it_is_unauthenticated_and_mtls_does_not() -> None:
+    import zenoh
+
+    from missiond.bus import session_config
+    from missiond.zenoh_configs import unauthenticated_warning
+
+    listen = ["tcp/127.0.0.1:7447"]
+    plain = session_config(listen=listen)
+    warning = unauthenticated_warning(plain, listen, "groundrobot/uav/alive")
+    assert warning == (
+        "zenoh: commands and the ground-robot token groundrobot/uav/alive are unauthenticated: "
+        "any peer that reaches tcp/127.0.0.1:7447 can command the vehicle, and by declaring "
+        "then dropping groundrobot/uav/alive trigger the ground_robot_link_lost failsafe; use "
+        "mutual TLS (missiond:daemon-mtls.json5, docs/service.md)")
+    assert "token" not in (unauthenticated_warning(plain, listen, "") or "token")
+    mtls = session_config(listen=["tls/127.0.0.1:7447"],
+                          config_file=resolve_zenoh_config_file("missiond:daemon-mtls.json5"))
+    assert unauthenticated_warning(mtls, ["tls/127.0.0.1:7447"], "groundrobot/uav/alive") is None
+    # TLS without access control still lets any CA-signed peer command: still a warning
+    no_acl = zenoh.Config.from_file(resolve_zenoh_config_file("missiond:daemon-mtls.json5"))
+    no_acl.insert_json5("access_control/enabled", "false")
+    assert unauthenticated_warning(no_acl, [], "groundrobot/uav/alive") is not None
