@@ -5,6 +5,7 @@ the mTLS Zenoh configs ship as package data and resolve from the installed packa
 
 from __future__ import annotations
 
+import re
 import shutil
 import subprocess
 import sys
@@ -127,6 +128,25 @@ def test_shipped_unit_verifies_with_empty_output(tmp_path: Path) -> None:
     text = SHIPPED.read_text().replace("/opt/missiond/.venv/bin/python", sys.executable)
     rc, out = verify(text, tmp_path)
     assert out == "" and rc == 0
+
+
+def exposure(unit_text: str, tmp_path: Path) -> float:
+    unit = tmp_path / "missiond.service"
+    unit.write_text(unit_text)
+    r = subprocess.run(["systemd-analyze", "security", "--offline=true", "--no-pager", str(unit)],
+                       capture_output=True, text=True, timeout=60)
+    m = re.search(r"Overall exposure level for \S+: (\d+\.\d+)", r.stdout + r.stderr)
+    assert m, r.stdout + r.stderr
+    return float(m.group(1))
+
+
+@needs_analyze
+def test_exposure_stays_at_what_docs_service_md_reports(capsys, tmp_path: Path) -> None:
+    shipped = SHIPPED.read_text().replace("/opt/missiond/.venv/bin/python", sys.executable)
+    assert exposure(shipped, tmp_path) <= 1.7
+    home = UnitSpec(python=sys.executable, working_dir="/home/pilot/missiond",
+                    hidden_paths=("/home/pilot/missiond",))
+    assert exposure(render_unit(home), tmp_path) <= 1.8
 
 
 @needs_analyze
