@@ -293,3 +293,14 @@ def test_the_default_session_warns_that_it_is_unauthenticated_and_mtls_does_not(
     no_acl = zenoh.Config.from_file(resolve_zenoh_config_file("missiond:daemon-mtls.json5"))
     no_acl.insert_json5("access_control/enabled", "false")
     assert unauthenticated_warning(no_acl, [], "groundrobot/uav/alive") is not None
+
+
+def test_an_interpreter_without_the_daemons_dependencies_is_refused(capsys, tmp_path: Path) -> None:
+    bare = tmp_path / "bare"
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(bare)], check=True,
+                   timeout=120)
+    assert main(["install-service", "--stdout", "--python", str(bare / "bin" / "python")]) == 2
+    err = capsys.readouterr().err
+    assert "cannot import numpy" in err and err.count("\n") == 1
+    assert main(["install-service", "--stdout", "--python", str(tmp_path / "nope")]) == 2
+    assert "not an executable interpreter" in capsys.readouterr().err

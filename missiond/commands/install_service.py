@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import json
 import os
 import subprocess
 import sys
@@ -194,18 +195,39 @@ def package_checkout() -> Path | None:
     return root if (root / "pyproject.toml").is_file() else None
 
 
-def importable_without_path(python: str, package_dir: Path) -> bool:
-    """Whether ``python -P`` imports this very package with no PYTHONPATH, from ``/``: what
-    the unit's ExecStart will do."""
+@dataclass(frozen=True)
+class InterpreterProbe:
+    """What ``python -P`` sees from ``/`` without PYTHONPATH, as the unit's ExecStart will."""
+
+    package_dir: str   # the ``missiond`` it imports ("" when it imports none)
+    prefix: str        # sys.prefix: the venv
+    base_prefix: str   # sys.base_prefix: the interpreter the venv was made from
+    missing: tuple[str, ...] = ()  # the daemon's dependencies it cannot find
+
+
+# the modules `missiond run` needs (pyproject's dependencies the daemon imports)
+DAEMON_IMPORTS = ("numpy", "scipy", "numba", "yaml", "zenoh")
+_PROBE = f"""import importlib.util, json, os, sys
+try:
+    import missiond
+    pkg = os.path.dirname(os.path.realpath(missiond.__file__))
+except ImportError:
+    pkg = ""
+missing = [m for m in {DAEMON_IMPORTS!r} if importlib.util.find_spec(m) is None]
+print(json.dumps([pkg, sys.prefix, sys.base_prefix, missing]))
+"""
+
+
+def probe_interpreter(python: str) -> InterpreterProbe:
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     try:
-        r = subprocess.run(
-            [python, "-P", "-c", "import missiond, os; print(os.path.realpath(missiond.__file__))"],
-            capture_output=True, text=True, timeout=60, cwd="/", env=env,
-        )
-    except (OSError, subprocess.TimeoutExpired):
-        return False
-    return r.returncode == 0 and Path(r.stdout.strip()).parent == package_dir
+        r = subprocess.run([python, "-P", "-c", _PROBE], capture_output=True, text=True,
+                           timeout=60, cwd="/", env=env)
+        pkg, prefix, base, missing = json.loads(r.stdout)
+    except (OSError, subprocess.TimeoutExpired, ValueError, TypeError) as exc:
+        raise InputError(f"--python {python}: cannot run it as a Python 3.11+ interpreter "
+                         f"({exc.__class__.__name__})") from None
+    return InterpreterProbe(str(pkg), str(prefix), str(base), tuple(map(str, missing)))
 
 
 def spec_for_this_install(args: argparse.Namespace) -> UnitSpec:
@@ -226,12 +248,21 @@ def spec_for_this_install(args: argparse.Namespace) -> UnitSpec:
     working_dir = _absolute(args.working_dir or (str(checkout) if checkout else state_dir),
                             "--working-dir")
     config = _absolute(args.config, "--config")
-    package_dir = Path(missiond.__file__).resolve().parent
+    package_dir = str(Path(missiond.__file__).resolve().parent)
+    probe = probe_interpreter(python)
+    if probe.missing:
+        raise InputError(f"--python {python}: cannot import {', '.join(probe.missing)}; "
+                         "install missiond into that environment (pip install -e .)")
     pythonpath = ""
-    if checkout is not None and not importable_without_path(python, package_dir):
-        pythonpath = str(checkout)
-    readable: tuple[str, ...] = (working_dir, sys.prefix, sys.base_prefix,
-                os.path.dirname(os.path.realpath(python)), os.path.dirname(config))
+    if probe.package_dir != package_dir:
+        if checkout is None:
+            raise InputError(f"--python {python}: it does not import this missiond "
+                             f"({package_dir}); install missiond into it, or run "
+                             "install-service with it")
+        pythonpath = str(checkout)  # the checkout is not installed into that interpreter
+    readable: tuple[str, ...] = (working_dir, probe.prefix, probe.base_prefix,
+                                 os.path.dirname(os.path.realpath(python)),
+                                 os.path.dirname(config))
     if pythonpath:
         readable += (pythonpath,)
     tls_key = _absolute(args.tls_key, "--tls-key") if args.tls_key else ""
