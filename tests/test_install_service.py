@@ -81,6 +81,8 @@ def test_flags_reach_the_unit(capsys, tmp_path: Path) -> None:
     (("--state-dir", "/home/pilot/state"), "under a home directory"),
     (("--state-dir", "/srv/missiond"), "only /var/lib/NAME"),  # the dynamic user
     (("--config", "missiond.yaml"), "expected an absolute path"),
+    (("--memory-max", "lots"), "--memory-max lots: expected bytes"),
+    (("--tasks-max", "4"), "expected at least 16"),
 ])
 def test_bad_flags_are_one_line_exit_2(capsys, flags, says) -> None:
     assert main(["install-service", "--stdout", *flags]) == 2

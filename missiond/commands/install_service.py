@@ -11,6 +11,7 @@ import argparse
 import contextlib
 import json
 import os
+import re
 import subprocess
 import sys
 from dataclasses import dataclass
@@ -266,6 +267,12 @@ def spec_for_this_install(args: argparse.Namespace) -> UnitSpec:
     if pythonpath:
         readable += (pythonpath,)
     tls_key = _absolute(args.tls_key, "--tls-key") if args.tls_key else ""
+    if not re.fullmatch(r"[1-9][0-9]*[KMGT]?|[1-9][0-9]?%", args.memory_max):
+        raise InputError(f"--memory-max {args.memory_max}: expected bytes with an optional "
+                         "K, M, G or T suffix (1G, 512M) or a percentage of RAM (50%)")
+    if args.tasks_max < 16:
+        raise InputError(f"--tasks-max {args.tasks_max}: expected at least 16 (the daemon "
+                         "runs 12 threads idle)")
     return UnitSpec(python=python, working_dir=working_dir, config=config, user=args.user or "",
                     state_dir=state_dir, pythonpath=pythonpath, hidden_paths=home_paths(readable),
                     tls_key=tls_key, memory_max=args.memory_max, tasks_max=args.tasks_max)
