@@ -164,6 +164,9 @@ class Ros2Face:
                            for rel, (ros_type, qos) in TOPICS.items()}
         self.services: dict[str, _Service] = {}
         self._closed = False
+        # rosbags builds each type's serialiser on first use (tens of ms): do that now, on the
+        # sender, so the first samples are not delayed or superseded
+        self._sender.reply(warm_up)
 
     # ------------------------------------------------------------- declarations
 
@@ -186,10 +189,12 @@ class Ros2Face:
         if qos.durability == wire.TRANSIENT_LOCAL:
             # as rmw_zenoh: an advanced publisher whose cache (depth samples) answers the
             # history query of a transient-local subscription, and that announces itself so
-            # late subscribers find it
+            # late subscribers find it. Its samples are sequenced by number (miss detection
+            # on), not by timestamp, so the session needs no 'timestamping' setting.
             publisher = zenoh.ext.declare_advanced_publisher(
                 self._session, key, cache=zenoh.ext.CacheConfig(max_samples=qos.depth),
-                publisher_detection=True, reliability=zenoh.Reliability.RELIABLE,
+                publisher_detection=True, sample_miss_detection=zenoh.ext.MissDetectionConfig(),
+                reliability=zenoh.Reliability.RELIABLE,
                 congestion_control=zenoh.CongestionControl.DROP,
             )
         else:
@@ -381,6 +386,25 @@ class Ros2Face:
         self._handler = None
         self._sender.close()
         undeclare_all(self._decls)
+
+
+def warm_up() -> None:
+    """Encode one message of every type the face sends."""
+    sample = {"t": 0.0, "position": [0.0, 0.0, 0.0], "contacts": [[0.0, 0.0, 0.0]]}
+    for message, ros_type in (
+        (messages.pose_from_sample(sample), types.POSE_STAMPED),
+        (messages.tether_from_sample(sample), types.FLOAT64_MULTI_ARRAY),
+        (messages.contacts_from_sample(sample), types.POSE_ARRAY),
+        (messages.state_message("idle"), types.STRING),
+        (messages.path_message([(0.0, 0.0, 0.0)], 0.0), types.PATH),
+        (messages.diagnostics_message(sample, "warm_up"), types.DIAGNOSTIC_ARRAY),
+        (types.MSG[types.TRIGGER + "_Response"](success=True, message=""),
+         types.TRIGGER + "_Response"),
+        (types.MSG[types.GOTO + "_Response"](success=True, message=""),
+         types.GOTO + "_Response"),
+    ):
+        types.deserialize(types.serialize(message, ros_type), ros_type)
+    types.deserialize(b"\x00\x01\x00\x00\x00", types.TRIGGER + "_Request")
 
 
 def trigger_message(reply: Mapping[str, Any]) -> str:
