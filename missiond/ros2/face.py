@@ -156,6 +156,7 @@ class Ros2Face:
         self._next_entity_id = 0
         self.busy_replies = 0
         self._last_state: str | None = None
+        self._tasks: set[asyncio.Future[None]] = set()
         self.node = wire.NodeInfo(domain_id=self.domain_id, zid=str(session.zid()),
                                   node_id=self._entity_id(), namespace=ns, name=node_name)
         self._sender = _Sender()
@@ -193,7 +194,8 @@ class Ros2Face:
             # on), not by timestamp, so the session needs no 'timestamping' setting.
             publisher = zenoh.ext.declare_advanced_publisher(
                 self._session, key, cache=zenoh.ext.CacheConfig(max_samples=qos.depth),
-                publisher_detection=True, sample_miss_detection=zenoh.ext.MissDetectionConfig(),
+                publisher_detection=True, sample_miss_detection=zenoh.ext.MissDetectionConfig(
+                    heartbeat=None, sporadic_heartbeat=None),
                 reliability=zenoh.Reliability.RELIABLE,
                 congestion_control=zenoh.CongestionControl.DROP,
             )
@@ -309,7 +311,9 @@ class Ros2Face:
                          {"ok": False, "error": f"internal error: {type(exc).__name__}: {exc}"})
             return
         if inspect.isawaitable(result):
-            asyncio.ensure_future(self._await_reply(service, attachment, query, result))
+            task = asyncio.ensure_future(self._await_reply(service, attachment, query, result))
+            self._tasks.add(task)  # a reference until done, so the task is not collected
+            task.add_done_callback(self._tasks.discard)
         else:
             self._finish(query, service, attachment, result)
 

@@ -40,7 +40,8 @@ _DiagnosticStatus = MSG["diagnostic_msgs/msg/DiagnosticStatus"]
 _KeyValue = MSG["diagnostic_msgs/msg/KeyValue"]
 
 _TETHER_LAYOUT_MSG = _MultiArrayLayout(
-    dim=[_MultiArrayDimension(label=TETHER_LABEL, size=len(TETHER_LAYOUT), stride=len(TETHER_LAYOUT))],
+    dim=[_MultiArrayDimension(label=TETHER_LABEL, size=len(TETHER_LAYOUT),
+                              stride=len(TETHER_LAYOUT))],
     data_offset=0,
 )
 
@@ -55,7 +56,8 @@ def header(t_unix_s: float | None) -> Any:
 
 def pose(xyz: Sequence[float]) -> Any:
     x, y, z = (float(v) for v in xyz)
-    return _Pose(position=_Point(x=x, y=y, z=z), orientation=_Quaternion(x=0.0, y=0.0, z=0.0, w=1.0))
+    return _Pose(position=_Point(x=x, y=y, z=z),
+                 orientation=_Quaternion(x=0.0, y=0.0, z=0.0, w=1.0))
 
 
 def pose_stamped(t_unix_s: float | None, xyz: Sequence[float]) -> Any:

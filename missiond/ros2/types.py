@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Nodetype, Typestore
 
 POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
@@ -72,8 +72,9 @@ def make_typestore() -> Typestore:
     _char_is_uint8(store, "service_msgs/msg/ServiceEventInfo")
     defs: dict[str, Any] = {}
     for srv, (request, response) in SERVICE_DEFINITIONS.items():
-        for suffix, text in (("_Request", request), ("_Response", response),
-                             ("_Event", _EVENT_FIELDS.format(srv=srv)), ("", _SERVICE_FIELDS.format(srv=srv))):
+        parts = (("_Request", request), ("_Response", response),
+                 ("_Event", _EVENT_FIELDS.format(srv=srv)), ("", _SERVICE_FIELDS.format(srv=srv)))
+        for suffix, text in parts:
             defs.update(_service_names(get_types_from_msg(text, srv + suffix)))
     store.register(defs)
     return store

@@ -110,7 +110,8 @@ def check_namespace(namespace: str) -> str:
             if not token or not (token[0].isalpha() or token[0] == "_") or not all(
                 c.isalnum() or c == "_" for c in token
             ):
-                raise WireError(f"namespace {namespace!r}: each part must be [A-Za-z_][A-Za-z0-9_]*")
+                raise WireError(
+                    f"namespace {namespace!r}: each part must be [A-Za-z_][A-Za-z0-9_]*")
     return ns
 
 

@@ -123,7 +123,9 @@ def tokens(session: zenoh.Session, pattern: str = "@ros2_lv/0/**") -> set[str]:
 
 
 def key(face: Ros2Face, relative: str, ros_type: str) -> str:
-    return (f"0/uav1/{relative}/{wire.dds_type_name(ros_type)}/{KNOWN_HASHES.get(ros_type) or types.type_hash(ros_type)}")
+    """The data key a ROS 2 node computes, with the known hash where the test has one."""
+    type_hash = KNOWN_HASHES.get(ros_type) or types.type_hash(ros_type)
+    return f"0/uav1/{relative}/{wire.dds_type_name(ros_type)}/{type_hash}"
 
 
 def test_every_topic_reaches_a_ros_subscriber_with_rmw_zenohs_keys_and_attachments() -> None:
@@ -134,7 +136,7 @@ def test_every_topic_reaches_a_ros_subscriber_with_rmw_zenohs_keys_and_attachmen
             try:
                 await asyncio.sleep(0.3)  # the subscriber is known to the daemon's session
                 start_ns = time.time_ns()
-                face.publish_plan([[0.5, 0.5, 1.0], [1.0, 2.0, 1.5]], t_unix_s=SAMPLE["t"])
+                face.publish_plan([[0.5, 0.5, 1.0], [1.0, 2.0, 1.5]], t_unix_s=1797174079.75)
                 face.publish_diagnostics({**SAMPLE, "health": ["stale"],
                                           "failsafe": ["stale_sensors"]})
                 for i in range(3):
@@ -177,7 +179,8 @@ def test_every_topic_reaches_a_ros_subscriber_with_rmw_zenohs_keys_and_attachmen
             assert path.header.frame_id == "map"
             diag = dec["diagnostics"](recorder.on(keys["diagnostics"])[0][0])
             health, failsafe = diag.status
-            assert (health.level, health.name, health.message) == (1, "/uav1/missiond: health", "stale")
+            assert (health.level, health.name, health.message) == \
+                (1, "/uav1/missiond: health", "stale")
             assert (failsafe.level, failsafe.message) == (2, "stale_sensors")
             assert {kv.key: kv.value for kv in health.values}["state"] == "executing"
 
@@ -247,9 +250,11 @@ def test_path_is_transient_local_a_late_subscriber_gets_the_plan() -> None:
                 face.publish_telemetry(SAMPLE)  # the state, latched too
                 await asyncio.sleep(0.5)  # sent, and nobody was listening
                 got: dict[str, bytes] = {}
+                def keep(rel: str) -> Any:
+                    return lambda s: got.setdefault(rel, s.payload.to_bytes())
+
                 subs = [zenoh.ext.declare_advanced_subscriber(
-                    robot, key(face, rel, t),
-                    lambda s, rel=rel: got.setdefault(rel, s.payload.to_bytes()),
+                    robot, key(face, rel, t), keep(rel),
                     history=zenoh.ext.HistoryConfig(detect_late_publishers=True))
                     for rel, t in (("path", types.PATH), ("state", types.STRING))]
                 await until(lambda: len(got) == 2)
@@ -283,7 +288,8 @@ def call(robot: zenoh.Session, service_key: str, request: bytes, seq: int, gid: 
     replies = robot.get(service_key, payload=request,
                         attachment=wire.encode_attachment(seq, time.time_ns(), gid),
                         target=zenoh.QueryTarget.ALL_COMPLETE, timeout=5.0)
-    return [(str(r.ok.key_expr), r.ok.payload.to_bytes(), r.ok.attachment.to_bytes())
+    return [(str(r.ok.key_expr), r.ok.payload.to_bytes(),
+             r.ok.attachment.to_bytes() if r.ok.attachment is not None else b"")
             for r in replies if r.ok is not None]
 
 

@@ -2,9 +2,9 @@
 and the attachment, against values ROS 2 Jazzy publishes.
 
 Sources (see docs/ros2.md):
-- the format: ros2/rmw_zenoh ``docs/design.md`` and ``rmw_zenoh_cpp/src/detail/liveliness_utils.cpp``,
-  ``attachment_helpers.cpp``, ``qos.cpp`` at commits bfc065f8c80cc3bc4d1963dc44ac5a472460903a and
-  ce92cb21be8bab2fd247a2f4180b008edcf246d1;
+- the format: ros2/rmw_zenoh ``docs/design.md`` and ``rmw_zenoh_cpp/src/detail/``:
+  ``liveliness_utils.cpp``, ``attachment_helpers.cpp``, ``qos.cpp`` at commits
+  bfc065f8c80cc3bc4d1963dc44ac5a472460903a and ce92cb21be8bab2fd247a2f4180b008edcf246d1;
 - the bytes: tokens, a data key and a sample attachment captured from rmw_zenoh_cpp 0.2.13 (ROS 2
   Jazzy's demo talker, listener and static_transform_publisher on domain 87), as quoted in public
   interoperability tests of other rmw_zenoh implementations;
