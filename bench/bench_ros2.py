@@ -112,7 +112,7 @@ async def run(args: argparse.Namespace) -> dict[str, Any]:
         return rtts
 
     rtts = await asyncio.to_thread(calls)
-    replaced = face.replaced_samples
+    dropped = face.dropped_telemetry
     face.close()
     sub.undeclare()
     robot.close()
@@ -122,7 +122,7 @@ async def run(args: argparse.Namespace) -> dict[str, Any]:
         "loop_cost_ms": ms(loop_costs),
         "sender_encode_ms": ms(encode_cost(args.contacts, 1000)),
         "trigger_round_trip_ms": ms(rtts),
-        "samples_received": received["n"], "samples_replaced": replaced,
+        "samples_received": received["n"], "samples_dropped": dropped,
         "target_loop_p99_ms": TARGET_P99_MS,
     }
 
@@ -148,7 +148,7 @@ def main() -> None:
           f"p99 {enc['p99']:.3f} ms")
     print(f"Trigger round trip ({rt['n']} calls): p50 {rt['p50']:.2f} ms, p99 {rt['p99']:.2f} ms")
     print(f"samples received by the robot: {result['samples_received']}, "
-          f"superseded before sending: {result['samples_replaced']}")
+          f"dropped by the writer: {result['samples_dropped']}")
 
 
 if __name__ == "__main__":

@@ -2,20 +2,20 @@
 wire format (``missiond.ros2.wire``), so ``ros2 topic echo`` and ``ros2 service call`` on a
 robot running ``rmw_zenoh_cpp`` work with no bridge. See ``docs/ros2.md``.
 
-Threading, as in ``missiond.bus``: the ``publish_*`` methods and ``serve`` are called on the
-event loop and only copy the sample and hand it to one sender thread, which builds the message,
-encodes the CDR and puts it on Zenoh; so the control loop pays a dict copy and a lock, never an
-encoding or a congested link. The sender keeps the newest sample per topic (an older one not yet
-sent is replaced: a late pose is worth less than a fresh one); service replies wait in order and
-are never dropped. Service requests arrive on Zenoh threads and are handed to the event loop
-with ``call_on_loop``; their callbacks never block and never call back into Zenoh, except that
-a request arriving while ``COMMAND_QUEUE`` are pending is answered "busy" right there.
+Threading, as in ``missiond.bus`` and with its writer: the ``publish_*`` methods and ``serve``
+are called on the event loop and only copy the sample and hand it to one writer thread, which
+builds the messages, encodes the CDR and puts them on Zenoh; so the control loop pays a dict
+copy and a lock, never an encoding or a congested link. Telemetry samples wait in the writer's
+bounded queue that drops the oldest (a late pose is worth less than a fresh one); the plan,
+state changes, diagnostics and service replies wait in order and are never dropped. Service
+requests arrive on Zenoh threads and are handed to the event loop with ``call_on_loop``; their
+callbacks never block and never call back into Zenoh, except that a request arriving while
+``COMMAND_QUEUE`` are pending is answered "busy" right there.
 """
 
 from __future__ import annotations
 
 import asyncio
-import collections
 import inspect
 import logging
 import threading
@@ -27,7 +27,8 @@ from typing import Any
 import zenoh
 import zenoh.ext
 
-from missiond.bus import COMMAND_QUEUE, call_on_loop, undeclare_all
+# _Writer: the bus's one sender thread, reused (see the report: to become public in bus.py)
+from missiond.bus import COMMAND_QUEUE, _Writer, call_on_loop, undeclare_all
 from missiond.ros2 import messages, types, wire
 
 log = logging.getLogger("missiond.ros2")
@@ -51,56 +52,6 @@ class Ros2Error(ValueError):
     """A ROS 2 face that cannot be set up as asked (bad namespace, node name, domain)."""
 
 
-class _Sender:
-    """One thread that encodes and sends: the newest job per topic, replies in order."""
-
-    def __init__(self) -> None:
-        self._cond = threading.Condition()
-        self._latest: dict[str, Callable[[], None]] = {}
-        self._replies: collections.deque[Callable[[], None]] = collections.deque()
-        self._closing = False
-        self.replaced = 0  # samples superseded before they were sent
-        self.errors = 0
-        self._thread = threading.Thread(target=self._run, name="missiond-ros2-sender",
-                                        daemon=True)
-        self._thread.start()
-
-    def latest(self, topic: str, job: Callable[[], None]) -> None:
-        with self._cond:
-            if topic in self._latest:
-                self.replaced += 1
-            self._latest[topic] = job
-            self._cond.notify()
-
-    def reply(self, job: Callable[[], None]) -> None:
-        with self._cond:
-            self._replies.append(job)
-            self._cond.notify()
-
-    def close(self, timeout_s: float = 2.0) -> None:
-        with self._cond:
-            self._closing = True
-            self._cond.notify()
-        self._thread.join(timeout_s)
-
-    def _run(self) -> None:
-        while True:
-            with self._cond:
-                while not (self._replies or self._latest or self._closing):
-                    self._cond.wait()
-                if self._replies:
-                    job = self._replies.popleft()
-                elif self._latest:
-                    job = self._latest.pop(next(iter(self._latest)))
-                else:
-                    return  # closing and drained
-            try:
-                job()
-            except Exception as exc:  # a failing send must not kill the sender
-                self.errors += 1
-                log.warning("ros2 sender: %s: %s", type(exc).__name__, exc)
-
-
 @dataclass(slots=True)
 class _Publisher:
     """One ROS publisher: its Zenoh publisher (advanced, with a cache, when transient-local),
@@ -115,7 +66,7 @@ class _Publisher:
     sequence_number: int = 0
 
     def put(self, message: Any) -> None:
-        """On the sender thread: encode and put with rmw_zenoh's attachment."""
+        """On the writer thread: encode and put with rmw_zenoh's attachment."""
         payload = types.serialize(message, self.ros_type)
         self.sequence_number += 1
         attachment = wire.encode_attachment(self.sequence_number, wire.now_ns(), self.gid)
@@ -159,15 +110,15 @@ class Ros2Face:
         self._tasks: set[asyncio.Future[None]] = set()
         self.node = wire.NodeInfo(domain_id=self.domain_id, zid=str(session.zid()),
                                   node_id=self._entity_id(), namespace=ns, name=node_name)
-        self._sender = _Sender()
+        self._writer = _Writer()
         self._declare_token(self.node.token())
         self.publishers = {rel: self._declare_publisher(rel, ros_type, qos)
                            for rel, (ros_type, qos) in TOPICS.items()}
         self.services: dict[str, _Service] = {}
         self._closed = False
         # rosbags builds each type's serialiser on first use (tens of ms): do that now, on the
-        # sender, so the first samples are not delayed or superseded
-        self._sender.reply(warm_up)
+        # writer, so the first samples are not delayed or dropped
+        self._writer.submit(warm_up)
 
     # ------------------------------------------------------------- declarations
 
@@ -236,18 +187,21 @@ class Ros2Face:
 
     def publish_telemetry(self, sample: Mapping[str, Any]) -> None:
         """One telemetry sample (``docs/protocol.md``): pose, tether, contacts; state when it
-        changed (latched). The sample is copied; building and encoding happen on the sender."""
+        changed (latched). The sample is copied; building and encoding happen on the writer."""
         s = {k: sample.get(k) for k in ("t", "position", "reading", "static_length", "contacts")}
         p = self.publishers
-        if s["position"] is not None:
-            self._sender.latest("pose", lambda: p["pose"].put(messages.pose_from_sample(s)))
-        self._sender.latest("tether", lambda: p["tether"].put(messages.tether_from_sample(s)))
-        self._sender.latest("contacts",
-                            lambda: p["contacts"].put(messages.contacts_from_sample(s)))
+
+        def send() -> None:
+            if s["position"] is not None:
+                p["pose"].put(messages.pose_from_sample(s))
+            p["tether"].put(messages.tether_from_sample(s))
+            p["contacts"].put(messages.contacts_from_sample(s))
+
+        self._writer.submit_telemetry(send)
         state = sample.get("state")
         if isinstance(state, str) and state != self._last_state:
             self._last_state = state
-            self._sender.latest("state", lambda: p["state"].put(messages.state_message(state)))
+            self._writer.submit(lambda: p["state"].put(messages.state_message(state)))
 
     def publish_plan(self, waypoints: Sequence[Sequence[float]], t_unix_s: float | None = None
                      ) -> None:
@@ -255,7 +209,7 @@ class Ros2Face:
         points = [tuple(float(v) for v in w[:3]) for w in waypoints]
         stamp = time.time() if t_unix_s is None else t_unix_s
         pub = self.publishers["path"]
-        self._sender.latest("path", lambda: pub.put(messages.path_message(points, stamp)))
+        self._writer.submit(lambda: pub.put(messages.path_message(points, stamp)))
 
     def publish_diagnostics(self, status: Mapping[str, Any]) -> None:
         """Health and failsafe causes (status or telemetry fields) as a DiagnosticArray."""
@@ -263,8 +217,7 @@ class Ros2Face:
                                          "vehicle_phase", "executor")}
         hardware_id = wire.fully_qualified(self.namespace, self.node_name)
         pub = self.publishers["diagnostics"]
-        self._sender.latest("diagnostics",
-                            lambda: pub.put(messages.diagnostics_message(s, hardware_id)))
+        self._writer.submit(lambda: pub.put(messages.diagnostics_message(s, hardware_id)))
 
     # ------------------------------------------------------------ zenoh threads
 
@@ -373,13 +326,14 @@ class Ros2Face:
         if now:
             send()
         else:
-            self._sender.reply(send)
+            self._writer.submit(send)
 
     # ----------------------------------------------------------------- lifecycle
 
     @property
-    def replaced_samples(self) -> int:
-        return self._sender.replaced
+    def dropped_telemetry(self) -> int:
+        """Telemetry samples dropped (oldest first) because the writer fell behind."""
+        return self._writer.dropped_telemetry
 
     def close(self) -> None:
         """Send what is queued, undeclare every token, publisher and queryable; idempotent.
@@ -388,7 +342,7 @@ class Ros2Face:
             return
         self._closed = True
         self._handler = None
-        self._sender.close()
+        self._writer.close()
         undeclare_all(self._decls)
 
 
