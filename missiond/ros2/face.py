@@ -34,6 +34,8 @@ from missiond.ros2 import messages, types, wire
 log = logging.getLogger("missiond.ros2")
 
 VerbHandler = Callable[[str, dict[str, Any]], "dict[str, Any] | Awaitable[dict[str, Any]]"]
+# (stamp, Unix s; position, m; frame_id)
+PoseHandler = Callable[[float, tuple[float, float, float], str], None]
 
 TRIGGER_VERBS = ("pause", "resume", "land", "abort")
 GOTO_VERB = "goto"
@@ -50,6 +52,27 @@ TOPICS: dict[str, tuple[str, wire.Qos]] = {
 
 class Ros2Error(ValueError):
     """A ROS 2 face that cannot be set up as asked (bad namespace, node name, domain)."""
+
+
+class _Budget:
+    """How many requests may wait for the event loop at once (taken on a Zenoh thread, given
+    back on the loop when answered)."""
+
+    def __init__(self, limit: int) -> None:
+        self._limit = limit
+        self._taken = 0
+        self._lock = threading.Lock()
+
+    def take(self) -> bool:
+        with self._lock:
+            if self._taken >= self._limit:
+                return False
+            self._taken += 1
+            return True
+
+    def give_back(self) -> None:
+        with self._lock:
+            self._taken -= 1
 
 
 @dataclass(slots=True)
@@ -101,8 +124,7 @@ class Ros2Face:
         self.node_name = node_name
         self._loop: asyncio.AbstractEventLoop | None = None
         self._handler: VerbHandler | None = None
-        self._pending = 0
-        self._pending_lock = threading.Lock()
+        self._requests = _Budget(COMMAND_QUEUE)
         self._decls: list[Any] = []
         self._next_entity_id = 0
         self.busy_replies = 0
@@ -183,6 +205,36 @@ class Ros2Face:
             self._declare_token(service.token)
             self.services[verb] = service
 
+    def subscribe_pose(self, topic: str, on_pose: PoseHandler) -> str:
+        """Subscribe to a ``geometry_msgs/msg/PoseStamped`` topic (the robot's reel pose; a
+        name relative to the namespace, or absolute): ``on_pose(stamp_unix_s, (x, y, z),
+        frame_id)`` is called on the event loop for every message. Returns the full name."""
+        self._loop = self._loop or asyncio.get_running_loop()
+        name = wire.fully_qualified(self.namespace, topic)
+        type_hash = types.type_hash(types.POSE_STAMPED)
+        key = wire.data_key(self.domain_id, name, types.POSE_STAMPED, type_hash)
+        token = wire.entity_token(self.node, self._entity_id(), wire.SUBSCRIPTION, name,
+                                  types.POSE_STAMPED, type_hash, wire.TOPIC_QOS)
+
+        def callback(sample: zenoh.Sample) -> None:  # on a Zenoh thread: copy, hand off
+            call_on_loop(self._loop, self._on_pose, name, on_pose, sample.payload.to_bytes())
+
+        self._decls.append(self._session.declare_subscriber(key, callback))
+        self._declare_token(token)
+        return name
+
+    @staticmethod
+    def _on_pose(name: str, on_pose: PoseHandler, payload: bytes) -> None:
+        try:
+            msg = types.deserialize(payload, types.POSE_STAMPED)
+        except Exception as exc:
+            log.warning("ros2 %s: not a CDR PoseStamped: %s: %s", name, type(exc).__name__, exc)
+            return
+        stamp = msg.header.stamp
+        p = msg.pose.position
+        on_pose(stamp.sec + stamp.nanosec * 1e-9, (float(p.x), float(p.y), float(p.z)),
+                str(msg.header.frame_id))
+
     # ----------------------------------------------------------- event loop: out
 
     def publish_telemetry(self, sample: Mapping[str, Any]) -> None:
@@ -230,11 +282,7 @@ class Ros2Face:
                 log.warning("ros2 %s: unreadable request: %s", service.name, exc)
                 query.drop()
                 return
-            with self._pending_lock:
-                full = self._pending >= COMMAND_QUEUE
-                if not full:
-                    self._pending += 1
-            if full:
+            if not self._requests.take():
                 self.busy_replies += 1
                 self._answer(query, service, attachment,
                              {"ok": False, "error": "busy: command queue full; retry"}, now=True)
@@ -299,8 +347,7 @@ class Ros2Face:
 
     def _finish(self, query: zenoh.Query, service: _Service, attachment: bytes,
                 reply: Mapping[str, Any]) -> None:
-        with self._pending_lock:
-            self._pending -= 1
+        self._requests.give_back()
         self._answer(query, service, attachment, reply)
 
     def _answer(self, query: zenoh.Query, service: _Service, attachment: bytes,

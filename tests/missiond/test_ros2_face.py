@@ -370,3 +370,62 @@ def test_bad_names_are_refused() -> None:
             except ValueError:
                 continue
             raise AssertionError((ns, node, domain))
+
+
+def pose_stamped(x: float, y: float, z: float, frame: str = "map") -> bytes:
+    """A geometry_msgs/msg/PoseStamped in CDR, written out by hand (the GoTo request's layout)."""
+    return goto_request(x, y, z, frame)
+
+
+def test_the_robots_reel_pose_reaches_the_loop_and_the_subscription_is_in_the_graph() -> None:
+    async def main() -> None:
+        with daemon_and_robot() as (daemon, robot):
+            got: list[tuple[float, tuple[float, float, float], str, bool]] = []
+            loop_thread = threading.get_ident()
+            face = Ros2Face(daemon, 0, "/uav1")
+            name = face.subscribe_pose(
+                "/robot/reel_pose",
+                lambda t, xyz, frame: got.append((t, xyz, frame,
+                                                  threading.get_ident() == loop_thread)))
+            assert name == "/robot/reel_pose"
+            await asyncio.sleep(0.3)
+            zid = str(daemon.zid())
+            reel_key = (f"0/robot/reel_pose/geometry_msgs::msg::dds_::PoseStamped_/"
+                        f"{KNOWN_HASHES['geometry_msgs/msg/PoseStamped']}")
+            subscription = (f"@ros2_lv/0/{zid}/0/7/MS/%/%uav1/missiond/%robot%reel_pose/"
+                            f"geometry_msgs::msg::dds_::PoseStamped_/"
+                            f"{KNOWN_HASHES['geometry_msgs/msg/PoseStamped']}/::,10:,:,:,,")
+            assert subscription in tokens(robot)
+            pub = robot.declare_publisher(reel_key)
+            pub.put(pose_stamped(0.1, 0.2, 0.0),
+                    attachment=wire.encode_attachment(1, time.time_ns(), bytes(16)))
+            pub.put(b"junk")  # logged and skipped
+            pub.put(pose_stamped(0.3, 0.2, 0.0))
+            await until(lambda: len(got) == 2)
+            face.close()
+            pub.undeclare()
+            assert [(xyz, frame, on_loop) for _, xyz, frame, on_loop in got] == [
+                ((0.1, 0.2, 0.0), "map", True), ((0.3, 0.2, 0.0), "map", True)]
+            assert got[0][0] == 1797174080 + 5e-9
+
+    asyncio.run(main())
+
+
+def test_requests_beyond_the_queue_are_answered_busy_at_once() -> None:
+    async def main() -> None:
+        with daemon_and_robot() as (daemon, robot):
+            from missiond.ros2 import face as face_module
+
+            face = Ros2Face(daemon, 0, "/uav1")
+            face.serve(lambda verb, args: {"ok": True, "state": "landing"})
+            face._requests = face_module._Budget(0)  # a full queue
+            await asyncio.sleep(0.3)
+            replies = await asyncio.to_thread(call, robot, key(face, "land", types.TRIGGER),
+                                              TRIGGER_REQUEST, 5, bytes(16))
+            face.close()
+            response = decoder("std_srvs/srv/Trigger_Response")(replies[0][1])
+            assert (response.success, response.message) == \
+                (False, "busy: command queue full; retry")
+            assert wire.decode_attachment(replies[0][2])[0] == 5 and face.busy_replies == 1
+
+    asyncio.run(main())
