@@ -119,9 +119,6 @@ class Ros2Face:
         except wire.WireError as exc:
             raise Ros2Error(f"ros2: {exc}") from None
         self._session = session
-        self.domain_id = int(domain_id)
-        self.namespace = ns
-        self.node_name = node_name
         self._loop: asyncio.AbstractEventLoop | None = None
         self._handler: VerbHandler | None = None
         self._requests = _Budget(COMMAND_QUEUE)
@@ -130,14 +127,13 @@ class Ros2Face:
         self.busy_replies = 0
         self._last_state: str | None = None
         self._tasks: set[asyncio.Future[None]] = set()
-        self.node = wire.NodeInfo(domain_id=self.domain_id, zid=str(session.zid()),
+        self.node = wire.NodeInfo(domain_id=int(domain_id), zid=str(session.zid()),
                                   node_id=self._entity_id(), namespace=ns, name=node_name)
         self._writer = _Writer()
         self._declare_token(self.node.token())
         self.publishers = {rel: self._declare_publisher(rel, ros_type, qos)
                            for rel, (ros_type, qos) in TOPICS.items()}
         self.services: dict[str, _Service] = {}
-        self._closed = False
         # rosbags builds each type's serialiser on first use (tens of ms): do that now, on the
         # writer, so the first samples are not delayed or dropped
         self._writer.submit(warm_up)
@@ -154,9 +150,9 @@ class Ros2Face:
         self._decls.append(self._session.liveliness().declare_token(token))
 
     def _declare_publisher(self, relative: str, ros_type: str, qos: wire.Qos) -> _Publisher:
-        name = wire.fully_qualified(self.namespace, relative)
+        name = wire.fully_qualified(self.node.namespace, relative)
         type_hash = types.type_hash(ros_type)
-        key = wire.data_key(self.domain_id, name, ros_type, type_hash)
+        key = wire.data_key(self.node.domain_id, name, ros_type, type_hash)
         token = wire.entity_token(self.node, self._entity_id(), wire.PUBLISHER, name, ros_type,
                                   type_hash, qos)
         publisher: Any
@@ -192,11 +188,11 @@ class Ros2Face:
         self._handler = verb_handler
         for verb in (*TRIGGER_VERBS, GOTO_VERB):
             ros_type = types.GOTO if verb == GOTO_VERB else types.TRIGGER
-            name = wire.fully_qualified(self.namespace, verb)
+            name = wire.fully_qualified(self.node.namespace, verb)
             type_hash = types.type_hash(ros_type)
             service = _Service(
                 verb=verb, name=name, ros_type=ros_type,
-                key=wire.data_key(self.domain_id, name, ros_type, type_hash),
+                key=wire.data_key(self.node.domain_id, name, ros_type, type_hash),
                 token=wire.entity_token(self.node, self._entity_id(), wire.SERVICE, name,
                                         ros_type, type_hash, wire.SERVICE_QOS),
             )
@@ -210,9 +206,9 @@ class Ros2Face:
         name relative to the namespace, or absolute): ``on_pose(stamp_unix_s, (x, y, z),
         frame_id)`` is called on the event loop for every message. Returns the full name."""
         self._loop = self._loop or asyncio.get_running_loop()
-        name = wire.fully_qualified(self.namespace, topic)
+        name = wire.fully_qualified(self.node.namespace, topic)
         type_hash = types.type_hash(types.POSE_STAMPED)
-        key = wire.data_key(self.domain_id, name, types.POSE_STAMPED, type_hash)
+        key = wire.data_key(self.node.domain_id, name, types.POSE_STAMPED, type_hash)
         token = wire.entity_token(self.node, self._entity_id(), wire.SUBSCRIPTION, name,
                                   types.POSE_STAMPED, type_hash, wire.TOPIC_QOS)
 
@@ -267,7 +263,7 @@ class Ros2Face:
         """Health and failsafe causes (status or telemetry fields) as a DiagnosticArray."""
         s = {k: status.get(k) for k in ("t", "health", "failsafe", "state", "reason",
                                          "vehicle_phase", "executor")}
-        hardware_id = wire.fully_qualified(self.namespace, self.node_name)
+        hardware_id = wire.fully_qualified(self.node.namespace, self.node.name)
         pub = self.publishers["diagnostics"]
         self._writer.submit(lambda: pub.put(messages.diagnostics_message(s, hardware_id)))
 
@@ -385,9 +381,8 @@ class Ros2Face:
     def close(self) -> None:
         """Send what is queued, undeclare every token, publisher and queryable; idempotent.
         The session stays open (it is the daemon's)."""
-        if self._closed:
+        if not self._decls:
             return
-        self._closed = True
         self._handler = None
         self._writer.close()
         undeclare_all(self._decls)
