@@ -8,6 +8,7 @@ import numba
 import numpy as np
 
 from planners.grid import FloatArray, IntArray
+from planners.jit import serial_and_parallel, threads_pay
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -135,7 +136,6 @@ def _earlier_node(
             break
 
 
-@numba.njit(cache=True, nogil=True, parallel=True)
 def _knn_earlier(nodes: FloatArray, k: int, per_cell: float = 3.0) -> tuple[IntArray, FloatArray]:
     """Per node i its ``k`` nearest nodes among 0..i-1, nearest first, rows padded with
     -1 / inf (OMPL's PRM rule: a new milestone connects to its k nearest earlier ones).
@@ -170,9 +170,22 @@ def _knn_earlier(nodes: FloatArray, k: int, per_cell: float = 3.0) -> tuple[IntA
     return early, early_d
 
 
+_knn_earlier_serial, _knn_earlier_parallel = serial_and_parallel(_knn_earlier)
+
+# From this many nodes the rows of a level are searched on every thread (below, a level's
+# rows take well under a millisecond on one).
+PARALLEL_MIN_NODES = 4096
+
+
 def knn_earlier(nodes_m: FloatArray, k: int) -> tuple[IntArray, FloatArray]:
     """(n, k) indices (-1 padded) and distances of each node's k nearest earlier nodes."""
-    return _knn_earlier(np.ascontiguousarray(nodes_m, dtype=np.float64), int(k))
+    nodes = np.ascontiguousarray(nodes_m, dtype=np.float64)
+    kernel = (_knn_earlier_parallel if threads_pay(len(nodes), PARALLEL_MIN_NODES)
+              else _knn_earlier_serial)
+    early: IntArray
+    early_d: FloatArray
+    early, early_d = kernel(nodes, int(k))
+    return early, early_d
 
 
 def spatial_order(nodes: FloatArray, per_cell: float = 3.0) -> IntArray:

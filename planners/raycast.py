@@ -15,6 +15,7 @@ import numpy.typing as npt
 
 from planners.collision import walk_hits
 from planners.grid import BoolArray, FloatArray, OccupancyGrid
+from planners.jit import serial_and_parallel
 
 # Box faces are moved by this many voxels to get a set of rays surely clear of a box (grown
 # box) and one surely blocked by it (shrunk box); rays in between are walked exactly. It is far
@@ -76,7 +77,9 @@ def _decompose_boxes(occ: BoolArray) -> npt.NDArray[np.int32]:
                             left[ii, jj, kk] = False
                 if nb == cap:
                     grown = np.empty((2 * cap, 6), dtype=np.int32)
-                    grown[:cap] = out
+                    for r in range(cap):  # a loop: a slice copy compiles numba's
+                        for c in range(6):  # shape-error formatting (~3 s of a cold start)
+                            grown[r, c] = out[r, c]
                     out = grown
                     cap *= 2
                 out[nb, 0] = i
@@ -345,7 +348,6 @@ def _reachable_sweep(
     return out
 
 
-@numba.njit(cache=True, parallel=True, nogil=True)
 def _reachable_kernel(
     occ: BoolArray,
     uav_free: BoolArray,
@@ -376,6 +378,20 @@ def _reachable_kernel(
     return out
 
 
+_reachable_walk_serial, _reachable_walk_parallel = serial_and_parallel(_reachable_kernel)
+
+
+def _reachable_walk(
+    occ: BoolArray, uav_free: BoolArray, origin: FloatArray, res: FloatArray,
+    reel: FloatArray, max_length_m: float,
+) -> BoolArray:
+    """``_reachable_kernel`` on one thread for maps below ``PARALLEL_MIN_VOXELS``."""
+    small = occ.size < PARALLEL_MIN_VOXELS or numba.get_num_threads() < 2
+    kernel = _reachable_walk_serial if small else _reachable_walk_parallel
+    out: BoolArray = kernel(occ, uav_free, origin, res, reel, max_length_m)
+    return out
+
+
 def straight_reachable_walk(
     obstacles: OccupancyGrid,
     uav_free: BoolArray,
@@ -384,7 +400,7 @@ def straight_reachable_walk(
 ) -> BoolArray:
     """``straight_reachable`` by one exact voxel walk per voxel (the brute-force reference)."""
     reel = np.ascontiguousarray(tether_origin_m, dtype=np.float64)
-    return _reachable_kernel(
+    return _reachable_walk(
         np.ascontiguousarray(obstacles.occupied, dtype=np.bool_),
         np.ascontiguousarray(uav_free, dtype=np.bool_),
         np.ascontiguousarray(obstacles.origin_m, dtype=np.float64),
@@ -424,7 +440,7 @@ def straight_reachable(
     if method not in ("auto", "boxes", "walk"):
         raise ValueError(f"method: unknown '{method}'; expected auto, boxes or walk")
     if method == "walk" or not inside:
-        return _reachable_kernel(occ, free, origin, res, reel, length)
+        return _reachable_walk(occ, free, origin, res, reel, length)
     boxes = occupied_boxes(occ, threads=numba.get_num_threads())
     bin_start, members = _angle_bins(boxes, float(u_reel[0]), float(u_reel[1]), _ANGLE_BINS)
     if method == "auto":
@@ -433,7 +449,7 @@ def straight_reachable(
         sweep_cost = len(members) * columns_per_bin + occ.size * 0.05
         walk_cost = int(np.count_nonzero(free)) * (n0 + n1 + n2) / 3 * _WALK_STEP_COST
         if walk_cost < sweep_cost:
-            return _reachable_kernel(occ, free, origin, res, reel, length)
+            return _reachable_walk(occ, free, origin, res, reel, length)
     if occ.size < PARALLEL_MIN_VOXELS:
         return _reachable_sweep_serial(occ, free, origin, res, reel, length, boxes, bin_start,
                                        members)

@@ -19,6 +19,7 @@ from scipy import ndimage
 
 from planners.collision import segments_hit, walk_hits
 from planners.grid import FloatArray, IntArray, OccupancyGrid
+from planners.jit import threads_pay
 from planners.knn import spatial_order
 
 
@@ -110,7 +111,10 @@ class GridMotionValidator:
         g = self.cspace
         clear, cells_per_m = self._shortcut_map()
         order = spatial_order(nodes)
-        parallel = neighbours.size >= PARALLEL_MIN_MOTIONS and numba.get_num_threads() > 1
+        # the work: motions times the walk length in voxels a motion takes at most (about)
+        walk_voxels = float(np.cbrt(g.occupied.size))
+        parallel = neighbours.size >= PARALLEL_MIN_MOTIONS and threads_pay(
+            neighbours.size * walk_voxels, ROADMAP_PARALLEL_MIN_WORK)
         hit = np.ones(neighbours.shape, dtype=np.bool_)
         args = (g.occupied, g.origin_m, g.resolution_m, clear, cells_per_m, g.max_m, nodes,
                 np.ascontiguousarray(neighbours, dtype=np.int64), order, hit)
@@ -343,6 +347,9 @@ ROADMAP_CHUNK = 64
 # load from other processes a parallel region can cost more than it saves (measured 1.5-2.5x
 # slower earlier), so small roadmaps stay on one thread.
 PARALLEL_MIN_MOTIONS = 4096
+# ... and when their walks are long enough: on the 10 x 10 x 10 studio a roadmap's motions
+# take about a millisecond on one thread, so the parallel kernel is not even compiled there.
+ROADMAP_PARALLEL_MIN_WORK = 1 << 18
 
 
 @numba.njit(cache=True, nogil=True)
