@@ -32,6 +32,13 @@ COMMAND_MODULES = (
     "plot",        # missiond plot
 )
 
+# planners.kernel_cache's locator (entries valid while the package's sources are unchanged)
+# first, then numba's own for everything else; spelled here so ``--help`` imports no numba
+KERNEL_CACHE_LOCATORS = (
+    "planners.kernel_cache.PackageStampLocator,UserProvidedCacheLocator,InTreeCacheLocator,"
+    "UserWideCacheLocator,IPythonCacheLocator,ZipCacheLocator"
+)
+
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
@@ -48,6 +55,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     os.environ.setdefault("NUMBA_CACHE_DIR", _default_cache_dir())
+    os.environ.setdefault("NUMBA_CACHE_LOCATOR_CLASSES", KERNEL_CACHE_LOCATORS)
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(

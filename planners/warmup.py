@@ -1,0 +1,47 @@
+"""Compile (or load from numba's cache) the planner kernels ahead of the first plan.
+
+The daemon calls ``compile_kernels`` once in a worker thread at start-up, while it is idle,
+so that its first plan does not wait on the compiler. It plans the given problems (the
+bundled studio missions: small maps, so the kernels a small map needs; a big map's parallel
+kernels compile on its first plan) with both planners and runs the reachability counts, so
+every kernel a plan or a ``reach`` of such a map calls is compiled for the argument types
+it is called with. Pure: the caller loads the problems.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import replace
+
+from planners.plan import PlanningProblem
+
+# (step done, steps in all, what was done) after each step
+ProgressCallback = Callable[[int, int, str], None]
+
+
+def compile_kernels(
+    problems: Sequence[PlanningProblem], progress_cb: ProgressCallback | None = None
+) -> dict[str, float]:
+    """Plan each problem with the raycast and the contact planner and count its reachable
+    space; returns the seconds each step took (a cold cache compiles, a warm one loads)."""
+    from planners.contact import plan_contact
+    from planners.reach import reachability
+    from planners.straight import plan_raycast
+
+    planners: tuple[tuple[str, Callable[[PlanningProblem], object]], ...] = (
+        ("raycast", plan_raycast), ("contact", plan_contact))
+    steps: list[tuple[str, Callable[[PlanningProblem], object], PlanningProblem]] = []
+    for n, problem in enumerate(problems):
+        for kind, plan in planners:
+            p = replace(problem, settings=replace(problem.settings, kind=kind))
+            steps.append((f"problem {n}: {kind} plan", plan, p))
+        steps.append((f"problem {n}: reachability", reachability, problem))
+    took: dict[str, float] = {}
+    for done, (what, step, p) in enumerate(steps, start=1):
+        t0 = time.perf_counter()
+        step(p)
+        took[what] = time.perf_counter() - t0
+        if progress_cb is not None:
+            progress_cb(done, len(steps), what)
+    return took
