@@ -169,6 +169,40 @@ def sweep_events(
     return ts[:nt], cand[:nc]
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _before(a: float, b: float) -> bool:
+    """numpy's sort order: ascending, NaN last."""
+    return a < b or (b != b and a == a)
+
+
+@numba.njit(cache=True, nogil=True)
+def _sorted(x: FloatArray) -> FloatArray:
+    """A sorted copy of ``x`` in ``np.sort``'s order, by heapsort: ``np.sort`` compiles
+    numba's generic quicksort, ~3 s of a cold start for this one call."""
+    a = x.copy()
+    n = a.shape[0]
+    for top in range(n // 2 - 1, -1, -1):
+        _sift_down(a, top, n)
+    for end in range(n - 1, 0, -1):
+        a[0], a[end] = a[end], a[0]
+        _sift_down(a, 0, end)
+    return a
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _sift_down(a: FloatArray, root: int, n: int) -> None:
+    while True:
+        child = 2 * root + 1
+        if child >= n:
+            return
+        if child + 1 < n and _before(a[child], a[child + 1]):
+            child += 1
+        if not _before(a[root], a[child]):
+            return
+        a[root], a[child] = a[child], a[root]
+        root = child
+
+
 @numba.njit(cache=True, nogil=True)
 def sweep_first_block(
     occ: BoolArray, c: FloatArray, p: FloatArray, w: FloatArray
@@ -184,7 +218,7 @@ def sweep_first_block(
     """
     nan3 = np.full(3, np.nan)
     ts, cand = sweep_events(occ, c, p, w)
-    ts = np.sort(ts)
+    ts = _sorted(ts)
     d = w - p
     q = np.empty(3)
     n = ts.shape[0]
