@@ -98,7 +98,8 @@ def run_s(tree: Path, args: list[str], cache: str, code: str = CLI) -> float:
     proc = subprocess.run([sys.executable, "-c", code, *args], cwd=tree, env=env,
                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     took = time.perf_counter() - t0
-    if proc.returncode not in (0, 1) or "internal error" in proc.stderr:
+    # 3: `cmd status` with no daemon to answer (the process start is what is timed)
+    if proc.returncode not in (0, 1, 3) or "internal error" in proc.stderr:
         raise RuntimeError(f"{tree}: {' '.join(args)} exited {proc.returncode}: {proc.stderr}")
     return took
 
