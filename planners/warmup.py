@@ -1,11 +1,13 @@
 """Compile (or load from numba's cache) the planner kernels ahead of the first plan.
 
 The daemon calls ``compile_kernels`` once in a worker thread at start-up, while it is idle,
-so that its first plan does not wait on the compiler. It plans the given problems (the
-bundled studio missions: small maps, so the kernels a small map needs; a big map's parallel
-kernels compile on its first plan) with both planners and runs the reachability counts, so
-every kernel a plan or a ``reach`` of such a map calls is compiled for the argument types
-it is called with. Pure: the caller loads the problems.
+so that its first plan does not wait on the compiler. It plans the given problems with both
+planners and runs the reachability counts, so every kernel a plan or a ``reach`` of such a
+map calls is compiled for the argument types it is called with. Pass the bundled studio's
+raycast and relaxation missions: between them they reach every stage of both planners (a
+raycast plan of the relaxation mission stops early: its goals are out of straight reach);
+they are small maps, so a big map's parallel kernels still compile on its first plan.
+Pure: the caller loads the problems.
 """
 
 from __future__ import annotations
