@@ -15,7 +15,7 @@ import numpy.typing as npt
 
 from planners.collision import walk_hits
 from planners.grid import BoolArray, FloatArray, OccupancyGrid
-from planners.jit import serial_and_parallel
+from planners.jit import serial_and_parallel, threads_pay
 
 # Box faces are moved by this many voxels to get a set of rays surely clear of a box (grown
 # box) and one surely blocked by it (shrunk box); rays in between are walked exactly. It is far
@@ -385,9 +385,10 @@ def _reachable_walk(
     occ: BoolArray, uav_free: BoolArray, origin: FloatArray, res: FloatArray,
     reel: FloatArray, max_length_m: float,
 ) -> BoolArray:
-    """``_reachable_kernel`` on one thread for maps below ``PARALLEL_MIN_VOXELS``."""
-    small = occ.size < PARALLEL_MIN_VOXELS or numba.get_num_threads() < 2
-    kernel = _reachable_walk_serial if small else _reachable_walk_parallel
+    """``_reachable_kernel`` on one thread where the walks (voxels times their length in
+    voxels, about) are too few for threads to pay."""
+    walks = occ.size * float(np.cbrt(occ.size))
+    kernel = _reachable_walk_parallel if threads_pay(walks) else _reachable_walk_serial
     out: BoolArray = kernel(occ, uav_free, origin, res, reel, max_length_m)
     return out
 

@@ -205,7 +205,8 @@ def geodesic_sweeps(
     offs, wts = _offsets(res, (int(shape[0]), int(shape[1]), int(shape[2])))
     for s, (sx, sy, sz) in enumerate(_DIRS):
         _sweep(flat, ftodo, shape, offs[s], wts[s], sx, sy, sz)
-    violators = _violators_parallel if threads_pay(flat.size) else _violators_serial
+    # the work: 26 neighbours read per voxel
+    violators = _violators_parallel if threads_pay(26 * flat.size) else _violators_serial
     seeds = violators(flat, ftodo, shape, offs, wts)
     updates = int(_repair(flat, ftodo, offs, wts, seeds)) if seeds.size else 0
     out = flat.reshape(tuple(int(v) + 2 for v in shape))[1:-1, 1:-1, 1:-1]

@@ -34,6 +34,7 @@ def forced(parallel: bool) -> Iterator[None]:
         mp.setattr(knn, "threads_pay", _threads_pay_at(at))
         mp.setattr(validity, "threads_pay", _threads_pay_at(at))
         mp.setattr(reach_contact, "threads_pay", _threads_pay_at(at))
+        mp.setattr(raycast, "threads_pay", _threads_pay_at(at))
         yield
 
 
