@@ -129,7 +129,10 @@ def wall_times(trees: dict[str, Path], rounds: int) -> None:
                     run_s(tree, cmds["plan"], cache))
                 times.setdefault(("cold plan contact (after plan)", label), []).append(
                     run_s(tree, cmds["plan contact"], cache))
-                for what, args in cmds.items():
+                for what, args in cmds.items():  # the first run compiles what plan did not
+                    first = run_s(tree, args, cache)
+                    if what not in ("plan", "plan contact"):
+                        times.setdefault((f"first {what} (after plans)", label), []).append(first)
                     times.setdefault((f"warm {what}", label), []).append(
                         run_s(tree, args, cache))
                 shutil.rmtree(cache, ignore_errors=True)
