@@ -13,11 +13,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planners import knn, raycast, reach_contact, validity
+from planners import knn, raycast, validity
 from planners.grid import OccupancyGrid
 from planners.knn import knn_earlier
 from planners.raycast import straight_reachable_walk
-from planners.reach_contact import tether_distance_m
 from planners.validity import GridMotionValidator
 
 
@@ -33,7 +32,6 @@ def forced(parallel: bool) -> Iterator[None]:
         # the modules' own binding of ``jit.threads_pay`` (its default threshold is bound)
         mp.setattr(knn, "threads_pay", _threads_pay_at(at))
         mp.setattr(validity, "threads_pay", _threads_pay_at(at))
-        mp.setattr(reach_contact, "threads_pay", _threads_pay_at(at))
         mp.setattr(raycast, "threads_pay", _threads_pay_at(at))
         yield
 
@@ -89,11 +87,4 @@ def test_reachable_walk_serial_equals_parallel(shape: tuple[int, int, int]) -> N
     grid = random_grid(3, shape, 0.08)
     free = ~grid.occupied
     s, p = both(lambda: straight_reachable_walk(grid, free, (0.05, 0.05, 0.05), 3.0))
-    assert np.array_equal(s, p)
-
-
-@pytest.mark.parametrize("shape", [(10, 10, 10), (30, 24, 20)])
-def test_tether_distance_serial_equals_parallel(shape: tuple[int, int, int]) -> None:
-    grid = random_grid(4, shape, 0.1)
-    s, p = both(lambda: tether_distance_m(grid, (0.05, 0.05, 0.05), 5.0))
     assert np.array_equal(s, p)
