@@ -298,7 +298,7 @@ class Harness:
             w.config = replace(w.config, reel_speed_max_m_s=inj.reel_speed_m_s,
                                elevation_rate_max_rad_s=0.0, azimuth_rate_max_rad_s=0.0,
                                gust_std_m_s=0.0)
-            w._gust = np.zeros(3)
+            w.disturbance.gust = np.zeros(3)
 
     async def _fly(self, seen: TetherReading | None, t: float) -> None:
         w = self.world

@@ -119,11 +119,103 @@ class SimConfig:
     truth_log_path: str = ""
 
 
+class _SimMap:
+    """What the world collides with: the obstacle boxes and the map's bounds (where its
+    knowledge ends; none without a grid), and the floor a landed UAV rests on."""
+
+    __slots__ = ("boxes_hi_m", "boxes_lo_m", "bounds_m", "floor_z_m", "grid")
+
+    def __init__(self, grid: OccupancyGrid | None, obstacle_boxes: tuple[Box, ...]) -> None:
+        self.grid = grid
+        self.boxes_lo_m, self.boxes_hi_m = boxes_array(obstacle_boxes)
+        self.bounds_m: tuple[FloatArray, FloatArray] | None = None
+        if grid is not None:
+            self.bounds_m = (np.asarray(grid.origin_m, dtype=np.float64),
+                             np.asarray(grid.max_m, dtype=np.float64))
+        self.floor_z_m = float(self.bounds_m[0][2]) if self.bounds_m is not None else 0.0
+
+    def collision_at(self, p: FloatArray, radius_m: float, t_s: float) -> str | None:
+        """Why a UAV body of ``radius_m`` at p is in collision at ``t_s``, or None."""
+        if self.bounds_m is not None:
+            # the map's bounds are where its knowledge ends, not walls (walls are boxes): the
+            # lab's reel sat 3 mm from the studio's corner. Out of the map is the whole body
+            # beyond a bound.
+            lo, hi = self.bounds_m
+            r = radius_m
+            for i, axis in enumerate("xyz"):
+                if not lo[i] - r <= p[i] <= hi[i] + r:
+                    return (f"collision at t={t_s:.2f} s: the UAV left the map "
+                            f"({axis} = {p[i]:.3f} m, map {lo[i]:g}..{hi[i]:g} m, body "
+                            f"radius {r:g} m)")
+        k = sphere_hit(p, radius_m, self.boxes_lo_m, self.boxes_hi_m)
+        if k >= 0:
+            return (f"collision at t={t_s:.2f} s: the UAV body (radius "
+                    f"{radius_m:g} m) at ({p[0]:.3f}, {p[1]:.3f}, "
+                    f"{p[2]:.3f}) touches obstacle box {k} "
+                    f"{[round(float(v), 3) for v in self.boxes_lo_m[k]]}.."
+                    f"{[round(float(v), 3) for v in self.boxes_hi_m[k]]}")
+        return None
+
+
 @dataclass(slots=True)
-class _Sensor:
-    last: TetherReading | None = None
-    next_sample_s: float = 0.0
-    spikes_done: set[int] = field(default_factory=set)
+class _Drive:
+    """What moves the body: the commanded rates (or a setpoint the onboard P regulator flies
+    to on the sensed values) and the actual rates lagging behind them (length, elevation,
+    azimuth)."""
+
+    rates: FloatArray = field(default_factory=lambda: np.zeros(3))
+    rate_cmd: FloatArray = field(default_factory=lambda: np.zeros(3))
+    setpoint: TetherSetpoint | None = None
+
+    def halt(self) -> None:
+        """Command zero rates (the actual rates still lag down to them)."""
+        self.setpoint = None
+        self.rate_cmd = np.zeros(3)
+
+
+@dataclass(slots=True)
+class _Disturbance:
+    """Gusts (an Ornstein-Uhlenbeck velocity) and wobble (an Ornstein-Uhlenbeck offset about
+    where the body is held); neither reaches a vehicle resting on the ground."""
+
+    grounded: bool
+    gust: FloatArray = field(default_factory=lambda: np.zeros(3))
+    wobble: FloatArray = field(default_factory=lambda: np.zeros(3))
+
+
+@dataclass(slots=True)
+class _Reel:
+    """The reel's end stop: whether the tether is at it, and how often it arrived there."""
+
+    at_end_stop: bool = False
+    end_stop_hits: int = 0
+
+
+class _Sensing:
+    """The sensors: their schedule, their per-seed personality (angle biases; the tether's
+    weight and the tension the reel holds, which shape the span they see), fault state and
+    the delay line of readings still on their way."""
+
+    __slots__ = ("azimuth_bias_rad", "elevation_bias_rad", "in_flight", "last",
+                 "next_sample_s", "readings_taken", "spikes_done", "tether_tension_n",
+                 "tether_weight_n_per_m")
+
+    def __init__(self, cfg: SimConfig, rng: np.random.Generator) -> None:
+        self.last: TetherReading | None = None
+        self.next_sample_s = 1.0 / cfg.sensor_rate_hz
+        self.spikes_done: set[int] = set()
+        self.readings_taken = 0
+        self.in_flight: deque[tuple[float, TetherReading]] = deque()  # delayed readings
+        # per-seed sensor personality, drawn in this order (same seed, same flight)
+        self.elevation_bias_rad = float(rng.normal(0.0, cfg.angle_bias_std_rad))
+        self.azimuth_bias_rad = float(rng.normal(0.0, cfg.angle_bias_std_rad))
+        spread = cfg.sag_spread
+        self.tether_weight_n_per_m = cfg.tether_weight_n_per_m * float(
+            1.0 + spread * rng.uniform(-1.0, 1.0)
+        )
+        self.tether_tension_n = cfg.tether_tension_n * float(
+            1.0 + spread * rng.uniform(-1.0, 1.0)
+        )
 
 
 class SimWorld:
@@ -143,7 +235,6 @@ class SimWorld:
     ) -> None:
         self.config = cfg = config or SimConfig()
         self.rng = np.random.default_rng(seed)
-        self.grid = grid
         obstacle_boxes = boxes if boxes is not None else (grid.boxes if grid is not None else ())
         origin = np.asarray(cfg.tether_origin_m, dtype=np.float64)
         start = (
@@ -154,41 +245,38 @@ class SimWorld:
         self.tether = PhysicalTether(cfg.tether_origin_m, obstacle_boxes, start)
         if cfg.start_contacts_m:
             self.tether.restore(cfg.start_contacts_m)
-        self.boxes_lo_m, self.boxes_hi_m = boxes_array(obstacle_boxes)
-        if grid is not None:
-            self.bounds_m: tuple[FloatArray, FloatArray] | None = (
-                np.asarray(grid.origin_m, dtype=np.float64),
-                np.asarray(grid.max_m, dtype=np.float64))
-        else:
-            self.bounds_m = None
-        self.floor_z_m = float(self.bounds_m[0][2]) if self.bounds_m is not None else 0.0
+        self.map = _SimMap(grid, obstacle_boxes)
         self.collision: str | None = None   # the first (terminal) collision, as a sentence
         self.collision_t_s: float | None = None
-        self.at_end_stop = False
-        self.end_stop_hits = 0
         self.max_tether_penetration_m = 0.0  # the world's own check, at every sample
         self._sag_excess_m = 0.0             # arc minus chord of the free span, last sample
         self.t_s = 0.0
-        self._rates = np.zeros(3)        # actual (lagged) rates: length, elevation, azimuth
-        self._rate_cmd = np.zeros(3)
-        self._setpoint: TetherSetpoint | None = None
-        self._gust = np.zeros(3)
-        self._wobble = np.zeros(3)
-        self._grounded = bool(start[2] <= self.floor_z_m + _LIFTED_M)
-        self._sensor = _Sensor(next_sample_s=1.0 / cfg.sensor_rate_hz)
-        # per-seed sensor personality
-        self.elevation_bias_rad = float(self.rng.normal(0.0, cfg.angle_bias_std_rad))
-        self.azimuth_bias_rad = float(self.rng.normal(0.0, cfg.angle_bias_std_rad))
-        spread = cfg.sag_spread
-        self.tether_weight_n_per_m = cfg.tether_weight_n_per_m * float(
-            1.0 + spread * self.rng.uniform(-1.0, 1.0)
-        )
-        self.tether_tension_n = cfg.tether_tension_n * float(
-            1.0 + spread * self.rng.uniform(-1.0, 1.0)
-        )
-        self.readings_taken = 0
+        self.drive = _Drive()
+        self.disturbance = _Disturbance(grounded=bool(start[2] <= self.map.floor_z_m + _LIFTED_M))
+        self.reel = _Reel()
+        self.sensing = _Sensing(cfg, self.rng)
         self._truth_log: TextIO | None = None
-        self._in_flight: deque[tuple[float, TetherReading]] = deque()  # delayed readings
+
+    @property
+    def bounds_m(self) -> tuple[FloatArray, FloatArray] | None:
+        """The map's bounds (lo, hi), or None without a grid."""
+        return self.map.bounds_m
+
+    @property
+    def floor_z_m(self) -> float:
+        return self.map.floor_z_m
+
+    @property
+    def at_end_stop(self) -> bool:
+        return self.reel.at_end_stop
+
+    @property
+    def end_stop_hits(self) -> int:
+        return self.reel.end_stop_hits
+
+    @property
+    def readings_taken(self) -> int:
+        return self.sensing.readings_taken
 
     # ------------------------------------------------------------ truth (for scoring, tests)
 
@@ -211,17 +299,16 @@ class SimWorld:
     # ------------------------------------------------------------ commands
 
     def command_rates(self, rates: TetherRates) -> None:
-        self._setpoint = None
-        self._rate_cmd = np.array(
+        self.drive.setpoint = None
+        self.drive.rate_cmd = np.array(
             [rates.length_rate_m_s, rates.elevation_rate_rad_s, rates.azimuth_rate_rad_s]
         )
 
     def command_setpoint(self, setpoint: TetherSetpoint) -> None:
-        self._setpoint = setpoint
+        self.drive.setpoint = setpoint
 
     def hold(self) -> None:
-        self._setpoint = None
-        self._rate_cmd = np.zeros(3)
+        self.drive.halt()
 
     # ------------------------------------------------------------ time
 
@@ -231,29 +318,31 @@ class SimWorld:
         cfg = self.config
         h = 1.0 / cfg.physics_rate_hz
         out: list[TetherReading] = []
+        sensing = self.sensing
         end = self.t_s + dt_s - 1e-12
         while self.t_s < end:
             sub = min(h, end + 1e-12 - self.t_s)
             self._physics(sub)
             self.t_s += sub
-            if self.t_s + 1e-9 >= self._sensor.next_sample_s:
-                self._sensor.next_sample_s += 1.0 / cfg.sensor_rate_hz
+            if self.t_s + 1e-9 >= sensing.next_sample_s:
+                sensing.next_sample_s += 1.0 / cfg.sensor_rate_hz
                 r = self._sample()
                 if r is not None:
                     if cfg.sensor_delay_s > 0.0:
-                        self._in_flight.append((self.t_s + cfg.sensor_delay_s, r))
+                        sensing.in_flight.append((self.t_s + cfg.sensor_delay_s, r))
                     else:
                         out.append(r)
-            while self._in_flight and self._in_flight[0][0] <= self.t_s + 1e-9:
-                out.append(self._in_flight.popleft()[1])
+            while sensing.in_flight and sensing.in_flight[0][0] <= self.t_s + 1e-9:
+                out.append(sensing.in_flight.popleft()[1])
         return out
 
     def _physics(self, dt: float) -> None:
         # scalar math on purpose: numpy's per-call overhead dominates on 3-vectors
         cfg = self.config
-        if self._setpoint is not None and self._sensor.last is not None:
-            sp, last = self._setpoint, self._sensor.last
-            self._rate_cmd = np.array(
+        drive = self.drive
+        if drive.setpoint is not None and self.sensing.last is not None:
+            sp, last = drive.setpoint, self.sensing.last
+            drive.rate_cmd = np.array(
                 [
                     1.0 * (sp.tether_length_m - last.tether_length_m),
                     1.2 * (sp.elevation_rad - last.elevation_rad),
@@ -261,8 +350,8 @@ class SimWorld:
                 ]
             )
         k = min(1.0, dt / cfg.response_time_s)
-        rates = self._rates
-        cmd = self._rate_cmd
+        rates = drive.rates
+        cmd = drive.rate_cmd
         for i, lim in enumerate(
             (cfg.reel_speed_max_m_s, cfg.elevation_rate_max_rad_s, cfg.azimuth_rate_max_rad_s)
         ):
@@ -282,15 +371,17 @@ class SimWorld:
         if stop:
             r_eff = min(r_eff, max(0.05, max_r))
             rates[0] = 0.0
-        if stop and not self.at_end_stop:
-            self.end_stop_hits += 1
-        self.at_end_stop = stop or (self.at_end_stop and r_eff >= max_r - 1e-6)
+        reel = self.reel
+        if stop and not reel.at_end_stop:
+            reel.end_stop_hits += 1
+        reel.at_end_stop = stop or (reel.at_end_stop and r_eff >= max_r - 1e-6)
         el_new = min(cfg.max_elevation_rad, max(cfg.min_elevation_rad,
                                                 el + float(rates[1]) * dt))
         az_new = az + float(rates[2]) * dt
         # gusts: Ornstein-Uhlenbeck velocity disturbance
-        g = self._gust
-        airborne = not self._grounded  # a vehicle resting on the ground does not drift
+        dist = self.disturbance
+        g = dist.gust
+        airborne = not dist.grounded  # a vehicle resting on the ground does not drift
         if not airborne:
             g[:] = 0.0
         elif cfg.gust_std_m_s > 0.0:
@@ -301,24 +392,24 @@ class SimWorld:
                           top[1] + r_eff * ce * math.sin(az_new) + g[1] * dt,
                           top[2] + r_eff * math.sin(el_new) + g[2] * dt])
         if cfg.wobble_std_m > 0.0 and airborne:
-            w = self._wobble
+            w = dist.wobble
             a = dt / cfg.wobble_time_s
             dw = -a * w + cfg.wobble_std_m * math.sqrt(2.0 * a) * self.rng.standard_normal(3)
             w += dw
             p_new += dw
-        p_new[2] = max(self.floor_z_m + 0.05, p_new[2])  # resting on the ground is no crash
+        floor_z_m = self.map.floor_z_m
+        p_new[2] = max(floor_z_m + 0.05, p_new[2])  # resting on the ground is no crash
         # on the ground until it has climbed clear of it; back on it once down at rest height
-        if p_new[2] > self.floor_z_m + _LIFTED_M:
-            self._grounded = False
-        elif p_new[2] <= self.floor_z_m + 0.06:
-            self._grounded = True
-        why = self._collision_at(p_new)
+        if p_new[2] > floor_z_m + _LIFTED_M:
+            dist.grounded = False
+        elif p_new[2] <= floor_z_m + 0.06:
+            dist.grounded = True
+        why = self.map.collision_at(p_new, cfg.vehicle_radius_m, self.t_s)
         if why is not None:
             self.collision = why
             self.collision_t_s = self.t_s + dt
-            self._rates[:] = 0.0
-            self._rate_cmd = np.zeros(3)
-            self._setpoint = None
+            drive.rates[:] = 0.0
+            drive.halt()
             return
         self.tether.move_uav(p_new)
         self.tether.slip(self.rng, cfg.contact_slip_std_m, cfg.contact_slip_max_m)
@@ -339,41 +430,20 @@ class SimWorld:
         self._truth_log.write(f"{self.t_s:.3f},{p[0]:.6f},{p[1]:.6f},{p[2]:.6f},{contacts},"
                               f"{int(self.collision is not None)}\n")
 
-    def _collision_at(self, p: FloatArray) -> str | None:
-        """Why the UAV body at p is in collision, or None."""
-        if self.bounds_m is not None:
-            # the map's bounds are where its knowledge ends, not walls (walls are boxes): the
-            # lab's reel sat 3 mm from the studio's corner. Out of the map is the whole body
-            # beyond a bound.
-            lo, hi = self.bounds_m
-            r = self.config.vehicle_radius_m
-            for i, axis in enumerate("xyz"):
-                if not lo[i] - r <= p[i] <= hi[i] + r:
-                    return (f"collision at t={self.t_s:.2f} s: the UAV left the map "
-                            f"({axis} = {p[i]:.3f} m, map {lo[i]:g}..{hi[i]:g} m, body "
-                            f"radius {r:g} m)")
-        k = sphere_hit(p, self.config.vehicle_radius_m, self.boxes_lo_m, self.boxes_hi_m)
-        if k >= 0:
-            return (f"collision at t={self.t_s:.2f} s: the UAV body (radius "
-                    f"{self.config.vehicle_radius_m:g} m) at ({p[0]:.3f}, {p[1]:.3f}, "
-                    f"{p[2]:.3f}) touches obstacle box {k} "
-                    f"{[round(float(v), 3) for v in self.boxes_lo_m[k]]}.."
-                    f"{[round(float(v), 3) for v in self.boxes_hi_m[k]]}")
-        return None
-
     def _sample(self) -> TetherReading | None:
         cfg = self.config
         t = self.t_s
         faults = [f for f in cfg.faults if f.active(t)]
         kinds = {f.kind for f in faults}
-        last = self._sensor.last
+        sensing = self.sensing
+        last = sensing.last
         if FaultKind.DROPOUT in kinds:
             return None
         if FaultKind.STALE in kinds and last is not None:
             return last
         if FaultKind.STUCK in kinds and last is not None:
             r = TetherReading(t, last.tether_length_m, last.elevation_rad, last.azimuth_rad)
-            self._sensor.last = r
+            sensing.last = r
             return r
         top = self.tether.top_m()
         chord = self.tether.uav_m - top
@@ -381,19 +451,20 @@ class SimWorld:
         z = float(chord[2])
         az = math.atan2(float(chord[1]), float(chord[0]))
         if cfg.sag:
-            arc, el_uav, el_low = span_seen(d, z, self.tether_weight_n_per_m,
-                                            self.tether_tension_n)
+            arc, el_uav, el_low = span_seen(d, z, sensing.tether_weight_n_per_m,
+                                            sensing.tether_tension_n)
             el = el_uav if cfg.angle_sensor_at_uav else el_low
         else:
             arc, el = math.hypot(d, z), math.atan2(z, d)
         self._sag_excess_m = max(0.0, arc - math.hypot(d, z))
-        pen = polyline_penetration_m(self.tether.polyline_m(), self.boxes_lo_m, self.boxes_hi_m)
+        pen = polyline_penetration_m(self.tether.polyline_m(), self.map.boxes_lo_m,
+                                     self.map.boxes_hi_m)
         self.max_tether_penetration_m = max(self.max_tether_penetration_m, pen)
         if cfg.truth_log_path:
             self._log_truth()
         noise = self.rng.normal(0.0, cfg.angle_noise_rad, size=2)
-        el_s = el + self.elevation_bias_rad + float(noise[0])
-        az_s = az + self.azimuth_bias_rad + float(noise[1])
+        el_s = el + sensing.elevation_bias_rad + float(noise[0])
+        az_s = az + sensing.azimuth_bias_rad + float(noise[1])
         q = cfg.angle_quantum_rad
         if q > 0.0:
             el_s = round(el_s / q) * q
@@ -402,15 +473,15 @@ class SimWorld:
         length = ticks * cfg.encoder_tick_m
         for i, f in enumerate(cfg.faults):
             spike = f.kind is FaultKind.ENCODER_SPIKE and f.active(t)
-            if spike and i not in self._sensor.spikes_done:
-                self._sensor.spikes_done.add(i)
+            if spike and i not in sensing.spikes_done:
+                sensing.spikes_done.add(i)
                 length += f.magnitude
         health = Health.OK
         if self.collision is not None:
             health |= Health.COLLISION
-        if self.at_end_stop:
+        if self.reel.at_end_stop:
             health |= Health.END_STOP
         r = TetherReading(t, length, el_s, wrap_angle_rad(az_s), health)
-        self._sensor.last = r
-        self.readings_taken += 1
+        sensing.last = r
+        sensing.readings_taken += 1
         return r
