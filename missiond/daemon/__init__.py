@@ -3,7 +3,8 @@
 ``service`` wires the parts, runs the lifecycle and the one control tick and carries out the
 state machine's effects; ``api`` is the verb table and the one dispatch; ``planning`` the
 planner thread; ``flown`` the flown path and the return along it; ``senses`` what the failsafe
-monitor (``failsafe``) is shown; ``statemachine`` decides; ``actions`` commands the vehicle;
+monitor (``failsafe``) is shown; ``statemachine`` decides, in the phases, events and effects
+of ``events``; ``actions`` commands the vehicle;
 ``flight`` is the state they share; ``telemetry`` publishes; ``journal`` and ``restore``
 survive restarts; ``lifecycle`` holds its life, tasks and vehicle factory; ``ratelimit`` and
 ``sdnotify`` guard the verbs and talk to systemd.

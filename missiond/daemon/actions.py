@@ -16,18 +16,18 @@ from hal.errors import LinkLost, VehicleError, VehicleRejected
 from hal.types import TetherRates
 from hal.vehicle import Vehicle
 from missiond.config import VehicleConfig
-from missiond.daemon import statemachine as sm
+from missiond.daemon import events as evt
+from missiond.daemon.events import Phase
 from missiond.daemon.failsafe import COLLISION_DETAIL
 from missiond.daemon.flight import Flight
 from missiond.daemon.lifecycle import Vehicles
 from missiond.daemon.senses import Senses
-from missiond.daemon.statemachine import Phase
 from missiond.daemon.telemetry import Events
 from missiond.mission import Mission
 
 log = logging.getLogger("missiond.daemon")
 
-Feed = Callable[[sm.Event], tuple[sm.Effect, ...]]
+Feed = Callable[[evt.Event], tuple[evt.Effect, ...]]
 
 
 class VehicleActions:
@@ -50,12 +50,12 @@ class VehicleActions:
         if await self._flight_phase("take-off", vehicle.take_off(
                 timeout_s=self._cfg.takeoff_timeout_s)):
             self._airborne()
-            self._feed(sm.TakeOffDone())
+            self._feed(evt.TakeOffDone())
 
     async def land(self) -> None:
         vehicle = self._flight.connected()
         if await self._flight_phase("land", vehicle.land(timeout_s=self._cfg.land_timeout_s)):
-            self._feed(sm.Landed())
+            self._feed(evt.Landed())
 
     async def _flight_phase(self, what: str, coro: Coroutine[Any, Any, None]) -> bool:
         """Await a take-off or landing; False when the vehicle refused or failed it (a
@@ -64,7 +64,7 @@ class VehicleActions:
             await coro
         except VehicleError as exc:
             if not self.note_collision(exc):
-                self._feed(sm.VehicleFailed(f"{what}: {exc}"))
+                self._feed(evt.VehicleFailed(f"{what}: {exc}"))
             return False
         return True
 

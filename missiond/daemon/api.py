@@ -23,14 +23,14 @@ from typing import Any, Protocol
 from missiond import mission as missions
 from missiond.bus import Command, error, ok
 from missiond.config import DaemonConfig
-from missiond.daemon import statemachine as sm
+from missiond.daemon import events as evt
 from missiond.daemon.actions import VehicleActions
+from missiond.daemon.events import Phase
 from missiond.daemon.failsafe import MONITORED_FAULTS, Action, Decision, FailsafeMonitor, Fault
 from missiond.daemon.flight import Flight, Point
 from missiond.daemon.journal import MissionRecord
 from missiond.daemon.planning import Planner
 from missiond.daemon.ratelimit import RateLimiter
-from missiond.daemon.statemachine import Phase
 from missiond.mission import Mission
 from planners.errors import InputError
 from planners.tether_checks import target_problem
@@ -53,7 +53,7 @@ class Controller(Protocol):
     monitor: FailsafeMonitor
     actions: VehicleActions
 
-    def feed(self, event: sm.Event) -> tuple[sm.Effect, ...]: ...
+    def feed(self, event: evt.Event) -> tuple[evt.Effect, ...]: ...
     def status(self, *, loop_since_tick: int = 0) -> Reply: ...
     def start_problem(self) -> str | None: ...
     def decide(self, d: Decision) -> None: ...
@@ -124,14 +124,14 @@ class Api:
 
     # ------------------------------------------------------------------ helpers
 
-    def _answer(self, verb: str, effects: tuple[sm.Effect, ...], **extra: Any) -> Reply:
+    def _answer(self, verb: str, effects: tuple[evt.Effect, ...], **extra: Any) -> Reply:
         refused = refusal(verb, effects)
         return refused if refused is not None else ok(reason=self._reason(), **extra)
 
     def _reason(self) -> str:
         return self._ctl.flight.state.reason
 
-    def _feed(self, verb: str, event: sm.Event) -> Reply | None:
+    def _feed(self, verb: str, event: evt.Event) -> Reply | None:
         """Step ``event``; the refusal if the state machine rejected it."""
         return refusal(verb, self._ctl.feed(event))
 
@@ -150,7 +150,7 @@ class Api:
                          f"got {_kind(since)}")
         return ok(**self._ctl.status(loop_since_tick=since))
 
-    async def _event(self, verb: str, make: Callable[[str], sm.Event],
+    async def _event(self, verb: str, make: Callable[[str], evt.Event],
                      args: dict[str, Any]) -> Outcome:
         """start, pause, resume, abort: one state-machine event each."""
         event = make(f"{verb} command")
@@ -168,17 +168,17 @@ class Api:
         emergency = args.get("emergency", False)
         if not isinstance(emergency, bool):
             return error(f"land: emergency: expected true or false, got {_kind(emergency)}")
-        return partial(self._event_now, "land", sm.LandRequested("land command",
+        return partial(self._event_now, "land", evt.LandRequested("land command",
                                                                  emergency=emergency))
 
-    async def _event_now(self, verb: str, event: sm.Event) -> Reply:
+    async def _event_now(self, verb: str, event: evt.Event) -> Reply:
         return self._answer(verb, self._ctl.feed(event))
 
     async def _load(self, args: dict[str, Any]) -> Outcome:
         ctl = self._ctl
         if ("path" in args) == ("yaml" in args):
             return error("load: expected exactly one of {\"path\": FILE} or {\"yaml\": TEXT}")
-        if ctl.flight.state.phase not in sm.ON_GROUND:
+        if ctl.flight.state.phase not in evt.ON_GROUND:
             return error(f"load: cannot load a mission while {ctl.flight.state.phase.value}; "
                          "land first")
         base = ctl.cfg.missions_dir or str(Path.cwd())
@@ -204,13 +204,13 @@ class Api:
                 rec = MissionRecord(mission.name, mission.source, mission.text, base)
         except InputError as exc:
             return error(_redact(str(exc)))
-        if ctl.flight.state.phase not in sm.ON_GROUND:  # a start may have won the race
+        if ctl.flight.state.phase not in evt.ON_GROUND:  # a start may have won the race
             return error(f"load: cannot load a mission while {ctl.flight.state.phase.value}; "
                          "land first")
 
         async def act() -> Reply:
             await ctl.actions.renew_sim(mission, loading=True)
-            refused = self._feed("load", sm.MissionLoaded(mission.name, "load command"))
+            refused = self._feed("load", evt.MissionLoaded(mission.name, "load command"))
             if refused is not None:
                 return refused
             ctl.mission_loaded(mission, rec)
@@ -226,7 +226,7 @@ class Api:
             ctl = self._ctl
             if ctl.flight.mission is not None:  # the collided simulated vehicle, set up anew
                 await ctl.actions.renew_sim(ctl.flight.mission, loading=False)
-            refused = self._feed("plan", sm.PlanRequested("plan command"))
+            refused = self._feed("plan", evt.PlanRequested("plan command"))
             if refused is not None:
                 return refused
             return await ctl.planner.reply("plan", wait_s, self._reason)
@@ -253,7 +253,7 @@ class Api:
             return error("goto: no position estimate yet (no tether reading)")
 
         async def act() -> Reply:
-            refused = self._feed("goto", sm.GotoRequested(target, "goto command"))
+            refused = self._feed("goto", evt.GotoRequested(target, "goto command"))
             if refused is not None:
                 return refused
             return await ctl.planner.reply("goto", wait_s, self._reason, target=list(target))
@@ -283,7 +283,7 @@ class Api:
         return ok(reason=self._reason(), decisions=[d.to_dict() for d in decisions])
 
 
-def _events(verb: str, make: Callable[[str], sm.Event]) -> Handler:
+def _events(verb: str, make: Callable[[str], evt.Event]) -> Handler:
     return lambda api, args: api._event(verb, make, args)
 
 
@@ -292,10 +292,10 @@ VERB_TABLE: dict[str, Verb] = {
     "status": Verb(("loop_since_tick",), Api._status),
     "load": Verb(("path", "yaml"), Api._load, limited=True),
     "plan": Verb(("wait_s",), Api._plan, limited=True),
-    "start": Verb((), _events("start", sm.StartRequested), limited=True),
-    "pause": Verb((), _events("pause", sm.PauseRequested)),
-    "resume": Verb((), _events("resume", sm.ResumeRequested), limited=True),
-    "abort": Verb((), _events("abort", sm.AbortRequested)),
+    "start": Verb((), _events("start", evt.StartRequested), limited=True),
+    "pause": Verb((), _events("pause", evt.PauseRequested)),
+    "resume": Verb((), _events("resume", evt.ResumeRequested), limited=True),
+    "abort": Verb((), _events("abort", evt.AbortRequested)),
     "land": Verb(("emergency",), Api._land),
     "goto": Verb(("target", "wait_s"), Api._goto, limited=True),
     "override": Verb(("fault", "action"), Api._override),
@@ -309,10 +309,10 @@ def load_dirs(cfg: DaemonConfig) -> tuple[str, ...]:
     return (cfg.missions_dir or str(Path.cwd()), str(missions.data_dir()))
 
 
-def refusal(verb: str, effects: tuple[sm.Effect, ...]) -> Reply | None:
+def refusal(verb: str, effects: tuple[evt.Effect, ...]) -> Reply | None:
     """The error reply for the first Reject among ``effects``, else None."""
     for e in effects:
-        if isinstance(e, sm.Reject):
+        if isinstance(e, evt.Reject):
             return error(f"{verb}: {e.reason}")
     return None
 

@@ -11,9 +11,9 @@ from typing import Any
 
 from hal.types import Health, TetherReading
 from hal.vehicle import Vehicle
+from missiond.daemon.events import AIRBORNE, MissionState, PlanPurpose
 from missiond.daemon.failsafe import Fault
 from missiond.daemon.journal import MissionRecord, Progress
-from missiond.daemon.statemachine import AIRBORNE, MissionState, PlanPurpose
 from missiond.executor.core import ExecutorCore
 from missiond.executor.loop import Steering
 from missiond.mission import Mission

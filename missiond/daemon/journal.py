@@ -29,7 +29,7 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from missiond.daemon.statemachine import Phase
+from missiond.daemon.events import Phase
 
 log = logging.getLogger("missiond.journal")
 

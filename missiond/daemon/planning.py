@@ -23,9 +23,9 @@ import numba
 import numpy as np
 
 from missiond.bus import error, ok
+from missiond.daemon.events import PlanPurpose
 from missiond.daemon.flight import Flight, Point, pt, usable
 from missiond.daemon.flown import FlownPath, return_problem
-from missiond.daemon.statemachine import PlanPurpose
 from missiond.mission import Mission, plan_mission
 from planners.errors import InputError
 from planners.grid import OccupancyGrid, inflate

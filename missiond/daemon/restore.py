@@ -1,6 +1,6 @@
 """What a restart finds in the journal: the mission, its plan (and what for) and the progress.
 
-The daemon's service installs what is read here and steps ``statemachine.Restored``; a
+The daemon's service installs what is read here and steps ``events.Restored``; a
 mission that no longer loads means a fresh start, logged.
 """
 
@@ -12,8 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from missiond.daemon.events import PlanPurpose
 from missiond.daemon.journal import Journal, MissionRecord, Progress
-from missiond.daemon.statemachine import PlanPurpose
 from missiond.mission import Mission, load_mission_text
 from planners.errors import InputError
 from planners.plan import Plan

@@ -15,9 +15,9 @@ import time
 from dataclasses import replace
 
 from hal.types import Health, TetherReading
+from missiond.daemon.events import Phase
 from missiond.daemon.failsafe import FailsafePolicy, Observation
 from missiond.daemon.flight import Flight
-from missiond.daemon.statemachine import Phase
 from planners.tether_checks import tether_penetration_m
 
 log = logging.getLogger("missiond.daemon")

@@ -32,9 +32,11 @@ from typing import Any
 from hal.types import Health
 from missiond.bus import Command, DaemonBus
 from missiond.config import DaemonConfig
+from missiond.daemon import events as evt
 from missiond.daemon import statemachine as sm
 from missiond.daemon.actions import VehicleActions
 from missiond.daemon.api import Api
+from missiond.daemon.events import Phase, PlanPurpose
 from missiond.daemon.failsafe import (
     Action,
     Decision,
@@ -50,7 +52,6 @@ from missiond.daemon.planning import PlanJob, Planner, join_detail
 from missiond.daemon.restore import read_journal
 from missiond.daemon.sdnotify import Notifier
 from missiond.daemon.senses import Senses
-from missiond.daemon.statemachine import Phase, PlanPurpose
 from missiond.daemon.telemetry import (
     Events,
     LoopStats,
@@ -148,7 +149,7 @@ class Daemon:
                 log.info("watchdog: WATCHDOG=1 every %.2f s from the control loop while healthy",
                          self.systemd.watchdog_period_s)
             if self.life.autostart_pending and self.flight.state.phase is Phase.LOADED:
-                self.feed(sm.PlanRequested("autostart"))
+                self.feed(evt.PlanRequested("autostart"))
             await self.life.stop.wait()
             await self._shut_down()
         log.info("stopped: %s", self.flight.state.phase.value)
@@ -174,7 +175,7 @@ class Daemon:
                                                     str(Path(mission.source).parent))
         self.flight.mission = mission
         progress = restored.progress if restored else None
-        airborne = progress is not None and Phase(progress.phase) in sm.AIRBORNE
+        airborne = progress is not None and Phase(progress.phase) in evt.AIRBORNE
         resume_at = progress.position_m if airborne and progress is not None else None
         wraps = tuple(progress.contact_points[1:]) if resume_at is not None and progress else ()
         self.flight.vehicle = self.actions.vehicles.make(mission, resume_at, wraps)
@@ -184,7 +185,7 @@ class Daemon:
         if restored:
             self._restore(restored.mission, restored.plan, restored.purpose, restored.progress)
         else:
-            self.feed(sm.MissionLoaded(mission.name, "mission loaded at start-up"))
+            self.feed(evt.MissionLoaded(mission.name, "mission loaded at start-up"))
             self._journal_mission()
 
     async def _shut_down(self) -> None:
@@ -192,14 +193,14 @@ class Daemon:
         reason = self.life.reason
         self.systemd.notifier.stopping(f"stopping ({reason}): {phase.value}, "
                                        f"on_sigterm={action.value}")
-        landing = phase in sm.AIRBORNE and action is Action.LAND
+        landing = phase in evt.AIRBORNE and action is Action.LAND
         if not (landing and self.flight.state.planning is PlanPurpose.RETURN):
             self.planner.cancel()  # (a retrace being planned is what the landing waits for)
         if landing:
             if phase not in (Phase.LANDING, Phase.ABORTING):
-                self.feed(sm.LandRequested(f"{reason}: landing before exit"))
+                self.feed(evt.LandRequested(f"{reason}: landing before exit"))
             await self._await_landing_before_exit()
-        elif phase in sm.AIRBORNE:
+        elif phase in evt.AIRBORNE:
             log.warning("stop: exiting while %s; vehicle holds (on_sigterm=hold), journal "
                         "resumes on restart", phase.value)
             await self.actions.call("hold", self.flight.connected().hold())
@@ -226,7 +227,7 @@ class Daemon:
                 if not retracing or now > retrace_until:
                     why = (f"no retrace within {SIGTERM_RETRACE_S:g} s" if retracing
                            else f"the retrace stopped ({st.phase.value})")
-                    self.feed(sm.LandRequested(f"{self.life.reason}: {why}; landing before "
+                    self.feed(evt.LandRequested(f"{self.life.reason}: {why}; landing before "
                                                "exit", emergency=True))
             await asyncio.sleep(0.05)
 
@@ -245,13 +246,13 @@ class Daemon:
 
     # ================================================================ state machine
 
-    def feed(self, event: sm.Event) -> tuple[sm.Effect, ...]:
+    def feed(self, event: evt.Event) -> tuple[evt.Effect, ...]:
         """Step the machine and carry out its effects; returns them (the caller reads Reject)."""
         flight = self.flight
         before = flight.state
         contacts = max(0, len(flight.contacts()) - 1)
         if contacts != flight.state.contacts:  # the machine decides with the current stack
-            flight.state, _ = sm.step(flight.state, sm.ContactsChanged(contacts))
+            flight.state, _ = sm.step(flight.state, evt.ContactsChanged(contacts))
         flight.state, effects = sm.step(flight.state, event)
         if before.phase is Phase.FAILED and flight.state.phase is not Phase.FAILED:
             flight.collision = None  # a new mission or plan: the collision is history
@@ -261,29 +262,29 @@ class Daemon:
             self._write_progress()
         return effects
 
-    def _apply(self, eff: sm.Effect) -> None:
+    def _apply(self, eff: evt.Effect) -> None:
         flight = self.flight
         match eff:
-            case sm.Announce(from_phase=a, to_phase=b, reason=reason):
+            case evt.Announce(from_phase=a, to_phase=b, reason=reason):
                 log.info("transition: %s -> %s: %s", a.value, b.value, reason)
                 self.events.publish({"kind": "transition", "from": a.value, "to": b.value,
                                      "reason": reason})
                 self.systemd.status(self._status_line, force=True)
-            case sm.Warn(text=text):
+            case evt.Warn(text=text):
                 log.warning("mission: %s", text)
                 self.events.warning(text)
-            case sm.Info(text=text):
+            case evt.Info(text=text):
                 log.info("mission: %s", text)
                 self.events.publish({"kind": "info", "text": text})
-            case sm.Reject():
+            case evt.Reject():
                 pass  # the command handler answers ok:false
-            case sm.StartPlanning(purpose=purpose, target_m=target):
+            case evt.StartPlanning(purpose=purpose, target_m=target):
                 job, fn = self.planner.job_for(purpose, target, flight, self.flown)
                 log.info("planning: job %d (%s) started", job.id, purpose.value)
                 self.tasks.spawn(self._planning(job, fn), f"plan-{job.id}")
-            case sm.CancelPlanning():
+            case evt.CancelPlanning():
                 self.planner.cancel()
-            case sm.TakeOff():
+            case evt.TakeOff():
                 if flight.mission_plan is not None and flight.plan is not flight.mission_plan:
                     flight.plan, flight.plan_purpose = flight.mission_plan, PlanPurpose.MISSION
                     self._journal_plan(flight.plan, PlanPurpose.MISSION)
@@ -291,17 +292,17 @@ class Daemon:
                 self._install_core(flight.plan)
                 flight.following = False
                 self.tasks.action("take_off", self.actions.take_off())
-            case sm.InstallPlan(purpose=purpose):
+            case evt.InstallPlan(purpose=purpose):
                 self._install_plan(purpose)
-            case sm.FollowPlan():
+            case evt.FollowPlan():
                 flight.following = True
                 if flight.steering is not None:
                     flight.steering.release()  # a new hold is sent again
-            case sm.Hold():
+            case evt.Hold():
                 flight.following = False
                 self.tasks.cancel_action()
                 self.tasks.spawn(self.actions.call("hold", flight.connected().hold()), "hold")
-            case sm.Land():
+            case evt.Land():
                 flight.following = False
                 self.tasks.action("land", self.actions.land())
 
@@ -315,25 +316,25 @@ class Daemon:
         if job.refusal is not None:
             log.warning("planning: job %d refused: %s", job.id, job.refusal)
             self.life.autostart_pending = False
-            self.feed(sm.PlanFailed(job.purpose, job.refusal))
+            self.feed(evt.PlanFailed(job.purpose, job.refusal))
         elif result.ok and result.plan is not None:
             self.planner.finished[job.purpose] = result.plan
             n = len(result.plan.waypoints_m)
             log.info("planning: job %d %s in %.2f s, %d waypoints", job.id,
                      result.status.value, job.seconds, n)
-            self.feed(sm.PlanSucceeded(job.purpose, join_detail(
+            self.feed(evt.PlanSucceeded(job.purpose, join_detail(
                 f"{n} waypoints in {job.seconds:.2f} s", result.detail)))
             if self.life.autostart_pending and self.flight.state.phase is Phase.PLANNED:
                 self._autostart()
         else:
             log.warning("planning: job %d %s: %s", job.id, result.status.value, result.detail)
             self.life.autostart_pending = False
-            self.feed(sm.PlanFailed(job.purpose, f"{result.status.value}: {result.detail}"))
+            self.feed(evt.PlanFailed(job.purpose, f"{result.status.value}: {result.detail}"))
             if job.purpose is PlanPurpose.RETURN and self.flight.state.phase is Phase.FAILSAFE:
                 # a failsafe return (a retrace before a landing lands at once instead)
                 fault = self.flight.return_fault
                 fallback = self.monitor.policy.policy(fault).fallback
-                self.feed(sm.FailsafeAct(fault, fallback,
+                self.feed(evt.FailsafeAct(fault, fallback,
                                          f"no return plan ({result.status.value}); "
                                          f"fallback {fallback.value}", retrace=False))
 
@@ -344,7 +345,7 @@ class Daemon:
             log.warning("autostart refused: %s", why)
             self.events.warning(f"autostart: {why}")
         else:
-            self.feed(sm.StartRequested("autostart"))
+            self.feed(evt.StartRequested("autostart"))
 
     def _fit_problem(self, plan: Plan) -> str | None:
         """Why ``plan`` does not fit the tether: min(the mission's tether.max_length, the
@@ -360,7 +361,7 @@ class Daemon:
         it flies does not fit the tether. None when it fits (or the machine refuses anyway)."""
         f = self.flight
         st = f.state
-        if st.phase not in sm.ON_GROUND or st.phase is Phase.FAILED or st.planning is not None:
+        if st.phase not in evt.ON_GROUND or st.phase is Phase.FAILED or st.planning is not None:
             return None
         plan = f.mission_plan if f.mission_plan is not None else f.plan
         return self._fit_problem(plan) if plan is not None else None
@@ -412,7 +413,7 @@ class Daemon:
                  progress: Progress) -> None:
         f = self.flight
         self.journal.last = f.journaled = progress
-        airborne = Phase(progress.phase) in sm.AIRBORNE
+        airborne = Phase(progress.phase) in evt.AIRBORNE
         if plan is not None and not airborne and purpose is not PlanPurpose.MISSION:
             plan = None  # a goto plan starts mid-air: on the ground the mission needs a plan
         if plan is not None:
@@ -430,7 +431,7 @@ class Daemon:
                  progress.phase, mission.name, progress.waypoint_index, progress.waypoint_count,
                  max(0, len(progress.contact_points) - 1),
                  " ".join(fmt_point(c) for c in progress.contact_points))
-        self.feed(sm.Restored(Phase(progress.phase), True, plan is not None,
+        self.feed(evt.Restored(Phase(progress.phase), True, plan is not None,
                               f"restored from journal (was {progress.phase})"))
 
     def _journal_mission(self) -> None:
@@ -548,9 +549,9 @@ class Daemon:
             log.info("contact: %s at waypoint %d: %s", kind, index, detail)
         elif kind == "completed":
             then_land = self.cfg.failsafe.on_complete is Action.LAND
-            self.feed(sm.MissionComplete(then_land=then_land))
+            self.feed(evt.MissionComplete(then_land=then_land))
         elif kind == "timeout":
-            self.feed(sm.VehicleFailed(f"executor: {detail}"))
+            self.feed(evt.VehicleFailed(f"executor: {detail}"))
         elif kind in ("hold", "resume"):
             self.events.warning(f"executor {kind}: {detail}")
 
@@ -563,19 +564,19 @@ class Daemon:
         log_fn("failsafe: %s %s (%s): %s", d.fault.value, d.kind.value, d.action.value, d.detail)
         match d.kind:
             case DecisionKind.DETECTED:
-                self.feed(sm.FailsafeTriggered(d.fault, Action.HOLD, d.detail))
+                self.feed(evt.FailsafeTriggered(d.fault, Action.HOLD, d.detail))
             case DecisionKind.ACT:
                 if d.action is Action.RETURN:
                     self.flight.return_fault = d.fault
                 if d.fault is Fault.COLLISION:
                     self.events.publish({"kind": "collision", "detail": d.detail})
-                self.feed(sm.FailsafeAct(d.fault, d.action, d.detail))
+                self.feed(evt.FailsafeAct(d.fault, d.action, d.detail))
             case DecisionKind.CLEARED:
-                self.feed(sm.FailsafeCleared(d.fault, d.detail))
+                self.feed(evt.FailsafeCleared(d.fault, d.detail))
             case DecisionKind.OVERRIDDEN:
-                self.feed(sm.FailsafeOverridden(d.fault, d.detail))
+                self.feed(evt.FailsafeOverridden(d.fault, d.detail))
             case DecisionKind.WARN:
-                self.feed(sm.FailsafeTriggered(d.fault, Action.WARN, d.detail))
+                self.feed(evt.FailsafeTriggered(d.fault, Action.WARN, d.detail))
 
     # ================================================================ telemetry, commands
 

@@ -46,278 +46,50 @@ its own after a fault: it holds (or lands, per the failsafe config) and continue
 
 from __future__ import annotations
 
-import enum
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
+from missiond.daemon.events import (
+    AIRBORNE,
+    ON_GROUND,
+    AbortRequested,
+    Announce,
+    CancelPlanning,
+    ContactsChanged,
+    Effect,
+    Event,
+    FailsafeAct,
+    FailsafeCleared,
+    FailsafeOverridden,
+    FailsafeTriggered,
+    FollowPlan,
+    GotoRequested,
+    Hold,
+    Info,
+    InstallPlan,
+    Land,
+    Landed,
+    LandRequested,
+    MissionComplete,
+    MissionLoaded,
+    MissionState,
+    PauseRequested,
+    Phase,
+    PlanFailed,
+    PlanPurpose,
+    PlanRequested,
+    PlanSucceeded,
+    Reject,
+    Restored,
+    ResumeRequested,
+    StartPlanning,
+    StartRequested,
+    Step,
+    TakeOff,
+    TakeOffDone,
+    VehicleFailed,
+    Warn,
+)
 from missiond.daemon.failsafe import Action, Fault
-
-
-class Phase(enum.Enum):
-    IDLE = "idle"
-    LOADED = "loaded"
-    PLANNED = "planned"
-    TAKING_OFF = "taking_off"
-    EXECUTING = "executing"
-    PAUSED = "paused"
-    LANDING = "landing"
-    LANDED = "landed"
-    ABORTING = "aborting"
-    FAILSAFE = "failsafe"
-    RETURNING = "returning"  # flying the tether-aware return plan; lands at its end
-    FAILED = "failed"  # terminal (a collision): no command reaches the vehicle; load or plan
-
-
-AIRBORNE = frozenset(
-    {Phase.TAKING_OFF, Phase.EXECUTING, Phase.PAUSED, Phase.LANDING, Phase.ABORTING, Phase.FAILSAFE,
-     Phase.RETURNING}
-)
-# where load and plan are legal (failed: the vehicle is wherever it hit, and done)
-ON_GROUND = frozenset({Phase.IDLE, Phase.LOADED, Phase.PLANNED, Phase.LANDED, Phase.FAILED})
-
-
-class PlanPurpose(enum.Enum):
-    MISSION = "mission"  # the loaded mission's goals, from its start
-    GOTO = "goto"        # a new target from the current position and contact stack
-    RETURN = "return"    # the tether-aware return from the current position (a failsafe)
-
-
-@dataclass(frozen=True, slots=True)
-class MissionState:
-    phase: Phase = Phase.IDLE
-    has_mission: bool = False
-    has_plan: bool = False
-    planning: PlanPurpose | None = None
-    failsafe_causes: frozenset[Fault] = frozenset()
-    reason: str = "start-up"  # why the current phase was entered
-    # contacts the tether wraps (the executor's stack beyond the reel; ContactsChanged)
-    contacts: int = 0
-    # a landing waits for the retrace to a straight tether (returning, or planning it)
-    landing_requested: bool = False
-
-
-# ------------------------------------------------------------------------------ events
-
-
-@dataclass(frozen=True, slots=True)
-class MissionLoaded:
-    name: str
-    reason: str = "mission loaded"
-
-
-@dataclass(frozen=True, slots=True)
-class PlanRequested:
-    reason: str = "plan requested"
-
-
-@dataclass(frozen=True, slots=True)
-class PlanSucceeded:
-    purpose: PlanPurpose
-    detail: str = ""
-
-
-@dataclass(frozen=True, slots=True)
-class PlanFailed:
-    purpose: PlanPurpose
-    detail: str
-
-
-@dataclass(frozen=True, slots=True)
-class StartRequested:
-    reason: str = "start requested"
-
-
-@dataclass(frozen=True, slots=True)
-class TakeOffDone:
-    reason: str = "airborne on a taut tether"
-
-
-@dataclass(frozen=True, slots=True)
-class PauseRequested:
-    reason: str = "pause requested"
-
-
-@dataclass(frozen=True, slots=True)
-class ResumeRequested:
-    reason: str = "resume requested"
-
-
-@dataclass(frozen=True, slots=True)
-class GotoRequested:
-    target_m: tuple[float, float, float]
-    reason: str = "goto requested"
-
-
-@dataclass(frozen=True, slots=True)
-class MissionComplete:
-    then_land: bool = True
-    reason: str = "last waypoint reached"
-
-
-@dataclass(frozen=True, slots=True)
-class LandRequested:
-    """Land; with the tether wrapped, retrace to a straight tether first unless
-    ``emergency``."""
-
-    reason: str = "land requested"
-    emergency: bool = False
-
-
-@dataclass(frozen=True, slots=True)
-class ContactsChanged:
-    """The executor's contact stack now holds ``contacts`` contacts beyond the reel."""
-
-    contacts: int
-
-
-@dataclass(frozen=True, slots=True)
-class AbortRequested:
-    reason: str = "abort requested"
-
-
-@dataclass(frozen=True, slots=True)
-class Landed:
-    reason: str = "vehicle reports landed"
-
-
-@dataclass(frozen=True, slots=True)
-class VehicleFailed:
-    """A vehicle command (take-off, land) raised; ``detail`` is the error text."""
-
-    detail: str
-
-
-@dataclass(frozen=True, slots=True)
-class FailsafeTriggered:
-    cause: Fault
-    action: Action
-    detail: str = ""
-
-
-@dataclass(frozen=True, slots=True)
-class FailsafeCleared:
-    cause: Fault
-    detail: str = ""
-
-
-@dataclass(frozen=True, slots=True)
-class FailsafeAct:
-    """Carry out ``action`` for ``cause`` now (the failsafe delay is over, or the operator
-    chose it); the cause is recorded if it was not. Weaker than what is in force: noted only."""
-
-    cause: Fault
-    action: Action
-    detail: str = ""
-    # a land may first retrace a wrapped tether; False: land at once (the fallback of a
-    # return that could not be planned)
-    retrace: bool = True
-
-
-@dataclass(frozen=True, slots=True)
-class FailsafeOverridden:
-    """The operator suppressed ``cause`` for this episode: it no longer blocks ``resume``; in
-    ``failsafe`` with no other cause the mission continues at once."""
-
-    cause: Fault
-    detail: str = ""
-
-
-@dataclass(frozen=True, slots=True)
-class Restored:
-    """Start-up from a journal written by an earlier run of the daemon.
-
-    The daemon installs the journaled plan and contact stack before stepping this event.
-    """
-
-    phase: Phase
-    has_mission: bool
-    has_plan: bool
-    reason: str = "restored from journal"
-
-
-Event = (
-    MissionLoaded | PlanRequested | PlanSucceeded | PlanFailed | StartRequested | TakeOffDone
-    | PauseRequested | ResumeRequested | GotoRequested | MissionComplete | LandRequested
-    | AbortRequested | Landed | VehicleFailed | FailsafeTriggered | FailsafeCleared | FailsafeAct
-    | FailsafeOverridden | Restored | ContactsChanged
-)
-
-# ----------------------------------------------------------------------------- effects
-
-
-@dataclass(frozen=True, slots=True)
-class Announce:
-    """Publish a transition on ``missiond/<id>/events``."""
-
-    from_phase: Phase
-    to_phase: Phase
-    reason: str
-
-
-@dataclass(frozen=True, slots=True)
-class Warn:
-    """Publish a warning (no phase change) on ``missiond/<id>/events``."""
-
-    text: str
-
-
-@dataclass(frozen=True, slots=True)
-class Info:
-    """Publish a notice (no phase change, nothing wrong) on ``missiond/<id>/events``."""
-
-    text: str
-
-
-@dataclass(frozen=True, slots=True)
-class Reject:
-    """The event is illegal in this state; the command gets ``ok: false`` with this text."""
-
-    reason: str
-
-
-@dataclass(frozen=True, slots=True)
-class StartPlanning:
-    purpose: PlanPurpose
-    target_m: tuple[float, float, float] | None = None
-
-
-@dataclass(frozen=True, slots=True)
-class CancelPlanning:
-    pass
-
-
-@dataclass(frozen=True, slots=True)
-class TakeOff:
-    pass
-
-
-@dataclass(frozen=True, slots=True)
-class InstallPlan:
-    """Make the finished plan of ``purpose`` the one the executor follows."""
-
-    purpose: PlanPurpose
-
-
-@dataclass(frozen=True, slots=True)
-class FollowPlan:
-    """Sequence waypoints of the current plan (start, or continue after a hold)."""
-
-
-@dataclass(frozen=True, slots=True)
-class Hold:
-    pass
-
-
-@dataclass(frozen=True, slots=True)
-class Land:
-    pass
-
-
-Effect = (
-    Announce | Warn | Info | Reject | StartPlanning | CancelPlanning | TakeOff | InstallPlan
-    | FollowPlan | Hold | Land
-)
-
-Step = tuple[MissionState, tuple[Effect, ...]]
 
 _FLYING = frozenset({Phase.TAKING_OFF, Phase.EXECUTING, Phase.PAUSED})
 # causes with which a landing does not retrace first: an emergency, or nothing to fly the
@@ -647,9 +419,4 @@ def _fmt(p: tuple[float, float, float]) -> str:
     return "(" + ", ".join(f"{v:.2f}" for v in p) + ")"
 
 
-__all__ = [
-    "AIRBORNE", "LAND_AT_ONCE", "ON_GROUND", "Announce", "CancelPlanning", "ContactsChanged",
-    "Effect", "Event", "FailsafeAct", "FailsafeOverridden", "in_force",
-    "Info", "FollowPlan", "Hold", "InstallPlan", "Land", "MissionState", "Phase",
-    "PlanPurpose", "Reject", "StartPlanning", "Step", "TakeOff", "Warn", "step",
-]
+__all__ = ["LAND_AT_ONCE", "in_force", "step"]
