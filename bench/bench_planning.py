@@ -35,7 +35,8 @@ from bench.scenes import (  # noqa: E402
 )
 from planners.collision import segments_hit_voxels  # noqa: E402
 from planners.grid import OccupancyGrid, inflate  # noqa: E402
-from planners.prm import build_roadmap, path_length_m, query_path  # noqa: E402
+from planners.kinematics import polyline_length_m  # noqa: E402
+from planners.prm import build_roadmap, query_path  # noqa: E402
 from planners.raycast import straight_reachable, straight_reachable_walk  # noqa: E402
 from planners.validity import GridMotionValidator  # noqa: E402
 
@@ -195,7 +196,7 @@ def bench_prm(sc: Scene, sizes: list[int], runs: int, ompl_runs: int, use_ompl: 
             queries.append(time.perf_counter() - t)
             if path is not None:
                 solved += 1
-                lengths.append(path_length_m(path))
+                lengths.append(polyline_length_m(path))
         b_ours = statistics.median(builds)
         q_ours = statistics.median(queries)
         len_ours = statistics.median(lengths) if lengths else float("nan")

@@ -61,7 +61,7 @@ import numpy as np
 from planners.collision import segment_blocked, segment_is_free
 from planners.confined import is_obstacle_confined, sweep_first_block
 from planners.grid import BoolArray, FloatArray, OccupancyGrid
-from planners.kinematics import Point, as_point, static_tether_length_m
+from planners.kinematics import Point, as_point, polyline_length_m, static_tether_length_m
 from planners.plan import (
     Plan,
     PlanningProblem,
@@ -71,7 +71,7 @@ from planners.plan import (
     fmt_point,
     never_stop,
 )
-from planners.prm import multi_leg_path, path_length_m
+from planners.prm import multi_leg_path
 from planners.problem_check import check_problem
 from planners.validity import GridMotionValidator
 
@@ -316,7 +316,7 @@ def plan_contact(problem: PlanningProblem, should_stop: StopFlag | None = None) 
     timings["total_s"] = time.perf_counter() - t_all
     stats = {
         "uav_free_voxels": int((~inflated.occupied).sum()),
-        "path_length_m": round(path_length_m(dense), 4),
+        "path_length_m": round(polyline_length_m(dense), 4),
         "relaxation": s.relaxation,
         "max_contact_depth": plan.max_contact_depth(),
         "max_tether_length_m": round(float(lengths.max()), 4),

@@ -99,12 +99,17 @@ def direction_from_angles(elevation_rad: float, azimuth_rad: float) -> FloatArra
     )
 
 
-def static_tether_length_m(stack: Sequence[Sequence[float]] | FloatArray) -> float:
-    """The paper's r_sta: length of the polyline reel -> CP1 -> ... -> CPn."""
-    pts = np.asarray(stack, dtype=np.float64)
+def polyline_length_m(points_m: Sequence[Sequence[float]] | FloatArray) -> float:
+    """Length of the polyline through ``points_m`` (0 for fewer than two points)."""
+    pts = np.asarray(points_m, dtype=np.float64)
     if len(pts) < 2:
         return 0.0
     return float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
+
+
+def static_tether_length_m(stack: Sequence[Sequence[float]] | FloatArray) -> float:
+    """The paper's r_sta: length of the polyline reel -> CP1 -> ... -> CPn."""
+    return polyline_length_m(stack)
 
 
 # ---------------------------------------------------------------- the contact stack rule

@@ -17,7 +17,13 @@ import numpy as np
 
 from planners.errors import InputError
 from planners.grid import FloatArray, OccupancyGrid
-from planners.kinematics import Point, as_point, static_tether_length_m, update_contact_stack
+from planners.kinematics import (
+    Point,
+    as_point,
+    polyline_length_m,
+    static_tether_length_m,
+    update_contact_stack,
+)
 
 # Polled by a planner between its steps: True asks it to stop (the result is then TIMEOUT).
 StopFlag = Callable[[], bool]
@@ -213,9 +219,7 @@ def plan_metadata(
                 "contacts_relaxed": plan.contacts_relaxed,
                 "max_contact_depth": plan.max_contact_depth(),
                 "max_tether_length_m": round(float(lengths.max()), 4) if len(lengths) else 0.0,
-                "path_length_m": round(
-                    float(np.sum(np.linalg.norm(np.diff(plan.waypoints_m, axis=0), axis=1))), 4
-                ),
+                "path_length_m": round(polyline_length_m(plan.waypoints_m), 4),
                 "waypoints": [
                     {
                         "p": [round(float(v), 4) for v in wp],

@@ -189,12 +189,6 @@ def densify(path_m: FloatArray, step_m: float) -> tuple[FloatArray, IntArray]:
     return np.concatenate(pieces), np.asarray(vertex_index, dtype=np.int64)
 
 
-def path_length_m(path_m: FloatArray) -> float:
-    """Length of a polyline (metres)."""
-    p = np.asarray(path_m, dtype=np.float64)
-    return float(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1))) if len(p) > 1 else 0.0
-
-
 def multi_leg_path(
     validator: MotionValidator,
     problem: PlanningProblem,

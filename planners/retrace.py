@@ -33,9 +33,9 @@ import numpy as np
 
 from planners.collision import segments_are_free
 from planners.grid import FloatArray, OccupancyGrid, uav_space
-from planners.kinematics import Point, as_point, static_tether_length_m
+from planners.kinematics import Point, as_point, polyline_length_m, static_tether_length_m
 from planners.plan import Plan, PlanResult, PlanStatus, StopFlag, fmt_point, never_stop
-from planners.prm import densify, path_length_m
+from planners.prm import densify
 from planners.validity import GridMotionValidator
 
 Stack = tuple[Point, ...]
@@ -240,7 +240,7 @@ def plan_return(problem: ReturnProblem, should_stop: StopFlag | None = None) -> 
     if why:
         return PlanResult(PlanStatus.UNREACHABLE, f"return plan: {why}")
     stats = {
-        "path_length_m": round(path_length_m(waypoints), 4),
+        "path_length_m": round(polyline_length_m(waypoints), 4),
         "retraced_waypoints": int(len(flown)),
         "max_contact_depth": plan.max_contact_depth(),
         "max_tether_length_m": round(float(plan.tether_lengths_m().max()), 4),

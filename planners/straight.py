@@ -12,7 +12,7 @@ import time
 import numpy as np
 
 from planners.collision import segment_is_free
-from planners.kinematics import Point, as_point
+from planners.kinematics import Point, as_point, polyline_length_m
 from planners.plan import (
     Plan,
     PlanningProblem,
@@ -22,7 +22,7 @@ from planners.plan import (
     fmt_point,
     never_stop,
 )
-from planners.prm import multi_leg_path, path_length_m
+from planners.prm import multi_leg_path
 from planners.problem_check import beyond_tether, check_problem
 from planners.raycast import straight_reachable
 from planners.validity import GridMotionValidator
@@ -61,7 +61,7 @@ def plan_raycast(problem: PlanningProblem, should_stop: StopFlag | None = None) 
     stats = {
         "uav_free_voxels": int((~inflated.occupied).sum()),
         "straight_reachable_voxels": int(reach.sum()),
-        "path_length_m": round(path_length_m(dense), 4),
+        "path_length_m": round(polyline_length_m(dense), 4),
     }
     return PlanResult(PlanStatus.EXACT, "", plan, timings_s=timings, stats=stats)
 

@@ -9,11 +9,11 @@ from hypothesis import event, given, settings
 from hypothesis import strategies as st
 
 from planners.grid import Box, OccupancyGrid, grid_from_boxes
+from planners.kinematics import polyline_length_m
 from planners.knn import knn_earlier
 from planners.prm import (
     build_roadmap,
     densify,
-    path_length_m,
     query_path,
     shortcut,
 )
@@ -179,7 +179,7 @@ def test_prm_solves_the_wall_map_in_at_least_97_of_100_seeds_every_path_rechecke
         assert np.array_equal(path[0], START) and np.array_equal(path[-1], GOAL)
         _recheck_path(g, path)
         smooth = shortcut(path, v, rng, attempts=50)
-        assert path_length_m(smooth) <= path_length_m(path) + 1e-9
+        assert polyline_length_m(smooth) <= polyline_length_m(path) + 1e-9
         _recheck_path(g, smooth)
     assert solved >= 97, f"solved {solved} of 100"
 
@@ -279,7 +279,7 @@ def test_the_query_is_scipys_shortest_path(seed, n, k) -> None:
         return
     event("a path")
     assert path is not None
-    assert path_length_m(path) == pytest.approx(expect, rel=1e-9, abs=1e-9)
+    assert polyline_length_m(path) == pytest.approx(expect, rel=1e-9, abs=1e-9)
     assert np.array_equal(path[0], a) and np.array_equal(path[-1], b)
     index = {tuple(p): i for i, p in enumerate(rm.nodes_m.tolist())}
     inner = [index[tuple(p)] for p in path[1:-1].tolist()]
