@@ -28,6 +28,7 @@ import numpy as np
 import numpy.typing as npt
 
 from planners.grid import Box, box_edges
+from planners.segments import nearest_segment_point
 
 FloatArray = npt.NDArray[np.float64]
 Point = tuple[float, float, float]
@@ -230,22 +231,16 @@ class PhysicalTether:
         self.wraps = []
         for i, cp in enumerate(contacts_m):
             p = np.asarray(cp, dtype=np.float64)
-            if len(self.edge_start_m) == 0:
+            near = nearest_segment_point(p, self.edge_start_m, self.edge_end_m, snap_m)
+            if near is None:
                 break
-            ab = self.edge_end_m - self.edge_start_m
-            den = np.maximum(np.sum(ab * ab, axis=1), 1e-300)
-            u = np.clip(np.sum((p - self.edge_start_m) * ab, axis=1) / den, 0.0, 1.0)
-            q = self.edge_start_m + u[:, None] * ab
-            d = np.linalg.norm(q - p, axis=1)
-            k = int(np.argmin(d))
-            if d[k] > snap_m:
-                break
+            k, q = near
             prev = self.top_m()
             nxt = (np.asarray(contacts_m[i + 1], dtype=np.float64) if i + 1 < len(contacts_m)
                    else self.uav_m)
-            b = _bend(prev, q[k], nxt, self._edge_dir[k])
-            self.wraps.append(WrapPoint(point_m=q[k].copy(), edge_index=k,
-                                        sign=1.0 if b >= 0.0 else -1.0, formed_m=q[k].copy()))
+            b = _bend(prev, q, nxt, self._edge_dir[k])
+            self.wraps.append(WrapPoint(point_m=q.copy(), edge_index=k,
+                                        sign=1.0 if b >= 0.0 else -1.0, formed_m=q.copy()))
         self._update_static()
         return len(self.wraps)
 

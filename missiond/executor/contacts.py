@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from missiond.executor.path import project_on_segments
+from planners.segments import nearest_segment_point
 
 FloatArray = npt.NDArray[np.float64]
 Point = tuple[float, float, float]
@@ -100,14 +100,8 @@ class ContactTracker:
             self.contacts.append(TrackedContact(_pt(q), k, 1.0 if b >= 0.0 else -1.0))
 
     def _nearest_edge(self, p: FloatArray) -> tuple[int, FloatArray]:
-        if len(self.e0) == 0:
-            return -1, p
-        q, _, _ = project_on_segments(p, self.e0, self.e1)
-        d = np.linalg.norm(q - p, axis=1)
-        k = int(np.argmin(d))
-        if d[k] > self.snap_m:
-            return -1, p
-        return k, q[k]
+        near = nearest_segment_point(p, self.e0, self.e1, self.snap_m)
+        return near if near is not None else (-1, p)
 
     # ------------------------------------------------------------ the step
 

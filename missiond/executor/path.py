@@ -8,6 +8,7 @@ import numpy as np
 import numpy.typing as npt
 
 from missiond.executor.config import ExecutorConfig
+from planners.segments import project_on_segments
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -74,16 +75,6 @@ class PathTracker:
         u = 0.0 if seg <= 0.0 else min(1.0, max(0.0, (s - arc[j]) / seg))
         w = self.waypoints_m
         return np.asarray(w[j] + u * (w[j + 1] - w[j]), dtype=np.float64)
-
-
-def project_on_segments(p: FloatArray, a: FloatArray,
-                        b: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """The point of each segment a[i] -> b[i] nearest to ``p``: (points, their fractions along
-    the segments, the segments' squared lengths); vectorised over segments."""
-    ab = b - a
-    den = np.maximum(np.sum(ab * ab, axis=1), 1e-300)
-    u = np.clip(np.sum((p - a) * ab, axis=1) / den, 0.0, 1.0)
-    return a + u[:, None] * ab, u, den
 
 
 def cross_track_m(p: npt.ArrayLike, path_m: FloatArray) -> float:
