@@ -32,13 +32,17 @@ from missiond.safefile import open_bounded, read_bounded_text, shown
 from missiond.yamlio import Fields, content_hidden, load_yaml
 from planners.errors import InputError
 from planners.grid import Box, OccupancyGrid, grid_from_boxes
-from planners.plan import PlannerSettings, PlanningProblem, PlanResult, PlanStatus, fmt_point
+from planners.plan import (
+    PlannerSettings,
+    PlanningProblem,
+    PlanResult,
+    PlanStatus,
+    StopFlag,
+    fmt_point,
+)
 
 PLANNER_KINDS = ("raycast", "contact")
 RELAXATION_RULES = ("paper", "taut")
-
-StopFlag = Callable[[], bool]
-
 
 @dataclass(frozen=True, slots=True)
 class Mission:
