@@ -308,8 +308,7 @@ def _sweep_row(
                 out[i, j, k] = True
 
 
-@numba.njit(cache=True, nogil=True)
-def _reachable_sweep_serial(
+def _reachable_sweep_kernel(
     occ: BoolArray,
     uav_free: BoolArray,
     origin: FloatArray,
@@ -320,32 +319,15 @@ def _reachable_sweep_serial(
     bin_start: npt.NDArray[np.int64],
     bin_members: npt.NDArray[np.int32],
 ) -> BoolArray:
-    """The column sweep on one thread (small maps: no parallel region to start)."""
-    out = np.zeros(occ.shape, dtype=np.bool_)
-    for i in range(occ.shape[0]):
-        _sweep_row(i, occ, uav_free, origin, res, reel, max_length_m, boxes, bin_start,
-                   bin_members, out)
-    return out
-
-
-@numba.njit(cache=True, parallel=True, nogil=True)
-def _reachable_sweep(
-    occ: BoolArray,
-    uav_free: BoolArray,
-    origin: FloatArray,
-    res: FloatArray,
-    reel: FloatArray,
-    max_length_m: float,
-    boxes: npt.NDArray[np.int32],
-    bin_start: npt.NDArray[np.int64],
-    bin_members: npt.NDArray[np.int32],
-) -> BoolArray:
-    """The column sweep, rows of the grid shared among threads."""
+    """The column sweep, rows of the grid shared among threads (on one in its serial form)."""
     out = np.zeros(occ.shape, dtype=np.bool_)
     for i in numba.prange(occ.shape[0]):
         _sweep_row(i, occ, uav_free, origin, res, reel, max_length_m, boxes, bin_start,
                    bin_members, out)
     return out
+
+
+_reachable_sweep_serial, _reachable_sweep = serial_and_parallel(_reachable_sweep_kernel)
 
 
 def _reachable_kernel(
@@ -451,7 +433,6 @@ def straight_reachable(
         walk_cost = int(np.count_nonzero(free)) * (n0 + n1 + n2) / 3 * _WALK_STEP_COST
         if walk_cost < sweep_cost:
             return _reachable_walk(occ, free, origin, res, reel, length)
-    if occ.size < PARALLEL_MIN_VOXELS:
-        return _reachable_sweep_serial(occ, free, origin, res, reel, length, boxes, bin_start,
-                                       members)
-    return _reachable_sweep(occ, free, origin, res, reel, length, boxes, bin_start, members)
+    sweep = _reachable_sweep_serial if occ.size < PARALLEL_MIN_VOXELS else _reachable_sweep
+    out: BoolArray = sweep(occ, free, origin, res, reel, length, boxes, bin_start, members)
+    return out
