@@ -6,13 +6,16 @@ refused), then what was opened is checked: a regular file (``fstat``), no larger
 limit (before a byte is read), and, with allowed directories, its real path as the kernel
 knows it for that descriptor lies inside one of them. A path swapped between a check and
 the open therefore cannot make the read reach a file outside.
+
+Writing an output (``write_atomically``) goes through a temporary file renamed into place, so
+a half-written file is never left behind under the name asked for.
 """
 
 from __future__ import annotations
 
 import os
 import stat
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from planners.errors import InputError
@@ -113,3 +116,20 @@ def read_bounded_text(path: str, what: str, max_bytes: int,
     except UnicodeDecodeError as exc:
         raise InputError(f"{shown(path)}: cannot read {what} file ({exc.reason} at byte "
                          f"{exc.start})") from None
+
+
+def write_atomically(path: str, write: Callable[[str], None], *, what: str = "",
+                     suffix: str = "") -> None:
+    """``write(tmp)`` to a temporary file beside ``path`` (named ``path.tmpPID`` + ``suffix``),
+    then rename it to ``path``; the temporary file is removed whatever happens. An OSError
+    becomes an InputError naming ``path`` (and ``what`` was written)."""
+    tmp = f"{path}.tmp{os.getpid()}{suffix}"
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except OSError as exc:
+        thing = f" {what}" if what else ""
+        raise InputError(f"{path}: cannot write{thing} ({exc.strerror})") from None
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)

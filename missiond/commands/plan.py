@@ -97,16 +97,11 @@ def planner_limits_problem(flags: dict[str, int | None]) -> None:
 
 def _write(path: str, text: str) -> None:
     """Write atomically so a half-written plan is never left behind."""
-    from planners.errors import InputError
+    from missiond.safefile import write_atomically
 
-    tmp = f"{path}.tmp{os.getpid()}"
-    try:
+    def write(tmp: str) -> None:
         with open(tmp, "w", encoding="utf-8") as fh:
             fh.write(text)
-        os.replace(tmp, path)
-    except OSError as exc:
-        raise InputError(f"{path}: cannot write ({exc.strerror})") from None
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+
+    write_atomically(path, write)
     sys.stdout.flush()

@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import numpy.typing as npt
 
+from missiond.safefile import write_atomically
 from planners.errors import InputError
 from planners.grid import FloatArray, OccupancyGrid, inflate
 from planners.plan import CSV_HEADER, Plan
@@ -550,14 +551,10 @@ def save(fig: Figure, path: str | os.PathLike[str]) -> str:
     """Write the figure atomically; the type follows the suffix (see ``SUFFIXES``)."""
     out = check_output(path)
     suffix = os.path.splitext(out)[1].lower()
-    tmp = f"{out}.tmp{os.getpid()}{suffix}"
-    try:
+
+    def write(tmp: str) -> None:
         fig.savefig(tmp, dpi=DPI, format=suffix[1:],
                     metadata={"Software": None} if suffix == ".png" else None)
-        os.replace(tmp, out)
-    except OSError as exc:
-        raise InputError(f"{out}: cannot write image ({exc.strerror})") from None
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+
+    write_atomically(out, write, what="image", suffix=suffix)
     return out
