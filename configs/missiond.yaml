@@ -66,7 +66,7 @@ planner:
   reply_wait_s: 5.0
 
 failsafe:
-  # which fault leads to which action (hold | return | land), after how long (missiond.failsafe;
+  # which fault leads to which action (hold | return | land), after how long (missiond.daemon.failsafe;
   # docs/reliability.md). A detected fault holds at once; its action follows after delay_s
   # unless the operator overrides (cmd/override) or the fault clears. The strongest action in
   # force wins (land > return > hold). "return" retraces the flown path, unwinding the

@@ -9,9 +9,10 @@ The protocol (``hal.fotokite_protocol``) runs over the ground station's USB seri
 
 Control: on each fresh ``!Pos`` (about 10 Hz) the driver sends one ``Pos`` rate command. With a
 tether setpoint (``command``) it runs the lab's proportional angle control and a proportional,
-step-limited reel; with ``command_rates`` (what ``missiond.executor`` sends) it passes the
-rates through. Rates are clamped to the lab's limits (0.25 rad/s elevation, 0.2 rad/s
-azimuth) and the reel to ``max_length_step_counts`` per command.
+step-limited reel; with rates (``steer``, what the control loop
+``missiond.executor.loop.Steering`` sends, or ``command_rates``) it passes them through. Rates
+are clamped to the lab's limits (0.25 rad/s elevation, 0.2 rad/s azimuth) and the reel to
+``max_length_step_counts`` per command.
 
 Timeouts everywhere (the lab's executor waited forever): the first telemetry, every write,
 take-off, landing; no ``!Pos`` for ``telemetry_timeout_s`` is link loss (readings carry

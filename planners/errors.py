@@ -2,7 +2,7 @@
 
 It lives in the lowest layer so that ``planners``, ``hal`` and ``missiond`` share it while
 imports keep pointing one way (``missiond -> hal -> planners``). Planning *outcomes* are
-values (``planners.result.PlanStatus``); exceptions are for misuse and bad input.
+values (``planners.plan.PlanStatus``); exceptions are for misuse and bad input.
 """
 
 from __future__ import annotations

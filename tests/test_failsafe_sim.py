@@ -3,11 +3,12 @@ stated time, with the journal and the run log complete.
 
 This is the failsafe chain in process, on the simulated clock (as fast as the CPU allows):
 ``hal.sim.world.SimWorld`` (physical wrapping tether, sensors, faults) flown by
-``missiond.executor.ExecutorCore``, watched by ``missiond.failsafe.FailsafeMonitor``, with the
-tether-aware return planned by ``planners.retrace.plan_return`` and flown by a second
-executor. The harness does what the daemon does with a ``Decision`` (hold, return, land); it
-writes the daemon's journal (``missiond.journal``) on every change and keeps a run log (every
-decision and phase change, and a 10 Hz sample of truth and estimate).
+``missiond.executor.core.ExecutorCore``, watched by
+``missiond.daemon.failsafe.FailsafeMonitor``, with the tether-aware return planned by
+``planners.retrace.plan_return`` and flown by a second executor. The harness does what the
+daemon does with a ``Decision`` (hold, return, land); it writes the daemon's journal
+(``missiond.daemon.journal``) on every change and keeps a run log (every decision and phase
+change, and a 10 Hz sample of truth and estimate).
 
 Injection, per fault: sensor dropout (stale), stuck values (the world's own faults); vehicle
 link loss (readings stop and the HAL link flag drops); the ground robot's token gone; a

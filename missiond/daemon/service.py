@@ -2,7 +2,7 @@
 
 The composition root and the imperative shell around the pure parts: ``statemachine.step``
 decides, ``Daemon.feed`` carries out its effects (plan in the planner thread, take off,
-follow the plan with ``missiond.executor.ExecutorCore``, hold, land); the control tick reads
+follow the plan with ``missiond.executor.core.ExecutorCore``, hold, land); the control tick reads
 the vehicle, steps the failsafe monitor and steers; the parts it wires are the verbs
 (``api``), the planner (``planning``), the flown path (``flown``), the monitor's inputs
 (``senses``), telemetry and systemd (``telemetry``) and the journal (``journal``).

@@ -144,7 +144,7 @@ def parse_run_log(text: str, *, source: str = "run log") -> RunLog:
         vals = []
         for name, cell in zip(header, row, strict=True):
             if name in TEXT_COLUMNS:
-                vals.append(math.nan)  # points as text (see missiond.runlog): not plotted
+                vals.append(math.nan)  # points as text (see missiond.executor.runlog): not plotted
                 continue
             try:
                 vals.append(float(cell))
