@@ -6,8 +6,8 @@ Two clocks:
   (``loop.time()``), so staleness is judged against the loop's clock;
 * simulated (``realtime=False``): nothing runs by itself; ``await advance(dt_s)`` steps the
   world and time stamps are the world's clock (``clock()``). ``fly``, ``experiment`` and the
-  benchmarks use ``missiond.executor.simulated.fly_simulated`` on ``.world`` directly, which is faster
-  still.
+  benchmarks use ``missiond.executor.simulated.fly_simulated`` on ``.world`` directly, which
+  is faster still.
 
 Call from one event loop only.
 """

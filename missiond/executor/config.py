@@ -69,8 +69,8 @@ class ExecutorConfig:
     angle_sensor_at_uav: bool = True
     tether_weight_n_per_m: float = NOMINAL_WEIGHT_N_PER_M
     tether_tension_n: float = NOMINAL_TENSION_N
-    # contacts from sensing and the map's edges (missiond.executor.contacts); off, or on a map without
-    # boxes: pushed and popped at the plan's waypoint indices (the lab's rule)
+    # contacts from sensing and the map's edges (missiond.executor.contacts); off, or on a map
+    # without boxes: pushed and popped at the plan's waypoint indices (the lab's rule)
     contact_tracking: bool = True
 
     def __post_init__(self) -> None:
