@@ -61,6 +61,27 @@ def drop_partial_frame(parser: Any) -> None:
     parser.have_prefix_error = False
 
 
+class MavlinkCodec:
+    """Both directions of MAVLink over datagrams: ``mav`` encodes each ``*_send`` and writes
+    it to ``out`` (pymavlink's file: anything with ``write(bytes)``); ``parse`` decodes one
+    datagram with a parser of its own."""
+
+    __slots__ = ("_parser", "mav")
+
+    def __init__(self, out: Any, system_id: int, component_id: int) -> None:
+        self.mav = M.MAVLink(out, system_id, component_id)
+        self._parser = M.MAVLink(None)
+        self._parser.robust_parsing = True
+
+    def parse(self, data: bytes) -> list[Any]:
+        """The messages of one datagram; raises what pymavlink raises on a corrupt one. Either
+        way the parser starts the next datagram clean (``drop_partial_frame``)."""
+        try:
+            return self._parser.parse_buffer(data) or []
+        finally:
+            drop_partial_frame(self._parser)
+
+
 
 
 # ---------------------------------------------------------------- settings and URLs
@@ -161,9 +182,8 @@ class MavlinkLink:
         self.settings = settings or MavlinkSettings()
         self._transport: asyncio.DatagramTransport | None = None
         self._peer: tuple[str, int] | None = None
-        self._mav = M.MAVLink(self, self.settings.source_system, self.settings.source_component)
-        self._parser = M.MAVLink(None)
-        self._parser.robust_parsing = True
+        self._codec = MavlinkCodec(self, self.settings.source_system,
+                                  self.settings.source_component)
         self._tasks: list[asyncio.Task[None]] = []
         self.target_system = self.settings.target_system
         self.target_component = M.MAV_COMP_ID_AUTOPILOT1
@@ -182,7 +202,7 @@ class MavlinkLink:
 
     @property
     def mav(self) -> Any:
-        return self._mav
+        return self._codec.mav
 
     @property
     def heartbeat(self) -> Any:
@@ -250,12 +270,10 @@ class MavlinkLink:
         if self.endpoint.mode == "udpin":
             self._peer = (str(addr[0]), int(addr[1]))
         try:
-            msgs = self._parser.parse_buffer(data) or []
+            msgs = self._codec.parse(data)
         except Exception:  # a corrupt datagram must not kill the link
             self.stats["bad"] += 1
             msgs = []
-        finally:
-            drop_partial_frame(self._parser)
         for msg in msgs:
             self.stats["messages"] += 1
             try:
@@ -311,7 +329,7 @@ class MavlinkLink:
     async def _heartbeat_loop(self) -> None:
         while True:
             with contextlib.suppress(OSError):
-                self._mav.heartbeat_send(
+                self._codec.mav.heartbeat_send(
                     M.MAV_TYPE_ONBOARD_CONTROLLER, M.MAV_AUTOPILOT_INVALID, 0, 0,
                     M.MAV_STATE_ACTIVE,
                 )
@@ -357,7 +375,7 @@ class MavlinkLink:
         for attempt in range(max(1, s.command_retries)):
             fut: asyncio.Future[Any] = loop.create_future()
             self._acks[command] = fut
-            self._mav.command_long_send(
+            self._codec.mav.command_long_send(
                 self.target_system, self.target_component, command, attempt, *p
             )
             try:
@@ -436,7 +454,7 @@ class MavlinkLink:
         require_airborne(call, phase)
 
     def send_position_target(self, ned_m: Point, yaw_rad: float) -> None:
-        self._mav.set_position_target_local_ned_send(
+        self._codec.mav.set_position_target_local_ned_send(
             0, self.target_system, self.target_component, M.MAV_FRAME_LOCAL_NED,
             POSITION_YAW_TYPE_MASK, ned_m[0], ned_m[1], ned_m[2], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
             yaw_rad, 0.0,

@@ -45,7 +45,7 @@ from hal.mavlink_conventions import (
     px4_custom_mode,
     world_from_ned,
 )
-from hal.mavlink_link import drop_partial_frame
+from hal.mavlink_link import MavlinkCodec
 from hal.peers._thread import PeerThread
 from hal.peers.model import FlightModel
 from hal.types import FlightPhase, TetherReading
@@ -110,9 +110,7 @@ class MavlinkPeer(PeerThread[MavlinkPeerConfig]):
         self.config = config or MavlinkPeerConfig()
         self.origin_m = model.reel_m()
         self._port = _Port()
-        self._mav = M.MAVLink(self, self.config.system_id, M.MAV_COMP_ID_AUTOPILOT1)
-        self._parser = M.MAVLink(None)
-        self._parser.robust_parsing = True
+        self._codec = MavlinkCodec(self, self.config.system_id, M.MAV_COMP_ID_AUTOPILOT1)
         self.custom_mode = POSCTL
         self.armed = False
         self._t0 = time.monotonic()
@@ -197,11 +195,9 @@ class MavlinkPeer(PeerThread[MavlinkPeerConfig]):
             with self._lock:
                 self._port.clients[(str(addr[0]), int(addr[1]))] = time.monotonic()
                 try:
-                    msgs = self._parser.parse_buffer(data) or []
+                    msgs = self._codec.parse(data)
                 except Exception:
                     msgs = []
-                finally:
-                    drop_partial_frame(self._parser)
                 for msg in msgs:
                     self._message(msg)
 
@@ -229,8 +225,8 @@ class MavlinkPeer(PeerThread[MavlinkPeerConfig]):
 
     def _ack(self, command: int, result: int, reason: str = "") -> None:
         if reason:
-            self._mav.statustext_send(M.MAV_SEVERITY_CRITICAL, reason.encode()[:50])
-        self._mav.command_ack_send(command, result)
+            self._codec.mav.statustext_send(M.MAV_SEVERITY_CRITICAL, reason.encode()[:50])
+        self._codec.mav.command_ack_send(command, result)
         self.commands.append((command, result))
 
     def _command(self, msg: Any) -> None:
@@ -312,7 +308,7 @@ class MavlinkPeer(PeerThread[MavlinkPeerConfig]):
             base |= M.MAV_MODE_FLAG_SAFETY_ARMED
         flying = self.model.phase not in (FlightPhase.ON_GROUND, FlightPhase.LANDED)
         self.modes_seen.add(self.custom_mode)
-        self._mav.heartbeat_send(
+        self._codec.mav.heartbeat_send(
             M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base, self.custom_mode,
             M.MAV_STATE_ACTIVE if flying else M.MAV_STATE_STANDBY,
         )
@@ -336,12 +332,12 @@ class MavlinkPeer(PeerThread[MavlinkPeerConfig]):
         else:
             vel = (0.0, 0.0, 0.0)
         self._velocity.ned_m, self._velocity.t_s = ned, now
-        self._mav.local_position_ned_send(t_ms, *ned, *vel)
-        self._mav.extended_sys_state_send(M.MAV_VTOL_STATE_MC, self.landed_state())
-        self._mav.winch_status_send(
+        self._codec.mav.local_position_ned_send(t_ms, *ned, *vel)
+        self._codec.mav.extended_sys_state_send(M.MAV_VTOL_STATE_MC, self.landed_state())
+        self._codec.mav.winch_status_send(
             t_ms * 1000, r.tether_length_m, 0.0, math.nan, math.nan, math.nan,
             _TEMPERATURE_UNKNOWN,
             M.MAV_WINCH_STATUS_HEALTHY,
         )
-        self._mav.named_value_float_send(t_ms, NAME_ELEVATION.encode(), r.elevation_rad)
-        self._mav.named_value_float_send(t_ms, NAME_AZIMUTH.encode(), r.azimuth_rad)
+        self._codec.mav.named_value_float_send(t_ms, NAME_ELEVATION.encode(), r.elevation_rad)
+        self._codec.mav.named_value_float_send(t_ms, NAME_AZIMUTH.encode(), r.azimuth_rad)
