@@ -165,9 +165,14 @@ def test_the_tether_never_passes_through_a_box(scene) -> None:  # type: ignore[n
             assert truth.polyline_penetration_m(pts, tb) <= 1e-6, world.tether.wraps
             if world.collided:
                 assert readings and readings[-1].health & Health.COLLISION
-                why = truth.sphere_collides(world.uav_m, cfg.vehicle_radius_m + 1e-3, tb,
+                # the body really touched where the world says (by the independent checker),
+                # and the world stopped it on its last free position, one step short of that
+                hit = world.collision_point_m
+                assert hit is not None
+                why = truth.sphere_collides(hit, cfg.vehicle_radius_m + 1e-9, tb,
                                             (-1e9,) * 3, (1e9,) * 3)
-                assert why is not None  # it really was touching (within a step)
+                assert why is not None
+                assert float(np.linalg.norm(hit - world.uav_m)) < 0.05
                 return
             assert truth.sphere_collides(world.uav_m, cfg.vehicle_radius_m, tb,
                                          (-1e9,) * 3, (1e9,) * 3) is None

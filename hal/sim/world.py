@@ -248,6 +248,9 @@ class SimWorld:
         self.map = _SimMap(grid, obstacle_boxes)
         self.collision: str | None = None   # the first (terminal) collision, as a sentence
         self.collision_t_s: float | None = None
+        # where the body would have been when it touched: the UAV stays at its last free
+        # position, at most one physics step short of it
+        self.collision_point_m: FloatArray | None = None
         self.max_tether_penetration_m = 0.0  # the world's own check, at every sample
         self._sag_excess_m = 0.0             # arc minus chord of the free span, last sample
         self.t_s = 0.0
@@ -408,6 +411,7 @@ class SimWorld:
         if why is not None:
             self.collision = why
             self.collision_t_s = self.t_s + dt
+            self.collision_point_m = p_new
             drive.rates[:] = 0.0
             drive.halt()
             return
