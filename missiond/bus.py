@@ -210,8 +210,11 @@ class Command:
         return value
 
 
-class _Writer:
-    """One thread that does every send, in order; telemetry may be dropped (oldest first)."""
+class Writer:
+    """One thread that does every send, in order; telemetry may be dropped (oldest first).
+
+    Shared by every face of the daemon that sends on Zenoh (this bus, the ROS 2 face), so a
+    congested link stalls this thread, never the event loop."""
 
     def __init__(self) -> None:
         self._cond = threading.Condition()
@@ -284,7 +287,7 @@ class DaemonBus:
         self._on_ground_link = on_ground_link
         self._loop: asyncio.AbstractEventLoop | None = None
         self._session: zenoh.Session | None = None
-        self._writer: _Writer | None = None
+        self._writer: Writer | None = None
         self._pending = 0
         self._pending_lock = threading.Lock()
         self._decls: list[Any] = []
@@ -303,7 +306,7 @@ class DaemonBus:
                 f"): {text}; is another missiond using this endpoint? see --listen/--connect"
             ) from None
         s = self._session
-        self._writer = _Writer()
+        self._writer = Writer()
         self._tel_pub = s.declare_publisher(
             telemetry_key(self.vid),
             encoding=zenoh.Encoding.APPLICATION_JSON,

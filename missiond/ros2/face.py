@@ -27,8 +27,7 @@ from typing import Any
 import zenoh
 import zenoh.ext
 
-# _Writer: the bus's one sender thread, reused (see the report: to become public in bus.py)
-from missiond.bus import COMMAND_QUEUE, _Writer, call_on_loop, undeclare_all
+from missiond.bus import COMMAND_QUEUE, Writer, call_on_loop, undeclare_all
 from missiond.ros2 import messages, types, wire
 
 log = logging.getLogger("missiond.ros2")
@@ -129,7 +128,7 @@ class Ros2Face:
         self._tasks: set[asyncio.Future[None]] = set()
         self.node = wire.NodeInfo(domain_id=int(domain_id), zid=str(session.zid()),
                                   node_id=self._entity_id(), namespace=ns, name=node_name)
-        self._writer = _Writer()
+        self._writer = Writer()
         self._declare_token(self.node.token())
         self.publishers = {rel: self._declare_publisher(rel, ros_type, qos)
                            for rel, (ros_type, qos) in TOPICS.items()}
