@@ -7,7 +7,7 @@ Keys (``<id>`` is the vehicle id, ``uav`` by default; see ``docs/protocol.md``):
     missiond/<id>/telemetry     JSON samples at telemetry.rate_hz
     missiond/<id>/events        JSON: state transitions (kind "transition") and warnings
     missiond/<id>/cmd/<verb>    queryables: JSON in (the query payload), JSON out
-    missiond/<id>/alive         the daemon's liveliness token
+    missiond/<id>/alive         the daemon's liveliness token (missiond/*/alive: the fleet)
     groundrobot/<id>/alive      the ground robot's token the daemon watches (configurable)
 
 Threading: Zenoh's Python API has no asyncio. Its callbacks (queries, liveliness changes) run
@@ -72,6 +72,18 @@ def cmd_key(vid: str, verb: str) -> str:
 
 def alive_key(vid: str) -> str:
     return f"missiond/{vid}/alive"
+
+
+# every daemon's liveliness token: what a fleet view subscribes to
+FLEET_ALIVE_KEYS = alive_key("*")
+
+
+def vehicle_of_alive_key(key: str) -> str | None:
+    """The vehicle id in a ``missiond/<id>/alive`` key (None for any other key)."""
+    parts = key.split("/")
+    if len(parts) == 3 and parts[0] == "missiond" and parts[2] == "alive" and parts[1]:
+        return parts[1]
+    return None
 
 
 def ground_token_key(template: str, vid: str) -> str:
@@ -300,10 +312,13 @@ class DaemonBus:
             self._session = zenoh.open(daemon_session_config(self.cfg))
         except zenoh.ZError as exc:
             text = str(exc).split(" at /", 1)[0]  # drop the Rust source locations
+            hint = ("is the Zenoh router running at the connect endpoint? (missiond router)"
+                    if self.cfg.mode == "client" else
+                    "is another missiond using this endpoint?")
             raise BusError(
                 f"zenoh: cannot open the {self.cfg.mode} session (listen "
                 f"{','.join(self.cfg.listen) or '-'}, connect {','.join(self.cfg.connect) or '-'}"
-                f"): {text}; is another missiond using this endpoint? see --listen/--connect"
+                f"): {text}; {hint} see --listen/--connect"
             ) from None
         s = self._session
         self._writer = Writer()
@@ -478,18 +493,21 @@ class Client:
         return False
 
     def raw(
-        self, verb: str, payload: bytes | str | None = None, *, timeout_s: float = 10.0
+        self, verb: str, payload: bytes | str | None = None, *, timeout_s: float = 10.0,
+        vehicle_id: str | None = None,
     ) -> dict[str, Any]:
         """Send one query and decode the single JSON reply (a reply that is not a JSON object
-        comes back as an ``error``).
+        comes back as an ``error``). ``vehicle_id``: another daemon reached through this
+        session (a fleet behind one router); default this client's.
 
         Raises ``TimeoutError`` when no reply arrives within ``timeout_s``.
         """
+        vid = self.vid if vehicle_id is None else vehicle_id
         kwargs: dict[str, Any] = {"timeout": timeout_s}
         if payload is not None:
             kwargs["payload"] = payload
             kwargs["encoding"] = zenoh.Encoding.APPLICATION_JSON
-        replies = self.session.get(cmd_key(self.vid, verb), **kwargs)
+        replies = self.session.get(cmd_key(vid, verb), **kwargs)
         for r in replies:
             if r.ok is not None:
                 body = decode(r.ok.payload.to_bytes())
@@ -501,7 +519,7 @@ class Client:
                 if text == "Timeout":  # zenoh's own answer when the query deadline passes
                     break
                 return error(f"zenoh error reply: {text}")
-        raise TimeoutError(f"{cmd_key(self.vid, verb)}: no reply within {timeout_s:g} s; "
+        raise TimeoutError(f"{cmd_key(vid, verb)}: no reply within {timeout_s:g} s; "
                            "is missiond running with this id and endpoint?")
 
     def cmd(self, verb: str, args: dict[str, Any] | None = None, *,
@@ -538,6 +556,19 @@ class Client:
         (including one already there) and False when it goes away."""
         self._decls.append(self.session.liveliness().declare_subscriber(
             key, lambda sample: callback(is_alive(sample)), history=True))
+
+    def watch_fleet(self, callback: Callable[[str, bool], object]) -> None:
+        """Call ``callback(vehicle_id, alive)`` (on a Zenoh thread) for every daemon's token
+        (``FLEET_ALIVE_KEYS``): True when one appears (including those already there), False
+        when one goes away."""
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            vid = vehicle_of_alive_key(str(sample.key_expr))
+            if vid is not None:
+                callback(vid, is_alive(sample))
+
+        self._decls.append(self.session.liveliness().declare_subscriber(
+            FLEET_ALIVE_KEYS, on_sample, history=True))
 
     def declare_token(self, key: str) -> Any:
         tok = self.session.liveliness().declare_token(key)

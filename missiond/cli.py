@@ -29,6 +29,7 @@ COMMAND_MODULES = (
     "cmd",         # missiond cmd VERB (Zenoh client)
     "simulate",    # missiond simulate fotokite|mavlink
     "dashboard",   # missiond dashboard
+    "router",      # missiond router (a fleet's Zenoh router)
     "plot",        # missiond plot
     "install_service",  # missiond install-service [--stdout | -o PATH]
 )

@@ -197,9 +197,10 @@ def _parse(f: Fields, source: str) -> DaemonConfig:
 
     z = f.sub("zenoh", {})
     z.reject_unknown(("mode", "listen", "connect", "config_file", "multicast_scouting", "lease_ms"))
+    zmode = z.string("mode", "peer", choices=ZENOH_MODES)
     zenoh_cfg = ZenohConfig(
-        mode=z.string("mode", "peer", choices=ZENOH_MODES),
-        listen=_endpoints(z, "listen", (DEFAULT_ENDPOINT,)),
+        mode=zmode,
+        listen=_endpoints(z, "listen", default_listen(zmode)),
         connect=_endpoints(z, "connect", ()),
         config_file=z.string("config_file", ""),
         multicast_scouting=z.boolean("multicast_scouting", False),
@@ -349,6 +350,12 @@ def _failsafe(fs: Fields, source: str) -> FailsafeConfig:
     )
 
 
+def default_listen(mode: str) -> tuple[str, ...]:
+    """Where a daemon listens unless told: a peer on ``DEFAULT_ENDPOINT``; a client nowhere
+    (it dials its router, ``connect``; a fleet of clients shares that one endpoint)."""
+    return () if mode == "client" else (DEFAULT_ENDPOINT,)
+
+
 def _endpoints(f: Fields, key: str, default: tuple[str, ...]) -> tuple[str, ...]:
     value = f.raw(key, list(default))
     if isinstance(value, str):
@@ -362,6 +369,7 @@ def with_overrides(
     cfg: DaemonConfig,
     *,
     vehicle_id: str | None = None,
+    mode: str | None = None,
     listen: list[str] | None = None,
     connect: list[str] | None = None,
     state_dir: str | None = None,
@@ -372,7 +380,8 @@ def with_overrides(
     sim_time_scale: float | None = None,
     telemetry_rate_hz: float | None = None,
 ) -> DaemonConfig:
-    """Apply command-line overrides; ``None`` keeps the config value."""
+    """Apply command-line overrides; ``None`` keeps the config value. A ``mode`` override
+    also resets ``listen`` to that mode's default unless ``listen`` is given too."""
     if vehicle_id is not None and not _ID_RE.match(vehicle_id):
         raise ConfigError(f"--id: '{vehicle_id}' is not a key chunk; use lowercase letters, "
                           "digits, - and _")
@@ -389,7 +398,11 @@ def with_overrides(
         raise ConfigError(f"--rate: {telemetry_rate_hz:g} Hz: expected 0 < rate <= 1000")
     if sim_time_scale is not None and not sim_time_scale > 0:
         raise ConfigError(f"--time-scale: {sim_time_scale:g}: expected a positive factor")
+    if mode is not None and mode not in ZENOH_MODES:
+        raise ConfigError(f"--mode: '{mode}': expected one of {', '.join(ZENOH_MODES)}")
     z = cfg.zenoh
+    if mode is not None:
+        z = replace(z, mode=mode, listen=default_listen(mode))
     z = replace(
         z,
         listen=tuple(listen) if listen is not None else z.listen,

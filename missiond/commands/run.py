@@ -20,6 +20,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--config", metavar="FILE", help="daemon config YAML (configs/missiond.yaml)")
     p.add_argument("--id", dest="vehicle_id", metavar="ID",
                    help="vehicle id, the <id> in missiond/<id>/... (default uav)")
+    p.add_argument("--mode", choices=("peer", "client", "router"),
+                   help="Zenoh session mode (default peer; client: dial a router with "
+                   "--connect, listen nowhere unless --listen; a fleet)")
     p.add_argument("--listen", action="append", metavar="ENDPOINT",
                    help="Zenoh listen endpoint (repeatable; default tcp/127.0.0.1:7447)")
     p.add_argument("--connect", action="append", metavar="ENDPOINT",
@@ -47,6 +50,7 @@ def run(args: argparse.Namespace) -> int:
     cfg = with_overrides(
         load_config(args.config),
         vehicle_id=args.vehicle_id,
+        mode=args.mode,
         listen=args.listen,
         connect=args.connect,
         state_dir=args.state_dir,
