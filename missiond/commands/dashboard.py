@@ -1,20 +1,22 @@
-"""`missiond dashboard [--id ID] [--connect ENDPOINT]`: the operator's terminal view."""
+"""`missiond dashboard [--id ID] [--connect ENDPOINT]`: the operator's terminal view of one
+daemon, or (no ``--id``) of every daemon reachable at the endpoint."""
 
 from __future__ import annotations
 
 import argparse
 
-from missiond.bus import DEFAULT_ENDPOINT, DEFAULT_GROUND_TOKEN, DEFAULT_VEHICLE_ID
+from missiond.bus import DEFAULT_ENDPOINT, DEFAULT_GROUND_TOKEN
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser(
         "dashboard",
-        help="live terminal view of a running daemon over Zenoh (keys: p pause, r resume, "
-        "l land, q quit)",
+        help="live terminal view of running daemons over Zenoh (keys: p pause, r resume, "
+        "l land, Tab next daemon, q quit)",
     )
-    p.add_argument("--id", default=DEFAULT_VEHICLE_ID,
-                   help=f"vehicle id of the daemon (default: {DEFAULT_VEHICLE_ID})")
+    p.add_argument("--id", default=None,
+                   help="vehicle id of the daemon (default: every daemon found by its "
+                   "missiond/<id>/alive token, e.g. a fleet behind a router; Tab shows the next)")
     p.add_argument(
         "--connect", action="append", metavar="ENDPOINT",
         help=f"Zenoh endpoint of the daemon, repeatable (default: {DEFAULT_ENDPOINT})",

@@ -1,6 +1,7 @@
-"""The operator's terminal dashboard: a rich ``Live`` view of one daemon over Zenoh.
+"""The operator's terminal dashboard: a rich ``Live`` view of one daemon, or a fleet of them
+behind a router (Tab shows the next), over Zenoh.
 
-This is the shell around the pure parts: it feeds ``DashboardModel`` from the ``ZenohLink``,
+This is the shell around the pure parts: it feeds ``FleetModel`` from the ``FleetLink``,
 redraws ``render(snapshot)`` at ``FRAME_PERIOD_S`` and reads single keys. Commands (pause /
 resume / land) are sent from a worker thread after the operator confirms with ``y``; the reply
 is shown in the footer.
@@ -15,15 +16,10 @@ import sys
 import time
 from collections.abc import Iterator, Sequence
 
-from missiond.bus import (
-    DEFAULT_ENDPOINT,
-    DEFAULT_GROUND_TOKEN,
-    DEFAULT_VEHICLE_ID,
-    ground_token_key,
-)
+from missiond.bus import DEFAULT_ENDPOINT, DEFAULT_GROUND_TOKEN, DEFAULT_VEHICLE_ID
+from missiond.ui.fleet import FleetLink, FleetModel
 from missiond.ui.frame import render
-from missiond.ui.link import COMMAND_TIMEOUT_S, ZenohLink
-from missiond.ui.model import DashboardModel
+from missiond.ui.link import COMMAND_TIMEOUT_S
 
 FRAME_PERIOD_S = 0.25          # 4 Hz redraw: plenty for a human, cheap over ssh
 QUIT_KEYS = ("q", "Q", "\x03")  # q, Q, or a ctrl-c byte that reaches stdin as a key
@@ -53,27 +49,29 @@ def _cbreak(fd: int) -> Iterator[bool]:
 
 
 async def run_dashboard(
-    vehicle_id: str = DEFAULT_VEHICLE_ID,
+    vehicle_id: str | None = DEFAULT_VEHICLE_ID,
     connect: Sequence[str] = (DEFAULT_ENDPOINT,),
     *,
     ground_key: str | None = None,
     duration_s: float | None = None,
 ) -> int:
-    """Run the dashboard until ``q`` (or ``duration_s``); returns the exit status."""
+    """Run the dashboard until ``q`` (or ``duration_s``); returns the exit status.
+    ``vehicle_id`` None: every daemon found by its liveliness token, Tab shows the next."""
     from rich.console import Console
     from rich.live import Live
 
-    gkey = ground_token_key(DEFAULT_GROUND_TOKEN if ground_key is None else ground_key,
-                            vehicle_id)
-    model = DashboardModel(vehicle_id=vehicle_id, endpoint=",".join(connect), ground_key=gkey)
+    fleet = FleetModel(endpoint=",".join(connect),
+                       ground_template=DEFAULT_GROUND_TOKEN if ground_key is None else ground_key,
+                       listed=vehicle_id is None)
     loop = asyncio.get_running_loop()
-    link = ZenohLink(vehicle_id, connect, gkey)
+    link = FleetLink(connect)
     quit_event = asyncio.Event()
     tasks: set[asyncio.Task[None]] = set()
 
-    async def send(verb: str) -> None:
+    async def send(vid: str, verb: str) -> None:
+        model = fleet.vehicles[vid]
         try:
-            reply = await asyncio.to_thread(link.command, verb)
+            reply = await asyncio.to_thread(link.command, vid, verb)
             model.on_reply(verb, reply)
         except TimeoutError:  # the footer is short: the client's full text would not fit
             model.on_reply(verb, None, f"no reply within {COMMAND_TIMEOUT_S:g} s")
@@ -89,26 +87,22 @@ async def run_dashboard(
             loop.remove_reader(sys.stdin.fileno())
             return
         for ch in data:
-            if ch in QUIT_KEYS and model.pending_verb is None:
+            shown = fleet.current
+            if ch in QUIT_KEYS and (shown is None or shown.pending_verb is None):
                 quit_event.set()
                 return
-            verb = model.on_key(ch)
-            if verb is not None:
-                task = asyncio.ensure_future(send(verb))
+            asked = fleet.on_key(ch)
+            if asked is not None:
+                task = asyncio.ensure_future(send(*asked))
                 tasks.add(task)  # keep a reference until done (RUF006)
                 task.add_done_callback(tasks.discard)
 
     console = Console()
-    link.open(
-        loop,
-        on_event=model.on_event,
-        on_daemon_alive=model.on_daemon_alive,
-        on_ground_alive=model.on_ground_alive,
-    )
+    link.open(loop, fleet, vehicle_id)
     deadline = None if duration_s is None else loop.time() + duration_s
     try:
         with _cbreak(sys.stdin.fileno()) as keys, Live(
-            render(model.snapshot(time.monotonic())), console=console, screen=True,
+            render(fleet.snapshot(time.monotonic())), console=console, screen=True,
             auto_refresh=False, redirect_stdout=True, redirect_stderr=True,
         ) as live:
             if keys:
@@ -116,10 +110,10 @@ async def run_dashboard(
             try:
                 while not quit_event.is_set():
                     now = time.monotonic()
-                    for sample in link.drain_telemetry():
-                        model.on_telemetry(sample, now)
-                    model.on_frame(now)
-                    live.update(render(model.snapshot(now)), refresh=True)
+                    link.drain_telemetry(now)
+                    for model in fleet.vehicles.values():
+                        model.on_frame(now)
+                    live.update(render(fleet.snapshot(now)), refresh=True)
                     if deadline is not None and loop.time() >= deadline:
                         break
                     with contextlib.suppress(TimeoutError):

@@ -51,8 +51,10 @@ def render(snap: Snapshot) -> RenderableType:
     cross-track, health, events, keys. Pure: the same snapshot gives the same frame."""
     tel: Mapping[str, Any] = snap.telemetry or {}
     root = Layout(name="root")
+    fleet = [Layout(_fleet(snap), name="fleet", size=1)] if snap.fleet else []
     root.split_column(
         Layout(_header(snap), name="header", size=1),
+        *fleet,
         Layout(_state(snap, tel), name="state", size=2),
         Layout(name="middle", size=7),
         Layout(_cross_track(snap, tel), name="cross_track", size=1),
@@ -77,6 +79,18 @@ def _header(snap: Snapshot) -> Text:
         # the daemon stamps wall-clock seconds; a small value is a relative (sim) clock
         shown = time.strftime("%H:%M:%S", time.localtime(tt)) if tt > 1e9 else f"t {tt:.1f} s"
         t.append(f"   {shown}", style="dim")
+    return t
+
+
+def _fleet(snap: Snapshot) -> Text:
+    """The fleet line: every daemon behind the router, the one shown in reverse video."""
+    t = _line(" fleet ")
+    for e in snap.fleet:
+        what = "lost" if e.alive is False else (e.state or "...")
+        shown = e.vehicle_id == snap.vehicle_id
+        style = "reverse bold" if shown else ("red" if e.alive is False else "")
+        t.append(f" {e.vehicle_id} {what} ", style=style)
+        t.append(" ")
     return t
 
 
@@ -352,7 +366,8 @@ def _footer(snap: Snapshot) -> Text:
         t.append(f" {snap.prompt} ", style="bold black on yellow")
         t.append("  y to send, any other key cancels", style="dim")
         return t
-    for key, verb in (*VERBS.items(), ("q", "quit")):
+    fleet_keys = (("tab", "next"),) if len(snap.fleet) > 1 else ()
+    for key, verb in (*VERBS.items(), *fleet_keys, ("q", "quit")):
         t.append(f" {key} ", style="reverse")
         t.append(f" {verb}  ")
     if snap.message:

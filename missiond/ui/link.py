@@ -39,12 +39,17 @@ def event_from_payload(payload: bytes) -> dict[str, Any]:
 
 class ZenohLink:
     """The dashboard's session with one daemon. Open and use from the event loop's thread;
-    the session retries the connection every second, so a restarted daemon is found again."""
+    the session retries the connection every second, so a restarted daemon is found again.
 
-    def __init__(self, vehicle_id: str, connect: Sequence[str], ground_key: str) -> None:
+    ``client``: a session shared by the links to every daemon of a fleet (its owner closes
+    it); None: the link opens and closes its own."""
+
+    def __init__(self, vehicle_id: str, connect: Sequence[str], ground_key: str, *,
+                 client: Client | None = None) -> None:
         self.vid = vehicle_id
         self.connect = list(connect)
         self.ground_key = ground_key
+        self._shared = client
         self._client: Client | None = None
         self._telemetry: LatestSamples | None = None
 
@@ -58,7 +63,8 @@ class ZenohLink:
     ) -> None:
         """Subscribe to telemetry, events, the daemon's token and (if any) the ground
         robot's; the callbacks are called on ``loop``."""
-        self._client = c = Client(self.vid, connect=self.connect, retry_connect=True)
+        self._client = c = self._shared or Client(self.vid, connect=self.connect,
+                                                  retry_connect=True)
         self._telemetry = c.subscribe_latest(telemetry_key(self.vid), TELEMETRY_RING)
         c.subscribe_payload(events_key(self.vid), lambda payload: call_on_loop(
             loop, on_event, event_from_payload(payload), time.time()))
@@ -79,11 +85,12 @@ class ZenohLink:
         """
         if self._client is None:
             raise RuntimeError(f"dashboard link to {self.vid}: command {verb!r} before open()")
-        return self._client.raw(verb, b"{}", timeout_s=timeout_s)
+        return self._client.raw(verb, b"{}", timeout_s=timeout_s, vehicle_id=self.vid)
 
     def close(self) -> None:
-        """Undeclare everything and close the session; idempotent."""
+        """Undeclare everything and close the session (not a shared one); idempotent."""
         if self._client is not None:
-            self._client.close()
+            if self._shared is None:
+                self._client.close()
             self._client = None
             self._telemetry = None

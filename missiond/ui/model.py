@@ -22,6 +22,15 @@ EVENTS_KEPT = 50
 VERBS = {"p": "pause", "r": "resume", "l": "land"}   # key -> command, sent once confirmed
 
 
+@dataclass(frozen=True, slots=True)
+class FleetEntry:
+    """One daemon in the fleet line: its id, liveliness (None: never heard of) and the state
+    its last telemetry gave (None: none yet)."""
+
+    vehicle_id: str
+    alive: bool | None = None
+    state: str | None = None
+
 
 @dataclass(frozen=True, slots=True)
 class Snapshot:
@@ -39,6 +48,8 @@ class Snapshot:
     ground_key: str = ""
     prompt: str = ""           # a pending confirmation, e.g. "land? y/n"
     message: str = ""          # the last command's outcome
+    # every daemon found behind the router (the fleet view), in order; empty: one daemon
+    fleet: tuple[FleetEntry, ...] = ()
 
 
 @dataclass(slots=True)
