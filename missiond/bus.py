@@ -312,7 +312,7 @@ class DaemonBus:
             self._session = zenoh.open(daemon_session_config(self.cfg))
         except zenoh.ZError as exc:
             text = str(exc).split(" at /", 1)[0]  # drop the Rust source locations
-            hint = ("is the Zenoh router running at the connect endpoint? (missiond router)"
+            hint = ("is the Zenoh router (missiond router) running at the connect endpoint?"
                     if self.cfg.mode == "client" else
                     "is another missiond using this endpoint?")
             raise BusError(
