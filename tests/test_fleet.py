@@ -1,4 +1,5 @@
-"""A fleet: three real daemons in Zenoh client mode behind one router on loopback.
+"""A fleet: the dashboard's fleet model, client-mode config, and three real daemons in Zenoh
+client mode behind one router on loopback.
 
 The router is ``missiond router`` (the zenoh package's router session); the daemons dial it
 and listen nowhere (two by ``--mode client --connect``, one by its config file's ``zenoh:``
@@ -21,13 +22,13 @@ from typing import Any
 import pytest
 from rich.console import Console
 
+from missiond.bus import DEFAULT_ENDPOINT, vehicle_of_alive_key
+from missiond.config import ConfigError, parse_config, with_overrides
 from missiond.mission import data_dir
 from missiond.ui.fleet import NEXT_KEY, FleetLink, FleetModel
 from missiond.ui.frame import render
 from tests.conftest import REPO, DaemonProcess, free_endpoint, missiond_argv
 from tests.hal.drivers import until
-
-pytestmark = pytest.mark.slow  # three daemon start-ups: about 25 s alone, over 30 s under load
 
 FLEET = ("uav1", "uav2", "uav3")
 
@@ -43,6 +44,76 @@ goals: [[2.4, 2.3, 1.2]]
 acceptance_radius: 0.3
 planner: {{kind: contact, samples: 300, seed: 0}}
 """
+
+
+# ----------------------------------------------------------------- pure parts
+
+
+def test_a_client_mode_daemon_listens_nowhere_unless_told() -> None:
+    client = parse_config("zenoh: {mode: client, connect: [tcp/10.0.0.1:7447]}\n", "f.yaml")
+    assert client.zenoh.mode == "client" and client.zenoh.listen == ()
+    assert client.zenoh.connect == ("tcp/10.0.0.1:7447",)
+    told = parse_config("zenoh: {mode: client, listen: [tcp/127.0.0.1:7450]}\n", "f.yaml")
+    assert told.zenoh.listen == ("tcp/127.0.0.1:7450",)
+    peer = parse_config("{}\n", "f.yaml")
+    assert peer.zenoh.listen == (DEFAULT_ENDPOINT,)
+    # --mode resets listen to the mode's default; --listen still wins
+    assert with_overrides(peer, mode="client").zenoh.listen == ()
+    assert with_overrides(peer, mode="client", listen=["tcp/127.0.0.1:7451"]).zenoh.listen == (
+        "tcp/127.0.0.1:7451",)
+    assert with_overrides(client, mode="peer").zenoh.listen == (DEFAULT_ENDPOINT,)
+    with pytest.raises(ConfigError, match="--mode: 'hub'"):
+        with_overrides(peer, mode="hub")
+
+
+def test_the_fleet_is_read_off_the_alive_keys() -> None:
+    assert vehicle_of_alive_key("missiond/uav2/alive") == "uav2"
+    for key in ("missiond/uav2/telemetry", "groundrobot/uav2/alive", "missiond//alive",
+                "missiond/a/b/alive"):
+        assert vehicle_of_alive_key(key) is None
+
+
+def test_tab_walks_the_fleet_and_a_prompt_never_follows_it() -> None:
+    model = FleetModel(endpoint="tcp/127.0.0.1:7447", ground_template="groundrobot/{id}/alive")
+    for vid in ("uav3", "uav1", "uav2"):
+        assert model.add(vid) is not None
+    assert model.add("uav1") is None
+    assert model.shown == "uav3"  # the first found
+    assert model.vehicles["uav2"].ground_key == "groundrobot/uav2/alive"
+    model.on_key(NEXT_KEY)
+    assert model.shown == "uav1"  # then id order, round
+    assert model.on_key("l") is None and model.vehicles["uav1"].pending_verb == "land"
+    model.on_key(NEXT_KEY)
+    assert model.shown == "uav2" and model.vehicles["uav1"].pending_verb is None
+    assert model.vehicles["uav1"].message == "land: cancelled"
+    assert model.on_key("y") is None  # nothing asked on uav2
+    model.on_key("p")
+    assert model.on_key("y") == ("uav2", "pause")
+    model.vehicles["uav1"].on_daemon_alive(True, 1.0)
+    model.vehicles["uav1"].on_telemetry({"state": "executing"}, 1.0)
+    model.vehicles["uav3"].on_daemon_alive(False, 1.0)
+    assert [(e.vehicle_id, e.alive, e.state) for e in model.entries()] == [
+        ("uav1", True, "executing"), ("uav2", None, None), ("uav3", False, None)]
+    text = screen(model.snapshot(1.1))
+    assert "uav1 executing" in text and "uav3 lost" in text and "tab" in text
+
+
+def test_one_daemon_by_id_is_shown_as_before() -> None:
+    model = FleetModel(endpoint="tcp/127.0.0.1:7447", listed=False)
+    model.add("kite")
+    model.on_key(NEXT_KEY)
+    assert model.shown == "kite"
+    snap = model.snapshot(0.0)
+    assert snap.fleet == () and snap.vehicle_id == "kite"
+    assert "fleet" not in screen(snap) and "tab" not in screen(snap)
+
+
+def test_a_fleet_with_nobody_found_yet_says_what_it_waits_for() -> None:
+    text = screen(FleetModel(endpoint="tcp/127.0.0.1:7447").snapshot(0.0))
+    assert "missiond/*/telemetry" in text
+
+
+# -------------------------------------------------------- router and daemons
 
 
 class Router:
@@ -122,6 +193,8 @@ def fleet(tmp_path: Path) -> Iterator[tuple[Router, dict[str, FleetDaemon]]]:
         router.stop()
 
 
+# three daemon start-ups: about 25 s alone, over 30 s under load
+@pytest.mark.slow
 def test_three_client_daemons_behind_a_router_answer_for_themselves_and_the_dashboard_lists_them(
     fleet: tuple[Router, dict[str, FleetDaemon]], capsys: pytest.CaptureFixture[str],
 ) -> None:
