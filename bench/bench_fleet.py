@@ -118,28 +118,24 @@ def run(args: argparse.Namespace, endpoint: str, ids: list[str]) -> int:
         for vid in ids:
             c.raw("land", vehicle_id=vid)
     every = [x for xs in rtt.values() for x in xs]
-    figures = {
-        "daemons": len(ids),
-        "queries": len(every),
-        "window_s": round(window_s, 2),
-        "states_seen": sorted(states),
-        "rtt_ms_p50": round(pct(every, 50) * 1e3, 3),
-        "rtt_ms_p99": round(pct(every, 99) * 1e3, 3),
-        "rtt_ms_max": round(max(every) * 1e3, 3),
-        "per_daemon_rtt_ms_p99": {vid: round(pct(xs, 99) * 1e3, 3) for vid, xs in rtt.items()},
-    }
+    seen = sorted(states)
+    p50, p99, worst = pct(every, 50) * 1e3, pct(every, 99) * 1e3, max(every) * 1e3
+    per_daemon = {vid: round(pct(xs, 99) * 1e3, 3) for vid, xs in rtt.items()}
     if args.json:
-        print(json.dumps(figures, indent=2))
+        print(json.dumps({
+            "daemons": len(ids), "queries": len(every), "window_s": round(window_s, 2),
+            "states_seen": seen, "rtt_ms_p50": round(p50, 3), "rtt_ms_p99": round(p99, 3),
+            "rtt_ms_max": round(worst, 3), "per_daemon_rtt_ms_p99": per_daemon,
+        }, indent=2))
         return 0
-    worst = max(figures["per_daemon_rtt_ms_p99"].values())
-    met = max(worst, figures["rtt_ms_p99"]) < TARGET_P99_MS
-    print(f"missiond fleet bench ({figures['daemons']} client-mode daemons behind one router, "
-          f"{figures['queries']} status queries round robin over {figures['window_s']} s while "
-          f"flying {'/'.join(figures['states_seen'])})")
-    print(f"  round trip via the router  p50 {figures['rtt_ms_p50']:.2f} ms   "
-          f"p99 {figures['rtt_ms_p99']:.2f} ms   max {figures['rtt_ms_max']:.2f} ms")
+    met = max(p99, *per_daemon.values()) < TARGET_P99_MS
+    print(f"missiond fleet bench ({len(ids)} client-mode daemons behind one router, "
+          f"{len(every)} status queries round robin over {window_s:.1f} s while flying "
+          f"{'/'.join(seen)})")
+    print(f"  round trip via the router  p50 {p50:.2f} ms   p99 {p99:.2f} ms   "
+          f"max {worst:.2f} ms")
     print("  p99 per daemon             " + "   ".join(
-        f"{vid} {ms:.2f} ms" for vid, ms in figures["per_daemon_rtt_ms_p99"].items())
+        f"{vid} {ms:.2f} ms" for vid, ms in per_daemon.items())
         + f"   (target p99 < {TARGET_P99_MS:g} ms: {'met' if met else 'MISSED'})")
     return 0
 
