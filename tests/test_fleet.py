@@ -116,6 +116,20 @@ def test_a_fleet_with_nobody_found_yet_says_what_it_waits_for() -> None:
 # -------------------------------------------------------- router and daemons
 
 
+def test_the_router_stops_at_once_on_sigterm_and_refuses_a_bad_endpoint(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str],
+) -> None:
+    from missiond.cli import main
+
+    assert main(["router", "--listen", "localhost"]) == 2
+    assert "not a Zenoh endpoint" in capsys.readouterr().err
+    for _ in range(3):  # the stop signal must reach the waiting thread whichever thread it hits
+        router = Router(tmp_path)
+        router.proc.terminate()
+        assert router.proc.wait(5.0) == 0, router.log()
+        assert "SIGTERM: closing the router" in router.log()
+
+
 class Router:
     """``missiond router`` on a free loopback endpoint, up once it says so."""
 

@@ -32,7 +32,6 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 def run(args: argparse.Namespace) -> int:
     import logging
     import signal
-    import threading
 
     import zenoh
 
@@ -42,9 +41,11 @@ def run(args: argparse.Namespace) -> int:
     for e in listen:
         if "/" not in e:
             raise InputError(f"--listen: '{e}' is not a Zenoh endpoint like '{DEFAULT_ENDPOINT}'")
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    # blocked before Zenoh starts its threads, which inherit the mask: the stop signal then
+    # reaches only the sigwait below (a handler could run on any thread and leave the main
+    # thread asleep)
+    stop_signals = {signal.SIGINT, signal.SIGTERM}
+    signal.pthread_sigmask(signal.SIG_BLOCK, stop_signals)
     try:
         session = zenoh.open(session_config(mode="router", listen=listen,
                                             config_file=args.config_file))
@@ -56,7 +57,8 @@ def run(args: argparse.Namespace) -> int:
     log.info("zenoh router %s listening on %s", session.zid(), ",".join(listen))
     print(f"router listening on {','.join(listen)}", flush=True)
     try:
-        stop.wait()
+        got = signal.sigwait(stop_signals)
+        log.info("%s: closing the router", signal.Signals(got).name)
     finally:
         session.close()
     return 0
