@@ -41,7 +41,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--id", dest="vehicle_id", default=DEFAULT_VEHICLE_ID,
                    help=f"vehicle id (default {DEFAULT_VEHICLE_ID})")
     p.add_argument("--connect", action="append", metavar="ENDPOINT",
-                   help=f"daemon endpoint (default {DEFAULT_ENDPOINT})")
+                   help=f"daemon endpoint, or a fleet's router: --id picks the daemon "
+                   f"(default {DEFAULT_ENDPOINT})")
     p.add_argument("--timeout", type=float, default=10.0, metavar="S",
                    help="reply deadline in seconds (default 10)")
     p.add_argument("--raw", action="store_true", help="send ARGS verbatim as the payload")

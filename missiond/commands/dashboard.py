@@ -19,7 +19,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    "missiond/<id>/alive token, e.g. a fleet behind a router; Tab shows the next)")
     p.add_argument(
         "--connect", action="append", metavar="ENDPOINT",
-        help=f"Zenoh endpoint of the daemon, repeatable (default: {DEFAULT_ENDPOINT})",
+        help="Zenoh endpoint of the daemon or of a fleet's router, repeatable "
+        f"(default: {DEFAULT_ENDPOINT})",
     )
     p.add_argument(
         "--ground-token", default=None, metavar="KEY",
