@@ -24,26 +24,18 @@ from rich.console import Console
 
 from missiond.bus import DEFAULT_ENDPOINT, vehicle_of_alive_key
 from missiond.config import ConfigError, parse_config, with_overrides
-from missiond.mission import data_dir
 from missiond.ui.fleet import NEXT_KEY, FleetLink, FleetModel
 from missiond.ui.frame import render
 from tests.conftest import REPO, DaemonProcess, free_endpoint, missiond_argv
 from tests.hal.drivers import until
+from tests.test_end_to_end import SHORT_MISSION
 
 FLEET = ("uav1", "uav2", "uav3")
 
 
 def mission_yaml(name: str) -> str:
-    return f"""
-name: {name}
-map: {data_dir() / 'studio-map.yaml'}
-tether: {{origin: [0.05, 0.05, 0.05], max_length: 8.0}}
-vehicle: {{radius: 0.2}}
-start: [1.0, 2.0, 1.2]
-goals: [[2.4, 2.3, 1.2]]
-acceptance_radius: 0.3
-planner: {{kind: contact, samples: 300, seed: 0}}
-"""
+    """The end-to-end tests' short studio mission, named ``name``."""
+    return SHORT_MISSION.replace("name: e2e-short", f"name: {name}")
 
 
 # ----------------------------------------------------------------- pure parts
@@ -207,8 +199,6 @@ def fleet(tmp_path: Path) -> Iterator[tuple[Router, dict[str, FleetDaemon]]]:
         router.stop()
 
 
-# three daemon start-ups: about 25 s alone, over 30 s under load
-@pytest.mark.slow
 def test_three_client_daemons_behind_a_router_answer_for_themselves_and_the_dashboard_lists_them(
     fleet: tuple[Router, dict[str, FleetDaemon]], capsys: pytest.CaptureFixture[str],
 ) -> None:
