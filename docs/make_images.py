@@ -90,7 +90,8 @@ def dashboard_svg(path: Path) -> Path:
     """One 80 x 24 dashboard frame from ``RECORDED``, as SVG (times shown in UTC)."""
     from rich.console import Console
 
-    from missiond.bus import DEFAULT_GROUND_TOKEN, ground_token_key
+    from missiond.bus import ground_token_key
+    from missiond.bus_defaults import DEFAULT_GROUND_TOKEN
     from missiond.ui.frame import render
     from missiond.ui.model import Snapshot
 

@@ -34,6 +34,7 @@ from typing import Any, Protocol
 
 import zenoh
 
+from missiond.bus_defaults import DEFAULT_ENDPOINT, DEFAULT_VEHICLE_ID
 from planners.errors import MissiondError
 
 log = logging.getLogger("missiond.bus")
@@ -42,10 +43,6 @@ TELEMETRY_QUEUE = 4    # samples; the oldest is dropped when the writer falls be
 COMMAND_QUEUE = 256    # queries waiting for the event loop; beyond this: ok:false "busy"
 MAX_PAYLOAD = 1 << 20  # bytes; a larger query payload is refused before parsing
 
-DEFAULT_VEHICLE_ID = "uav"
-DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"  # where the daemon listens and clients connect
-# the ground robot's liveliness token the daemon watches; "{id}" stands for the vehicle id
-DEFAULT_GROUND_TOKEN = "groundrobot/{id}/alive"
 # how a client re-dials a daemon that went away: soon at first, then every second at most
 # (Zenoh's "retry" is null by default, so it is inserted whole)
 CONNECT_RETRY = {"period_init_ms": 250, "period_max_ms": 1000, "period_increase_factor": 2}

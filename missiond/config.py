@@ -17,12 +17,8 @@ from pathlib import Path
 from typing import Any
 
 from hal.backends import BACKENDS
-from missiond.bus import (
-    DEFAULT_ENDPOINT,
-    DEFAULT_GROUND_TOKEN,
-    DEFAULT_VEHICLE_ID,
-    ground_token_key,
-)
+from missiond.bus import ground_token_key
+from missiond.bus_defaults import DEFAULT_ENDPOINT, DEFAULT_GROUND_TOKEN, DEFAULT_VEHICLE_ID
 from missiond.daemon.failsafe import (
     ACTIONS,
     DEFAULT_FAULT_POLICIES,

@@ -13,7 +13,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-from scipy import ndimage
 
 from planners.errors import InputError
 
@@ -303,6 +302,8 @@ def inflate(grid: OccupancyGrid, radius_m: float, *, whole_voxel: bool = False
                     h2 = np.minimum(hi + g, dims)
                     out[l2[0] : h2[0], l2[1] : h2[1], l2[2] : h2[2]] = True
             return grid.with_occupied(out, name=name)
+    from scipy import ndimage  # 0.27 s to import; only maps that are not a union of boxes
+
     occ = grid.occupied.view(np.uint8)
     cache: dict[tuple[int, int], npt.NDArray[np.uint8]] = {}
     for a, b, h in boxes:

@@ -20,7 +20,7 @@ import os
 import sys
 from typing import Any
 
-from missiond.bus import DEFAULT_ENDPOINT, DEFAULT_VEHICLE_ID
+from missiond.bus_defaults import DEFAULT_ENDPOINT, DEFAULT_VEHICLE_ID
 from planners.errors import InputError
 
 STREAMS = ("telemetry", "events")

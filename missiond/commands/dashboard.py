@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from missiond.bus import DEFAULT_ENDPOINT, DEFAULT_GROUND_TOKEN, DEFAULT_VEHICLE_ID
+from missiond.bus_defaults import DEFAULT_ENDPOINT, DEFAULT_GROUND_TOKEN, DEFAULT_VEHICLE_ID
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]

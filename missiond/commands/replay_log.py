@@ -12,8 +12,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
 from planners.errors import InputError
 
 if TYPE_CHECKING:
@@ -35,6 +33,8 @@ class ReplayResult:
 def replay(rows: list[LogRow], *, tolerance_m: float = 1e-3) -> ReplayResult:
     """Rebuild the contact stack and static length from the contact column (the lab's push /
     pop rule) and re-derive every position from the tether reading, in the project frame."""
+    import numpy as np
+
     from missiond.lablog import LAB_REEL
     from planners.kinematics import (
         StackAction,

@@ -15,12 +15,8 @@ import sys
 import time
 from collections.abc import Iterator, Sequence
 
-from missiond.bus import (
-    DEFAULT_ENDPOINT,
-    DEFAULT_GROUND_TOKEN,
-    DEFAULT_VEHICLE_ID,
-    ground_token_key,
-)
+from missiond.bus import ground_token_key
+from missiond.bus_defaults import DEFAULT_ENDPOINT, DEFAULT_GROUND_TOKEN, DEFAULT_VEHICLE_ID
 from missiond.ui.frame import render
 from missiond.ui.link import COMMAND_TIMEOUT_S, ZenohLink
 from missiond.ui.model import DashboardModel

@@ -13,7 +13,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from missiond.bus import DEFAULT_ENDPOINT, DEFAULT_VEHICLE_ID
+from missiond.bus_defaults import DEFAULT_ENDPOINT, DEFAULT_VEHICLE_ID
 from missiond.ui.values import as_number
 
 TELEMETRY_STALE_S = 1.0        # no telemetry for this long: shown as stale

@@ -11,12 +11,11 @@ import pytest
 
 from missiond.bus import (
     CONNECT_RETRY,
-    DEFAULT_ENDPOINT,
-    DEFAULT_GROUND_TOKEN,
     daemon_session_config,
     ground_token_key,
     session_config,
 )
+from missiond.bus_defaults import DEFAULT_ENDPOINT, DEFAULT_GROUND_TOKEN
 from missiond.config import (
     ConfigError,
     DaemonConfig,
