@@ -112,6 +112,7 @@ def commands(out_dir: str) -> dict[str, list[str]]:
         "reach": ["reach", mission, "--json"],
         "fly": ["fly", mission],
         "cmd status": ["cmd", "status", "--timeout", "0.2"],
+        "--help": ["--help"],
     }
 
 

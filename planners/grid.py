@@ -150,6 +150,14 @@ def box_voxel_range(
     return np.clip(lo, 0, dims), np.clip(hi, 0, dims)
 
 
+def _slabs_equal(a: BoolArray, b: BoolArray, slab_voxels: int = 1 << 22) -> bool:
+    """``np.array_equal`` one slab of the first axis at a time (no grid-sized temporary)."""
+    if a.shape != b.shape:
+        return False
+    step = max(1, slab_voxels // max(1, a[0].size))
+    return all(np.array_equal(a[i : i + step], b[i : i + step]) for i in range(0, len(a), step))
+
+
 def _rasterise(
     ranges: list[tuple[IntArray, IntArray]], shape: tuple[int, int, int]
 ) -> BoolArray:
@@ -288,11 +296,13 @@ def inflate(grid: OccupancyGrid, radius_m: float, *, whole_voxel: bool = False
     boxes = offset_boxes(inflation_offsets(grid.resolution_m, radius_m,
                                            whole_voxel=whole_voxel))
     shape = grid.shape
-    out = np.zeros(shape, dtype=np.bool_)
     if grid.boxes:
         dims = np.asarray(shape, dtype=np.int64)
         ranges = [box_voxel_range(b, grid.origin_m, grid.resolution_m, shape) for b in grid.boxes]
-        if np.array_equal(_rasterise(ranges, shape), grid.occupied):
+        # the boxes rasterised straight into the output (every grown box holds its box), so
+        # the check that they are still the map costs no second grid
+        out = _rasterise(ranges, shape)
+        if _slabs_equal(out, grid.occupied):
             for lo, hi in ranges:
                 if np.any(hi <= lo):
                     continue
@@ -302,6 +312,9 @@ def inflate(grid: OccupancyGrid, radius_m: float, *, whole_voxel: bool = False
                     h2 = np.minimum(hi + g, dims)
                     out[l2[0] : h2[0], l2[1] : h2[1], l2[2] : h2[2]] = True
             return grid.with_occupied(out, name=name)
+        out[...] = False  # the map was edited after rasterising: dilate its voxels
+    else:
+        out = np.zeros(shape, dtype=np.bool_)
     from scipy import ndimage  # 0.27 s to import; only maps that are not a union of boxes
 
     occ = grid.occupied.view(np.uint8)
@@ -351,8 +364,9 @@ def uav_space(grid: OccupancyGrid, vehicle_radius_m: float) -> OccupancyGrid:
     it keeps ``vehicle_radius_m + CLEARANCE_MARGIN_M`` from every obstacle voxel (so anywhere
     on a path through free voxels the body clears the obstacles by the margin, not just at
     voxel centres), and its centre lies ``BOUNDS_MARGIN_M`` inside the map."""
-    return keep_off_map_edges(inflate(grid, vehicle_radius_m + CLEARANCE_MARGIN_M,
-                                      whole_voxel=True))
+    inflated = inflate(grid, vehicle_radius_m + CLEARANCE_MARGIN_M, whole_voxel=True)
+    _occupy_map_edges(inflated.occupied, inflated.resolution_m, BOUNDS_MARGIN_M)  # inflate's own
+    return inflated
 
 
 def keep_off_map_edges(inflated: OccupancyGrid, margin_m: float = BOUNDS_MARGIN_M
@@ -360,8 +374,14 @@ def keep_off_map_edges(inflated: OccupancyGrid, margin_m: float = BOUNDS_MARGIN_
     """``inflated`` with every voxel whose centre lies within ``margin_m`` of the map's
     bounds occupied too (slice writes, O(surface))."""
     occ = inflated.occupied.copy()
+    _occupy_map_edges(occ, inflated.resolution_m, margin_m)
+    return inflated.with_occupied(occ, name=inflated.name)
+
+
+def _occupy_map_edges(occ: BoolArray, resolution_m: FloatArray, margin_m: float) -> None:
+    """Set, in place, every voxel whose centre lies within ``margin_m`` of the grid's bounds."""
     for axis in range(3):
-        n = int(np.ceil(margin_m / float(inflated.resolution_m[axis]) - 0.5))
+        n = int(np.ceil(margin_m / float(resolution_m[axis]) - 0.5))
         n = max(0, min(n, occ.shape[axis]))
         if n == 0:
             continue
@@ -371,4 +391,3 @@ def keep_off_map_edges(inflated: OccupancyGrid, margin_m: float = BOUNDS_MARGIN_
         hi[axis] = slice(occ.shape[axis] - n, occ.shape[axis])
         occ[tuple(lo)] = True
         occ[tuple(hi)] = True
-    return inflated.with_occupied(occ, name=inflated.name)

@@ -33,7 +33,7 @@ def reachability(problem: PlanningProblem) -> dict[str, Any]:
     n_contact = int(contact.sum())
     return {
         "voxels": int(g.occupied.size),
-        "free_voxels": int((~g.occupied).sum()),
+        "free_voxels": g.occupied.size - int(np.count_nonzero(g.occupied)),
         "uav_free_voxels": n_free,
         "straight_reachable": n_straight,
         "contact_reachable": n_contact,

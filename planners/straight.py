@@ -59,7 +59,7 @@ def plan_raycast(problem: PlanningProblem, should_stop: StopFlag | None = None) 
     )
     timings["total_s"] = time.perf_counter() - t_all
     stats = {
-        "uav_free_voxels": int((~inflated.occupied).sum()),
+        "uav_free_voxels": inflated.occupied.size - int(np.count_nonzero(inflated.occupied)),
         "straight_reachable_voxels": int(reach.sum()),
         "path_length_m": round(path_length_m(dense), 4),
     }

@@ -174,9 +174,9 @@ def clearance_map(grid: OccupancyGrid) -> tuple[FloatArray, FloatArray]:
     occ = grid.occupied
     b = max(1, int(np.ceil((occ.size / CLEARANCE_MAX_CELLS) ** (1.0 / 3.0))))
     shape = tuple(-(-int(n) // b) for n in occ.shape)
-    padded = np.zeros(tuple(n * b for n in shape), dtype=np.bool_)
-    padded[: occ.shape[0], : occ.shape[1], : occ.shape[2]] = occ
-    coarse = padded.reshape(shape[0], b, shape[1], b, shape[2], b).any(axis=(1, 3, 5))
+    coarse = occ  # any() over each block, one axis at a time (no padded copy of the grid)
+    for axis in range(3):
+        coarse = np.logical_or.reduceat(coarse, np.arange(0, occ.shape[axis], b), axis=axis)
     cell_m = np.asarray(grid.resolution_m, dtype=np.float64) * b
     if not coarse.any():
         return np.full(shape, np.inf), cell_m
