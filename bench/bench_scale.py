@@ -11,8 +11,8 @@ floor. Stages: ``uav_space`` (inflation + map-edge margin), exact straight-tethe
 a far room) and with n, and ``plan_contact`` end to end (inflate, PRM, contacts: three goals in
 the corner rooms). Memory: tracemalloc's peak of numpy's allocations per stage (bytes/voxel),
 and the process's peak RSS above its RSS before the floor was built (numba's own allocations
-included). Times are medians of ``--runs`` (one above 100 M voxels) after the warm-up; the machine is shared, so trust
-the ratios more than the seconds.
+included). Times are medians of ``--runs`` (one above 100 M voxels) after the warm-up; the
+machine is shared, so trust the ratios more than the seconds.
 """
 
 from __future__ import annotations
