@@ -1,4 +1,5 @@
-"""The Zenoh side of missiond, the one wire contract: key names, the default endpoint, the
+"""The Zenoh side of missiond, the one wire contract: key names, the default endpoint (with
+the other default names in ``missiond.bus_defaults``, which imports no zenoh, for parsers), the
 JSON codec, session config, the daemon's bus and a client (``missiond cmd``, the dashboard,
 tests and bench all use it).
 
