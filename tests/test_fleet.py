@@ -22,7 +22,8 @@ from typing import Any
 import pytest
 from rich.console import Console
 
-from missiond.bus import DEFAULT_ENDPOINT, vehicle_of_alive_key
+from missiond.bus import vehicle_of_alive_key
+from missiond.bus_defaults import DEFAULT_ENDPOINT
 from missiond.config import ConfigError, parse_config, with_overrides
 from missiond.ui.fleet import NEXT_KEY, FleetLink, FleetModel
 from missiond.ui.frame import render

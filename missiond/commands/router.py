@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import argparse
 
-from missiond.bus import DEFAULT_ENDPOINT
+from missiond.bus_defaults import DEFAULT_ENDPOINT
 from planners.errors import InputError
 
 

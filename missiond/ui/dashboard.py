@@ -16,7 +16,7 @@ import sys
 import time
 from collections.abc import Iterator, Sequence
 
-from missiond.bus import DEFAULT_ENDPOINT, DEFAULT_GROUND_TOKEN, DEFAULT_VEHICLE_ID
+from missiond.bus_defaults import DEFAULT_ENDPOINT, DEFAULT_GROUND_TOKEN, DEFAULT_VEHICLE_ID
 from missiond.ui.fleet import FleetLink, FleetModel
 from missiond.ui.frame import render
 from missiond.ui.link import COMMAND_TIMEOUT_S
