@@ -33,8 +33,11 @@ from missiond.daemon.failsafe import (
     Fault,
     FaultPolicy,
 )
+from missiond.limits import MAX_TEXT_FILE_BYTES
+from missiond.safefile import read_bounded_text
 from missiond.thresholds import FlightThresholds
-from missiond.yamlio import Fields, load_yaml
+from missiond.yamlio import Fields, load_yaml, show_value
+from missiond.zenoh_configs import resolve_zenoh_config_file
 from planners.errors import InputError
 
 ZENOH_MODES = ("peer", "client", "router")
@@ -135,17 +138,25 @@ class DaemonConfig:
         )
         return Path(base) / "missiond"
 
+    def load_dir(self) -> Path:
+        """Where relative ``load`` paths resolve and mission files may be read from:
+        ``missions_dir``, else the working directory, except the root (systemd's default
+        working directory), which would let ``load`` read every file: then the state
+        directory's ``missions/``."""
+        if self.missions_dir:
+            return Path(self.missions_dir)
+        cwd = Path.cwd()
+        return self.resolved_state_dir() / "missions" if cwd == Path("/") else cwd
+
 
 def load_config(path: str | None) -> DaemonConfig:
     """The defaults, or the defaults overlaid with a YAML file."""
     if not path:
         return DaemonConfig()
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: no such config file") from None
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read config file ({exc.strerror})") from None
+    try:  # opened once, a regular file, bounded before a byte is read (docs/reliability.md)
+        text = read_bounded_text(path, "config", MAX_TEXT_FILE_BYTES)
+    except InputError as exc:
+        raise ConfigError(str(exc)) from None
     return parse_config(text, path)
 
 
@@ -169,7 +180,8 @@ def _parse(f: Fields, source: str) -> DaemonConfig:
     )
     vid = f.string("id", d.id)
     if not _ID_RE.match(vid):
-        raise f.fail("id", f"'{vid}' is not a key chunk; use lowercase letters, digits, - and _")
+        raise f.fail("id", f"{show_value(vid)} is not a key chunk; use lowercase letters, "
+                     "digits, - and _")
 
     v = f.sub("vehicle", {})
     v.reject_unknown(
@@ -179,7 +191,7 @@ def _parse(f: Fields, source: str) -> DaemonConfig:
     backend = v.string("backend", "sim")
     # validated against the known backends here so the error names the file and line
     if backend not in BACKENDS:
-        raise v.fail("backend", f"unknown backend '{backend}'; expected one of "
+        raise v.fail("backend", f"unknown backend {show_value(backend)}; expected one of "
                      f"{', '.join(BACKENDS)}")
     settings = v.raw("settings", {})
     if not isinstance(settings, dict):
@@ -201,7 +213,7 @@ def _parse(f: Fields, source: str) -> DaemonConfig:
         mode=z.string("mode", "peer", choices=ZENOH_MODES),
         listen=_endpoints(z, "listen", (DEFAULT_ENDPOINT,)),
         connect=_endpoints(z, "connect", ()),
-        config_file=z.string("config_file", ""),
+        config_file=_zenoh_config_file(z),
         multicast_scouting=z.boolean("multicast_scouting", False),
         lease_ms=z.integer("lease_ms", 2000, minimum=100),
     )
@@ -225,7 +237,7 @@ def _parse(f: Fields, source: str) -> DaemonConfig:
         control_rate_hz=_rate(ctl, 20.0),
         state_dir=f.string("state_dir", ""),
         mission=f.string("mission", ""),
-        missions_dir=f.string("missions_dir", ""),
+        missions_dir=_missions_dir(f),
         autostart=f.boolean("autostart", False),
         planner_seed=seed,
         plan_reply_wait_s=pl.number("reply_wait_s", 5.0, nonneg=True),
@@ -233,6 +245,23 @@ def _parse(f: Fields, source: str) -> DaemonConfig:
         failsafe=failsafe,
         source=source,
     )
+
+
+def _zenoh_config_file(z: Fields) -> str:
+    """``zenoh.config_file``: a path, or ``missiond:NAME`` for a config shipped in the package."""
+    try:
+        return resolve_zenoh_config_file(z.string("config_file", ""))
+    except InputError as exc:
+        raise z.fail("config_file", str(exc).removeprefix("zenoh.config_file: ")) from None
+
+
+def _missions_dir(f: Fields) -> str:
+    """``missions_dir``, refused when it is the root: ``load`` could read any file."""
+    value = f.string("missions_dir", "")
+    if value and Path(value).resolve() == Path("/"):
+        raise f.fail("missions_dir", "the root directory would let load read every file; "
+                     "name a directory of missions")
+    return value
 
 
 def _rate(f: Fields, default: float) -> float:
@@ -354,7 +383,8 @@ def _endpoints(f: Fields, key: str, default: tuple[str, ...]) -> tuple[str, ...]
     if isinstance(value, str):
         value = [value]
     if not isinstance(value, list) or not all(isinstance(e, str) and "/" in e for e in value):
-        raise f.fail(key, f"expected Zenoh endpoints like '{DEFAULT_ENDPOINT}', got {value!r}")
+        raise f.fail(key, f"expected Zenoh endpoints like '{DEFAULT_ENDPOINT}', "
+                     f"got {show_value(value)}")
     return tuple(value)
 
 
@@ -374,16 +404,16 @@ def with_overrides(
 ) -> DaemonConfig:
     """Apply command-line overrides; ``None`` keeps the config value."""
     if vehicle_id is not None and not _ID_RE.match(vehicle_id):
-        raise ConfigError(f"--id: '{vehicle_id}' is not a key chunk; use lowercase letters, "
-                          "digits, - and _")
+        raise ConfigError(f"--id: {show_value(vehicle_id)} is not a key chunk; use lowercase "
+                          "letters, digits, - and _")
     if backend is not None:
         if backend not in BACKENDS:
-            raise ConfigError(f"--backend: unknown backend '{backend}'; expected one of "
+            raise ConfigError(f"--backend: unknown backend {show_value(backend)}; expected one of "
                               f"{', '.join(BACKENDS)}")
     for flag, eps in (("--listen", listen), ("--connect", connect)):
         for e in eps or ():
             if "/" not in e:
-                raise ConfigError(f"{flag}: '{e}' is not a Zenoh endpoint like "
+                raise ConfigError(f"{flag}: {show_value(e)} is not a Zenoh endpoint like "
                                   f"'{DEFAULT_ENDPOINT}'")
     if telemetry_rate_hz is not None and not 0 < telemetry_rate_hz <= 1000:
         raise ConfigError(f"--rate: {telemetry_rate_hz:g} Hz: expected 0 < rate <= 1000")

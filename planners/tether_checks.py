@@ -1,8 +1,9 @@
-"""Tether and target checks against the map: pure geometry, no clock, no I/O.
+"""Tether checks against the map: pure geometry, no clock, no I/O.
 
-The daemon's failsafe monitor and its ``goto`` guard ask these questions of the occupancy
-grid; the simulated-flight tests ask them of the simulated world's true contacts. They live
-with the planners because they are map geometry, not failsafe policy.
+The daemon's failsafe monitor asks these questions of the occupancy grid (its ``goto`` guard
+is ``planners.plan_check.target_problem``); the simulated-flight tests ask them of the
+simulated world's true contacts. They live with the planners because they are map geometry,
+not failsafe policy.
 """
 
 from __future__ import annotations
@@ -63,44 +64,4 @@ def tether_penetration_m(
     return inside
 
 
-# ------------------------------------------------------------------- command guard
-
-
-def target_problem(
-    obstacles: OccupancyGrid,
-    target_m: Sequence[float],
-    *,
-    tether_origin_m: Sequence[float],
-    max_tether_length_m: float,
-    inflated: OccupancyGrid | None = None,
-) -> str | None:
-    """Why a commanded target (``goto``) is unsafe before any planning, or None.
-
-    Checks, each with its own message: finite coordinates; inside the map bounds; not in an
-    obstacle; not within the vehicle radius of one (``inflated``: the map inflated by the
-    vehicle radius, e.g. ``planners.grid.inflate``; cache it per mission); no farther from the
-    reel than the tether reaches even taut and straight (a lower bound: the planner checks the
-    length along the contacts it needs)."""
-    q = np.asarray(target_m, dtype=np.float64).reshape(-1)
-    if q.shape != (3,) or not np.all(np.isfinite(q)):
-        return f"target: expected 3 finite coordinates in metres, got {list(target_m)!r}"
-    g = obstacles
-    pt = f"({q[0]:.2f}, {q[1]:.2f}, {q[2]:.2f}) m"
-    if not bool(g.contains(q)):
-        lo, hi = g.origin_m, g.max_m
-        return (f"target {pt} lies outside the map bounds ({lo[0]:.2f}, {lo[1]:.2f}, "
-                f"{lo[2]:.2f})-({hi[0]:.2f}, {hi[1]:.2f}, {hi[2]:.2f}) m of map '{g.name}'")
-    idx = tuple(int(v) for v in np.minimum(g.world_to_voxel(q), np.asarray(g.shape) - 1))
-    if g.occupied[idx]:
-        return f"target {pt} lies inside an obstacle (voxel {idx} of map '{g.name}')"
-    if inflated is not None and inflated.occupied[idx]:
-        return (f"target {pt} lies within the vehicle radius of an obstacle (voxel {idx} of map "
-                f"'{g.name}')")
-    reach = float(np.linalg.norm(q - np.asarray(tether_origin_m, dtype=np.float64)))
-    if reach > max_tether_length_m:
-        return (f"target {pt} is {reach:.2f} m from the reel, beyond tether.max_length "
-                f"{max_tether_length_m:.2f} m")
-    return None
-
-
-__all__ = ["stack_disagreement_m", "target_problem", "tether_penetration_m"]
+__all__ = ["stack_disagreement_m", "tether_penetration_m"]

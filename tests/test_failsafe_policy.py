@@ -26,8 +26,9 @@ from missiond.daemon.failsafe import (
 )
 from missiond.yamlio import load_yaml
 from planners.errors import InputError
-from planners.grid import Box, grid_from_boxes, inflate
-from planners.tether_checks import stack_disagreement_m, target_problem, tether_penetration_m
+from planners.grid import Box, grid_from_boxes, inflate, uav_space
+from planners.plan_check import target_problem
+from planners.tether_checks import stack_disagreement_m, tether_penetration_m
 
 DT = 0.05  # the daemon's 20 Hz control loop
 ONSET = 2.0
@@ -337,22 +338,23 @@ def room():
 
 @pytest.mark.parametrize(("target", "message"), [
     ((3.5, 1.0, 1.0), "target (3.50, 1.00, 1.00) m lies outside the map bounds"),
-    ((1.2, 1.2, 1.0), "lies inside an obstacle (voxel (4, 4, 4) of map 'room')"),
-    ((0.9, 1.2, 1.0), "lies within the vehicle radius of an obstacle"),
+    ((1.2, 1.2, 1.0), "of map 'room+inflated', in an obstacle"),
+    ((0.9, 1.2, 1.0), "within the vehicle radius"),
+    ((0.1, 1.2, 1.0), "0.10 m from the map's bounds"),
     ((float("nan"), 1.0, 1.0), "target: expected 3 finite coordinates"),
-    ((2.9, 2.9, 1.9), "is 4.37 m from the reel, beyond tether.max_length 4.00 m"),
+    ((2.6, 2.6, 1.6), "m from the reel, beyond tether.max_length 3.00 m"),
 ])
 def test_command_guard_names_what_is_wrong_with_a_target(room, target, message) -> None:
-    g, inflated = room
-    why = target_problem(g, target, tether_origin_m=(0.1, 0.1, 0.05), max_tether_length_m=4.0,
-                         inflated=inflated)
+    g, _ = room
+    why = target_problem(uav_space(g, 0.2), target, reel_m=(0.1, 0.1, 0.05),
+                         vehicle_radius_m=0.2, max_tether_length_m=3.0)
     assert why is not None and message in why
 
 
 def test_command_guard_accepts_a_free_reachable_target(room) -> None:
-    g, inflated = room
-    assert target_problem(g, (0.5, 2.5, 1.0), tether_origin_m=(0.1, 0.1, 0.05),
-                          max_tether_length_m=4.0, inflated=inflated) is None
+    g, _ = room
+    assert target_problem(uav_space(g, 0.2), (0.5, 2.5, 1.0), reel_m=(0.1, 0.1, 0.05),
+                          vehicle_radius_m=0.2, max_tether_length_m=3.0) is None
 
 
 # ------------------------------------------------------------ tether disagreement

@@ -28,7 +28,7 @@ CONFIGS = REPO / "configs"
 PEAK_MB = 64.0   # Python allocations while one hostile document is read
 SECONDS = 5.0    # CPU time for one document, tracemalloc on (about 10x its cost without)
 
-# the longest message a map or mission error may be (a hostile 1 MB value is cut short)
+# the longest message a map, mission or config error may be (a hostile 1 MB value is cut short)
 MAX_MESSAGE_CHARS = 400
 READERS: dict[str, tuple[str, Callable[[str], Any]]] = {
     "map": ((CONFIGS / "studio-map.yaml").read_text(),
@@ -106,8 +106,7 @@ def _top_keys(document: str) -> list[str]:
     return re.findall(r"^([a-z_]+):", document, flags=re.M)
 
 
-def _read_within_bounds(reader: Callable[[str], Any], text: str, *,
-                        short: bool = True) -> None:
+def _read_within_bounds(reader: Callable[[str], Any], text: str) -> None:
     tracemalloc.start()
     t0 = time.process_time()  # CPU: the machine is shared
     try:
@@ -123,7 +122,7 @@ def _read_within_bounds(reader: Callable[[str], Any], text: str, *,
     if message is not None:
         assert message and "\n" not in message, message
         assert "Traceback" not in message and "RecursionError" not in message, message
-        assert not short or len(message) < MAX_MESSAGE_CHARS, message
+        assert len(message) < MAX_MESSAGE_CHARS, message
     assert took < SECONDS, (took, message)
     assert peak_mb < PEAK_MB, (peak_mb, message)
 
@@ -140,15 +139,14 @@ def test_a_hostile_value_under_any_top_level_key_is_one_line_and_bounded(target:
     document, reader = READERS[target]
     key = data.draw(st.sampled_from(_top_keys(document)), label="key")
     value = data.draw(VALUES, label="value")
-    # the daemon config's own messages still quote some values whole (id, backend, endpoints)
-    _read_within_bounds(reader, _replace_key(document, key, value), short=target != "config")
+    _read_within_bounds(reader, _replace_key(document, key, value))
 
 
 @pytest.mark.parametrize("target", list(READERS))
 @HOSTILE
 @given(text=whole_documents())
 def test_a_hostile_whole_document_is_one_line_and_bounded(target: str, text: str) -> None:
-    _read_within_bounds(READERS[target][1], text, short=target != "config")
+    _read_within_bounds(READERS[target][1], text)
 
 
 def test_the_unmodified_documents_still_read() -> None:

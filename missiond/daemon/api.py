@@ -33,7 +33,7 @@ from missiond.daemon.ratelimit import RateLimiter
 from missiond.daemon.statemachine import Phase
 from missiond.mission import Mission
 from planners.errors import InputError
-from planners.tether_checks import target_problem
+from planners.plan_check import target_problem
 
 log = logging.getLogger("missiond.daemon")
 
@@ -175,40 +175,42 @@ class Api:
         return self._answer(verb, self._ctl.feed(event))
 
     async def _load(self, args: dict[str, Any]) -> Outcome:
+        """Checks the arguments; the file is read and parsed (off the loop) only in the step,
+        after the rate limit, so a flood of hostile loads costs a token each before any work."""
         ctl = self._ctl
         if ("path" in args) == ("yaml" in args):
             return error("load: expected exactly one of {\"path\": FILE} or {\"yaml\": TEXT}")
         if ctl.flight.state.phase not in sm.ON_GROUND:
             return error(f"load: cannot load a mission while {ctl.flight.state.phase.value}; "
                          "land first")
-        base = ctl.cfg.missions_dir or str(Path.cwd())
+        path, text = args.get("path"), args.get("yaml")
+        if "path" in args and (not isinstance(path, str) or not path):
+            return error(f"load: path: expected a file name string, got {_kind(path)}")
+        if "yaml" in args and (not isinstance(text, str) or not text.strip()):
+            return error(f"load: yaml: expected mission YAML text, got {_kind(text)}")
+        base = str(ctl.cfg.load_dir())
         # a load reads files on the command's behalf: only inside the mission directory and
         # the bundled configs (a map named by a mission too), never echoing what it read
         allowed = load_dirs(ctl.cfg)
-        try:
-            if "path" in args:
-                path = args["path"]
-                if not isinstance(path, str) or not path:
-                    return error(f"load: path: expected a file name string, got {_kind(path)}")
-                full = path if Path(path).is_absolute() else str(Path(base) / path)
-                mission = await asyncio.to_thread(partial(missions.load_mission, full,
-                                                          allowed_dirs=allowed))
-                rec = MissionRecord(mission.name, mission.source, mission.text,
-                                    str(Path(full).parent))
-            else:
-                text = args["yaml"]
-                if not isinstance(text, str) or not text.strip():
-                    return error(f"load: yaml: expected mission YAML text, got {_kind(text)}")
-                mission = await asyncio.to_thread(partial(
-                    missions.load_mission_text, text, base, "<load yaml>", allowed_dirs=allowed))
-                rec = MissionRecord(mission.name, mission.source, mission.text, base)
-        except InputError as exc:
-            return error(_redact(str(exc)))
-        if ctl.flight.state.phase not in sm.ON_GROUND:  # a start may have won the race
-            return error(f"load: cannot load a mission while {ctl.flight.state.phase.value}; "
-                         "land first")
 
         async def act() -> Reply:
+            try:
+                if isinstance(path, str):
+                    full = path if Path(path).is_absolute() else str(Path(base) / path)
+                    mission = await asyncio.to_thread(partial(missions.load_mission, full,
+                                                              allowed_dirs=allowed))
+                    rec = MissionRecord(mission.name, mission.source, mission.text,
+                                        str(Path(full).parent))
+                else:
+                    mission = await asyncio.to_thread(partial(
+                        missions.load_mission_text, str(text), base, "<load yaml>",
+                        allowed_dirs=allowed))
+                    rec = MissionRecord(mission.name, mission.source, mission.text, base)
+            except InputError as exc:
+                return error(_redact(str(exc)))
+            if ctl.flight.state.phase not in sm.ON_GROUND:  # a start may have won the race
+                return error(f"load: cannot load a mission while "
+                             f"{ctl.flight.state.phase.value}; land first")
             await ctl.actions.renew_sim(mission, loading=True)
             refused = self._feed("load", sm.MissionLoaded(mission.name, "load command"))
             if refused is not None:
@@ -243,8 +245,9 @@ class Api:
         if mission is None:
             return error("goto: no mission loaded (the map is needed to check the target)")
         inflated = await asyncio.to_thread(ctl.planner.inflated_map, mission)
-        why = target_problem(mission.obstacles, target, tether_origin_m=mission.tether_origin_m,
-                             max_tether_length_m=mission.max_tether_length_m, inflated=inflated)
+        why = target_problem(inflated, target, reel_m=mission.tether_origin_m,
+                             vehicle_radius_m=mission.vehicle_radius_m,
+                             max_tether_length_m=mission.max_tether_length_m)
         if why:
             return error(f"goto: {why}")
         if ctl.flight.state.phase in (Phase.EXECUTING, Phase.PAUSED) and (
@@ -304,9 +307,9 @@ VERBS = tuple(VERB_TABLE)
 
 
 def load_dirs(cfg: DaemonConfig) -> tuple[str, ...]:
-    """Directories ``load`` may read mission and map files from: ``missions_dir`` (the
-    working directory when unset) and the bundled configs."""
-    return (cfg.missions_dir or str(Path.cwd()), str(missions.data_dir()))
+    """Directories ``load`` may read mission and map files from: ``cfg.load_dir()`` (never
+    the root) and the bundled configs."""
+    return (str(cfg.load_dir()), str(missions.data_dir()))
 
 
 def refusal(verb: str, effects: tuple[sm.Effect, ...]) -> Reply | None:

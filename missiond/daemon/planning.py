@@ -28,7 +28,7 @@ from missiond.daemon.flown import FlownPath, return_problem
 from missiond.daemon.statemachine import PlanPurpose
 from missiond.mission import Mission, plan_mission
 from planners.errors import InputError
-from planners.grid import OccupancyGrid, inflate
+from planners.grid import OccupancyGrid, uav_space
 from planners.plan import Plan, PlanResult, PlanStatus, fmt_point
 from planners.retrace import plan_return
 
@@ -150,12 +150,13 @@ class Planner:
         return ok(reason=reason(), planning=False, waypoint_count=n, **extra)
 
     def inflated_map(self, mission: Mission) -> OccupancyGrid:
-        """The mission's map inflated by its vehicle radius (UAV-free voxels), computed once
-        per mission. Any thread (the tuple swap is atomic)."""
+        """The UAV-free voxels of the mission's map (``planners.grid.uav_space``: obstacles
+        inflated by the vehicle radius and the clearance margin, the map's walls counted as
+        obstacles), computed once per mission. Any thread (the tuple swap is atomic)."""
         cached = self._inflated
         if cached is not None and cached[0] is mission:
             return cached[1]
-        grid = inflate(mission.obstacles, mission.vehicle_radius_m)
+        grid = uav_space(mission.obstacles, mission.vehicle_radius_m)
         self._inflated = (mission, grid)
         return grid
 
