@@ -39,6 +39,14 @@ MAX_MAP_VECTOR_LEN = 3                   # ``origin`` and ``resolution`` arrays
 PLANNER_LIMITS = {"samples": 200_000, "k_nearest": 100, "smoothing_attempts": 100_000,
                   "seed": 2**32 - 1}
 MAX_PLANNER_TIMEOUT_S = 600.0
+
+# ---------------------------------------------------------------- CLI flags
+# ``fly --rate-hz``: control steps per simulated second (the simulated flight's work grows
+# with it)
+MAX_RATE_HZ = 1000.0
+# ``experiment --trials`` / ``--attempts``: each trial flies three variants, each attempt
+# plans once; and the planner seed trial + 1000 * attempt stays below planner.seed's limit
+MAX_TRIALS_OR_ATTEMPTS = 1000
 MIN_WAYPOINT_SPACING_M = 0.005
 
 

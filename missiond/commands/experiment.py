@@ -93,11 +93,6 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.set_defaults(func=run)
 
 
-# Most --trials and --attempts: each trial flies three variants, each attempt plans once; and
-# the planner seed trial + 1000 * attempt stays below planner.seed's limit.
-MAX_TRIALS_OR_ATTEMPTS = 1000
-
-
 def _lab_dir(arg: str | None) -> Path:
     if arg:
         return Path(arg)
@@ -131,6 +126,7 @@ def run(args: argparse.Namespace) -> int:
 
     from missiond.executor.config import ExecutorConfig
     from missiond.executor.runlog import parse_plan_text, simulate_plan, summarize
+    from missiond.limits import MAX_TRIALS_OR_ATTEMPTS
     from missiond.mission import data_dir, load_map, load_mission
     from planners.errors import InputError
     from planners.plan_check import plan_problem

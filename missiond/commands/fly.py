@@ -7,9 +7,6 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-# Most control steps per simulated second: the simulated flight's work grows with it.
-MAX_RATE_HZ = 1000.0
-
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser(
@@ -52,9 +49,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
 
 def run(args: argparse.Namespace) -> int:
-    from missiond.commands.plan import planner_limits_problem
     from missiond.executor.config import executor_config, plan_fit_problem
     from missiond.executor.runlog import parse_plan_text, simulate_plan, summarize, to_json
+    from missiond.limits import MAX_RATE_HZ, check_planner_setting
     from missiond.mission import (
         default_mission_path,
         load_map,
@@ -72,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
                          f"{MAX_RATE_HZ:g} Hz (steps per simulated second)")
     if args.seed < 0:
         raise InputError(f"--seed: must be >= 0, got {args.seed}")
-    planner_limits_problem({"--seed": args.seed})
+    check_planner_setting("seed", args.seed, "--seed")
     if args.reel_length is not None and not args.reel_length > 0:
         raise InputError(f"--reel-length: {args.reel_length}: expected a length > 0 m")
     mission = None

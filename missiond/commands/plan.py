@@ -24,6 +24,7 @@ def run(args: argparse.Namespace) -> int:
     import json
     import time
 
+    from missiond.limits import check_planner_setting
     from missiond.mission import load_mission, plan_mission
     from planners.errors import InputError
     from planners.plan import plan_metadata, plan_to_csv, plan_to_json, to_legacy
@@ -32,7 +33,10 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--seed: must be >= 0, got {args.seed}")
     if args.samples is not None and args.samples < 10:
         raise InputError(f"--samples: must be >= 10, got {args.samples}")
-    planner_limits_problem({"--seed": args.seed, "--samples": args.samples})
+    # a flag is as much work as the mission's planner setting of that name: the same limit
+    for name, value in (("seed", args.seed), ("samples", args.samples)):
+        if value is not None:
+            check_planner_setting(name, value, f"--{name}")
     t0 = time.perf_counter()
     mission = load_mission(args.mission)
     # one set of overrides for the planning and for the metadata's problem, so they cannot drift
@@ -80,19 +84,6 @@ def run(args: argparse.Namespace) -> int:
             + (f" -> {args.output}" if args.output else "")
         )
     return 0
-
-
-def planner_limits_problem(flags: dict[str, int | None]) -> None:
-    """Refuse a CLI flag above the limit a mission's planner setting of the same name has
-    (``missiond.mission.PLANNER_LIMITS``: the one definition), with the mission's words:
-    ``--samples 100000000`` is as much work as ``planner.samples: 100000000``."""
-    from missiond.mission import PLANNER_LIMITS
-    from planners.errors import InputError
-
-    for flag, value in flags.items():
-        most = PLANNER_LIMITS[flag.removeprefix("--").replace("-", "_")]
-        if value is not None and value > most:
-            raise InputError(f"{flag}: {value} is above the limit {most}")
 
 
 def _write(path: str, text: str) -> None:

@@ -3,7 +3,8 @@
 Small objects the service (``missiond.daemon.service``) composes: ``Life`` says whether the
 daemon serves and why it stops, ``Tasks`` owns every task it spawned (one vehicle action at a
 time; all cancelled at exit), ``Vehicles`` builds the vehicle for a mission and knows what the
-current one was built for; ``closing`` runs one step of the shutdown and logs its failure.
+current one was built for; ``closing`` runs one step of the shutdown and logs its failure;
+``warn_if_unauthenticated`` says at start-up when anyone on the network can command it.
 """
 
 from __future__ import annotations
@@ -17,9 +18,11 @@ from typing import Any
 
 from hal.vehicle import Vehicle
 from missiond.backends import make_vehicle
-from missiond.config import VehicleConfig
+from missiond.bus import daemon_session_config
+from missiond.config import DaemonConfig, VehicleConfig
 from missiond.daemon.flight import Point
 from missiond.mission import Mission
+from missiond.zenoh_configs import unauthenticated_warning
 
 log = logging.getLogger("missiond.daemon")
 
@@ -116,4 +119,16 @@ def closing(what: str, fn: Callable[..., Any], *args: Any, **kwargs: Any) -> Non
         log.error("stop: closing the %s failed: %s: %s", what, type(exc).__name__, exc)
 
 
-__all__ = ["Life", "Tasks", "VehicleFactory", "Vehicles", "closing"]
+def warn_if_unauthenticated(cfg: DaemonConfig) -> str | None:
+    """Log, once at start-up, that commands (and the ground-robot token the failsafe watches)
+    are unauthenticated on this session config (the default one is: docs/security.md's
+    threat model); the line, or None with mutual TLS and access control."""
+    z = cfg.zenoh
+    line = unauthenticated_warning(daemon_session_config(z), (*z.listen, *z.connect),
+                                   cfg.ground_token_key)
+    if line is not None:
+        log.warning("%s", line)
+    return line
+
+
+__all__ = ["Life", "Tasks", "VehicleFactory", "Vehicles", "closing", "warn_if_unauthenticated"]

@@ -30,6 +30,7 @@ from missiond.mission import Mission, plan_mission
 from planners.errors import InputError
 from planners.grid import OccupancyGrid, uav_space
 from planners.plan import Plan, PlanResult, PlanStatus, fmt_point
+from planners.plan_check import plan_problem
 from planners.retrace import plan_return
 
 log = logging.getLogger("missiond.daemon")
@@ -42,8 +43,9 @@ class PlanJob:
     stop: threading.Event
     done: asyncio.Event = field(default_factory=asyncio.Event)
     result: PlanResult | None = None
-    refusal: str | None = None  # a plan that was found but does not fit the tether
+    refusal: str | None = None  # a plan that was found but fails a check (map, tether)
     seconds: float = 0.0  # how long it planned
+    mission: Mission | None = None  # what it plans for (the map its plan is checked against)
 
 
 FitCheck = Callable[[Plan], "str | None"]
@@ -71,7 +73,7 @@ class Planner:
             raise RuntimeError(f"planning {purpose.value} without a mission")
         self.cancel()
         self._seq += 1
-        job = PlanJob(self._seq, purpose, threading.Event())
+        job = PlanJob(self._seq, purpose, threading.Event(), mission=mission)
         self.job = job
         kwargs: dict[str, Any] = {"seed": self._seed, "should_stop": job.stop.is_set}
         if purpose is PlanPurpose.GOTO:
@@ -92,8 +94,9 @@ class Planner:
         return job, partial(plan_mission, mission, **kwargs)
 
     async def run(self, job: PlanJob, fn: Callable[[], PlanResult], fits: FitCheck) -> bool:
-        """Plan in the thread; a found plan (not a return: it only winds in) must pass
-        ``fits``. True when ``job`` is still the current one (its result is to be acted on)."""
+        """Plan in the thread; a found plan (not a return: it only winds in) must pass the
+        map check (``flyable_problem``, in the thread too) and ``fits``. True when ``job`` is
+        still the current one (its result is to be acted on)."""
         loop = asyncio.get_running_loop()
         t0 = time.monotonic()
         try:
@@ -104,7 +107,9 @@ class Planner:
             log.exception("planning: job %d (%s) crashed", job.id, job.purpose.value)
             result = PlanResult(PlanStatus.UNREACHABLE, f"planner crashed: {exc}")
         if result.ok and result.plan is not None and job.purpose is not PlanPurpose.RETURN:
-            job.refusal = fits(result.plan)
+            why = await loop.run_in_executor(self._thread, partial(
+                self._flyable_problem, result.plan, job))
+            job.refusal = f"refused: {why}" if why is not None else fits(result.plan)
         job.result = result
         job.seconds = time.monotonic() - t0
         job.done.set()
@@ -113,6 +118,13 @@ class Planner:
             return False
         self.job = None
         return True
+
+    def _flyable_problem(self, plan: Plan, job: PlanJob) -> str | None:
+        """``flyable_problem`` against the job's mission (the planner thread: the inflated map
+        may be computed here)."""
+        if job.mission is None:
+            return None
+        return flyable_problem(plan, job.mission, job.purpose, self.inflated_map(job.mission))
 
     def cancel(self) -> None:
         job = self.job
@@ -195,6 +207,32 @@ def plan_goto(mission: Mission, kwargs: dict[str, Any], fallback_m: Point | None
     return result
 
 
+def flyable_problem(plan: Plan, mission: Mission, purpose: PlanPurpose,
+                    uav_free: OccupancyGrid) -> str | None:
+    """Why the daemon must not fly ``plan`` in ``mission``'s map (``plan_check.plan_problem``:
+    every waypoint and motion in the UAV-free space ``uav_free``, the tether clear of
+    obstacles and within tether.max_length), or None. A plan from the planner passes by
+    construction; the check is for one that did not (a journal's, a planner bug's). A return
+    winds in along the flown path and is not checked; a goto's first waypoint is where the
+    vehicle is (a gust may have put it inside the margin) and is not checked either."""
+    if purpose is PlanPurpose.RETURN:
+        return None
+    if purpose is PlanPurpose.GOTO and len(plan.waypoints_m) > 1:
+        plan = Plan(waypoints_m=plan.waypoints_m[1:], contact_stacks=plan.contact_stacks[1:],
+                    goal_indices=tuple(max(0, i - 1) for i in plan.goal_indices))
+    return plan_problem(plan, mission.obstacles, vehicle_radius_m=mission.vehicle_radius_m,
+                        max_tether_length_m=mission.max_tether_length_m, uav_free=uav_free)
+
+
+def journal_plan_problem(plan: Plan, mission: Mission, purpose: PlanPurpose,
+                         uav_free: OccupancyGrid) -> str | None:
+    """``flyable_problem`` for a plan read from the journal, as the one line the restore
+    reports (``journal: plan.json: ...``) before it quarantines the plan; None: fly it.
+    ``uav_free``: ``Planner.inflated_map(mission)``."""
+    why = flyable_problem(plan, mission, purpose, uav_free)
+    return f"journal: plan.json: {why}" if why is not None else None
+
+
 def planner_threads(cores: int) -> int:
     """Threads the daemon's planner may use: every core but one, which stays with the
     control loop (a 2-core ground station plans on one thread while it flies)."""
@@ -246,5 +284,5 @@ def join_detail(a: str, b: str) -> str:
     return f"{a}; {b}" if a else b
 
 
-__all__ = ["PlanJob", "Planner", "join_detail", "leave_a_core_to_the_loop",
-           "nearest_free_point", "plan_goto", "planner_threads"]
+__all__ = ["PlanJob", "Planner", "flyable_problem", "join_detail", "journal_plan_problem",
+           "leave_a_core_to_the_loop", "nearest_free_point", "plan_goto", "planner_threads"]

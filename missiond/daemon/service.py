@@ -45,7 +45,14 @@ from missiond.daemon.failsafe import (
 from missiond.daemon.flight import Flight, Point, pt, usable
 from missiond.daemon.flown import FlownPath
 from missiond.daemon.journal import Journal, JournalWriter, MissionRecord, PlanRecord, Progress
-from missiond.daemon.lifecycle import Life, Tasks, VehicleFactory, Vehicles, closing
+from missiond.daemon.lifecycle import (
+    Life,
+    Tasks,
+    VehicleFactory,
+    Vehicles,
+    closing,
+    warn_if_unauthenticated,
+)
 from missiond.daemon.planning import PlanJob, Planner, join_detail
 from missiond.daemon.restore import read_journal
 from missiond.daemon.sdnotify import Notifier
@@ -163,6 +170,7 @@ class Daemon:
 
     async def _start_up(self) -> None:
         self.bus.open()
+        warn_if_unauthenticated(self.cfg)
         restored = read_journal(self.journal.journal)
         mission = restored.mission if restored else None
         if restored is not None:
