@@ -91,6 +91,7 @@ class DaemonProcess:
         self.env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
         self.proc: subprocess.Popen[bytes] | None = None
         self.starts = 0
+        self.cwd = REPO  # the daemon's working directory (systemd's default is /)
 
     @property
     def argv(self) -> list[str]:
@@ -105,7 +106,7 @@ class DaemonProcess:
         log.write(f"---- start #{self.starts}: {' '.join(self.argv)}\n".encode())
         log.flush()
         self.proc = subprocess.Popen(self.argv, stdout=log, stderr=subprocess.STDOUT,
-                                     env=self.env, cwd=REPO)
+                                     env=self.env, cwd=self.cwd)
         log.close()
         self.wait_ready(timeout_s)
         return self

@@ -99,7 +99,7 @@ def test_flight_load_start_pause_resume_goto_land(daemon: Callable[..., DaemonPr
 
         for bad, words in (
             ({"target": [20.0, 1.0, 1.0]}, "outside the map"),
-            ({"target": [1.5, 1.5, 1.0]}, "inside an obstacle"),
+            ({"target": [1.5, 1.5, 1.0]}, "in an obstacle"),
             ({"target": [1.0, 1.0]}, "expected [x, y, z]"),
             ({"target": "home"}, "expected [x, y, z]"),
             ({"target": [1.0, True, 1.0]}, "expected [x, y, z]"),
