@@ -34,7 +34,8 @@ from typing import Any, Protocol
 
 import zenoh
 
-from planners.errors import MissiondError
+from missiond.limits import check_json_depth
+from planners.errors import InputError, MissiondError
 
 log = logging.getLogger("missiond.bus")
 
@@ -202,7 +203,11 @@ class Command:
         if not self.payload.strip():
             return {}
         try:
+            # nesting refused by a linear scan before json.loads recurses (RecursionError)
+            check_json_depth(self.payload.decode(), "payload")
             value = decode(self.payload)
+        except InputError as exc:
+            raise ValueError(str(exc)) from None
         except (json.JSONDecodeError, UnicodeDecodeError) as exc:
             raise ValueError(f"payload is not JSON: {exc}") from None
         if not isinstance(value, dict):

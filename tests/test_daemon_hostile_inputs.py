@@ -254,3 +254,22 @@ def test_config_file_names_a_shipped_zenoh_config() -> None:
         parse_config("zenoh: {config_file: 'missiond:nope.json5'}\n", "m.yaml")
     assert parse_config("zenoh: {config_file: my.json5}\n", "m.yaml").zenoh.config_file == (
         "my.json5")
+
+
+# ------------------------------------------------------------------ row 16
+
+
+def test_row16_a_command_nested_100000_deep_is_one_line_not_a_recursion_error(
+    daemon: Callable[..., DaemonProcess],
+) -> None:
+    """The daemon answered ``internal error: RecursionError`` with a traceback in its log."""
+    d = daemon()
+    deep = '{"target": ' + "[" * 100_000 + "]" * 100_000 + "}"
+    with d.client() as c:
+        replies = list(c.session.get(f"missiond/{d.vehicle_id}/cmd/goto", payload=deep,
+                                     timeout=10.0))
+        body = json.loads(replies[0].ok.payload.to_bytes())
+        message = one_line_error(body)
+        assert message == f"goto: payload: nested deeper than {limits.MAX_NESTING_DEPTH} levels"
+        assert c.cmd("status")["ok"]
+    assert "RecursionError" not in d.log()
