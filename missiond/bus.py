@@ -34,8 +34,7 @@ from typing import Any, Protocol
 
 import zenoh
 
-from missiond.limits import check_json_depth
-from planners.errors import InputError, MissiondError
+from planners.errors import MissiondError
 
 log = logging.getLogger("missiond.bus")
 
@@ -203,11 +202,12 @@ class Command:
         if not self.payload.strip():
             return {}
         try:
-            # nesting refused by a linear scan before json.loads recurses (RecursionError)
-            check_json_depth(self.payload.decode(), "payload")
             value = decode(self.payload)
-        except InputError as exc:
-            raise ValueError(str(exc)) from None
+        except RecursionError:
+            # the C decoder stops at the interpreter's recursion limit at once; a scan of the
+            # text first would hold the event loop's thread for tens of ms on 1 MB
+            raise ValueError("payload: nested too deep (JSON arrays or objects inside each "
+                             "other beyond the decoder's limit)") from None
         except (json.JSONDecodeError, UnicodeDecodeError) as exc:
             raise ValueError(f"payload is not JSON: {exc}") from None
         if not isinstance(value, dict):

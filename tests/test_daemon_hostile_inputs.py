@@ -270,6 +270,6 @@ def test_row16_a_command_nested_100000_deep_is_one_line_not_a_recursion_error(
                                      timeout=10.0))
         body = json.loads(replies[0].ok.payload.to_bytes())
         message = one_line_error(body)
-        assert message == f"goto: payload: nested deeper than {limits.MAX_NESTING_DEPTH} levels"
+        assert message.startswith("goto: payload: nested too deep"), message
         assert c.cmd("status")["ok"]
     assert "RecursionError" not in d.log()
