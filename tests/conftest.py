@@ -157,6 +157,17 @@ class DaemonProcess:
             return ""
 
 
+def load_paced(c: Client, args: dict[str, Any]) -> Status:
+    """``load`` once it is past the rate limit (each load costs a token before the file is
+    read: burst 3, then 1/s), waiting the daemon's advertised retry time."""
+    for _ in range(10):
+        r: Status = c.cmd("load", args)
+        if r["ok"] or "rate limited" not in r["error"]:
+            return r
+        time.sleep(r["retry_after_s"])  # the daemon's own advertised wait
+    raise AssertionError(f"load {args} stayed rate limited")
+
+
 def wait_status(c: Client, pred: Callable[[Status], bool], timeout_s: float,
                 what: str) -> Status:
     """Poll ``status`` on ``c`` until ``pred`` holds and return that status; fail the test with

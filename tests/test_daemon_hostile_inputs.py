@@ -17,7 +17,6 @@ import subprocess
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
@@ -30,7 +29,7 @@ from missiond.daemon.statemachine import PlanPurpose
 from missiond.mission import data_dir, default_mission_path, load_mission
 from missiond.zenoh_configs import bundled_zenoh_configs
 from planners.plan import Plan, PlanResult, PlanStatus
-from tests.conftest import DaemonProcess, missiond_argv
+from tests.conftest import DaemonProcess, load_paced, missiond_argv
 
 MAP = data_dir() / "studio-map.yaml"
 MISSION = f"""\
@@ -50,16 +49,6 @@ def alias_bomb_mission(levels: int = 9, width: int = 10) -> str:
         lines.append(f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * width)}]")
     lines.append(f"start: *a{levels - 1}")
     return MISSION + "\n".join(lines) + "\n"
-
-
-def load_paced(c: Any, args: dict[str, str]) -> dict[str, Any]:
-    """``load`` once it is past the rate limit (waiting the advertised retry time)."""
-    for _ in range(10):
-        r: dict[str, Any] = c.cmd("load", args)
-        if r["ok"] or "rate limited" not in r["error"]:
-            return r
-        time.sleep(r["retry_after_s"])  # the daemon's own advertised wait
-    raise AssertionError(f"load {args} stayed rate limited")
 
 
 def one_line_error(r: dict[str, object]) -> str:
@@ -101,7 +90,9 @@ def test_row1_alias_bomb_loads_are_rate_limited_before_they_are_parsed(
         assert len(parsed) + len(limited) == n, errors
         assert all(f"more than {limits.MAX_YAML_NODES} nodes" in e for e in parsed), parsed
         assert took < 5.0, took  # the 5 s watchdog
+        time.sleep(1.0)  # ticks after the loads, for the loop's statistics over the window
         loop = c.cmd("status", {"loop_since_tick": tick0})["loop"]
+        assert loop["samples"] >= 10, loop
         assert loop["jitter_ms_max"] < 500, loop  # no freeze (the p99 bound: bench_hostile)
         assert d.alive()
 

@@ -22,7 +22,7 @@ import pytest
 
 from missiond.bus import Client, events_key, telemetry_key
 from missiond.mission import data_dir
-from tests.conftest import DaemonProcess, Status, missiond_argv, wait_status
+from tests.conftest import DaemonProcess, Status, load_paced, missiond_argv, wait_status
 
 MAP = data_dir() / "studio-map.yaml"
 SHORT_MISSION = f"""
@@ -410,19 +410,19 @@ def test_load_outside_the_mission_directories_is_refused_without_echoing_the_fil
     with d.client() as c:
         for path in (str(secret), "/etc/passwd", "../../../../../../etc/passwd",
                      "configs/../../" + secret.name):
-            r = c.cmd("load", {"path": path})
+            r = load_paced(c, {"path": path})
             assert not r["ok"] and "outside the allowed directories" in r["error"], (path, r)
         # a mission text naming a map outside them is refused the same way
-        r = c.cmd("load", {"yaml": SHORT_MISSION.replace(str(MAP), str(secret))})
+        r = load_paced(c, {"yaml": SHORT_MISSION.replace(str(MAP), str(secret))})
         assert not r["ok"] and "map: " in r["error"] and "outside the allowed" in r["error"], r
         # inside them, a file that is not a mission: named, its content not shown
-        r = c.cmd("load", {"path": "README.md"})
+        r = load_paced(c, {"path": "README.md"})
         assert not r["ok"] and "README.md" in r["error"], r
-        r = c.cmd("load", {"path": ".gitignore"})
+        r = load_paced(c, {"path": ".gitignore"})
         assert not r["ok"] and "got a value not shown" in r["error"], r
         assert ".venv" not in r["error"], r
         # the bundled missions load by absolute path
-        r = c.cmd("load", {"path": str(MAP.parent / "studio-relaxation.yaml")})
+        r = load_paced(c, {"path": str(MAP.parent / "studio-relaxation.yaml")})
         assert r["ok"] and r["state"] == "loaded", r
 
 
