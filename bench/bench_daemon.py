@@ -89,6 +89,20 @@ def wait_ready(c: Client) -> None:
             raise SystemExit("no status reply within 30 s")
 
 
+def fly(c: Client) -> None:
+    """Load, plan and start ``MISSION``; return once the daemon is executing (60 s each)."""
+    r = c.cmd("load", {"yaml": MISSION})
+    assert r["ok"], r
+    r = c.cmd("plan", {"wait_s": 60}, timeout_s=70)
+    assert r["ok"] and r["state"] == "planned", r
+    assert c.cmd("start")["ok"]
+    deadline = time.monotonic() + 60
+    while c.cmd("status")["state"] != "executing":
+        if time.monotonic() > deadline:
+            raise SystemExit("not executing within 60 s")
+        time.sleep(0.05)  # status polling interval
+
+
 def pct(a: list[float], q: float) -> float:
     return float(np.percentile(np.asarray(a), q))
 
@@ -117,15 +131,7 @@ def run(args: argparse.Namespace, endpoint: str) -> int:
                 stamps.append(time.perf_counter())
 
         c.subscribe(telemetry_key("bench"), on_sample)
-        assert c.cmd("load", {"yaml": MISSION})["ok"]
-        r = c.cmd("plan", {"wait_s": 60}, timeout_s=70)
-        assert r["ok"] and r["state"] == "planned", r
-        assert c.cmd("start")["ok"]
-        deadline = time.monotonic() + 60
-        while c.cmd("status")["state"] != "executing":
-            if time.monotonic() > deadline:
-                raise SystemExit("not executing within 60 s")
-            time.sleep(0.05)
+        fly(c)
 
         tick0 = int(c.cmd("status")["loop"]["ticks"])
         with lock:

@@ -38,7 +38,7 @@ from typing import Any
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from bench.bench_daemon import MISSION, daemon_process, pct, wait_ready  # noqa: E402
+from bench.bench_daemon import MISSION, daemon_process, fly, pct, wait_ready  # noqa: E402
 from missiond.bus import Client, cmd_key  # noqa: E402
 from missiond.mission import data_dir  # noqa: E402
 
@@ -169,16 +169,7 @@ def run(args: argparse.Namespace, endpoint: str) -> dict[str, Any]:
         assert c.cmd("load", {"yaml": MISSION})["ok"]
         figures = {"ground": window(c, endpoint, args.duration, args.rate)}
         time.sleep(3.5)  # let the load bucket refill (burst 3 at 1/s) for the real load
-        r = c.cmd("load", {"yaml": MISSION})
-        assert r["ok"], r
-        r = c.cmd("plan", {"wait_s": 60}, timeout_s=70)
-        assert r["ok"] and r["state"] == "planned", r
-        assert c.cmd("start")["ok"]
-        deadline = time.monotonic() + 60
-        while c.cmd("status")["state"] != "executing":
-            if time.monotonic() > deadline:
-                raise SystemExit("not executing within 60 s")
-            time.sleep(0.05)
+        fly(c)
         figures["flight"] = window(c, endpoint, args.duration, args.rate)
         c.cmd("land")
         return figures
