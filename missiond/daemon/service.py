@@ -32,6 +32,7 @@ from typing import Any
 from hal.types import Health
 from missiond.bus import Command, DaemonBus
 from missiond.config import DaemonConfig
+from missiond.daemon import lifecycle
 from missiond.daemon import statemachine as sm
 from missiond.daemon.actions import VehicleActions
 from missiond.daemon.api import Api
@@ -45,14 +46,7 @@ from missiond.daemon.failsafe import (
 from missiond.daemon.flight import Flight, Point, pt, usable
 from missiond.daemon.flown import FlownPath
 from missiond.daemon.journal import Journal, JournalWriter, MissionRecord, PlanRecord, Progress
-from missiond.daemon.lifecycle import (
-    Life,
-    Tasks,
-    VehicleFactory,
-    Vehicles,
-    closing,
-    warn_if_unauthenticated,
-)
+from missiond.daemon.lifecycle import Life, Tasks, VehicleFactory, Vehicles, closing
 from missiond.daemon.planning import PlanJob, Planner, join_detail
 from missiond.daemon.restore import read_journal
 from missiond.daemon.sdnotify import Notifier
@@ -170,7 +164,7 @@ class Daemon:
 
     async def _start_up(self) -> None:
         self.bus.open()
-        warn_if_unauthenticated(self.cfg)
+        lifecycle.warn_if_unauthenticated(self.cfg)
         restored = read_journal(self.journal.journal)
         mission = restored.mission if restored else None
         if restored is not None:
