@@ -54,7 +54,8 @@ control:
 state_dir: ""
 # mission loaded at start-up; "" -> the bundled studio mission
 mission: ""
-# relative paths in the load command resolve here ("" -> the daemon's working directory)
+# relative paths in the load command resolve here, and load reads only here and in the
+# bundled configs ("" -> the daemon's working directory; from / the state dir's missions/)
 missions_dir: ""
 # plan and fly the start-up mission without waiting for the start command
 autostart: false
