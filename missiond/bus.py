@@ -213,6 +213,11 @@ class Command:
             return {}
         try:
             value = decode(self.payload)
+        except RecursionError:
+            # the C decoder stops at the interpreter's recursion limit at once; a scan of the
+            # text first would hold the event loop's thread for tens of ms on 1 MB
+            raise ValueError("payload: nested too deep (JSON arrays or objects inside each "
+                             "other beyond the decoder's limit)") from None
         except (json.JSONDecodeError, UnicodeDecodeError) as exc:
             raise ValueError(f"payload is not JSON: {exc}") from None
         if not isinstance(value, dict):

@@ -91,6 +91,7 @@ class DaemonProcess:
         self.env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
         self.proc: subprocess.Popen[bytes] | None = None
         self.starts = 0
+        self.cwd = REPO  # the daemon's working directory (systemd's default is /)
 
     @property
     def argv(self) -> list[str]:
@@ -105,7 +106,7 @@ class DaemonProcess:
         log.write(f"---- start #{self.starts}: {' '.join(self.argv)}\n".encode())
         log.flush()
         self.proc = subprocess.Popen(self.argv, stdout=log, stderr=subprocess.STDOUT,
-                                     env=self.env, cwd=REPO)
+                                     env=self.env, cwd=self.cwd)
         log.close()
         self.wait_ready(timeout_s)
         return self
@@ -154,6 +155,17 @@ class DaemonProcess:
             return self.log_path.read_text(errors="replace")
         except FileNotFoundError:
             return ""
+
+
+def load_paced(c: Client, args: dict[str, Any]) -> Status:
+    """``load`` once it is past the rate limit (each load costs a token before the file is
+    read: burst 3, then 1/s), waiting the daemon's advertised retry time."""
+    for _ in range(10):
+        r: Status = c.cmd("load", args)
+        if r["ok"] or "rate limited" not in r["error"]:
+            return r
+        time.sleep(r["retry_after_s"])  # the daemon's own advertised wait
+    raise AssertionError(f"load {args} stayed rate limited")
 
 
 def wait_status(c: Client, pred: Callable[[Status], bool], timeout_s: float,

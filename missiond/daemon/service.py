@@ -33,6 +33,7 @@ from hal.types import Health
 from missiond.bus import Command, DaemonBus
 from missiond.config import DaemonConfig
 from missiond.daemon import events as evt
+from missiond.daemon import lifecycle
 from missiond.daemon import statemachine as sm
 from missiond.daemon.actions import VehicleActions
 from missiond.daemon.api import Api
@@ -164,6 +165,7 @@ class Daemon:
 
     async def _start_up(self) -> None:
         self.bus.open()
+        lifecycle.warn_if_unauthenticated(self.cfg)
         restored = read_journal(self.journal.journal)
         mission = restored.mission if restored else None
         if restored is not None:
