@@ -69,6 +69,8 @@ class Fault(enum.Enum):
     EMERGENCY_LAND = "emergency_land"
     WAYPOINT_TIMEOUT = "waypoint_timeout"
     COLLISION = "collision"  # terminal: the vehicle touched an obstacle or left the map
+    # the journal could not be written: a restart would not know where the vehicle is
+    JOURNAL_WRITE_FAILED = "journal_write_failed"
     # a vehicle command (take-off, land) raised: the state machine's own cause, not monitored
     VEHICLE_ERROR = "vehicle_error"
 
@@ -136,6 +138,9 @@ class FaultPolicy:
 #  - no tether detected: the vehicle is loose; land after 1 s (a flickering sensor);
 #  - emergency land: land now;
 #  - waypoint timeout: hold 5 s for the operator (wind, a snag), then return;
+#  - journal write failed: a crash now would restore a stale state (on the ground while the
+#    vehicle is aloft); hold and report, never keep flying blind; the operator lands, or
+#    resumes once the journal writes again;
 #  - collision: terminal (not configurable): the mission fails, nothing is commanded.
 DEFAULT_FAULT_POLICIES: Mapping[Fault, FaultPolicy] = {
     Fault.STALE_SENSORS: FaultPolicy(Action.LAND, 5.0),
@@ -149,6 +154,7 @@ DEFAULT_FAULT_POLICIES: Mapping[Fault, FaultPolicy] = {
     Fault.EMERGENCY_LAND: FaultPolicy(Action.LAND, 0.0, Action.LAND),
     Fault.WAYPOINT_TIMEOUT: FaultPolicy(Action.RETURN, 5.0, Action.HOLD),
     Fault.COLLISION: FaultPolicy(Action.FAIL, 0.0, Action.FAIL),
+    Fault.JOURNAL_WRITE_FAILED: FaultPolicy(Action.HOLD, 0.0, Action.HOLD),
 }
 
 
@@ -182,7 +188,8 @@ class Observation:
     executing, not while paused or holding);
     ``collision`` is the vehicle's own sentence for a collision (a command it refused with
     reason "collision"), None when it has reported none (a COLLISION flag on the reading
-    counts as well).
+    counts as well); ``journal_error`` says why the journal on disk is behind (a write
+    failed), None while it keeps up.
     """
 
     airborne: bool
@@ -195,6 +202,7 @@ class Observation:
     executing: bool = False
     waypoint_index: int = -1
     collision: str | None = None
+    journal_error: str | None = None
 
 
 class DecisionKind(enum.Enum):
@@ -367,6 +375,8 @@ class FailsafeMonitor:
         timeout = self._waypoint_timeout(obs, dt)
         if timeout is not None:
             found[Fault.WAYPOINT_TIMEOUT] = timeout
+        if obs.journal_error is not None:
+            found[Fault.JOURNAL_WRITE_FAILED] = obs.journal_error
         if obs.collision is not None:
             found[Fault.COLLISION] = obs.collision
         elif r is not None and r.health & Health.COLLISION:

@@ -1,14 +1,17 @@
 """What a restart finds in the journal: the mission, its plan (and what for) and the progress.
 
 The daemon's service installs what is read here and steps ``statemachine.Restored``; a
-mission that no longer loads means a fresh start, logged.
+mission that no longer loads means a fresh start, logged. Every field is checked before it is
+used (``Journal`` reads each file bounded and validates its fields; here the files are
+checked against each other): a bad file is quarantined (``Journal.quarantine``) and the
+daemon starts without it, never crashes on it.
 """
 
 from __future__ import annotations
 
 import contextlib
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -45,10 +48,21 @@ def read_journal(journal: Journal) -> Journaled | None:
     plan = None
     purpose = PlanPurpose.MISSION
     if plan_rec is not None and plan_rec.waypoints_m:
-        with contextlib.suppress(ValueError):
-            purpose = PlanPurpose(plan_rec.purpose)
-        plan = Plan(waypoints_m=np.asarray(plan_rec.waypoints_m, dtype=np.float64),
-                    contact_stacks=plan_rec.contact_stacks, goal_indices=plan_rec.goal_indices)
+        n = len(plan_rec.waypoints_m)
+        if progress.waypoint_index > n:
+            journal.quarantine(journal.PLAN, f"{n} waypoints, but progress.json is at "
+                               f"waypoint {progress.waypoint_index}")
+        else:
+            with contextlib.suppress(ValueError):
+                purpose = PlanPurpose(plan_rec.purpose)
+            try:
+                plan = Plan(waypoints_m=np.asarray(plan_rec.waypoints_m, dtype=np.float64),
+                            contact_stacks=plan_rec.contact_stacks,
+                            goal_indices=plan_rec.goal_indices)
+            except (ValueError, TypeError, InputError) as exc:
+                journal.quarantine(journal.PLAN, f"not a plan ({exc})")
+    if plan is None and progress.has_plan:
+        progress = replace(progress, has_plan=False)  # restored without it: plan again
     return Journaled(rec, mission, plan, purpose, progress)
 
 

@@ -29,7 +29,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from hal.types import Health
+from hal.types import FlightPhase, Health
 from missiond.bus import Command, DaemonBus
 from missiond.config import DaemonConfig
 from missiond.daemon import statemachine as sm
@@ -78,6 +78,9 @@ SIGTERM_RETRACE_S = 20.0
 # How long a thread running Python code (the planner's glue, Zenoh callbacks) keeps the GIL
 # before the control loop may take it: Python's default 5 ms is a tenth of a 20 Hz period.
 GIL_SWITCH_INTERVAL_S = 0.001
+# what a vehicle reports while in the air (a restored airborne mission flies on only then)
+AIRBORNE_VEHICLE_PHASES = frozenset({FlightPhase.TAKING_OFF, FlightPhase.FLYING,
+                                     FlightPhase.HOLDING})
 
 
 def executor_config(cfg: DaemonConfig, mission: Mission | None = None) -> ExecutorConfig:
@@ -130,6 +133,7 @@ class Daemon:
             stack.callback(closing, "systemd notifier", self.systemd.notifier.close)
             stack.callback(closing, "bus", self.bus.close)
             stack.callback(closing, "planner", self.planner.close)
+            stack.callback(closing, "journal lock", self.journal.journal.unlock)
             stack.callback(closing, "journal", self.journal.close)
             for sig in (signal.SIGTERM, signal.SIGINT):
                 loop.add_signal_handler(sig, self.request_stop, sig.name)
@@ -162,8 +166,13 @@ class Daemon:
             self.life.stop.set()
 
     async def _start_up(self) -> None:
+        journal = self.journal.journal
+        journal.lock()  # one daemon per state dir (StateDirError names the holder)
+        await asyncio.to_thread(journal.check_writable)  # else refuse: nothing could restore
         self.bus.open()
-        restored = read_journal(self.journal.journal)
+        restored = read_journal(journal)
+        for line in journal.problems:
+            self.events.warning(line)
         mission = restored.mission if restored else None
         if restored is not None:
             self.flight.mission_rec = restored.rec
@@ -183,6 +192,10 @@ class Daemon:
         log.info("vehicle: %s connected (%s)", self.cfg.vehicle.backend, vehicle.phase().value)
         if restored:
             self._restore(restored.mission, restored.plan, restored.purpose, restored.progress)
+            if airborne and vehicle.phase() not in AIRBORNE_VEHICLE_PHASES:
+                log.warning("journal: restored %s but the vehicle reports %s; resume and goto "
+                            "are refused until it reports airborne", restored.progress.phase,
+                            vehicle.phase().value)
         else:
             self.feed(sm.MissionLoaded(mission.name, "mission loaded at start-up"))
             self._journal_mission()
@@ -248,6 +261,10 @@ class Daemon:
     def feed(self, event: sm.Event) -> tuple[sm.Effect, ...]:
         """Step the machine and carry out its effects; returns them (the caller reads Reject)."""
         flight = self.flight
+        if isinstance(event, sm.ResumeRequested | sm.GotoRequested):
+            why = self.resume_problem()
+            if why is not None:
+                return (sm.Reject(why),)
         before = flight.state
         contacts = max(0, len(flight.contacts()) - 1)
         if contacts != flight.state.contacts:  # the machine decides with the current stack
@@ -357,13 +374,31 @@ class Daemon:
 
     def start_problem(self) -> str | None:
         """Why ``start`` must not take off although the state machine would let it: the plan
-        it flies does not fit the tether. None when it fits (or the machine refuses anyway)."""
+        it flies does not fit the tether, or the journal cannot be written (a crash in flight
+        would restore a stale state). None when it fits (or the machine refuses anyway)."""
         f = self.flight
         st = f.state
         if st.phase not in sm.ON_GROUND or st.phase is Phase.FAILED or st.planning is not None:
             return None
+        journal_error = self.journal.error
+        if journal_error is not None:
+            return f"refused: {journal_error}"
         plan = f.mission_plan if f.mission_plan is not None else f.plan
         return self._fit_problem(plan) if plan is not None else None
+
+    def resume_problem(self) -> str | None:
+        """Why ``resume`` or ``goto`` must not fly on from an airborne state: the vehicle does
+        not report airborne (a journal restored in flight while the vehicle is down). None
+        when it does, or when the state is not airborne (the machine decides then)."""
+        f = self.flight
+        vehicle = f.vehicle
+        if f.state.phase not in sm.AIRBORNE or vehicle is None:
+            return None
+        phase = vehicle.phase()
+        if phase in AIRBORNE_VEHICLE_PHASES:
+            return None
+        return (f"refused: the mission is {f.state.phase.value} but the vehicle reports "
+                f"{phase.value}; land or abort to end the restored flight")
 
     def _install_plan(self, purpose: PlanPurpose) -> None:
         f = self.flight
@@ -514,10 +549,14 @@ class Daemon:
         reading = vehicle.latest()
         now = time.monotonic()
         self.senses.see(reading, now)
+        journal_error = self.journal.error
+        if journal_error is not None:
+            self.journal.retry(now)
         if (reading is not None and reading.health & Health.COLLISION
                 and f.collision is None and f.airborne):
             f.collision = await self.actions.collision_sentence(vehicle)
-        for d in self.monitor.update(self.senses.observation(f, now), now):
+        obs = replace(self.senses.observation(f, now), journal_error=journal_error)
+        for d in self.monitor.update(obs, now):
             self.decide(d)
         core = f.core
         if core is None:
@@ -583,10 +622,15 @@ class Daemon:
         return telemetry_sample(self.cfg.id, self.flight, self.monitor.active)
 
     def status(self, *, loop_since_tick: int = 0) -> dict[str, Any]:
-        return status_body(self.telemetry(), self.flight,
+        body = status_body(self.telemetry(), self.flight,
                            loop=self.stats.summary(self.control_period_s, loop_since_tick),
                            telemetry_dropped=self.bus.dropped_telemetry,
                            journal_seq=self.journal.seq)
+        # the journal's health: why it is behind (a write failed), and the files set aside
+        # as bad at start-up
+        body["journal_error"] = self.journal.error
+        body["journal_quarantined"] = list(self.journal.journal.problems)
+        return body
 
     def _status_line(self) -> str:
         return status_line(self.flight)
