@@ -88,6 +88,7 @@ failsafe:
       no_tether: {action: land, delay_s: 1}
       emergency_land: {action: land, delay_s: 0}
       waypoint_timeout: {action: return, delay_s: 5, fallback: hold}
+      journal_write_failed: {action: hold, delay_s: 0}   # never fly on without a journal
   # shorthands still read (each acts at once, and may not repeat a fault named above):
   # stale_sensors | tether_over_length | vehicle_link_lost | ground_link_lost: hold | land |
   # return; stale_sensors_s and tether_margin_m as policy.stale_after_s / tether_margin_m

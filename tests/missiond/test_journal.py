@@ -90,3 +90,91 @@ def test_progress_content_ignores_seq_and_position() -> None:
     assert not a.same_content(Progress(phase="executing", waypoint_index=3, contact_points=STACK))
     assert not a.same_content(Progress(phase="executing", waypoint_index=2,
                                        contact_points=STACK[:1]))
+
+
+# ---------------------------------------------------------------- hardening (issue 14)
+
+
+def test_a_second_lock_on_the_state_dir_names_the_holder(tmp_path: Path) -> None:
+    from missiond.daemon.journal import StateDirError
+
+    first = Journal(tmp_path)
+    first.lock()
+    try:
+        with pytest.raises(StateDirError, match=f"pid {os.getpid()}"):
+            Journal(tmp_path).lock()
+    finally:
+        first.unlock()
+    second = Journal(tmp_path)
+    second.lock()  # released: free again
+    second.unlock()
+
+
+def test_an_uncreatable_state_dir_is_one_input_error(tmp_path: Path) -> None:
+    from missiond.daemon.journal import StateDirError
+
+    (tmp_path / "f").write_text("x")
+    with pytest.raises(StateDirError, match="cannot create it"):
+        Journal(tmp_path / "f" / "state")
+
+
+def test_a_failed_write_is_remembered_retried_and_cleared(tmp_path: Path) -> None:
+    from missiond.daemon.journal import JournalWriter
+
+    state = tmp_path / "state"
+    w = JournalWriter(Journal(state))
+    moved = tmp_path / "moved"
+    state.rename(moved)
+    state.write_text("in the way")  # every write now fails: ENOTDIR
+    w.progress(Progress(phase="executing", has_mission=True))
+    w.close()  # drain: later writes run synchronously
+    assert w.error is not None and "progress" in w.error and "failed" in w.error
+    state.unlink()
+    moved.rename(state)
+    w.retry(now_s=10.0)
+    assert w.error is None
+    assert Journal(state).read_progress() == w.last
+
+
+@pytest.mark.parametrize("bad", [
+    {"contact_stacks": [[[0.05, 0.05, 0.05]]]},                       # 1 stack, 2 waypoints
+    {"contact_stacks": [[], [[0.05, 0.05, 0.05]]]},                   # an empty stack
+    {"goal_indices": [5]},
+    {"waypoints_m": [[0, 0, "1"], [1, 0, 1]]},
+    {"waypoints_m": [[0, 0, float("inf")], [1, 0, 1]]},
+])
+def test_bad_plan_fields_are_quarantined(tmp_path: Path, bad: dict[str, object]) -> None:
+    good = {"format": FORMAT, "purpose": "mission", "waypoints_m": [[0, 0, 1], [1, 0, 1]],
+            "contact_stacks": [[[0.05, 0.05, 0.05]], [[0.05, 0.05, 0.05]]], "goal_indices": [1]}
+    (tmp_path / Journal.PLAN).write_text(json.dumps({**good, **bad}))
+    j = Journal(tmp_path)
+    assert j.read_plan() is None
+    assert len(j.problems) == 1 and "plan.json" in j.problems[0]
+    assert [p.startswith("plan.json.bad-") for p in os.listdir(tmp_path)] == [True]
+
+
+def test_journal_write_failed_holds_in_the_air_and_warns_on_the_ground() -> None:
+    from missiond.daemon.failsafe import (
+        Action,
+        DecisionKind,
+        FailsafeMonitor,
+        Fault,
+        Observation,
+    )
+
+    m = FailsafeMonitor()
+    air = m.update(Observation(airborne=True, journal_error="journal: progress failed"), 0.0)
+    hit = [d for d in air if d.fault is Fault.JOURNAL_WRITE_FAILED]
+    assert [(d.kind, d.action) for d in hit] == [(DecisionKind.ACT, Action.HOLD)]
+    ground = FailsafeMonitor().update(
+        Observation(airborne=False, journal_error="journal: progress failed"), 0.0)
+    assert any(d.fault is Fault.JOURNAL_WRITE_FAILED and d.kind is DecisionKind.WARN
+               for d in ground)
+
+
+def test_journal_write_failed_action_is_configurable() -> None:
+    from missiond.config import parse_failsafe_policy
+    from missiond.daemon.failsafe import Action, Fault
+
+    pol = parse_failsafe_policy({"actions": {"journal_write_failed": "land"}}, "test.yaml")
+    assert pol.policy(Fault.JOURNAL_WRITE_FAILED).action is Action.LAND
