@@ -113,7 +113,9 @@ def test_journal_write_failing_in_flight_holds_and_reports_then_recovers(
         # the directory comes back: the retry writes the journal and the fault clears
         d.state_dir.unlink()
         moved.rename(d.state_dir)
-        s = wait_status(c, lambda s: s["journal_error"] is None, 30, "the journal writing again")
+        s = wait_status(c, lambda s: s["journal_error"] is None
+                        and "journal_write_failed" not in json.dumps(s["failsafe"]), 30,
+                        "the journal writing again and the fault cleared (next tick)")
         assert s["state"] == "failsafe", s  # still holding: the operator decides
         r = c.cmd("resume")
         assert r["ok"] and r["state"] == "executing", r
@@ -211,3 +213,20 @@ def test_journal_field_out_of_range_is_quarantined_on_read(tmp_path: Path) -> No
     assert j.problems and "waypoint_index 9" in j.problems[0]
     assert not (tmp_path / Journal.PROGRESS).exists()
     assert len(os.listdir(tmp_path)) == 1
+
+
+def test_journaled_plan_through_an_obstacle_is_quarantined_not_flown(
+    daemon: Callable[..., DaemonProcess],
+) -> None:
+    d = daemon()
+    _journal_of_a_planned_mission(d)
+    plan_path = d.state_dir / Journal.PLAN
+    plan = json.loads(plan_path.read_text())
+    # a waypoint inside the bundled studio map's cardboard shaft (box 0)
+    plan["waypoints_m"][1] = [1.48, 1.48, 1.0]
+    plan_path.write_text(json.dumps(plan))
+    d.start()
+    with d.client() as c:
+        s = c.cmd("status")
+        assert s["state"] == "loaded", s
+        assert any("plan.json" in p and "waypoint 1" in p for p in s["journal_quarantined"]), s

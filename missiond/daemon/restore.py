@@ -20,6 +20,7 @@ from missiond.daemon.statemachine import PlanPurpose
 from missiond.mission import Mission, load_mission_text
 from planners.errors import InputError
 from planners.plan import Plan
+from planners.plan_check import plan_problem
 
 log = logging.getLogger("missiond.daemon")
 
@@ -61,6 +62,12 @@ def read_journal(journal: Journal) -> Journaled | None:
                             goal_indices=plan_rec.goal_indices)
             except (ValueError, TypeError, InputError) as exc:
                 journal.quarantine(journal.PLAN, f"not a plan ({exc})")
+            why = None if plan is None else plan_problem(
+                plan, mission.obstacles, vehicle_radius_m=mission.vehicle_radius_m,
+                max_tether_length_m=mission.max_tether_length_m)
+            if why is not None:  # never fly a plan the map no longer allows
+                journal.quarantine(journal.PLAN, why)
+                plan = None
     if plan is None and progress.has_plan:
         progress = replace(progress, has_plan=False)  # restored without it: plan again
     return Journaled(rec, mission, plan, purpose, progress)
