@@ -17,6 +17,7 @@ import resource
 import subprocess
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from missiond.daemon.journal import FORMAT, Journal
 from tests.conftest import REPO, DaemonProcess, wait_status
@@ -133,21 +134,31 @@ def _journal_of_a_planned_mission(d: DaemonProcess) -> None:
     assert d.terminate() == 0
 
 
-def test_plan_with_fewer_contact_stacks_than_waypoints_is_quarantined_not_fatal(
-    daemon: Callable[..., DaemonProcess],
-) -> None:
+def _restart_with_edited_plan(daemon: Callable[..., DaemonProcess],
+                              edit: Callable[[dict[str, Any]], None]
+                              ) -> tuple[DaemonProcess, dict[str, Any]]:
+    """A daemon restarted on its journal after ``edit`` changed its ``plan.json``; its
+    status after the restart."""
     d = daemon()
     _journal_of_a_planned_mission(d)
     plan_path = d.state_dir / Journal.PLAN
     plan = json.loads(plan_path.read_text())
-    plan["contact_stacks"] = plan["contact_stacks"][:-1]
+    edit(plan)
     plan_path.write_text(json.dumps(plan))
     d.start()
     with d.client() as c:
-        s = c.cmd("status")
-        assert s["state"] == "loaded", s  # the mission stands, the bad plan does not
-        assert any("plan.json" in p and "contact stacks" in p
-                   for p in s["journal_quarantined"]), s
+        return d, c.cmd("status")
+
+
+def test_plan_with_fewer_contact_stacks_than_waypoints_is_quarantined_not_fatal(
+    daemon: Callable[..., DaemonProcess],
+) -> None:
+    def drop_a_stack(plan: dict[str, Any]) -> None:
+        plan["contact_stacks"] = plan["contact_stacks"][:-1]
+
+    d, s = _restart_with_edited_plan(daemon, drop_a_stack)
+    assert s["state"] == "loaded", s  # the mission stands, the bad plan does not
+    assert any("plan.json" in p and "contact stacks" in p for p in s["journal_quarantined"]), s
     assert any(p.name.startswith("plan.json.bad-") for p in d.state_dir.iterdir())
 
 
@@ -218,15 +229,9 @@ def test_journal_field_out_of_range_is_quarantined_on_read(tmp_path: Path) -> No
 def test_journaled_plan_through_an_obstacle_is_quarantined_not_flown(
     daemon: Callable[..., DaemonProcess],
 ) -> None:
-    d = daemon()
-    _journal_of_a_planned_mission(d)
-    plan_path = d.state_dir / Journal.PLAN
-    plan = json.loads(plan_path.read_text())
-    # a waypoint inside the bundled studio map's cardboard shaft (box 0)
-    plan["waypoints_m"][1] = [1.48, 1.48, 1.0]
-    plan_path.write_text(json.dumps(plan))
-    d.start()
-    with d.client() as c:
-        s = c.cmd("status")
-        assert s["state"] == "loaded", s
-        assert any("plan.json" in p and "waypoint 1" in p for p in s["journal_quarantined"]), s
+    def into_the_shaft(plan: dict[str, Any]) -> None:
+        plan["waypoints_m"][1] = [1.48, 1.48, 1.0]  # inside the studio map's shaft (box 0)
+
+    _, s = _restart_with_edited_plan(daemon, into_the_shaft)
+    assert s["state"] == "loaded", s
+    assert any("plan.json" in p and "waypoint 1" in p for p in s["journal_quarantined"]), s

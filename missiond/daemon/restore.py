@@ -15,14 +15,20 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from hal.types import FlightPhase
+from hal.vehicle import Vehicle
 from missiond.daemon.journal import Journal, MissionRecord, Progress
-from missiond.daemon.statemachine import PlanPurpose
+from missiond.daemon.statemachine import AIRBORNE, Phase, PlanPurpose
 from missiond.mission import Mission, load_mission_text
 from planners.errors import InputError
 from planners.plan import Plan
 from planners.plan_check import plan_problem
 
 log = logging.getLogger("missiond.daemon")
+
+# what a vehicle reports while in the air (a restored airborne mission flies on only then)
+AIRBORNE_VEHICLE_PHASES = frozenset({FlightPhase.TAKING_OFF, FlightPhase.FLYING,
+                                     FlightPhase.HOLDING})
 
 
 @dataclass(frozen=True, slots=True)
@@ -73,4 +79,17 @@ def read_journal(journal: Journal) -> Journaled | None:
     return Journaled(rec, mission, plan, purpose, progress)
 
 
-__all__ = ["Journaled", "read_journal"]
+def vehicle_down_problem(phase: Phase, vehicle: Vehicle | None) -> str | None:
+    """Why ``resume`` or ``goto`` must not fly on from the airborne ``phase``: the vehicle
+    does not report being in the air (a journal restored in flight while the vehicle is
+    down). None when it does, or when ``phase`` is not airborne (the machine decides)."""
+    if phase not in AIRBORNE or vehicle is None:
+        return None
+    reported = vehicle.phase()
+    if reported in AIRBORNE_VEHICLE_PHASES:
+        return None
+    return (f"refused: the mission is {phase.value} but the vehicle reports {reported.value}; "
+            "land or abort to end the restored flight")
+
+
+__all__ = ["AIRBORNE_VEHICLE_PHASES", "Journaled", "read_journal", "vehicle_down_problem"]

@@ -29,7 +29,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from hal.types import FlightPhase, Health
+from hal.types import Health
 from missiond.bus import Command, DaemonBus
 from missiond.config import DaemonConfig
 from missiond.daemon import statemachine as sm
@@ -47,7 +47,7 @@ from missiond.daemon.flown import FlownPath
 from missiond.daemon.journal import Journal, JournalWriter, MissionRecord, PlanRecord, Progress
 from missiond.daemon.lifecycle import Life, Tasks, VehicleFactory, Vehicles, closing
 from missiond.daemon.planning import PlanJob, Planner, join_detail
-from missiond.daemon.restore import read_journal
+from missiond.daemon.restore import read_journal, vehicle_down_problem
 from missiond.daemon.sdnotify import Notifier
 from missiond.daemon.senses import Senses
 from missiond.daemon.statemachine import Phase, PlanPurpose
@@ -78,9 +78,6 @@ SIGTERM_RETRACE_S = 20.0
 # How long a thread running Python code (the planner's glue, Zenoh callbacks) keeps the GIL
 # before the control loop may take it: Python's default 5 ms is a tenth of a 20 Hz period.
 GIL_SWITCH_INTERVAL_S = 0.001
-# what a vehicle reports while in the air (a restored airborne mission flies on only then)
-AIRBORNE_VEHICLE_PHASES = frozenset({FlightPhase.TAKING_OFF, FlightPhase.FLYING,
-                                     FlightPhase.HOLDING})
 
 
 def executor_config(cfg: DaemonConfig, mission: Mission | None = None) -> ExecutorConfig:
@@ -192,10 +189,9 @@ class Daemon:
         log.info("vehicle: %s connected (%s)", self.cfg.vehicle.backend, vehicle.phase().value)
         if restored:
             self._restore(restored.mission, restored.plan, restored.purpose, restored.progress)
-            if airborne and vehicle.phase() not in AIRBORNE_VEHICLE_PHASES:
-                log.warning("journal: restored %s but the vehicle reports %s; resume and goto "
-                            "are refused until it reports airborne", restored.progress.phase,
-                            vehicle.phase().value)
+            why = vehicle_down_problem(self.flight.state.phase, vehicle)
+            if why is not None:
+                log.warning("journal: resume and goto are %s", why)
         else:
             self.feed(sm.MissionLoaded(mission.name, "mission loaded at start-up"))
             self._journal_mission()
@@ -390,15 +386,7 @@ class Daemon:
         """Why ``resume`` or ``goto`` must not fly on from an airborne state: the vehicle does
         not report airborne (a journal restored in flight while the vehicle is down). None
         when it does, or when the state is not airborne (the machine decides then)."""
-        f = self.flight
-        vehicle = f.vehicle
-        if f.state.phase not in sm.AIRBORNE or vehicle is None:
-            return None
-        phase = vehicle.phase()
-        if phase in AIRBORNE_VEHICLE_PHASES:
-            return None
-        return (f"refused: the mission is {f.state.phase.value} but the vehicle reports "
-                f"{phase.value}; land or abort to end the restored flight")
+        return vehicle_down_problem(self.flight.state.phase, self.flight.vehicle)
 
     def _install_plan(self, purpose: PlanPurpose) -> None:
         f = self.flight
