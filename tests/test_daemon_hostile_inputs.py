@@ -23,9 +23,9 @@ import pytest
 
 from missiond import limits
 from missiond.config import ConfigError, DaemonConfig, load_config, parse_config
+from missiond.daemon.events import PlanPurpose
 from missiond.daemon.planning import Planner, flyable_problem, journal_plan_problem
 from missiond.daemon.ratelimit import DEFAULT_LIMITS
-from missiond.daemon.statemachine import PlanPurpose
 from missiond.mission import data_dir, default_mission_path, load_mission
 from missiond.zenoh_configs import bundled_zenoh_configs
 from planners.plan import Plan, PlanResult, PlanStatus

@@ -1,24 +1,34 @@
 """What a restart finds in the journal: the mission, its plan (and what for) and the progress.
 
 The daemon's service installs what is read here and steps ``events.Restored``; a
-mission that no longer loads means a fresh start, logged.
+mission that no longer loads means a fresh start, logged. Every field is checked before it is
+used (``Journal`` reads each file bounded and validates its fields; here the files are
+checked against each other): a bad file is quarantined (``Journal.quarantine``) and the
+daemon starts without it, never crashes on it.
 """
 
 from __future__ import annotations
 
 import contextlib
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from missiond.daemon.events import PlanPurpose
+from hal.types import FlightPhase
+from hal.vehicle import Vehicle
+from missiond.daemon.events import AIRBORNE, Phase, PlanPurpose
 from missiond.daemon.journal import Journal, MissionRecord, Progress
 from missiond.mission import Mission, load_mission_text
 from planners.errors import InputError
 from planners.plan import Plan
+from planners.plan_check import plan_problem
 
 log = logging.getLogger("missiond.daemon")
+
+# what a vehicle reports while in the air (a restored airborne mission flies on only then)
+AIRBORNE_VEHICLE_PHASES = frozenset({FlightPhase.TAKING_OFF, FlightPhase.FLYING,
+                                     FlightPhase.HOLDING})
 
 
 @dataclass(frozen=True, slots=True)
@@ -45,11 +55,41 @@ def read_journal(journal: Journal) -> Journaled | None:
     plan = None
     purpose = PlanPurpose.MISSION
     if plan_rec is not None and plan_rec.waypoints_m:
-        with contextlib.suppress(ValueError):
-            purpose = PlanPurpose(plan_rec.purpose)
-        plan = Plan(waypoints_m=np.asarray(plan_rec.waypoints_m, dtype=np.float64),
-                    contact_stacks=plan_rec.contact_stacks, goal_indices=plan_rec.goal_indices)
+        n = len(plan_rec.waypoints_m)
+        if progress.waypoint_index > n:
+            journal.quarantine(journal.PLAN, f"{n} waypoints, but progress.json is at "
+                               f"waypoint {progress.waypoint_index}")
+        else:
+            with contextlib.suppress(ValueError):
+                purpose = PlanPurpose(plan_rec.purpose)
+            try:
+                plan = Plan(waypoints_m=np.asarray(plan_rec.waypoints_m, dtype=np.float64),
+                            contact_stacks=plan_rec.contact_stacks,
+                            goal_indices=plan_rec.goal_indices)
+            except (ValueError, TypeError, InputError) as exc:
+                journal.quarantine(journal.PLAN, f"not a plan ({exc})")
+            why = None if plan is None else plan_problem(
+                plan, mission.obstacles, vehicle_radius_m=mission.vehicle_radius_m,
+                max_tether_length_m=mission.max_tether_length_m)
+            if why is not None:  # never fly a plan the map no longer allows
+                journal.quarantine(journal.PLAN, why)
+                plan = None
+    if plan is None and progress.has_plan:
+        progress = replace(progress, has_plan=False)  # restored without it: plan again
     return Journaled(rec, mission, plan, purpose, progress)
 
 
-__all__ = ["Journaled", "read_journal"]
+def vehicle_down_problem(phase: Phase, vehicle: Vehicle | None) -> str | None:
+    """Why ``resume`` or ``goto`` must not fly on from the airborne ``phase``: the vehicle
+    does not report being in the air (a journal restored in flight while the vehicle is
+    down). None when it does, or when ``phase`` is not airborne (the machine decides)."""
+    if phase not in AIRBORNE or vehicle is None:
+        return None
+    reported = vehicle.phase()
+    if reported in AIRBORNE_VEHICLE_PHASES:
+        return None
+    return (f"refused: the mission is {phase.value} but the vehicle reports {reported.value}; "
+            "land or abort to end the restored flight")
+
+
+__all__ = ["AIRBORNE_VEHICLE_PHASES", "Journaled", "read_journal", "vehicle_down_problem"]
