@@ -31,8 +31,9 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from missiond.bus import Client, telemetry_key  # noqa: E402
 from missiond.mission import data_dir  # noqa: E402
+from missiond.wire.client import Client  # noqa: E402
+from missiond.wire.contract import telemetry_key  # noqa: E402
 
 MISSION = f"""
 name: bench-short

@@ -28,7 +28,7 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from bench.bench_daemon import daemon_process, wait_ready  # noqa: E402
-from missiond.bus import Client  # noqa: E402
+from missiond.wire.client import Client  # noqa: E402
 
 
 def hall_map_yaml(seed: int = 3) -> str:

@@ -27,7 +27,7 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from bench.bench_daemon import MISSION, free_port, pct, wait_ready  # noqa: E402
-from missiond.bus import Client  # noqa: E402
+from missiond.wire.client import Client  # noqa: E402
 
 TARGET_P99_MS = 10.0
 

@@ -39,8 +39,9 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from bench.bench_daemon import MISSION, daemon_process, fly, pct, wait_ready  # noqa: E402
-from missiond.bus import Client, cmd_key  # noqa: E402
 from missiond.mission import data_dir  # noqa: E402
+from missiond.wire.client import Client  # noqa: E402
+from missiond.wire.contract import cmd_key  # noqa: E402
 
 VID = "bench"
 JITTER_TARGET_MS = 5.0

@@ -30,8 +30,8 @@ import zenoh
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from missiond.bus import session_config  # noqa: E402
 from missiond.ros2 import Ros2Face, messages, types, wire  # noqa: E402
+from missiond.wire.session import session_config  # noqa: E402
 from tests.conftest import free_endpoint  # noqa: E402
 
 TARGET_P99_MS = 1.0

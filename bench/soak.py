@@ -40,9 +40,10 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from bench.bench_daemon import free_port  # noqa: E402
-from missiond.bus import Client, events_key  # noqa: E402
 from missiond.daemon.journal import Journal  # noqa: E402
 from missiond.mission import data_dir  # noqa: E402
+from missiond.wire.client import Client  # noqa: E402
+from missiond.wire.contract import events_key  # noqa: E402
 
 MISSION = f"""
 name: soak

@@ -51,7 +51,7 @@ def _missiond(*argv: str) -> None:
         raise RuntimeError(f"missiond {' '.join(argv)} exited with {status}:\n{out.getvalue()}")
 
 
-# Recorded with missiond.bus.Client from `missiond run --time-scale 2` (bundled mission, plan,
+# Recorded with missiond.wire.client.Client from `missiond run --time-scale 2` (bundled mission, plan,
 # start), 20 samples after the first contact formed; cross-track sampled every 5th telemetry.
 RECORDED: dict[str, Any] = {
     "telemetry": {
@@ -90,10 +90,10 @@ def dashboard_svg(path: Path) -> Path:
     """One 80 x 24 dashboard frame from ``RECORDED``, as SVG (times shown in UTC)."""
     from rich.console import Console
 
-    from missiond.bus import ground_token_key
-    from missiond.bus_defaults import DEFAULT_GROUND_TOKEN
     from missiond.ui.frame import render
     from missiond.ui.model import Snapshot
+    from missiond.wire.contract import ground_token_key
+    from missiond.wire.defaults import DEFAULT_GROUND_TOKEN
 
     os.environ["TZ"] = "UTC"
     time.tzset()

@@ -17,8 +17,6 @@ from pathlib import Path
 from typing import Any
 
 from hal.backends import BACKENDS
-from missiond.bus import ground_token_key
-from missiond.bus_defaults import DEFAULT_ENDPOINT, DEFAULT_GROUND_TOKEN, DEFAULT_VEHICLE_ID
 from missiond.daemon.failsafe import (
     ACTIONS,
     DEFAULT_FAULT_POLICIES,
@@ -32,6 +30,8 @@ from missiond.daemon.failsafe import (
 from missiond.limits import MAX_TEXT_FILE_BYTES
 from missiond.safefile import read_bounded_text
 from missiond.thresholds import FlightThresholds
+from missiond.wire.contract import ground_token_key
+from missiond.wire.defaults import DEFAULT_ENDPOINT, DEFAULT_GROUND_TOKEN, DEFAULT_VEHICLE_ID
 from missiond.yamlio import Fields, load_yaml, show_value
 from missiond.zenoh_configs import resolve_zenoh_config_file
 from planners.errors import InputError

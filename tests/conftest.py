@@ -5,7 +5,7 @@ port with a temporary state directory and the simulated vehicle::
 
     def test_x(daemon):
         d = daemon(extra_args=["--time-scale", "10"])   # DaemonProcess, already answering
-        with d.client() as c:                             # missiond.bus.Client on d.endpoint
+        with d.client() as c:                             # missiond.wire.client.Client on d.endpoint
             assert c.cmd("status")["ok"]
         d.kill(); d.start()                               # SIGKILL, then restart on the journal
 
@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING, Any
 import pytest
 
 if TYPE_CHECKING:
-    from missiond.bus import Client
+    from missiond.wire.client import Client
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -112,7 +112,7 @@ class DaemonProcess:
         return self
 
     def wait_ready(self, timeout_s: float = 30.0) -> None:
-        from missiond.bus import Client
+        from missiond.wire.client import Client
 
         deadline = time.monotonic() + timeout_s
         with Client(self.vehicle_id, connect=[self.endpoint]) as c:
@@ -129,8 +129,8 @@ class DaemonProcess:
         raise TimeoutError(f"missiond did not answer status within {timeout_s} s:\n{self.log()}")
 
     def client(self, **kwargs: Any) -> Any:
-        """A ``missiond.bus.Client`` connected to this daemon (use as a context manager)."""
-        from missiond.bus import Client
+        """A ``missiond.wire.client.Client`` connected to this daemon (use as a context manager)."""
+        from missiond.wire.client import Client
 
         return Client(self.vehicle_id, connect=[self.endpoint], **kwargs)
 

@@ -13,10 +13,10 @@ import pytest
 import zenoh
 from rich.console import Console
 
-from missiond.bus import session_config
 from missiond.ui.frame import describe_event, render, sparkline
 from missiond.ui.link import ZenohLink, event_from_payload
 from missiond.ui.model import DashboardModel, Snapshot
+from missiond.wire.session import session_config
 from tests.conftest import free_endpoint
 from tests.hal.drivers import until
 
@@ -183,7 +183,7 @@ def test_keys_ask_for_confirmation_before_sending() -> None:
 
 class FakeDaemon:
     """What the dashboard needs of missiond: telemetry, events, a token and a queryable, on
-    keys written out as ``docs/protocol.md`` has them (so they pin the wire, not bus.py)."""
+    keys written out as ``docs/protocol.md`` has them (so they pin the wire, not missiond.wire)."""
 
     def __init__(self, endpoint: str, vid: str = "uav") -> None:
         self.session = zenoh.open(session_config(listen=[endpoint]))

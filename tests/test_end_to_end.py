@@ -20,8 +20,9 @@ from typing import Any
 
 import pytest
 
-from missiond.bus import Client, events_key, telemetry_key
 from missiond.mission import data_dir
+from missiond.wire.client import Client
+from missiond.wire.contract import events_key, telemetry_key
 from tests.conftest import DaemonProcess, Status, load_paced, missiond_argv, wait_status
 
 MAP = data_dir() / "studio-map.yaml"

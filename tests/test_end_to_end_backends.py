@@ -26,8 +26,8 @@ import pytest
 from hal.peers.fotokite_peer import FotokitePeer, PeerConfig
 from hal.peers.mavlink_peer import MavlinkPeer, MavlinkPeerConfig
 from hal.peers.model import FlightModel
-from missiond.bus import Client
 from missiond.mission import data_dir, default_mission_path, load_mission
+from missiond.wire.client import Client
 from tests.conftest import DaemonProcess, missiond_argv, wait_status
 
 TIME_SCALE = 2.0  # the simulated world runs twice as fast as the wall clock

@@ -29,8 +29,9 @@ from typing import Any
 
 import pytest
 
-from missiond.bus import Client, events_key
 from missiond.mission import data_dir
+from missiond.wire.client import Client
+from missiond.wire.contract import events_key
 from tests.conftest import ROBOT, DaemonProcess, Status, wait_status
 
 MAP = data_dir() / "studio-map.yaml"

@@ -27,7 +27,8 @@ from typing import Any
 
 import pytest
 
-from missiond.bus import Client, events_key
+from missiond.wire.client import Client
+from missiond.wire.contract import events_key
 from tests.conftest import ROBOT, DaemonProcess, wait_status
 
 LEASE_S = 2.0

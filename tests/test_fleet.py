@@ -3,7 +3,7 @@ client mode behind one router on loopback.
 
 The router is ``missiond router`` (the zenoh package's router session); the daemons dial it
 and listen nowhere (two by ``--mode client --connect``, one by its config file's ``zenoh:``
-section). Commands go through the router to one daemon by id (``missiond.bus.Client`` and
+section). Commands go through the router to one daemon by id (``missiond.wire.client.Client`` and
 ``missiond cmd --id``), and the dashboard's fleet model and link, on a real session, list all
 three and follow one that goes away.
 """
@@ -22,11 +22,11 @@ from typing import Any
 import pytest
 from rich.console import Console
 
-from missiond.bus import vehicle_of_alive_key
-from missiond.bus_defaults import DEFAULT_ENDPOINT
 from missiond.config import ConfigError, parse_config, with_overrides
 from missiond.ui.fleet import NEXT_KEY, FleetLink, FleetModel
 from missiond.ui.frame import render
+from missiond.wire.contract import vehicle_of_alive_key
+from missiond.wire.defaults import DEFAULT_ENDPOINT
 from tests.conftest import REPO, DaemonProcess, free_endpoint, missiond_argv
 from tests.hal.drivers import until
 from tests.test_end_to_end import SHORT_MISSION

@@ -18,9 +18,9 @@ from typing import Any
 from hypothesis import HealthCheck, given, note, settings
 from hypothesis import strategies as st
 
-from missiond.bus import cmd_key
 from missiond.daemon.api import OVERRIDE_ACTIONS, VERBS
 from missiond.daemon.failsafe import FAULT_NAMES
+from missiond.wire.contract import cmd_key
 
 ARGS = {"status": (), "load": ("path", "yaml"), "plan": ("wait_s",), "start": (), "pause": (),
         "resume": (), "abort": (), "land": ("emergency",), "goto": ("target", "wait_s"),

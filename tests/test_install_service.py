@@ -276,7 +276,7 @@ def test_the_units_command_starts_the_daemon_as_systemd_would(capsys, tmp_path: 
 def test_the_default_session_warns_that_it_is_unauthenticated_and_mtls_does_not() -> None:
     import zenoh
 
-    from missiond.bus import session_config
+    from missiond.wire.session import session_config
     from missiond.zenoh_configs import unauthenticated_warning
 
     listen = ["tcp/127.0.0.1:7447"]

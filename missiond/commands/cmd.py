@@ -20,7 +20,7 @@ import os
 import sys
 from typing import Any
 
-from missiond.bus_defaults import DEFAULT_ENDPOINT, DEFAULT_VEHICLE_ID
+from missiond.wire.defaults import DEFAULT_ENDPOINT, DEFAULT_VEHICLE_ID
 from planners.errors import InputError
 
 STREAMS = ("telemetry", "events")
@@ -87,7 +87,7 @@ def build_payload(verb: str, args: list[str]) -> dict[str, Any] | None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from missiond.bus import Client
+    from missiond.wire.client import Client
 
     connect = args.connect or [DEFAULT_ENDPOINT]
     indent = None if args.compact else 2
@@ -115,7 +115,7 @@ def run(args: argparse.Namespace) -> int:
 def _follow(client: Any, stream: str, count: int, timeout_s: float) -> int:
     import queue
 
-    from missiond.bus import events_key, telemetry_key
+    from missiond.wire.contract import events_key, telemetry_key
 
     key = telemetry_key(client.vid) if stream == "telemetry" else events_key(client.vid)
     q: queue.Queue[dict[str, Any]] = queue.Queue()

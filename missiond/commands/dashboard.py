@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import argparse
 
-from missiond.bus_defaults import DEFAULT_ENDPOINT, DEFAULT_GROUND_TOKEN
+from missiond.wire.defaults import DEFAULT_ENDPOINT, DEFAULT_GROUND_TOKEN
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import argparse
 
-from missiond.bus_defaults import DEFAULT_ENDPOINT
+from missiond.wire.defaults import DEFAULT_ENDPOINT
 from planners.errors import InputError
 
 
@@ -35,7 +35,8 @@ def run(args: argparse.Namespace) -> int:
 
     import zenoh
 
-    from missiond.bus import BusError, session_config
+    from missiond.wire.contract import BusError
+    from missiond.wire.session import session_config
 
     listen = args.listen or [DEFAULT_ENDPOINT]
     for e in listen:

@@ -21,7 +21,6 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from missiond import mission as missions
-from missiond.bus import Command, error, ok
 from missiond.config import DaemonConfig
 from missiond.daemon import events as evt
 from missiond.daemon.actions import VehicleActions
@@ -32,6 +31,8 @@ from missiond.daemon.journal import MissionRecord
 from missiond.daemon.planning import Planner
 from missiond.daemon.ratelimit import RateLimiter
 from missiond.mission import Mission
+from missiond.wire.contract import error, ok
+from missiond.wire.daemon_bus import Command
 from planners.errors import InputError
 from planners.plan_check import target_problem
 

@@ -18,10 +18,10 @@ from typing import Any
 
 from hal.vehicle import Vehicle
 from missiond.backends import make_vehicle
-from missiond.bus import daemon_session_config
 from missiond.config import DaemonConfig, VehicleConfig
 from missiond.daemon.flight import Point
 from missiond.mission import Mission
+from missiond.wire.session import daemon_session_config
 from missiond.zenoh_configs import unauthenticated_warning
 
 log = logging.getLogger("missiond.daemon")

@@ -22,11 +22,11 @@ from typing import Any
 import numba
 import numpy as np
 
-from missiond.bus import error, ok
 from missiond.daemon.events import PlanPurpose
 from missiond.daemon.flight import Flight, Point, pt, usable
 from missiond.daemon.flown import FlownPath, return_problem
 from missiond.mission import Mission, plan_mission
+from missiond.wire.contract import error, ok
 from planners.errors import InputError
 from planners.grid import OccupancyGrid, uav_space
 from planners.plan import Plan, PlanResult, PlanStatus, fmt_point

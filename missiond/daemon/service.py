@@ -30,7 +30,6 @@ from pathlib import Path
 from typing import Any
 
 from hal.types import Health
-from missiond.bus import Command, DaemonBus
 from missiond.config import DaemonConfig
 from missiond.daemon import events as evt
 from missiond.daemon import lifecycle
@@ -67,6 +66,7 @@ from missiond.executor.config import ExecutorConfig, plan_fit_problem
 from missiond.executor.core import ExecutorCore
 from missiond.executor.loop import Steering
 from missiond.mission import Mission, default_mission_path, load_mission
+from missiond.wire.daemon_bus import Command, DaemonBus
 from planners.grid import box_edges
 from planners.plan import Plan, PlanResult, fmt_point
 

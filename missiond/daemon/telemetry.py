@@ -19,11 +19,11 @@ from typing import Any
 import numpy as np
 
 from hal.types import Health
-from missiond.bus import DaemonBus
 from missiond.daemon.failsafe import Fault
 from missiond.daemon.flight import Flight
 from missiond.daemon.sdnotify import Notifier, watchdog_period_s
 from missiond.executor.path import cross_track_m
+from missiond.wire.daemon_bus import DaemonBus
 from planners.kinematics import static_tether_length_m
 
 log = logging.getLogger("missiond.daemon")

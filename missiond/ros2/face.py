@@ -2,7 +2,7 @@
 wire format (``missiond.ros2.wire``), so ``ros2 topic echo`` and ``ros2 service call`` on a
 robot running ``rmw_zenoh_cpp`` work with no bridge. See ``docs/ros2.md``.
 
-Threading, as in ``missiond.bus`` and with its writer: the ``publish_*`` methods and ``serve``
+Threading, as in ``missiond.wire`` and with its writer: the ``publish_*`` methods and ``serve``
 are called on the event loop and only copy the sample and hand it to one writer thread, which
 builds the messages, encodes the CDR and puts them on Zenoh; so the control loop pays a dict
 copy and a lock, never an encoding or a congested link. Telemetry samples wait in the writer's
@@ -27,8 +27,9 @@ from typing import Any
 import zenoh
 import zenoh.ext
 
-from missiond.bus import COMMAND_QUEUE, Writer, call_on_loop, undeclare_all
 from missiond.ros2 import messages, types, wire
+from missiond.wire.contract import COMMAND_QUEUE
+from missiond.wire.session import Writer, call_on_loop, undeclare_all
 
 log = logging.getLogger("missiond.ros2")
 

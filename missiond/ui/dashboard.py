@@ -16,10 +16,10 @@ import sys
 import time
 from collections.abc import Iterator, Sequence
 
-from missiond.bus_defaults import DEFAULT_ENDPOINT, DEFAULT_GROUND_TOKEN, DEFAULT_VEHICLE_ID
 from missiond.ui.fleet import FleetLink, FleetModel
 from missiond.ui.frame import render
 from missiond.ui.link import COMMAND_TIMEOUT_S
+from missiond.wire.defaults import DEFAULT_ENDPOINT, DEFAULT_GROUND_TOKEN, DEFAULT_VEHICLE_ID
 
 FRAME_PERIOD_S = 0.25          # 4 Hz redraw: plenty for a human, cheap over ssh
 QUIT_KEYS = ("q", "Q", "\x03")  # q, Q, or a ctrl-c byte that reaches stdin as a key

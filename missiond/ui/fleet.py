@@ -14,9 +14,11 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from missiond.bus import Client, call_on_loop, ground_token_key
 from missiond.ui.link import COMMAND_TIMEOUT_S, ZenohLink
 from missiond.ui.model import DashboardModel, FleetEntry, Snapshot
+from missiond.wire.client import Client
+from missiond.wire.contract import ground_token_key
+from missiond.wire.session import call_on_loop
 
 NEXT_KEY = "\t"  # Tab: show the next daemon
 

@@ -21,9 +21,9 @@ from rich.progress_bar import ProgressBar
 from rich.table import Table
 from rich.text import Text
 
-from missiond.bus import telemetry_key
 from missiond.ui.model import TELEMETRY_STALE_S, VERBS, Snapshot
 from missiond.ui.values import as_int, as_mapping, as_number, as_points, fmt_number, fmt_point
+from missiond.wire.contract import telemetry_key
 
 # A killed daemon is seen at once (liveliness DELETE when its socket closes); a frozen one
 # only after the lease *it* announces (10 s by default), so silence is flagged on its own.

@@ -1,4 +1,4 @@
-"""The dashboard's Zenoh feed: a ``missiond.bus.Client`` on the daemon's keys.
+"""The dashboard's Zenoh feed: a ``missiond.wire.client.Client`` on the daemon's keys.
 
 Its callbacks run on Zenoh threads and only hand data over: telemetry is kept in a ring the UI
 drains once per frame (a UI that falls behind drops the *oldest* samples, which is what a
@@ -14,15 +14,9 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from missiond.bus import (
-    Client,
-    LatestSamples,
-    alive_key,
-    call_on_loop,
-    decode,
-    events_key,
-    telemetry_key,
-)
+from missiond.wire.client import Client, LatestSamples
+from missiond.wire.contract import alive_key, decode, events_key, telemetry_key
+from missiond.wire.session import call_on_loop
 
 TELEMETRY_RING = 64            # samples buffered between frames; older ones are dropped
 COMMAND_TIMEOUT_S = 3.0

@@ -13,8 +13,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from missiond.bus_defaults import DEFAULT_ENDPOINT, DEFAULT_VEHICLE_ID
 from missiond.ui.values import as_number
+from missiond.wire.defaults import DEFAULT_ENDPOINT, DEFAULT_VEHICLE_ID
 
 TELEMETRY_STALE_S = 1.0        # no telemetry for this long: shown as stale
 HISTORY_LEN = 60               # cross-track samples kept for the sparkline (one per frame)

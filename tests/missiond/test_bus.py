@@ -9,8 +9,10 @@ import threading
 from collections.abc import Iterator
 from typing import Any
 
-from missiond.bus import COMMAND_QUEUE, Client, Command, DaemonBus, error, ok, telemetry_key
 from missiond.config import ZenohConfig
+from missiond.wire.client import Client
+from missiond.wire.contract import COMMAND_QUEUE, error, ok, telemetry_key
+from missiond.wire.daemon_bus import Command, DaemonBus
 from tests.conftest import free_endpoint
 
 

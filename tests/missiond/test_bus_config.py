@@ -9,13 +9,6 @@ from pathlib import Path
 
 import pytest
 
-from missiond.bus import (
-    CONNECT_RETRY,
-    daemon_session_config,
-    ground_token_key,
-    session_config,
-)
-from missiond.bus_defaults import DEFAULT_ENDPOINT, DEFAULT_GROUND_TOKEN
 from missiond.config import (
     ConfigError,
     DaemonConfig,
@@ -24,6 +17,9 @@ from missiond.config import (
     with_overrides,
 )
 from missiond.daemon.failsafe import Action as FailsafeAction
+from missiond.wire.contract import ground_token_key
+from missiond.wire.defaults import DEFAULT_ENDPOINT, DEFAULT_GROUND_TOKEN
+from missiond.wire.session import CONNECT_RETRY, daemon_session_config, session_config
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "configs" / "missiond.yaml"
 

@@ -19,8 +19,8 @@ import zenoh.ext
 from mcap.records import Schema
 from mcap_ros2.decoder import DecoderFactory
 
-from missiond.bus import session_config
 from missiond.ros2 import Ros2Face, types, wire
+from missiond.wire.session import session_config
 from tests.conftest import free_endpoint
 from tests.missiond.test_ros2_wire import KNOWN_HASHES
 

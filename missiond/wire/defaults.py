@@ -1,4 +1,4 @@
-"""The wire's default names (``missiond.bus`` is the contract that uses them), apart from the
+"""The wire's default names (the rest of ``missiond.wire`` uses them), apart from the
 Zenoh session code so a command's parser can show them without importing zenoh or asyncio."""
 
 from __future__ import annotations
