@@ -51,7 +51,7 @@ def _missiond(*argv: str) -> None:
         raise RuntimeError(f"missiond {' '.join(argv)} exited with {status}:\n{out.getvalue()}")
 
 
-# Recorded with missiond.wire.client.Client from `missiond run --time-scale 2` (bundled mission, plan,
+# Recorded with a missiond.wire Client from `missiond run --time-scale 2` (bundled mission, plan,
 # start), 20 samples after the first contact formed; cross-track sampled every 5th telemetry.
 RECORDED: dict[str, Any] = {
     "telemetry": {

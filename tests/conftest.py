@@ -5,7 +5,7 @@ port with a temporary state directory and the simulated vehicle::
 
     def test_x(daemon):
         d = daemon(extra_args=["--time-scale", "10"])   # DaemonProcess, already answering
-        with d.client() as c:                             # missiond.wire.client.Client on d.endpoint
+        with d.client() as c:                             # a missiond.wire Client on d.endpoint
             assert c.cmd("status")["ok"]
         d.kill(); d.start()                               # SIGKILL, then restart on the journal
 

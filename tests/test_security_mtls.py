@@ -6,7 +6,7 @@ Certificates are made at test time with the ``openssl`` command, exactly as
 signs a ``groundrobot``). The sessions load ``configs/zenoh/daemon-mtls.json5`` and
 ``configs/zenoh/robot-mtls.json5`` unchanged except for certificate paths and endpoints.
 
-A stand-in for the daemon's command queryable (``missiond/uav/cmd/*``, as ``missiond.wire.daemon_bus``
+A stand-in for the daemon's command queryable (``missiond/uav/cmd/*``, as the daemon bus
 declares it) counts every query that reaches it; the real daemon process is tested at the end.
 """
 
