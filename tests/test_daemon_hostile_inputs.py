@@ -24,7 +24,7 @@ import pytest
 from missiond import limits
 from missiond.config import ConfigError, DaemonConfig, load_config, parse_config
 from missiond.daemon.events import PlanPurpose
-from missiond.daemon.planning import Planner, flyable_problem, journal_plan_problem
+from missiond.daemon.planning import Planner, flyable_problem
 from missiond.daemon.ratelimit import DEFAULT_LIMITS
 from missiond.mission import data_dir, default_mission_path, load_mission
 from missiond.zenoh_configs import bundled_zenoh_configs
@@ -166,19 +166,19 @@ def test_row11_a_found_plan_through_the_shaft_is_refused_before_it_is_installed(
     assert why is not None and why.startswith("refused: waypoint 1 (1.50, 1.50, 1.20)"), why
 
 
-def test_row11_the_journal_check_names_plan_json_and_passes_a_planner_plan() -> None:
+def test_row11_the_journal_check_refuses_a_shaft_plan_and_passes_a_planner_plan() -> None:
     from missiond.mission import plan_mission
 
     mission = load_mission(str(default_mission_path()))
     free = Planner(seed=0).inflated_map(mission)
-    why = journal_plan_problem(shaft_plan(), mission, PlanPurpose.MISSION, free)
-    assert why is not None and why.startswith("journal: plan.json: waypoint 1"), why
+    why = flyable_problem(shaft_plan(), mission, PlanPurpose.MISSION, free)
+    assert why is not None and why.startswith("waypoint 1"), why
     found = plan_mission(mission, seed=0)
     assert found.plan is not None
     assert flyable_problem(found.plan, mission, PlanPurpose.MISSION, free) is None
     short = Plan(waypoints_m=found.plan.waypoints_m, contact_stacks=found.plan.contact_stacks[:1],
                  goal_indices=found.plan.goal_indices)
-    assert "contact stacks" in str(journal_plan_problem(short, mission, PlanPurpose.MISSION, free))
+    assert "contact stacks" in str(flyable_problem(short, mission, PlanPurpose.MISSION, free))
 
 
 # ------------------------------------------------------------------ rows 12 and 17

@@ -208,13 +208,14 @@ def plan_goto(mission: Mission, kwargs: dict[str, Any], fallback_m: Point | None
 
 
 def flyable_problem(plan: Plan, mission: Mission, purpose: PlanPurpose,
-                    uav_free: OccupancyGrid) -> str | None:
+                    uav_free: OccupancyGrid | None = None) -> str | None:
     """Why the daemon must not fly ``plan`` in ``mission``'s map (``plan_check.plan_problem``:
     every waypoint and motion in the UAV-free space ``uav_free``, the tether clear of
     obstacles and within tether.max_length), or None. A plan from the planner passes by
     construction; the check is for one that did not (a journal's, a planner bug's). A return
     winds in along the flown path and is not checked; a goto's first waypoint is where the
-    vehicle is (a gust may have put it inside the margin) and is not checked either."""
+    vehicle is (a gust may have put it inside the margin) and is not checked either.
+    ``uav_free``: the cached ``Planner.inflated_map(mission)``; None builds it (a restore)."""
     if purpose is PlanPurpose.RETURN:
         return None
     if purpose is PlanPurpose.GOTO and len(plan.waypoints_m) > 1:
@@ -222,15 +223,6 @@ def flyable_problem(plan: Plan, mission: Mission, purpose: PlanPurpose,
                     goal_indices=tuple(max(0, i - 1) for i in plan.goal_indices))
     return plan_problem(plan, mission.obstacles, vehicle_radius_m=mission.vehicle_radius_m,
                         max_tether_length_m=mission.max_tether_length_m, uav_free=uav_free)
-
-
-def journal_plan_problem(plan: Plan, mission: Mission, purpose: PlanPurpose,
-                         uav_free: OccupancyGrid) -> str | None:
-    """``flyable_problem`` for a plan read from the journal, as the one line the restore
-    reports (``journal: plan.json: ...``) before it quarantines the plan; None: fly it.
-    ``uav_free``: ``Planner.inflated_map(mission)``."""
-    why = flyable_problem(plan, mission, purpose, uav_free)
-    return f"journal: plan.json: {why}" if why is not None else None
 
 
 def planner_threads(cores: int) -> int:
@@ -284,5 +276,13 @@ def join_detail(a: str, b: str) -> str:
     return f"{a}; {b}" if a else b
 
 
-__all__ = ["PlanJob", "Planner", "flyable_problem", "join_detail", "journal_plan_problem",
-           "leave_a_core_to_the_loop", "nearest_free_point", "plan_goto", "planner_threads"]
+__all__ = [
+    "PlanJob",
+    "Planner",
+    "flyable_problem",
+    "join_detail",
+    "leave_a_core_to_the_loop",
+    "nearest_free_point",
+    "plan_goto",
+    "planner_threads",
+]

@@ -19,10 +19,10 @@ from hal.types import FlightPhase
 from hal.vehicle import Vehicle
 from missiond.daemon.events import AIRBORNE, Phase, PlanPurpose
 from missiond.daemon.journal import Journal, MissionRecord, Progress
+from missiond.daemon.planning import flyable_problem
 from missiond.mission import Mission, load_mission_text
 from planners.errors import InputError
 from planners.plan import Plan
-from planners.plan_check import plan_problem
 
 log = logging.getLogger("missiond.daemon")
 
@@ -68,9 +68,7 @@ def read_journal(journal: Journal) -> Journaled | None:
                             goal_indices=plan_rec.goal_indices)
             except (ValueError, TypeError, InputError) as exc:
                 journal.quarantine(journal.PLAN, f"not a plan ({exc})")
-            why = None if plan is None else plan_problem(
-                plan, mission.obstacles, vehicle_radius_m=mission.vehicle_radius_m,
-                max_tether_length_m=mission.max_tether_length_m)
+            why = None if plan is None else flyable_problem(plan, mission, purpose)
             if why is not None:  # never fly a plan the map no longer allows
                 journal.quarantine(journal.PLAN, why)
                 plan = None
