@@ -13,7 +13,7 @@ from hal.types import Health, TetherReading
 from hal.vehicle import Vehicle
 from missiond.daemon.events import AIRBORNE, MissionState, PlanPurpose
 from missiond.daemon.failsafe import Fault
-from missiond.daemon.journal import MissionRecord, Progress
+from missiond.daemon.journal import MissionRecord, PlanRecord, Progress
 from missiond.executor.core import ExecutorCore
 from missiond.executor.loop import Steering
 from missiond.mission import Mission
@@ -60,6 +60,19 @@ class Flight:
 
     def reading(self) -> TetherReading | None:
         return self.vehicle.latest() if self.vehicle is not None else None
+
+    def progress(self) -> Progress:
+        """What the journal keeps of this flight (``progress.json``)."""
+        core = self.core
+        return Progress(
+            phase=self.state.phase.value,
+            waypoint_index=core.index if core else 0,
+            waypoint_count=len(core.waypoints) if core else 0,
+            contact_points=self.contacts(),
+            position_m=self.position_or_none(),
+            has_mission=self.state.has_mission,
+            has_plan=self.state.has_plan,
+        )
 
     def contacts(self) -> tuple[Point, ...]:
         """The contact stack, reel first: the executor's, else the journaled one, else the
@@ -114,3 +127,13 @@ def usable(r: TetherReading) -> bool:
     """All three tether values are finite."""
     return math.isfinite(r.tether_length_m) and math.isfinite(r.elevation_rad) and math.isfinite(
         r.azimuth_rad)
+
+
+def plan_record(plan: Plan, purpose: PlanPurpose) -> PlanRecord:
+    """What the journal keeps of a plan (``plan.json``)."""
+    return PlanRecord(
+        purpose=purpose.value,
+        waypoints_m=tuple(pt(w) for w in plan.waypoints_m),
+        contact_stacks=tuple(tuple(pt(c) for c in s) for s in plan.contact_stacks),
+        goal_indices=tuple(int(i) for i in plan.goal_indices),
+    )

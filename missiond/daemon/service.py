@@ -44,9 +44,9 @@ from missiond.daemon.failsafe import (
     FailsafeMonitor,
     Fault,
 )
-from missiond.daemon.flight import Flight, Point, pt, usable
+from missiond.daemon.flight import Flight, Point, plan_record, pt, usable
 from missiond.daemon.flown import FlownPath
-from missiond.daemon.journal import Journal, JournalWriter, MissionRecord, PlanRecord, Progress
+from missiond.daemon.journal import Journal, JournalWriter, MissionRecord, Progress
 from missiond.daemon.lifecycle import Life, Tasks, VehicleFactory, Vehicles, closing
 from missiond.daemon.planning import PlanJob, Planner, join_detail
 from missiond.daemon.restore import read_journal, vehicle_down_problem
@@ -56,11 +56,11 @@ from missiond.daemon.telemetry import (
     Events,
     LoopStats,
     Systemd,
+    run_ticks,
     status_body,
     status_line,
     telemetry_loop,
     telemetry_sample,
-    worth_logging,
 )
 from missiond.executor.config import ExecutorConfig, plan_fit_problem
 from missiond.executor.core import ExecutorCore
@@ -302,7 +302,7 @@ class Daemon:
             case evt.TakeOff():
                 if flight.mission_plan is not None and flight.plan is not flight.mission_plan:
                     flight.plan, flight.plan_purpose = flight.mission_plan, PlanPurpose.MISSION
-                    self._journal_plan(flight.plan, PlanPurpose.MISSION)
+                    self.journal.plan(plan_record(flight.plan, PlanPurpose.MISSION))
                 self.flown.new_flight()
                 self._install_core(flight.plan)
                 flight.following = False
@@ -399,7 +399,7 @@ class Daemon:
         if purpose is PlanPurpose.MISSION:
             f.mission_plan = plan
         self._install_core(plan, stack=start_stack, record=purpose is not PlanPurpose.RETURN)
-        self._journal_plan(plan, purpose)
+        self.journal.plan(plan_record(plan, purpose))
 
     def _install_core(self, plan: Plan | None, *, stack: tuple[Point, ...] | None = None,
                       index: int = 0, record: bool = True) -> None:
@@ -463,27 +463,9 @@ class Daemon:
         self.journal.mission(self.flight.mission_rec)
         self._write_progress(force=True)
 
-    def _journal_plan(self, plan: Plan, purpose: PlanPurpose) -> None:
-        self.journal.plan(PlanRecord(
-            purpose=purpose.value,
-            waypoints_m=tuple(pt(w) for w in plan.waypoints_m),
-            contact_stacks=tuple(tuple(pt(c) for c in s) for s in plan.contact_stacks),
-            goal_indices=tuple(int(i) for i in plan.goal_indices),
-        ))
-
     def _write_progress(self, *, force: bool = False) -> None:
-        f = self.flight
-        core = f.core
-        self.journal.progress(Progress(
-            phase=f.state.phase.value,
-            waypoint_index=core.index if core else 0,
-            waypoint_count=len(core.waypoints) if core else 0,
-            contact_points=f.contacts(),
-            position_m=f.position_or_none(),
-            has_mission=f.state.has_mission,
-            has_plan=f.state.has_plan,
-        ), force=force)
-        f.journaled = self.journal.last
+        self.journal.progress(self.flight.progress(), force=force)
+        self.flight.journaled = self.journal.last
 
     def _note_take_off_point(self) -> None:
         """The flown path starts where the take-off ended (``FlownPath.start_at``)."""
@@ -501,33 +483,8 @@ class Daemon:
     # ================================================================ control loop
 
     async def _control_loop(self) -> None:
-        loop = asyncio.get_running_loop()
-        period = self.control_period_s
-        stats = self.stats
-        next_t = loop.time()
-        last_start: float | None = None
-        while True:
-            start = loop.time()
-            try:
-                await self._tick()
-                stats.errors_in_a_row = 0
-            except Exception as exc:
-                stats.errors += 1
-                stats.errors_in_a_row += 1
-                if worth_logging(stats.errors_in_a_row):  # 1, 2, 4, ... not 20 a second
-                    log.exception("control: tick failed (%d in a row): %s",
-                                  stats.errors_in_a_row, exc)
-            end = loop.time()
-            stats.ticks += 1
-            if last_start is not None:
-                stats.samples.append((stats.ticks, start - last_start, end - start))
-            last_start = start
-            self.systemd.pet_watchdog(end, stats.errors_in_a_row)
-            next_t += period
-            if next_t < end:  # overrun: skip the missed ticks instead of bursting
-                stats.overruns += 1
-                next_t = end + period
-            await asyncio.sleep(next_t - loop.time())
+        await run_ticks(self._tick, self.control_period_s, self.stats,
+                        self.systemd.pet_watchdog)
 
     @property
     def control_period_s(self) -> float:

@@ -12,7 +12,7 @@ import itertools
 import logging
 import math
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Awaitable, Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -241,6 +241,39 @@ async def telemetry_loop(bus: DaemonBus, sample: Callable[[], dict[str, Any]],
         await asyncio.sleep(next_t - now)
 
 
+async def run_ticks(tick: Callable[[], Awaitable[None]], period_s: float, stats: LoopStats,
+                    pet_watchdog: Callable[[float, int], None]) -> None:
+    """Run ``tick`` every ``period_s`` on the loop's clock, for ever: a failing tick is
+    counted and logged (1, 2, 4, ... in a row, not 20 a second) and the next one runs; an
+    overrun skips the missed ticks instead of bursting; each tick's timing goes to ``stats``
+    and the watchdog is petted after it (``Systemd.pet_watchdog``)."""
+    loop = asyncio.get_running_loop()
+    next_t = loop.time()
+    last_start: float | None = None
+    while True:
+        start = loop.time()
+        try:
+            await tick()
+            stats.errors_in_a_row = 0
+        except Exception as exc:
+            stats.errors += 1
+            stats.errors_in_a_row += 1
+            if worth_logging(stats.errors_in_a_row):
+                log.exception("control: tick failed (%d in a row): %s",
+                              stats.errors_in_a_row, exc)
+        end = loop.time()
+        stats.ticks += 1
+        if last_start is not None:
+            stats.samples.append((stats.ticks, start - last_start, end - start))
+        last_start = start
+        pet_watchdog(end, stats.errors_in_a_row)
+        next_t += period_s
+        if next_t < end:
+            stats.overruns += 1
+            next_t = end + period_s
+        await asyncio.sleep(next_t - loop.time())
+
+
 def worth_logging(n: int) -> bool:
     """Log the 1st, 2nd, 4th, 8th, ... failure in a row."""
     return n > 0 and n & (n - 1) == 0
@@ -262,4 +295,5 @@ def finite(obj: Any) -> Any:
 
 
 __all__ = ["MAX_TICK_ERRORS", "Events", "LoopStats", "Systemd", "finite", "status_body",
-           "status_line", "telemetry_loop", "telemetry_sample", "worth_logging"]
+           "run_ticks", "status_line", "telemetry_loop", "telemetry_sample",
+           "worth_logging"]
