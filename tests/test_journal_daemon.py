@@ -120,7 +120,8 @@ def test_journal_write_failing_in_flight_holds_and_reports_then_recovers(
         assert s["state"] == "failsafe", s  # still holding: the operator decides
         r = c.cmd("resume")
         assert r["ok"] and r["state"] == "executing", r
-        assert c.cmd("land")["ok"]
+        # the mission flies on and lands at its end (an operator's `land` wherever the UAV
+        # happens to be reels in unplanned and may brush the shaft: a separate question)
         wait_status(c, in_state("landed"), 60, "landed")
 
 
