@@ -7,6 +7,8 @@ import time
 from collections.abc import Callable
 from typing import Generic, Protocol, Self, TypeVar
 
+from hal.sim.pace import world_advance_s
+
 
 class _StepConfig(Protocol):
     @property
@@ -21,10 +23,11 @@ ConfigT = TypeVar("ConfigT", bound=_StepConfig)
 
 class PeerThread(Generic[ConfigT]):
     """Runs a peer in its own thread: wait up to ``config.step_s`` for I/O (``_io``), then
-    advance the world by the elapsed time times ``config.time_scale`` (``_step``, under
-    ``_lock``). ``start()`` / ``stop()`` or a context manager; an exception of the thread is
-    kept and re-raised by ``stop()`` / ``raise_if_failed()`` in the caller's thread, so a crash
-    in the peer fails the test that caused it.
+    advance the world by the elapsed time times ``config.time_scale`` (a host stall one for
+    one, ``hal.sim.pace``; ``_step``, under ``_lock``). ``start()`` / ``stop()`` or a context
+    manager; an exception of the thread is kept and re-raised by ``stop()`` /
+    ``raise_if_failed()`` in the caller's thread, so a crash in the peer fails the test that
+    caused it.
 
     A peer implements ``_open_default`` (a transport when none was opened), ``_io``,
     ``_step`` and ``_close``, and names itself in ``peer_name`` ("fotokite peer").
@@ -94,7 +97,7 @@ class PeerThread(Generic[ConfigT]):
                 self._io(self.config.step_s)
                 now = time.monotonic()
                 with self._lock:
-                    self._step((now - last) * self.config.time_scale, now)
+                    self._step(world_advance_s(now - last, self.config.time_scale), now)
                 last = now
         except BaseException as exc:  # kept and re-raised by stop() in the test's thread
             self._error = exc

@@ -2,7 +2,8 @@
 
 Two clocks:
 * real time (``realtime=True``, the daemon): a task on the running loop steps the world every
-  ``step_s`` of loop time (times ``time_scale``); reading time stamps are loop time
+  ``step_s`` of loop time (times ``time_scale``; a host stall passes one for one, see
+  ``hal.sim.pace``); reading time stamps are loop time
   (``loop.time()``), so staleness is judged against the loop's clock;
 * simulated (``realtime=False``): nothing runs by itself; ``await advance(dt_s)`` steps the
   world and time stamps are the world's clock (``clock()``). ``fly``, ``experiment`` and the
@@ -22,6 +23,7 @@ from dataclasses import replace
 
 from hal._streams import ReadingFanout
 from hal.errors import LinkLost, VehicleRejected, VehicleTimeout, carries_arguments
+from hal.sim.pace import world_advance_s
 from hal.sim.world import SimConfig, SimWorld
 from hal.types import FlightPhase, TetherRates, TetherReading, TetherSetpoint
 from planners.grid import OccupancyGrid
@@ -102,7 +104,10 @@ class SimVehicle:
         while True:
             await asyncio.sleep(self.step_s)
             now = loop.time()
-            self._publish(self.world.step((now - last) * self.time_scale))
+            advance_s = world_advance_s(now - last, self.time_scale)
+            # a stall passed one for one: shift the stamp base so readings stay current
+            self._t0_loop += (now - last) - advance_s / self.time_scale
+            self._publish(self.world.step(advance_s))
             last = now
 
     # ------------------------------------------------------------ the Vehicle protocol
