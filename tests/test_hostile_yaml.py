@@ -8,6 +8,7 @@ alias expansion)."""
 
 from __future__ import annotations
 
+import functools
 import re
 import time
 import tracemalloc
@@ -26,7 +27,7 @@ from planners.errors import InputError
 REPO = Path(__file__).resolve().parent.parent
 CONFIGS = REPO / "configs"
 PEAK_MB = 64.0   # Python allocations while one hostile document is read
-SECONDS = 5.0    # CPU time for one document, tracemalloc on (about 10x its cost without)
+SECONDS = 2.0    # CPU time of the reading thread for one document (tracemalloc off)
 
 # the longest message a map, mission or config error may be (a hostile 1 MB value is cut short)
 MAX_MESSAGE_CHARS = 400
@@ -106,17 +107,35 @@ def _top_keys(document: str) -> list[str]:
     return re.findall(r"^([a-z_]+):", document, flags=re.M)
 
 
-def _read_within_bounds(reader: Callable[[str], Any], text: str) -> None:
-    tracemalloc.start()
-    t0 = time.process_time()  # CPU: the machine is shared
+@functools.cache
+def _warmed(reader: Callable[[str], Any], document: str) -> bool:
+    """Read the untouched document once, so the one-off compile of the map's kernels is not
+    charged to the first hostile example."""
+    reader(document)
+    return True
+
+
+def _read(reader: Callable[[str], Any], text: str) -> str | None:
     try:
         reader(text)
-        message = None
+        return None
     except InputError as exc:
-        message = str(exc)
-    finally:
-        took = time.process_time() - t0
+        return str(exc)
+
+
+def _read_within_bounds(reader: Callable[[str], Any], text: str) -> None:
+    """Time and memory in two passes: tracemalloc slows the pure-Python YAML scanner tenfold,
+    so a time measured under it says more about tracemalloc than about the reader."""
+    document = next(doc for doc, r in READERS.values() if r is reader)
+    _warmed(reader, document)
+    t0 = time.thread_time()  # CPU of this thread: the machine is shared, zenoh threads linger
+    message = _read(reader, text)
+    took = time.thread_time() - t0
+    tracemalloc.start()
+    try:
+        assert _read(reader, text) == message  # the same answer twice
         peak_mb = tracemalloc.get_traced_memory()[1] / 1e6
+    finally:
         tracemalloc.stop()
     note(f"{len(text)} chars, {took:.3f} s, {peak_mb:.1f} MB: {message}")
     if message is not None:
