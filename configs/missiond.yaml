@@ -100,3 +100,19 @@ failsafe:
   on_sigterm: land
   # after the last waypoint: land, or hold there waiting for goto
   on_complete: land
+
+# the ROS 2 face (docs/ros2.md): the node <namespace>/missiond on this Zenoh session, speaking
+# rmw_zenoh_cpp's wire format, so a robot with RMW_IMPLEMENTATION=rmw_zenoh_cpp sees the topics
+# <ns>/pose, tether, contacts, state, path, diagnostics and calls the services <ns>/pause,
+# resume, land, abort (std_srvs/srv/Trigger) and <ns>/goto, answered by the same dispatch
+# (rate limits, state checks) as cmd/<verb>. With mTLS, the ACL must grant the ROS 2 keys too.
+ros2:
+  enabled: false
+  # ROS_DOMAIN_ID of the robot: 0..232
+  domain_id: 0
+  # e.g. /uav; null: /<id> (an id with '-' or a leading digit needs one set here)
+  namespace: null
+  # the robot's reel pose (geometry_msgs/msg/PoseStamped), absolute (e.g. /robot/reel_pose)
+  # or relative to the namespace; the latest is kept and logged (no reel motion from it yet).
+  # null: not subscribed
+  reel_pose_topic: null

@@ -28,6 +28,7 @@ from missiond.daemon.failsafe import (
     FaultPolicy,
 )
 from missiond.limits import MAX_TEXT_FILE_BYTES
+from missiond.ros2.wire import WireError, check_namespace, check_topic_name
 from missiond.safefile import read_bounded_text
 from missiond.thresholds import FlightThresholds
 from missiond.wire.contract import ground_token_key
@@ -37,6 +38,9 @@ from missiond.zenoh_configs import resolve_zenoh_config_file
 from planners.errors import InputError
 
 ZENOH_MODES = ("peer", "client", "router")
+# ROS_DOMAIN_ID: what ROS 2 allows (DDS's port mapping ends at 232)
+MAX_ROS_DOMAIN_ID = 232
+ROS_NAME_RULE = "each part must be [A-Za-z_][A-Za-z0-9_]*"
 _ID_RE = re.compile(r"^[a-z0-9][a-z0-9_-]{0,63}$")
 # the shorthand keys of the failsafe section: four faults by their cause names
 _LEGACY_FAULTS = {f.cause_name: f for f in (Fault.STALE_SENSORS, Fault.TETHER_OVER_LENGTH,
@@ -101,6 +105,18 @@ class FailsafeConfig:
 
 
 @dataclass(frozen=True, slots=True)
+class Ros2Config:
+    """The ROS 2 face (``docs/ros2.md``), off unless ``enabled``: the node ``<namespace>/missiond``
+    in ROS domain ``domain_id``. ``namespace`` "" means ``/<id>`` (``DaemonConfig.ros2_namespace``,
+    so ``--id`` moves it too); ``reel_pose_topic`` "" subscribes to no reel pose."""
+
+    enabled: bool = False
+    domain_id: int = 0
+    namespace: str = ""
+    reel_pose_topic: str = ""
+
+
+@dataclass(frozen=True, slots=True)
 class DaemonConfig:
     id: str = DEFAULT_VEHICLE_ID
     vehicle: VehicleConfig = field(default_factory=VehicleConfig)
@@ -117,11 +133,17 @@ class DaemonConfig:
     # the executor corrects the tether angles for catenary sag (control.sag_compensation)
     sag_compensation: bool = True
     failsafe: FailsafeConfig = field(default_factory=FailsafeConfig)
+    ros2: Ros2Config = field(default_factory=Ros2Config)
     source: str = "<defaults>"
 
     @property
     def ground_token_key(self) -> str:
         return ground_token_key(self.failsafe.ground_token, self.id)
+
+    @property
+    def ros2_namespace(self) -> str:
+        """The ROS 2 namespace: ``ros2.namespace``, else ``/<id>``."""
+        return self.ros2.namespace or f"/{self.id}"
 
     def resolved_state_dir(self) -> Path:
         if self.state_dir:
@@ -172,7 +194,7 @@ def _parse(f: Fields, source: str) -> DaemonConfig:
     d = DaemonConfig()
     f.reject_unknown(
         ("id", "vehicle", "zenoh", "telemetry", "control", "state_dir", "mission", "missions_dir",
-         "autostart", "planner", "failsafe")
+         "autostart", "planner", "failsafe", "ros2")
     )
     vid = f.string("id", d.id)
     if not _ID_RE.match(vid):
@@ -240,8 +262,53 @@ def _parse(f: Fields, source: str) -> DaemonConfig:
         plan_reply_wait_s=pl.number("reply_wait_s", 5.0, nonneg=True),
         sag_compensation=ctl.boolean("sag_compensation", True),
         failsafe=failsafe,
+        ros2=_ros2(f.sub("ros2", {}), vid),
         source=source,
     )
+
+
+def _ros2(r: Fields, vehicle_id: str) -> Ros2Config:
+    """The ``ros2`` section; a namespace or topic ROS would refuse is refused here, naming it."""
+    r.reject_unknown(("enabled", "domain_id", "namespace", "reel_pose_topic"))
+    enabled = r.boolean("enabled", False)
+    domain_id = r.integer("domain_id", 0, minimum=0)
+    if domain_id > MAX_ROS_DOMAIN_ID:
+        raise r.fail("domain_id", f"must be <= {MAX_ROS_DOMAIN_ID} (ROS_DOMAIN_ID), got "
+                     f"{show_value(domain_id)}")
+    namespace = _optional_string(r, "namespace")
+    if namespace:
+        try:
+            namespace = check_namespace(namespace)
+        except WireError:
+            raise r.fail("namespace", f"{show_value(namespace)} is not a ROS namespace; "
+                         f"{ROS_NAME_RULE}, e.g. /uav") from None
+    elif enabled and (why := default_namespace_problem(vehicle_id)):
+        raise r.fail("namespace", why)
+    topic = _optional_string(r, "reel_pose_topic")
+    if topic:
+        try:
+            check_topic_name(topic)
+        except WireError:
+            raise r.fail("reel_pose_topic", f"{show_value(topic)} is not a ROS topic name; "
+                         f"{ROS_NAME_RULE}, e.g. /robot/reel_pose") from None
+    return Ros2Config(enabled=enabled, domain_id=domain_id, namespace=namespace,
+                      reel_pose_topic=topic)
+
+
+def default_namespace_problem(vehicle_id: str) -> str | None:
+    """Why ``/<id>`` cannot be the ROS namespace (an id may hold '-' or start with a digit;
+    a ROS name may not), or None."""
+    try:
+        check_namespace(f"/{vehicle_id}")
+    except WireError:
+        return (f"the default /<id> {show_value('/' + vehicle_id)} is not a ROS namespace "
+                f"({ROS_NAME_RULE}); set ros2.namespace")
+    return None
+
+
+def _optional_string(f: Fields, key: str) -> str:
+    """A string field that may be absent or null ("" then)."""
+    return "" if f.raw(key, None) is None else f.string(key)
 
 
 def _zenoh_config_file(z: Fields) -> str:
@@ -411,6 +478,9 @@ def with_overrides(
     if vehicle_id is not None and not _ID_RE.match(vehicle_id):
         raise ConfigError(f"--id: {show_value(vehicle_id)} is not a key chunk; use lowercase "
                           "letters, digits, - and _")
+    if vehicle_id is not None and cfg.ros2.enabled and not cfg.ros2.namespace and (
+            why := default_namespace_problem(vehicle_id)):
+        raise ConfigError(f"--id: {why}")
     if backend is not None:
         if backend not in BACKENDS:
             raise ConfigError(f"--backend: unknown backend {show_value(backend)}; expected one of "

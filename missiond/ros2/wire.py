@@ -23,6 +23,7 @@ Liveliness token (``Entity``; every name with '/' mangled to '%', an empty encla
 from __future__ import annotations
 
 import hashlib
+import re
 import struct
 import time
 from dataclasses import dataclass
@@ -101,24 +102,36 @@ def fully_qualified(namespace: str, name: str) -> str:
     return f"{ns}/{name}" if ns else f"/{name}"
 
 
+# one part of a ROS name (rcl's rule, ASCII only: str.isalnum would let 'é' into a key)
+_NAME_PART = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+
+
+def _parts_ok(parts: list[str]) -> bool:
+    return all(_NAME_PART.fullmatch(p) for p in parts)
+
+
 def check_namespace(namespace: str) -> str:
     """A ROS namespace: '/' or '/a/b' (letters, digits, '_'; no trailing '/')."""
     ns = namespace if namespace.startswith("/") else "/" + namespace
     if ns != "/":
         ns = ns.rstrip("/")
-        for token in ns[1:].split("/"):
-            if not token or not (token[0].isalpha() or token[0] == "_") or not all(
-                c.isalnum() or c == "_" for c in token
-            ):
-                raise WireError(
-                    f"namespace {namespace!r}: each part must be [A-Za-z_][A-Za-z0-9_]*")
+        if not _parts_ok(ns[1:].split("/")):
+            raise WireError(
+                f"namespace {namespace!r}: each part must be [A-Za-z_][A-Za-z0-9_]*")
     return ns
 
 
+def check_topic_name(name: str) -> str:
+    """A topic name, absolute (``/robot/reel_pose``) or relative to the namespace
+    (``reel_pose``): parts [A-Za-z_][A-Za-z0-9_]*, no empty part, no trailing '/' (rcl's
+    ``~`` and ``{}`` substitutions are not supported)."""
+    if not _parts_ok(name.removeprefix("/").split("/")):
+        raise WireError(f"topic name {name!r}: each part must be [A-Za-z_][A-Za-z0-9_]*")
+    return name
+
+
 def check_node_name(name: str) -> str:
-    if not name or not (name[0].isalpha() or name[0] == "_") or not all(
-        c.isalnum() or c == "_" for c in name
-    ):
+    if not _NAME_PART.fullmatch(name):
         raise WireError(f"node name {name!r}: must be [A-Za-z_][A-Za-z0-9_]*")
     return name
 
