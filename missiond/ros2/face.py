@@ -2,9 +2,10 @@
 wire format (``missiond.ros2.wire``), so ``ros2 topic echo`` and ``ros2 service call`` on a
 robot running ``rmw_zenoh_cpp`` work with no bridge. See ``docs/ros2.md``.
 
-Threading, as in ``missiond.wire`` and with its writer: the ``publish_*`` methods and ``serve``
-are called on the event loop and only copy the sample and hand it to one writer thread, which
-builds the messages, encodes the CDR and puts them on Zenoh; so the control loop pays a dict
+Threading, as in ``missiond.wire`` and with its writer (the daemon passes its bus's, so one
+thread does every send): the ``publish_*`` methods and ``serve`` are called on the event loop
+and only copy the sample and hand it to that writer thread, which builds the messages, encodes
+the CDR and puts them on Zenoh; so the control loop pays a dict
 copy and a lock, never an encoding or a congested link. Telemetry samples wait in the writer's
 bounded queue that drops the oldest (a late pose is worth less than a fresh one); the plan,
 state changes, diagnostics and service replies wait in order and are never dropped. Service
@@ -107,10 +108,11 @@ class _Service:
 
 class Ros2Face:
     """missiond's ROS 2 node ``<namespace>/<node_name>`` on ``session`` (not owned: the
-    daemon's). Construct, ``serve`` and publish from the event loop's thread."""
+    daemon's). Construct, ``serve`` and publish from the event loop's thread. ``writer``: the
+    sender thread to share (not owned; the daemon's bus's), else the face starts its own."""
 
     def __init__(self, session: zenoh.Session, domain_id: int = 0, namespace: str = "/uav",
-                 node_name: str = "missiond") -> None:
+                 node_name: str = "missiond", *, writer: Writer | None = None) -> None:
         if not 0 <= int(domain_id) <= 232:
             raise Ros2Error(f"ros2.domain_id {domain_id!r}: must be 0..232")
         try:
@@ -127,9 +129,12 @@ class Ros2Face:
         self.busy_replies = 0
         self._last_state: str | None = None
         self._tasks: set[asyncio.Future[None]] = set()
+        self._closing = False
+        self._closed = False  # set on the writer thread: a sample still queued is not sent
         self.node = wire.NodeInfo(domain_id=int(domain_id), zid=str(session.zid()),
                                   node_id=self._entity_id(), namespace=ns, name=node_name)
-        self._writer = Writer()
+        self._owns_writer = writer is None
+        self._writer = Writer() if writer is None else writer
         self._declare_token(self.node.token())
         self.publishers = {rel: self._declare_publisher(rel, ros_type, qos)
                            for rel, (ros_type, qos) in TOPICS.items()}
@@ -240,6 +245,8 @@ class Ros2Face:
         p = self.publishers
 
         def send() -> None:
+            if self._closed:
+                return
             if s["position"] is not None:
                 p["pose"].put(messages.pose_from_sample(s))
             p["tether"].put(messages.tether_from_sample(s))
@@ -249,7 +256,7 @@ class Ros2Face:
         state = sample.get("state")
         if isinstance(state, str) and state != self._last_state:
             self._last_state = state
-            self._writer.submit(lambda: p["state"].put(messages.state_message(state)))
+            self._submit(lambda: p["state"].put(messages.state_message(state)))
 
     def publish_plan(self, waypoints: Sequence[Sequence[float]], t_unix_s: float | None = None
                      ) -> None:
@@ -257,7 +264,7 @@ class Ros2Face:
         points = [tuple(float(v) for v in w[:3]) for w in waypoints]
         stamp = time.time() if t_unix_s is None else t_unix_s
         pub = self.publishers["path"]
-        self._writer.submit(lambda: pub.put(messages.path_message(points, stamp)))
+        self._submit(lambda: pub.put(messages.path_message(points, stamp)))
 
     def publish_diagnostics(self, status: Mapping[str, Any]) -> None:
         """Health and failsafe causes (status or telemetry fields) as a DiagnosticArray."""
@@ -265,7 +272,11 @@ class Ros2Face:
                                          "vehicle_phase", "executor")}
         hardware_id = wire.fully_qualified(self.node.namespace, self.node.name)
         pub = self.publishers["diagnostics"]
-        self._writer.submit(lambda: pub.put(messages.diagnostics_message(s, hardware_id)))
+        self._submit(lambda: pub.put(messages.diagnostics_message(s, hardware_id)))
+
+    def _submit(self, send: Callable[[], None]) -> None:
+        """An in-order send on the writer, skipped once the publishers are undeclared."""
+        self._writer.submit(lambda: None if self._closed else send())
 
     # ------------------------------------------------------------ zenoh threads
 
@@ -378,14 +389,33 @@ class Ros2Face:
         """Telemetry samples dropped (oldest first) because the writer fell behind."""
         return self._writer.dropped_telemetry
 
-    def close(self) -> None:
+    def close(self, timeout_s: float = 2.0) -> None:
         """Send what is queued, undeclare every token, publisher and queryable; idempotent.
-        The session stays open (it is the daemon's)."""
-        if not self._decls:
+        The session stays open (it is the daemon's), and so does a shared writer: the
+        undeclaring is its next job, after the plan, state and replies queued before it (a
+        telemetry sample still waiting is skipped), so nothing is put on an undeclared
+        publisher. Blocks for at most ``timeout_s`` (a writer stuck on a congested link: the
+        session's close undeclares the rest)."""
+        if self._closing:
             return
+        self._closing = True
         self._handler = None
-        self._writer.close()
-        undeclare_all(self._decls)
+        if self._owns_writer:
+            self._writer.close(timeout_s)
+            self._closed = True
+            undeclare_all(self._decls)
+            return
+        done = threading.Event()
+
+        def finish() -> None:
+            self._closed = True
+            undeclare_all(self._decls)
+            done.set()
+
+        self._writer.submit(finish)
+        if not done.wait(timeout_s):
+            log.warning("ros2: the writer did not reach the face's close within %.1f s; its "
+                        "declarations go with the session", timeout_s)
 
 
 def warm_up() -> None:

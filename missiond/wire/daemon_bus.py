@@ -150,6 +150,13 @@ class DaemonBus:
         return self._session
 
     @property
+    def writer(self) -> Writer:
+        """The one sender thread, for the other faces on this session (the ROS 2 face)."""
+        if self._writer is None:
+            raise RuntimeError("bus not open")
+        return self._writer
+
+    @property
     def dropped_telemetry(self) -> int:
         return self._writer.dropped_telemetry if self._writer else 0
 

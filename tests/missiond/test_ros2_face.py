@@ -20,7 +20,7 @@ from mcap.records import Schema
 from mcap_ros2.decoder import DecoderFactory
 
 from missiond.ros2 import Ros2Face, types, wire
-from missiond.wire.session import session_config
+from missiond.wire.session import Writer, session_config
 from tests.conftest import free_endpoint
 from tests.missiond.test_ros2_wire import KNOWN_HASHES
 
@@ -427,5 +427,31 @@ def test_requests_beyond_the_queue_are_answered_busy_at_once() -> None:
             assert (response.success, response.message) == \
                 (False, "busy: command queue full; retry")
             assert wire.decode_attachment(replies[0][2])[0] == 5 and face.busy_replies == 1
+
+    asyncio.run(main())
+
+
+def test_a_shared_writer_sends_what_was_queued_before_close_and_keeps_running() -> None:
+    async def main() -> None:
+        with daemon_and_robot() as (daemon, robot):
+            recorder = Recorder(robot)
+            writer = Writer()
+            face = Ros2Face(daemon, 0, "/uav1", writer=writer)
+            await asyncio.sleep(0.3)
+            face.publish_plan([[1.0, 1.0, 1.0]])
+            for _ in range(5):
+                face.publish_telemetry(SAMPLE)
+            face.close()  # returns once the writer has undeclared the face
+            face.close()  # idempotent
+            zid = str(daemon.zid())
+            await asyncio.sleep(0.2)
+            assert not {t for t in tokens(robot) if t.startswith(f"@ros2_lv/0/{zid}/")}
+            ran = threading.Event()
+            writer.submit(ran.set)
+            assert await asyncio.to_thread(ran.wait, 2.0)  # the writer is not the face's
+            writer.close()
+            assert recorder.on(key(face, "path", types.PATH))  # queued before close: sent
+            assert recorder.on(key(face, "state", types.STRING))
+            assert writer.errors == 0  # nothing put on an undeclared publisher
 
     asyncio.run(main())
