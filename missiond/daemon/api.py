@@ -5,6 +5,11 @@ may cost a planner run or move the vehicle; ``missiond.daemon.ratelimit``). A ha
 its arguments and returns either the reply (an error, or a query's answer) or the step that
 takes effect; the dispatch applies the rate limit between the two, in one place, so a
 malformed command is answered with what is wrong with it and costs no token.
+
+Both faces come through here: a JSON query (``missiond.wire.daemon_bus.Command``) and a ROS 2
+service call (``ParsedRequest``, its arguments decoded by the face): one table, one set of
+rate-limit buckets, one state machine. Who may call at all is Zenoh's access control on the
+session both share (``configs/zenoh/daemon-mtls.json5``).
 """
 
 from __future__ import annotations
@@ -32,7 +37,6 @@ from missiond.daemon.planning import Planner
 from missiond.daemon.ratelimit import RateLimiter
 from missiond.mission import Mission
 from missiond.wire.contract import error, ok
-from missiond.wire.daemon_bus import Command
 from planners.errors import InputError
 from planners.plan_check import target_problem
 
@@ -64,6 +68,26 @@ class Controller(Protocol):
 Handler = Callable[["Api", dict[str, Any]], Awaitable[Outcome]]
 
 
+class Request(Protocol):
+    """A command as the dispatch reads it: its verb and its arguments (``ValueError`` says
+    what is wrong with them)."""
+
+    @property
+    def verb(self) -> str: ...
+    def args(self) -> dict[str, Any]: ...
+
+
+@dataclass(frozen=True, slots=True)
+class ParsedRequest:
+    """A command whose arguments another face already decoded (a ROS 2 service call)."""
+
+    verb: str
+    arguments: dict[str, Any]
+
+    def args(self) -> dict[str, Any]:
+        return dict(self.arguments)
+
+
 @dataclass(frozen=True, slots=True)
 class Verb:
     args: tuple[str, ...]
@@ -81,7 +105,7 @@ class Api:
         # per-verb token buckets; status, land, abort, pause, override unlimited
         self.ratelimit = limiter or RateLimiter()
 
-    async def answer(self, cmd: Command) -> Reply:
+    async def answer(self, cmd: Request) -> Reply:
         """The reply to ``cmd``; queries that arrive during start-up wait for it."""
         try:
             if not self._ready.is_set():
@@ -101,7 +125,7 @@ class Api:
         body.setdefault("state", self._ctl.flight.state.phase.value)
         return body
 
-    async def _dispatch(self, cmd: Command) -> Reply:
+    async def _dispatch(self, cmd: Request) -> Reply:
         verb = cmd.verb
         spec = VERB_TABLE.get(verb)
         if spec is None:
@@ -351,5 +375,5 @@ def _short(s: str) -> str:
     return s if len(s) <= 40 else s[:37] + "..."
 
 
-__all__ = ["OVERRIDE_ACTIONS", "VERBS", "VERB_TABLE", "Api", "Controller", "Verb",
-           "load_dirs", "refusal"]
+__all__ = ["OVERRIDE_ACTIONS", "VERBS", "VERB_TABLE", "Api", "Controller", "ParsedRequest",
+           "Request", "Verb", "load_dirs", "refusal"]

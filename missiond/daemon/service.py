@@ -5,7 +5,8 @@ decides, ``Daemon.feed`` carries out its effects (plan in the planner thread, ta
 follow the plan with ``missiond.executor.core.ExecutorCore``, hold, land); the control tick reads
 the vehicle, steps the failsafe monitor and steers; the parts it wires are the verbs
 (``api``), the planner (``planning``), the flown path (``flown``), the monitor's inputs
-(``senses``), telemetry and systemd (``telemetry``) and the journal (``journal``).
+(``senses``), telemetry and systemd (``telemetry``), the journal (``journal``) and, when
+enabled, the ROS 2 node (``ros2_node``) on the bus's session.
 
 Loop affinity: everything here runs on the one event loop, except the planner (a worker
 thread polling a stop flag), the journal writes (a worker thread, in order) and the Zenoh
@@ -24,7 +25,7 @@ import logging
 import signal
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Awaitable, Callable
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -35,7 +36,7 @@ from missiond.daemon import events as evt
 from missiond.daemon import lifecycle
 from missiond.daemon import statemachine as sm
 from missiond.daemon.actions import VehicleActions
-from missiond.daemon.api import Api
+from missiond.daemon.api import Api, ParsedRequest
 from missiond.daemon.events import Phase, PlanPurpose
 from missiond.daemon.failsafe import (
     Action,
@@ -50,6 +51,7 @@ from missiond.daemon.journal import Journal, JournalWriter, MissionRecord, Progr
 from missiond.daemon.lifecycle import Life, Tasks, VehicleFactory, Vehicles, closing
 from missiond.daemon.planning import PlanJob, Planner, join_detail
 from missiond.daemon.restore import read_journal, vehicle_down_problem
+from missiond.daemon.ros2_node import Ros2Node, open_node
 from missiond.daemon.sdnotify import Notifier
 from missiond.daemon.senses import Senses
 from missiond.daemon.telemetry import (
@@ -121,6 +123,7 @@ class Daemon:
             cfg.vehicle, self.flight, Vehicles(cfg.vehicle, vehicle_factory), senses=self.senses,
             events=self.events, feed=self.feed, airborne=self._note_take_off_point)
         self.api = Api(self, self.life.ready)
+        self.ros2: Ros2Node | None = None  # with ros2.enabled, once the bus is open
 
     # ================================================================ lifecycle
 
@@ -131,6 +134,7 @@ class Daemon:
         async with contextlib.AsyncExitStack() as stack:
             stack.callback(closing, "systemd notifier", self.systemd.notifier.close)
             stack.callback(closing, "bus", self.bus.close)
+            stack.callback(closing, "ros2 node", self._close_ros2)  # before the bus's session
             stack.callback(closing, "planner", self.planner.close)
             stack.callback(closing, "journal lock", self.journal.journal.unlock)
             stack.callback(closing, "journal", self.journal.close)
@@ -142,8 +146,11 @@ class Daemon:
             stack.push_async_callback(self.tasks.cancel_all)
             await self._start_up()
             self.tasks.spawn(self._control_loop(), "control")
-            self.tasks.spawn(telemetry_loop(self.bus, self.telemetry,
-                                            self.cfg.telemetry_rate_hz), "telemetry")
+            sinks = [self.bus.publish_telemetry]
+            if self.ros2 is not None:
+                sinks.append(self.ros2.publish)
+            self.tasks.spawn(telemetry_loop(sinks, self.telemetry, self.cfg.telemetry_rate_hz),
+                             "telemetry")
             self.life.ready.set()
             self.systemd.notifier.ready(self._status_line())
             log.info("ready: %s, state dir %s", self._status_line(), self.journal.journal.dir)
@@ -169,6 +176,7 @@ class Daemon:
         journal.lock()  # one daemon per state dir (StateDirError names the holder)
         await asyncio.to_thread(journal.check_writable)  # else refuse: nothing could restore
         self.bus.open()
+        self.ros2 = open_node(self.cfg, self.bus, self._on_ros2_call, lambda: self.flight.plan)
         lifecycle.warn_if_unauthenticated(self.cfg)
         restored = read_journal(journal)
         for line in journal.problems:
@@ -589,6 +597,15 @@ class Daemon:
 
     async def _reply(self, cmd: Command) -> None:
         self.bus.reply(cmd, await self.api.answer(cmd))
+
+    def _on_ros2_call(self, verb: str, args: dict[str, Any]) -> Awaitable[dict[str, Any]]:
+        """A ROS 2 service call, on the loop: the same dispatch as ``cmd/<verb>`` (rate limits,
+        state checks), a task of the daemon's own; the face sends the reply."""
+        return self.tasks.spawn(self.api.answer(ParsedRequest(verb, args)), f"ros2-{verb}")
+
+    def _close_ros2(self) -> None:
+        if self.ros2 is not None:
+            self.ros2.close()
 
 
 async def run_daemon(cfg: DaemonConfig, **kwargs: Any) -> int:

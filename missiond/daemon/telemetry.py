@@ -12,7 +12,7 @@ import itertools
 import logging
 import math
 import time
-from collections.abc import Awaitable, Callable, Iterable
+from collections.abc import Awaitable, Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -218,17 +218,19 @@ class Systemd:
                       errors_in_a_row)
 
 
-async def telemetry_loop(bus: DaemonBus, sample: Callable[[], dict[str, Any]],
-                         rate_hz: float) -> None:
-    """Publish ``sample()`` at ``rate_hz`` until cancelled; a failing sample is logged (1st,
-    2nd, 4th, ... in a row) and skipped."""
+async def telemetry_loop(sinks: Sequence[Callable[[dict[str, Any]], None]],
+                         sample: Callable[[], dict[str, Any]], rate_hz: float) -> None:
+    """Hand ``sample()`` to each of ``sinks`` (the bus, the ROS 2 node) at ``rate_hz`` until
+    cancelled; a failing sample or sink is logged (1st, 2nd, 4th, ... in a row) and skipped."""
     loop = asyncio.get_running_loop()
     period = 1.0 / rate_hz
     next_t = loop.time()
     failures = 0
     while True:
         try:
-            bus.publish_telemetry(sample())
+            body = sample()
+            for publish in sinks:
+                publish(body)
             failures = 0
         except Exception as exc:
             failures += 1
