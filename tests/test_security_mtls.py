@@ -12,6 +12,7 @@ declares it) counts every query that reaches it; the real daemon process is test
 
 from __future__ import annotations
 
+import asyncio
 import json
 import shutil
 import subprocess
@@ -24,9 +25,13 @@ from typing import Any
 
 import pytest
 import zenoh
+import zenoh.ext
 
+from missiond.ros2 import Ros2Face, wire
 from missiond.wire.client import Client
 from tests.conftest import REPO, DaemonProcess, free_port
+from tests.missiond.test_ros2_face import TRIGGER_REQUEST, call, decoder, pose_stamped
+from tests.missiond.test_ros2_wire import KNOWN_HASHES
 
 DAEMON_CONFIG = REPO / "configs" / "zenoh" / "daemon-mtls.json5"
 ROBOT_CONFIG = REPO / "configs" / "zenoh" / "robot-mtls.json5"
@@ -460,3 +465,88 @@ def test_real_daemon_answers_only_the_ground_robot(tls_daemon: TlsDaemon, sessio
     # a plain client (no TLS) cannot even see the daemon
     with Client(VID, connect=[d.endpoint.replace("tls/", "tcp/")]) as plain:
         assert not plain.wait_for_daemon(ABSENCE_WAIT_S)
+
+
+# ------------------------------------------------------------------- the ROS 2 face
+
+
+def test_ros2_only_the_robot_calls_services_and_feeds_the_reel_pose_every_peer_reads(
+    stand_in, sessions, pki
+) -> None:
+    """The shipped ACL's ``ros2_`` rules around the real ``Ros2Face`` on the daemon's session:
+    the robot (CN groundrobot; its ROS 2 router has no ACL of ours) and an observer both see
+    the ROS graph, a topic and the transient-local state (from the publisher's cache); only
+    the robot's Trigger call and reel pose arrive. (Not exercised here: a late publisher found
+    by its ``@adv`` liveliness token, the rule's ``liveliness_token`` grant.)"""
+    d = stand_in()
+    robot = sessions(peer_config(pki, "groundrobot", d.endpoint))
+    observer = sessions(peer_config(pki, "observer", d.endpoint))
+    assert linked(d.session, robot) and linked(d.session, observer)
+
+    def key(name: str, ros_type: str) -> str:
+        return wire.data_key(0, name, ros_type, KNOWN_HASHES[ros_type])
+
+    pose_key, state_key = key("/uav/pose", "geometry_msgs/msg/PoseStamped"), key(
+        "/uav/state", "std_msgs/msg/String")
+    land_key = key("/uav/land", "std_srvs/srv/Trigger")
+    reel_key = key("/robot/reel_pose", "geometry_msgs/msg/PoseStamped")
+    sample = {"t": 1.0, "state": "executing", "position": [1.0, 2.0, 1.5], "contacts": []}
+
+    async def main() -> None:
+        calls: list[str] = []
+        reel: list[tuple[float, float, float]] = []
+        face = Ros2Face(d.session, 0, "/uav")
+        face.serve(lambda verb, args: (calls.append(verb),
+                                       {"ok": True, "state": "landing", "reason": "land"})[1])
+        face.subscribe_pose("/robot/reel_pose", lambda t, xyz, frame: reel.append(xyz))
+        face.publish_telemetry(sample)  # the state, latched before anyone listens
+        got: dict[str, dict[str, list[bytes]]] = {"robot": {}, "observer": {}}
+        decls: list[Any] = []
+        try:
+            for name, s in (("robot", robot), ("observer", observer)):
+                seen = got[name]
+                decls.append(s.declare_subscriber(
+                    pose_key, lambda x, seen=seen: seen.setdefault("pose", []).append(
+                        x.payload.to_bytes())))
+                decls.append(zenoh.ext.declare_advanced_subscriber(
+                    s, state_key, lambda x, seen=seen: seen.setdefault("state", []).append(
+                        x.payload.to_bytes()),
+                    history=zenoh.ext.HistoryConfig(detect_late_publishers=True)))
+            for _ in range(250):  # publish until both have a pose and the state (<= 5 s)
+                if all({"pose", "state"} <= set(g) for g in got.values()):
+                    break
+                face.publish_telemetry(sample)
+                await asyncio.sleep(0.02)
+            for name in got:
+                assert {"pose", "state"} <= set(got[name]), (name, sorted(got[name]))
+                assert decoder("std_msgs/msg/String")(got[name]["state"][0]).data == "executing"
+                assert decoder("geometry_msgs/msg/PoseStamped")(
+                    got[name]["pose"][0]).pose.position.z == 1.5
+            for s in (robot, observer):  # the graph: the node and its services
+                graph = {str(r.ok.key_expr) for r in
+                         s.liveliness().get("@ros2_lv/0/**", timeout=LINK_TIMEOUT_S)
+                         if r.ok is not None}
+                assert face.node.token() in graph
+                assert face.services["land"].token in graph
+            # services: the observer's call is never answered, the robot's is
+            assert await asyncio.to_thread(call, observer, land_key, TRIGGER_REQUEST, 1,
+                                           bytes(16)) == []
+            assert calls == []
+            answered = await asyncio.to_thread(call, robot, land_key, TRIGGER_REQUEST, 2,
+                                               bytes(16))
+            assert calls == ["land"] and len(answered) == 1
+            assert decoder("std_srvs/srv/Trigger_Response")(answered[0][1]).success
+            # the reel pose: only the robot's arrives
+            for s, x in ((observer, 9.0), (robot, 0.1)):
+                pub = s.declare_publisher(reel_key)
+                decls.append(pub)
+                await asyncio.sleep(0.3)  # the daemon's subscription reached this peer
+                pub.put(pose_stamped(x, 0.2, 0.0))
+            await asyncio.sleep(ABSENCE_WAIT_S)
+            assert reel == [(0.1, 0.2, 0.0)]
+        finally:
+            for decl in decls:
+                decl.undeclare()
+            face.close()
+
+    asyncio.run(main())
