@@ -162,6 +162,9 @@ def test_a_ros2_robot_sees_pose_and_state_gets_land_refused_on_the_ground_then_l
         states.close()
     finally:
         robot.close()
+    assert d.terminate() == 0  # the node closes before the bus, cleanly
+    log = d.log()
+    assert "closing the ros2 node failed" not in log and "send failed" not in log, log[-2000:]
     print(json.dumps({"test_s": round(time.monotonic() - t0, 2),
                       "trigger_to_landed_s": round(land_s, 2),
                       "poses": len(poses), "states": states.seen()}))
