@@ -6,7 +6,8 @@ helpers) and decodes every message with mcap-ros2-support, never with rosbags.
 The robot finds the node and its services in the ROS graph, reads ``/uav/pose`` and the
 transient-local ``/uav/state`` and ``/uav/path``, has ``/uav/land`` refused on the ground with
 the daemon's own refusal, then lands the flying UAV with the same Trigger. The daemon's JSON
-commands drive the rest (plan, start), so both faces act on one state.
+commands drive the rest (plan, start), so both faces act on one state, and draw on one set of
+rate-limit buckets.
 """
 
 from __future__ import annotations
@@ -97,7 +98,7 @@ class LatchedStates:
         self._sub.undeclare()
 
 
-def test_a_ros2_robot_sees_pose_and_state_gets_land_refused_on_the_ground_then_lands_the_uav(
+def test_a_ros2_robot_reads_pose_and_state_and_lands_the_uav_through_the_daemons_dispatch(
     daemon: Callable[..., DaemonProcess], tmp_path: Path,
 ) -> None:
     t0 = time.monotonic()
@@ -114,7 +115,7 @@ def test_a_ros2_robot_sees_pose_and_state_gets_land_refused_on_the_ground_then_l
                                      for t in graph(robot)) for part in land_token),
                      GRAPH_TIMEOUT_S, "the node and its land service in the ROS graph")
             pose_key = ros_key("/uav/pose", POSE)
-            wait_for(lambda: recorder.on(pose_key), GRAPH_TIMEOUT_S, "a pose on /uav/pose")
+            wait_for(lambda: bool(recorder.on(pose_key)), GRAPH_TIMEOUT_S, "a pose on /uav/pose")
             wait_for(lambda: "loaded" in states.seen(), GRAPH_TIMEOUT_S,
                      "the latched state 'loaded' on /uav/state")
 
@@ -126,7 +127,9 @@ def test_a_ros2_robot_sees_pose_and_state_gets_land_refused_on_the_ground_then_l
 
             # the robot's reel pose reaches the daemon (kept and logged, nothing moves on it)
             reel = robot.declare_publisher(ros_key("/robot/reel_pose", POSE))
-            wait_for(lambda: reel.matching_status.matching, GRAPH_TIMEOUT_S,
+            # (zenoh 1.10's stub says matching_status is a bool; it is an object)
+            wait_for(lambda: reel.matching_status.matching,  # type: ignore[attr-defined]
+                     GRAPH_TIMEOUT_S,
                      "the daemon's reel pose subscription")
             reel.put(pose_stamped(0.1, 0.2, 0.0),
                      attachment=wire.encode_attachment(1, time.time_ns(), bytes(16)))
@@ -154,6 +157,16 @@ def test_a_ros2_robot_sees_pose_and_state_gets_land_refused_on_the_ground_then_l
             land_s = time.monotonic() - t_land
             wait_for(lambda: states.seen()[-1:] == ["landed"], GRAPH_TIMEOUT_S,
                      "'landed' on /uav/state")
+
+            # one set of rate-limit buckets: resume over JSON until its bucket is empty (each
+            # costs a token, refused or not), and the next over ROS 2 is rate limited too
+            for _ in range(20):
+                r = c.cmd("resume")
+                if "rate limited" in r.get("error", ""):
+                    break
+            assert "rate limited: 'resume'" in r["error"], r
+            success, message = trigger(robot, "/uav/resume", 3)
+            assert not success and message.startswith("landed: resume: rate limited: 'resume'")
         poses = [decoder(POSE)(p) for p, _ in recorder.on(pose_key)]
         assert max(m.pose.position.z for m in poses) > 0.8  # it flew, and /uav/pose showed it
         assert poses[-1].header.frame_id == "map"

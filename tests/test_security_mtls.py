@@ -495,22 +495,25 @@ def test_ros2_only_the_robot_calls_services_and_feeds_the_reel_pose_every_peer_r
     async def main() -> None:
         calls: list[str] = []
         reel: list[tuple[float, float, float]] = []
+
+        def answer(verb: str, args: dict[str, Any]) -> dict[str, Any]:
+            calls.append(verb)
+            return {"ok": True, "state": "landing", "reason": "land"}
+
+        def keep(seen: dict[str, list[bytes]], kind: str) -> Callable[[zenoh.Sample], None]:
+            return lambda x: seen.setdefault(kind, []).append(x.payload.to_bytes())
+
         face = Ros2Face(d.session, 0, "/uav")
-        face.serve(lambda verb, args: (calls.append(verb),
-                                       {"ok": True, "state": "landing", "reason": "land"})[1])
+        face.serve(answer)
         face.subscribe_pose("/robot/reel_pose", lambda t, xyz, frame: reel.append(xyz))
         face.publish_telemetry(sample)  # the state, latched before anyone listens
         got: dict[str, dict[str, list[bytes]]] = {"robot": {}, "observer": {}}
         decls: list[Any] = []
         try:
             for name, s in (("robot", robot), ("observer", observer)):
-                seen = got[name]
-                decls.append(s.declare_subscriber(
-                    pose_key, lambda x, seen=seen: seen.setdefault("pose", []).append(
-                        x.payload.to_bytes())))
+                decls.append(s.declare_subscriber(pose_key, keep(got[name], "pose")))
                 decls.append(zenoh.ext.declare_advanced_subscriber(
-                    s, state_key, lambda x, seen=seen: seen.setdefault("state", []).append(
-                        x.payload.to_bytes()),
+                    s, state_key, keep(got[name], "state"),
                     history=zenoh.ext.HistoryConfig(detect_late_publishers=True)))
             for _ in range(250):  # publish until both have a pose and the state (<= 5 s)
                 if all({"pose", "state"} <= set(g) for g in got.values()):
