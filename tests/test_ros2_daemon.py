@@ -172,6 +172,14 @@ def test_a_ros2_robot_reads_pose_and_state_and_lands_the_uav_through_the_daemons
         assert poses[-1].header.frame_id == "map"
         assert abs(poses[-1].pose.position.z - landed["position"][2]) < 0.3
         assert states.seen()[0] == "loaded" and "executing" in states.seen()
+        # diagnostics once a second (the stamps are the telemetry samples' times)
+        diag_prefix = "0/uav/diagnostics/diagnostic_msgs::msg::dds_::DiagnosticArray_/RIHS01_"
+        diags = [decoder("diagnostic_msgs/msg/DiagnosticArray")(p)
+                 for k, p, _ in recorder.samples if k.startswith(diag_prefix)]
+        stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in diags]
+        gaps = [b - a for a, b in zip(stamps, stamps[1:], strict=False)]
+        assert len(diags) >= 2 and all(0.9 < g < 2.0 for g in gaps), gaps
+        assert diags[-1].status[0].name == "/uav/missiond: health"
         states.close()
     finally:
         robot.close()
