@@ -17,6 +17,14 @@ from planners.errors import InputError
 MAX_TEXT_FILE_BYTES = 1 << 20            # 1 MiB (the shipped files are below 15 KiB)
 # a dense .npz map: compressed occupancy plus two 3-vectors
 MAX_NPZ_FILE_BYTES = 256 << 20           # 256 MiB
+# an OctoMap .bt tree: 2 bytes per inner node describe its 8 children, so a file of n bytes
+# holds at most 4n leaves (about 100 bytes of the reader's memory per byte read, at worst)
+MAX_BT_FILE_BYTES = 32 << 20             # 32 MiB
+MAX_BT_HEADER_BYTES = 4096               # its text header, up to the 'data' line
+# the child process that parses a .bt (missiond.btmap): its address space, CPU and wall time
+BT_PARSE_MEMORY_BYTES = 6 << 30          # 6 GiB
+BT_PARSE_CPU_S = 60
+BT_PARSE_TIMEOUT_S = 90.0
 
 # ---------------------------------------------------------------- parsed text (YAML, JSON)
 MAX_YAML_TEXT_CHARS = MAX_TEXT_FILE_BYTES  # also YAML sent inline (``load {"yaml": ...}``)
@@ -26,9 +34,12 @@ MAX_NESTING_DEPTH = 64                   # sequences/mappings inside each other
 # instead of being walked (10^9 nodes at level 9)
 MAX_YAML_NODES = 100_000
 MAX_JSON_TEXT_CHARS = 16 << 20           # 16 MiB (a journal's plan.json of 200,000 samples)
+# ``map {"npz_b64": ...}``: a dense map sent inline, base64 (the query payload's own bound,
+# ``missiond.wire.contract.MAX_PAYLOAD``, is 1 MiB; this is what the verb accepts of it)
+MAX_NPZ_B64_CHARS = 1 << 20
 
 # ---------------------------------------------------------------- maps
-# the same voxel and memory budget for every map source (YAML boxes, .npz, future ones)
+# the same voxel and memory budget for every map source (YAML boxes, .npz, .bt)
 MAX_VOXELS = 200_000_000                 # a bool grid of 200 MB
 MAX_MAP_ARRAY_BYTES = 256 << 20          # an .npz occupancy array as stored, before bool
 MAX_MAP_VECTOR_LEN = 3                   # ``origin`` and ``resolution`` arrays

@@ -1,12 +1,13 @@
 """Maps and missions from files, and planning a mission.
 
-Map formats are chosen by file suffix in ``MAP_LOADERS`` (the seam for an OctoMap ``.bt``
-importer: add a loader returning an ``OccupancyGrid``). Every error is an ``InputError``
-whose one-line message names the file, the line, the field and the value.
+Map formats are chosen by file suffix in ``MAP_LOADERS``: box maps (``.yaml``), dense
+``.npz`` and OctoMap ``.bt`` (``missiond.btmap``). Every error is an ``InputError`` whose
+one-line message names the file, the line, the field and the value.
 """
 
 from __future__ import annotations
 
+import io
 import os
 import re
 import zipfile
@@ -14,9 +15,11 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
+from typing import IO
 
 import numpy as np
 
+from missiond import btmap
 from missiond.limits import (
     MAX_MAP_ARRAY_BYTES,
     MAX_MAP_VECTOR_LEN,
@@ -62,6 +65,8 @@ class Mission:
     text: str = ""
     # line in ``source`` of each point field ("start", "goals[0]", ...), for messages
     field_lines: dict[str, int] = field(default_factory=dict)
+    # ``map_digest(obstacles)``: which map this is, in telemetry and status
+    map_digest: str = ""
 
     def where(self, field_name: str) -> str:
         """``source:line`` of a field (``source`` alone when the line is unknown)."""
@@ -150,20 +155,33 @@ def load_npz_map(path: str, allowed_dirs: Sequence[str | os.PathLike[str]] | Non
     """Dense map: ``occupancy`` (3-D bool or numbers, non-zero occupied), ``origin`` (3, m),
     ``resolution`` (3 or 1, m). Each array's header (dtype, shape) is read and checked
     against the voxel and memory budget before the array is allocated."""
-    name = shown(path)
     fd = open_bounded(path, "map", MAX_NPZ_FILE_BYTES, allowed_dirs)
     with os.fdopen(fd, "rb") as fh:
-        try:
-            with zipfile.ZipFile(fh) as archive:
-                arrays = {k: _npz_array(archive, k, name)
-                          for k in ("occupancy", "origin", "resolution")}
-        except InputError:
-            raise
-        except (zipfile.BadZipFile, zipfile.LargeZipFile, EOFError):
-            raise InputError(f"{name}: not an .npz map (a zip of .npy arrays)") from None
-        except (OSError, ValueError, NotImplementedError, RuntimeError) as exc:
-            reason = " ".join(str(exc).split())[:100]
-            raise InputError(f"{name}: not a readable .npz map ({reason})") from None
+        return _npz_map(fh, shown(path), Path(path).stem)
+
+
+def npz_map_from_bytes(data: bytes, source: str, name: str) -> OccupancyGrid:
+    """A dense map from the bytes of an ``.npz`` (``map {"npz_b64": ...}``, the ``.bt``
+    reader's answer), checked as ``load_npz_map`` checks a file; ``source`` leads messages,
+    ``name`` names the grid."""
+    if len(data) > MAX_NPZ_FILE_BYTES:
+        raise InputError(f"{source}: .npz map of {len(data)} bytes is above the limit "
+                         f"{MAX_NPZ_FILE_BYTES} bytes")
+    return _npz_map(io.BytesIO(data), source, name)
+
+
+def _npz_map(fh: IO[bytes], name: str, grid_name: str) -> OccupancyGrid:
+    try:
+        with zipfile.ZipFile(fh) as archive:
+            arrays = {k: _npz_array(archive, k, name)
+                      for k in ("occupancy", "origin", "resolution")}
+    except InputError:
+        raise
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, EOFError):
+        raise InputError(f"{name}: not an .npz map (a zip of .npy arrays)") from None
+    except (OSError, ValueError, NotImplementedError, RuntimeError) as exc:
+        reason = " ".join(str(exc).split())[:100]
+        raise InputError(f"{name}: not a readable .npz map ({reason})") from None
     occ = arrays["occupancy"]
     origin = arrays["origin"].astype(np.float64).reshape(-1)
     res = arrays["resolution"].astype(np.float64).reshape(-1)
@@ -176,7 +194,7 @@ def load_npz_map(path: str, allowed_dirs: Sequence[str | os.PathLike[str]] | Non
     if occ.dtype.kind == "f" and not np.all(np.isfinite(occ)):
         raise InputError(f"{name}: occupancy: expected finite numbers (non-zero: occupied)")
     return OccupancyGrid(
-        occupied=occ.astype(np.bool_), origin_m=origin, resolution_m=res, name=Path(path).stem
+        occupied=occ.astype(np.bool_), origin_m=origin, resolution_m=res, name=grid_name
     )
 
 
@@ -227,13 +245,29 @@ def save_npz_map(grid: OccupancyGrid) -> dict[str, np.ndarray]:
     return {"occupancy": grid.occupied, "origin": grid.origin_m, "resolution": grid.resolution_m}
 
 
+def load_bt_map(path: str, allowed_dirs: Sequence[str | os.PathLike[str]] | None = None,
+                ) -> OccupancyGrid:
+    """An OctoMap binary tree (``missiond.btmap``: parsed in a child process, its answer read
+    as a dense ``.npz``). The grid's voxels are the tree's cells, its bounds the tree's
+    bounding box, unknown space free."""
+    name = shown(path)
+    npz = btmap.bt_to_npz(btmap.read_bt(path, allowed_dirs), name)
+    return npz_map_from_bytes(npz, name, Path(path).stem)
+
+
+def map_digest(grid: OccupancyGrid) -> str:
+    """The map's identity in telemetry and status: the first 16 hex digits of the sha256 of
+    its shape, origin, resolution and occupancy (``OccupancyGrid.digest``)."""
+    return grid.digest()[:16]
+
+
 # a loader takes the path and, when reading on a command's behalf, the allowed directories
 MAP_LOADERS: dict[str, Callable[[str, Sequence[str | os.PathLike[str]] | None],
                                 OccupancyGrid]] = {
     ".yaml": load_yaml_map,
     ".yml": load_yaml_map,
     ".npz": load_npz_map,
-    # ".bt": an OctoMap importer goes here (pyoctomap: leaf voxels -> occupancy array)
+    ".bt": load_bt_map,
 }
 
 
@@ -366,6 +400,7 @@ def load_mission_text(text: str, base_dir: str, source: str = "<mission>", *,
         planner=settings,
         text=text,
         field_lines=lines,
+        map_digest=map_digest(grid),
     )
 
 
