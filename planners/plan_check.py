@@ -31,8 +31,12 @@ def plan_problem(
     vehicle_radius_m: float,
     max_tether_length_m: float = math.inf,
     uav_free: OccupancyGrid | None = None,
+    first_index: int = 0,
 ) -> str | None:
     """Why ``plan`` cannot be flown in ``obstacles``, or None.
+
+    ``first_index`` numbers the waypoints in the reason: ``plan`` is what remains of a plan
+    whose waypoint ``first_index`` is its first (a new map's check while flying).
 
     ``uav_free`` is ``uav_space(obstacles, vehicle_radius_m)`` when the caller has it cached
     (the daemon, per mission); else it is computed here. The tether at a waypoint may also be
@@ -45,16 +49,17 @@ def plan_problem(
     if len(stacks) != len(w):
         return (f"plan: {len(w)} waypoints but {len(stacks)} contact stacks (one per waypoint "
                 "expected)")
+    n0 = first_index
     for i, p in enumerate(w):
         if not np.all(np.isfinite(p)):
-            return f"waypoint {i}: expected finite coordinates, got {p.tolist()}"
+            return f"waypoint {i + n0}: expected finite coordinates, got {p.tolist()}"
         if not stacks[i] or not all(len(c) == 3 and all(map(math.isfinite, c))
                                     for c in stacks[i]):
-            return (f"waypoint {i} {fmt_point(p)} m: contact stack must hold the reel and "
-                    f"finite points, got {[list(c) for c in stacks[i]]}")
+            return (f"waypoint {i + n0} {fmt_point(p)} m: contact stack must hold the reel "
+                    f"and finite points, got {[list(c) for c in stacks[i]]}")
     free = uav_free if uav_free is not None else uav_space(obstacles, vehicle_radius_m)
     for i, p in enumerate(w):
-        why = point_problem(f"waypoint {i}", p, obstacles, free)
+        why = point_problem(f"waypoint {i + n0}", p, obstacles, free)
         if why:
             return why
     if len(w) > 1:
@@ -62,11 +67,11 @@ def plan_problem(
             w[:-1], w[1:])
         if not ok.all():
             i = int(np.argmin(ok))
-            return (f"waypoint {i} {fmt_point(w[i])} m -> waypoint {i + 1} "
+            return (f"waypoint {i + n0} {fmt_point(w[i])} m -> waypoint {i + n0 + 1} "
                     f"{fmt_point(w[i + 1])} m: the motion crosses an obstacle of map "
                     f"'{obstacles.name}' or comes within the vehicle radius + "
                     f"{CLEARANCE_MARGIN_M:g} m of one")
-    return _tether_problem(w, stacks, obstacles, max_tether_length_m)
+    return _tether_problem(w, stacks, obstacles, max_tether_length_m, n0)
 
 
 def _chains_clear(w: FloatArray, stacks: Sequence[Sequence[Sequence[float]]],
@@ -89,7 +94,8 @@ def _chains_clear(w: FloatArray, stacks: Sequence[Sequence[Sequence[float]]],
 
 
 def _tether_problem(w: FloatArray, stacks: Sequence[Sequence[Sequence[float]]],
-                    obstacles: OccupancyGrid, max_tether_length_m: float) -> str | None:
+                    obstacles: OccupancyGrid, max_tether_length_m: float,
+                    n0: int = 0) -> str | None:
     """The first waypoint whose tether crosses an obstacle (with its own stack and both
     neighbours') or is longer than ``max_tether_length_m``."""
     clear = _chains_clear(w, stacks, obstacles)
@@ -99,7 +105,7 @@ def _tether_problem(w: FloatArray, stacks: Sequence[Sequence[Sequence[float]]],
                                     obstacles).any():
             continue
         top = stacks[i][-1]
-        return (f"waypoint {i} {fmt_point(w[i])} m: the tether from the reel "
+        return (f"waypoint {i + n0} {fmt_point(w[i])} m: the tether from the reel "
                 f"{fmt_point(stacks[i][0])} m through {len(stacks[i]) - 1} contact(s) (top "
                 f"{fmt_point(top)} m) crosses an obstacle of map '{obstacles.name}'")
     if math.isfinite(max_tether_length_m):
@@ -107,7 +113,7 @@ def _tether_problem(w: FloatArray, stacks: Sequence[Sequence[Sequence[float]]],
             chain = [*stack, p]
             need = sum(math.dist(s, e) for s, e in zip(chain[:-1], chain[1:], strict=True))
             if need > max_tether_length_m + 1e-9:
-                return (f"waypoint {i} {fmt_point(p)} m needs {need:.2f} m of tether, beyond "
+                return (f"waypoint {i + n0} {fmt_point(p)} m needs {need:.2f} m of tether, beyond "
                         f"tether.max_length {max_tether_length_m:.2f} m")
     return None
 

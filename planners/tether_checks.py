@@ -15,6 +15,7 @@ import numpy as np
 import numpy.typing as npt
 
 from planners.grid import OccupancyGrid
+from planners.plan import fmt_point
 
 
 def stack_disagreement_m(
@@ -64,4 +65,45 @@ def tether_penetration_m(
     return inside
 
 
-__all__ = ["stack_disagreement_m", "tether_penetration_m"]
+def surface_tolerance_m(obstacles: OccupancyGrid) -> float:
+    """How far from an obstacle's voxels a contact may lie and still be on its surface: half
+    the largest voxel side (a map of other voxels than the one planned on puts the surface up
+    to that far from where the contact formed)."""
+    return 0.5 * float(np.max(obstacles.resolution_m))
+
+
+def contact_surface_problem(
+    obstacles: OccupancyGrid,
+    contacts_m: Sequence[Sequence[float]],
+    *,
+    tolerance_m: float | None = None,
+) -> str | None:
+    """Why a contact of the tether cannot be where it is in this map, or None. A contact is
+    where the tether bends around an obstacle, so it lies on an obstacle's surface: within
+    ``tolerance_m`` (default ``surface_tolerance_m``) on every axis of an occupied voxel and
+    of a free one (outside the map counts as free: its bounds are no walls). ``contacts_m``
+    excludes the reel; "contact 1" is the first wrap from the reel."""
+    g = obstacles
+    tol = surface_tolerance_m(g) if tolerance_m is None else tolerance_m
+    shape = np.asarray(g.shape)
+    for n, c in enumerate(contacts_m, start=1):
+        q = np.asarray(c, dtype=np.float64)
+        at = f"contact {n} {fmt_point(q.tolist())} m of the tether"
+        if q.shape != (3,) or not np.all(np.isfinite(q)):
+            return f"contact {n}: expected 3 finite coordinates, got {q.tolist()}"
+        lo = g.world_to_voxel(q - tol)
+        hi = g.world_to_voxel(q + tol) + 1
+        a, b = np.clip(lo, 0, shape), np.clip(hi, 0, shape)
+        block = g.occupied[a[0]:b[0], a[1]:b[1], a[2]:b[2]]
+        if not block.any():
+            return (f"{at} lies on no obstacle of map '{g.name}' (none within {tol:.2f} m): the "
+                    "obstacle it bends around is not in this map")
+        beyond = bool(np.any(lo < 0) or np.any(hi > shape))
+        if block.all() and not beyond:
+            return (f"{at} lies inside an obstacle of map '{g.name}' (more than {tol:.2f} m "
+                    "from free space)")
+    return None
+
+
+__all__ = ["contact_surface_problem", "stack_disagreement_m", "surface_tolerance_m",
+           "tether_penetration_m"]

@@ -21,7 +21,7 @@ string is a sweep, and the first box edge a sweep meets becomes a wrap point.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numba
 import numpy as np
@@ -117,11 +117,7 @@ class PhysicalTether:
         self, reel_m: Point, boxes: tuple[Box, ...] | list[Box], uav_m: npt.ArrayLike
     ) -> None:
         self.reel_m = np.asarray(reel_m, dtype=np.float64)
-        self.edge_start_m, self.edge_end_m = box_edges(boxes)
-        d = self.edge_end_m - self.edge_start_m
-        n = np.linalg.norm(d, axis=1, keepdims=True) if len(d) else np.ones((0, 1))
-        self._edge_dir = d / np.where(n > 0.0, n, 1.0)
-        self._edge_len = n[:, 0] if len(d) else np.zeros(0)
+        self._set_edges(boxes)
         self._static_m = 0.0
         self.wraps: list[WrapPoint] = []
         self.uav_m = np.asarray(uav_m, dtype=np.float64).copy()
@@ -130,6 +126,32 @@ class PhysicalTether:
         self.slips_refused = 0
         self.guard_hits = 0  # sweeps cut short by the guard (should stay 0)
         self._released = -1  # edge released in the previous step
+
+    def _set_edges(self, boxes: tuple[Box, ...] | list[Box]) -> None:
+        self.edge_start_m, self.edge_end_m = box_edges(boxes)
+        d = self.edge_end_m - self.edge_start_m
+        n = np.linalg.norm(d, axis=1, keepdims=True) if len(d) else np.ones((0, 1))
+        self._edge_dir = d / np.where(n > 0.0, n, 1.0)
+        self._edge_len = n[:, 0] if len(d) else np.zeros(0)
+
+    def replace_boxes(self, boxes: tuple[Box, ...] | list[Box], *, snap_m: float = 1e-6
+                      ) -> int:
+        """The obstacles change (a map update at run time): the string wraps on the new
+        boxes' edges from now on. A wrap stays where an edge of the new boxes passes through
+        its point (within ``snap_m``); one with none is released, as what it bent around is
+        gone. Returns the number released."""
+        self._set_edges(boxes)
+        kept: list[WrapPoint] = []
+        for w in self.wraps:
+            near = nearest_segment_point(w.point_m, self.edge_start_m, self.edge_end_m, snap_m)
+            if near is not None:
+                kept.append(replace(w, edge_index=near[0]))
+        released = len(self.wraps) - len(kept)
+        self.wraps = kept
+        self.relaxed += released
+        self._released = -1
+        self._update_static()
+        return released
 
     # ------------------------------------------------------------ geometry queries
 

@@ -64,6 +64,12 @@ class SimVehicle:
         """Make the next ``take_off`` fail with ``VehicleRejected`` carrying ``reason``."""
         self._refusal = reason
 
+    def replace_map(self, grid: OccupancyGrid) -> None:
+        """A map update at run time: the world collides with ``grid`` and its tether wraps on
+        its boxes from now on (``SimWorld.replace_map``). A sim-only hook: the daemon calls
+        it when its vehicle is this in-process simulator."""
+        self.world.replace_map(grid)
+
     def go_silent(self) -> None:
         """Cut the link: no more readings; after ``link_timeout_s`` the latest reading is
         re-published flagged ``LINK_LOST`` and commands raise ``LinkLost``."""

@@ -418,6 +418,26 @@ class SimWorld:
         self.tether.move_uav(p_new)
         self.tether.slip(self.rng, cfg.contact_slip_std_m, cfg.contact_slip_max_m)
 
+    def replace_map(self, grid: OccupancyGrid | None, *,
+                    boxes: tuple[Box, ...] | None = None) -> None:
+        """What the world collides with becomes ``grid``'s (its boxes, or ``boxes``, and its
+        bounds): a map update at run time, the world made what the new map says. The tether
+        keeps the wraps whose edges the new boxes still have and releases the others (what
+        they bent around is gone: ``PhysicalTether.replace_boxes``). A body the new map puts
+        inside an obstacle or out of its bounds is a collision at once."""
+        obstacle_boxes = boxes if boxes is not None else (grid.boxes if grid is not None else ())
+        self.map = _SimMap(grid, obstacle_boxes)
+        self.tether.replace_boxes(obstacle_boxes)
+        if self.collision is not None:
+            return
+        why = self.map.collision_at(self.tether.uav_m, self.config.vehicle_radius_m, self.t_s)
+        if why is not None:
+            self.collision = why
+            self.collision_t_s = self.t_s
+            self.collision_point_m = self.tether.uav_m.copy()
+            self.drive.rates[:] = 0.0
+            self.drive.halt()
+
     def close(self) -> None:
         """Release the truth log, if one is open (the world may be stepped on afterwards)."""
         if self._truth_log is not None:

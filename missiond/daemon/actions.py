@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable, Coroutine
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 from hal.errors import LinkLost, VehicleError, VehicleRejected
 from hal.types import TetherRates
@@ -24,8 +24,16 @@ from missiond.daemon.lifecycle import Vehicles
 from missiond.daemon.senses import Senses
 from missiond.daemon.telemetry import Events
 from missiond.mission import Mission
+from planners.grid import OccupancyGrid
 
 log = logging.getLogger("missiond.daemon")
+
+
+@runtime_checkable
+class TakesNewMap(Protocol):
+    """A simulated vehicle whose world can be given a new map (``hal.sim.SimVehicle``)."""
+
+    def replace_map(self, grid: OccupancyGrid) -> None: ...
 
 Feed = Callable[[evt.Event], tuple[evt.Effect, ...]]
 
@@ -118,5 +126,16 @@ class VehicleActions:
         await old.close()
         log.info("vehicle: simulated world rebuilt for map %s", mission.obstacles.name)
 
+    def sim_map(self, grid: OccupancyGrid) -> bool:
+        """A new map at run time (``map``): the in-process simulated world takes it too, so
+        what the map adds is real for the simulated UAV and its tether (a real vehicle is in
+        the real world). True when the world took it."""
+        vehicle = self._flight.vehicle
+        if self._cfg.backend != "sim" or not isinstance(vehicle, TakesNewMap):
+            return False
+        vehicle.replace_map(grid)
+        log.info("vehicle: the simulated world now has map %s", grid.name)
+        return True
 
-__all__ = ["Feed", "VehicleActions"]
+
+__all__ = ["Feed", "TakesNewMap", "VehicleActions"]

@@ -23,6 +23,7 @@ from typing import Any, Protocol
 from missiond import mission as missions
 from missiond.config import DaemonConfig
 from missiond.daemon import events as evt
+from missiond.daemon import remap
 from missiond.daemon.actions import VehicleActions
 from missiond.daemon.events import Phase
 from missiond.daemon.failsafe import MONITORED_FAULTS, Action, Decision, FailsafeMonitor, Fault
@@ -30,6 +31,7 @@ from missiond.daemon.flight import Flight, Point
 from missiond.daemon.journal import MissionRecord
 from missiond.daemon.planning import Planner
 from missiond.daemon.ratelimit import RateLimiter
+from missiond.limits import MAX_NPZ_B64_CHARS
 from missiond.mission import Mission
 from missiond.wire.contract import error, ok
 from missiond.wire.daemon_bus import Command
@@ -80,6 +82,8 @@ class Api:
         self._ready = ready
         # per-verb token buckets; status, land, abort, pause, override unlimited
         self.ratelimit = limiter or RateLimiter()
+        # one map update at a time: each is read, swapped in and checked before the next
+        self._map_lock = asyncio.Lock()
 
     async def answer(self, cmd: Command) -> Reply:
         """The reply to ``cmd``; queries that arrive during start-up wait for it."""
@@ -222,6 +226,41 @@ class Api:
 
         return act
 
+    async def _map(self, args: dict[str, Any]) -> Outcome:
+        """A new occupancy map for the mission (``missiond.daemon.remap``). The arguments are
+        checked here; the map is read and parsed (off the loop) only in the step, after the
+        rate limit, as ``load`` does."""
+        ctl = self._ctl
+        given = [k for k in remap.MAP_SOURCES if k in args]
+        if len(given) != 1:
+            return error("map: expected exactly one of {\"path\": FILE}, {\"yaml\": TEXT} or "
+                         "{\"npz_b64\": BASE64}")
+        kind = given[0]
+        value = args[kind]
+        what = {"path": "a file name", "yaml": "box-map YAML text",
+                "npz_b64": "a base64 .npz"}[kind]
+        if not isinstance(value, str) or not value.strip():
+            return error(f"map: {kind}: expected {what} string, got {_kind(value)}")
+        if kind == "npz_b64" and len(value) > MAX_NPZ_B64_CHARS:
+            return error(f"map: npz_b64: {len(value)} characters is above the limit "
+                         f"{MAX_NPZ_B64_CHARS}")
+        wait_s = self._wait_arg(args)
+        if ctl.flight.mission is None:
+            return error("map: no mission loaded; send load first")
+        base = str(ctl.cfg.load_dir())
+        allowed = load_dirs(ctl.cfg)  # the files ``load`` may read, and no others
+
+        async def act() -> Reply:
+            async with self._map_lock:
+                try:
+                    new = await asyncio.to_thread(remap.read_map, kind, value, base, allowed)
+                except InputError as exc:
+                    return error(_redact(str(exc)))
+                return await remap.replace_map(ctl.flight, ctl.planner, ctl.actions, ctl.feed,
+                                               new, wait_s=wait_s)
+
+        return act
+
     async def _plan(self, args: dict[str, Any]) -> Outcome:
         wait_s = self._wait_arg(args)
 
@@ -295,6 +334,7 @@ def _events(verb: str, make: Callable[[str], evt.Event]) -> Handler:
 VERB_TABLE: dict[str, Verb] = {
     "status": Verb(("loop_since_tick",), Api._status),
     "load": Verb(("path", "yaml"), Api._load, limited=True),
+    "map": Verb((*remap.MAP_SOURCES, "wait_s"), Api._map, limited=True),
     "plan": Verb(("wait_s",), Api._plan, limited=True),
     "start": Verb((), _events("start", evt.StartRequested), limited=True),
     "pause": Verb((), _events("pause", evt.PauseRequested)),

@@ -37,6 +37,19 @@ class PlanPurpose(enum.Enum):
     MISSION = "mission"  # the loaded mission's goals, from its start
     GOTO = "goto"        # a new target from the current position and contact stack
     RETURN = "return"    # the tether-aware return from the current position (a failsafe)
+    # the goals the plan being flown had still to reach, from the current position and
+    # contact stack: what remained of it no longer clears a new map (``MapReplaced``)
+    REPLAN = "replan"
+
+
+class MapVerdict(enum.Enum):
+    """What a new map means for the flight (``missiond.daemon.remap`` decides it)."""
+
+    CLEAR = "clear"    # what remains of the plan, and the tether now, clear the new map
+    REPLAN = "replan"  # the remaining plan does not: replan it from here
+    # the tether or the vehicle as they are now disagree with the new map (a contact on no
+    # obstacle surface, the tether through an obstacle, the vehicle inside one): hold, report
+    HOLD = "hold"
 
 
 @dataclass(frozen=True, slots=True)
@@ -51,6 +64,13 @@ class MissionState:
     contacts: int = 0
     # a landing waits for the retrace to a straight tether (returning, or planning it)
     landing_requested: bool = False
+    # the goto target being planned for (planned again when a new map arrives)
+    planning_target: tuple[float, float, float] | None = None
+    # a replan after a map update interrupted ``executing``: follow the new plan when found
+    replan_follows: bool = False
+    # why ``resume`` must not continue the plan being flown (a new map broke it and no new
+    # plan was found, or the tether disagrees with the map); "" when it may
+    plan_blocked: str = ""
 
 
 # ------------------------------------------------------------------------------ events
@@ -180,6 +200,16 @@ class FailsafeOverridden:
 
 
 @dataclass(frozen=True, slots=True)
+class MapReplaced:
+    """The mission's occupancy map was replaced (the ``map`` verb; the daemon has swapped it
+    and checked the flight against it): ``verdict`` and its one-line ``detail``."""
+
+    verdict: MapVerdict
+    detail: str = ""
+    reason: str = "map update"
+
+
+@dataclass(frozen=True, slots=True)
 class Restored:
     """Start-up from a journal written by an earlier run of the daemon.
 
@@ -196,7 +226,7 @@ Event = (
     MissionLoaded | PlanRequested | PlanSucceeded | PlanFailed | StartRequested | TakeOffDone
     | PauseRequested | ResumeRequested | GotoRequested | MissionComplete | LandRequested
     | AbortRequested | Landed | VehicleFailed | FailsafeTriggered | FailsafeCleared | FailsafeAct
-    | FailsafeOverridden | Restored | ContactsChanged
+    | FailsafeOverridden | Restored | ContactsChanged | MapReplaced
 )
 
 # ----------------------------------------------------------------------------- effects
@@ -266,13 +296,22 @@ class Hold:
 
 
 @dataclass(frozen=True, slots=True)
+class Replanned:
+    """Publish a ``replanned`` event: a new plan replaced the one being flown, for ``cause``
+    (``map``: a new map broke the remaining plan)."""
+
+    cause: str
+    detail: str
+
+
+@dataclass(frozen=True, slots=True)
 class Land:
     pass
 
 
 Effect = (
     Announce | Warn | Info | Reject | StartPlanning | CancelPlanning | TakeOff | InstallPlan
-    | FollowPlan | Hold | Land
+    | FollowPlan | Hold | Land | Replanned
 )
 
 Step = tuple[MissionState, tuple[Effect, ...]]
@@ -282,8 +321,8 @@ __all__ = [
     "AIRBORNE", "ON_GROUND", "AbortRequested", "Announce", "CancelPlanning", "ContactsChanged",
     "Effect", "Event", "FailsafeAct", "FailsafeCleared", "FailsafeOverridden", "FailsafeTriggered",
     "FollowPlan", "GotoRequested", "Hold", "Info", "InstallPlan", "Land", "LandRequested",
-    "Landed", "MissionComplete", "MissionLoaded", "MissionState", "PauseRequested", "Phase",
-    "PlanFailed", "PlanPurpose", "PlanRequested", "PlanSucceeded", "Reject", "Restored",
-    "ResumeRequested", "StartPlanning", "StartRequested", "Step", "TakeOff", "TakeOffDone",
-    "VehicleFailed", "Warn",
+    "Landed", "MapReplaced", "MapVerdict", "MissionComplete", "MissionLoaded", "MissionState",
+    "PauseRequested", "Phase", "PlanFailed", "PlanPurpose", "PlanRequested", "PlanSucceeded",
+    "Reject", "Replanned", "Restored", "ResumeRequested", "StartPlanning", "StartRequested",
+    "Step", "TakeOff", "TakeOffDone", "VehicleFailed", "Warn",
 ]

@@ -1,8 +1,11 @@
 """The daemon's planner: one worker thread, one job at a time, cancellable, answered on the loop.
 
-A job plans the mission, a goto or the tether-aware return (``PlanPurpose``) with the
-planners; the thread polls the job's stop flag, so a cancelled job ends early and its late
-result is dropped. The inflated map (the UAV-free voxels) is cached per mission.
+A job plans the mission, a goto, the goals still ahead after a map update or the tether-aware
+return (``PlanPurpose``) with the planners; the thread polls the job's stop flag, so a
+cancelled job ends early and its late result is dropped. The inflated map (the UAV-free
+voxels) is cached per mission (a new map is a new ``Mission``). ``Planner.call`` runs other
+map work (a new map's checks) in the same thread, so it never competes with a plan for the
+one core the control loop leaves.
 """
 
 from __future__ import annotations
@@ -76,10 +79,16 @@ class Planner:
         job = PlanJob(self._seq, purpose, threading.Event(), mission=mission)
         self.job = job
         kwargs: dict[str, Any] = {"seed": self._seed, "should_stop": job.stop.is_set}
-        if purpose is PlanPurpose.GOTO:
-            if target is None:
+        if purpose in (PlanPurpose.GOTO, PlanPurpose.REPLAN):
+            if purpose is PlanPurpose.REPLAN:
+                goals = remaining_goals(flight.plan, flight.core.index if flight.core else 0)
+                if not goals:
+                    raise RuntimeError("replanning without a plan")
+            elif target is None:
                 raise RuntimeError("planning goto without a target")
-            kwargs.update(start_m=flight.position(), goals_m=(target,),
+            else:
+                goals = (target,)
+            kwargs.update(start_m=flight.position(), goals_m=goals,
                           initial_contacts_m=flight.contacts())
             core = flight.core
             fallback = pt(core.waypoints[core.index]) if core is not None else None
@@ -125,6 +134,10 @@ class Planner:
         if job.mission is None:
             return None
         return flyable_problem(plan, job.mission, job.purpose, self.inflated_map(job.mission))
+
+    async def call(self, fn: Callable[[], Any]) -> Any:
+        """``fn()`` in the planner thread (after the job running there, if any), awaited."""
+        return await asyncio.get_running_loop().run_in_executor(self._thread, fn)
 
     def cancel(self) -> None:
         job = self.job
@@ -213,16 +226,28 @@ def flyable_problem(plan: Plan, mission: Mission, purpose: PlanPurpose,
     every waypoint and motion in the UAV-free space ``uav_free``, the tether clear of
     obstacles and within tether.max_length), or None. A plan from the planner passes by
     construction; the check is for one that did not (a journal's, a planner bug's). A return
-    winds in along the flown path and is not checked; a goto's first waypoint is where the
-    vehicle is (a gust may have put it inside the margin) and is not checked either.
+    winds in along the flown path and is not checked; a goto's (or a replan's) first waypoint
+    is where the vehicle is (a gust may have put it inside the margin) and is not checked
+    either.
     ``uav_free``: the cached ``Planner.inflated_map(mission)``; None builds it (a restore)."""
     if purpose is PlanPurpose.RETURN:
         return None
-    if purpose is PlanPurpose.GOTO and len(plan.waypoints_m) > 1:
+    if purpose in (PlanPurpose.GOTO, PlanPurpose.REPLAN) and len(plan.waypoints_m) > 1:
         plan = Plan(waypoints_m=plan.waypoints_m[1:], contact_stacks=plan.contact_stacks[1:],
                     goal_indices=tuple(max(0, i - 1) for i in plan.goal_indices))
     return plan_problem(plan, mission.obstacles, vehicle_radius_m=mission.vehicle_radius_m,
                         max_tether_length_m=mission.max_tether_length_m, uav_free=uav_free)
+
+
+def remaining_goals(plan: Plan | None, index: int) -> tuple[Point, ...]:
+    """The goals ``plan`` has still to reach when the executor flies to waypoint ``index``:
+    its goal waypoints from ``index`` on (its last waypoint when it names none ahead)."""
+    if plan is None or len(plan.waypoints_m) == 0:
+        return ()
+    ahead = [i for i in plan.goal_indices if index <= i < len(plan.waypoints_m)]
+    if not ahead:
+        ahead = [len(plan.waypoints_m) - 1]
+    return tuple(pt(plan.waypoints_m[i]) for i in sorted(set(ahead)))
 
 
 def planner_threads(cores: int) -> int:
@@ -285,4 +310,5 @@ __all__ = [
     "nearest_free_point",
     "plan_goto",
     "planner_threads",
+    "remaining_goals",
 ]

@@ -67,6 +67,7 @@ UNLIMITED = frozenset({"land", "abort", "pause"})
 DEFAULT_LIMITS: Mapping[str, Limit] = {
     "status": Limit(50.0, 100.0),
     "load": Limit(1.0, 3.0),
+    "map": Limit(1.0, 3.0),
     "plan": Limit(1.0, 3.0),
     "start": Limit(1.0, 3.0),
     "goto": Limit(2.0, 5.0),

@@ -320,6 +320,8 @@ class Daemon:
             case evt.Land():
                 flight.following = False
                 self.tasks.action("land", self.actions.land())
+            case evt.Replanned(cause=cause, detail=detail):
+                self.events.publish({"kind": "replanned", "cause": cause, "detail": detail})
 
     # ================================================================ planning, plans
 

@@ -31,6 +31,17 @@ or ``goto``. Landing at once: ``LandRequested(emergency=True)``, the
 sensors, the vehicle link, no tether) and the fallback of a return that could not be planned
 (``FailsafeAct(retrace=False)``).
 
+A new map (``MapReplaced``, the ``map`` verb; the daemon has checked the flight against it and
+gives its ``MapVerdict``): a planning job under way is started again on it (same purpose and
+target). On the ground a plan that no longer clears it is dropped (``planned`` -> ``loaded``).
+In flight (taking off, executing, paused), ``REPLAN`` holds (``paused``) and plans the goals
+still ahead from the current position and contact stack (``PlanPurpose.REPLAN``); the plan
+found is flown at once if the update interrupted the flight (a ``Replanned`` effect says so),
+held otherwise; none found holds with the reason. ``HOLD`` (the tether or the vehicle as they
+are disagree with the map) holds and reports. Either blocks ``resume`` of the old plan until a
+new plan is installed or a map the plan clears arrives. While returning, landing or aborting
+the new map serves the next plan; the action under way goes on, with a warning.
+
 A collision (``Fault.COLLISION``, action ``FAIL``) is terminal: ``failed``, nothing is
 landed (the vehicle takes no command); ``start`` is refused until a mission is loaded or
 planned again.
@@ -69,6 +80,8 @@ from missiond.daemon.events import (
     Land,
     Landed,
     LandRequested,
+    MapReplaced,
+    MapVerdict,
     MissionComplete,
     MissionLoaded,
     MissionState,
@@ -79,6 +92,7 @@ from missiond.daemon.events import (
     PlanRequested,
     PlanSucceeded,
     Reject,
+    Replanned,
     Restored,
     ResumeRequested,
     StartPlanning,
@@ -111,7 +125,7 @@ def step(state: MissionState, event: Event) -> Step:  # noqa: C901 - one table, 
                 return _reject(state, f"cannot load a mission while {p.value}; land first")
             cancel: tuple[Effect, ...] = (CancelPlanning(),) if state.planning else ()
             new = replace(state, has_mission=True, has_plan=False, planning=None,
-                          failsafe_causes=frozenset())
+                          failsafe_causes=frozenset(), plan_blocked="", replan_follows=False)
             return _go(new, Phase.LOADED, f"{reason}: {name}", cancel)
 
         case PlanRequested(reason=reason):
@@ -127,7 +141,14 @@ def step(state: MissionState, event: Event) -> Step:  # noqa: C901 - one table, 
         case PlanSucceeded(purpose=purpose, detail=detail):
             if state.planning is not purpose:
                 return state, ()  # a cancelled job finishing late
-            new = replace(state, planning=None)
+            new = replace(state, planning=None, plan_blocked="", replan_follows=False)
+            if purpose is PlanPurpose.REPLAN:
+                text = _join("replanned after the map update", detail)
+                installed = (InstallPlan(purpose), Replanned("map", text))
+                if state.replan_follows and p is Phase.PAUSED:
+                    return _go(new, Phase.EXECUTING, text, (*installed, FollowPlan()))
+                text += "; holding, resume flies it"
+                return replace(new, reason=text), (*installed, Info(text))
             if purpose is PlanPurpose.MISSION:
                 new = replace(new, has_plan=True, failsafe_causes=frozenset())
                 return _go(new, Phase.PLANNED, _join("plan ready", detail), (InstallPlan(purpose),))
@@ -146,6 +167,11 @@ def step(state: MissionState, event: Event) -> Step:  # noqa: C901 - one table, 
             if state.planning is not purpose:
                 return state, ()
             new = replace(state, planning=None)
+            if purpose is PlanPurpose.REPLAN:
+                text = f"replanning after the map update failed, holding: {detail}"
+                new = replace(new, replan_follows=False, reason=text, plan_blocked=(
+                    f"the plan does not clear the new map and none was found ({detail})"))
+                return new, (Warn(text),)
             if purpose is PlanPurpose.GOTO:
                 return new, (Warn(f"goto planning failed, holding: {detail}"),)
             if purpose is PlanPurpose.RETURN:
@@ -188,6 +214,9 @@ def step(state: MissionState, event: Event) -> Step:  # noqa: C901 - one table, 
             return _go(state, Phase.PAUSED, reason, (Hold(),))
 
         case ResumeRequested(reason=reason):
+            if state.plan_blocked and p in (Phase.FAILSAFE, Phase.PAUSED):
+                return _reject(state, f"cannot resume: {state.plan_blocked}; goto, land or "
+                               "send a map the plan clears")
             if p is Phase.FAILSAFE:
                 if state.failsafe_causes:
                     active = _names(state.failsafe_causes)
@@ -197,6 +226,10 @@ def step(state: MissionState, event: Event) -> Step:  # noqa: C901 - one table, 
                 return _reject(state, f"cannot resume while {p.value}")
             if state.planning is PlanPurpose.GOTO:
                 return _reject(state, "cannot resume: replanning for goto; it continues when done")
+            if state.planning is PlanPurpose.REPLAN:
+                return _reject(state, "cannot resume: replanning after a map update; "
+                               + ("it continues when done" if state.replan_follows
+                                  else "resume once it is done"))
             return _go(state, Phase.EXECUTING, reason, (FollowPlan(),))
 
         case GotoRequested(target_m=target, reason=reason):
@@ -205,7 +238,8 @@ def step(state: MissionState, event: Event) -> Step:  # noqa: C901 - one table, 
             if state.failsafe_causes:
                 return _reject(state, "cannot goto: failsafe active")
             cancel = (CancelPlanning(),) if state.planning else ()
-            new = replace(state, planning=PlanPurpose.GOTO)
+            new = replace(state, planning=PlanPurpose.GOTO, planning_target=target,
+                          replan_follows=False)
             effects = (*cancel, Hold(), StartPlanning(PlanPurpose.GOTO, target))
             if p is Phase.PAUSED:
                 return new, (*effects, Info(f"{reason}: replanning to {_fmt(target)}"))
@@ -260,7 +294,7 @@ def step(state: MissionState, event: Event) -> Step:  # noqa: C901 - one table, 
             # the causes belong to the flight: on the ground a condition still present is a
             # warning again, and re-triggers once airborne
             new = replace(state, planning=None, failsafe_causes=frozenset(),
-                          landing_requested=False)
+                          landing_requested=False, plan_blocked="", replan_follows=False)
             cancel = (CancelPlanning(),) if state.planning else ()
             return _go(new, Phase.LANDED, reason, cancel)
 
@@ -326,6 +360,9 @@ def step(state: MissionState, event: Event) -> Step:  # noqa: C901 - one table, 
         case ContactsChanged(contacts=n):
             return replace(state, contacts=max(0, n)), ()
 
+        case MapReplaced(verdict=verdict, detail=detail, reason=reason):
+            return _map_replaced(state, verdict, detail, reason)
+
     raise TypeError(f"step: not a mission event: {event!r}")
 
 
@@ -374,6 +411,51 @@ def _act(state: MissionState, action: Action, text: str, *,
             return replace(new, reason=reason), (*effects, Info(reason))
         return _go(new, Phase.FAILSAFE, reason, effects)
     return _go(new, Phase.FAILSAFE, f"failsafe {text}; holding", (*cancel, Hold()))
+
+
+def _map_replaced(state: MissionState, verdict: MapVerdict, detail: str, reason: str) -> Step:
+    """A new map (module docstring): replan what planned on the old one, drop a ground plan
+    it breaks, hold or replan in flight."""
+    p = state.phase
+    text = _join(reason, detail)
+    flying = p in _FLYING
+    if verdict is MapVerdict.HOLD and flying:
+        cancel: tuple[Effect, ...] = (CancelPlanning(),) if state.planning else ()
+        text += "; holding (goto, land, or a map the tether agrees with)"
+        new = replace(state, planning=None, replan_follows=False, plan_blocked=detail)
+        effects = (*cancel, Hold(), Warn(text))
+        if p is Phase.PAUSED:
+            return replace(new, reason=text), effects
+        return _go(new, Phase.PAUSED, text, effects)
+    if state.planning is not None:  # it plans on the old map: again on the new one
+        purpose = state.planning
+        target = state.planning_target if purpose is PlanPurpose.GOTO else None
+        return state, (CancelPlanning(), StartPlanning(purpose, target),
+                       Info(f"{text}; planning ({purpose.value}) again on the new map"))
+    if p in ON_GROUND:
+        if verdict is not MapVerdict.CLEAR and state.has_plan:
+            new = replace(state, has_plan=False)
+            text = f"{reason}: the plan no longer clears the new map ({detail}); plan again"
+            if p is Phase.PLANNED:
+                return _go(new, Phase.LOADED, text, ())
+            return new, (Warn(text),)
+        return state, (Info(text),)
+    if not flying:  # returning, landing, aborting, failsafe: the action under way goes on
+        blocked = detail if verdict is not MapVerdict.CLEAR else state.plan_blocked
+        new = replace(state, plan_blocked=blocked)
+        if verdict is MapVerdict.CLEAR:
+            return new, (Info(text),)
+        return new, (Warn(f"{text}; while {p.value} the action under way goes on, the new "
+                          "map serves the next plan"),)
+    if verdict is MapVerdict.REPLAN:
+        text += "; holding, replanning the goals ahead from here"
+        new = replace(state, planning=PlanPurpose.REPLAN, plan_blocked="",
+                      replan_follows=p is not Phase.PAUSED)
+        effects = (Hold(), StartPlanning(PlanPurpose.REPLAN))
+        if p is Phase.PAUSED:
+            return replace(new, reason=text), (*effects, Info(text))
+        return _go(new, Phase.PAUSED, text, effects)
+    return replace(state, plan_blocked=""), (Info(text),)
 
 
 def _retrace_then_land(state: MissionState, reason: str) -> Step:

@@ -119,6 +119,7 @@ def telemetry_sample(vehicle_id: str, flight: Flight, active: Iterable[Fault]) -
         "failsafe": sorted(c.cause_name for c in state.failsafe_causes),
         "executor": executor_state,
         "vehicle_phase": vehicle.phase().value if vehicle is not None else None,
+        "map_digest": flight.mission.map_digest if flight.mission is not None else None,
     })
 
 
