@@ -92,15 +92,15 @@ def truth_rows(d: DaemonProcess) -> list[dict[str, str]]:
         return list(csv.DictReader(fh))
 
 
-STRAIGHT = f"""
+STRAIGHT = """
 name: wall-e2e
 map: room.yaml
-tether: {{origin: [0.05, 0.05, 0.05], max_length: 8.0}}
-vehicle: {{radius: 0.2}}
+tether: {origin: [0.05, 0.05, 0.05], max_length: 8.0}
+vehicle: {radius: 0.2}
 start: [2.4, 0.6, 1.2]
 goals: [[2.4, 2.7, 1.2]]
 acceptance_radius: 0.3
-planner: {{kind: raycast, samples: 400, seed: 0}}
+planner: {kind: raycast, samples: 400, seed: 0}
 """
 
 
