@@ -24,7 +24,7 @@ from missiond.wire.contract import cmd_key
 
 ARGS = {"status": (), "load": ("path", "yaml"), "plan": ("wait_s",), "start": (), "pause": (),
         "resume": (), "abort": (), "land": ("emergency",), "goto": ("target", "wait_s"),
-        "override": ("fault", "action")}
+        "override": ("fault", "action"), "map": ("path", "yaml", "npz_b64", "wait_s")}
 REPLY_TIMEOUT_S = 10.0
 
 JSON_SCALARS = st.one_of(
@@ -104,6 +104,17 @@ def bad_payload(verb: str) -> st.SearchStrategy[tuple[bytes, str]]:
             st.sampled_from(["", " ", "\n"]).map(
                 lambda y: (json.dumps({"yaml": y}).encode(), "load: yaml: expected")),
             st.just((json.dumps({"path": "a.yaml", "yaml": "x"}).encode(), "exactly one")),
+            st.just((b"{}", "exactly one")),
+        ]
+    if verb == "map":
+        options += [
+            BAD_PATH.map(lambda p: (json.dumps({"path": p}).encode(), "map: path")),
+            BAD_PATH.map(lambda p: (json.dumps({"npz_b64": p}).encode(), "map: npz_b64")),
+            st.sampled_from(["", " ", "\n"]).map(
+                lambda y: (json.dumps({"yaml": y}).encode(), "map: yaml: expected")),
+            BAD_WAIT.map(lambda w: (json.dumps({"path": "m.yaml", "wait_s": w}).encode(),
+                                    "wait_s")),
+            st.just((json.dumps({"path": "a.yaml", "npz_b64": "x"}).encode(), "exactly one")),
             st.just((b"{}", "exactly one")),
         ]
     return st.one_of(*options)

@@ -132,8 +132,9 @@ def test_a_dense_map_without_occupancy_names_the_missing_array(tmp_path: Path) -
 
 
 def test_an_unknown_map_format_lists_the_known_ones(tmp_path: Path) -> None:
-    with pytest.raises(InputError, match=r"unknown map format '\.bt'; expected one of"):
-        load_map(str(tmp_path / "hall.bt"))
+    with pytest.raises(InputError, match=r"unknown map format '\.pcd'; expected one of "
+                       r"\.yaml, \.yml, \.npz, \.bt"):
+        load_map(str(tmp_path / "hall.pcd"))
 
 
 def test_a_mission_file_that_does_not_exist_is_named(tmp_path: Path) -> None:
