@@ -441,7 +441,7 @@ def _map_replaced(state: MissionState, verdict: MapVerdict, detail: str, reason:
             return new, (Warn(text),)
         return state, (Info(text),)
     if not flying:  # returning, landing, aborting, failsafe: the action under way goes on
-        blocked = detail if verdict is not MapVerdict.CLEAR else state.plan_blocked
+        blocked = detail if verdict is not MapVerdict.CLEAR else ""
         new = replace(state, plan_blocked=blocked)
         if verdict is MapVerdict.CLEAR:
             return new, (Info(text),)
