@@ -28,7 +28,7 @@ from missiond.daemon.actions import VehicleActions
 from missiond.daemon.events import Phase
 from missiond.daemon.failsafe import MONITORED_FAULTS, Action, Decision, FailsafeMonitor, Fault
 from missiond.daemon.flight import Flight, Point
-from missiond.daemon.journal import MissionRecord
+from missiond.daemon.journal import JournalWriter, MissionRecord
 from missiond.daemon.planning import Planner
 from missiond.daemon.ratelimit import RateLimiter
 from missiond.limits import MAX_NPZ_B64_CHARS
@@ -55,6 +55,7 @@ class Controller(Protocol):
     planner: Planner
     monitor: FailsafeMonitor
     actions: VehicleActions
+    journal: JournalWriter
 
     def feed(self, event: evt.Event) -> tuple[evt.Effect, ...]: ...
     def status(self, *, loop_since_tick: int = 0) -> Reply: ...
@@ -257,7 +258,7 @@ class Api:
                 except InputError as exc:
                     return error(_redact(str(exc)))
                 return await remap.replace_map(ctl.flight, ctl.planner, ctl.actions, ctl.feed,
-                                               new, wait_s=wait_s)
+                                               new, wait_s=wait_s, journal=ctl.journal.map)
 
         return act
 

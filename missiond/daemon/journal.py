@@ -10,6 +10,8 @@ same directory, fsync it, rename it over the old one, fsync the directory):
 * ``flown.json``: the flown path (waypoints reached in the order reached, across the mission
   and goto plans of this flight, each with its contact stack): what a tether-aware return
   retraces; written when a waypoint is reached.
+* ``map.npz``: the mission's map when a ``map`` command replaced it (a dense ``.npz``), written
+  on each map update and removed on load; a restart flies on with it.
 * ``progress.json``: phase, waypoint index, the current contact stack (reel first), position
   and a sequence number, written on every change of any of them.
 
@@ -29,6 +31,7 @@ before the daemon reports ready. A write that fails later is remembered by ``Jou
 from __future__ import annotations
 
 import fcntl
+import io
 import json
 import logging
 import math
@@ -42,10 +45,14 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from missiond.daemon.events import Phase
-from missiond.limits import MAX_JSON_TEXT_CHARS, check_json_depth
-from missiond.safefile import read_bounded_text, shown
+from missiond.limits import MAX_JSON_TEXT_CHARS, MAX_NPZ_FILE_BYTES, check_json_depth
+from missiond.mission import npz_map_from_bytes, save_npz_map
+from missiond.safefile import read_bounded, read_bounded_text, shown
 from planners.errors import InputError
+from planners.grid import OccupancyGrid
 
 log = logging.getLogger("missiond.journal")
 
@@ -129,6 +136,7 @@ class Journal:
     PLAN = "plan.json"
     PROGRESS = "progress.json"
     FLOWN = "flown.json"
+    MAP = "map.npz"
     LOCK = "lock"
 
     def __init__(self, state_dir: str | os.PathLike[str]) -> None:
@@ -226,6 +234,29 @@ class Journal:
 
     def write_progress(self, progress: Progress) -> None:
         self._write(self.PROGRESS, asdict(progress))
+
+    def write_map(self, grid: OccupancyGrid | None) -> None:
+        """The map a ``map`` command gave the mission (a dense ``.npz``); None removes it."""
+        if grid is None:
+            self._remove(self.MAP)
+            return
+        buf = io.BytesIO()
+        np.savez_compressed(buf, **save_npz_map(grid))  # type: ignore[arg-type]
+        atomic_write(self.dir / self.MAP, buf.getvalue())
+        self.writes += 1
+
+    def read_map(self) -> OccupancyGrid | None:
+        """The journaled map (None: the mission's own), read and checked as any ``.npz`` map;
+        a bad one is quarantined."""
+        path = self.dir / self.MAP
+        if not path.exists():
+            return None
+        try:
+            data = read_bounded(str(path), "journal map", MAX_NPZ_FILE_BYTES)
+            return npz_map_from_bytes(data, shown(str(path)), "map")
+        except InputError as exc:
+            self.quarantine(self.MAP, str(exc))
+            return None
 
     def _write(self, name: str, payload: dict[str, Any]) -> None:
         body = {"format": FORMAT, **payload}
@@ -406,9 +437,14 @@ class JournalWriter:
                f"failed: {why}{more}"
 
     def mission(self, rec: MissionRecord | None) -> None:
-        """A new mission: its record, and no plan yet."""
+        """A new mission: its record, its own map, and no plan yet."""
         self.submit(self.journal.write_mission, rec)
+        self.submit(self.journal.write_map, None)
         self.submit(self.journal.write_plan, None)
+
+    def map(self, grid: OccupancyGrid) -> None:
+        """A ``map`` command replaced the mission's map."""
+        self.submit(self.journal.write_map, grid)
 
     def plan(self, rec: PlanRecord | None) -> None:
         self.submit(self.journal.write_plan, rec)

@@ -5,7 +5,8 @@ Order of work, and why: the map is read and parsed off the loop (``read_map``, a
 thread; a ``.bt`` in its own process); the running planning job is cancelled (it plans on the
 old map; the state machine starts it again on the new one); the mission gets the new map
 (every plan from now on uses it) and so does the simulated world, when the vehicle is the
-in-process simulator (a wall the map adds is real for the simulated UAV and its tether); then
+in-process simulator (a wall the map adds is real for the simulated UAV and its tether), and
+the journal keeps it (a restart flies on with it, ``map.npz``); then
 the flight is checked in the planner thread (``map_verdict``: the tether now, then what
 remains of the plan, against the new map and its UAV-free space, which is cached for the
 replan) and the verdict is stepped. The checks and the replan together answer within a second
@@ -198,9 +199,12 @@ def _check(now: FlightNow, mission: Mission, planner: Planner) -> tuple[MapVerdi
 
 
 async def replace_map(flight: Flight, planner: Planner, actions: VehicleActions, feed: Feed,
-                      new: NewMap, *, wait_s: float) -> dict[str, Any]:
+                      new: NewMap, *, wait_s: float,
+                      journal: Callable[[OccupancyGrid], None] | None = None,
+                      ) -> dict[str, Any]:
     """Make ``new`` the mission's map and step what it means (module docstring); the reply
-    to ``map``, after the replan it started if that ends within ``wait_s``. Event loop."""
+    to ``map``, after the replan it started if that ends within ``wait_s``. ``journal``
+    keeps the map for a restart (``JournalWriter.map``). Event loop."""
     mission = flight.mission
     if mission is None:
         return error("map: no mission loaded; send load first")
@@ -210,6 +214,8 @@ async def replace_map(flight: Flight, planner: Planner, actions: VehicleActions,
     updated = replace(mission, obstacles=new.grid, map_path=new.source, map_digest=new.digest)
     planner.cancel()  # it plans on the old map; the state machine starts it again
     flight.mission = updated
+    if journal is not None:  # before the verdict's plan: a restart never flies the old map
+        journal(new.grid)
     sim = actions.sim_map(new.grid)
     now = flight_now(flight)
     try:

@@ -20,7 +20,7 @@ from hal.vehicle import Vehicle
 from missiond.daemon.events import AIRBORNE, Phase, PlanPurpose
 from missiond.daemon.journal import Journal, MissionRecord, Progress
 from missiond.daemon.planning import flyable_problem
-from missiond.mission import Mission, load_mission_text
+from missiond.mission import Mission, load_mission_text, map_digest
 from planners.errors import InputError
 from planners.plan import Plan
 
@@ -51,6 +51,13 @@ def read_journal(journal: Journal) -> Journaled | None:
     except InputError as exc:
         log.error("journal: mission %s no longer loads (%s); starting fresh", rec.source, exc)
         return None
+    grid = journal.read_map()  # a map a ``map`` command gave it: the one it flew with
+    if grid is not None:
+        if bool(grid.contains(np.asarray(mission.tether_origin_m, dtype=np.float64))):
+            mission = replace(mission, obstacles=grid, map_path=str(journal.dir / journal.MAP),
+                              map_digest=map_digest(grid))
+        else:
+            journal.quarantine(journal.MAP, "the mission's reel lies outside it")
     plan_rec = journal.read_plan() if progress.has_plan else None
     plan = None
     purpose = PlanPurpose.MISSION

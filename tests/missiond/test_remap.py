@@ -221,3 +221,26 @@ def test_the_simulated_world_takes_a_new_map_its_tether_and_body_with_it() -> No
     assert world.tether.wraps == [] and world.collision is None
     world.replace_map(studio(Box((0.8, 2.2, 0.8), (1.2, 2.6, 1.2))))  # a box on the body
     assert world.collision is not None and "touches obstacle box 0" in world.collision
+
+
+def test_the_journal_keeps_the_new_map_and_a_restart_flies_on_with_it(tmp_path) -> None:
+    from missiond.daemon.journal import Journal, MissionRecord, Progress
+    from missiond.daemon.restore import read_journal
+    from missiond.mission import default_mission_path
+
+    text = default_mission_path().read_text()
+    journal = Journal(tmp_path / "state")
+    journal.write_mission(MissionRecord("studio", "studio.yaml", text,
+                                        str(default_mission_path().parent)))
+    journal.write_progress(Progress(phase="loaded", has_mission=True))
+    wall = studio(STUDIO_BOX, Box((1.98, 2.31, 0.0), (3.3, 2.64, 2.97)))
+    journal.write_map(wall)
+    restored = read_journal(journal)
+    assert restored is not None and restored.mission.map_digest == map_digest(wall)
+    assert np.array_equal(restored.mission.obstacles.occupied, wall.occupied)
+    (tmp_path / "state" / "map.npz").write_bytes(b"torn")
+    restored = read_journal(journal)
+    assert restored is not None and restored.mission.map_digest != map_digest(wall)
+    assert any("map.npz" in line and "not an .npz map" in line for line in journal.problems)
+    journal.write_map(None)
+    assert not (tmp_path / "state" / "map.npz").exists()
