@@ -34,10 +34,11 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         "'telemetry' and 'events' print samples instead.",
     )
     p.add_argument("verb", metavar="VERB",
-                   help="status, load, plan, start, pause, resume, abort, land, goto, "
-                   "telemetry, events")
+                   help="status, load, map, plan, start, pause, resume, abort, land, goto, "
+                   "override, telemetry, events")
     p.add_argument("args", nargs="*", metavar="ARGS",
-                   help="a JSON object, key=value pairs, 'load PATH' or 'goto X Y Z'")
+                   help="a JSON object, key=value pairs, 'load PATH', 'map PATH' or "
+                   "'goto X Y Z'")
     p.add_argument("--id", dest="vehicle_id", default=DEFAULT_VEHICLE_ID,
                    help=f"vehicle id (default {DEFAULT_VEHICLE_ID})")
     p.add_argument("--connect", action="append", metavar="ENDPOINT",
@@ -64,7 +65,7 @@ def build_payload(verb: str, args: list[str]) -> dict[str, Any] | None:
         if not isinstance(value, dict):
             raise InputError(f"cmd {verb}: ARGS must be a JSON object")
         return value
-    if verb == "load" and len(args) == 1 and "=" not in args[0]:
+    if verb in ("load", "map") and len(args) == 1 and "=" not in args[0]:
         # a file that exists here is sent as an absolute path (the daemon's working directory
         # is not ours); anything else goes as typed, for the daemon's missions_dir
         path = args[0]

@@ -126,15 +126,16 @@ class VehicleActions:
         await old.close()
         log.info("vehicle: simulated world rebuilt for map %s", mission.obstacles.name)
 
-    def sim_map(self, grid: OccupancyGrid) -> bool:
-        """A new map at run time (``map``): the in-process simulated world takes it too, so
-        what the map adds is real for the simulated UAV and its tether (a real vehicle is in
-        the real world). True when the world took it."""
+    def sim_map(self, mission: Mission) -> bool:
+        """A new map at run time (``map``; ``mission`` has it): the in-process simulated
+        world takes it too, so what the map adds is real for the simulated UAV and its tether
+        (a real vehicle is in the real world). True when the world took it."""
         vehicle = self._flight.vehicle
         if self._cfg.backend != "sim" or not isinstance(vehicle, TakesNewMap):
             return False
-        vehicle.replace_map(grid)
-        log.info("vehicle: the simulated world now has map %s", grid.name)
+        vehicle.replace_map(mission.obstacles)
+        self.vehicles.now_for(mission)  # a later load of the mission's own map rebuilds it
+        log.info("vehicle: the simulated world now has map %s", mission.obstacles.name)
         return True
 
 

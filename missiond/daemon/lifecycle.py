@@ -100,6 +100,10 @@ class Vehicles:
     def built_for(self, mission: Mission) -> bool:
         return self._key(mission) == self._built_for
 
+    def now_for(self, mission: Mission) -> None:
+        """The current vehicle's world was given ``mission``'s map (a ``map`` command)."""
+        self._built_for = self._key(mission)
+
     def _key(self, mission: Mission) -> tuple[Any, ...]:
         """What the simulated world is built from: the map, where the reel is and how much
         it holds (the mission's tether.max_length unless vehicle.reel_length_m or the sim

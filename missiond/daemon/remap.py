@@ -216,7 +216,7 @@ async def replace_map(flight: Flight, planner: Planner, actions: VehicleActions,
     flight.mission = updated
     if journal is not None:  # before the verdict's plan: a restart never flies the old map
         journal(new.grid)
-    sim = actions.sim_map(new.grid)
+    sim = actions.sim_map(updated)
     now = flight_now(flight)
     try:
         verdict, detail = await planner.call(partial(_check, now, updated, planner))

@@ -244,3 +244,13 @@ def test_the_journal_keeps_the_new_map_and_a_restart_flies_on_with_it(tmp_path) 
     assert any("map.npz" in line and "not an .npz map" in line for line in journal.problems)
     journal.write_map(None)
     assert not (tmp_path / "state" / "map.npz").exists()
+
+
+def test_missiond_cmd_map_sends_a_file_that_exists_here_as_an_absolute_path(tmp_path,
+                                                                             monkeypatch) -> None:
+    from missiond.commands.cmd import build_payload
+
+    (tmp_path / "scan.bt").write_bytes(b"x")
+    monkeypatch.chdir(tmp_path)
+    assert build_payload("map", ["scan.bt"]) == {"path": str(tmp_path / "scan.bt")}
+    assert build_payload("map", ["other.bt"]) == {"path": "other.bt"}
