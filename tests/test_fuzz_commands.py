@@ -193,7 +193,7 @@ def test_unknown_verbs_are_refused_with_the_list_of_verbs(daemon) -> None:
             lambda v: v not in VERBS), payload=st.one_of(st.none(), st.binary(max_size=20)))
         def unknown(verb: str, payload: bytes | None) -> None:
             body = check_reply(verb, query(c.session, cmd_key(d.vehicle_id, verb), payload),
-                               "expected one of status, load, plan")
+                               "expected one of status, load, map, plan")
             assert body["error"].startswith("unknown verb")
 
         unknown()
