@@ -29,6 +29,7 @@ import sys
 import tempfile
 import time
 from dataclasses import replace
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -39,11 +40,12 @@ sys.path.insert(0, str(REPO))
 
 from bench.bench_daemon import daemon_process, pct, wait_ready  # noqa: E402
 from missiond.daemon.events import PlanPurpose  # noqa: E402
+from missiond.daemon.flight import pt  # noqa: E402
 from missiond.daemon.planning import plan_goto, remaining_goals  # noqa: E402
 from missiond.daemon.remap import FlightNow, map_verdict, read_map  # noqa: E402
 from missiond.mission import data_dir, default_mission_path, load_mission, plan_mission  # noqa: E402
 from missiond.wire.client import Client  # noqa: E402
-from planners.grid import uav_space  # noqa: E402
+from planners.grid import OccupancyGrid, uav_space  # noqa: E402
 
 WALL = "{min: [1.98, 2.31, 0.0], max: [3.3, 2.64, 2.97]}"
 WALL_MAP = f"""name: studio-wall
@@ -53,6 +55,10 @@ obstacles:
   - box: {{min: [1.32, 1.32, 0.0], max: [1.65, 1.65, 2.97]}}
   - box: {WALL}
 """
+
+
+def identity(grid: OccupancyGrid) -> OccupancyGrid:
+    return grid
 
 
 def in_process(positions: int) -> dict[str, Any]:
@@ -73,9 +79,9 @@ def in_process(positions: int) -> dict[str, Any]:
         updated = replace(mission, obstacles=new.grid, map_digest=new.digest)
         free = uav_space(new.grid, mission.vehicle_radius_m)
         t2 = time.perf_counter()
-        here = tuple(float(v) for v in plan.waypoints_m[k])
-        stack = tuple(tuple(float(v) for v in c) for c in plan.contact_stacks[k])
-        now = FlightNow(True, plan, PlanPurpose.MISSION, k, here, stack)  # type: ignore[arg-type]
+        here = pt(plan.waypoints_m[k])
+        stack = tuple(pt(c) for c in plan.contact_stacks[k])
+        now = FlightNow(True, plan, PlanPurpose.MISSION, k, here, stack)
         verdict, _ = map_verdict(now, updated, free)
         t3 = time.perf_counter()
         verdicts[verdict.value] = verdicts.get(verdict.value, 0) + 1
@@ -83,7 +89,7 @@ def in_process(positions: int) -> dict[str, Any]:
             continue
         kwargs = {"seed": 0, "should_stop": lambda: False, "start_m": here,
                   "goals_m": remaining_goals(plan, k), "initial_contacts_m": stack}
-        res = plan_goto(updated, kwargs, here, lambda free=free: free)  # type: ignore[misc]
+        res = plan_goto(updated, kwargs, here, partial(identity, free))
         t4 = time.perf_counter()
         replanned += int(res.ok)
         for key, dt in (("read", t1 - t0), ("uav_space", t2 - t1), ("verdict", t3 - t2),
