@@ -329,6 +329,35 @@ def inflate(grid: OccupancyGrid, radius_m: float, *, whole_voxel: bool = False
     return grid.with_occupied(out, name=name)
 
 
+def voxel_boxes(grid: OccupancyGrid, max_boxes: int = 50_000) -> tuple[Box, ...] | None:
+    """The occupied voxels of ``grid`` as boxes whose union is exactly them (greedy: each
+    box grows from its first voxel along z, then y, then x while the slab it adds is wholly
+    occupied), for what needs faces and edges of a voxel-only map (the simulated world).
+    None when more than ``max_boxes`` would be needed."""
+    occ = grid.occupied.copy()
+    nx, ny, nz = occ.shape
+    res, origin = grid.resolution_m, grid.origin_m
+    boxes: list[Box] = []
+    for i, j, k in np.argwhere(occ).tolist():
+        if not occ[i, j, k]:
+            continue  # inside a box already taken
+        run = occ[i, j, k:]
+        k2 = k + (int(np.argmin(run)) if not run.all() else len(run))
+        j2 = j + 1
+        while j2 < ny and occ[i, j2, k:k2].all():
+            j2 += 1
+        i2 = i + 1
+        while i2 < nx and occ[i2, j:j2, k:k2].all():
+            i2 += 1
+        occ[i:i2, j:j2, k:k2] = False
+        lo = origin + res * np.asarray((i, j, k), dtype=np.float64)
+        hi = origin + res * np.asarray((i2, j2, k2), dtype=np.float64)
+        boxes.append(Box(_triple(lo), _triple(hi)))
+        if len(boxes) > max_boxes:
+            return None
+    return tuple(boxes)
+
+
 def box_edges(boxes: tuple[Box, ...] | list[Box]) -> tuple[FloatArray, FloatArray]:
     """The 12 edges of every box as two (n, 3) arrays of end points."""
     starts: list[list[float]] = []

@@ -26,7 +26,7 @@ from hal.errors import LinkLost, VehicleRejected, VehicleTimeout, carries_argume
 from hal.sim.pace import world_advance_s
 from hal.sim.world import SimConfig, SimWorld
 from hal.types import FlightPhase, TetherRates, TetherReading, TetherSetpoint
-from planners.grid import OccupancyGrid
+from planners.grid import Box, OccupancyGrid
 
 
 class SimVehicle:
@@ -64,11 +64,11 @@ class SimVehicle:
         """Make the next ``take_off`` fail with ``VehicleRejected`` carrying ``reason``."""
         self._refusal = reason
 
-    def replace_map(self, grid: OccupancyGrid) -> None:
-        """A map update at run time: the world collides with ``grid`` and its tether wraps on
-        its boxes from now on (``SimWorld.replace_map``). A sim-only hook: the daemon calls
-        it when its vehicle is this in-process simulator."""
-        self.world.replace_map(grid)
+    def replace_map(self, grid: OccupancyGrid, boxes: tuple[Box, ...] | None = None) -> None:
+        """A map update at run time: the world collides with ``grid`` (its boxes, or
+        ``boxes``) and its tether wraps on them from now on (``SimWorld.replace_map``). A
+        sim-only hook: the daemon calls it when its vehicle is this in-process simulator."""
+        self.world.replace_map(grid, boxes=boxes)
 
     def go_silent(self) -> None:
         """Cut the link: no more readings; after ``link_timeout_s`` the latest reading is

@@ -44,7 +44,7 @@ from hal.sim.geometry import boxes_array, polyline_penetration_m, sphere_hit
 from hal.sim.tether import PhysicalTether
 from hal.types import Health, TetherRates, TetherReading, TetherSetpoint
 from planners.catenary import NOMINAL_TENSION_N, NOMINAL_WEIGHT_N_PER_M
-from planners.grid import Box, OccupancyGrid
+from planners.grid import Box, OccupancyGrid, voxel_boxes
 from planners.kinematics import (
     wrap_angle_rad,
 )
@@ -421,11 +421,18 @@ class SimWorld:
     def replace_map(self, grid: OccupancyGrid | None, *,
                     boxes: tuple[Box, ...] | None = None) -> None:
         """What the world collides with becomes ``grid``'s (its boxes, or ``boxes``, and its
-        bounds): a map update at run time, the world made what the new map says. The tether
-        keeps the wraps whose edges the new boxes still have and releases the others (what
-        they bent around is gone: ``PhysicalTether.replace_boxes``). A body the new map puts
-        inside an obstacle or out of its bounds is a collision at once."""
+        bounds): a map update at run time, the world made what the new map says. A voxel-only
+        map (``.npz``, ``.bt``) gives its occupied voxels as boxes (``voxel_boxes``). The
+        tether keeps the wraps whose edges the new boxes still have and releases the others
+        (what they bent around is gone: ``PhysicalTether.replace_boxes``). A body the new map
+        puts inside an obstacle or out of its bounds is a collision at once."""
         obstacle_boxes = boxes if boxes is not None else (grid.boxes if grid is not None else ())
+        if boxes is None and grid is not None and not grid.boxes and grid.occupied.any():
+            merged = voxel_boxes(grid)
+            if merged is None:
+                raise ValueError(f"map '{grid.name}': more voxel boxes than the simulated "
+                                 "world models")
+            obstacle_boxes = merged
         self.map = _SimMap(grid, obstacle_boxes)
         self.tether.replace_boxes(obstacle_boxes)
         if self.collision is not None:

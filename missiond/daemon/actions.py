@@ -8,6 +8,7 @@ mission's collision sentence and any other refusal into a warning event.
 
 from __future__ import annotations
 
+import asyncio
 import logging
 from collections.abc import Callable, Coroutine
 from typing import Any, Protocol, runtime_checkable
@@ -24,7 +25,8 @@ from missiond.daemon.lifecycle import Vehicles
 from missiond.daemon.senses import Senses
 from missiond.daemon.telemetry import Events
 from missiond.mission import Mission
-from planners.grid import OccupancyGrid
+from planners.errors import InputError
+from planners.grid import Box, OccupancyGrid, voxel_boxes
 
 log = logging.getLogger("missiond.daemon")
 
@@ -33,7 +35,8 @@ log = logging.getLogger("missiond.daemon")
 class TakesNewMap(Protocol):
     """A simulated vehicle whose world can be given a new map (``hal.sim.SimVehicle``)."""
 
-    def replace_map(self, grid: OccupancyGrid) -> None: ...
+    def replace_map(self, grid: OccupancyGrid, boxes: tuple[Box, ...] | None = None
+                    ) -> None: ...
 
 Feed = Callable[[evt.Event], tuple[evt.Effect, ...]]
 
@@ -126,14 +129,23 @@ class VehicleActions:
         await old.close()
         log.info("vehicle: simulated world rebuilt for map %s", mission.obstacles.name)
 
-    def sim_map(self, mission: Mission) -> bool:
+    async def sim_map(self, mission: Mission) -> bool:
         """A new map at run time (``map``; ``mission`` has it): the in-process simulated
         world takes it too, so what the map adds is real for the simulated UAV and its tether
-        (a real vehicle is in the real world). True when the world took it."""
+        (a real vehicle is in the real world). A voxel-only map's voxels become boxes in a
+        worker thread. True when the world took it; ``InputError`` when it cannot."""
         vehicle = self._flight.vehicle
         if self._cfg.backend != "sim" or not isinstance(vehicle, TakesNewMap):
             return False
-        vehicle.replace_map(mission.obstacles)
+        grid = mission.obstacles
+        boxes = grid.boxes
+        if not boxes and grid.occupied.any():
+            merged = await asyncio.to_thread(voxel_boxes, grid)
+            if merged is None:
+                raise InputError(f"map '{grid.name}': more voxel boxes than the simulated "
+                                 "world models (a real vehicle takes it)")
+            boxes = merged
+        vehicle.replace_map(grid, boxes)
         self.vehicles.now_for(mission)  # a later load of the mission's own map rebuilds it
         log.info("vehicle: the simulated world now has map %s", mission.obstacles.name)
         return True

@@ -212,11 +212,16 @@ async def replace_map(flight: Flight, planner: Planner, actions: VehicleActions,
     if why is not None:
         return error(f"map: {why}")
     updated = replace(mission, obstacles=new.grid, map_path=new.source, map_digest=new.digest)
+    try:  # first: a map the simulated world cannot take is refused, nothing changed
+        sim = await actions.sim_map(updated)
+    except InputError as exc:
+        return error(f"map: {exc}")
+    if flight.mission is not mission:
+        return error("map: superseded while it was read (a load came first)")
     planner.cancel()  # it plans on the old map; the state machine starts it again
     flight.mission = updated
     if journal is not None:  # before the verdict's plan: a restart never flies the old map
         journal(new.grid)
-    sim = actions.sim_map(updated)
     now = flight_now(flight)
     try:
         verdict, detail = await planner.call(partial(_check, now, updated, planner))

@@ -254,3 +254,34 @@ def test_missiond_cmd_map_sends_a_file_that_exists_here_as_an_absolute_path(tmp_
     monkeypatch.chdir(tmp_path)
     assert build_payload("map", ["scan.bt"]) == {"path": str(tmp_path / "scan.bt")}
     assert build_payload("map", ["other.bt"]) == {"path": "other.bt"}
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_voxel_boxes_cover_exactly_the_occupied_voxels(seed) -> None:
+    from planners.grid import voxel_boxes
+
+    rng = np.random.default_rng(seed)
+    occ = rng.random((9, 7, 6)) < [0.1, 0.5, 0.9][seed % 3]
+    base = grid_from_boxes(bounds_min_m=(-1, 0, 0), bounds_max_m=(1.7, 1.4, 0.6),
+                           resolution_m=(0.3, 0.2, 0.1), boxes=[])
+    grid = base.with_occupied(occ)
+    boxes = voxel_boxes(grid)
+    assert boxes is not None
+    again = grid_from_boxes(bounds_min_m=(-1, 0, 0), bounds_max_m=(1.7, 1.4, 0.6),
+                            resolution_m=(0.3, 0.2, 0.1), boxes=list(boxes))
+    assert np.array_equal(again.occupied, occ)
+    assert voxel_boxes(grid, max_boxes=0) is None or not occ.any()
+
+
+def test_a_voxel_only_map_is_solid_for_the_simulated_world() -> None:
+    from planners.grid import voxel_boxes
+
+    cfg = SimConfig(tether_origin_m=(0.05, 0.05, 0.05), start_m=(1.0, 2.4, 1.0), sag=False)
+    world = SimWorld(studio(STUDIO_BOX), config=cfg)
+    voxels = studio(Box((0.66, 2.31, 0.0), (1.32, 2.64, 2.97)))
+    voxels = voxels.with_occupied(voxels.occupied.copy())  # boxes dropped: voxels only
+    assert voxels.boxes == ()
+    world.replace_map(voxels)
+    assert world.collision is not None and "touches obstacle box 0" in world.collision
+    (box,) = voxel_boxes(voxels) or ()  # one box: the voxels are a block
+    np.testing.assert_allclose([box.min_m, box.max_m], [(0.66, 2.31, 0.0), (1.32, 2.64, 2.97)])
