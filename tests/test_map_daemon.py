@@ -3,11 +3,11 @@
 
 A wall sent across the route still ahead is replanned around from where the vehicle is, the
 new plan is flown and the simulated world, which was given the wall too, records no collision
-(its truth log, every sample). A map without the shaft the tether is wrapped on makes the
-current contact impossible: the daemon holds, says why, and refuses to resume (the simulated
-world lost the shaft with the map, and its tether went straight). On the ground a
-map that breaks the plan drops it, and bad maps are refused in one line while the daemon
-keeps answering. Telemetry and status carry the map's digest.
+(its truth log, every sample). A map without the shaft the tether is wrapped on (a robot's
+OctoMap ``.bt``) makes the current contact impossible: the daemon holds, says why, and refuses
+to resume (the simulated world lost the shaft with the map, and its tether went straight). On
+the ground a map that breaks the plan drops it, and bad maps are refused in one line while the
+daemon keeps answering. Telemetry and status carry the map's digest.
 """
 
 from __future__ import annotations
@@ -20,7 +20,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from missiond.mission import map_digest, parse_yaml_map
+import numpy as np
+
+from missiond.mission import load_map, map_digest, parse_yaml_map
 from missiond.wire.client import Client
 from missiond.wire.contract import events_key, telemetry_key
 from tests.conftest import DaemonProcess, Status, wait_status
@@ -184,22 +186,35 @@ planner: {kind: contact, samples: 300, seed: 0}
 """
 
 
+def write_room_bt(path: Path) -> Path:
+    """The studio room without the shaft as an OctoMap tree (0.33 m cells, all known free),
+    written by octomap-python itself."""
+    import octomap
+
+    tree = octomap.OcTree(0.33)
+    for i, j, k in np.ndindex(10, 10, 9):
+        tree.updateNode((np.array([i, j, k], dtype=np.float64) + 0.5) * 0.33, False)
+    assert tree.writeBinary(str(path).encode())
+    return path
+
+
 def test_a_map_without_the_obstacle_the_tether_wraps_holds_and_reports(
     daemon: Callable[..., DaemonProcess], tmp_path: Path,
 ) -> None:
     d = daemon_on(daemon, tmp_path, WRAPPED)
+    room_bt = write_room_bt(tmp_path / "m" / "room.bt")
     with d.client() as c:
         events = Log(c, events_key(d.vehicle_id))
         assert c.cmd("plan", {"wait_s": PLAN_WAIT_S}, timeout_s=PLAN_WAIT_S + 10)["ok"]
         assert c.cmd("start")["ok"]
         wait_status(c, lambda s: s["state"] == "executing" and len(s["contacts"]) >= 2, 60.0,
                     "executing with the tether wrapped on the shaft")
-        r = map_cmd(c, {"path": "room.yaml"})  # the shaft is not in it
+        r = map_cmd(c, {"path": "room.bt"})  # a robot's OctoMap: the shaft is not in it
         assert r["ok"] and r["verdict"] == "hold" and r["state"] == "paused", r
         assert "contact 1" in r["detail"] and "lies on no obstacle of map 'room'" in r["detail"]
         s = c.cmd("status")
         assert s["state"] == "paused" and "holding" in s["reason"], s
-        assert s["map_digest"] == digest_of(map_yaml(name="room"))
+        assert s["map_digest"] == map_digest(load_map(str(room_bt)))
         r = c.cmd("resume")
         assert not r["ok"] and "cannot resume: contact 1" in r["error"], r
         # the simulated world lost the shaft with the map (its tether went straight): reeling
