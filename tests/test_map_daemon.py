@@ -156,6 +156,7 @@ def test_a_wall_across_the_route_ahead_is_replanned_around_and_flown_without_col
         assert sum((a - b) ** 2 for a, b in zip(end["position"], goal, strict=True)) < 0.5 ** 2
 
     assert d.alive()
+    d.kill()  # the hover ends here: landing on SIGTERM is not what this test is about
     replanned = events.where(lambda e: e["kind"] == "replanned")
     assert [e["cause"] for e in replanned] == ["map"], replanned
     moves = [(e["from"], e["to"]) for e in events.where(lambda e: e["kind"] == "transition")]
