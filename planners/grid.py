@@ -330,32 +330,20 @@ def inflate(grid: OccupancyGrid, radius_m: float, *, whole_voxel: bool = False
 
 
 def voxel_boxes(grid: OccupancyGrid, max_boxes: int = 50_000) -> tuple[Box, ...] | None:
-    """The occupied voxels of ``grid`` as boxes whose union is exactly them (greedy: each
-    box grows from its first voxel along z, then y, then x while the slab it adds is wholly
-    occupied), for what needs faces and edges of a voxel-only map (the simulated world).
-    None when more than ``max_boxes`` would be needed."""
-    occ = grid.occupied.copy()
-    nx, ny, nz = occ.shape
-    res, origin = grid.resolution_m, grid.origin_m
-    boxes: list[Box] = []
-    for i, j, k in np.argwhere(occ).tolist():
-        if not occ[i, j, k]:
-            continue  # inside a box already taken
-        run = occ[i, j, k:]
-        k2 = k + (int(np.argmin(run)) if not run.all() else len(run))
-        j2 = j + 1
-        while j2 < ny and occ[i, j2, k:k2].all():
-            j2 += 1
-        i2 = i + 1
-        while i2 < nx and occ[i2, j:j2, k:k2].all():
-            i2 += 1
-        occ[i:i2, j:j2, k:k2] = False
-        lo = origin + res * np.asarray((i, j, k), dtype=np.float64)
-        hi = origin + res * np.asarray((i2, j2, k2), dtype=np.float64)
-        boxes.append(Box(_triple(lo), _triple(hi)))
-        if len(boxes) > max_boxes:
-            return None
-    return tuple(boxes)
+    """The occupied voxels of ``grid`` as disjoint boxes whose union is exactly them (the
+    reachability sweep's greedy decomposition, compiled: grow along z, then y, then x), for
+    what needs faces and edges of a voxel-only map (the simulated world). None when more than
+    ``max_boxes`` would be needed."""
+    from planners.raycast import occupied_boxes  # raycast imports this module
+
+    cells = occupied_boxes(grid.occupied)
+    if len(cells) > max_boxes:
+        return None
+    res = np.asarray(grid.resolution_m, dtype=np.float64)
+    origin = np.asarray(grid.origin_m, dtype=np.float64)
+    lo = origin + res * cells[:, 0::2]
+    hi = origin + res * cells[:, 1::2]
+    return tuple(Box(_triple(a), _triple(b)) for a, b in zip(lo, hi, strict=True))
 
 
 def box_edges(boxes: tuple[Box, ...] | list[Box]) -> tuple[FloatArray, FloatArray]:

@@ -119,6 +119,23 @@ class SimConfig:
     truth_log_path: str = ""
 
 
+def world_boxes(grid: OccupancyGrid | None, boxes: tuple[Box, ...] | None) -> tuple[Box, ...]:
+    """What the world's obstacles are: ``boxes`` when given, else the grid's own boxes, else
+    (a voxel-only map: ``.npz``, ``.bt``) its occupied voxels merged into boxes, so a map
+    without boxes is as solid in the world as it is to the planners. ``ValueError`` when the
+    voxels need more boxes than the world models."""
+    if boxes is not None:
+        return boxes
+    if grid is None:
+        return ()
+    if grid.boxes or not grid.occupied.any():
+        return grid.boxes
+    merged = voxel_boxes(grid)
+    if merged is None:
+        raise ValueError(f"map '{grid.name}': more voxel boxes than the simulated world models")
+    return merged
+
+
 class _SimMap:
     """What the world collides with: the obstacle boxes and the map's bounds (where its
     knowledge ends; none without a grid), and the floor a landed UAV rests on."""
@@ -235,7 +252,7 @@ class SimWorld:
     ) -> None:
         self.config = cfg = config or SimConfig()
         self.rng = np.random.default_rng(seed)
-        obstacle_boxes = boxes if boxes is not None else (grid.boxes if grid is not None else ())
+        obstacle_boxes = world_boxes(grid, boxes)
         origin = np.asarray(cfg.tether_origin_m, dtype=np.float64)
         start = (
             np.asarray(cfg.start_m, dtype=np.float64)
@@ -426,13 +443,7 @@ class SimWorld:
         tether keeps the wraps whose edges the new boxes still have and releases the others
         (what they bent around is gone: ``PhysicalTether.replace_boxes``). A body the new map
         puts inside an obstacle or out of its bounds is a collision at once."""
-        obstacle_boxes = boxes if boxes is not None else (grid.boxes if grid is not None else ())
-        if boxes is None and grid is not None and not grid.boxes and grid.occupied.any():
-            merged = voxel_boxes(grid)
-            if merged is None:
-                raise ValueError(f"map '{grid.name}': more voxel boxes than the simulated "
-                                 "world models")
-            obstacle_boxes = merged
+        obstacle_boxes = world_boxes(grid, boxes)
         self.map = _SimMap(grid, obstacle_boxes)
         self.tether.replace_boxes(obstacle_boxes)
         if self.collision is not None:

@@ -285,3 +285,34 @@ def test_a_voxel_only_map_is_solid_for_the_simulated_world() -> None:
     assert world.collision is not None and "touches obstacle box 0" in world.collision
     (box,) = voxel_boxes(voxels) or ()  # one box: the voxels are a block
     np.testing.assert_allclose([box.min_m, box.max_m], [(0.66, 2.31, 0.0), (1.32, 2.64, 2.97)])
+
+
+def test_voxel_boxes_of_a_big_map_cut_at_thread_slabs_still_cover_it_exactly() -> None:
+    from planners.grid import voxel_boxes
+
+    rng = np.random.default_rng(7)
+    occ = np.zeros((128, 96, 96), dtype=bool)  # > 2**20 voxels: decomposed in two slabs
+    for _ in range(40):
+        lo = rng.integers(0, [120, 90, 90])
+        hi = lo + rng.integers(1, 30, size=3)
+        occ[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]] = True
+    base = grid_from_boxes(bounds_min_m=(0, 0, 0), bounds_max_m=(6.4, 4.8, 4.8),
+                           resolution_m=(0.05, 0.05, 0.05), boxes=[])
+    boxes = voxel_boxes(base.with_occupied(occ))
+    assert boxes is not None
+    again = grid_from_boxes(bounds_min_m=(0, 0, 0), bounds_max_m=(6.4, 4.8, 4.8),
+                            resolution_m=(0.05, 0.05, 0.05), boxes=list(boxes))
+    assert np.array_equal(again.occupied, occ)
+
+
+def test_a_world_built_on_a_voxel_only_map_is_solid_from_the_start() -> None:
+    voxels = studio(Box((0.66, 2.31, 0.0), (1.32, 2.64, 2.97)))
+    voxels = voxels.with_occupied(voxels.occupied.copy())  # boxes dropped: voxels only
+    inside = SimConfig(tether_origin_m=(0.05, 0.05, 0.05), start_m=(1.0, 2.4, 1.0), sag=False)
+    world = SimWorld(voxels, config=inside)
+    world.step(0.05)
+    assert world.collision is not None and "touches obstacle box" in world.collision
+    clear = SimConfig(tether_origin_m=(0.05, 0.05, 0.05), start_m=(1.0, 1.5, 1.0), sag=False)
+    world = SimWorld(voxels, config=clear)
+    world.step(0.05)
+    assert world.collision is None
