@@ -126,6 +126,7 @@ class PhysicalTether:
         self.slips_refused = 0
         self.guard_hits = 0  # sweeps cut short by the guard (should stay 0)
         self._released = -1  # edge released in the previous step
+        self._released_reel = -1  # the same at the reel end (``move_reel``)
 
     def _set_edges(self, boxes: tuple[Box, ...] | list[Box]) -> None:
         self.edge_start_m, self.edge_end_m = box_edges(boxes)
@@ -213,6 +214,37 @@ class PhysicalTether:
             self._sweep(w.point_m, p1, w.edge_index)
         if self.formed != formed0 or self.relaxed != relaxed0:
             self._update_static()
+
+    def move_reel(self, r1_m: npt.ArrayLike) -> None:
+        """Move the reel end to ``r1_m`` (a ground robot drives it), the UAV where it is: the
+        first segment (reel -> first wrap, or the UAV) sweeps, wrapping on the edges it meets
+        (new wraps at the bottom of the stack), and the bottom wraps the string has turned
+        away from are released, each release swept. The same string seen from the other end:
+        ``move_uav`` on the reversed string (a turn's sign flips with the direction)."""
+        rev = self._reversed(self.uav_m, self.reel_m, self._released_reel)
+        rev.move_uav(np.asarray(r1_m, dtype=np.float64))
+        self.reel_m = rev.uav_m
+        self.wraps = [replace(w, sign=-w.sign) for w in reversed(rev.wraps)]
+        self.formed += rev.formed
+        self.relaxed += rev.relaxed
+        self.guard_hits += rev.guard_hits
+        self._released_reel = rev._released
+        self._update_static()
+
+    def _reversed(self, reel_m: FloatArray, uav_m: FloatArray, released: int
+                  ) -> PhysicalTether:
+        rev = PhysicalTether.__new__(PhysicalTether)
+        rev.reel_m = np.asarray(reel_m, dtype=np.float64).copy()
+        rev.edge_start_m, rev.edge_end_m = self.edge_start_m, self.edge_end_m
+        rev._edge_dir, rev._edge_len = self._edge_dir, self._edge_len
+        rev.wraps = [replace(w, sign=-w.sign) for w in reversed(self.wraps)]
+        rev.uav_m = np.asarray(uav_m, dtype=np.float64).copy()
+        rev.formed = rev.relaxed = rev.slips_refused = rev.guard_hits = 0
+        rev._released = released
+        rev._released_reel = -1
+        rev._static_m = 0.0
+        rev._update_static()
+        return rev
 
     def _sweep(self, start_m: FloatArray, end_m: FloatArray, released: int) -> None:
         """The free segment's far end moves from ``start_m`` to ``end_m`` (the top fixed):

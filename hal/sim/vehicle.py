@@ -173,6 +173,7 @@ class SimVehicle:
         self.world.command_setpoint(TetherSetpoint(0.75, el, az))
         await self._wait(lambda: self.world.tether.length_m() >= 0.7, timeout_s, "take_off")
         self._hold_here()
+        self.world.start_reel_path()  # a scripted ground robot drives once the UAV is up
         self._phase = FlightPhase.FLYING
 
     def _hold_here(self) -> None:

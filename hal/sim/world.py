@@ -117,6 +117,10 @@ class SimConfig:
     # ground truth for tests that judge a flight from outside (the daemon's): one CSV row per
     # sensor sample, t_s,true_x,true_y,true_z,true_contacts,collision ("" -> none)
     truth_log_path: str = ""
+    # a ground robot driving the reel: timed waypoints (t_s, x, y, z), t in simulated seconds
+    # from the take-off (``SimWorld.start_reel_path``); the reel moves in straight lines at
+    # constant speed from where it is (the tether origin) through each, and stays at the last
+    reel_path: tuple[tuple[float, float, float, float], ...] = ()
 
 
 def world_boxes(grid: OccupancyGrid | None, boxes: tuple[Box, ...] | None) -> tuple[Box, ...]:
@@ -134,6 +138,23 @@ def world_boxes(grid: OccupancyGrid | None, boxes: tuple[Box, ...] | None) -> tu
     if merged is None:
         raise ValueError(f"map '{grid.name}': more voxel boxes than the simulated world models")
     return merged
+
+
+def reel_along(path: tuple[tuple[float, float, float, float], ...], start_m: FloatArray,
+               t_s: float) -> FloatArray:
+    """The reel at ``t_s`` on ``path`` (timed waypoints (t_s, x, y, z), times increasing),
+    moving in straight lines at constant speed from ``start_m`` at 0 through each waypoint;
+    at the last one after its time."""
+    prev_t, prev = 0.0, np.asarray(start_m, dtype=np.float64)
+    for t_k, x, y, z in path:
+        p = np.array([x, y, z], dtype=np.float64)
+        if t_s < t_k:
+            if t_s <= prev_t:
+                return prev.copy()
+            a = (t_s - prev_t) / (t_k - prev_t)
+            return prev + a * (p - prev)
+        prev_t, prev = t_k, p
+    return prev.copy()
 
 
 class _SimMap:
@@ -276,6 +297,8 @@ class SimWorld:
         self.reel = _Reel()
         self.sensing = _Sensing(cfg, self.rng)
         self._truth_log: TextIO | None = None
+        self._reel_path_t0_s: float | None = None  # when the reel path's clock started
+        self._reel_start_m = origin.copy()
 
     @property
     def bounds_m(self) -> tuple[FloatArray, FloatArray] | None:
@@ -299,6 +322,26 @@ class SimWorld:
         return self.sensing.readings_taken
 
     # ------------------------------------------------------------ truth (for scoring, tests)
+
+    @property
+    def reel_m(self) -> FloatArray:
+        """Where the reel (the tether's origin) is now, map frame."""
+        return self.tether.reel_m
+
+    def start_reel_path(self) -> None:
+        """Start the reel path's clock (``SimConfig.reel_path``) now, from where the reel
+        is; a second call does nothing."""
+        if self._reel_path_t0_s is None:
+            self._reel_path_t0_s = self.t_s
+            self._reel_start_m = self.tether.reel_m.copy()
+
+    def reel_path_at(self, t_s: float) -> FloatArray:
+        """Where the reel path puts the reel at world time ``t_s`` (its start before the
+        clock runs)."""
+        path, t0 = self.config.reel_path, self._reel_path_t0_s
+        if not path or t0 is None:
+            return self._reel_start_m
+        return reel_along(path, self._reel_start_m, t_s - t0)
 
     @property
     def uav_m(self) -> FloatArray:
@@ -379,9 +422,20 @@ class SimWorld:
             rates[i] += (c - rates[i]) * k
         if self.collision is not None:
             return  # crashed: nothing moves any more
-        top = self.tether.top_m()
+        top = self.tether.top_m().copy()
         p = self.tether.uav_m
         dx, dy, dz = float(p[0] - top[0]), float(p[1] - top[1]), float(p[2] - top[2])
+        # a moving reel: the vehicle keeps its tether coordinates about the top contact, as a
+        # tethered vehicle holding them does (with a straight tether it rides along with the
+        # reel, the executor must steer it back); a wrap forming or going this step leaves it
+        # where it is
+        if self.config.reel_path and self._reel_path_t0_s is not None:
+            straight = not self.tether.wraps
+            r1 = self.reel_path_at(self.t_s + dt)
+            if float(np.max(np.abs(r1 - self.tether.reel_m))) > 0.0:
+                self.tether.move_reel(r1)
+                if straight and not self.tether.wraps:
+                    top = self.tether.top_m().copy()
         r = math.sqrt(dx * dx + dy * dy + dz * dz)
         el = math.atan2(dz, math.hypot(dx, dy)) if r > 1e-9 else math.pi / 2
         az = math.atan2(dy, dx) if r > 1e-9 else 0.0
@@ -466,11 +520,14 @@ class SimWorld:
         if self._truth_log is None:
             self._truth_log = open(self.config.truth_log_path, "a", buffering=1)  # noqa: SIM115
             if self._truth_log.tell() == 0:
-                self._truth_log.write("t_s,true_x,true_y,true_z,true_contacts,collision\n")
+                self._truth_log.write("t_s,true_x,true_y,true_z,true_contacts,collision,"
+                                      "reel_x,reel_y,reel_z\n")
         p = self.tether.uav_m
         contacts = "|".join(" ".join(f"{v:.6f}" for v in w.point_m) for w in self.tether.wraps)
+        r = self.tether.reel_m
         self._truth_log.write(f"{self.t_s:.3f},{p[0]:.6f},{p[1]:.6f},{p[2]:.6f},{contacts},"
-                              f"{int(self.collision is not None)}\n")
+                              f"{int(self.collision is not None)},"
+                              f"{r[0]:.6f},{r[1]:.6f},{r[2]:.6f}\n")
 
     def _sample(self) -> TetherReading | None:
         cfg = self.config

@@ -212,6 +212,37 @@ class ExecutorCore:
         if self._sequence(position, now_s, events):
             return self._hold_command(events)
         target_m = self.path.steer_point(self.index, bool(self.reached))
+        return self._steer(target_m, good, dt, events)
+
+    def set_origin(self, origin_m: Point) -> None:
+        """The tether's origin (the reel, map frame, metres) moved to ``origin_m``: the stack
+        starts there from now on. Tether coordinates are about the top contact, so with a
+        straight tether the next step re-solves the setpoint from the new origin (and the
+        estimate hangs off it); with contacts only the static length changes."""
+        self.tether.set_origin(origin_m)
+
+    def station_keep(self, reading: TetherReading | None, now_s: float,
+                     target_m: Point) -> ExecutorCommand:
+        """Hold the UAV at the world point ``target_m`` while the origin moves (a hold aloft
+        with the reel driving: a tethered vehicle holding its tether coordinates would ride
+        along with the reel). The control law of ``update`` on the tether coordinates about
+        the top contact, re-solved every step; no sequencing, no waypoint timeout; a bad
+        reading holds."""
+        events: list[ExecutorEvent] = []
+        dt = 0.0 if self._last_update is None else max(0.0, now_s - self._last_update)
+        self._last_update = now_s
+        good = self.sensing.accept(reading, now_s, self.law.commanding)
+        if good is None:
+            self.law.reset_axes()
+            return self._hold_command(events)
+        self._stack_events(self.tether.update(good), now_s, self.index, events)
+        return self._steer(np.asarray(target_m, dtype=np.float64), good, dt, events)
+
+    def _steer(self, target_m: FloatArray, good: TetherReading, dt: float,
+               events: list[ExecutorEvent]) -> ExecutorCommand:
+        """The command towards the world point ``target_m`` from the accepted reading."""
+        cfg = self.config
+        position = self.tether.position_m
         top = self.stack[-1]
         static_m = self.static_length_m
         length_t, el_t, az_t = tether_from_cartesian(target_m, top, static_m)

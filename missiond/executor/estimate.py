@@ -57,6 +57,19 @@ class TetherEstimate:
         self.static_length_m = static_tether_length_m(self.stack)
         self.has_estimate = False
 
+    def set_origin(self, origin_m: Point) -> None:
+        """The reel moved (a ground robot drives it): the stack's first point, the plan's
+        straight-tether tops, the tracker's string and the static length start from
+        ``origin_m`` now; the next ``update`` hangs the estimate off the new stack."""
+        self.reel = origin_m
+        self.stack = (origin_m, *self.stack[1:])
+        self._planned_stack = (origin_m, *self._planned_stack[1:])
+        self.planned_tops = [origin_m if len(st) == 1 else st[-1]
+                             for st in self.plan.contact_stacks]
+        if self.tracker is not None:
+            self.tracker.reel_m = origin_m
+        self.static_length_m = static_tether_length_m(self.stack)
+
     def follow_plan(self, index: int) -> list[StackEvent]:
         """Without contact tracking: apply waypoint ``index``'s planned top contact to the
         stack (the lab's rule). The changes made, if any."""
