@@ -310,7 +310,8 @@ class Api:
         if mission is None:
             return error("goto: no mission loaded (the map is needed to check the target)")
         inflated = await asyncio.to_thread(ctl.planner.inflated_map, mission)
-        why = target_problem(inflated, target, reel_m=mission.tether_origin_m,
+        reel = ctl.flight.tether_origin() or mission.tether_origin_m
+        why = target_problem(inflated, target, reel_m=reel,
                              vehicle_radius_m=mission.vehicle_radius_m,
                              max_tether_length_m=mission.max_tether_length_m)
         if why:

@@ -71,6 +71,11 @@ class MissionState:
     # why ``resume`` must not continue the plan being flown (a new map broke it and no new
     # plan was found, or the tether disagrees with the map); "" when it may
     plan_blocked: str = ""
+    # what the replan under way (``PlanPurpose.REPLAN``) answers: "map" (a new map broke the
+    # remaining plan) or "reel" (the reel moved and it no longer holds)
+    replan_cause: str = "map"
+    # holding because the reel's motion left no safe tether (``reel_motion_unsafe``)
+    reel_unsafe: bool = False
 
 
 # ------------------------------------------------------------------------------ events
@@ -210,6 +215,18 @@ class MapReplaced:
 
 
 @dataclass(frozen=True, slots=True)
+class ReelMoved:
+    """The tether's origin moved (the ground robot drove the reel) and the daemon checked
+    the flight from the new origin (``missiond.daemon.reel``): ``verdict`` (the map verdict's
+    three answers: the plan holds, replan it, or the tether as it is now is unsafe) and its
+    one-line ``detail``."""
+
+    verdict: MapVerdict
+    detail: str = ""
+    reason: str = "reel moved"
+
+
+@dataclass(frozen=True, slots=True)
 class Restored:
     """Start-up from a journal written by an earlier run of the daemon.
 
@@ -226,7 +243,7 @@ Event = (
     MissionLoaded | PlanRequested | PlanSucceeded | PlanFailed | StartRequested | TakeOffDone
     | PauseRequested | ResumeRequested | GotoRequested | MissionComplete | LandRequested
     | AbortRequested | Landed | VehicleFailed | FailsafeTriggered | FailsafeCleared | FailsafeAct
-    | FailsafeOverridden | Restored | ContactsChanged | MapReplaced
+    | FailsafeOverridden | Restored | ContactsChanged | MapReplaced | ReelMoved
 )
 
 # ----------------------------------------------------------------------------- effects
@@ -298,10 +315,19 @@ class Hold:
 @dataclass(frozen=True, slots=True)
 class Replanned:
     """Publish a ``replanned`` event: a new plan replaced the one being flown, for ``cause``
-    (``map``: a new map broke the remaining plan)."""
+    (``map``: a new map broke the remaining plan; ``reel``: the reel moved and it no longer
+    held)."""
 
     cause: str
     detail: str
+
+
+@dataclass(frozen=True, slots=True)
+class ReelUnsafe:
+    """Publish a ``reel_motion_unsafe`` event: the reel moved and no plan keeps the tether
+    safe (it would exceed its length, or a straight tether would be cut); holding."""
+
+    reason: str
 
 
 @dataclass(frozen=True, slots=True)
@@ -311,7 +337,7 @@ class Land:
 
 Effect = (
     Announce | Warn | Info | Reject | StartPlanning | CancelPlanning | TakeOff | InstallPlan
-    | FollowPlan | Hold | Land | Replanned
+    | FollowPlan | Hold | Land | Replanned | ReelUnsafe
 )
 
 Step = tuple[MissionState, tuple[Effect, ...]]
@@ -323,6 +349,6 @@ __all__ = [
     "FollowPlan", "GotoRequested", "Hold", "Info", "InstallPlan", "Land", "LandRequested",
     "Landed", "MapReplaced", "MapVerdict", "MissionComplete", "MissionLoaded", "MissionState",
     "PauseRequested", "Phase", "PlanFailed", "PlanPurpose", "PlanRequested", "PlanSucceeded",
-    "Reject", "Replanned", "Restored", "ResumeRequested", "StartPlanning", "StartRequested",
-    "Step", "TakeOff", "TakeOffDone", "VehicleFailed", "Warn",
+    "ReelMoved", "ReelUnsafe", "Reject", "Replanned", "Restored", "ResumeRequested",
+    "StartPlanning", "StartRequested", "Step", "TakeOff", "TakeOffDone", "VehicleFailed", "Warn",
 ]

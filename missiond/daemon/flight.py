@@ -7,6 +7,7 @@ control tick, telemetry); each reads it and the daemon's service changes it. Eve
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Any
 
 from hal.types import Health, TetherReading
@@ -47,6 +48,26 @@ class Flight:
         self.return_fault = Fault.STALE_SENSORS
         # the progress last journaled (or restored): its contacts stand in while no core
         self.journaled = Progress()
+        # the ground robot's latest reel position (map frame, metres; ``missiond/<id>/reel``):
+        # the tether's origin when set, else the mission's
+        self.reel_m: Point | None = None
+        # where a hold aloft was entered and the origin then: the vehicle is held there while
+        # the reel moves (``ExecutorCore.station_keep``)
+        self.hold_point_m: Point | None = None
+        self.hold_origin_m: Point | None = None
+
+    def tether_origin(self) -> Point | None:
+        """The tether's origin: the robot's latest reel position, else the mission's."""
+        if self.reel_m is not None:
+            return self.reel_m
+        return self.mission.tether_origin_m if self.mission is not None else None
+
+    def mission_at_origin(self) -> Mission | None:
+        """The mission with the tether's current origin (what every plan starts from)."""
+        m = self.mission
+        if m is None or self.reel_m is None or tuple(m.tether_origin_m) == self.reel_m:
+            return m
+        return replace(m, tether_origin_m=self.reel_m)
 
     @property
     def airborne(self) -> bool:
@@ -79,10 +100,12 @@ class Flight:
         mission's reel."""
         if self.core is not None:
             return tuple(pt(c) for c in self.core.stack)
+        origin = self.tether_origin()
         if self.journaled.contact_points:
-            return self.journaled.contact_points
-        if self.mission is not None:
-            return (self.mission.tether_origin_m,)
+            stack = self.journaled.contact_points
+            return (origin, *stack[1:]) if origin is not None else stack
+        if origin is not None:
+            return (origin,)
         return ()
 
     def position_or_none(self) -> Point | None:

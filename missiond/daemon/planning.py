@@ -66,12 +66,12 @@ class Planner:
         self._seq = 0
         # finished plans waiting for the state machine's InstallPlan
         self.finished: dict[PlanPurpose, Plan] = {}
-        self._inflated: tuple[Mission, OccupancyGrid] | None = None
+        self._inflated: tuple[tuple[OccupancyGrid, float], OccupancyGrid] | None = None
 
     def job_for(self, purpose: PlanPurpose, target: Point | None, flight: Flight,
                 flown: FlownPath) -> tuple[PlanJob, Callable[[], PlanResult]]:
         """A new job (cancelling the running one) and what the planner thread runs for it."""
-        mission = flight.mission
+        mission = flight.mission_at_origin()  # every plan starts from the reel as it is now
         if mission is None:  # the state machine only plans with a mission loaded
             raise RuntimeError(f"planning {purpose.value} without a mission")
         self.cancel()
@@ -179,10 +179,12 @@ class Planner:
         inflated by the vehicle radius and the clearance margin, the map's walls counted as
         obstacles), computed once per mission. Any thread (the tuple swap is atomic)."""
         cached = self._inflated
-        if cached is not None and cached[0] is mission:
+        # keyed by the map and the radius: a mission whose reel moved is the same space
+        key = (mission.obstacles, mission.vehicle_radius_m)
+        if cached is not None and cached[0][0] is key[0] and cached[0][1] == key[1]:
             return cached[1]
         grid = uav_space(mission.obstacles, mission.vehicle_radius_m)
-        self._inflated = (mission, grid)
+        self._inflated = (key, grid)
         return grid
 
     def close(self) -> None:

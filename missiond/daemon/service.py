@@ -22,6 +22,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import math
 import signal
 import sys
 import time
@@ -50,6 +51,8 @@ from missiond.daemon.flown import FlownPath
 from missiond.daemon.journal import Journal, JournalWriter, MissionRecord, Progress
 from missiond.daemon.lifecycle import Life, Tasks, VehicleFactory, Vehicles, closing
 from missiond.daemon.planning import PlanJob, Planner, join_detail
+from missiond.daemon.reel import ReelChecks, ReelInput, reel_verdict
+from missiond.daemon.remap import flight_now
 from missiond.daemon.restore import read_journal, vehicle_down_problem
 from missiond.daemon.ros2_node import Ros2Node, open_node
 from missiond.daemon.sdnotify import Notifier
@@ -68,6 +71,7 @@ from missiond.executor.config import ExecutorConfig, plan_fit_problem
 from missiond.executor.core import ExecutorCore
 from missiond.executor.loop import Steering
 from missiond.mission import Mission, default_mission_path, load_mission
+from missiond.wire.contract import ReelSample
 from missiond.wire.daemon_bus import Command, DaemonBus
 from planners.grid import box_edges
 from planners.plan import Plan, PlanResult, fmt_point
@@ -111,12 +115,14 @@ class Daemon:
         self.monitor = FailsafeMonitor(cfg.failsafe.policy)
         self.senses = Senses(cfg.failsafe.policy, cfg.ground_token_key)
         self.flown = FlownPath()
+        self.reel = ReelInput()
+        self.reel_checks = ReelChecks()
         self.stats = LoopStats()
         self.tasks = Tasks()
         self.bus = DaemonBus(
             cfg.zenoh, cfg.id, on_command=self._on_command,
             ground_token_key=cfg.ground_token_key,
-            on_ground_link=self.senses.ground_link,
+            on_ground_link=self.senses.ground_link, on_reel=self._on_reel,
         )
         self.events = Events(self.bus, lambda: self.flight.state.phase.value)
         self.actions = VehicleActions(
@@ -323,6 +329,9 @@ class Daemon:
                     flight.steering.release()  # a new hold is sent again
             case evt.Hold():
                 flight.following = False
+                # held aloft while the reel moves: kept here (``_station_keep``)
+                flight.hold_point_m = flight.position_or_none()
+                flight.hold_origin_m = flight.tether_origin()
                 self.tasks.cancel_action()
                 self.tasks.spawn(self.actions.call("hold", flight.connected().hold()), "hold")
             case evt.Land():
@@ -330,6 +339,9 @@ class Daemon:
                 self.tasks.action("land", self.actions.land())
             case evt.Replanned(cause=cause, detail=detail):
                 self.events.publish({"kind": "replanned", "cause": cause, "detail": detail})
+            case evt.ReelUnsafe(reason=reason):
+                log.warning("reel: motion unsafe: %s", reason)
+                self.events.publish({"kind": "reel_motion_unsafe", "reason": reason})
 
     # ================================================================ planning, plans
 
@@ -425,6 +437,9 @@ class Daemon:
         core = ExecutorCore(plan, self.executor_config(), edges_m=edges)
         if stack is not None or index:
             core.resume_at(index, stack)
+        origin = f.tether_origin()
+        if origin is not None:  # a plan made before the reel's last move starts there too
+            core.set_origin(origin)
         self._note_flown()
         if record:
             self.flown.follow(plan, core.index)
@@ -516,6 +531,7 @@ class Daemon:
         obs = replace(self.senses.observation(f, now), journal_error=journal_error)
         for d in self.monitor.update(obs, now):
             self.decide(d)
+        self._reel_tick(now)
         core = f.core
         if core is None:
             return
@@ -531,11 +547,89 @@ class Daemon:
                 self._executor_event(ev.kind, ev.detail, ev.waypoint_index)
         else:
             self.senses.commanding = False
-            if reading is not None and usable(reading):
+            if reading is not None and usable(reading) and not await self._station_keep(
+                    core, reading, vehicle):
                 core.observe(reading)
         self._note_flown()
         self._write_progress()
         self.systemd.status(self._status_line)
+
+    # ================================================================ the reel
+
+    def _on_reel(self, got: ReelSample | str) -> None:
+        """The ground robot's newest reel sample (or why it was refused), on the loop: a
+        good one is the tether's origin at once (``missiond.daemon.reel``)."""
+        f = self.flight
+        grid = f.mission.obstacles if f.mission is not None else None
+        origin = self.reel.accept(got, grid, time.time())
+        if origin is None:
+            return
+        if f.reel_m is None:
+            log.info("reel: first position from the ground robot: %s m", fmt_point(origin))
+        f.reel_m = origin
+        if f.core is not None:
+            f.core.set_origin(origin)
+
+    def _reel_tick(self, now_s: float) -> None:
+        """Start a check of the flight from the origin when it is due (``ReelChecks``):
+        on the ground, executing or paused, never while planning."""
+        f, checks = self.flight, self.reel_checks
+        st = f.state
+        if f.mission is None or f.reel_m is None or st.planning is not None or not (
+                st.phase in evt.ON_GROUND or st.phase in (Phase.EXECUTING, Phase.PAUSED)):
+            return
+        if checks.checked_m is None:
+            checks.checked_m = pt(f.mission.tether_origin_m)
+        if not checks.due(f.reel_m, now_s):
+            return
+        checks.start(f.reel_m, now_s)
+        self.tasks.spawn(self._check_reel(f.reel_m), "reel-check")
+
+    async def _check_reel(self, origin: Point) -> None:
+        f = self.flight
+        try:
+            base = f.mission
+            mission = f.mission_at_origin()
+            if base is None or mission is None:
+                return
+            now = flight_now(f)
+            planner = self.planner
+            try:
+                verdict, detail = await planner.call(
+                    lambda: reel_verdict(now, mission, planner.inflated_map(mission)))
+            except Exception as exc:  # a bug must not leave the flight unchecked
+                log.exception("reel: checking the flight from %s failed", fmt_point(origin))
+                verdict = evt.MapVerdict.HOLD if now.airborne else evt.MapVerdict.REPLAN
+                detail = f"the flight could not be checked from the reel's new position ({exc})"
+            if f.mission is not base:
+                return  # a load or a map came first; its own checks stand
+            log_fn = log.debug if verdict is evt.MapVerdict.CLEAR else log.info
+            log_fn("reel: at %s m: %s: %s", fmt_point(origin), verdict.value, detail)
+            self.feed(evt.ReelMoved(verdict, detail, f"reel moved to {fmt_point(origin)} m"))
+            st = f.state
+            if st.phase in evt.ON_GROUND and not st.has_plan:  # the plan it broke goes
+                f.plan = f.mission_plan = None
+                f.core = None
+                self.planner.finished.pop(PlanPurpose.MISSION, None)
+        finally:
+            self.reel_checks.running = False
+
+    async def _station_keep(self, core: ExecutorCore, reading: Any, vehicle: Any) -> bool:
+        """Held aloft (paused) while the reel moves: steer the vehicle back to where the
+        hold began (``ExecutorCore.station_keep``; a tethered vehicle holding its tether
+        coordinates rides along with the reel). False when there is nothing to keep."""
+        f = self.flight
+        point, origin, reel = f.hold_point_m, f.hold_origin_m, f.reel_m
+        if (f.state.phase is not Phase.PAUSED or point is None or origin is None
+                or reel is None or math.dist(origin, reel) < 0.01):
+            return False
+        cmd = core.station_keep(reading, vehicle.clock(), point)
+        if not cmd.hold:
+            r = cmd.rates
+            self.senses.commanding = max(abs(r.length_rate_m_s), abs(r.elevation_rate_rad_s),
+                                         abs(r.azimuth_rate_rad_s)) > _MOTION_EPS
+            await self.actions.call("steer", vehicle.steer(cmd.rates, cmd.setpoint))
+        return True
 
     def _executor_event(self, kind: str, detail: str, index: int) -> None:
         if kind in ("push", "pop"):
@@ -588,6 +682,7 @@ class Daemon:
         # as bad at start-up
         body["journal_error"] = self.journal.error
         body["journal_quarantined"] = list(self.journal.journal.problems)
+        body["reel"] = {**self.reel.status(time.time()), "checks": self.reel_checks.checks}
         return body
 
     def _status_line(self) -> str:

@@ -42,6 +42,15 @@ are disagree with the map) holds and reports. Either blocks ``resume`` of the ol
 new plan is installed or a map the plan clears arrives. While returning, landing or aborting
 the new map serves the next plan; the action under way goes on, with a warning.
 
+The reel moved (``ReelMoved``: the ground robot drove the tether's origin; the daemon has
+checked the flight from the new origin and gives a ``MapVerdict``): on the ground a plan that
+no longer holds is dropped; in flight ``REPLAN`` holds and replans the goals ahead
+(``PlanPurpose.REPLAN``, ``replan_cause`` "reel"; flown at once with a ``Replanned`` effect,
+none found holds with ``ReelUnsafe``), ``HOLD`` (the tether would exceed its length, or a
+straight tether would be cut) holds with ``ReelUnsafe`` and blocks ``resume`` until a check
+from a later origin is ``CLEAR``. Verdicts that change nothing yield no effects (the daemon
+checks several times a second while the reel moves).
+
 A collision (``Fault.COLLISION``, action ``FAIL``) is terminal: ``failed``, nothing is
 landed (the vehicle takes no command); ``start`` is refused until a mission is loaded or
 planned again.
@@ -91,6 +100,8 @@ from missiond.daemon.events import (
     PlanPurpose,
     PlanRequested,
     PlanSucceeded,
+    ReelMoved,
+    ReelUnsafe,
     Reject,
     Replanned,
     Restored,
@@ -125,7 +136,8 @@ def step(state: MissionState, event: Event) -> Step:  # noqa: C901 - one table, 
                 return _reject(state, f"cannot load a mission while {p.value}; land first")
             cancel: tuple[Effect, ...] = (CancelPlanning(),) if state.planning else ()
             new = replace(state, has_mission=True, has_plan=False, planning=None,
-                          failsafe_causes=frozenset(), plan_blocked="", replan_follows=False)
+                          failsafe_causes=frozenset(), plan_blocked="", replan_follows=False,
+                          reel_unsafe=False)
             return _go(new, Phase.LOADED, f"{reason}: {name}", cancel)
 
         case PlanRequested(reason=reason):
@@ -143,8 +155,10 @@ def step(state: MissionState, event: Event) -> Step:  # noqa: C901 - one table, 
                 return state, ()  # a cancelled job finishing late
             new = replace(state, planning=None, plan_blocked="", replan_follows=False)
             if purpose is PlanPurpose.REPLAN:
-                text = _join("replanned after the map update", detail)
-                installed = (InstallPlan(purpose), Replanned("map", text))
+                cause = state.replan_cause
+                text = _join(_REPLAN_WHY.get(cause, "replanned"), detail)
+                new = replace(new, reel_unsafe=False)
+                installed = (InstallPlan(purpose), Replanned(cause, text))
                 if state.replan_follows and p is Phase.PAUSED:
                     return _go(new, Phase.EXECUTING, text, (*installed, FollowPlan()))
                 text += "; holding, resume flies it"
@@ -167,6 +181,13 @@ def step(state: MissionState, event: Event) -> Step:  # noqa: C901 - one table, 
             if state.planning is not purpose:
                 return state, ()
             new = replace(state, planning=None)
+            if purpose is PlanPurpose.REPLAN and state.replan_cause == "reel":
+                text = f"replanning after the reel moved failed, holding: {detail}"
+                new = replace(new, replan_follows=False, reason=text, reel_unsafe=True,
+                              plan_blocked=f"the plan no longer holds from the reel's new "
+                              f"position and none was found ({detail})")
+                return new, (Warn(text), ReelUnsafe(f"no plan from the reel's new position: "
+                                                    f"{detail}"))
             if purpose is PlanPurpose.REPLAN:
                 text = f"replanning after the map update failed, holding: {detail}"
                 new = replace(new, replan_follows=False, reason=text, plan_blocked=(
@@ -227,7 +248,8 @@ def step(state: MissionState, event: Event) -> Step:  # noqa: C901 - one table, 
             if state.planning is PlanPurpose.GOTO:
                 return _reject(state, "cannot resume: replanning for goto; it continues when done")
             if state.planning is PlanPurpose.REPLAN:
-                return _reject(state, "cannot resume: replanning after a map update; "
+                why = "the reel moved" if state.replan_cause == "reel" else "a map update"
+                return _reject(state, f"cannot resume: replanning after {why}; "
                                + ("it continues when done" if state.replan_follows
                                   else "resume once it is done"))
             return _go(state, Phase.EXECUTING, reason, (FollowPlan(),))
@@ -294,7 +316,8 @@ def step(state: MissionState, event: Event) -> Step:  # noqa: C901 - one table, 
             # the causes belong to the flight: on the ground a condition still present is a
             # warning again, and re-triggers once airborne
             new = replace(state, planning=None, failsafe_causes=frozenset(),
-                          landing_requested=False, plan_blocked="", replan_follows=False)
+                          landing_requested=False, plan_blocked="", replan_follows=False,
+                          reel_unsafe=False)
             cancel = (CancelPlanning(),) if state.planning else ()
             return _go(new, Phase.LANDED, reason, cancel)
 
@@ -361,7 +384,10 @@ def step(state: MissionState, event: Event) -> Step:  # noqa: C901 - one table, 
             return replace(state, contacts=max(0, n)), ()
 
         case MapReplaced(verdict=verdict, detail=detail, reason=reason):
-            return _map_replaced(state, verdict, detail, reason)
+            return _map_replaced(replace(state, replan_cause="map"), verdict, detail, reason)
+
+        case ReelMoved(verdict=verdict, detail=detail, reason=reason):
+            return _reel_moved(state, verdict, detail, reason)
 
     raise TypeError(f"step: not a mission event: {event!r}")
 
@@ -456,6 +482,56 @@ def _map_replaced(state: MissionState, verdict: MapVerdict, detail: str, reason:
             return replace(new, reason=text), (*effects, Info(text))
         return _go(new, Phase.PAUSED, text, effects)
     return replace(state, plan_blocked=""), (Info(text),)
+
+
+_REPLAN_WHY = {"map": "replanned after the map update", "reel": "replanned after the reel moved"}
+
+
+def _reel_moved(state: MissionState, verdict: MapVerdict, detail: str, reason: str) -> Step:
+    """The reel moved (module docstring): on the ground a plan that no longer holds from the
+    new origin is dropped; in flight ``REPLAN`` holds and replans the goals ahead from the
+    current position and contact stack (flown at once when it interrupted the flight),
+    ``HOLD`` holds and reports ``reel_motion_unsafe``; a ``CLEAR`` lifts a hold the reel
+    caused (``resume`` flies on). Checks come several times a second while the reel moves:
+    a verdict that changes nothing says nothing. While planning, or returning, landing,
+    aborting or in failsafe the action under way goes on (the next plan starts from the new
+    origin)."""
+    p = state.phase
+    text = _join(reason, detail)
+    if state.planning is not None:
+        return state, ()
+    if p in ON_GROUND:
+        if verdict is not MapVerdict.CLEAR and state.has_plan:
+            new = replace(state, has_plan=False)
+            text = (f"{reason}: the plan no longer holds from the reel's new position "
+                    f"({detail}); plan again")
+            if p is Phase.PLANNED:
+                return _go(new, Phase.LOADED, text, ())
+            return new, (Warn(text),)
+        return state, ()
+    if p not in _FLYING:
+        return state, ()
+    if verdict is MapVerdict.CLEAR:
+        if state.reel_unsafe:
+            text = f"{text}; the tether is safe again, resume flies on"
+            return replace(state, reel_unsafe=False, plan_blocked="", reason=text), (Info(text),)
+        return state, ()
+    if verdict is MapVerdict.HOLD:
+        if state.reel_unsafe and p is Phase.PAUSED:
+            return replace(state, plan_blocked=detail), ()
+        text += "; holding (goto, land, or drive the reel back)"
+        new = replace(state, replan_follows=False, plan_blocked=detail, reel_unsafe=True)
+        effects: tuple[Effect, ...] = (Hold(), Warn(text), ReelUnsafe(detail))
+        if p is Phase.PAUSED:
+            return replace(new, reason=text), effects
+        return _go(new, Phase.PAUSED, text, effects)
+    text += "; holding, replanning the goals ahead from here"
+    new = replace(state, planning=PlanPurpose.REPLAN, plan_blocked="", replan_cause="reel",
+                  replan_follows=p is not Phase.PAUSED or state.reel_unsafe)
+    effects = (Hold(), StartPlanning(PlanPurpose.REPLAN))
+    if p is Phase.PAUSED:
+        return replace(new, reason=text), (*effects, Info(text))
+    return _go(new, Phase.PAUSED, text, effects)
 
 
 def _retrace_then_land(state: MissionState, reason: str) -> Step:

@@ -120,6 +120,7 @@ def telemetry_sample(vehicle_id: str, flight: Flight, active: Iterable[Fault]) -
         "executor": executor_state,
         "vehicle_phase": vehicle.phase().value if vehicle is not None else None,
         "map_digest": flight.mission.map_digest if flight.mission is not None else None,
+        "tether_origin": list(origin) if (origin := flight.tether_origin()) else None,
     })
 
 

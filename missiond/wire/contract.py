@@ -4,6 +4,8 @@ bounds on what crosses the wire (see ``docs/protocol.md``)."""
 from __future__ import annotations
 
 import json
+import math
+from dataclasses import dataclass
 from typing import Any
 
 from planners.errors import MissiondError
@@ -33,6 +35,11 @@ def cmd_key(vid: str, verb: str) -> str:
 
 def alive_key(vid: str) -> str:
     return f"missiond/{vid}/alive"
+
+
+def reel_key(vid: str) -> str:
+    """Where the ground robot puts its reel position (``parse_reel``)."""
+    return f"missiond/{vid}/reel"
 
 
 # every daemon's liveliness token: what a fleet view subscribes to
@@ -70,3 +77,46 @@ def encode(obj: dict[str, Any]) -> bytes:
 def decode(data: bytes) -> Any:
     """The JSON value in a payload; ``ValueError`` (``JSONDecodeError``) when it is not JSON."""
     return json.loads(data)
+
+
+# ------------------------------------------------------------------- the reel
+
+MAX_REEL_PAYLOAD = 512  # bytes; a reel sample is ~60: anything longer is refused unparsed
+
+
+@dataclass(frozen=True, slots=True)
+class ReelSample:
+    """The ground robot's reel position: map frame, metres, at Unix time ``t_unix_s``."""
+
+    position_m: tuple[float, float, float]
+    t_unix_s: float
+
+
+def parse_reel(data: bytes) -> ReelSample:
+    """A ``missiond/<id>/reel`` payload, ``{"position": [x, y, z], "t": unix_s}``, checked
+    for shape and finiteness (where the position lies and how old it is are the daemon's to
+    judge). ``ValueError`` with one line naming the field and its value. Any thread; bounded
+    work (``MAX_REEL_PAYLOAD``)."""
+    if len(data) > MAX_REEL_PAYLOAD:
+        raise ValueError(f"reel: payload of {len(data)} bytes is above the limit "
+                         f"{MAX_REEL_PAYLOAD}")
+    try:
+        value = json.loads(data)
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
+        raise ValueError(f"reel: payload is not JSON: {exc}"[:200]) from None
+    if not isinstance(value, dict):
+        raise ValueError(f"reel: payload must be a JSON object, got {type(value).__name__}")
+    extra = sorted(set(value) - {"position", "t"})
+    if extra:
+        raise ValueError(f"reel: unknown field {extra[0]!r}"[:120] + "; expected position, t")
+    pos, t = value.get("position"), value.get("t")
+    if (not isinstance(pos, list) or len(pos) != 3
+            or not all(_finite_number(v) for v in pos)):
+        raise ValueError(f"reel: position: expected [x, y, z] finite metres, got {pos!r}"[:160])
+    if not isinstance(t, int | float) or not _finite_number(t):
+        raise ValueError(f"reel: t: expected a finite Unix time in seconds, got {t!r}"[:160])
+    return ReelSample((float(pos[0]), float(pos[1]), float(pos[2])), float(t))
+
+
+def _finite_number(v: Any) -> bool:
+    return not isinstance(v, bool) and isinstance(v, int | float) and math.isfinite(v)

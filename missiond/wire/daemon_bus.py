@@ -18,12 +18,15 @@ from missiond.wire.contract import (
     COMMAND_QUEUE,
     MAX_PAYLOAD,
     BusError,
+    ReelSample,
     alive_key,
     cmd_key,
     decode,
     encode,
     error,
     events_key,
+    parse_reel,
+    reel_key,
     telemetry_key,
 )
 from missiond.wire.session import (
@@ -82,12 +85,19 @@ class DaemonBus:
         on_command: Callable[[Command], None],
         ground_token_key: str = "",
         on_ground_link: Callable[[bool], None] | None = None,
+        on_reel: Callable[[ReelSample | str], None] | None = None,
     ) -> None:
         self.cfg = cfg
         self.vid = vehicle_id
         self._on_command = on_command
         self._ground_key = ground_token_key
         self._on_ground_link = on_ground_link
+        self._on_reel = on_reel
+        # the newest reel sample (or why it was refused) waiting for the loop: one hand-off
+        # at a time whatever the robot's rate, the latest wins (older ones are worth nothing)
+        self._reel_slot: ReelSample | str | None = None
+        self._reel_scheduled = False
+        self._reel_lock = threading.Lock()
         self._loop: asyncio.AbstractEventLoop | None = None
         self._session: zenoh.Session | None = None
         self._writer: Writer | None = None
@@ -137,6 +147,8 @@ class DaemonBus:
                     self._ground_key, self._liveliness_callback, history=True
                 )
             )
+        if self._on_reel is not None:
+            self._decls.append(s.declare_subscriber(reel_key(self.vid), self._reel_callback))
         log.info(
             "zenoh: %s session %s, listen %s, connect %s, commands on %s",
             self.cfg.mode, s.zid(), ",".join(self.cfg.listen) or "-",
@@ -185,6 +197,31 @@ class DaemonBus:
         cmd = Command(verb=verb, payload=payload, query=query)
         if not call_on_loop(self._loop, self._on_command, cmd):
             query.drop()
+
+    def _reel_callback(self, sample: zenoh.Sample) -> None:
+        # On a Zenoh thread: parse (bounded: MAX_REEL_PAYLOAD), park the result in the slot
+        # and hand the slot to the loop unless a hand-off is already on its way.
+        try:
+            got: ReelSample | str = parse_reel(sample.payload.to_bytes())
+        except ValueError as exc:
+            got = str(exc)
+        except Exception as exc:  # never let a bad sample escape into Zenoh
+            got = f"reel: unreadable sample: {type(exc).__name__}"
+        with self._reel_lock:
+            self._reel_slot = got
+            if self._reel_scheduled:
+                return
+            self._reel_scheduled = True
+        if not call_on_loop(self._loop, self._drain_reel):
+            with self._reel_lock:
+                self._reel_scheduled = False
+
+    def _drain_reel(self) -> None:
+        with self._reel_lock:
+            got, self._reel_slot = self._reel_slot, None
+            self._reel_scheduled = False
+        if got is not None and self._on_reel is not None:
+            self._on_reel(got)
 
     def _liveliness_callback(self, sample: zenoh.Sample) -> None:
         if self._on_ground_link is not None:

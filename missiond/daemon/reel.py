@@ -1,0 +1,193 @@
+"""The reel moves: the ground robot's reel position (``missiond/<id>/reel``) becomes the
+tether's origin, and the flight is checked from it (``events.ReelMoved``).
+
+What happens, and where: the bus parses each sample on its Zenoh thread (bounded,
+``wire.contract.parse_reel``) and hands the newest to the loop; ``ReelInput.accept`` judges it
+there (inside the map, not stale, not from the future, not older than the last one) and the
+daemon makes it the origin at once: ``Flight.reel_m`` for every plan from now on, and
+``ExecutorCore.set_origin`` aloft (tether coordinates are about the top contact, so with a
+straight tether the setpoint is re-solved from the new origin every tick; held aloft, the
+vehicle is kept where the hold began: ``ExecutorCore.station_keep``). The check is rate
+limited (``ReelChecks``: once the origin moved ``RECHECK_M`` from the one last checked, at most
+every ``RECHECK_S``, one at a time, never while planning) and runs in the planner thread
+(``reel_verdict``: the tether now from the new origin, then what remains of the plan with its
+stacks starting there); the verdict is stepped like a new map's. Replanning after a reel
+move answers within a second on the paper's studio (``bench/bench_reel.py``).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from missiond.daemon.events import MapVerdict, PlanPurpose
+from missiond.daemon.flight import Point
+from missiond.daemon.remap import FlightNow
+from missiond.mission import Mission
+from missiond.wire.contract import ReelSample
+from planners.grid import OccupancyGrid
+from planners.kinematics import static_tether_length_m
+from planners.plan import Plan, fmt_point
+from planners.plan_check import plan_problem
+from planners.tether_checks import surface_tolerance_m, tether_penetration_m
+
+log = logging.getLogger("missiond.daemon")
+
+# a sample older than this (Unix time, the daemon's clock) is stale; one further ahead than
+# FUTURE_S comes from a clock that is off (robot and daemon keep NTP time)
+STALE_S = 2.0
+FUTURE_S = 0.5
+# re-check the flight once the origin moved this far from the one last checked, at most
+# every RECHECK_S: a few checks a second while the robot drives, none while it stands
+RECHECK_M = 0.05
+RECHECK_S = 0.25
+# refused samples are logged at most this often (the robot may send 50 a second)
+_LOG_EVERY_S = 5.0
+
+
+class ReelInput:
+    """Judges the robot's samples on the loop: the newest good one is the origin."""
+
+    def __init__(self) -> None:
+        self.latest: ReelSample | None = None
+        self.accepted = 0
+        self.refused = 0
+        self.last_refusal = ""
+        self._logged_at = -math.inf
+
+    def accept(self, got: ReelSample | str, grid: OccupancyGrid | None,
+               now_unix_s: float) -> Point | None:
+        """The new origin ``got`` gives (None: refused, with the reason kept and logged at
+        most every few seconds). ``got`` is a parsed sample or why parsing refused it."""
+        why = got if isinstance(got, str) else self._problem(got, grid, now_unix_s)
+        if why is not None:
+            self.refused += 1
+            self.last_refusal = why
+            now = time.monotonic()
+            if now - self._logged_at >= _LOG_EVERY_S:
+                self._logged_at = now
+                log.warning("%s (%d refused so far)", why, self.refused)
+            return None
+        assert isinstance(got, ReelSample)
+        self.latest = got
+        self.accepted += 1
+        return got.position_m
+
+    def _problem(self, s: ReelSample, grid: OccupancyGrid | None,
+                 now_unix_s: float) -> str | None:
+        age = now_unix_s - s.t_unix_s
+        if age > STALE_S:
+            return f"reel: t: {s.t_unix_s:.3f} is {age:.1f} s old (stale beyond {STALE_S:g} s)"
+        if age < -FUTURE_S:
+            return (f"reel: t: {s.t_unix_s:.3f} is {-age:.1f} s in the future (clocks off by "
+                    f"more than {FUTURE_S:g} s?)")
+        if self.latest is not None and s.t_unix_s < self.latest.t_unix_s:
+            return (f"reel: t: {s.t_unix_s:.3f} is older than the last sample "
+                    f"({self.latest.t_unix_s:.3f}); out of order, dropped")
+        if grid is not None and not bool(grid.contains(np.asarray(s.position_m))):
+            return (f"reel: position: {fmt_point(s.position_m)} m lies outside map "
+                    f"'{grid.name}' {fmt_point(grid.origin_m.tolist())}-"
+                    f"{fmt_point(grid.max_m.tolist())}")
+        return None
+
+    def status(self, now_unix_s: float) -> dict[str, object]:
+        s = self.latest
+        return {"position": list(s.position_m) if s else None,
+                "age_s": round(now_unix_s - s.t_unix_s, 3) if s else None,
+                "accepted": self.accepted, "refused": self.refused,
+                "last_refusal": self.last_refusal or None}
+
+
+@dataclass(slots=True)
+class ReelChecks:
+    """When to check the flight from the origin (``RECHECK_M``, ``RECHECK_S``, one at a
+    time); ``checks`` counts them. Loop only."""
+
+    checked_m: Point | None = None
+    checked_at_s: float = -math.inf
+    running: bool = False
+    checks: int = 0
+
+    def due(self, origin_m: Point | None, now_s: float) -> bool:
+        if origin_m is None or self.running or now_s - self.checked_at_s < RECHECK_S:
+            return False
+        if self.checked_m is None:
+            self.checked_m = origin_m  # the first origin is the one the plan started from
+            return False
+        return math.dist(origin_m, self.checked_m) > RECHECK_M
+
+    def start(self, origin_m: Point, now_s: float) -> None:
+        self.checked_m, self.checked_at_s, self.running = origin_m, now_s, True
+        self.checks += 1
+
+
+def at_origin(plan: Plan, origin_m: Point) -> Plan:
+    """``plan`` with every contact stack starting at ``origin_m`` (the reel moved; the
+    contacts beyond it are where the obstacles are, they do not move)."""
+    return Plan(waypoints_m=plan.waypoints_m,
+                contact_stacks=tuple((origin_m, *st[1:]) for st in plan.contact_stacks),
+                goal_indices=plan.goal_indices)
+
+
+def reel_tether_problem(now: FlightNow, mission: Mission) -> str | None:
+    """Why the tether as it is now, run from ``mission``'s (new) origin through the contacts
+    to the vehicle, is unsafe: longer than tether.max_length, or a straight segment of it cut
+    by an obstacle (beyond the surface tolerance). None on the ground or when it is fine."""
+    if not now.airborne or now.position_m is None:
+        return None
+    grid = mission.obstacles
+    origin = mission.tether_origin_m
+    stack = (origin, *now.contacts_m[1:])
+    need = static_tether_length_m([*stack, now.position_m])
+    if need > mission.max_tether_length_m:
+        return (f"the tether would exceed its length: {need:.2f} m from the reel at "
+                f"{fmt_point(origin)} m through {len(stack) - 1} contact(s) to the vehicle at "
+                f"{fmt_point(now.position_m)} m, beyond tether.max_length "
+                f"{mission.max_tether_length_m:.2f} m")
+    inside = tether_penetration_m(grid, stack, now.position_m)
+    if inside > surface_tolerance_m(grid):
+        to = (f"contact {fmt_point(stack[1])} m" if len(stack) > 1
+              else f"the vehicle at {fmt_point(now.position_m)} m")
+        return (f"a straight tether would be cut: from the reel at {fmt_point(origin)} m to "
+                f"{to} it runs {inside:.2f} m through obstacles of map '{grid.name}'")
+    return None
+
+
+def reel_verdict(now: FlightNow, mission: Mission, uav_free: OccupancyGrid
+                 ) -> tuple[MapVerdict, str]:
+    """What the origin ``mission.tether_origin_m`` means for the flight: ``HOLD`` when the
+    tether as it is now would be unsafe from it (``reel_tether_problem``), ``REPLAN`` when
+    what remains of the plan, its stacks starting there, fails ``plan_check.plan_problem``
+    (from the waypoint before the one being flown to), else ``CLEAR``; with the reason. A
+    return retraces the flown path and is not rechecked. Planner thread."""
+    origin = mission.tether_origin_m
+    why = reel_tether_problem(now, mission)
+    if why is not None:
+        return MapVerdict.HOLD, why
+    plan = now.plan
+    if plan is None:
+        return MapVerdict.CLEAR, "no plan to check"
+    if now.purpose is PlanPurpose.RETURN:
+        return MapVerdict.CLEAR, "the return retraces the flown path (not rechecked)"
+    n = len(plan.waypoints_m)
+    first = min(max(0, now.index - 1), n - 1) if now.airborne else 0
+    rest = at_origin(Plan(waypoints_m=plan.waypoints_m[first:],
+                          contact_stacks=plan.contact_stacks[first:],
+                          goal_indices=tuple(i - first for i in plan.goal_indices
+                                             if i >= first)), origin)
+    why = plan_problem(rest, mission.obstacles, vehicle_radius_m=mission.vehicle_radius_m,
+                       max_tether_length_m=mission.max_tether_length_m, uav_free=uav_free,
+                       first_index=first)
+    what = f"the plan's waypoints {first}-{n - 1}" if first else "the plan"
+    where = f"the reel at {fmt_point(origin)} m"
+    if why is not None:
+        return MapVerdict.REPLAN, f"{what} no longer hold from {where}: {why}"
+    return MapVerdict.CLEAR, f"{what} hold from {where}"
+
+
+__all__ = ["FUTURE_S", "RECHECK_M", "RECHECK_S", "STALE_S", "ReelChecks", "ReelInput",
+           "at_origin", "reel_tether_problem", "reel_verdict"]
