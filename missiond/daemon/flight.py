@@ -51,10 +51,9 @@ class Flight:
         # the ground robot's latest reel position (map frame, metres; ``missiond/<id>/reel``):
         # the tether's origin when set, else the mission's
         self.reel_m: Point | None = None
-        # where a hold aloft was entered and the origin then: the vehicle is held there while
-        # the reel moves (``ExecutorCore.station_keep``)
+        # where a hold aloft was entered: the vehicle is held there while a robot drives the
+        # reel (``ExecutorCore.station_keep``)
         self.hold_point_m: Point | None = None
-        self.hold_origin_m: Point | None = None
 
     def tether_origin(self) -> Point | None:
         """The tether's origin: the robot's latest reel position, else the mission's."""

@@ -22,7 +22,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-import math
 import signal
 import sys
 import time
@@ -73,6 +72,7 @@ from missiond.executor.loop import Steering
 from missiond.mission import Mission, default_mission_path, load_mission
 from missiond.wire.contract import ReelSample
 from missiond.wire.daemon_bus import Command, DaemonBus
+from missiond.wire.robot import ReelRobot, robot_endpoints
 from planners.grid import box_edges
 from planners.plan import Plan, PlanResult, fmt_point
 
@@ -130,6 +130,8 @@ class Daemon:
             events=self.events, feed=self.feed, airborne=self._note_take_off_point)
         self.api = Api(self, self.life.ready)
         self.ros2: Ros2Node | None = None  # with ros2.enabled, once the bus is open
+        # the simulated world's scripted ground robot (a sim with a reel_path)
+        self.robot: ReelRobot | None = None
 
     # ================================================================ lifecycle
 
@@ -148,6 +150,7 @@ class Daemon:
                 loop.add_signal_handler(sig, self.request_stop, sig.name)
                 stack.callback(loop.remove_signal_handler, sig)
             stack.push_async_callback(self._close_vehicle)
+            stack.callback(closing, "reel robot", self._close_robot)
             stack.callback(self._final_progress)
             stack.push_async_callback(self.tasks.cancel_all)
             await self._start_up()
@@ -204,6 +207,7 @@ class Daemon:
         vehicle = self.flight.vehicle
         await vehicle.connect(timeout_s=self.cfg.vehicle.connect_timeout_s)
         log.info("vehicle: %s connected (%s)", self.cfg.vehicle.backend, vehicle.phase().value)
+        self._start_robot()
         if restored:
             self._restore(restored.mission, restored.plan, restored.purpose, restored.progress)
             why = vehicle_down_problem(self.flight.state.phase, vehicle)
@@ -329,9 +333,8 @@ class Daemon:
                     flight.steering.release()  # a new hold is sent again
             case evt.Hold():
                 flight.following = False
-                # held aloft while the reel moves: kept here (``_station_keep``)
+                # held aloft on a reel that can move: kept here (``_station_keep``)
                 flight.hold_point_m = flight.position_or_none()
-                flight.hold_origin_m = flight.tether_origin()
                 self.tasks.cancel_action()
                 self.tasks.spawn(self.actions.call("hold", flight.connected().hold()), "hold")
             case evt.Land():
@@ -615,13 +618,13 @@ class Daemon:
             self.reel_checks.running = False
 
     async def _station_keep(self, core: ExecutorCore, reading: Any, vehicle: Any) -> bool:
-        """Held aloft (paused) while the reel moves: steer the vehicle back to where the
-        hold began (``ExecutorCore.station_keep``; a tethered vehicle holding its tether
-        coordinates rides along with the reel). False when there is nothing to keep."""
+        """Held aloft (paused) with a ground robot driving the reel: steer the vehicle to
+        where the hold began (``ExecutorCore.station_keep``; a tethered vehicle holding its
+        tether coordinates rides along with a reel that moves, and drifts with the gusts).
+        False when there is nothing to keep (no robot: the vehicle's own hold stands)."""
         f = self.flight
-        point, origin, reel = f.hold_point_m, f.hold_origin_m, f.reel_m
-        if (f.state.phase is not Phase.PAUSED or point is None or origin is None
-                or reel is None or math.dist(origin, reel) < 0.01):
+        point = f.hold_point_m
+        if f.state.phase is not Phase.PAUSED or point is None or f.reel_m is None:
             return False
         cmd = core.station_keep(reading, vehicle.clock(), point)
         if not cmd.hold:
@@ -699,6 +702,28 @@ class Daemon:
         """A ROS 2 service call, on the loop: the same dispatch as ``cmd/<verb>`` (rate limits,
         state checks), a task of the daemon's own; the face sends the reply."""
         return self.tasks.spawn(self.api.answer(ParsedRequest(verb, args)), f"ros2-{verb}")
+
+    def _start_robot(self) -> None:
+        """With the simulated vehicle and a ``reel_path``: its scripted ground robot, a peer
+        of its own that puts the simulated reel on ``missiond/<id>/reel`` (the daemon learns
+        of the motion only from the wire, as from a real robot)."""
+        world = getattr(self.flight.vehicle, "world", None)
+        if world is None or not world.config.reel_path:
+            return
+
+        def position() -> Point | None:
+            w = getattr(self.flight.vehicle, "world", None)
+            return pt(w.reel_m) if w is not None else None
+
+        z = self.cfg.zenoh
+        self.robot = ReelRobot(self.cfg.id, position,
+                               connect=robot_endpoints(z.listen, z.connect))
+        log.info("reel: the simulated ground robot drives a reel_path of %d waypoint(s)",
+                 len(world.config.reel_path))
+
+    def _close_robot(self) -> None:
+        if self.robot is not None:
+            self.robot.close()
 
     def _close_ros2(self) -> None:
         if self.ros2 is not None:
