@@ -182,11 +182,11 @@ def reel_verdict(now: FlightNow, mission: Mission, uav_free: OccupancyGrid
     why = plan_problem(rest, mission.obstacles, vehicle_radius_m=mission.vehicle_radius_m,
                        max_tether_length_m=mission.max_tether_length_m, uav_free=uav_free,
                        first_index=first)
-    what = f"the plan's waypoints {first}-{n - 1}" if first else "the plan"
+    what, s = (f"the plan's waypoints {first}-{n - 1}", "") if first else ("the plan", "s")
     where = f"the reel at {fmt_point(origin)} m"
     if why is not None:
-        return MapVerdict.REPLAN, f"{what} no longer hold from {where}: {why}"
-    return MapVerdict.CLEAR, f"{what} hold from {where}"
+        return MapVerdict.REPLAN, f"{what} no longer hold{s} from {where}: {why}"
+    return MapVerdict.CLEAR, f"{what} hold{s} from {where}"
 
 
 __all__ = ["FUTURE_S", "RECHECK_M", "RECHECK_S", "STALE_S", "ReelChecks", "ReelInput",
