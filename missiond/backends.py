@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 from hal.backends import BACKENDS, SIM, URL_HINTS, make_driver
 from missiond.config import ConfigError, VehicleConfig
+from planners.errors import InputError
 
 if TYPE_CHECKING:
     from hal.vehicle import Vehicle
@@ -88,9 +89,17 @@ def _make_sim(cfg: VehicleConfig, mission: Mission, resume_at_m: Point | None,
         overrides[key] = settings.pop(key)
     if "faults" in overrides:
         overrides["faults"] = _sim_faults(overrides["faults"])
-    if "reel_path" in overrides:
-        overrides["reel_path"] = parse_reel_path(overrides["reel_path"],
-                                                 "vehicle.settings.reel_path", mission)
+    if "reel_path" in overrides:  # the sim's own, else the mission's
+        from missiond.mission import parse_reel_path
+
+        try:
+            overrides["reel_path"] = parse_reel_path(overrides["reel_path"],
+                                                     "vehicle.settings.reel_path",
+                                                     mission.obstacles)
+        except InputError as exc:
+            raise ConfigError(str(exc)) from None
+    elif mission.reel_path:
+        overrides["reel_path"] = mission.reel_path
     if cfg.reel_length_m is not None:  # vehicle.reel_length_m: the simulated reel
         overrides["reel_length_m"] = cfg.reel_length_m
     if "reel_length_m" in overrides:
@@ -156,50 +165,6 @@ def _sim_faults(value: Any) -> tuple[Any, ...]:
                     raise ConfigError(f"{key}.{name}: expected a number >= 0, got {v!r}"[:160])
                 nums[name] = float(v)
         out.append(Fault(kind, nums.pop("start_s", 0.0), **nums))
-    return tuple(out)
-
-
-MAX_REEL_PATH_POINTS = 1000
-
-
-def parse_reel_path(value: Any, key: str, mission: Mission
-                    ) -> tuple[tuple[float, float, float, float], ...]:
-    """A scripted ground robot's reel trajectory: a list of timed waypoints
-    ``{t: seconds after the take-off, position: [x, y, z] in the map frame, metres}``, times
-    increasing, positions inside ``mission``'s map and outside its obstacles (the reel moves
-    in straight lines between them: ``hal.sim.world.reel_along``). ``ConfigError`` naming
-    the item and the value otherwise."""
-    import math
-
-    import numpy as np
-
-    from planners.plan import fmt_point
-
-    if not isinstance(value, list) or not value or len(value) > MAX_REEL_PATH_POINTS:
-        raise ConfigError(f"{key}: expected a list of 1 to {MAX_REEL_PATH_POINTS} "
-                          "{t, position} waypoints")
-    grid = mission.obstacles
-    out: list[tuple[float, float, float, float]] = []
-    last_t = 0.0
-    for i, item in enumerate(value):
-        at = f"{key}[{i}]"
-        if not isinstance(item, dict) or set(item) != {"t", "position"}:
-            raise ConfigError(f"{at}: expected {{t: seconds, position: [x, y, z]}}")
-        t, pos = item["t"], item["position"]
-        if isinstance(t, bool) or not isinstance(t, int | float) or not math.isfinite(t) \
-                or t <= last_t and i > 0 or t < 0:
-            raise ConfigError(f"{at}.t: expected a finite time >= 0 after the one before, "
-                              f"got {t!r}"[:160])
-        if (not isinstance(pos, list) or len(pos) != 3
-                or any(isinstance(v, bool) or not isinstance(v, int | float)
-                       or not math.isfinite(v) for v in pos)):
-            raise ConfigError(f"{at}.position: expected [x, y, z] in metres, got {pos!r}"[:160])
-        p = np.asarray(pos, dtype=np.float64)
-        if not bool(grid.contains(p)) or bool(grid.occupied[grid.voxel_of(p)]):
-            raise ConfigError(f"{at}.position: {fmt_point(pos)} m lies outside map "
-                              f"'{grid.name}' or in an obstacle")
-        last_t = float(t)
-        out.append((float(t), float(pos[0]), float(pos[1]), float(pos[2])))
     return tuple(out)
 
 

@@ -8,6 +8,7 @@ one-line message names the file, the line, the field and the value.
 from __future__ import annotations
 
 import io
+import math
 import os
 import re
 import zipfile
@@ -15,7 +16,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
 import numpy as np
 
@@ -67,6 +68,9 @@ class Mission:
     field_lines: dict[str, int] = field(default_factory=dict)
     # ``map_digest(obstacles)``: which map this is, in telemetry and status
     map_digest: str = ""
+    # a scripted ground robot's reel trajectory for the simulated world (``parse_reel_path``;
+    # the sim settings' own ``reel_path`` wins): (t_s after the take-off, x, y, z)
+    reel_path: tuple[tuple[float, float, float, float], ...] = ()
 
     def where(self, field_name: str) -> str:
         """``source:line`` of a field (``source`` alone when the line is unknown)."""
@@ -321,7 +325,8 @@ def load_mission_text(text: str, base_dir: str, source: str = "<mission>", *,
     ``allowed_dirs`` the map file must lie inside one of them (``check_inside``)."""
     f = Fields(load_yaml(text, source), source)
     f.reject_unknown(
-        ("name", "map", "tether", "vehicle", "start", "goals", "acceptance_radius", "planner")
+        ("name", "map", "tether", "vehicle", "start", "goals", "acceptance_radius", "planner",
+         "reel_path")
     )
     map_rel = f.string("map")
     map_path = map_rel if os.path.isabs(map_rel) else os.path.join(base_dir, map_rel)
@@ -386,6 +391,9 @@ def load_mission_text(text: str, base_dir: str, source: str = "<mission>", *,
         if why:
             where = f"{source}:{lines[f'goals[{i}]']}" if lines[f"goals[{i}]"] else source
             raise InputError(f"{where}: goals[{i}]: {fmt_point(g)} m {why}")
+    reel_path = f.raw("reel_path", None)
+    reel = () if reel_path is None else parse_reel_path(
+        reel_path, f"{f.where('reel_path')}: reel_path", grid)
     return Mission(
         name=f.string("name", Path(source).stem),
         source=source,
@@ -401,7 +409,46 @@ def load_mission_text(text: str, base_dir: str, source: str = "<mission>", *,
         text=text,
         field_lines=lines,
         map_digest=map_digest(grid),
+        reel_path=reel,
     )
+
+
+MAX_REEL_PATH_POINTS = 1000
+
+
+def parse_reel_path(value: Any, key: str, grid: OccupancyGrid
+                    ) -> tuple[tuple[float, float, float, float], ...]:
+    """A scripted ground robot's reel trajectory: a list of timed waypoints
+    ``{t: seconds after the take-off, position: [x, y, z] in the map frame, metres}``, times
+    increasing, positions inside ``grid`` and outside its obstacles (the reel moves in
+    straight lines between them: ``hal.sim.world.reel_along``). ``InputError`` naming the
+    item and the value otherwise."""
+    if not isinstance(value, list) or not value or len(value) > MAX_REEL_PATH_POINTS:
+        raise InputError(f"{key}: expected a list of 1 to {MAX_REEL_PATH_POINTS} "
+                          "{t, position} waypoints")
+    out: list[tuple[float, float, float, float]] = []
+    last_t = 0.0
+    for i, item in enumerate(value):
+        at = f"{key}[{i}]"
+        if not isinstance(item, dict) or set(item) != {"t", "position"}:
+            raise InputError(f"{at}: expected {{t: seconds, position: [x, y, z]}}")
+        t, pos = item["t"], item["position"]
+        if isinstance(t, bool) or not isinstance(t, int | float) or not math.isfinite(t) \
+                or t <= last_t and i > 0 or t < 0:
+            raise InputError(f"{at}.t: expected a finite time >= 0 after the one before, "
+                              f"got {t!r}"[:160])
+        if (not isinstance(pos, list) or len(pos) != 3
+                or any(isinstance(v, bool) or not isinstance(v, int | float)
+                       or not math.isfinite(v) for v in pos)):
+            raise InputError(f"{at}.position: expected [x, y, z] in metres, got {pos!r}"[:160])
+        p = np.asarray(pos, dtype=np.float64)
+        if not bool(grid.contains(p)) or bool(grid.occupied[grid.voxel_of(p)]):
+            raise InputError(f"{at}.position: {fmt_point(pos)} m lies outside map "
+                              f"'{grid.name}' or in an obstacle")
+        last_t = float(t)
+        out.append((float(t), float(pos[0]), float(pos[1]), float(pos[2])))
+    return tuple(out)
+
 
 
 def point_in_map_problem(grid: OccupancyGrid, p: tuple[float, float, float]) -> str | None:

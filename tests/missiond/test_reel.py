@@ -17,8 +17,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hal.types import TetherReading
-from missiond.backends import parse_reel_path
-from missiond.config import ConfigError
 from missiond.daemon import events as evt
 from missiond.daemon import statemachine as sm
 from missiond.daemon.events import MapVerdict, MissionState, Phase, PlanPurpose
@@ -26,8 +24,9 @@ from missiond.daemon.reel import RECHECK_M, RECHECK_S, ReelChecks, ReelInput, re
 from missiond.daemon.remap import FlightNow
 from missiond.executor.config import ExecutorConfig
 from missiond.executor.core import ExecutorCore
-from missiond.mission import Mission, load_mission_text
+from missiond.mission import Mission, load_mission_text, parse_reel_path
 from missiond.wire.contract import MAX_REEL_PAYLOAD, ReelSample, parse_reel
+from planners.errors import InputError
 from planners.grid import Box, grid_from_boxes, uav_space
 from planners.kinematics import tether_from_cartesian
 from planners.plan import Plan
@@ -266,7 +265,7 @@ def test_the_executor_re_solves_a_straight_tether_from_the_moved_origin() -> Non
 def test_the_reel_path_setting_is_checked_point_by_point() -> None:
     m = yard()
     ok = parse_reel_path([{"t": 5, "position": [3.1, 0.5, 0.05]},
-                          {"t": 20.0, "position": [0.1, 0.5, 0.05]}], "reel_path", m)
+                          {"t": 20.0, "position": [0.1, 0.5, 0.05]}], "reel_path", m.obstacles)
     assert ok == ((5.0, 3.1, 0.5, 0.05), (20.0, 0.1, 0.5, 0.05))
     for value, words in (
         ([], "expected a list of 1 to"),
@@ -276,9 +275,18 @@ def test_the_reel_path_setting_is_checked_point_by_point() -> None:
         ([{"t": 1, "position": [30, 1, 0]}], "lies outside map 'yard' or in an obstacle"),
         ([{"t": 1, "position": [3.5, 2.5, 0.5]}], "lies outside map 'yard' or in an obstacle"),
     ):
-        with pytest.raises(ConfigError) as err:
-            parse_reel_path(value, "reel_path", m)
+        with pytest.raises(InputError) as err:
+            parse_reel_path(value, "reel_path", m.obstacles)
         assert words in str(err.value), (value, err)
+    # in a mission: the sim's trajectory unless the vehicle settings name one
+    d = tempfile.mkdtemp(prefix="yard-")
+    (Path(d) / "yard.yaml").write_text(YARD_MAP)
+    text = YARD_MISSION.format(length=9.0)
+    m = load_mission_text(text + "reel_path: [{t: 3, position: [1, 1, 0.05]}]\n", d)
+    assert m.reel_path == ((3.0, 1.0, 1.0, 0.05),)
+    with pytest.raises(InputError) as err:
+        load_mission_text(text + "reel_path: [{t: 3, position: [1, 1]}]\n", d)
+    assert str(err.value).startswith("<mission>:8: reel_path[0].position: expected"), err
 
 
 def test_the_uav_free_space_is_shared_by_a_mission_whose_reel_moved() -> None:
