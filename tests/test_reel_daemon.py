@@ -20,6 +20,8 @@ from __future__ import annotations
 import csv
 import json
 import math
+import select
+import subprocess
 import threading
 import time
 from collections.abc import Callable
@@ -30,7 +32,7 @@ import pytest
 
 from missiond.wire.client import Client
 from missiond.wire.contract import events_key, reel_key
-from tests.conftest import DaemonProcess, Status, wait_status
+from tests.conftest import DaemonProcess, Status, missiond_argv, wait_status
 from tests.truth import polyline_penetration_m
 
 # 7.26 x 5.28 x 2.97 m, a pillar in the middle; the reel starts south of it
@@ -245,3 +247,57 @@ def test_reel_samples_that_are_malformed_outside_the_map_stale_or_early_are_refu
     log = d.log()
     for words in ("reel: payload is not JSON", ):
         assert words in log, words
+
+
+@pytest.mark.slow
+def test_missiond_simulate_drives_the_mission_reel_path_and_the_daemon_follows_over_zenoh(
+    daemon: Callable[..., DaemonProcess], tmp_path: Path,
+) -> None:
+    """The Fotokite ground-station peer (``missiond simulate fotokite``) with a mission
+    ``reel_path`` is the scripted robot too: its Zenoh peer puts the moving reel, and the
+    daemon flying through the real Fotokite driver takes it as the tether's origin."""
+    (tmp_path / "m").mkdir()
+    (tmp_path / "m" / "yard.yaml").write_text(json.dumps(
+        {**ROOM, "obstacles": [{"box": PILLAR}]}))
+    still_s, end = 40.0, (2.1, 0.5, 0.05)
+    text = STRAIGHT + (f"reel_path: [{{t: {still_s}, position: {list(REEL)}}}, "
+                       f"{{t: {still_s + 8.0}, position: {list(end)}}}]\n")
+    (tmp_path / "m" / "mission.yaml").write_text(text)
+    d = daemon(start=False)
+    peer = subprocess.Popen(
+        [*missiond_argv(), "simulate", "fotokite", "--listen", "tcp://127.0.0.1:0",
+         "--mission", str(tmp_path / "m" / "mission.yaml"), "--time-scale", "2",
+         "--reel-connect", d.endpoint, "--id", d.vehicle_id],
+        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
+    try:
+        assert peer.stdout is not None
+        ready, _, _ = select.select([peer.stdout], [], [], 60.0)
+        assert ready, "missiond simulate printed no URL within 60 s"
+        url = peer.stdout.readline().decode().strip()
+        cfg = tmp_path / "missiond.yaml"
+        cfg.write_text(json.dumps({"mission": str(tmp_path / "m" / "mission.yaml"),
+                                   "failsafe": {"on_complete": "hold"}}))
+        d.extra_args = ["--backend", "fotokite", "--vehicle-url", url, "--config", str(cfg)]
+        d.start()
+        with d.client() as c:
+            assert c.cmd("plan", {"wait_s": PLAN_WAIT_S}, timeout_s=PLAN_WAIT_S + 10)["ok"]
+            assert c.cmd("start")["ok"]
+            hover = wait_status(c, lambda s: s["state"] == "paused"
+                                and "last waypoint reached" in s["reason"], 60.0, "the hover")
+            assert math.dist(hover["tether_origin"], REEL) < 1e-6, hover
+            worst = 0.0
+            deadline = time.monotonic() + 60.0
+            while time.monotonic() < deadline:
+                s = c.cmd("status")
+                worst = max(worst, math.dist(s["position"], hover["position"]))
+                if math.dist(s["tether_origin"], end) < 0.02:
+                    break
+                time.sleep(0.1)  # status polling interval
+            else:
+                pytest.fail(f"the reel never reached {end}: {s['tether_origin']}")
+            assert s["state"] == "paused" and math.dist(s["contacts"][0], end) < 0.05, s
+            assert s["reel"]["refused"] == 0 and s["reel"]["checks"] >= 3, s["reel"]
+            assert worst < RADIUS_M, worst  # the daemon's estimate held the hover
+    finally:
+        peer.terminate()
+        assert peer.wait(15) == 0

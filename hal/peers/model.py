@@ -86,7 +86,8 @@ class FlightModel:
         return (float(p[0]), float(p[1]), float(p[2]))
 
     def reel_m(self) -> tuple[float, float, float]:
-        o = self.world.config.tether_origin_m
+        """Where the reel is now (it moves along the world's ``reel_path``)."""
+        o = self.world.reel_m
         return (float(o[0]), float(o[1]), float(o[2]))
 
     # ------------------------------------------------------------ commands
@@ -187,6 +188,7 @@ class FlightModel:
         if self.phase is FlightPhase.TAKING_OFF:
             self.phase = FlightPhase.HOLDING
             self.world.hold()
+            self.world.start_reel_path()  # a scripted ground robot drives once the UAV is up
         elif self.phase is FlightPhase.LANDING:
             self.phase = FlightPhase.LANDED
             self.world.hold()

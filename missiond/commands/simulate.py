@@ -38,6 +38,11 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--seed", type=int, default=0, help="simulated world seed (default 0)")
     p.add_argument("--time-scale", type=float, default=1.0, metavar="X",
                    help="run the simulated world X times faster than real time")
+    p.add_argument("--reel-connect", metavar="ENDPOINT",
+                   help="with a mission reel_path: the scripted ground robot puts the moving "
+                   "reel on missiond/<id>/reel through a Zenoh peer connected here (the "
+                   "daemon's endpoint, e.g. tcp/127.0.0.1:7447)")
+    p.add_argument("--id", default="uav", help="vehicle id of the reel key (default uav)")
     p.set_defaults(func=run)
 
 
@@ -61,11 +66,14 @@ def run(args: argparse.Namespace) -> int:
     if args.time_scale <= 0:
         raise InputError(f"--time-scale {args.time_scale}: expected a positive number")
     mission = load_mission(args.mission or default_mission_path())
+    from hal.sim.world import SimConfig
+
     model = FlightModel.create(
         mission.obstacles,
         tether_origin_m=mission.tether_origin_m,
         reel_length_m=mission.max_tether_length_m,
         seed=args.seed,
+        sim_config=SimConfig(reel_path=mission.reel_path),
     )
     peer: FotokitePeer | MavlinkPeer
     if args.protocol == "fotokite":
@@ -90,6 +98,14 @@ def run(args: argparse.Namespace) -> int:
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
+    robot = None
+    if mission.reel_path and args.reel_connect:
+        from missiond.wire.robot import ReelRobot
+
+        robot = ReelRobot(args.id, model.reel_m, connect=[args.reel_connect])
+    elif mission.reel_path:
+        print("missiond simulate: the mission has a reel_path; without --reel-connect no "
+              "daemon hears the reel move", file=sys.stderr, flush=True)
     peer.start()
     print(url, flush=True)
     print(f"missiond simulate {args.protocol}: world '{mission.name}', connect with "
@@ -100,4 +116,6 @@ def run(args: argparse.Namespace) -> int:
             peer.raise_if_failed()
     finally:
         peer.stop()
+        if robot is not None:
+            robot.close()
     return 0

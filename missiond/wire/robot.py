@@ -34,8 +34,9 @@ class ReelRobot:
                  connect: Iterable[str], rate_hz: float = RATE_HZ) -> None:
         self._position = position
         self._period_s = 1.0 / rate_hz
+        # retry: a robot may start before the daemon it talks to (a simulate peer does)
         self._session = zenoh.open(session_config(mode="peer", listen=(),
-                                                  connect=tuple(connect)))
+                                                  connect=tuple(connect), retry_connect=True))
         self._pub = self._session.declare_publisher(
             reel_key(vehicle_id), encoding=zenoh.Encoding.APPLICATION_JSON,
             # DROP: a late position is worth nothing, the next one replaces it
