@@ -301,3 +301,42 @@ def test_missiond_simulate_drives_the_mission_reel_path_and_the_daemon_follows_o
     finally:
         peer.terminate()
         assert peer.wait(15) == 0
+
+
+# paused at the start, north-west of the pillar; the goal further north. From the reel driven
+# east to SOUTH_EAST the straight tether to the start still clears the pillar, the one to the
+# goal does not: the plan ahead no longer holds
+REPLANNED = mission((1.5, 3.0, 1.2), (1.5, 4.5, 1.2), "contact")
+SOUTH_EAST = (5.5, 0.3, 0.05)
+
+
+@pytest.mark.slow
+def test_a_reel_driven_so_that_the_plan_ahead_is_cut_replans_from_here_and_flies_round(
+    daemon: Callable[..., DaemonProcess], tmp_path: Path,
+) -> None:
+    d = daemon_on(daemon, tmp_path, REPLANNED, SOUTH_EAST)
+    with d.client() as c:
+        events = Log(c, events_key(d.vehicle_id))
+        assert c.cmd("plan", {"wait_s": PLAN_WAIT_S}, timeout_s=PLAN_WAIT_S + 10)["ok"]
+        assert c.cmd("start")["ok"]
+        wait_status(c, lambda s: s["state"] == "executing" and s["waypoint_index"] >= 1, 60.0,
+                    "at the start")
+        assert c.cmd("pause")["ok"]
+        s = wait_status(c, lambda s: math.dist(s["tether_origin"], SOUTH_EAST) < 0.02
+                        and s["planning"] is None, 90.0, "the reel at its end, replanned")
+        assert math.dist(s["tether_origin"], REEL) > 2.0, s  # it drove (the hold stood)
+        replans = events.where(lambda e: e["kind"] == "replanned")
+        assert replans and all(e["cause"] == "reel" for e in replans), events.items[-8:]
+        assert "replanned after the reel moved" in replans[0]["detail"], replans[0]
+        assert s["state"] == "paused" and s["plan"]["purpose"] == "replan", s
+        assert c.cmd("resume")["ok"]
+        end = wait_status(c, lambda s: s["state"] == "paused"
+                          and "last waypoint reached" in s["reason"], 90.0, "the goal")
+        assert math.dist(end["position"], (1.5, 4.5, 1.2)) < 0.5, end
+        assert len(end["contacts"]) == 2, end  # round the pillar's edge from the new origin
+    d.kill()
+    rows = truth_rows(d)
+    assert rows and all(r["collision"] == "0" for r in rows)
+    assert max(polyline_penetration_m(chain(r), BOXES) for r in rows) < 1e-3
+    assert not events.where(lambda e: e["kind"] == "reel_motion_unsafe")
+    print(json.dumps({"replans": len(replans)}))
