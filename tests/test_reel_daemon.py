@@ -298,6 +298,7 @@ def test_missiond_simulate_drives_the_mission_reel_path_and_the_daemon_follows_o
             assert s["state"] == "paused" and math.dist(s["contacts"][0], end) < 0.05, s
             assert s["reel"]["refused"] == 0 and s["reel"]["checks"] >= 3, s["reel"]
             assert worst < RADIUS_M, worst  # the daemon's estimate held the hover
+        d.kill()  # the hover ends here: landing on SIGTERM is not under test
     finally:
         peer.terminate()
         assert peer.wait(15) == 0

@@ -374,7 +374,7 @@ def test_row15_an_unknown_key_in_a_loaded_file_is_named_by_position_not_content(
     message = refused(lambda: load_mission(room / "k.yaml", allowed_dirs=[room]))
     assert message == (f"{room}/k.yaml:4: document: key 4: unknown key (not shown); expected "
                        "one of name, map, tether, vehicle, start, goals, acceptance_radius, "
-                       "planner")
+                       "planner, reel_path")
     (room / "v.yaml").write_text(MISSION.replace("max_length: 8.0", "max_length: hunter2"))
     message = refused(lambda: load_mission(room / "v.yaml", allowed_dirs=[room]))
     assert message == (f"{room}/v.yaml:3: tether.max_length: expected a number, got a value "
