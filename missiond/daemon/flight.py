@@ -99,13 +99,11 @@ class Flight:
         mission's reel."""
         if self.core is not None:
             return tuple(pt(c) for c in self.core.stack)
-        origin = self.tether_origin()
-        if self.journaled.contact_points:
+        if self.journaled.contact_points:  # its reel is newer than the mission's
             stack = self.journaled.contact_points
-            return (origin, *stack[1:]) if origin is not None else stack
-        if origin is not None:
-            return (origin,)
-        return ()
+            return (self.reel_m, *stack[1:]) if self.reel_m is not None else stack
+        origin = self.tether_origin()
+        return (origin,) if origin is not None else ()
 
     def position_or_none(self) -> Point | None:
         """The UAV's position estimate (metres): the executor's, else from the newest usable

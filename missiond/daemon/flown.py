@@ -106,8 +106,12 @@ def return_problem(mission: Mission, flown: FlownPath, *, paid_out_m: float | No
                    position_m: Point, contacts_m: tuple[Point, ...]) -> ReturnProblem:
     """The tether-aware return from ``position_m`` (planners.retrace): the flown path
     backwards with its outbound stacks, then down to the reel. The tether limit is what is
-    paid out now (plus slack) when that is more: a return only winds in."""
-    pts, stacks = flown.path()
+    paid out now (plus slack) when that is more: a return only winds in. The reel is where
+    it is now (``mission.tether_origin_m``): a ground robot may have driven it since the
+    path was flown, so every flown stack starts there (the retrace is checked from it)."""
+    pts, flown_stacks = flown.path()
+    reel = mission.tether_origin_m
+    stacks = tuple((reel, *st[1:]) for st in flown_stacks)
     return ReturnProblem(
         obstacles=mission.obstacles,
         tether_origin_m=mission.tether_origin_m,

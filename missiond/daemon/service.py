@@ -440,9 +440,8 @@ class Daemon:
         core = ExecutorCore(plan, self.executor_config(), edges_m=edges)
         if stack is not None or index:
             core.resume_at(index, stack)
-        origin = f.tether_origin()
-        if origin is not None:  # a plan made before the reel's last move starts there too
-            core.set_origin(origin)
+        if f.reel_m is not None:  # a plan made before the reel's last move starts there too
+            core.set_origin(f.reel_m)
         self._note_flown()
         if record:
             self.flown.follow(plan, core.index)

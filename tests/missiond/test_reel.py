@@ -304,3 +304,22 @@ def test_the_uav_free_space_is_shared_by_a_mission_whose_reel_moved() -> None:
         assert p.inflated_map(other) is not a
     finally:
         p.close()
+
+
+def test_the_retrace_after_a_reel_move_starts_every_flown_stack_at_the_reel_as_it_is() -> None:
+    from missiond.daemon.flown import FlownPath, return_problem
+    from missiond.daemon.journal import PlanRecord
+    from planners.retrace import plan_return
+
+    m = yard()
+    old = (3.1, 0.5, 0.05)
+    flown = FlownPath()
+    flown.add((3.2, 0.7, 0.8), (old,))
+    flown.restore(PlanRecord("flown", ((2.0, 2.0, 1.2), (1.5, 3.0, 1.2)), ((old,), (old,))))
+    moved = replace(m, tether_origin_m=(2.1, 0.5, 0.05))
+    problem = return_problem(moved, flown, paid_out_m=3.0, position_m=(1.5, 3.2, 1.2),
+                             contacts_m=((2.1, 0.5, 0.05),))
+    assert all(st[0] == (2.1, 0.5, 0.05) for st in problem.flown_stacks)
+    res = plan_return(problem)
+    assert res.ok and res.plan is not None, res.detail
+    assert all(st[0] == (2.1, 0.5, 0.05) for st in res.plan.contact_stacks)
