@@ -1,8 +1,8 @@
 """The Zenoh side of missiond, the one wire contract, a file per job: ``defaults`` (the default
 endpoint, id and ground token; imports no zenoh, for parsers), ``contract`` (key expressions,
 the JSON codec, the bounds), ``session`` (session config, the writer thread, the hand-offs to
-the loop), ``daemon_bus`` (the daemon's side) and ``client`` (``missiond cmd``, the dashboard,
-tests and bench).
+the loop), ``daemon_bus`` (the daemon's side), ``client`` (``missiond cmd``, the dashboard,
+tests and bench) and ``robot`` (the simulated world's scripted ground robot).
 
 Keys (``<id>`` is the vehicle id, ``uav`` by default; see ``docs/protocol.md``)::
 
@@ -11,6 +11,7 @@ Keys (``<id>`` is the vehicle id, ``uav`` by default; see ``docs/protocol.md``):
     missiond/<id>/cmd/<verb>    queryables: JSON in (the query payload), JSON out
     missiond/<id>/alive         the daemon's liveliness token (missiond/*/alive: the fleet)
     groundrobot/<id>/alive      the ground robot's token the daemon watches (configurable)
+    missiond/<id>/reel          JSON puts from the ground robot: where the reel is
 
 Threading: Zenoh's Python API has no asyncio. Its callbacks (queries, liveliness changes) run
 on Zenoh threads and only hand off to the event loop with ``loop.call_soon_threadsafe``; they
