@@ -46,7 +46,7 @@ EAST = (4.6, 0.5, 0.05)    # 1.5 m east: from there the pillar cuts the tether t
 PLAN_WAIT_S = 60.0
 # the reel stands until the vehicle hovers at its goal, then drives for DRIVE_S (simulated
 # seconds from the take-off; the daemon runs the world 4x faster than real time)
-STILL_S, DRIVE_S = 60.0, 15.0
+STILL_S, DRIVE_S = 30.0, 15.0
 RADIUS_M = 0.3  # the missions' acceptance radius
 
 
@@ -259,14 +259,14 @@ def test_missiond_simulate_drives_the_mission_reel_path_and_the_daemon_follows_o
     (tmp_path / "m").mkdir()
     (tmp_path / "m" / "yard.yaml").write_text(json.dumps(
         {**ROOM, "obstacles": [{"box": PILLAR}]}))
-    still_s, end = 40.0, (2.1, 0.5, 0.05)
+    still_s, end = 28.0, (2.1, 0.5, 0.05)
     text = STRAIGHT + (f"reel_path: [{{t: {still_s}, position: {list(REEL)}}}, "
                        f"{{t: {still_s + 8.0}, position: {list(end)}}}]\n")
     (tmp_path / "m" / "mission.yaml").write_text(text)
     d = daemon(start=False)
     peer = subprocess.Popen(
         [*missiond_argv(), "simulate", "fotokite", "--listen", "tcp://127.0.0.1:0",
-         "--mission", str(tmp_path / "m" / "mission.yaml"), "--time-scale", "2",
+         "--mission", str(tmp_path / "m" / "mission.yaml"), "--time-scale", "3",
          "--reel-connect", d.endpoint, "--id", d.vehicle_id],
         stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
     try:
