@@ -5,7 +5,8 @@ decides, ``Daemon.feed`` carries out its effects (plan in the planner thread, ta
 follow the plan with ``missiond.executor.core.ExecutorCore``, hold, land); the control tick reads
 the vehicle, steps the failsafe monitor and steers; the parts it wires are the verbs
 (``api``), the planner (``planning``), the flown path (``flown``), the monitor's inputs
-(``senses``), telemetry and systemd (``telemetry``), the journal (``journal``) and, when
+(``senses``), the moving reel (``reel``: the ground robot's samples become the tether's
+origin), telemetry and systemd (``telemetry``), the journal (``journal``) and, when
 enabled, the ROS 2 node (``ros2_node``) on the bus's session.
 
 Loop affinity: everything here runs on the one event loop, except the planner (a worker
