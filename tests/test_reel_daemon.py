@@ -143,6 +143,7 @@ def check_truth(d: DaemonProcess, hover: tuple[float, float, float]) -> list[dic
     moving = [r for r in rows if math.dist(point(r, "reel_"), REEL) > 0.01]
     assert len(moving) > 100, len(moving)  # 10 Hz samples over the 15 s drive and after
     worst = max(math.dist(point(r, "true_"), hover) for r in moving)
+    print(json.dumps({"worst_error_m": round(worst, 3)}))
     assert worst < RADIUS_M, worst
     pen = max(polyline_penetration_m(chain(r), BOXES) for r in rows)
     assert pen < 1e-3, pen

@@ -47,6 +47,11 @@ RECHECK_M = 0.05
 RECHECK_S = 0.25
 # refused samples are logged at most this often (the robot may send 50 a second)
 _LOG_EVERY_S = 5.0
+# the reel's velocity (fed forward by the executor) comes from samples at least this far
+# apart, smoothed; with no sample for VELOCITY_STALE_S it is taken as standing
+_VELOCITY_MIN_DT_S = 0.02
+_VELOCITY_SMOOTHING = 0.5
+VELOCITY_STALE_S = 0.5
 
 
 class ReelInput:
@@ -54,6 +59,8 @@ class ReelInput:
 
     def __init__(self) -> None:
         self.latest: ReelSample | None = None
+        self.velocity_m_s: Point = (0.0, 0.0, 0.0)  # on the robot's clock
+        self._base: ReelSample | None = None  # the sample the velocity is measured from
         self.accepted = 0
         self.refused = 0
         self.last_refusal = ""
@@ -75,7 +82,26 @@ class ReelInput:
         assert isinstance(got, ReelSample)
         self.latest = got
         self.accepted += 1
+        base = self._base
+        if base is None or got.t_unix_s - base.t_unix_s > VELOCITY_STALE_S:
+            self._base, self.velocity_m_s = got, (0.0, 0.0, 0.0)
+        elif got.t_unix_s - base.t_unix_s >= _VELOCITY_MIN_DT_S:
+            dt = got.t_unix_s - base.t_unix_s
+            a = _VELOCITY_SMOOTHING
+            self.velocity_m_s = tuple(  # type: ignore[assignment]
+                (1.0 - a) * v + a * (p - q) / dt
+                for v, p, q in zip(self.velocity_m_s, got.position_m, base.position_m,
+                                   strict=True))
+            self._base = got
         return got.position_m
+
+    def velocity_now(self, now_unix_s: float) -> Point:
+        """The reel's velocity (m/s), zero once the newest sample is ``VELOCITY_STALE_S``
+        old (the robot stopped, or stopped talking)."""
+        s = self.latest
+        if s is None or now_unix_s - s.t_unix_s > VELOCITY_STALE_S:
+            return (0.0, 0.0, 0.0)
+        return self.velocity_m_s
 
     def _problem(self, s: ReelSample, grid: OccupancyGrid | None,
                  now_unix_s: float) -> str | None:
@@ -98,6 +124,7 @@ class ReelInput:
         s = self.latest
         return {"position": list(s.position_m) if s else None,
                 "age_s": round(now_unix_s - s.t_unix_s, 3) if s else None,
+                "velocity": list(self.velocity_now(now_unix_s)),
                 "accepted": self.accepted, "refused": self.refused,
                 "last_refusal": self.last_refusal or None}
 

@@ -442,7 +442,7 @@ class Daemon:
         if stack is not None or index:
             core.resume_at(index, stack)
         if f.reel_m is not None:  # a plan made before the reel's last move starts there too
-            core.set_origin(f.reel_m)
+            core.set_origin(f.reel_m, self._reel_velocity())
         self._note_flown()
         if record:
             self.flown.follow(plan, core.index)
@@ -571,12 +571,25 @@ class Daemon:
             log.info("reel: first position from the ground robot: %s m", fmt_point(origin))
         f.reel_m = origin
         if f.core is not None:
-            f.core.set_origin(origin)
+            f.core.set_origin(origin, self._reel_velocity())
+
+    def _reel_velocity(self) -> Point:
+        """The reel's velocity in the vehicle's time: the robot's (Unix) seconds, over the
+        simulated vehicle's ``time_scale`` (its world runs that much faster; rates are per
+        second of its own time)."""
+        v = self.reel.velocity_now(time.time())
+        scale = float(getattr(self.flight.vehicle, "time_scale", 1.0) or 1.0)
+        return (v[0] / scale, v[1] / scale, v[2] / scale)
 
     def _reel_tick(self, now_s: float) -> None:
         """Start a check of the flight from the origin when it is due (``ReelChecks``):
-        on the ground, executing or paused, never while planning."""
+        on the ground, executing or paused, never while planning. A reel velocity whose
+        samples stopped is no longer fed forward."""
         f, checks = self.flight, self.reel_checks
+        core = f.core
+        if (core is not None and f.reel_m is not None and core.origin_velocity_m_s.any()
+                and not any(self.reel.velocity_now(time.time()))):  # the robot went quiet
+            core.set_origin(f.reel_m)
         st = f.state
         if f.mission is None or f.reel_m is None or st.planning is not None or not (
                 st.phase in evt.ON_GROUND or st.phase in (Phase.EXECUTING, Phase.PAUSED)):

@@ -70,10 +70,12 @@ class ControlLaw:
 
     def rates(self, *, errors: Rates, measured: tuple[float, float], target_az_rad: float,
               rel_m: FloatArray, target_m: FloatArray, position_m: FloatArray,
-              dt: float) -> Rates:
+              dt: float, top_velocity_m_s: FloatArray | None = None) -> Rates:
         """The saturated rate command. ``errors``: (length, elevation, azimuth) to the target;
         ``measured``: the estimate's (length, elevation) about the top contact; ``rel_m``: the
-        estimate relative to the top contact."""
+        estimate relative to the top contact; ``top_velocity_m_s``: how fast the top contact
+        moves (a straight tether on a reel a robot drives; world m/s), fed forward: the
+        vehicle is carried along with it, so the tether coordinates must turn against it."""
         cfg = self.config
         e_r, e_el, e_az = errors
         if cfg.control_law == "cartesian":
@@ -90,6 +92,9 @@ class ControlLaw:
                 # unwrap the measurement for the derivative across +-pi
                 self._pids[2].update(e_az, target_az_rad - e_az, dt),
             )
+        if top_velocity_m_s is not None:
+            ff = tether_rates(rel_m, -np.asarray(top_velocity_m_s, dtype=np.float64))
+            raw = (raw[0] + ff[0], raw[1] + ff[1], raw[2] + ff[2])
         # saturate the three rates together (one factor): clipping each on its own would bend
         # the motion off the line to the target (near the vertical, an azimuth turn takes
         # long while the elevation runs away)
@@ -119,12 +124,18 @@ class ControlLaw:
         speed = float(np.linalg.norm(v))
         if speed > cfg.speed_max_m_s:
             v = v * (cfg.speed_max_m_s / speed)
-        rho = max(float(np.linalg.norm(rel)), 0.05)
-        el = math.atan2(float(rel[2]), math.hypot(float(rel[0]), float(rel[1])))
-        az = math.atan2(float(rel[1]), float(rel[0]))
-        ce, se, ca, sa = math.cos(el), math.sin(el), math.cos(az), math.sin(az)
-        vx, vy, vz = float(v[0]), float(v[1]), float(v[2])
-        r_dot = ce * ca * vx + ce * sa * vy + se * vz
-        el_dot = (-se * ca * vx - se * sa * vy + ce * vz) / rho
-        az_dot = (-sa * vx + ca * vy) / (rho * max(ce, 0.05))
-        return r_dot, el_dot, az_dot
+        return tether_rates(rel, v)
+
+
+def tether_rates(rel: FloatArray, v: FloatArray) -> Rates:
+    """The tether rates that move the UAV at ``rel`` from the top contact with the world
+    velocity ``v``: r' = u.v, elevation' = e_el.v / rho, azimuth' = e_az.v / (rho cos el)."""
+    rho = max(float(np.linalg.norm(rel)), 0.05)
+    el = math.atan2(float(rel[2]), math.hypot(float(rel[0]), float(rel[1])))
+    az = math.atan2(float(rel[1]), float(rel[0]))
+    ce, se, ca, sa = math.cos(el), math.sin(el), math.cos(az), math.sin(az)
+    vx, vy, vz = float(v[0]), float(v[1]), float(v[2])
+    r_dot = ce * ca * vx + ce * sa * vy + se * vz
+    el_dot = (-se * ca * vx - se * sa * vy + ce * vz) / rho
+    az_dot = (-sa * vx + ca * vy) / (rho * max(ce, 0.05))
+    return r_dot, el_dot, az_dot

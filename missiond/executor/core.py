@@ -124,6 +124,7 @@ class ExecutorCore:
         self.skipped = 0
         self._waypoint_since: float | None = None
         self._last_update: float | None = None
+        self.origin_velocity_m_s = np.zeros(3)  # the reel's, while a robot drives it
         self._stack_events(self.tether.follow_plan(0), 0.0, 0, [])
 
     # ------------------------------------------------------------ the estimate's views
@@ -214,12 +215,16 @@ class ExecutorCore:
         target_m = self.path.steer_point(self.index, bool(self.reached))
         return self._steer(target_m, good, dt, events)
 
-    def set_origin(self, origin_m: Point) -> None:
-        """The tether's origin (the reel, map frame, metres) moved to ``origin_m``: the stack
-        starts there from now on. Tether coordinates are about the top contact, so with a
-        straight tether the next step re-solves the setpoint from the new origin (and the
-        estimate hangs off it); with contacts only the static length changes."""
+    def set_origin(self, origin_m: Point,
+                   velocity_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
+        """The tether's origin (the reel, map frame, metres) moved to ``origin_m``, moving at
+        ``velocity_m_s`` (world m/s; zero: standing): the stack starts there from now on.
+        Tether coordinates are about the top contact, so with a straight tether the next step
+        re-solves the setpoint from the new origin (and the estimate hangs off it), and the
+        origin's velocity is fed forward (the vehicle is carried along with it); with contacts
+        only the static length changes."""
         self.tether.set_origin(origin_m)
+        self.origin_velocity_m_s = np.asarray(velocity_m_s, dtype=np.float64)
 
     def station_keep(self, reading: TetherReading | None, now_s: float,
                      target_m: Point) -> ExecutorCommand:
@@ -256,7 +261,10 @@ class ExecutorCore:
         rates = self.law.rates(
             errors=(target[0] - r_m, target[1] - el_m, e_az), measured=(r_m, el_m),
             target_az_rad=target[2], rel_m=rel, target_m=target_m, position_m=position,
-            dt=dt if dt > 0.0 else 1.0 / cfg.control_rate_hz)
+            dt=dt if dt > 0.0 else 1.0 / cfg.control_rate_hz,
+            # a straight tether's top is the reel: its motion carries the vehicle along
+            top_velocity_m_s=(self.origin_velocity_m_s if len(self.stack) == 1
+                              and self.origin_velocity_m_s.any() else None))
         self.events.extend(events)
         sp = TetherSetpoint(  # in the sensors' terms (arc length, sensed angle)
             tether_length_m=target[0] + (good.tether_length_m - r_m),

@@ -323,3 +323,47 @@ def test_the_retrace_after_a_reel_move_starts_every_flown_stack_at_the_reel_as_i
     res = plan_return(problem)
     assert res.ok and res.plan is not None, res.detail
     assert all(st[0] == (2.1, 0.5, 0.05) for st in res.plan.contact_stacks)
+
+
+def _north_flight(follow_reel: bool, feed_forward: bool = True) -> tuple[bool, float]:
+    """North, south and north again in the yard's simulated world while its reel drives
+    west at 0.25 m/s;
+    ``follow_reel``: the executor takes the reel's position as the origin every step (what
+    the daemon does with the robot's samples). (completed, max true cross-track m)."""
+    from hal.sim.world import SimConfig, SimWorld
+    from missiond.executor.path import cross_track_m
+    from missiond.executor.simulated import FlightSample, fly_simulated
+
+    m = yard()
+    leg = north_plan(n=26).waypoints_m
+    w = np.concatenate([leg, leg[::-1][1:], leg[1:]])  # north, south, north again: 4.5 m
+    reel = ((3.1, 0.5, 0.05),)
+    plan = Plan(waypoints_m=w, contact_stacks=(reel,) * len(w), goal_indices=(len(w) - 1,))
+    world = SimWorld(m.obstacles, config=SimConfig(
+        tether_origin_m=(3.1, 0.5, 0.05), start_m=(1.5, 3.0, 1.2), vehicle_radius_m=0.2,
+        reel_path=((12.0, 0.1, 0.5, 0.05),)), seed=3)
+    world.start_reel_path()
+    core = ExecutorCore(plan, ExecutorConfig())
+    worst = 0.0
+
+    def on_sample(s: FlightSample) -> None:
+        nonlocal worst
+        worst = max(worst, cross_track_m(world.uav_m, plan.waypoints_m))
+        if follow_reel:
+            reel = tuple(float(v) for v in world.reel_m)
+            moving = 0.0 < world.t_s < 12.0  # the robot knows how fast it drives
+            core.set_origin(reel, (-0.25, 0.0, 0.0) if moving and feed_forward  # type: ignore[arg-type]
+                            else (0.0, 0.0, 0.0))
+
+    res = fly_simulated(world, core, max_duration_s=60.0, sample_every=1, on_sample=on_sample)
+    if res.completed:
+        assert float(world.reel_m[0]) < 1.6, world.reel_m  # it drove 1.5 m or more meanwhile
+    return res.completed and not world.collided, worst
+
+
+def test_a_straight_tether_flight_stays_on_its_path_while_the_reel_drives() -> None:
+    completed, worst = _north_flight(follow_reel=True)
+    assert completed and worst < 0.3, worst
+    # the same flight with the origin left where it was: the vehicle is carried off its path
+    completed, worst = _north_flight(follow_reel=False)
+    assert not completed or worst > 0.5, worst
