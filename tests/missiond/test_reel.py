@@ -367,3 +367,15 @@ def test_a_straight_tether_flight_stays_on_its_path_while_the_reel_drives() -> N
     # the same flight with the origin left where it was: the vehicle is carried off its path
     completed, worst = _north_flight(follow_reel=False)
     assert not completed or worst > 0.5, worst
+
+
+def test_the_reel_velocity_comes_from_the_samples_and_stops_with_them() -> None:
+    grid = yard().obstacles
+    r = ReelInput()
+    now = 1_700_000_000.0
+    for k in range(20):  # 20 Hz, 0.2 m/s along -x
+        r.accept(ReelSample((3.0 - 0.01 * k, 0.5, 0.05), now + 0.05 * k), grid, now + 0.05 * k)
+    vx, vy, vz = r.velocity_now(now + 0.95)
+    assert vx == pytest.approx(-0.2, rel=1e-3) and vy == vz == 0.0
+    assert r.velocity_now(now + 2.0) == (0.0, 0.0, 0.0)  # no sample for 1 s: standing
+    assert r.status(now + 0.95)["velocity"] == [vx, vy, vz]
