@@ -17,16 +17,25 @@ move answers within a second on the paper's studio (``bench/bench_reel.py``).
 
 from __future__ import annotations
 
+import asyncio
 import logging
 import math
 import time
+from collections.abc import Callable, Coroutine
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from missiond.daemon.events import MapVerdict, PlanPurpose
-from missiond.daemon.flight import Point
-from missiond.daemon.remap import FlightNow
+from hal.types import TetherReading
+from hal.vehicle import Vehicle
+from missiond.daemon import events as evt
+from missiond.daemon.events import MapVerdict, Phase, PlanPurpose
+from missiond.daemon.flight import Flight, Point, pt
+from missiond.daemon.planning import Planner
+from missiond.daemon.remap import FlightNow, flight_now
+from missiond.daemon.senses import Senses
+from missiond.executor.core import ExecutorCore
 from missiond.mission import Mission
 from missiond.wire.contract import ReelSample
 from planners.grid import OccupancyGrid
@@ -45,6 +54,8 @@ FUTURE_S = 0.5
 # every RECHECK_S: a few checks a second while the robot drives, none while it stands
 RECHECK_M = 0.05
 RECHECK_S = 0.25
+# rates below this (m/s, rad/s) do not count as commanded motion (as the daemon's steering)
+_MOTION_EPS = 0.02
 # refused samples are logged at most this often (the robot may send 50 a second)
 _LOG_EVERY_S = 5.0
 # the reel's velocity (fed forward by the executor) comes from samples at least this far
@@ -216,5 +227,123 @@ def reel_verdict(now: FlightNow, mission: Mission, uav_free: OccupancyGrid
     return MapVerdict.CLEAR, f"{what} hold{s} from {where}"
 
 
-__all__ = ["FUTURE_S", "RECHECK_M", "RECHECK_S", "STALE_S", "ReelChecks", "ReelInput",
-           "at_origin", "reel_tether_problem", "reel_verdict"]
+# ---------------------------------------------------------------- the daemon's side (loop)
+
+Feed = Callable[[evt.Event], tuple[evt.Effect, ...]]
+Spawn = Callable[[Coroutine[Any, Any, Any], str], "asyncio.Task[Any]"]
+VehicleCall = Callable[[str, Coroutine[Any, Any, None]], Coroutine[Any, Any, None]]
+
+
+class ReelFollower:
+    """The moving reel in the daemon (module docstring): takes the robot's samples, keeps
+    the executor on the current origin, starts the checks and holds the vehicle where a hold
+    began while the reel moves. Event loop only; ``feed`` steps the state machine, ``spawn``
+    starts a task of the daemon's, ``call`` awaits one vehicle command."""
+
+    def __init__(self, flight: Flight, planner: Planner, feed: Feed, spawn: Spawn,
+                 call: VehicleCall, senses: Senses) -> None:
+        self.flight = flight
+        self.planner = planner
+        self._feed, self._spawn, self._call, self._senses = feed, spawn, call, senses
+        self.input = ReelInput()
+        self.checks = ReelChecks()
+
+    def sample(self, got: ReelSample | str) -> None:
+        """The robot's newest sample (or why the bus refused it): a good one is the
+        tether's origin at once."""
+        f = self.flight
+        grid = f.mission.obstacles if f.mission is not None else None
+        origin = self.input.accept(got, grid, time.time())
+        if origin is None:
+            return
+        if f.reel_m is None:
+            log.info("reel: first position from the ground robot: %s m", fmt_point(origin))
+        f.reel_m = origin
+        if f.core is not None:
+            f.core.set_origin(origin, self.velocity())
+
+    def velocity(self) -> Point:
+        """The reel's velocity in the vehicle's time: the robot's (Unix) seconds, over the
+        simulated vehicle's ``time_scale`` (its world runs that much faster; rates are per
+        second of its own time)."""
+        v = self.input.velocity_now(time.time())
+        scale = float(getattr(self.flight.vehicle, "time_scale", 1.0) or 1.0)
+        return (v[0] / scale, v[1] / scale, v[2] / scale)
+
+    def start_there(self, core: ExecutorCore) -> None:
+        """A new executor core starts from the robot's reel (its plan may be older)."""
+        if self.flight.reel_m is not None:
+            core.set_origin(self.flight.reel_m, self.velocity())
+
+    def tick(self, now_s: float) -> None:
+        """Each control tick: a velocity whose samples stopped is no longer fed forward;
+        a check of the flight from the origin starts when due (``ReelChecks``: on the
+        ground, executing or paused, never while planning)."""
+        f, checks = self.flight, self.checks
+        core = f.core
+        if (core is not None and f.reel_m is not None and core.origin_velocity_m_s.any()
+                and not any(self.input.velocity_now(time.time()))):  # the robot went quiet
+            core.set_origin(f.reel_m)
+        st = f.state
+        if f.mission is None or f.reel_m is None or st.planning is not None or not (
+                st.phase in evt.ON_GROUND or st.phase in (Phase.EXECUTING, Phase.PAUSED)):
+            return
+        if checks.checked_m is None:
+            checks.checked_m = pt(f.mission.tether_origin_m)
+        if not checks.due(f.reel_m, now_s):
+            return
+        checks.start(f.reel_m, now_s)
+        self._spawn(self._check(f.reel_m), "reel-check")
+
+    async def _check(self, origin: Point) -> None:
+        f, planner = self.flight, self.planner
+        try:
+            base, mission = f.mission, f.mission_at_origin()
+            if base is None or mission is None:
+                return
+            now = flight_now(f)
+            try:
+                verdict, detail = await planner.call(
+                    lambda: reel_verdict(now, mission, planner.inflated_map(mission)))
+            except Exception as exc:  # a bug must not leave the flight unchecked
+                log.exception("reel: checking the flight from %s failed", fmt_point(origin))
+                verdict = MapVerdict.HOLD if now.airborne else MapVerdict.REPLAN
+                detail = f"the flight could not be checked from the reel's new position ({exc})"
+            if f.mission is not base:
+                return  # a load or a map came first; its own checks stand
+            log_fn = log.debug if verdict is MapVerdict.CLEAR else log.info
+            log_fn("reel: at %s m: %s: %s", fmt_point(origin), verdict.value, detail)
+            self._feed(evt.ReelMoved(verdict, detail, f"reel moved to {fmt_point(origin)} m"))
+            st = f.state
+            if st.phase in evt.ON_GROUND and not st.has_plan:  # the plan it broke goes
+                f.plan = f.mission_plan = None
+                f.core = None
+                planner.finished.pop(PlanPurpose.MISSION, None)
+        finally:
+            self.checks.running = False
+
+    async def station_keep(self, core: ExecutorCore, reading: TetherReading,
+                           vehicle: Vehicle) -> bool:
+        """Held aloft (paused) with a ground robot on the reel: steer the vehicle to where
+        the hold began (``ExecutorCore.station_keep``; a tethered vehicle holding its tether
+        coordinates rides along with a reel that moves, and drifts with the gusts). False
+        when there is nothing to keep (no robot: the vehicle's own hold stands)."""
+        f = self.flight
+        point = f.hold_point_m
+        if f.state.phase is not Phase.PAUSED or point is None or f.reel_m is None:
+            return False
+        cmd = core.station_keep(reading, vehicle.clock(), point)
+        if not cmd.hold:
+            r = cmd.rates
+            self._senses.commanding = max(abs(r.length_rate_m_s), abs(r.elevation_rate_rad_s),
+                                          abs(r.azimuth_rate_rad_s)) > _MOTION_EPS
+            await self._call("steer", vehicle.steer(cmd.rates, cmd.setpoint))
+        return True
+
+    def status(self, now_unix_s: float) -> dict[str, object]:
+        return {**self.input.status(now_unix_s), "checks": self.checks.checks}
+
+
+__all__ = ["FUTURE_S", "RECHECK_M", "RECHECK_S", "STALE_S", "VELOCITY_STALE_S",
+           "ReelChecks", "ReelFollower", "ReelInput", "at_origin", "reel_tether_problem",
+           "reel_verdict"]

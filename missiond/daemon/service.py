@@ -51,8 +51,7 @@ from missiond.daemon.flown import FlownPath
 from missiond.daemon.journal import Journal, JournalWriter, MissionRecord, Progress
 from missiond.daemon.lifecycle import Life, Tasks, VehicleFactory, Vehicles, closing
 from missiond.daemon.planning import PlanJob, Planner, join_detail
-from missiond.daemon.reel import ReelChecks, ReelInput, reel_verdict
-from missiond.daemon.remap import flight_now
+from missiond.daemon.reel import ReelFollower
 from missiond.daemon.restore import read_journal, vehicle_down_problem
 from missiond.daemon.ros2_node import Ros2Node, open_node
 from missiond.daemon.sdnotify import Notifier
@@ -71,7 +70,6 @@ from missiond.executor.config import ExecutorConfig, plan_fit_problem
 from missiond.executor.core import ExecutorCore
 from missiond.executor.loop import Steering
 from missiond.mission import Mission, default_mission_path, load_mission
-from missiond.wire.contract import ReelSample
 from missiond.wire.daemon_bus import Command, DaemonBus
 from missiond.wire.robot import ReelRobot, robot_endpoints
 from planners.grid import box_edges
@@ -116,8 +114,6 @@ class Daemon:
         self.monitor = FailsafeMonitor(cfg.failsafe.policy)
         self.senses = Senses(cfg.failsafe.policy, cfg.ground_token_key)
         self.flown = FlownPath()
-        self.reel = ReelInput()
-        self.reel_checks = ReelChecks()
         self.stats = LoopStats()
         self.tasks = Tasks()
         self.bus = DaemonBus(
@@ -129,6 +125,8 @@ class Daemon:
         self.actions = VehicleActions(
             cfg.vehicle, self.flight, Vehicles(cfg.vehicle, vehicle_factory), senses=self.senses,
             events=self.events, feed=self.feed, airborne=self._note_take_off_point)
+        self.reel = ReelFollower(self.flight, self.planner, self.feed, self.tasks.spawn,
+                                 self.actions.call, self.senses)
         self.api = Api(self, self.life.ready)
         self.ros2: Ros2Node | None = None  # with ros2.enabled, once the bus is open
         # the simulated world's scripted ground robot (a sim with a reel_path)
@@ -334,7 +332,7 @@ class Daemon:
                     flight.steering.release()  # a new hold is sent again
             case evt.Hold():
                 flight.following = False
-                # held aloft on a reel that can move: kept here (``_station_keep``)
+                # held aloft on a reel that can move: kept here (``ReelFollower.station_keep``)
                 flight.hold_point_m = flight.position_or_none()
                 self.tasks.cancel_action()
                 self.tasks.spawn(self.actions.call("hold", flight.connected().hold()), "hold")
@@ -441,8 +439,7 @@ class Daemon:
         core = ExecutorCore(plan, self.executor_config(), edges_m=edges)
         if stack is not None or index:
             core.resume_at(index, stack)
-        if f.reel_m is not None:  # a plan made before the reel's last move starts there too
-            core.set_origin(f.reel_m, self._reel_velocity())
+        self.reel.start_there(core)  # a plan made before the reel's last move
         self._note_flown()
         if record:
             self.flown.follow(plan, core.index)
@@ -534,7 +531,7 @@ class Daemon:
         obs = replace(self.senses.observation(f, now), journal_error=journal_error)
         for d in self.monitor.update(obs, now):
             self.decide(d)
-        self._reel_tick(now)
+        self.reel.tick(now)
         core = f.core
         if core is None:
             return
@@ -550,102 +547,12 @@ class Daemon:
                 self._executor_event(ev.kind, ev.detail, ev.waypoint_index)
         else:
             self.senses.commanding = False
-            if reading is not None and usable(reading) and not await self._station_keep(
+            if reading is not None and usable(reading) and not await self.reel.station_keep(
                     core, reading, vehicle):
                 core.observe(reading)
         self._note_flown()
         self._write_progress()
         self.systemd.status(self._status_line)
-
-    # ================================================================ the reel
-
-    def _on_reel(self, got: ReelSample | str) -> None:
-        """The ground robot's newest reel sample (or why it was refused), on the loop: a
-        good one is the tether's origin at once (``missiond.daemon.reel``)."""
-        f = self.flight
-        grid = f.mission.obstacles if f.mission is not None else None
-        origin = self.reel.accept(got, grid, time.time())
-        if origin is None:
-            return
-        if f.reel_m is None:
-            log.info("reel: first position from the ground robot: %s m", fmt_point(origin))
-        f.reel_m = origin
-        if f.core is not None:
-            f.core.set_origin(origin, self._reel_velocity())
-
-    def _reel_velocity(self) -> Point:
-        """The reel's velocity in the vehicle's time: the robot's (Unix) seconds, over the
-        simulated vehicle's ``time_scale`` (its world runs that much faster; rates are per
-        second of its own time)."""
-        v = self.reel.velocity_now(time.time())
-        scale = float(getattr(self.flight.vehicle, "time_scale", 1.0) or 1.0)
-        return (v[0] / scale, v[1] / scale, v[2] / scale)
-
-    def _reel_tick(self, now_s: float) -> None:
-        """Start a check of the flight from the origin when it is due (``ReelChecks``):
-        on the ground, executing or paused, never while planning. A reel velocity whose
-        samples stopped is no longer fed forward."""
-        f, checks = self.flight, self.reel_checks
-        core = f.core
-        if (core is not None and f.reel_m is not None and core.origin_velocity_m_s.any()
-                and not any(self.reel.velocity_now(time.time()))):  # the robot went quiet
-            core.set_origin(f.reel_m)
-        st = f.state
-        if f.mission is None or f.reel_m is None or st.planning is not None or not (
-                st.phase in evt.ON_GROUND or st.phase in (Phase.EXECUTING, Phase.PAUSED)):
-            return
-        if checks.checked_m is None:
-            checks.checked_m = pt(f.mission.tether_origin_m)
-        if not checks.due(f.reel_m, now_s):
-            return
-        checks.start(f.reel_m, now_s)
-        self.tasks.spawn(self._check_reel(f.reel_m), "reel-check")
-
-    async def _check_reel(self, origin: Point) -> None:
-        f = self.flight
-        try:
-            base = f.mission
-            mission = f.mission_at_origin()
-            if base is None or mission is None:
-                return
-            now = flight_now(f)
-            planner = self.planner
-            try:
-                verdict, detail = await planner.call(
-                    lambda: reel_verdict(now, mission, planner.inflated_map(mission)))
-            except Exception as exc:  # a bug must not leave the flight unchecked
-                log.exception("reel: checking the flight from %s failed", fmt_point(origin))
-                verdict = evt.MapVerdict.HOLD if now.airborne else evt.MapVerdict.REPLAN
-                detail = f"the flight could not be checked from the reel's new position ({exc})"
-            if f.mission is not base:
-                return  # a load or a map came first; its own checks stand
-            log_fn = log.debug if verdict is evt.MapVerdict.CLEAR else log.info
-            log_fn("reel: at %s m: %s: %s", fmt_point(origin), verdict.value, detail)
-            self.feed(evt.ReelMoved(verdict, detail, f"reel moved to {fmt_point(origin)} m"))
-            st = f.state
-            if st.phase in evt.ON_GROUND and not st.has_plan:  # the plan it broke goes
-                f.plan = f.mission_plan = None
-                f.core = None
-                self.planner.finished.pop(PlanPurpose.MISSION, None)
-        finally:
-            self.reel_checks.running = False
-
-    async def _station_keep(self, core: ExecutorCore, reading: Any, vehicle: Any) -> bool:
-        """Held aloft (paused) with a ground robot driving the reel: steer the vehicle to
-        where the hold began (``ExecutorCore.station_keep``; a tethered vehicle holding its
-        tether coordinates rides along with a reel that moves, and drifts with the gusts).
-        False when there is nothing to keep (no robot: the vehicle's own hold stands)."""
-        f = self.flight
-        point = f.hold_point_m
-        if f.state.phase is not Phase.PAUSED or point is None or f.reel_m is None:
-            return False
-        cmd = core.station_keep(reading, vehicle.clock(), point)
-        if not cmd.hold:
-            r = cmd.rates
-            self.senses.commanding = max(abs(r.length_rate_m_s), abs(r.elevation_rate_rad_s),
-                                         abs(r.azimuth_rate_rad_s)) > _MOTION_EPS
-            await self.actions.call("steer", vehicle.steer(cmd.rates, cmd.setpoint))
-        return True
 
     def _executor_event(self, kind: str, detail: str, index: int) -> None:
         if kind in ("push", "pop"):
@@ -698,7 +605,7 @@ class Daemon:
         # as bad at start-up
         body["journal_error"] = self.journal.error
         body["journal_quarantined"] = list(self.journal.journal.problems)
-        body["reel"] = {**self.reel.status(time.time()), "checks": self.reel_checks.checks}
+        body["reel"] = self.reel.status(time.time())
         return body
 
     def _status_line(self) -> str:
@@ -715,6 +622,9 @@ class Daemon:
         """A ROS 2 service call, on the loop: the same dispatch as ``cmd/<verb>`` (rate limits,
         state checks), a task of the daemon's own; the face sends the reply."""
         return self.tasks.spawn(self.api.answer(ParsedRequest(verb, args)), f"ros2-{verb}")
+
+    def _on_reel(self, got: Any) -> None:
+        self.reel.sample(got)  # the bus is built before the follower: a hop
 
     def _start_robot(self) -> None:
         """With the simulated vehicle and a ``reel_path``: its scripted ground robot, a peer
