@@ -196,14 +196,22 @@ def segments_hit_voxels(
 
 
 @numba.njit(cache=True, nogil=True)
-def _segments_hit_serial(
-    occ: BoolArray, origin: FloatArray, res: FloatArray, a: FloatArray, b: FloatArray
-) -> BoolArray:
-    n = a.shape[0]
+def walks_hit(occ: BoolArray, ua: FloatArray, ub: FloatArray) -> BoolArray:
+    """``walk_hits`` of each row of ``ua`` and ``ub`` ((n, 3) endpoints in voxel
+    coordinates), on one thread; True where blocked. The one walk kernel a small map needs:
+    every segment question about one (states, motions, fans, reachability) is put to it as
+    a batch of endpoints computed in numpy (``planners.jit.SMALL_MAP_VOXELS``)."""
+    n = ua.shape[0]
     out = np.empty(n, dtype=np.bool_)
     for s in range(n):
-        out[s] = segment_hits_voxels(occ, origin, res, a[s], b[s])
+        out[s] = walk_hits(occ, ua[s, 0], ua[s, 1], ua[s, 2], ub[s, 0], ub[s, 1], ub[s, 2])
     return out
+
+
+def to_voxel(points_m: FloatArray, origin: FloatArray, res: FloatArray) -> FloatArray:
+    """World metres to voxel coordinates, ``(p - origin) / res`` per axis: the arithmetic
+    of ``segment_hits_voxels``, so a batch converted here walks the same segments."""
+    return np.ascontiguousarray((points_m - origin) / res)
 
 
 # Below this many segments one thread is as fast as two: a parallel region costs ~10 us and,
@@ -214,17 +222,17 @@ PARALLEL_MIN_SEGMENTS = 20_000
 def segments_hit(
     occ: BoolArray, origin: FloatArray, res: FloatArray, a: FloatArray, b: FloatArray
 ) -> BoolArray:
-    """``segments_hit_voxels``, run on one thread for small batches."""
+    """``segments_hit_voxels``, run on one thread (``walks_hit``) for small batches."""
     if a.shape[0] < PARALLEL_MIN_SEGMENTS:
-        return _segments_hit_serial(occ, origin, res, a, b)
+        return walks_hit(occ, to_voxel(a, origin, res), to_voxel(b, origin, res))
     return segments_hit_voxels(occ, origin, res, a, b)
 
 
 def segment_is_free(grid: OccupancyGrid, a_m: npt.ArrayLike, b_m: npt.ArrayLike) -> bool:
     """True when the straight segment a-b crosses no occupied voxel interior."""
-    a = np.ascontiguousarray(a_m, dtype=np.float64)
-    b = np.ascontiguousarray(b_m, dtype=np.float64)
-    return not bool(segment_hits_voxels(grid.occupied, grid.origin_m, grid.resolution_m, a, b))
+    a = np.asarray(a_m, dtype=np.float64).reshape(1, 3)
+    b = np.asarray(b_m, dtype=np.float64).reshape(1, 3)
+    return not bool(segments_hit(grid.occupied, grid.origin_m, grid.resolution_m, a, b)[0])
 
 
 def segments_are_free(

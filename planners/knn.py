@@ -7,6 +7,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from planners import jit
 from planners.grid import FloatArray, IntArray
 from planners.jit import serial_and_parallel, threads_pay
 
@@ -178,13 +179,45 @@ PARALLEL_MIN_NODES = 4096
 
 
 def knn_earlier(nodes_m: FloatArray, k: int) -> tuple[IntArray, FloatArray]:
-    """(n, k) indices (-1 padded) and distances of each node's k nearest earlier nodes."""
+    """(n, k) indices (-1 padded) and distances of each node's k nearest earlier nodes;
+    by brute force in numpy for a small roadmap (``planners.jit.SMALL_ROADMAP_NODES``)."""
     nodes = np.ascontiguousarray(nodes_m, dtype=np.float64)
+    if jit.small_roadmap(len(nodes)):
+        return knn_earlier_brute(nodes, int(k))
     kernel = (_knn_earlier_parallel if threads_pay(len(nodes), PARALLEL_MIN_NODES)
               else _knn_earlier_serial)
     early: IntArray
     early_d: FloatArray
     early, early_d = kernel(nodes, int(k))
+    return early, early_d
+
+
+def knn_earlier_brute(nodes: FloatArray, k: int) -> tuple[IntArray, FloatArray]:
+    """``_knn_earlier``'s lists from all n^2 squared distances (numpy): the same distances
+    in the same arithmetic, nearest first, an equal distance to the lower index first (as
+    the kernel orders a duplicate node; distinct nodes at exactly equal distances are the
+    only case where its bucket order could differ)."""
+    n = len(nodes)
+    early = np.full((n, k), -1, dtype=np.int64)
+    early_d = np.full((n, k), np.inf)
+    if n < 2 or k < 1:
+        return early, early_d
+    x, y, z = nodes[:, 0], nodes[:, 1], nodes[:, 2]
+    ex = x[None, :] - x[:, None]
+    ey = y[None, :] - y[:, None]
+    ez = z[None, :] - z[:, None]
+    d2 = ex * ex + ey * ey + ez * ez
+    d2[~np.tri(n, k=-1, dtype=np.bool_)] = np.inf  # only earlier nodes
+    m = min(k, n - 1)
+    kth = np.partition(d2, m - 1, axis=1)[:, m - 1]
+    rows, cols = np.nonzero(d2 <= kth[:, None])  # the m nearest, and any tied with the m-th
+    vals = d2[rows, cols]
+    order = np.lexsort((cols, vals, rows))
+    rows, cols, vals = rows[order], cols[order], vals[order]
+    rank = np.arange(len(rows)) - np.searchsorted(rows, np.arange(n))[rows]
+    keep = (rank < m) & np.isfinite(vals)
+    early[rows[keep], rank[keep]] = cols[keep]
+    early_d[rows[keep], rank[keep]] = np.sqrt(vals[keep])
     return early, early_d
 
 

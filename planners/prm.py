@@ -18,7 +18,7 @@ from scipy import sparse
 from planners.grid import FloatArray, IntArray
 from planners.knn import knn_earlier
 from planners.plan import PlanningProblem, PlanStatus, StopFlag, fmt_point
-from planners.roadmap import Roadmap, connected_components, csr_rows, dijkstra_to_goal
+from planners.roadmap import Roadmap, connected_components, csr_rows, search_to_goal
 from planners.validity import MotionValidator
 
 
@@ -93,9 +93,7 @@ def connect_point(
     if len(roadmap.nodes_m) == 0:
         return np.empty(0, dtype=np.int64), np.empty(0)
     k = min(max(k_nearest, 1) * 3 if tries is None else max(tries, 1), len(roadmap.nodes_m))
-    dist, idx = roadmap.nearest_tree().query(point_m, k=k)
-    idx = np.atleast_1d(idx).astype(np.int64)
-    dist = np.atleast_1d(dist)
+    dist, idx = roadmap.nearest(point_m, k)
     a = np.broadcast_to(point_m, (len(idx), 3))
     ok = validator.motions_valid(a, roadmap.nodes_m[idx])
     return idx[ok], dist[ok]
@@ -127,9 +125,8 @@ def query_path(
     n = len(roadmap.nodes_m)
     goal_d = np.full(n, np.inf)
     np.minimum.at(goal_d, g_idx, np.maximum(g_d, 1e-12))
-    indptr, indices, weights = roadmap.adjacency()
-    length, last, pred = dijkstra_to_goal(
-        indptr, indices, weights, s_idx.astype(np.int64), np.maximum(s_d, 1e-12), goal_d)
+    length, last, pred = search_to_goal(
+        roadmap, s_idx.astype(np.int64), np.maximum(s_d, 1e-12), goal_d)
     if not np.isfinite(length):
         return None
     order = [int(last)]

@@ -13,9 +13,9 @@ import numba
 import numpy as np
 import numpy.typing as npt
 
-from planners.collision import walk_hits
+from planners.collision import walk_hits, walks_hit
 from planners.grid import BoolArray, FloatArray, OccupancyGrid
-from planners.jit import serial_and_parallel, threads_pay
+from planners.jit import serial_and_parallel, small_map, threads_pay
 
 # Box faces are moved by this many voxels to get a set of rays surely clear of a box (grown
 # box) and one surely blocked by it (shrunk box); rays in between are walked exactly. It is far
@@ -368,10 +368,33 @@ def _reachable_walk(
     reel: FloatArray, max_length_m: float,
 ) -> BoolArray:
     """``_reachable_kernel`` on one thread where the walks (voxels times their length in
-    voxels, about) are too few for threads to pay."""
+    voxels, about) are too few for threads to pay; on a small map, its rays in one batch."""
+    if small_map(occ.size):
+        return _reachable_rays(occ, uav_free, origin, res, reel, max_length_m)
     walks = occ.size * float(np.cbrt(occ.size))
     kernel = _reachable_walk_parallel if threads_pay(walks) else _reachable_walk_serial
     out: BoolArray = kernel(occ, uav_free, origin, res, reel, max_length_m)
+    return out
+
+
+def _reachable_rays(
+    occ: BoolArray, uav_free: BoolArray, origin: FloatArray, res: FloatArray,
+    reel: FloatArray, max_length_m: float,
+) -> BoolArray:
+    """``_reachable_kernel``'s answer from its rays put to ``walks_hit`` as one batch: the
+    same voxels, the same length test and the same walk endpoints, in the same arithmetic."""
+    i, j, k = np.nonzero(uav_free)
+    dx = (i + 0.5) * res[0] + origin[0] - reel[0]
+    dy = (j + 0.5) * res[1] + origin[1] - reel[1]
+    dz = (k + 0.5) * res[2] + origin[2] - reel[2]
+    near = ~(dx * dx + dy * dy + dz * dz > max_length_m * max_length_m)
+    i, j, k = i[near], j[near], k[near]
+    ur = (reel - origin) / res
+    ua = np.ascontiguousarray(np.broadcast_to(ur, (len(i), 3)))
+    ub = np.ascontiguousarray(np.stack([i + 0.5, j + 0.5, k + 0.5], axis=1))
+    seen = ~walks_hit(occ, ua, ub)
+    out = np.zeros(occ.shape, dtype=np.bool_)
+    out[i[seen], j[seen], k[seen]] = True
     return out
 
 
@@ -422,7 +445,7 @@ def straight_reachable(
     inside = bool(np.all(u_reel >= 0.0) and np.all(u_reel <= np.asarray(occ.shape)))
     if method not in ("auto", "boxes", "walk"):
         raise ValueError(f"method: unknown '{method}'; expected auto, boxes or walk")
-    if method == "walk" or not inside:
+    if method == "walk" or not inside or (method == "auto" and small_map(occ.size)):
         return _reachable_walk(occ, free, origin, res, reel, length)
     boxes = occupied_boxes(occ, threads=numba.get_num_threads())
     bin_start, members = _angle_bins(boxes, float(u_reel[0]), float(u_reel[1]), _ANGLE_BINS)

@@ -1,19 +1,28 @@
-"""The roadmap graph: nodes and weighted edges, connected components, and the compiled
-Dijkstra a query runs (numba kernels; no sampling or validity here).
+"""The roadmap graph: nodes and weighted edges, connected components, the nearest nodes of a
+point and the compiled Dijkstra a query runs (numba kernels; no sampling or validity here).
+
+A small roadmap (``planners.jit.SMALL_ROADMAP_NODES``) is searched in numpy: nearest nodes by
+brute force, components by label propagation, shortest paths by Bellman-Ford relaxation to
+the fixpoint. Each gives its kernel's answer (the same distances in the same arithmetic; with
+positive weights the shortest-path fixpoint is unique), so only exactly equal distances (a
+tie between two paths or two nodes) could be resolved differently.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numba
 import numpy as np
 import numpy.typing as npt
 from scipy import sparse
-from scipy.spatial import cKDTree
 
+from planners import jit
 from planners.grid import FloatArray, IntArray
+
+if TYPE_CHECKING:
+    from scipy.spatial import cKDTree
 
 
 @dataclass(frozen=True, slots=True)
@@ -30,9 +39,22 @@ class Roadmap:
         """A k-d tree over the nodes, made on the first query and kept (a multi-leg plan
         queries one roadmap once per leg)."""
         if "tree" not in self._cache:
+            from scipy.spatial import cKDTree  # 0.25 s to import; a small roadmap never does
+
             self._cache["tree"] = cKDTree(self.nodes_m)
         out: cKDTree = self._cache["tree"]
         return out
+
+    def nearest(self, point_m: FloatArray, k: int) -> tuple[FloatArray, IntArray]:
+        """(distances, indices) of the ``k`` nodes nearest to a point, nearest first: the
+        k-d tree's answer (a small roadmap measures every node, in the tree's arithmetic)."""
+        if not jit.small_roadmap(len(self.nodes_m)):
+            dist, idx = self.nearest_tree().query(point_m, k=k)
+            return np.atleast_1d(dist), np.atleast_1d(idx).astype(np.int64)
+        e = self.nodes_m - np.asarray(point_m, dtype=np.float64)
+        d = np.sqrt(e[:, 0] * e[:, 0] + e[:, 1] * e[:, 1] + e[:, 2] * e[:, 2])
+        idx = np.argsort(d, kind="stable")[:k].astype(np.int64)
+        return d[idx], idx
 
     def adjacency(self) -> tuple[IntArray, IntArray, FloatArray]:
         """Both directions of every edge as CSR (indptr, indices, weights), made on the
@@ -157,38 +179,100 @@ def dijkstra_to_goal(
     return best, best_v, pred
 
 
-@numba.njit(cache=True, nogil=True)
+def search_to_goal(
+    roadmap: Roadmap, start_nodes: IntArray, start_d: FloatArray, goal_d: FloatArray
+) -> tuple[float, int, IntArray]:
+    """``dijkstra_to_goal`` over the roadmap's edges (both directions); a small roadmap in
+    numpy (``relax_to_goal``)."""
+    if jit.small_roadmap(len(roadmap.nodes_m)):
+        return relax_to_goal(roadmap, start_nodes, start_d, goal_d)
+    indptr, indices, weights = roadmap.adjacency()
+    length, last, pred = dijkstra_to_goal(indptr, indices, weights, start_nodes, start_d, goal_d)
+    return float(length), int(last), pred
+
+
+def relax_to_goal(
+    roadmap: Roadmap, start_nodes: IntArray, start_d: FloatArray, goal_d: FloatArray
+) -> tuple[float, int, IntArray]:
+    """``dijkstra_to_goal``'s (length, last node, predecessors) by Bellman-Ford: every edge
+    relaxed at once until no distance drops. The distances are Dijkstra's (the same sums; the
+    fixpoint is unique for weights >= 1e-12); a node's predecessor is the neighbour its
+    distance comes from (-1: it is a start node at its start distance)."""
+    n = len(roadmap.nodes_m)
+    g = roadmap.graph.tocsr()
+    rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(g.indptr))
+    cols = g.indices.astype(np.int64)
+    src = np.concatenate([rows, cols])
+    dst = np.concatenate([cols, rows])
+    w = np.concatenate([g.data, g.data]).astype(np.float64)
+    dist = np.full(n, np.inf)
+    np.minimum.at(dist, start_nodes, start_d)
+    seeded = dist.copy()
+    while True:
+        cand = dist[src] + w
+        better = cand < dist[dst]
+        if not better.any():
+            break
+        np.minimum.at(dist, dst[better], cand[better])
+    pred = np.full(n, -1, dtype=np.int64)
+    # the edges a distance comes from (a strictly nearer neighbour: no cycles even where a
+    # weight is below the distance's rounding), then per node the one Dijkstra settles first
+    e = np.flatnonzero((dist[src] + w == dist[dst]) & (dist[src] < dist[dst])
+                       & (dist[dst] < seeded[dst]))
+    e = e[np.lexsort((src[e], dist[src[e]], dst[e]))]
+    first = np.unique(dst[e], return_index=True)[1]
+    pred[dst[e[first]]] = src[e[first]]
+    total = dist + goal_d
+    last = int(np.argmin(total)) if n else -1
+    if n == 0 or not np.isfinite(total[last]):
+        return float("inf"), -1, pred
+    return float(total[last]), last, pred
+
+
 def csr_rows(
     neighbours: IntArray, dist: FloatArray, valid: npt.NDArray[np.bool_]
 ) -> tuple[IntArray, IntArray, IntArray, FloatArray]:
     """The valid entries of the neighbour lists as a CSR graph, row i holding node i's
     edges: (indptr, column, row, weight) with weights floored at 1e-12 (csgraph reads an
     explicit zero as no edge)."""
-    n, k = neighbours.shape
+    n = neighbours.shape[0]
+    rows, slots = np.nonzero(valid)
     indptr = np.zeros(n + 1, dtype=np.int64)
-    for i in range(n):
-        c = 0
-        for q in range(k):
-            if valid[i, q]:
-                c += 1
-        indptr[i + 1] = indptr[i] + c
-    m = indptr[n]
-    cols = np.empty(m, dtype=np.int64)
-    rows = np.empty(m, dtype=np.int64)
-    weights = np.empty(m)
-    w = 0
-    for i in range(n):
-        for q in range(k):
-            if valid[i, q]:
-                cols[w] = neighbours[i, q]
-                rows[w] = i
-                weights[w] = max(dist[i, q], 1e-12)
-                w += 1
-    return indptr, cols, rows, weights
+    np.cumsum(np.count_nonzero(valid, axis=1), out=indptr[1:])
+    cols = neighbours[rows, slots].astype(np.int64)
+    weights = np.maximum(dist[rows, slots], 1e-12)
+    return indptr, cols, rows.astype(np.int64), weights
+
+
+def connected_components(n: int, rows: IntArray, cols: IntArray) -> IntArray:
+    """Connected-component labels 0, 1, ... in order of each component's first node; in
+    numpy for a small roadmap (``components_by_labels``)."""
+    if jit.small_roadmap(n):
+        return components_by_labels(n, rows, cols)
+    out: IntArray = _union_find_components(n, rows, cols)
+    return out
+
+
+def components_by_labels(n: int, rows: IntArray, cols: IntArray) -> IntArray:
+    """``_union_find_components``'s labels by propagating the smallest node index along the
+    edges (and through the labels themselves) until nothing changes; each component then
+    carries its first node's index, numbered in that order."""
+    label = np.arange(n, dtype=np.int64)
+    while True:
+        low = np.minimum(label[rows], label[cols])
+        new = label.copy()
+        np.minimum.at(new, rows, low)
+        np.minimum.at(new, cols, low)
+        new = new[new]
+        if np.array_equal(new, label):
+            break
+        label = new
+    out: IntArray = np.unique(label, return_inverse=True)[1].astype(np.int64)
+    return out
 
 
 @numba.njit(cache=True, nogil=True)
-def connected_components(n: int, rows: IntArray, cols: IntArray) -> IntArray:
+def _union_find_components(n: int, rows: IntArray, cols: IntArray) -> IntArray:
     """Connected-component labels 0, 1, ... in order of each component's first node
     (union-find with path halving)."""
     parent = np.arange(n)

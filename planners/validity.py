@@ -15,11 +15,10 @@ from typing import Any, Protocol
 import numba
 import numpy as np
 import numpy.typing as npt
-from scipy import ndimage
 
-from planners.collision import segments_hit, walk_hits
-from planners.grid import FloatArray, IntArray, OccupancyGrid
-from planners.jit import threads_pay
+from planners.collision import segments_hit, walk_hits, walks_hit
+from planners.grid import BoolArray, FloatArray, IntArray, OccupancyGrid
+from planners.jit import small_map, threads_pay
 from planners.knn import spatial_order
 
 
@@ -51,7 +50,10 @@ class GridMotionValidator:
     distance transform of a coarsened ``cspace`` made on first use), is free without a walk;
     the answer is the walk's either way. With ``clearance_shortcut=False`` no clearance map
     is made (it costs ~95 ms on a 16 M-voxel map, more than one contact plan's whole roadmap
-    there): motions are walked (a roadmap's after the box test)."""
+    there): motions are walked (a roadmap's after the box test). On a small map
+    (``planners.jit.SMALL_MAP_VOXELS``) every motion and fan ray is walked, in batches for
+    ``planners.collision.walks_hit``: there the shortcuts save microseconds and their kernels
+    cost seconds of compiling."""
 
     cspace: OccupancyGrid
     fan_obstacles: OccupancyGrid | None = None
@@ -70,7 +72,7 @@ class GridMotionValidator:
     def states_valid(self, points_m: FloatArray) -> npt.NDArray[np.bool_]:
         p = np.ascontiguousarray(np.atleast_2d(points_m), dtype=np.float64)
         g = self.cspace
-        ok = _states_free(g.occupied, g.origin_m, g.resolution_m, g.max_m, p)
+        ok = states_free(g.occupied, g.origin_m, g.resolution_m, g.max_m, p)
         if self.fan_obstacles is not None and self.fan_origin_m is not None and ok.any():
             fo = self.fan_obstacles
             reel = np.broadcast_to(self.fan_origin_m, p.shape).copy()
@@ -94,7 +96,7 @@ class GridMotionValidator:
         a = np.ascontiguousarray(np.atleast_2d(a_m), dtype=np.float64)
         b = np.ascontiguousarray(np.atleast_2d(b_m), dtype=np.float64)
         g = self.cspace
-        if self.clearance_shortcut:
+        if self.clearance_shortcut and not small_map(g.occupied.size):
             clear, cells_per_m = self._shortcut_map()
             ok = ~_motions_hit(g.occupied, g.origin_m, g.resolution_m, clear, cells_per_m,
                                g.max_m, a, b)
@@ -109,6 +111,32 @@ class GridMotionValidator:
     ) -> npt.NDArray[np.bool_]:
         nodes = np.ascontiguousarray(nodes_m, dtype=np.float64)
         g = self.cspace
+        if small_map(g.occupied.size):
+            valid = self._roadmap_walks_clear(nodes, neighbours)
+        else:
+            valid = self._roadmap_motions_clear(nodes, neighbours)
+        if self.fan_obstacles is not None and self.fan_origin_m is not None and valid.any():
+            rows, slots = np.nonzero(valid)
+            a = np.ascontiguousarray(nodes[rows])
+            b = np.ascontiguousarray(nodes[neighbours[rows, slots]])
+            valid[rows, slots] = self._fan_clear(a, b)
+        return valid
+
+    def _roadmap_walks_clear(self, nodes: FloatArray, neighbours: IntArray) -> BoolArray:
+        """The roadmap's motions in the C-space, each walked (one batch; a small map)."""
+        rows, slots = np.nonzero(neighbours >= 0)
+        g = self.cspace
+        hit = segments_hit(g.occupied, g.origin_m, g.resolution_m,
+                           np.ascontiguousarray(nodes[rows]),
+                           np.ascontiguousarray(nodes[neighbours[rows, slots]]))
+        valid = np.zeros(neighbours.shape, dtype=np.bool_)
+        valid[rows, slots] = ~hit
+        return valid
+
+    def _roadmap_motions_clear(self, nodes: FloatArray, neighbours: IntArray) -> BoolArray:
+        """The roadmap's motions in the C-space, shortcuts first (``_roadmap_runs``), on
+        every thread when there are enough of them."""
+        g = self.cspace
         clear, cells_per_m = self._shortcut_map()
         order = spatial_order(nodes)
         # the work: motions times the walk length in voxels a motion takes at most (about)
@@ -122,41 +150,30 @@ class GridMotionValidator:
             _roadmap_runs_parallel(*args, numba.get_num_threads())
         else:
             _roadmap_runs(*args, 0, 1)
-        valid = ~hit
-        if self.fan_obstacles is not None and self.fan_origin_m is not None and valid.any():
-            rows, slots = np.nonzero(valid)
-            a = np.ascontiguousarray(nodes[rows])
-            b = np.ascontiguousarray(nodes[neighbours[rows, slots]])
-            valid[rows, slots] = self._fan_clear(a, b)
-        return valid
+        out: BoolArray = ~hit
+        return out
 
     def _fan_clear(self, a: FloatArray, b: FloatArray) -> npt.NDArray[np.bool_]:
         assert self.fan_obstacles is not None and self.fan_origin_m is not None
         fo = self.fan_obstacles
         step = self.fan_step_m if self.fan_step_m > 0 else float(np.min(fo.resolution_m)) / 2
         reel = np.ascontiguousarray(self.fan_origin_m, dtype=np.float64)
+        if small_map(fo.occupied.size):
+            return ~fan_rays_blocked(fo.occupied, fo.origin_m, fo.resolution_m, reel, a, b, step)
         return ~_fan_blocked(fo.occupied, fo.origin_m, fo.resolution_m, reel, a, b, step)
 
 
-@numba.njit(cache=True, nogil=True)
-def _states_free(
-    occ: npt.NDArray[np.bool_], origin: FloatArray, res: FloatArray, top: FloatArray,
-    p: FloatArray,
-) -> npt.NDArray[np.bool_]:
+def states_free(
+    occ: BoolArray, origin: FloatArray, res: FloatArray, top: FloatArray, p: FloatArray,
+) -> BoolArray:
     """True where a point lies inside the closed bounds [origin, top] in a free voxel (a
     point on an upper bound belongs to the last voxel), as ``OccupancyGrid.contains`` and
     ``world_to_voxel`` say."""
+    inside = np.all((origin <= p) & (p <= top), axis=1)
     out = np.zeros(p.shape[0], dtype=np.bool_)
-    for s in range(p.shape[0]):
-        inside = True
-        for ax in range(3):
-            if not (origin[ax] <= p[s, ax] <= top[ax]):
-                inside = False
-        if inside:
-            i = min(int(np.floor((p[s, 0] - origin[0]) / res[0])), occ.shape[0] - 1)
-            j = min(int(np.floor((p[s, 1] - origin[1]) / res[1])), occ.shape[1] - 1)
-            k = min(int(np.floor((p[s, 2] - origin[2]) / res[2])), occ.shape[2] - 1)
-            out[s] = not occ[max(i, 0), max(j, 0), max(k, 0)]
+    u = np.floor((p[inside] - origin) / res).astype(np.int64)
+    idx = np.clip(u, 0, np.asarray(occ.shape, dtype=np.int64) - 1)
+    out[inside] = ~occ[idx[:, 0], idx[:, 1], idx[:, 2]]
     return out
 
 
@@ -171,6 +188,8 @@ def clearance_map(grid: OccupancyGrid) -> tuple[FloatArray, FloatArray]:
     smallest that keeps the map under ``CLEARANCE_MAX_CELLS`` cells; a point in cell c is at
     least EDT(c) - (cell diagonal) from any occupied voxel, EDT(c) being the distance from
     c's centre to the nearest occupied cell's centre."""
+    from scipy import ndimage  # a small map never makes one: its import stays off that path
+
     occ = grid.occupied
     b = max(1, int(np.ceil((occ.size / CLEARANCE_MAX_CELLS) ** (1.0 / 3.0))))
     shape = tuple(-(-int(n) // b) for n in occ.shape)
@@ -382,4 +401,26 @@ def _fan_blocked(
             if walk_hits(occ, ur0, ur1, ur2, u0, u1, u2):
                 out[s] = True
                 break
+    return out
+
+
+def fan_rays_blocked(
+    occ: BoolArray, origin: FloatArray, res: FloatArray, reel: FloatArray,
+    a: FloatArray, b: FloatArray, step_m: float,
+) -> BoolArray:
+    """``_fan_blocked``'s answer with its rays put to ``walks_hit`` as one batch: the same
+    points of each motion (``count + 1`` of them, ``count`` from its length and ``step_m``)
+    and the same reel -> point walks, in the same arithmetic (a small map)."""
+    d = b - a
+    length = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])
+    count = np.maximum(np.ceil(length / step_m).astype(np.int64), 1)
+    motion = np.repeat(np.arange(len(a)), count + 1)
+    first = np.cumsum(count + 1) - (count + 1)
+    q = np.arange(len(motion)) - first[motion]
+    f = (q / count[motion])[:, None]
+    ub = np.ascontiguousarray((a[motion] + d[motion] * f - origin) / res)
+    ua = np.ascontiguousarray(np.broadcast_to((reel - origin) / res, ub.shape))
+    hit = walks_hit(occ, ua, ub)
+    out = np.zeros(len(a), dtype=np.bool_)
+    out[motion[hit]] = True
     return out
