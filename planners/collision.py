@@ -25,7 +25,7 @@ PLANE_EPS = 1e-9
 _FAST_MARGIN = 1e-8
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@numba.njit(cache=True, nogil=True)
 def _first_crossing(u: float, d: float) -> tuple[float, float]:
     """Segment parameter of the first voxel boundary crossed from u along d, and the step."""
     if d > 0.0:
@@ -62,7 +62,7 @@ def _inside_solid(occ: BoolArray, m0: float, m1: float, m2: float) -> bool:
     return True
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@numba.njit(cache=True, nogil=True)
 def _piece_hits(occ: BoolArray, m0: float, m1: float, m2: float) -> bool:
     """Is the piece of a walk whose midpoint is m (voxel coordinates) blocked: inside an
     occupied voxel or outside the grid, or, on a boundary plane, outside the grid or inside the

@@ -55,10 +55,12 @@ def _edge_occupied(occ: BoolArray, ax: int, xa: float, ib: int, ic: int) -> bool
     cx = (ax + 2) % 3
     ka = int(np.floor(xa))
     lo_a = ka
-    if abs(xa - np.round(xa)) < PLANE_EPS:
-        ka = int(np.round(xa))
+    # floor(x + 0.5) is the nearest whole number wherever it is within PLANE_EPS of x (it
+    # is the walk's test; np.round would compile numba's round-to-digits, 0.5 s)
+    near = np.floor(xa + 0.5)
+    if abs(xa - near) < PLANE_EPS:
+        ka = int(near)
         lo_a = ka - 1
-    idx = np.empty(3, dtype=np.int64)
     for va in range(lo_a, ka + 1):
         if va < 0 or va >= n[ax]:
             continue
@@ -68,10 +70,14 @@ def _edge_occupied(occ: BoolArray, ax: int, xa: float, ib: int, ic: int) -> bool
             for vc in range(ic - 1, ic + 1):
                 if vc < 0 or vc >= n[cx]:
                     continue
-                idx[ax] = va
-                idx[bx] = vb
-                idx[cx] = vc
-                if occ[idx[0], idx[1], idx[2]]:
+                # (va, vb, vc) along (ax, ax + 1, ax + 2) as (i, j, k)
+                if ax == 0:
+                    hit = occ[va, vb, vc]
+                elif ax == 1:
+                    hit = occ[vc, va, vb]
+                else:
+                    hit = occ[vb, vc, va]
+                if hit:
                     return True
     return False
 
@@ -86,13 +92,19 @@ def sweep_events(
     ray parameter u from the pivot; events without a point (face planes through the pivot, the
     far end crossing a grid plane, t = 0 and 1) have u = -1.
     """
-    e1 = p - c
-    e2 = w - c
+    # element by element: an array expression or .max() compiles numba's ufunc and
+    # reduction machinery (~1 s of a cold start here)
+    e1 = np.empty(3)
+    e2 = np.empty(3)
+    for ax in range(3):
+        e1[ax] = p[ax] - c[ax]
+        e2[ax] = w[ax] - c[ax]
     nrm = np.empty(3)
     nrm[0] = e1[1] * e2[2] - e1[2] * e2[1]
     nrm[1] = e1[2] * e2[0] - e1[0] * e2[2]
     nrm[2] = e1[0] * e2[1] - e1[1] * e2[0]
-    scale = max(np.abs(e1).max(), np.abs(e2).max(), 1e-300)
+    scale = max(max(abs(e1[0]), abs(e1[1]), abs(e1[2])),
+                max(abs(e2[0]), abs(e2[1]), abs(e2[2])), 1e-300)
     # bound the number of events to size the buffers
     cap = 8
     for ax in range(3):
@@ -216,10 +228,11 @@ def sweep_first_block(
     edge (two coordinates are whole numbers). If the segment at t = 0 is already blocked the
     sweep's precondition is broken and (0, nan) is returned.
     """
-    nan3 = np.full(3, np.nan)
     ts, cand = sweep_events(occ, c, p, w)
     ts = _sorted(ts)
-    d = w - p
+    d = np.empty(3)
+    for ax in range(3):
+        d[ax] = w[ax] - p[ax]
     q = np.empty(3)
     n = ts.shape[0]
     i = 0
@@ -238,7 +251,16 @@ def sweep_first_block(
         if segment_blocked(occ, c, q):
             return t_lo, _wrap_point(occ, c, p, d, t_lo, t_hi, cand)
         i = j
-    return -1.0, nan3
+    return -1.0, _nan3()
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _nan3() -> FloatArray:
+    """(nan, nan, nan), without ``np.full`` (its overload compiles per call site)."""
+    out = np.empty(3)
+    for ax in range(3):
+        out[ax] = np.nan
+    return out
 
 
 @numba.njit(cache=True, nogil=True)
@@ -269,7 +291,7 @@ def _wrap_point(
         if gap < best_gap:
             best_gap = gap
             best = r
-    out = np.full(3, np.nan)
+    out = _nan3()
     if best >= 0:
         out[0] = cand[best, 2]
         out[1] = cand[best, 3]
@@ -335,8 +357,11 @@ def _k_intervals(
     """For each column u in [lo[ax], hi[ax]) of axis ``ax`` (0: x, 1: y), the k interval
     [k_lo, k_hi] whose squares of the (ax, z) projection meet the projected triangle
     (k_lo = n2, k_hi = -1 when none)."""
-    k_lo = np.full(hi[ax] - lo[ax], n2, dtype=np.int64)
-    k_hi = np.full(hi[ax] - lo[ax], -1, dtype=np.int64)
+    k_lo = np.empty(hi[ax] - lo[ax], dtype=np.int64)
+    k_hi = np.empty(hi[ax] - lo[ax], dtype=np.int64)
+    for uu in range(hi[ax] - lo[ax]):
+        k_lo[uu] = n2
+        k_hi[uu] = -1
     for u in range(lo[ax], hi[ax]):
         for k in range(lo[2], hi[2]):
             if _square_meets_triangle(
