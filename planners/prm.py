@@ -13,7 +13,6 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from scipy import sparse
 
 from planners.grid import FloatArray, IntArray
 from planners.knn import knn_earlier
@@ -69,15 +68,14 @@ def build_roadmap(
     n = len(nodes)
     if n < 2:
         edges = np.empty((0, 2), dtype=np.int64)
-        graph = sparse.csr_matrix((n, n))
-        return Roadmap(nodes, edges, graph, np.arange(n, dtype=np.int64))
+        csr = (np.zeros(n + 1, dtype=np.int64), np.empty(0, dtype=np.int64), np.empty(0))
+        return Roadmap(nodes, edges, csr, np.arange(n, dtype=np.int64))
     k = int(k_nearest)
     early, early_d = knn_earlier(nodes, k)
     valid = validator.roadmap_motions_valid(nodes, early)
     indptr, cols, rows, weights = csr_rows(early, early_d, valid)
-    graph = sparse.csr_matrix((weights, cols, indptr), shape=(n, n))
     edges = np.stack([cols, rows], axis=1)
-    return Roadmap(nodes, edges, graph, connected_components(n, rows, cols))
+    return Roadmap(nodes, edges, (indptr, cols, weights), connected_components(n, rows, cols))
 
 
 def connect_point(

@@ -16,24 +16,37 @@ from typing import TYPE_CHECKING, Any
 import numba
 import numpy as np
 import numpy.typing as npt
-from scipy import sparse
 
 from planners import jit
 from planners.grid import FloatArray, IntArray
 
 if TYPE_CHECKING:
+    from scipy import sparse
     from scipy.spatial import cKDTree
+
+# One direction per edge, row i holding node i's edges: (indptr, column, weight).
+Csr = tuple[IntArray, IntArray, FloatArray]
 
 
 @dataclass(frozen=True, slots=True)
 class Roadmap:
-    """Nodes (n, 3) in world metres and an undirected weighted graph over them."""
+    """Nodes (n, 3) in world metres and an undirected weighted graph over them (its CSR
+    arrays: scipy.sparse costs 0.4 s to import and a query does not need it)."""
 
     nodes_m: FloatArray
     edges: IntArray  # (m, 2), i < j
-    graph: sparse.csr_matrix
+    csr: Csr
     component: IntArray  # connected-component label per node
     _cache: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
+
+    @property
+    def graph(self) -> sparse.csr_matrix:
+        """The graph as a scipy CSR matrix (for callers that want scipy's tools)."""
+        from scipy import sparse
+
+        n = len(self.nodes_m)
+        indptr, indices, weights = self.csr
+        return sparse.csr_matrix((weights, indices, indptr), shape=(n, n))
 
     def nearest_tree(self) -> cKDTree:
         """A k-d tree over the nodes, made on the first query and kept (a multi-leg plan
@@ -60,10 +73,10 @@ class Roadmap:
         """Both directions of every edge as CSR (indptr, indices, weights), made on the
         first query and kept."""
         if "adjacency" not in self._cache:
-            g = self.graph.tocsr()
+            indptr, indices, weights = self.csr
             self._cache["adjacency"] = _symmetric_csr(
-                len(self.nodes_m), g.indptr.astype(np.int64), g.indices.astype(np.int64),
-                g.data.astype(np.float64))
+                len(self.nodes_m), indptr.astype(np.int64), indices.astype(np.int64),
+                weights.astype(np.float64))
         out: tuple[IntArray, IntArray, FloatArray] = self._cache["adjacency"]
         return out
 
@@ -199,12 +212,12 @@ def relax_to_goal(
     fixpoint is unique for weights >= 1e-12); a node's predecessor is the neighbour its
     distance comes from (-1: it is a start node at its start distance)."""
     n = len(roadmap.nodes_m)
-    g = roadmap.graph.tocsr()
-    rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(g.indptr))
-    cols = g.indices.astype(np.int64)
+    indptr, indices, weights = roadmap.csr
+    rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(indptr))
+    cols = indices.astype(np.int64)
     src = np.concatenate([rows, cols])
     dst = np.concatenate([cols, rows])
-    w = np.concatenate([g.data, g.data]).astype(np.float64)
+    w = np.concatenate([weights, weights]).astype(np.float64)
     dist = np.full(n, np.inf)
     np.minimum.at(dist, start_nodes, start_d)
     seeded = dist.copy()

@@ -163,8 +163,9 @@ def _random_roadmap(rng: np.random.Generator, n: int, m: int) -> Roadmap:
     i, j = np.maximum(i[keep], j[keep]), np.minimum(i[keep], j[keep])
     pairs = np.unique(np.stack([i, j], axis=1), axis=0)
     w = np.maximum(np.linalg.norm(nodes[pairs[:, 0]] - nodes[pairs[:, 1]], axis=1), 1e-12)
-    graph = sparse.csr_matrix((w, (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-    return Roadmap(nodes, pairs[:, ::-1].copy(), graph, np.zeros(n, dtype=np.int64))
+    g = sparse.csr_matrix((w, (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    csr = (g.indptr.astype(np.int64), g.indices.astype(np.int64), g.data.astype(np.float64))
+    return Roadmap(nodes, pairs[:, ::-1].copy(), csr, np.zeros(n, dtype=np.int64))
 
 
 @settings(max_examples=60, deadline=None)
