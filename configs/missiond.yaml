@@ -65,6 +65,12 @@ planner:
   seed: null
   # plan and goto replies wait this long for the planner, then answer {"planning": true}
   reply_wait_s: 5.0
+  # compile the planner kernels in the background while idle after start-up (telemetry
+  # `kernels`); a first plan on a fresh install then does not wait on the compiler
+  warm_up: true
+  # compile the planner kernels in the background while idle after start-up (telemetry
+  # `kernels`); a first plan on a fresh install then does not wait on the compiler
+  warm_up: true
 
 failsafe:
   # which fault leads to which action (hold | return | land), after how long (missiond.daemon.failsafe;

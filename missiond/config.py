@@ -130,6 +130,8 @@ class DaemonConfig:
     planner_seed: int | None = None
     # how long plan/goto replies wait for the planner before answering "planning: true"
     plan_reply_wait_s: float = 5.0
+    # compile the planner kernels while idle after start-up (missiond.daemon.warmup)
+    plan_warm_up: bool = True
     # the executor corrects the tether angles for catenary sag (control.sag_compensation)
     sag_compensation: bool = True
     failsafe: FailsafeConfig = field(default_factory=FailsafeConfig)
@@ -242,7 +244,7 @@ def _parse(f: Fields, source: str) -> DaemonConfig:
     ctl = f.sub("control", {})
     ctl.reject_unknown(("rate_hz", "sag_compensation"))
     pl = f.sub("planner", {})
-    pl.reject_unknown(("seed", "reply_wait_s"))
+    pl.reject_unknown(("seed", "reply_wait_s", "warm_up"))
     seed = pl.raw("seed", None)
     if seed is not None:
         seed = pl.integer("seed", minimum=0)
@@ -260,6 +262,7 @@ def _parse(f: Fields, source: str) -> DaemonConfig:
         autostart=f.boolean("autostart", False),
         planner_seed=seed,
         plan_reply_wait_s=pl.number("reply_wait_s", 5.0, nonneg=True),
+        plan_warm_up=pl.boolean("warm_up", True),
         sag_compensation=ctl.boolean("sag_compensation", True),
         failsafe=failsafe,
         ros2=_ros2(f.sub("ros2", {}), vid),

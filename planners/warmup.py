@@ -1,12 +1,13 @@
 """Compile (or load from numba's cache) the planner kernels ahead of the first plan.
 
-The daemon calls ``compile_kernels`` once in a worker thread at start-up, while it is idle,
-so that its first plan does not wait on the compiler. It plans the given problems with both
-planners and runs the reachability counts, so every kernel a plan or a ``reach`` of such a
-map calls is compiled for the argument types it is called with. Pass the bundled studio's
-raycast and relaxation missions: between them they reach every stage of both planners (a
-raycast plan of the relaxation mission stops early: its goals are out of straight reach);
-they are small maps, so a big map's parallel kernels still compile on its first plan.
+The daemon runs ``warm_up_steps`` in its planner thread after start-up, one step at a time
+while no planning job is waiting, so that its first plan does not wait on the compiler. It
+plans the given problems with both planners and runs the reachability counts, so every
+kernel a plan or a ``reach`` of such a map calls is compiled for the argument types it is
+called with. Pass the bundled studio's raycast and relaxation missions: between them they
+reach every stage of both planners (a raycast plan of the relaxation mission stops early: its
+goals are out of straight reach); they are small maps, so a big map's parallel kernels still
+compile on its first plan.
 Pure: the caller loads the problems.
 """
 
@@ -15,6 +16,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import replace
+from functools import partial
 
 from planners.plan import PlanningProblem
 
@@ -22,27 +24,38 @@ from planners.plan import PlanningProblem
 ProgressCallback = Callable[[int, int, str], None]
 
 
-def compile_kernels(
-    problems: Sequence[PlanningProblem], progress_cb: ProgressCallback | None = None
-) -> dict[str, float]:
-    """Plan each problem with the raycast and the contact planner and count its reachable
-    space; returns the seconds each step took (a cold cache compiles, a warm one loads)."""
+WarmUpStep = tuple[str, Callable[[], object]]
+
+
+def warm_up_steps(problems: Sequence[PlanningProblem]) -> list[WarmUpStep]:
+    """(what, run it) for each step of the warm-up: each problem planned with the raycast
+    and the contact planner, then its reachable space counted. A caller that has other work
+    (the daemon's planner thread) runs them one at a time, between its jobs."""
     from planners.contact import plan_contact
     from planners.reach import reachability
     from planners.straight import plan_raycast
 
     planners: tuple[tuple[str, Callable[[PlanningProblem], object]], ...] = (
         ("raycast", plan_raycast), ("contact", plan_contact))
-    steps: list[tuple[str, Callable[[PlanningProblem], object], PlanningProblem]] = []
+    steps: list[WarmUpStep] = []
     for n, problem in enumerate(problems):
         for kind, plan in planners:
             p = replace(problem, settings=replace(problem.settings, kind=kind))
-            steps.append((f"problem {n}: {kind} plan", plan, p))
-        steps.append((f"problem {n}: reachability", reachability, problem))
+            steps.append((f"problem {n}: {kind} plan", partial(plan, p)))
+        steps.append((f"problem {n}: reachability", partial(reachability, problem)))
+    return steps
+
+
+def compile_kernels(
+    problems: Sequence[PlanningProblem], progress_cb: ProgressCallback | None = None
+) -> dict[str, float]:
+    """Run ``warm_up_steps`` in turn; returns the seconds each step took (a cold cache
+    compiles, a warm one loads)."""
+    steps = warm_up_steps(problems)
     took: dict[str, float] = {}
-    for done, (what, step, p) in enumerate(steps, start=1):
+    for done, (what, step) in enumerate(steps, start=1):
         t0 = time.perf_counter()
-        step(p)
+        step()
         took[what] = time.perf_counter() - t0
         if progress_cb is not None:
             progress_cb(done, len(steps), what)

@@ -128,6 +128,11 @@ class Planner:
         self.job = None
         return True
 
+    async def run_in_thread(self, fn: Callable[[], object]) -> None:
+        """Run ``fn`` in the planner thread (the kernel warm-up: queued like a job, so a
+        job submitted meanwhile waits for it to end)."""
+        await asyncio.get_running_loop().run_in_executor(self._thread, fn)
+
     def _flyable_problem(self, plan: Plan, job: PlanJob) -> str | None:
         """``flyable_problem`` against the job's mission (the planner thread: the inflated map
         may be computed here)."""

@@ -64,6 +64,7 @@ from missiond.daemon.telemetry import (
     telemetry_loop,
     telemetry_sample,
 )
+from missiond.daemon.warmup import KernelWarmUp, warm_up
 from missiond.executor.config import ExecutorConfig, plan_fit_problem
 from missiond.executor.core import ExecutorCore
 from missiond.executor.loop import Steering
@@ -123,6 +124,7 @@ class Daemon:
             cfg.vehicle, self.flight, Vehicles(cfg.vehicle, vehicle_factory), senses=self.senses,
             events=self.events, feed=self.feed, airborne=self._note_take_off_point)
         self.api = Api(self, self.life.ready)
+        self.kernels = KernelWarmUp(state="pending" if cfg.plan_warm_up else "off")
         self.ros2: Ros2Node | None = None  # with ros2.enabled, once the bus is open
 
     # ================================================================ lifecycle
@@ -151,6 +153,8 @@ class Daemon:
                 sinks.append(self.ros2.publish)
             self.tasks.spawn(telemetry_loop(sinks, self.telemetry, self.cfg.telemetry_rate_hz),
                              "telemetry")
+            if self.cfg.plan_warm_up:
+                self.tasks.spawn(warm_up(self.planner, self.kernels), "kernel warm-up")
             self.life.ready.set()
             self.systemd.notifier.ready(self._status_line())
             log.info("ready: %s, state dir %s", self._status_line(), self.journal.journal.dir)
@@ -577,7 +581,9 @@ class Daemon:
     # ================================================================ telemetry, commands
 
     def telemetry(self) -> dict[str, Any]:
-        return telemetry_sample(self.cfg.id, self.flight, self.monitor.active)
+        sample = telemetry_sample(self.cfg.id, self.flight, self.monitor.active)
+        sample["kernels"] = self.kernels.summary()
+        return sample
 
     def status(self, *, loop_since_tick: int = 0) -> dict[str, Any]:
         body = status_body(self.telemetry(), self.flight,

@@ -132,6 +132,10 @@ def _state(snap: Snapshot, tel: Mapping[str, Any]) -> RenderableType:
         planning = tel.get("planning")
         if planning:
             line1.append(f" planning ({planning})... ", style="bold black on cyan")
+        kernels = tel.get("kernels")
+        if isinstance(kernels, dict) and kernels.get("state") == "compiling":
+            line1.append(f" compiling planner kernels ({kernels.get('done', 0)}/"
+                         f"{kernels.get('total', '?')})... ", style="black on cyan")
         reason = tel.get("reason")
         if reason:
             line1.append(f"  {reason}", style="italic")

@@ -1,0 +1,74 @@
+"""Planner kernels compiled ahead while the daemon is idle.
+
+A fresh install (or an upgrade that changed ``planners/``) has no compiled kernels: the first
+plan would wait seconds on numba's compiler. After start-up the daemon plans the bundled
+studio's missions with both planners (``planners.warmup.warm_up_steps``) in its planner
+thread, one step at a time and only while no planning job is running, so a job never waits
+behind more than one step, and a step compiles what that job needs anyway. With a warm cache
+the steps load kernels (~1 s in all). Telemetry's ``kernels`` says how far it is; the
+dashboard shows it. ``planner.warm_up: false`` turns it off.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+from missiond.daemon.planning import Planner
+from missiond.mission import data_dir, load_mission
+from planners.warmup import WarmUpStep, warm_up_steps
+
+log = logging.getLogger("missiond.daemon")
+
+# the bundled missions whose plans reach every stage of both planners (planners.warmup)
+WARM_UP_MISSIONS = ("studio-raycast.yaml", "studio-relaxation.yaml")
+
+
+@dataclass(slots=True)
+class KernelWarmUp:
+    """How far the warm-up is: ``pending`` (not started), ``compiling``, ``ready``,
+    ``off`` (disabled) or ``failed`` (a step raised: the kernels compile on first use)."""
+
+    state: str = "pending"
+    done: int = 0
+    total: int = 0
+    seconds: dict[str, float] = field(default_factory=dict)
+
+    def summary(self) -> dict[str, Any]:
+        return {"state": self.state, "done": self.done, "total": self.total}
+
+
+def bundled_steps() -> list[WarmUpStep]:
+    """The warm-up steps for the bundled studio missions (reads them: a worker thread)."""
+    return warm_up_steps([load_mission(data_dir() / name).problem() for name in WARM_UP_MISSIONS])
+
+
+async def warm_up(planner: Planner, progress: KernelWarmUp) -> None:
+    """Run the bundled warm-up steps in the planner thread while it is free (module
+    docstring); a failure is logged, never raised."""
+    t0 = time.monotonic()
+    try:
+        steps = await asyncio.to_thread(bundled_steps)
+        progress.total = len(steps)
+        progress.state = "compiling"
+        for what, step in steps:
+            while (job := planner.job) is not None:  # a job goes first; it compiles
+                await job.done.wait()                # what it needs
+            s0 = time.monotonic()
+            await planner.run_in_thread(step)
+            progress.seconds[what] = time.monotonic() - s0
+            progress.done += 1
+    except asyncio.CancelledError:
+        raise
+    except Exception as exc:  # the warm-up is an optimisation: never take the daemon down
+        progress.state = "failed"
+        log.warning("planning: kernel warm-up failed at step %d of %d (%s: %s); kernels "
+                    "compile on first use", progress.done + 1, progress.total,
+                    type(exc).__name__, exc)
+        return
+    progress.state = "ready"
+    log.info("planning: planner kernels ready in %.1f s (%s)", time.monotonic() - t0,
+             ", ".join(f"{k} {v:.2f} s" for k, v in progress.seconds.items()))
