@@ -287,3 +287,12 @@ def test_dashboard_without_a_terminal_says_what_to_use_instead(
     assert main(["dashboard", "--connect", "tcp/127.0.0.1:1"]) == 2
     err = capsys.readouterr().err
     assert "stdout is not a terminal" in err and "missiond cmd status" in err
+
+
+def test_kernels_compiling_is_shown_until_ready() -> None:
+    m = model_with(telemetry(state="loaded",
+                             kernels={"state": "compiling", "done": 2, "total": 6}))
+    assert "compiling planner kernels (2/6)" in screen(m.snapshot(100.1))
+    m.on_telemetry(telemetry(state="loaded", kernels={"state": "ready", "done": 6, "total": 6}),
+                   100.2)
+    assert "compiling planner kernels" not in screen(m.snapshot(100.3))
