@@ -46,25 +46,47 @@ class Command:
     query: zenoh.Query
     received_s: float = field(default_factory=time.monotonic)
     answered: bool = False
+    _args: dict[str, Any] | None = None
+    _problem: str | None = None
+
+    def decode(self) -> None:
+        """Decode the payload now: on the Zenoh thread that received it, so that a 1 MiB
+        (or deeply nested) payload never holds the event loop's thread."""
+        try:
+            self._args = _payload_args(self.payload)
+        except ValueError as exc:
+            self._problem = str(exc)
+        except Exception as exc:  # (MemoryError, ...) answered as a bad payload, never raised
+            self._problem = f"payload could not be decoded ({type(exc).__name__})"
 
     def args(self) -> dict[str, Any]:
         """The JSON object in the payload ({} when empty); ValueError says what is wrong."""
-        if len(self.payload) > MAX_PAYLOAD:
-            raise ValueError(f"payload of {len(self.payload)} bytes exceeds {MAX_PAYLOAD}")
-        if not self.payload.strip():
-            return {}
-        try:
-            value = decode(self.payload)
-        except RecursionError:
-            # the C decoder stops at the interpreter's recursion limit at once; a scan of the
-            # text first would hold the event loop's thread for tens of ms on 1 MB
-            raise ValueError("payload: nested too deep (JSON arrays or objects inside each "
-                             "other beyond the decoder's limit)") from None
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise ValueError(f"payload is not JSON: {exc}") from None
-        if not isinstance(value, dict):
-            raise ValueError(f"payload must be a JSON object, got {type(value).__name__}")
-        return value
+        if self._args is None and self._problem is None:
+            self.decode()
+        if self._problem is not None:
+            raise ValueError(self._problem)
+        assert self._args is not None
+        return self._args
+
+
+def _payload_args(payload: bytes) -> dict[str, Any]:
+    """The JSON object in a command payload; ValueError says what is wrong."""
+    if len(payload) > MAX_PAYLOAD:
+        raise ValueError(f"payload of {len(payload)} bytes exceeds {MAX_PAYLOAD}")
+    if not payload.strip():
+        return {}
+    try:
+        value = decode(payload)
+    except RecursionError:
+        # the C decoder stops at the interpreter's recursion limit at once; a scan of the
+        # text first would cost tens of ms on 1 MB
+        raise ValueError("payload: nested too deep (JSON arrays or objects inside each "
+                         "other beyond the decoder's limit)") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"payload is not JSON: {exc}") from None
+    if not isinstance(value, dict):
+        raise ValueError(f"payload must be a JSON object, got {type(value).__name__}")
+    return value
 
 
 class DaemonBus:
@@ -183,6 +205,7 @@ class DaemonBus:
                 query.drop()
             return
         cmd = Command(verb=verb, payload=payload, query=query)
+        cmd.decode()  # here, not on the loop (Command.decode)
         if not call_on_loop(self._loop, self._on_command, cmd):
             query.drop()
 

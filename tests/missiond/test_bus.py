@@ -121,3 +121,41 @@ def test_ground_robot_token_appearing_and_vanishing_is_reported_on_the_loop() ->
             await _wait_until(lambda: changes == [True, False])
 
     asyncio.run(main())
+
+
+def test_command_payloads_are_decoded_off_the_event_loop(monkeypatch: Any) -> None:
+    """A 1 MiB or deeply nested payload is decoded on the Zenoh thread that received it, so
+    the control loop's thread never spends the decoding time."""
+    from missiond.wire import daemon_bus
+
+    decoded_on: list[int] = []
+    real_decode = daemon_bus.decode
+
+    def spy(data: bytes) -> Any:
+        decoded_on.append(threading.get_ident())
+        return real_decode(data)
+
+    monkeypatch.setattr(daemon_bus, "decode", spy)
+
+    async def main() -> None:
+        loop_thread = threading.get_ident()
+        bus: DaemonBus
+
+        def on_command(cmd: Command) -> None:
+            try:
+                bus.reply(cmd, ok(n=len(cmd.args())))
+            except ValueError as exc:
+                bus.reply(cmd, error(str(exc)))
+
+        with bus_and_client("t9", on_command=on_command) as (bus, client):
+            assert await asyncio.to_thread(client.wait_for_daemon, 5.0)
+            big = json.dumps({"yaml": "x" * 900_000}).encode()
+            r = await asyncio.to_thread(client.raw, "load", big, timeout_s=5.0)
+            assert r == {"ok": True, "n": 1}
+            deep = b'{"a": ' + b"[" * 100_000 + b"]" * 100_000 + b"}"
+            r = await asyncio.to_thread(client.raw, "load", deep, timeout_s=5.0)
+            assert not r["ok"] and "nested too deep" in r["error"], r
+        assert len(decoded_on) == 2
+        assert loop_thread not in decoded_on
+
+    asyncio.run(main())
