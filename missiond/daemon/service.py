@@ -154,7 +154,8 @@ class Daemon:
             self.tasks.spawn(telemetry_loop(sinks, self.telemetry, self.cfg.telemetry_rate_hz),
                              "telemetry")
             if self.cfg.plan_warm_up:
-                self.tasks.spawn(warm_up(self.planner, self.kernels), "kernel warm-up")
+                self.tasks.spawn(warm_up(self.planner, self.kernels, self._on_the_ground),
+                                 "kernel warm-up")
             self.life.ready.set()
             self.systemd.notifier.ready(self._status_line())
             log.info("ready: %s, state dir %s", self._status_line(), self.journal.journal.dir)
@@ -579,6 +580,10 @@ class Daemon:
                 self.feed(evt.FailsafeTriggered(d.fault, Action.WARN, d.detail))
 
     # ================================================================ telemetry, commands
+
+    def _on_the_ground(self) -> bool:
+        """Not flying (the kernel warm-up runs only then)."""
+        return not self.flight.airborne
 
     def telemetry(self) -> dict[str, Any]:
         sample = telemetry_sample(self.cfg.id, self.flight, self.monitor.active)

@@ -3,8 +3,9 @@
 A fresh install (or an upgrade that changed ``planners/``) has no compiled kernels: the first
 plan would wait seconds on numba's compiler. After start-up the daemon plans the bundled
 studio's missions with both planners (``planners.warmup.warm_up_steps``) in its planner
-thread, one step at a time and only while no planning job is running, so a job never waits
-behind more than one step, and a step compiles what that job needs anyway. With a warm cache
+thread, one step at a time and only while it is idle (on the ground with no planning job, for
+``IDLE_BEFORE_STEP_S``): a job never waits behind more than one step (which compiles what
+that job needs anyway), and a flight never shares its cores with the warm-up. With a warm cache
 the steps load kernels (~1 s in all). Telemetry's ``kernels`` says how far it is; the
 dashboard shows it. ``planner.warm_up: false`` turns it off.
 """
@@ -14,6 +15,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -25,6 +27,9 @@ log = logging.getLogger("missiond.daemon")
 
 # the bundled missions whose plans reach every stage of both planners (planners.warmup)
 WARM_UP_MISSIONS = ("studio-raycast.yaml", "studio-relaxation.yaml")
+# how long the daemon must have been idle before a step starts, and how often that is looked at
+IDLE_BEFORE_STEP_S = 1.0
+_IDLE_POLL_S = 0.25
 
 
 @dataclass(slots=True)
@@ -46,17 +51,31 @@ def bundled_steps() -> list[WarmUpStep]:
     return warm_up_steps([load_mission(data_dir() / name).problem() for name in WARM_UP_MISSIONS])
 
 
-async def warm_up(planner: Planner, progress: KernelWarmUp) -> None:
-    """Run the bundled warm-up steps in the planner thread while it is free (module
-    docstring); a failure is logged, never raised."""
+async def until_idle(idle: Callable[[], bool], for_s: float) -> None:
+    """Return once ``idle()`` has held for ``for_s`` seconds (polled: it is the daemon's
+    state, which nothing signals)."""
+    since: float | None = None
+    while True:
+        now = time.monotonic()
+        if not idle():
+            since = None
+        elif since is None:
+            since = now
+        elif now - since >= for_s:
+            return
+        await asyncio.sleep(_IDLE_POLL_S)
+
+
+async def warm_up(planner: Planner, progress: KernelWarmUp, idle: Callable[[], bool]) -> None:
+    """Run the bundled warm-up steps in the planner thread while the daemon is ``idle`` and
+    no job runs (module docstring); a failure is logged, never raised."""
     t0 = time.monotonic()
     try:
         steps = await asyncio.to_thread(bundled_steps)
         progress.total = len(steps)
         progress.state = "compiling"
         for what, step in steps:
-            while (job := planner.job) is not None:  # a job goes first; it compiles
-                await job.done.wait()                # what it needs
+            await until_idle(lambda: idle() and planner.job is None, IDLE_BEFORE_STEP_S)
             s0 = time.monotonic()
             await planner.run_in_thread(step)
             progress.seconds[what] = time.monotonic() - s0
