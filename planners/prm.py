@@ -13,12 +13,11 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from scipy import sparse
 
 from planners.grid import FloatArray, IntArray
 from planners.knn import knn_earlier
 from planners.plan import PlanningProblem, PlanStatus, StopFlag, fmt_point
-from planners.roadmap import Roadmap, connected_components, csr_rows, dijkstra_to_goal
+from planners.roadmap import Roadmap, connected_components, csr_rows, search_to_goal
 from planners.validity import MotionValidator
 
 
@@ -69,15 +68,14 @@ def build_roadmap(
     n = len(nodes)
     if n < 2:
         edges = np.empty((0, 2), dtype=np.int64)
-        graph = sparse.csr_matrix((n, n))
-        return Roadmap(nodes, edges, graph, np.arange(n, dtype=np.int64))
+        csr = (np.zeros(n + 1, dtype=np.int64), np.empty(0, dtype=np.int64), np.empty(0))
+        return Roadmap(nodes, edges, csr, np.arange(n, dtype=np.int64))
     k = int(k_nearest)
     early, early_d = knn_earlier(nodes, k)
     valid = validator.roadmap_motions_valid(nodes, early)
     indptr, cols, rows, weights = csr_rows(early, early_d, valid)
-    graph = sparse.csr_matrix((weights, cols, indptr), shape=(n, n))
     edges = np.stack([cols, rows], axis=1)
-    return Roadmap(nodes, edges, graph, connected_components(n, rows, cols))
+    return Roadmap(nodes, edges, (indptr, cols, weights), connected_components(n, rows, cols))
 
 
 def connect_point(
@@ -93,9 +91,7 @@ def connect_point(
     if len(roadmap.nodes_m) == 0:
         return np.empty(0, dtype=np.int64), np.empty(0)
     k = min(max(k_nearest, 1) * 3 if tries is None else max(tries, 1), len(roadmap.nodes_m))
-    dist, idx = roadmap.nearest_tree().query(point_m, k=k)
-    idx = np.atleast_1d(idx).astype(np.int64)
-    dist = np.atleast_1d(dist)
+    dist, idx = roadmap.nearest(point_m, k)
     a = np.broadcast_to(point_m, (len(idx), 3))
     ok = validator.motions_valid(a, roadmap.nodes_m[idx])
     return idx[ok], dist[ok]
@@ -127,9 +123,8 @@ def query_path(
     n = len(roadmap.nodes_m)
     goal_d = np.full(n, np.inf)
     np.minimum.at(goal_d, g_idx, np.maximum(g_d, 1e-12))
-    indptr, indices, weights = roadmap.adjacency()
-    length, last, pred = dijkstra_to_goal(
-        indptr, indices, weights, s_idx.astype(np.int64), np.maximum(s_d, 1e-12), goal_d)
+    length, last, pred = search_to_goal(
+        roadmap, s_idx.astype(np.int64), np.maximum(s_d, 1e-12), goal_d)
     if not np.isfinite(length):
         return None
     order = [int(last)]

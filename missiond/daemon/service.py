@@ -66,6 +66,7 @@ from missiond.daemon.telemetry import (
     telemetry_loop,
     telemetry_sample,
 )
+from missiond.daemon.warmup import KernelWarmUp, warm_up
 from missiond.executor.config import ExecutorConfig, plan_fit_problem
 from missiond.executor.core import ExecutorCore
 from missiond.executor.loop import Steering
@@ -128,6 +129,7 @@ class Daemon:
         self.reel = ReelFollower(self.flight, self.planner, self.feed, self.tasks.spawn,
                                  self.actions.call, self.senses)
         self.api = Api(self, self.life.ready)
+        self.kernels = KernelWarmUp(state="pending" if cfg.plan_warm_up else "off")
         self.ros2: Ros2Node | None = None  # with ros2.enabled, once the bus is open
         # the simulated world's scripted ground robot (a sim with a reel_path)
         self.robot: ReelRobot | None = None
@@ -159,6 +161,9 @@ class Daemon:
                 sinks.append(self.ros2.publish)
             self.tasks.spawn(telemetry_loop(sinks, self.telemetry, self.cfg.telemetry_rate_hz),
                              "telemetry")
+            if self.cfg.plan_warm_up:
+                self.tasks.spawn(warm_up(self.planner, self.kernels, self._on_the_ground),
+                                 "kernel warm-up")
             self.life.ready.set()
             self.systemd.notifier.ready(self._status_line())
             log.info("ready: %s, state dir %s", self._status_line(), self.journal.journal.dir)
@@ -593,8 +598,14 @@ class Daemon:
 
     # ================================================================ telemetry, commands
 
+    def _on_the_ground(self) -> bool:
+        """Not flying (the kernel warm-up runs only then)."""
+        return not self.flight.airborne
+
     def telemetry(self) -> dict[str, Any]:
-        return telemetry_sample(self.cfg.id, self.flight, self.monitor.active)
+        sample = telemetry_sample(self.cfg.id, self.flight, self.monitor.active)
+        sample["kernels"] = self.kernels.summary()
+        return sample
 
     def status(self, *, loop_since_tick: int = 0) -> dict[str, Any]:
         body = status_body(self.telemetry(), self.flight,
