@@ -13,6 +13,9 @@ every ``RECHECK_S``, one at a time, never while planning) and runs in the planne
 (``reel_verdict``: the tether now from the new origin, then what remains of the plan with its
 stacks starting there); the verdict is stepped like a new map's. Replanning after a reel
 move answers within a second on the paper's studio (``bench/bench_reel.py``).
+
+``ReelInput``, ``ReelChecks`` and the checks are plain values and functions;
+``ReelFollower`` is the daemon's side of it on the loop, which the service wires.
 """
 
 from __future__ import annotations
