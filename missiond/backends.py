@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 from hal.backends import BACKENDS, SIM, URL_HINTS, make_driver
 from missiond.config import ConfigError, VehicleConfig
+from planners.errors import InputError
 
 if TYPE_CHECKING:
     from hal.vehicle import Vehicle
@@ -88,6 +89,17 @@ def _make_sim(cfg: VehicleConfig, mission: Mission, resume_at_m: Point | None,
         overrides[key] = settings.pop(key)
     if "faults" in overrides:
         overrides["faults"] = _sim_faults(overrides["faults"])
+    if "reel_path" in overrides:  # the sim's own, else the mission's
+        from missiond.mission import parse_reel_path
+
+        try:
+            overrides["reel_path"] = parse_reel_path(overrides["reel_path"],
+                                                     "vehicle.settings.reel_path",
+                                                     mission.obstacles)
+        except InputError as exc:
+            raise ConfigError(str(exc)) from None
+    elif mission.reel_path:
+        overrides["reel_path"] = mission.reel_path
     if cfg.reel_length_m is not None:  # vehicle.reel_length_m: the simulated reel
         overrides["reel_length_m"] = cfg.reel_length_m
     if "reel_length_m" in overrides:

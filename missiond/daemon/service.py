@@ -5,7 +5,8 @@ decides, ``Daemon.feed`` carries out its effects (plan in the planner thread, ta
 follow the plan with ``missiond.executor.core.ExecutorCore``, hold, land); the control tick reads
 the vehicle, steps the failsafe monitor and steers; the parts it wires are the verbs
 (``api``), the planner (``planning``), the flown path (``flown``), the monitor's inputs
-(``senses``), telemetry and systemd (``telemetry``), the journal (``journal``) and, when
+(``senses``), the moving reel (``reel``: the ground robot's samples become the tether's
+origin), telemetry and systemd (``telemetry``), the journal (``journal``) and, when
 enabled, the ROS 2 node (``ros2_node``) on the bus's session.
 
 Loop affinity: everything here runs on the one event loop, except the planner (a worker
@@ -50,6 +51,7 @@ from missiond.daemon.flown import FlownPath
 from missiond.daemon.journal import Journal, JournalWriter, MissionRecord, Progress
 from missiond.daemon.lifecycle import Life, Tasks, VehicleFactory, Vehicles, closing
 from missiond.daemon.planning import PlanJob, Planner, join_detail
+from missiond.daemon.reel import ReelFollower
 from missiond.daemon.restore import read_journal, vehicle_down_problem
 from missiond.daemon.ros2_node import Ros2Node, open_node
 from missiond.daemon.sdnotify import Notifier
@@ -70,6 +72,7 @@ from missiond.executor.core import ExecutorCore
 from missiond.executor.loop import Steering
 from missiond.mission import Mission, default_mission_path, load_mission
 from missiond.wire.daemon_bus import Command, DaemonBus
+from missiond.wire.robot import ReelRobot, robot_endpoints
 from planners.grid import box_edges
 from planners.plan import Plan, PlanResult, fmt_point
 
@@ -117,15 +120,19 @@ class Daemon:
         self.bus = DaemonBus(
             cfg.zenoh, cfg.id, on_command=self._on_command,
             ground_token_key=cfg.ground_token_key,
-            on_ground_link=self.senses.ground_link,
+            on_ground_link=self.senses.ground_link, on_reel=self._on_reel,
         )
         self.events = Events(self.bus, lambda: self.flight.state.phase.value)
         self.actions = VehicleActions(
             cfg.vehicle, self.flight, Vehicles(cfg.vehicle, vehicle_factory), senses=self.senses,
             events=self.events, feed=self.feed, airborne=self._note_take_off_point)
+        self.reel = ReelFollower(self.flight, self.planner, self.feed, self.tasks.spawn,
+                                 self.actions.call, self.senses)
         self.api = Api(self, self.life.ready)
         self.kernels = KernelWarmUp(state="pending" if cfg.plan_warm_up else "off")
         self.ros2: Ros2Node | None = None  # with ros2.enabled, once the bus is open
+        # the simulated world's scripted ground robot (a sim with a reel_path)
+        self.robot: ReelRobot | None = None
 
     # ================================================================ lifecycle
 
@@ -144,6 +151,7 @@ class Daemon:
                 loop.add_signal_handler(sig, self.request_stop, sig.name)
                 stack.callback(loop.remove_signal_handler, sig)
             stack.push_async_callback(self._close_vehicle)
+            stack.callback(closing, "reel robot", self._close_robot)
             stack.callback(self._final_progress)
             stack.push_async_callback(self.tasks.cancel_all)
             await self._start_up()
@@ -203,6 +211,7 @@ class Daemon:
         vehicle = self.flight.vehicle
         await vehicle.connect(timeout_s=self.cfg.vehicle.connect_timeout_s)
         log.info("vehicle: %s connected (%s)", self.cfg.vehicle.backend, vehicle.phase().value)
+        self._start_robot()
         if restored:
             self._restore(restored.mission, restored.plan, restored.purpose, restored.progress)
             why = vehicle_down_problem(self.flight.state.phase, vehicle)
@@ -328,6 +337,8 @@ class Daemon:
                     flight.steering.release()  # a new hold is sent again
             case evt.Hold():
                 flight.following = False
+                # held aloft on a reel that can move: kept here (``ReelFollower.station_keep``)
+                flight.hold_point_m = flight.position_or_none()
                 self.tasks.cancel_action()
                 self.tasks.spawn(self.actions.call("hold", flight.connected().hold()), "hold")
             case evt.Land():
@@ -335,6 +346,9 @@ class Daemon:
                 self.tasks.action("land", self.actions.land())
             case evt.Replanned(cause=cause, detail=detail):
                 self.events.publish({"kind": "replanned", "cause": cause, "detail": detail})
+            case evt.ReelUnsafe(reason=reason):
+                log.warning("reel: motion unsafe: %s", reason)
+                self.events.publish({"kind": "reel_motion_unsafe", "reason": reason})
 
     # ================================================================ planning, plans
 
@@ -430,6 +444,7 @@ class Daemon:
         core = ExecutorCore(plan, self.executor_config(), edges_m=edges)
         if stack is not None or index:
             core.resume_at(index, stack)
+        self.reel.start_there(core)  # a plan made before the reel's last move
         self._note_flown()
         if record:
             self.flown.follow(plan, core.index)
@@ -521,6 +536,7 @@ class Daemon:
         obs = replace(self.senses.observation(f, now), journal_error=journal_error)
         for d in self.monitor.update(obs, now):
             self.decide(d)
+        self.reel.tick(now)
         core = f.core
         if core is None:
             return
@@ -536,7 +552,8 @@ class Daemon:
                 self._executor_event(ev.kind, ev.detail, ev.waypoint_index)
         else:
             self.senses.commanding = False
-            if reading is not None and usable(reading):
+            if reading is not None and usable(reading) and not await self.reel.station_keep(
+                    core, reading, vehicle):
                 core.observe(reading)
         self._note_flown()
         self._write_progress()
@@ -599,6 +616,7 @@ class Daemon:
         # as bad at start-up
         body["journal_error"] = self.journal.error
         body["journal_quarantined"] = list(self.journal.journal.problems)
+        body["reel"] = self.reel.status(time.time())
         return body
 
     def _status_line(self) -> str:
@@ -615,6 +633,31 @@ class Daemon:
         """A ROS 2 service call, on the loop: the same dispatch as ``cmd/<verb>`` (rate limits,
         state checks), a task of the daemon's own; the face sends the reply."""
         return self.tasks.spawn(self.api.answer(ParsedRequest(verb, args)), f"ros2-{verb}")
+
+    def _on_reel(self, got: Any) -> None:
+        self.reel.sample(got)  # the bus is built before the follower: a hop
+
+    def _start_robot(self) -> None:
+        """With the simulated vehicle and a ``reel_path``: its scripted ground robot, a peer
+        of its own that puts the simulated reel on ``missiond/<id>/reel`` (the daemon learns
+        of the motion only from the wire, as from a real robot)."""
+        world = getattr(self.flight.vehicle, "world", None)
+        if world is None or not world.config.reel_path:
+            return
+
+        def position() -> Point | None:
+            w = getattr(self.flight.vehicle, "world", None)
+            return pt(w.reel_m) if w is not None else None
+
+        z = self.cfg.zenoh
+        self.robot = ReelRobot(self.cfg.id, position,
+                               connect=robot_endpoints(z.listen, z.connect))
+        log.info("reel: the simulated ground robot drives a reel_path of %d waypoint(s)",
+                 len(world.config.reel_path))
+
+    def _close_robot(self) -> None:
+        if self.robot is not None:
+            self.robot.close()
 
     def _close_ros2(self) -> None:
         if self.ros2 is not None:
