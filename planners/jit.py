@@ -53,14 +53,28 @@ def serial_and_parallel(py_func: Callable[..., Any]) -> tuple[Any, Any]:
     return serial, parallel
 
 
+# A long-running process (the daemon) that has compiled the kernels anyway plans small maps
+# with them too: the numpy forms save compiling, not time (a warm studio replan takes ~60 ms
+# with them, ~13 ms with the kernels: the brute-force neighbour lists are n^2). Both forms
+# give the same answer, so switching changes no plan.
+_kernels_for_small = False
+
+
+def use_kernels_for_small_maps(on: bool) -> None:
+    """Plan small maps with the kernels (True) or the numpy forms (False, the default: what
+    a fresh process wants). Set it only from the thread that plans, between plans."""
+    global _kernels_for_small
+    _kernels_for_small = bool(on)
+
+
 def small_map(voxels: int) -> bool:
     """True when a map (or C-space) of ``voxels`` voxels takes the small-map forms."""
-    return voxels <= SMALL_MAP_VOXELS
+    return voxels <= SMALL_MAP_VOXELS and not _kernels_for_small
 
 
 def small_roadmap(nodes: int) -> bool:
     """True when a roadmap of ``nodes`` nodes takes the numpy neighbour lists and search."""
-    return nodes <= SMALL_ROADMAP_NODES
+    return nodes <= SMALL_ROADMAP_NODES and not _kernels_for_small
 
 
 def threads_pay(work: float, min_work: float = PARALLEL_MIN_WORK) -> bool:

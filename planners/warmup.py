@@ -46,6 +46,25 @@ def warm_up_steps(problems: Sequence[PlanningProblem]) -> list[WarmUpStep]:
     return steps
 
 
+def kernel_form_steps(problems: Sequence[PlanningProblem]) -> list[WarmUpStep]:
+    """``warm_up_steps`` run with the kernels for small maps (``jit.use_kernels_for_small_maps``)
+    and switched back after each, so that a job between two of them uses the numpy forms it
+    was compiled for; after the last, small maps stay on the kernels (all compiled now)."""
+    from planners import jit
+
+    steps = warm_up_steps(problems)
+
+    def with_kernels(step: Callable[[], object], last: bool) -> None:
+        jit.use_kernels_for_small_maps(True)
+        try:
+            step()
+        finally:
+            jit.use_kernels_for_small_maps(last)
+
+    return [(f"{what} (kernels)", partial(with_kernels, step, n == len(steps) - 1))
+            for n, (what, step) in enumerate(steps)]
+
+
 def compile_kernels(
     problems: Sequence[PlanningProblem], progress_cb: ProgressCallback | None = None
 ) -> dict[str, float]:

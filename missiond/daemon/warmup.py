@@ -6,8 +6,11 @@ studio's missions with both planners (``planners.warmup.warm_up_steps``) in its 
 thread, one step at a time and only while it is idle (on the ground with no planning job, for
 ``IDLE_BEFORE_STEP_S``): a job never waits behind more than one step (which compiles what
 that job needs anyway), and a flight never shares its cores with the warm-up. With a warm cache
-the steps load kernels (~1 s in all). Telemetry's ``kernels`` says how far it is; the
-dashboard shows it. ``planner.warm_up: false`` turns it off.
+the steps load kernels (~1 s in all). Its second half compiles the kernels that small maps
+are then planned with (``planners.jit.use_kernels_for_small_maps``): a fresh process plans
+the studio with numpy forms to save compiling them, a daemon that has them replans 5x
+faster. Telemetry's ``kernels`` says how far it is; the dashboard shows it.
+``planner.warm_up: false`` turns it off.
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ from typing import Any
 
 from missiond.daemon.planning import Planner
 from missiond.mission import data_dir, load_mission
-from planners.warmup import WarmUpStep, warm_up_steps
+from planners.warmup import WarmUpStep, kernel_form_steps, warm_up_steps
 
 log = logging.getLogger("missiond.daemon")
 
@@ -47,8 +50,10 @@ class KernelWarmUp:
 
 
 def bundled_steps() -> list[WarmUpStep]:
-    """The warm-up steps for the bundled studio missions (reads them: a worker thread)."""
-    return warm_up_steps([load_mission(data_dir() / name).problem() for name in WARM_UP_MISSIONS])
+    """The warm-up steps for the bundled studio missions (reads them: a worker thread): the
+    forms a first plan uses, then the kernels a small map is planned with from then on."""
+    problems = [load_mission(data_dir() / name).problem() for name in WARM_UP_MISSIONS]
+    return warm_up_steps(problems) + kernel_form_steps(problems)
 
 
 async def until_idle(idle: Callable[[], bool], for_s: float) -> None:
