@@ -22,7 +22,9 @@ from collections.abc import AsyncIterator
 from dataclasses import replace
 
 from hal._streams import ReadingFanout
+from hal.camera import CameraPose
 from hal.errors import LinkLost, VehicleRejected, VehicleTimeout, carries_arguments
+from hal.sim.camera import SimCamera
 from hal.sim.pace import world_advance_s
 from hal.sim.world import SimConfig, SimWorld
 from hal.types import FlightPhase, TetherRates, TetherReading, TetherSetpoint
@@ -57,6 +59,7 @@ class SimVehicle:
         self._refusal: str | None = None
         self._silent_since: float | None = None
         self._link_lost = False
+        self.camera = SimCamera()  # yaw and gimbal pitch, rate limited (``hal.camera.Camera``)
 
     # ------------------------------------------------------------ fault injection (tests)
 
@@ -102,6 +105,7 @@ class SimVehicle:
     async def advance(self, dt_s: float) -> None:
         """Simulated mode: step the world by ``dt_s`` of simulated time."""
         self._publish(self.world.step(dt_s))
+        self.camera.step(dt_s)
         await asyncio.sleep(0)
 
     async def _run(self) -> None:
@@ -114,6 +118,7 @@ class SimVehicle:
             # a stall passed one for one: shift the stamp base so readings stay current
             self._t0_loop += (now - last) - advance_s / self.time_scale
             self._publish(self.world.step(advance_s))
+            self.camera.step(advance_s)
             last = now
 
     # ------------------------------------------------------------ the Vehicle protocol
@@ -202,6 +207,15 @@ class SimVehicle:
     async def steer(self, rates: TetherRates, setpoint: TetherSetpoint | None) -> None:
         """The simulated Fotokite takes rates, as the real ground station does."""
         await self.command_rates(rates)
+
+    @carries_arguments
+    async def aim_camera(self, pose: CameraPose) -> None:
+        """Turn the simulated camera towards ``pose`` at its rate limits."""
+        self._require_connected("aim_camera")
+        self.camera.aim(pose)
+
+    def camera_pose(self) -> CameraPose | None:
+        return self.camera.pose if self._connected else None
 
     def readings(self) -> AsyncIterator[TetherReading]:
         return self._stream.subscribe()

@@ -34,8 +34,11 @@ from missiond.daemon.events import Phase
 from missiond.daemon.failsafe import MONITORED_FAULTS, Action, Decision, FailsafeMonitor, Fault
 from missiond.daemon.flight import Flight, Point
 from missiond.daemon.journal import JournalWriter, MissionRecord
+from missiond.daemon.lifecycle import Tasks
 from missiond.daemon.planning import Planner
 from missiond.daemon.ratelimit import RateLimiter
+from missiond.daemon.telemetry import Events
+from missiond.daemon.view import DEFAULT_STANDOFF_M, ROBOT, VIEW_REASON, Viewing, ViewSpec
 from missiond.limits import MAX_NPZ_B64_CHARS
 from missiond.mission import Mission
 from missiond.wire.contract import error, ok
@@ -60,12 +63,16 @@ class Controller(Protocol):
     monitor: FailsafeMonitor
     actions: VehicleActions
     journal: JournalWriter
+    events: Events
+    tasks: Tasks
+    view: Viewing
 
     def feed(self, event: evt.Event) -> tuple[evt.Effect, ...]: ...
     def status(self, *, loop_since_tick: int = 0) -> Reply: ...
     def start_problem(self) -> str | None: ...
     def decide(self, d: Decision) -> None: ...
     def mission_loaded(self, mission: Mission, rec: MissionRecord) -> None: ...
+    def tether_origin(self) -> Point: ...
 
 
 Handler = Callable[["Api", dict[str, Any]], Awaitable[Outcome]]
@@ -328,6 +335,54 @@ class Api:
 
         return act
 
+    async def _view(self, args: dict[str, Any]) -> Outcome:
+        """Choose a viewpoint of the target (``missiond.daemon.view``), fly there as goto
+        does and keep the camera on the target."""
+        ctl = self._ctl
+        wait_s = self._wait_arg(args)
+        if "target" not in args:
+            return error("view: missing target; expected {\"target\": [x, y, z]} in metres or "
+                         "{\"target\": \"robot\"}")
+        raw = args["target"]
+        target = None if raw == ROBOT else _point_arg(raw, "view: target")
+        standoff = args.get("standoff_m", DEFAULT_STANDOFF_M)
+        if (isinstance(standoff, bool) or not isinstance(standoff, int | float)
+                or not math.isfinite(standoff) or not 0.3 <= standoff <= 20.0):
+            return error(f"view: standoff_m: expected metres between 0.3 and 20, "
+                         f"got {_kind(standoff)}")
+        most = args.get("max_contacts")
+        if most is not None and (isinstance(most, bool) or not isinstance(most, int)
+                                 or not 0 <= most <= 100):
+            return error(f"view: max_contacts: expected a count between 0 and 100 or null, "
+                         f"got {_kind(most)}")
+        if ctl.flight.mission is None:
+            return error("view: no mission loaded (the map is needed to choose a viewpoint)")
+        phase = ctl.flight.state.phase
+        if phase not in (Phase.EXECUTING, Phase.PAUSED):
+            return error(f"view: cannot view while {phase.value}; needs executing or paused")
+        if ctl.flight.position_or_none() is None:
+            return error("view: no position estimate yet (no tether reading)")
+        spec = ViewSpec(target, float(standoff), most)
+
+        async def act() -> Reply:
+            choice = await ctl.view.choose(ctl, spec)
+            vp = choice.viewpoint
+            looked_at = list(ctl.view.target_now(ctl, spec))
+            if vp is None:
+                return error(f"view: {choice.detail}", target=looked_at)
+            refused = self._feed("view", evt.GotoRequested(vp.point_m, f"{VIEW_REASON} command"))
+            if refused is not None:
+                return refused
+            ctl.view.begin(spec, vp.point_m, time.monotonic())
+            ctl.events.publish({"kind": "view", "action": "chosen", "of": spec.of,
+                                "target": looked_at, "viewpoint": list(vp.point_m),
+                                "contacts": vp.contacts, "detail": choice.detail})
+            return await ctl.planner.reply("view", wait_s, self._reason, target=looked_at,
+                                           viewpoint=list(vp.point_m), contacts=vp.contacts,
+                                           flight_m=round(vp.flight_m, 3))
+
+        return act
+
     async def _override(self, args: dict[str, Any]) -> Outcome:
         """The operator's choice for an active fault (``FailsafeMonitor.override``):
         ``continue`` suppresses it for this episode (during its delay the mission goes on),
@@ -367,6 +422,7 @@ VERB_TABLE: dict[str, Verb] = {
     "abort": Verb((), _events("abort", evt.AbortRequested)),
     "land": Verb(("emergency",), Api._land),
     "goto": Verb(("target", "wait_s"), Api._goto, limited=True),
+    "view": Verb(("target", "standoff_m", "max_contacts", "wait_s"), Api._view, limited=True),
     "override": Verb(("fault", "action"), Api._override),
 }
 VERBS = tuple(VERB_TABLE)

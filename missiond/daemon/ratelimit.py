@@ -71,6 +71,7 @@ DEFAULT_LIMITS: Mapping[str, Limit] = {
     "plan": Limit(1.0, 3.0),
     "start": Limit(1.0, 3.0),
     "goto": Limit(2.0, 5.0),
+    "view": Limit(2.0, 5.0),
     "resume": Limit(2.0, 5.0),
 }
 DEFAULT_VERB_LIMIT = Limit(5.0, 10.0)  # any other verb (unknown verbs are answered too)

@@ -64,6 +64,7 @@ from missiond.daemon.telemetry import (
     telemetry_loop,
     telemetry_sample,
 )
+from missiond.daemon.view import Viewing
 from missiond.executor.config import ExecutorConfig, plan_fit_problem
 from missiond.executor.core import ExecutorCore
 from missiond.executor.loop import Steering
@@ -122,6 +123,7 @@ class Daemon:
         self.actions = VehicleActions(
             cfg.vehicle, self.flight, Vehicles(cfg.vehicle, vehicle_factory), senses=self.senses,
             events=self.events, feed=self.feed, airborne=self._note_take_off_point)
+        self.view = Viewing()  # the ``view`` verb's target, viewpoint and camera
         self.api = Api(self, self.life.ready)
         self.ros2: Ros2Node | None = None  # with ros2.enabled, once the bus is open
 
@@ -272,6 +274,7 @@ class Daemon:
             why = self.resume_problem()
             if why is not None:
                 return (evt.Reject(why),)
+        self.view.on_event(self, event)
         before = flight.state
         contacts = max(0, len(flight.contacts()) - 1)
         if contacts != flight.state.contacts:  # the machine decides with the current stack
@@ -516,6 +519,7 @@ class Daemon:
         obs = replace(self.senses.observation(f, now), journal_error=journal_error)
         for d in self.monitor.update(obs, now):
             self.decide(d)
+        await self.view.tick(self, now)
         core = f.core
         if core is None:
             return
@@ -544,7 +548,8 @@ class Daemon:
                                  "contacts": [list(c) for c in self.flight.contacts()]})
             log.info("contact: %s at waypoint %d: %s", kind, index, detail)
         elif kind == "completed":
-            then_land = self.cfg.failsafe.on_complete is Action.LAND
+            # a viewpoint reached holds: on_complete is about the mission's end
+            then_land = self.cfg.failsafe.on_complete is Action.LAND and not self.view.active
             self.feed(evt.MissionComplete(then_land=then_land))
         elif kind == "timeout":
             self.feed(evt.VehicleFailed(f"executor: {detail}"))
@@ -577,7 +582,18 @@ class Daemon:
     # ================================================================ telemetry, commands
 
     def telemetry(self) -> dict[str, Any]:
-        return telemetry_sample(self.cfg.id, self.flight, self.monitor.active)
+        sample = telemetry_sample(self.cfg.id, self.flight, self.monitor.active)
+        sample["view"] = self.view.telemetry()
+        return sample
+
+    def tether_origin(self) -> Point:
+        """Where the reel (the robot the tether runs from) is now, world metres: the one
+        accessor the view follows a robot with. The mission's tether origin until the reel
+        reports a position of its own."""
+        mission = self.flight.mission
+        if mission is None:
+            raise RuntimeError("no mission: the reel's position is unknown")
+        return pt(mission.tether_origin_m)
 
     def status(self, *, loop_since_tick: int = 0) -> dict[str, Any]:
         body = status_body(self.telemetry(), self.flight,
