@@ -178,7 +178,7 @@ def choose_viewpoint(
     dropped = ", ".join(f"{v} by {k}" for k, v in counts.items() if v)
     head = f"{candidates} candidates at {standoff_m:g} m"
     if not len(idx):
-        return ViewChoice(None, f"no viewpoint: {head}, all dropped ({dropped})")
+        return ViewChoice(None, f"no viewpoint: {head}, all dropped: {dropped}")
     robust = np.array([_robust(obstacles, pts[i], target, los_margin_m) for i in idx])
     order = sorted(range(len(idx)),
                    key=lambda j: (int(contacts[idx[j]]), not robust[j], float(flight[idx[j]]),
@@ -188,7 +188,7 @@ def choose_viewpoint(
     p = pts[i]
     vp = Viewpoint((float(p[0]), float(p[1]), float(p[2])), int(contacts[i]),
                    float(flight[i]), bool(robust[best]))
-    return ViewChoice(vp, f"{head}, {len(idx)} kept" + (f" ({dropped} dropped)" if dropped
+    return ViewChoice(vp, f"{head}, {len(idx)} kept" + (f"; dropped {dropped}" if dropped
                                                           else ""))
 
 

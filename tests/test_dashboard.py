@@ -80,6 +80,24 @@ def test_frame_shows_state_waypoint_contacts_and_tether() -> None:
     assert "sensors ok" in text
 
 
+def test_a_view_shows_its_target_viewpoint_sight_and_camera_error() -> None:
+    view = {"target": [0.7, 2.6, 0.8], "of": "point", "standoff_m": 1.5,
+            "viewpoint": [0.52, 1.39, 1.67], "line_of_sight": True, "camera_error_deg": 1.234}
+    text = screen(model_with(telemetry(view=view)).snapshot(100.1))
+    lines = text.rstrip("\n").split("\n")
+    assert len(lines) == 24 and max(len(line) for line in lines) <= 80
+    row = next(line for line in lines if line.startswith(" view "))
+    assert "(0.70, 2.60, 0.80) from (0.52, 1.39, 1.67)" in row
+    assert "in sight" in row and "camera 1.2°" in row
+    blocked = {**view, "of": "robot", "line_of_sight": False, "camera_error_deg": None}
+    row = next(line for line in screen(model_with(telemetry(view=blocked)).snapshot(100.1))
+               .split("\n") if line.startswith(" view "))
+    assert "robot (0.70" in row and "blocked" in row and "camera -" in row
+    # not viewing: no view row
+    assert not any(line.startswith(" view ") for line in
+                   screen(model_with(telemetry(view=None)).snapshot(100.1)).split("\n"))
+
+
 def test_deep_contact_stack_keeps_the_reel_and_the_top_visible() -> None:
     stack = [[0.05, 0.05, 0.05]] + [[1.0 + k, 1.0, 1.0] for k in range(6)]
     text = screen(model_with(telemetry(contacts=stack)).snapshot(100.1))

@@ -5,6 +5,7 @@
     missiond cmd plan | start | pause | resume | abort | land
     missiond cmd land emergency=true              # at once, even with the tether wrapped
     missiond cmd goto 1.0 2.5 1.2                 # or: goto '{"target": [1, 2.5, 1.2]}'
+    missiond cmd view 0.7 2.6 0.8 standoff_m=2    # or: view robot; view ... max_contacts=0
     missiond cmd telemetry --count 20             # print telemetry samples
     missiond cmd events                           # follow transitions and warnings
 
@@ -35,10 +36,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     )
     p.add_argument("verb", metavar="VERB",
                    help="status, load, map, plan, start, pause, resume, abort, land, goto, "
-                   "override, telemetry, events")
+                   "view, override, telemetry, events")
     p.add_argument("args", nargs="*", metavar="ARGS",
                    help="a JSON object, key=value pairs, 'load PATH', 'map PATH' or "
-                   "'goto X Y Z'")
+                   "'goto X Y Z', 'view X Y Z|robot [key=value ...]'")
     p.add_argument("--id", dest="vehicle_id", default=DEFAULT_VEHICLE_ID,
                    help=f"vehicle id (default {DEFAULT_VEHICLE_ID})")
     p.add_argument("--connect", action="append", metavar="ENDPOINT",
@@ -76,6 +77,8 @@ def build_payload(verb: str, args: list[str]) -> dict[str, Any] | None:
         except ValueError:
             raise InputError(f"cmd goto: X Y Z must be numbers, got {' '.join(args)}") from None
     out: dict[str, Any] = {}
+    if verb == "view":
+        args, out["target"] = _view_target(args)
     for a in args:
         if "=" not in a:
             raise InputError(f"cmd {verb}: argument '{a}': expected key=value or a JSON object")
@@ -85,6 +88,17 @@ def build_payload(verb: str, args: list[str]) -> dict[str, Any] | None:
         except json.JSONDecodeError:
             out[k] = v
     return out
+
+
+def _view_target(args: list[str]) -> tuple[list[str], Any]:
+    """``view``'s leading target: ``robot`` or X Y Z; the rest are key=value pairs."""
+    if args[0] == "robot":
+        return args[1:], "robot"
+    try:
+        return args[3:], [float(a) for a in args[:3]] if len(args) >= 3 else []
+    except ValueError:
+        raise InputError(f"cmd view: expected 'robot' or X Y Z numbers first, got "
+                         f"{' '.join(args[:3])}") from None
 
 
 def run(args: argparse.Namespace) -> int:

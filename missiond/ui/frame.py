@@ -52,12 +52,15 @@ def render(snap: Snapshot) -> RenderableType:
     tel: Mapping[str, Any] = snap.telemetry or {}
     root = Layout(name="root")
     fleet = [Layout(_fleet(snap), name="fleet", size=1)] if snap.fleet else []
+    view = as_mapping(tel.get("view"))
+    viewing = [Layout(_view(view), name="view", size=1)] if view else []
     root.split_column(
         Layout(_header(snap), name="header", size=1),
         *fleet,
         Layout(_state(snap, tel), name="state", size=2),
         Layout(name="middle", size=7),
         Layout(_cross_track(snap, tel), name="cross_track", size=1),
+        *viewing,
         Layout(_health(snap, tel), name="health", size=2),
         Layout(_events(snap), name="events", minimum_size=3),
         Layout(_footer(snap), name="footer", size=1),
@@ -239,6 +242,30 @@ def _cross_track(snap: Snapshot, tel: Mapping[str, Any]) -> Text:
     t.append(sparkline(hist, 40), style="cyan")
     if hist:
         t.append(f" max {max(hist):.2f}", style="dim")
+    return t
+
+
+def _view(view: Mapping[str, Any]) -> Text:
+    """The ``view`` under way: what it looks at, from where, whether it sees it and how far
+    off the camera points."""
+    t = _line(" view ")
+    of = view.get("of")
+    t.append("robot " if of == "robot" else "", style="bold")
+    t.append(fmt_point(view.get("target")), style="bold")
+    t.append(" from ", style="dim")
+    t.append(fmt_point(view.get("viewpoint")))
+    los = view.get("line_of_sight")
+    t.append("  ")
+    if los is True:
+        t.append("● in sight", style="green")
+    elif los is False:
+        t.append("✗ blocked", style="bold red")
+    else:
+        t.append("? sight", style="yellow")
+    err = as_number(view.get("camera_error_deg"))
+    t.append("  camera ", style="dim")
+    style = "green" if err is not None and err < 5.0 else "yellow" if err is not None else ""
+    t.append(f"{err:.1f}°" if err is not None else "-", style=style)
     return t
 
 
