@@ -65,8 +65,10 @@ def camera_error_deg(pose: CameraPose, eye_m: Sequence[float],
     if n < 1e-9:
         return 0.0
     a = camera_axis(pose)
-    cos = sum(x * y / n for x, y in zip(a, d, strict=True))
-    return math.degrees(math.acos(max(-1.0, min(1.0, cos))))
+    dot = sum(x * y for x, y in zip(a, d, strict=True))
+    cross = (a[1] * d[2] - a[2] * d[1], a[2] * d[0] - a[0] * d[2], a[0] * d[1] - a[1] * d[0])
+    # atan2 of |a x d| and a . d: accurate near 0 where acos of the cosine is not
+    return math.degrees(math.atan2(math.sqrt(sum(c * c for c in cross)), dot))
 
 
 def wrap_rad(a: float) -> float:

@@ -14,6 +14,12 @@ step-limited reel; with rates (``steer``, what the control loop
 are clamped to the lab's limits (0.25 rad/s elevation, 0.2 rad/s azimuth) and the reel to
 ``max_length_step_counts`` per command.
 
+Camera (``hal.camera.Camera``): ``aim_camera`` sets a pose; on each fresh ``!Pos`` the
+driver sends a proportional ``Yaw`` rate (the airframe turns: it is the camera's heading)
+and a ``Gimbal`` pitch rate towards it, from the yaw of ``!Attitude`` and the pitch of
+``!Gimbal``, clamped to the lab's 0.4 and 0.3 rad/s. An aim not renewed within
+``camera_aim_hold_s`` stops both rates (the ground station keeps the last rate otherwise).
+
 Timeouts everywhere (the lab's executor waited forever): the first telemetry, every write,
 take-off, landing; no ``!Pos`` for ``telemetry_timeout_s`` is link loss (readings carry
 ``Health.LINK_LOST``, commands raise ``LinkLost``) until telemetry resumes. Malformed or
@@ -36,6 +42,7 @@ from typing import Any
 from hal import fotokite_protocol as fp
 from hal._settings import field_kinds, setting_number
 from hal._tasks import cancel_tasks
+from hal.camera import CameraPose, yaw_rate_towards
 from hal.errors import (
     LinkLost,
     VehicleError,
@@ -80,6 +87,11 @@ class FotokiteSettings:
     max_length_step_counts: int = 10      # per Pos command (the lab bang-banged +-3)
     max_yaw_rate_rad_s: float = 0.4
     max_gimbal_rate_rad_s: float = 0.3
+    # camera pointing: proportional gains on the yaw and pitch errors, and how long an aim
+    # stands without being renewed
+    kp_yaw_per_s: float = 1.5
+    kp_gimbal_per_s: float = 1.5
+    camera_aim_hold_s: float = 0.5
     # setpoint control (the lab used Kp 0.25 / 0.2; these converge in seconds, not tens)
     kp_elevation_per_s: float = 1.0
     kp_azimuth_per_s: float = 1.0
@@ -168,6 +180,8 @@ class FotokiteVehicle:
         self._target: TetherSetpoint | None = None
         self._landing = False
         self._closed = False
+        self._aim: CameraPose | None = None
+        self._aim_t = -math.inf
 
     @property
     def cal(self) -> fp.Calibration:
@@ -370,6 +384,38 @@ class FotokiteVehicle:
         r = round(max(-lim, min(lim, roll_rate_rad_s)), 4)
         await self._send(fp.Command("Gimbal", (p, r)), call="gimbal_rates")
 
+    @carries_arguments
+    async def aim_camera(self, pose: CameraPose) -> None:
+        """Point the camera at ``pose`` (module docstring: sent on the next ``!Pos``)."""
+        self._require_link("aim_camera")
+        self._aim = pose
+        self._aim_t = asyncio.get_running_loop().time()
+
+    def camera_pose(self) -> CameraPose | None:
+        """The heading from ``!Attitude`` and the pitch from ``!Gimbal`` (None before both)."""
+        att, g = self.telemetry.attitude, self.telemetry.gimbal
+        if att is None or g is None:
+            return None
+        return CameraPose(self.cal.azimuth_rad(fp.attitude_yaw_rad(att)), fp.gimbal_pitch_rad(g))
+
+    async def _point_camera(self, now: float) -> None:
+        aim, s = self._aim, self.settings
+        if aim is None:
+            return
+        if now - self._aim_t > s.camera_aim_hold_s:
+            self._aim = None
+            await self.yaw_rate(0.0)
+            await self.gimbal_rates(0.0, 0.0)
+            return
+        pose = self.camera_pose()
+        if pose is None:
+            return
+        turn = yaw_rate_towards(pose.yaw_rad, aim.yaw_rad, gain_per_s=s.kp_yaw_per_s,
+                                max_rate_rad_s=s.max_yaw_rate_rad_s)
+        tilt_up = s.kp_gimbal_per_s * (aim.pitch_rad - pose.pitch_rad)
+        await self.yaw_rate(self.cal.azimuth_sign * turn)  # in the ground station's sense
+        await self.gimbal_rates(-tilt_up, 0.0)  # positive tilts down
+
     async def close(self) -> None:
         if self._closed:
             return
@@ -461,6 +507,10 @@ class FotokiteVehicle:
                     await self._control(r, self._target)
                 except VehicleError:
                     pass  # the watchdog reports a dead link; the next !Pos retries
+            try:
+                await self._point_camera(now)
+            except VehicleError:
+                pass  # as for the control: the next !Pos retries
 
     async def _control(self, r: TetherReading, sp: TetherSetpoint) -> None:
         s = self.settings

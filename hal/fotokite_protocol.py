@@ -402,6 +402,42 @@ def yaw(rate_rad_s: float) -> Command:
     return Command("Yaw", (rate_rad_s,))
 
 
+def gimbal(pitch_rate_rad_s: float, roll_rate_rad_s: float = 0.0) -> Command:
+    """``Gimbal pitchRate,rollRate``: positive pitch rate tilts the camera down (the sense of
+    a rotation about the body's +y axis, as ``!Gimbal`` reports it)."""
+    return Command("Gimbal", (pitch_rate_rad_s, roll_rate_rad_s))
+
+
+# Camera angles from the attitude quaternions. ``!Attitude`` is the vehicle's attitude in its
+# initialisation frame (the frame of ``!Pos``'s azimuth, z up): its yaw is the camera heading.
+# ``!Gimbal`` is the gimbal's rotation relative to the body: its pitch about +y is positive
+# looking down, so the camera's pitch (positive up, ``hal.camera``) is its negative.
+
+
+def attitude_yaw_rad(att: Attitude) -> float:
+    """Yaw (rad, about +z, counter-clockwise) of the vehicle attitude, in the init frame."""
+    return math.atan2(2.0 * (att.qw * att.qz + att.qx * att.qy),
+                      1.0 - 2.0 * (att.qy * att.qy + att.qz * att.qz))
+
+
+def yaw_attitude(yaw_rad: float) -> Attitude:
+    """The level attitude with yaw ``yaw_rad`` (the simulated ground station reports it)."""
+    half = 0.5 * yaw_rad
+    return Attitude(math.cos(half), 0.0, 0.0, math.sin(half))
+
+
+def gimbal_pitch_rad(g: Gimbal) -> float:
+    """The camera pitch (rad, positive up) of the gimbal quaternion."""
+    s = 2.0 * (g.qw * g.qy - g.qz * g.qx)
+    return -math.asin(max(-1.0, min(1.0, s)))
+
+
+def pitch_gimbal(pitch_rad: float) -> Gimbal:
+    """The gimbal quaternion of a camera pitch (rad, positive up)."""
+    half = -0.5 * pitch_rad
+    return Gimbal(math.cos(half), 0.0, math.sin(half), 0.0)
+
+
 def pset(param_id: int, value: float) -> Command:
     return Command("Pset", (int(param_id), float(value)))
 

@@ -16,7 +16,11 @@ What it does, as the lab's executor found the real one:
   NO_SYNC_CMDS flag is raised);
 * ``StartTakeoff`` from IDLE takes off (flight mode ANGLE during the climb, then ANGLE_RATE);
   a refused take-off shows as the flight mode of the reason (``refuse_takeoff``);
-  ``MotorStop`` stops the propellers (IDLE).
+  ``MotorStop`` stops the propellers (IDLE);
+* ``Yaw rate`` turns the vehicle (its camera heading) and ``Gimbal pitchRate,rollRate`` /
+  ``GimbalPitch rate`` tilt the gimbal, at the airframe's and gimbal's rate limits
+  (``hal.sim.camera.SimCamera``), dropped after ``command_timeout_s`` as the tether rates
+  are; ``!Attitude`` reports the yaw in the initialisation frame, ``!Gimbal`` the pitch.
 
 Faults for tests (thread-safe): ``set_silent`` (the port stays open, nothing is sent),
 ``inject`` (raw bytes, e.g. garbage), ``drop_mid_line`` (the next line is cut in half, then
@@ -37,6 +41,7 @@ from dataclasses import dataclass, field
 from hal import fotokite_protocol as fp
 from hal.peers._thread import PeerThread
 from hal.peers.model import FlightModel
+from hal.sim.camera import SimCamera
 from hal.types import FlightPhase, TetherRates, TetherReading
 
 
@@ -108,6 +113,9 @@ class FotokitePeer(PeerThread[PeerConfig]):
         self._rates = _Rates()
         self._started_s = time.monotonic()
         self._faults = _Faults()
+        # the camera heading and gimbal pitch, world frame (``hal.camera``)
+        self.camera = SimCamera(yaw_rate_max_rad_s=0.4, pitch_rate_max_rad_s=0.3)
+        self._camera_commanded_s = -math.inf
 
     @property
     def url(self) -> str:
@@ -290,6 +298,8 @@ class FotokitePeer(PeerThread[PeerConfig]):
                 self.gs_tether_controller = float(a[1]) != 0.0
         elif v in ("Pos", "PosV", "PosH", "PosL", "Pos2"):
             self._rate_command(v, a, now)
+        elif v in ("Yaw", "Gimbal", "GimbalPitch"):
+            self._camera_command(v, a, now)
         elif v == "StartTakeoff":
             self.model.take_off()
         elif v == "MotorStop":
@@ -319,6 +329,14 @@ class FotokitePeer(PeerThread[PeerConfig]):
         if self.model.phase in (FlightPhase.FLYING, FlightPhase.HOLDING):
             self._apply_rates()
 
+    def _camera_command(self, verb: str, a: tuple[float | int, ...], now: float) -> None:
+        """Yaw in the ground station's azimuth sense; gimbal pitch positive looking down."""
+        if verb == "Yaw":
+            self.camera.command_yaw_rate(self.cal.azimuth_sign * float(a[0]))
+        else:
+            self.camera.command_pitch_rate(-float(a[0]))
+        self._camera_commanded_s = now
+
     def _reel_by(self, delta_counts: int, length_m: float) -> None:
         if delta_counts == 0 and self._rates.reel_target_m is None:
             return
@@ -341,6 +359,12 @@ class FotokitePeer(PeerThread[PeerConfig]):
     def _step(self, dt_s: float, now: float) -> None:
         readings = self.model.step(dt_s)
         flying = self.model.phase in (FlightPhase.FLYING, FlightPhase.HOLDING)
+        if now - self._camera_commanded_s > self.config.command_timeout_s:
+            self.camera.command_yaw_rate(0.0)
+            self.camera.command_pitch_rate(0.0)
+        if not flying:
+            self.camera.command_yaw_rate(0.0)  # on its pad the airframe does not turn
+        self.camera.step(dt_s)
         if flying and self._rates.commanded_s > -math.inf:
             if now - self._rates.commanded_s > self.config.command_timeout_s:
                 self._zero_rates()
@@ -395,10 +419,11 @@ class FotokitePeer(PeerThread[PeerConfig]):
                 )
             )
         if "Get_Att" in self.streams:
-            half = 0.5 * r.azimuth_rad
-            out.append(fp.Attitude(round(math.cos(half), 4), 0.0, 0.0, round(math.sin(half), 4)))
+            att = fp.yaw_attitude(cal.raw_azimuth_rad(self.camera.yaw_rad))
+            out.append(fp.Attitude(*(round(q, 5) for q in (att.qw, att.qx, att.qy, att.qz))))
         if "Get_Gimbal" in self.streams:
-            out.append(fp.Gimbal(1.0, 0.0, 0.0, 0.0))
+            g = fp.pitch_gimbal(self.camera.pitch_rad)
+            out.append(fp.Gimbal(*(round(q, 5) for q in (g.qw, g.qx, g.qy, g.qz))))
         if "Get_FlightStatus" in self.streams:
             out.append(
                 fp.FlightStatus(self.flight_mode(), runtime, self.config.backup_battery_v, flags)

@@ -38,8 +38,7 @@ def axis_by_rotation(pose: CameraPose) -> np.ndarray:
 
 
 def angle_deg(u: np.ndarray, v: np.ndarray) -> float:
-    c = float(np.dot(u, v) / (np.linalg.norm(u) * np.linalg.norm(v)))
-    return math.degrees(math.acos(max(-1.0, min(1.0, c))))
+    return math.degrees(math.atan2(float(np.linalg.norm(np.cross(u, v))), float(np.dot(u, v))))
 
 
 @given(eye=points, target=points)
@@ -134,3 +133,18 @@ def test_cmd_view_takes_a_point_or_robot_then_key_values() -> None:
         "target": [1.0, 2.5, 0.8], "max_contacts": 0}
     with pytest.raises(InputError, match="expected 'robot' or X Y Z"):
         build_payload("view", ["a", "b", "c"])
+
+
+@given(yaw=st.floats(-math.pi + 1e-6, math.pi), pitch=st.floats(-1.5, 1.5))
+def test_the_ground_stations_quaternions_carry_yaw_and_pitch_both_ways(
+    yaw: float, pitch: float,
+) -> None:
+    from hal import fotokite_protocol as fp
+
+    assert fp.attitude_yaw_rad(fp.yaw_attitude(yaw)) == pytest.approx(yaw, abs=1e-9)
+    g = fp.pitch_gimbal(pitch)
+    assert fp.gimbal_pitch_rad(g) == pytest.approx(pitch, abs=1e-9)
+    # the quaternion turns +x the way the pose says (rotation matrix of (qw, 0, qy, 0))
+    qw, qy = g.qw, g.qy
+    x_turned = np.array([1 - 2 * qy * qy, 0.0, -2 * qw * qy])
+    assert x_turned == pytest.approx(axis_by_rotation(CameraPose(0.0, pitch)), abs=1e-9)

@@ -319,3 +319,50 @@ def test_the_driver_reads_every_good_pos_whatever_the_noise_and_read_boundaries(
     asyncio.run(main())
     assert v.telemetry.stats["pos"] == good + noise_pos
     assert v._link_lost == "the ground station closed the connection"
+
+
+def test_the_camera_turns_to_an_aim_through_yaw_and_gimbal_rates_and_stops_when_not_renewed(
+) -> None:
+    """A calibration with the azimuth mirrored and offset: the yaw sense and frame must go
+    through it both ways (command and ``!Attitude``)."""
+    from hal.camera import CameraPose, wrap_rad
+
+    cal = fp.Calibration(azimuth_offset_rad=0.3, azimuth_sign=-1.0)
+    p = FotokitePeer(FlightModel.create(None, tether_origin_m=LAB_STUDIO_REEL_M),
+                     PeerConfig(time_scale=4.0, calibration=cal))
+    p.listen_tcp()
+    p.start()
+    v = FotokiteVehicle(p.url, FotokiteSettings(calibration=cal))
+    aim = CameraPose(2.5, -0.6)
+
+    def off(pose: CameraPose) -> float:
+        return max(abs(wrap_rad(pose.yaw_rad - aim.yaw_rad)), abs(pose.pitch_rad - aim.pitch_rad))
+
+    async def main() -> tuple[float, CameraPose | None]:
+        await v.connect(timeout_s=5.0)
+        await v.take_off(timeout_s=15.0)
+        loop = asyncio.get_running_loop()
+        t0 = loop.time()
+        while True:  # the daemon renews the aim every control tick
+            await v.aim_camera(aim)
+            seen = v.camera_pose()
+            if seen is not None and off(seen) < math.radians(2.0):
+                break
+            assert loop.time() - t0 < 10.0, (seen, p.camera.pose)
+            await asyncio.sleep(0.05)
+        took = loop.time() - t0
+        await asyncio.sleep(1.0)  # not renewed: the driver stops both rates
+        return took, v.camera_pose()
+
+    try:
+        took_s, after = run(v, main())
+        truth = p.camera.pose
+        assert off(truth) < math.radians(3.0), truth  # the simulated airframe really turned
+        assert fp.yaw(0.0) in p.received and fp.gimbal(0.0) in p.received
+        assert after is not None and off(after) < math.radians(3.0)  # and then stopped
+        # 2.5 rad at the airframe's 0.4 rad/s, at time scale 4: at least 1.5 s
+        assert took_s > 2.5 / 0.4 / 4.0 * 0.9
+        assert all(abs(float(c.args[0])) <= 0.4 for c in p.received if c.verb == "Yaw")
+        assert all(abs(float(c.args[0])) <= 0.3 for c in p.received if c.verb == "Gimbal")
+    finally:
+        p.stop()
