@@ -2,6 +2,13 @@
 reel, in pure pymavlink, over ``hal.mavlink_link.MavlinkLink`` and the conventions of
 ``hal.mavlink_conventions`` (``docs/drivers.md``).
 
+Camera (``hal.camera.Camera``, in ``hal.mavlink_link.LinkedVehicle``, shared with the MAVSDK
+backend's side channel): ``aim_camera`` sends ``MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW``
+(gimbal protocol v2, which PX4 and ArduPilot 4.3+ accept) with the yaw locked in the earth
+frame, at most ``GIMBAL_RATE_HZ`` and only when the aim moved or a second passed (the
+autopilot's gimbal manager points the gimbal itself); ``camera_pose`` reads
+``GIMBAL_DEVICE_ATTITUDE_STATUS``.
+
 Call from one event loop only.
 """
 

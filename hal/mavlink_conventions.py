@@ -28,6 +28,7 @@ import math
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
+from hal.camera import CameraPose
 from hal.types import TetherSetpoint
 from planners.kinematics import cartesian_from_tether
 
@@ -127,6 +128,56 @@ def position_from_setpoint(setpoint: TetherSetpoint, tether_origin_m: Point) -> 
         setpoint.static_tether_length_m,
     )
     return (float(p[0]), float(p[1]), float(p[2]))
+
+
+# ---------------------------------------------------------------- the gimbal (camera)
+
+# MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW (gimbal protocol v2; PX4 and ArduPilot 4.3+): angles in
+# degrees, yaw locked in the earth frame (clockwise from North), so the camera keeps looking
+# where it was told while the airframe turns along the tether
+GIMBAL_EARTH_FLAGS = M.GIMBAL_MANAGER_FLAGS_YAW_LOCK | M.GIMBAL_MANAGER_FLAGS_YAW_IN_EARTH_FRAME
+_DEVICE_EARTH_FLAGS = M.GIMBAL_DEVICE_FLAGS_YAW_LOCK | M.GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME
+
+
+def gimbal_pitchyaw_params(pose: CameraPose) -> tuple[float, ...]:
+    """The 7 params of ``MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW`` for ``pose``: pitch (deg,
+    positive up), yaw (deg, NED, earth frame), no rates (NaN), the earth-frame flags, the
+    primary gimbal (device id 0)."""
+    return (math.degrees(pose.pitch_rad), yaw_deg_from_azimuth(pose.yaw_rad), math.nan,
+            math.nan, float(GIMBAL_EARTH_FLAGS), 0.0, 0.0)
+
+
+def pose_from_pitchyaw_params(pitch_deg: float, yaw_deg: float) -> CameraPose:
+    """The inverse of ``gimbal_pitchyaw_params`` (what the simulated autopilot reads)."""
+    return CameraPose(math.remainder(math.pi / 2 - math.radians(yaw_deg), 2 * math.pi),
+                      math.radians(pitch_deg))
+
+
+def gimbal_quaternion(pose: CameraPose) -> tuple[float, float, float, float]:
+    """The earth-frame NED quaternion (w, x, y, z) of ``GIMBAL_DEVICE_ATTITUDE_STATUS`` for
+    ``pose``: yaw about down (clockwise from North), then pitch about the turned right axis
+    (positive up, as in FRD)."""
+    yaw = math.radians(yaw_deg_from_azimuth(pose.yaw_rad))
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    cp, sp = math.cos(pose.pitch_rad / 2), math.sin(pose.pitch_rad / 2)
+    return (cy * cp, -sy * sp, cy * sp, sy * cp)
+
+
+def pose_from_gimbal_status(q: tuple[float, ...] | list[float], flags: int,
+                            delta_yaw_rad: float = math.nan) -> CameraPose | None:
+    """The camera pose a ``GIMBAL_DEVICE_ATTITUDE_STATUS`` reports: its quaternion in the
+    earth frame (yaw-lock flags), or in the vehicle frame turned by ``delta_yaw`` (the
+    vehicle's heading, when the gimbal gives it); None when neither says where North is."""
+    w, x, y, z = (float(v) for v in q)
+    if not all(math.isfinite(v) for v in (w, x, y, z)):
+        return None
+    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
+    if not flags & _DEVICE_EARTH_FLAGS:
+        if not math.isfinite(delta_yaw_rad):
+            return None
+        yaw += delta_yaw_rad
+    return CameraPose(math.remainder(math.pi / 2 - yaw, 2 * math.pi), pitch)
 
 
 # ---------------------------------------------------------------- names for messages

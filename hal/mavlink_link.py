@@ -28,6 +28,7 @@ from typing import Any
 
 from hal._settings import field_kinds, setting_number
 from hal._tasks import cancel_tasks
+from hal.camera import CameraPose
 from hal.errors import (
     AIRBORNE,
     VehicleRejected,
@@ -45,6 +46,8 @@ from hal.mavlink_conventions import (
     M,
     Point,
     command_name,
+    gimbal_pitchyaw_params,
+    pose_from_gimbal_status,
     px4_mode_name,
     result_name,
 )
@@ -311,6 +314,8 @@ class MavlinkLink:
             self.autopilot.local_position = msg
         elif kind == "EXTENDED_SYS_STATE":
             self.autopilot.landed_state = msg.landed_state
+        elif kind == "GIMBAL_DEVICE_ATTITUDE_STATUS":
+            self.autopilot.gimbal_status = msg
         elif kind == "WINCH_STATUS":
             self.tether.winch_status(msg, now)
         elif kind == "NAMED_VALUE_FLOAT":
@@ -453,12 +458,26 @@ class MavlinkLink:
         self.require_link(call)
         require_airborne(call, phase)
 
+    def send_command_long(self, command: int, params: tuple[float, ...]) -> None:
+        """``COMMAND_LONG`` without waiting for its ack: for a command re-sent as a stream
+        (the gimbal's aim), where the next one supersedes an unanswered one."""
+        p = (tuple(params) + (0.0,) * 7)[:7]
+        self._codec.mav.command_long_send(self.target_system, self.target_component, command,
+                                          0, *p)
+
     def send_position_target(self, ned_m: Point, yaw_rad: float) -> None:
         self._codec.mav.set_position_target_local_ned_send(
             0, self.target_system, self.target_component, M.MAV_FRAME_LOCAL_NED,
             POSITION_YAW_TYPE_MASK, ned_m[0], ned_m[1], ned_m[2], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
             yaw_rad, 0.0,
         )
+
+
+# the gimbal's aim (``LinkedVehicle.aim_camera``): at most this often, and an aim this close
+# to the last one sent is sent again only after GIMBAL_REFRESH_S
+GIMBAL_RATE_HZ = 10.0
+GIMBAL_RESEND_RAD = math.radians(0.5)
+GIMBAL_REFRESH_S = 1.0
 
 
 class LinkedVehicle:
@@ -471,6 +490,7 @@ class LinkedVehicle:
     settings: MavlinkSettings
     link: MavlinkLink
     _phase: FlightPhase
+    _aim_sent: tuple[CameraPose, float] | None = None  # the last aim sent, and when
 
     async def command(self, setpoint: TetherSetpoint) -> None:
         raise NotImplementedError
@@ -526,6 +546,33 @@ class LinkedVehicle:
 
     def phase(self) -> FlightPhase:
         return self._phase
+
+    @carries_arguments
+    async def aim_camera(self, pose: CameraPose) -> None:
+        """Point the gimbal with ``MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW`` (gimbal protocol v2,
+        PX4 and ArduPilot 4.3+), the yaw locked in the earth frame; at most
+        ``GIMBAL_RATE_HZ``, an unchanged aim once a second; no wait for the ack: the aim is a
+        stream and the next one supersedes it."""
+        self.link.require_link("aim_camera")
+        now = asyncio.get_running_loop().time()
+        last = self._aim_sent
+        if last is not None:
+            sent, t = last
+            moved = max(abs(math.remainder(pose.yaw_rad - sent.yaw_rad, 2 * math.pi)),
+                        abs(pose.pitch_rad - sent.pitch_rad))
+            if now - t < 1.0 / GIMBAL_RATE_HZ or (moved < GIMBAL_RESEND_RAD
+                                                  and now - t < GIMBAL_REFRESH_S):
+                return
+        self.link.send_command_long(M.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW,
+                                    gimbal_pitchyaw_params(pose))
+        self._aim_sent = (pose, now)
+
+    def camera_pose(self) -> CameraPose | None:
+        """From the newest ``GIMBAL_DEVICE_ATTITUDE_STATUS`` (None before one)."""
+        msg = self.link.autopilot.gimbal_status
+        if msg is None:
+            return None
+        return pose_from_gimbal_status(list(msg.q), int(msg.flags), float(msg.delta_yaw))
 
     def reel_length_m(self) -> float:
         """The ``reel_length_m`` setting (``math.inf``: unknown; MAVLink's WINCH_STATUS does

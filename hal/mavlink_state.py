@@ -33,6 +33,7 @@ class AutopilotReport:
         self.statustexts: collections.deque[tuple[float, str]] = collections.deque(maxlen=32)
         self.local_position: Any = None
         self.landed_state = M.MAV_LANDED_STATE_UNDEFINED
+        self.gimbal_status: Any = None  # the newest GIMBAL_DEVICE_ATTITUDE_STATUS
 
     def beat(self, msg: Any, now: float) -> None:
         self.heartbeat = msg

@@ -11,7 +11,10 @@ from a peer, ``docs/drivers.md``):
   UNSUPPORTED); a refusal is a ``STATUSTEXT`` with the reason, then the ack;
 * on each fresh sensor sample (10 Hz): ``LOCAL_POSITION_NED`` (truth, about the reel),
   ``EXTENDED_SYS_STATE``, ``WINCH_STATUS`` (sensed reel length) and ``NAMED_VALUE_FLOAT``
-  ``TETH_EL`` then ``TETH_AZ`` (sensed angles), the convention of ``hal.mavlink_conventions``.
+  ``TETH_EL`` then ``TETH_AZ`` (sensed angles), the convention of ``hal.mavlink_conventions``,
+  and ``GIMBAL_DEVICE_ATTITUDE_STATUS`` (the gimbal's earth-frame attitude);
+* ``MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW`` points the gimbal, which turns at its rate limits
+  (``hal.sim.camera.SimCamera``).
 
 It flies ``SET_POSITION_TARGET_LOCAL_NED`` in OFFBOARD (holding if setpoints stop for
 ``offboard_loss_s``, as PX4's ``COM_OF_LOSS_T``), takes off to AUTO_LOITER and lands to
@@ -41,13 +44,16 @@ from hal.mavlink_conventions import (
     OFFBOARD,
     POSCTL,
     POSITION_IGNORED,
+    gimbal_quaternion,
     ned_from_world,
+    pose_from_pitchyaw_params,
     px4_custom_mode,
     world_from_ned,
 )
 from hal.mavlink_link import MavlinkCodec
 from hal.peers._thread import PeerThread
 from hal.peers.model import FlightModel
+from hal.sim.camera import SimCamera
 from hal.types import FlightPhase, TetherReading
 
 M = mavlink
@@ -121,6 +127,7 @@ class MavlinkPeer(PeerThread[MavlinkPeerConfig]):
         self.setpoints_received = 0
         self.modes_seen: set[int] = set()          # custom modes as heartbeats showed them
         self._faults = _Faults()
+        self.camera = SimCamera()  # the gimbal, world frame (``hal.camera``)
 
     @property
     def url(self) -> str:
@@ -272,6 +279,12 @@ class MavlinkPeer(PeerThread[MavlinkPeerConfig]):
             self.model.land()
         elif c in (M.MAV_CMD_REQUEST_MESSAGE, M.MAV_CMD_SET_MESSAGE_INTERVAL):
             self._ack(c, M.MAV_RESULT_ACCEPTED)
+        elif c == M.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW:
+            if not all(math.isfinite(v) for v in (msg.param1, msg.param2)):
+                self._ack(c, M.MAV_RESULT_DENIED, "Gimbal: pitch and yaw angles required")
+                return
+            self._ack(c, M.MAV_RESULT_ACCEPTED)
+            self.camera.aim(pose_from_pitchyaw_params(float(msg.param1), float(msg.param2)))
         else:
             self._ack(c, M.MAV_RESULT_UNSUPPORTED)
 
@@ -283,6 +296,7 @@ class MavlinkPeer(PeerThread[MavlinkPeerConfig]):
 
     def _step(self, dt_s: float, now: float) -> None:
         readings = self.model.step(dt_s)
+        self.camera.step(dt_s)
         phase = self.model.phase
         # PX4 leaves AUTO_TAKEOFF for Hold, and disarms after landing
         if self.custom_mode == AUTO_TAKEOFF and phase is FlightPhase.HOLDING:
@@ -341,3 +355,6 @@ class MavlinkPeer(PeerThread[MavlinkPeerConfig]):
         )
         self._codec.mav.named_value_float_send(t_ms, NAME_ELEVATION.encode(), r.elevation_rad)
         self._codec.mav.named_value_float_send(t_ms, NAME_AZIMUTH.encode(), r.azimuth_rad)
+        self._codec.mav.gimbal_device_attitude_status_send(
+            0, 0, t_ms, M.GIMBAL_DEVICE_FLAGS_YAW_LOCK | M.GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME,
+            list(gimbal_quaternion(self.camera.pose)), math.nan, math.nan, math.nan, 0)

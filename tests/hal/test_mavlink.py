@@ -245,3 +245,67 @@ def test_garbage_datagrams_are_counted_never_fatal_and_good_messages_still_parse
     # heartbeat parses whatever junk came before it (junk may add BAD_DATA messages too)
     assert link.heartbeat is not None
     assert link.stats["messages"] >= len(noise), (link.stats, len(noise))
+
+
+@given(st.floats(-math.pi + 1e-6, math.pi), st.floats(-1.5, 0.5))
+def test_the_gimbal_command_and_status_carry_the_pose_in_ned_degrees(
+    yaw: float, pitch: float,
+) -> None:
+    from hal.camera import CameraPose, camera_axis
+    from hal.mavlink_conventions import (
+        GIMBAL_EARTH_FLAGS,
+        gimbal_pitchyaw_params,
+        gimbal_quaternion,
+        pose_from_gimbal_status,
+        pose_from_pitchyaw_params,
+    )
+
+    pose = CameraPose(yaw, pitch)
+    p = gimbal_pitchyaw_params(pose)
+    assert p[0] == pytest.approx(math.degrees(pitch))
+    assert p[1] == pytest.approx(yaw_deg_from_azimuth(yaw)) and int(p[4]) == GIMBAL_EARTH_FLAGS
+    back = pose_from_pitchyaw_params(p[0], p[1])
+    assert math.remainder(back.yaw_rad - yaw, 2 * math.pi) == pytest.approx(0.0, abs=1e-9)
+    assert back.pitch_rad == pytest.approx(pitch)
+    # the quaternion turns NED's forward axis onto the camera axis (in NED)
+    w, x, y, z = gimbal_quaternion(pose)
+    fwd = (1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y))
+    e, n, u = camera_axis(pose)
+    assert fwd == pytest.approx((n, e, -u), abs=1e-9)
+    seen = pose_from_gimbal_status([w, x, y, z], M_EARTH)
+    assert seen is not None and seen.pitch_rad == pytest.approx(pitch, abs=1e-9)
+    assert math.remainder(seen.yaw_rad - yaw, 2 * math.pi) == pytest.approx(0.0, abs=1e-9)
+    # in the vehicle frame without the vehicle's heading: North is unknown
+    assert pose_from_gimbal_status([w, x, y, z], 0) is None
+
+
+M_EARTH = 64  # GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME
+
+
+def test_the_gimbal_turns_to_an_aim_and_reports_it(peer: MavlinkPeer) -> None:
+    from hal.camera import CameraPose, wrap_rad
+    from hal.mavlink_conventions import M
+
+    v = MavlinkVehicle(peer.url, settings())
+    aim = CameraPose(-2.0, -0.7)
+
+    async def main() -> CameraPose | None:
+        await v.connect(timeout_s=5.0)
+        await v.take_off(timeout_s=15.0)
+        loop = asyncio.get_running_loop()
+        t0 = loop.time()
+        while True:  # the daemon aims every control tick; the driver thins it out
+            await v.aim_camera(aim)
+            seen = v.camera_pose()
+            if seen is not None and abs(wrap_rad(seen.yaw_rad - aim.yaw_rad)) < 0.02 and abs(
+                    seen.pitch_rad - aim.pitch_rad) < 0.02:
+                return seen
+            assert loop.time() - t0 < 5.0, (seen, peer.camera.pose)
+            await asyncio.sleep(0.02)
+
+    run(v, main())
+    truth = peer.camera.pose
+    assert abs(wrap_rad(truth.yaw_rad - aim.yaw_rad)) < 0.03
+    sent = [r for c, r in peer.commands if c == M.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW]
+    assert sent and all(r == M.MAV_RESULT_ACCEPTED for r in sent)
+    assert len(sent) <= 3, len(sent)  # one aim, not one per call: at most a refresh or two

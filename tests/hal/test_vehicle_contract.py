@@ -296,3 +296,33 @@ def test_a_refused_command_carries_the_call_and_what_it_was_asked(rig: Rig) -> N
         assert err.value.arguments == {"setpoint": TARGET}
 
     run(rig, main())
+
+
+def test_every_backend_is_a_camera_that_turns_to_an_aim(rig: Rig) -> None:
+    """The camera of ``view``: each backend points where it is told, and the simulated
+    vehicle behind it (the truth, not the driver's report) really turned there."""
+    from hal.camera import Camera, CameraPose, wrap_rad
+
+    v = rig.vehicle
+    assert isinstance(v, Camera)
+    aim = CameraPose(1.0, -0.5)
+
+    def off(p: CameraPose) -> float:
+        return max(abs(wrap_rad(p.yaw_rad - aim.yaw_rad)), abs(p.pitch_rad - aim.pitch_rad))
+
+    async def main() -> None:
+        await v.connect(timeout_s=5.0)
+        await v.take_off(timeout_s=15.0)
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + 10.0
+        while True:  # renewed as the daemon's control tick does
+            await v.aim_camera(aim)
+            seen = v.camera_pose()
+            if seen is not None and off(seen) < math.radians(2.0):
+                break
+            assert loop.time() < deadline, (rig.name, seen)
+            await asyncio.sleep(0.05)
+
+    run(rig, main(), 30.0)
+    truth = rig.peer.camera.pose if rig.peer is not None else v.camera.pose  # type: ignore[attr-defined]
+    assert off(truth) < math.radians(3.0), (rig.name, truth)
