@@ -7,8 +7,10 @@ sees the target (the straight segment to it crosses no obstacle interior of the 
 map: the same exact voxel walk the planners use), when the camera's gimbal can pitch to it,
 when the UAV can fly there (26-connected through the UAV-free voxels from where it is) and
 when the current tether state reaches it (below). Kept candidates are ranked by the contacts
-the tether would hold there, then by line of sight that survives the UAV's position error
-(``los_margin_m``), then by flight length.
+the tether would hold there, then by room round them (``roomy``), by seeing where a moving
+target is heading (``ahead_m``), by keeping the target in sight on the straight way there
+(a moving target is mostly watched from the way between viewpoints), by line of sight that
+survives the UAV's position error (``los_margin_m``), then by flight length.
 
 Contacts at a candidate: the tether unwinds as far as it can, so the candidate costs ``k``
 contacts when the first ``k`` contacts of the current stack (reel first) end in a contact
@@ -114,14 +116,19 @@ def choose_viewpoint(
     max_contacts: int | None = None,
     allow_new_contact: bool = False,
     los_margin_m: float = 0.2,
+    ahead_m: Sequence[Sequence[float]] = (),
+    roomy: OccupancyGrid | None = None,
     pitch_limits_rad: tuple[float, float] = PITCH_LIMITS_RAD,
     candidates: int = DEFAULT_CANDIDATES,
 ) -> ViewChoice:
     """The best viewpoint of ``target_m`` at ``standoff_m`` (module docstring).
 
     ``obstacles`` is the map, ``uav_free`` its ``uav_space``; ``contacts_m`` the current
-    stack, reel first; ``position_m`` where the UAV is. Deterministic: the same inputs give
-    the same viewpoint."""
+    stack, reel first; ``position_m`` where the UAV is. ``ahead_m``: where a moving target is
+    expected next; candidates that see those points too rank first among equal contacts.
+    ``roomy``: the map inflated by more than ``uav_free`` is; candidates free in it rank
+    first of all among equal contacts (a gust near an obstacle is a collision).
+    Deterministic: the same inputs give the same viewpoint."""
     stack = np.asarray(contacts_m, dtype=np.float64).reshape(-1, 3)
     if len(stack) == 0:
         raise ValueError("contacts_m: expected the stack with the reel first, got none")
@@ -180,8 +187,22 @@ def choose_viewpoint(
     if not len(idx):
         return ViewChoice(None, f"no viewpoint: {head}, all dropped: {dropped}")
     robust = np.array([_robust(obstacles, pts[i], target, los_margin_m) for i in idx])
+    ahead = np.asarray(ahead_m, dtype=np.float64).reshape(-1, 3)
+    sees_ahead = np.ones(len(idx), dtype=np.bool_)
+    for q in ahead:
+        sees_ahead &= segments_are_free(obstacles, pts[idx], np.broadcast_to(q, (len(idx), 3)))
+    spacious = np.ones(len(idx), dtype=np.bool_)
+    if roomy is not None:
+        rv = roomy.world_to_voxel(pts[idx])
+        spacious = ~roomy.occupied[rv[:, 0], rv[:, 1], rv[:, 2]]
+    here = np.asarray(position_m, dtype=np.float64)
+    on_way = np.ones(len(idx), dtype=np.bool_)
+    for f in (0.25, 0.5, 0.75):
+        way = here + f * (pts[idx] - here)
+        on_way &= segments_are_free(obstacles, way, np.broadcast_to(target, (len(idx), 3)))
     order = sorted(range(len(idx)),
-                   key=lambda j: (int(contacts[idx[j]]), not robust[j], float(flight[idx[j]]),
+                   key=lambda j: (int(contacts[idx[j]]), not spacious[j], not sees_ahead[j],
+                                  not on_way[j], not robust[j], float(flight[idx[j]]),
                                   int(idx[j])))
     best = order[0]
     i = int(idx[best])

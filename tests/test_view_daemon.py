@@ -37,7 +37,7 @@ tether: {origin: [0.05, 0.05, 0.05], max_length: 8.0}
 vehicle: {radius: 0.2}
 start: [2.4, 0.6, 1.2]
 goals: [[2.9, 1.2, 1.2]]
-acceptance_radius: 0.3
+acceptance_radius: 0.15
 planner: {kind: raycast, samples: 400, seed: 0}
 """
 # behind the pillar from the start of the route ((2.4, 0.6) -> (2.9, 1.2))

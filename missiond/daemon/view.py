@@ -6,8 +6,10 @@ machine stays as it is). Every control tick ``Viewing.tick`` points the camera f
 position estimate at the target (``hal.camera.aim_at``), measures the camera error against
 the pose the vehicle reports and checks the line of sight on the map; it chooses a new
 viewpoint when the current one no longer sees the target, when the target drifted off the
-standoff (the robot drives), or when, holding at the viewpoint, the line of sight stays
-broken for ``REACQUIRE_AFTER_S``. Arriving holds (the mission's ``on_complete: land`` is for
+standoff (the robot drives), when it will not see where a moving target is heading (its
+velocity over the last second, ``LOOKAHEAD_S`` ahead: the new viewpoint is chosen to see
+that too), or when, holding at the viewpoint, the line of sight stays broken for
+``REACQUIRE_AFTER_S``. Arriving holds (the mission's ``on_complete: land`` is for
 missions, not for a viewpoint).
 
 A view ends with any command that takes the vehicle elsewhere (goto, pause, land, abort,
@@ -16,6 +18,7 @@ load, plan, start) and when the vehicle stops flying.
 
 from __future__ import annotations
 
+import collections
 import logging
 import math
 from dataclasses import dataclass
@@ -30,6 +33,7 @@ from missiond.daemon.flight import Flight, Point, pt
 from missiond.daemon.lifecycle import Tasks
 from missiond.daemon.planning import Planner
 from missiond.daemon.telemetry import Events
+from planners.grid import OccupancyGrid, uav_space
 from planners.viewpoint import ViewChoice, choose_viewpoint, line_of_sight
 
 log = logging.getLogger("missiond.daemon")
@@ -42,6 +46,12 @@ REACQUIRE_AFTER_S = 1.0
 RECHOOSE_EVERY_S = 2.0
 # the target may drift this fraction of the standoff off it before a new viewpoint is chosen
 STANDOFF_TOLERANCE = 0.5
+# a moving target is looked for this far ahead (seconds at its current velocity); slower
+# than MOVING_M_S it stands still
+LOOKAHEAD_S = 2.0
+MOVING_M_S = 0.03
+# viewpoints this much farther from obstacles than the planner's clearance are preferred
+ROOM_M = 0.25
 # commands after which the view is over: they send the vehicle elsewhere
 _ENDS_VIEW = (evt.PauseRequested, evt.LandRequested, evt.AbortRequested, evt.MissionLoaded,
               evt.PlanRequested, evt.StartRequested)
@@ -86,6 +96,10 @@ class Viewing:
         self._lost_since_s: float | None = None
         self._last_choice_s = -math.inf
         self._choosing = False
+        self._track: collections.deque[tuple[float, Point]] = collections.deque(maxlen=64)
+        self.ahead_m: Point | None = None  # where a moving target is heading
+        self._ahead_seen = True  # the viewpoint was chosen seeing ahead (else: none did)
+        self._roomy: tuple[object, OccupancyGrid] | None = None  # per mission
 
     @property
     def active(self) -> bool:
@@ -103,13 +117,23 @@ class Viewing:
         if mission is None:
             return ViewChoice(None, "no mission loaded (the map is needed)")
         target = self.target_now(host, spec)
+        ahead = [self.ahead_m] if self.ahead_m is not None else []
         uav_free = await host.planner.call(partial(host.planner.inflated_map, mission))
-        return await host.planner.call(partial(
+        if self._roomy is None or self._roomy[0] is not mission:
+            roomy = await host.planner.call(partial(
+                uav_space, mission.obstacles, mission.vehicle_radius_m + ROOM_M))
+            self._roomy = (mission, roomy)
+        choice: ViewChoice = await host.planner.call(partial(
             choose_viewpoint, mission.obstacles, uav_free, target, standoff_m=spec.standoff_m,
             position_m=f.position(), contacts_m=f.contacts(),
             vehicle_radius_m=mission.vehicle_radius_m,
             max_tether_length_m=mission.max_tether_length_m, max_contacts=spec.max_contacts,
-            allow_new_contact=mission.planner.kind == "contact"))
+            allow_new_contact=mission.planner.kind == "contact", ahead_m=ahead,
+            roomy=self._roomy[1]))
+        vp = choice.viewpoint
+        self._ahead_seen = vp is None or all(
+            line_of_sight(mission.obstacles, vp.point_m, q) for q in ahead)
+        return choice
 
     def begin(self, spec: ViewSpec, viewpoint_m: Point, now_s: float) -> None:
         self.spec, self.viewpoint_m = spec, viewpoint_m
@@ -121,8 +145,9 @@ class Viewing:
             return
         log.info("view: ended: %s", why)
         host.events.publish({"kind": "view", "action": "ended", "detail": why})
-        self.spec = self.viewpoint_m = self.target_m = None
+        self.spec = self.viewpoint_m = self.target_m = self.ahead_m = None
         self.line_of_sight = self.camera_error_deg = None
+        self._track.clear()
 
     def on_event(self, host: ViewHost, event: evt.Event) -> None:
         """Called with every event fed to the state machine: the commands that end a view."""
@@ -149,6 +174,7 @@ class Viewing:
             return
         target = self.target_now(host, spec)
         self.target_m = target
+        self.ahead_m = self._heading_to(now_s, target)
         pos = f.position_or_none()
         if pos is None:
             self.line_of_sight = None
@@ -171,6 +197,22 @@ class Viewing:
             self._last_choice_s = now_s
             host.tasks.spawn(self._rechoose(host, spec, why), "view-choose")
 
+    def _heading_to(self, now_s: float, target: Point) -> Point | None:
+        """Where the target will be ``LOOKAHEAD_S`` on at its velocity over the last second
+        (None: it stands still)."""
+        track = self._track
+        track.append((now_s, target))
+        while len(track) > 2 and now_s - track[0][0] > 1.0:
+            track.popleft()
+        t0, p0 = track[0]
+        dt = now_s - t0
+        if dt < 0.2:
+            return None
+        v = [(b - a) / dt for a, b in zip(p0, target, strict=True)]
+        if math.hypot(*v) < MOVING_M_S:
+            return None
+        return pt([p + LOOKAHEAD_S * vi for p, vi in zip(target, v, strict=True)])
+
     def _rechoose_problem(self, host: ViewHost, target: Point, now_s: float) -> str | None:
         """Why a new viewpoint is needed now, or None (none needed, or not now)."""
         st = host.flight.state
@@ -183,6 +225,10 @@ class Viewing:
         mission = host.flight.mission
         if mission is not None and not line_of_sight(mission.obstacles, vp, target):
             return "the viewpoint no longer sees the target"
+        ahead = self.ahead_m
+        if (ahead is not None and self._ahead_seen and mission is not None
+                and not line_of_sight(mission.obstacles, vp, ahead)):
+            return "the viewpoint will not see where the target is heading"
         drift = abs(math.dist(vp, target) - spec.standoff_m)
         if drift > STANDOFF_TOLERANCE * spec.standoff_m:
             return f"the target is {drift:.2f} m off the standoff"
@@ -224,6 +270,7 @@ class Viewing:
         err = self.camera_error_deg
         return {
             "target": list(self.target_m or spec.target_m or ()) or None,
+            "heading_to": list(self.ahead_m) if self.ahead_m is not None else None,
             "of": spec.of,
             "standoff_m": spec.standoff_m,
             "viewpoint": list(self.viewpoint_m) if self.viewpoint_m is not None else None,
