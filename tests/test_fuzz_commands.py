@@ -82,6 +82,25 @@ def bad_payload(verb: str) -> st.SearchStrategy[tuple[bytes, str]]:
             st.tuples(st.floats(-1e6, -0.01), st.floats(-1e6, 1e6), st.floats(-1e6, 1e6)).map(
                 lambda p: (json.dumps({"target": list(p)}).encode(), "target")),
         ]
+    if verb == "view":
+        options += [
+            NOT_A_POINT.filter(lambda v: v != "robot").map(
+                lambda v: (json.dumps({"target": v}).encode(), "view: target")),
+            st.just((b"{}", "view: missing target")),
+            st.one_of(JSON_SCALARS.filter(lambda v: not isinstance(v, int | float)
+                                          or isinstance(v, bool) or not 0.3 <= v <= 20),
+                      st.floats(max_value=0.29), st.floats(min_value=20.01)).map(
+                lambda v: (json.dumps({"target": "robot", "standoff_m": v}).encode(),
+                           "view: standoff_m")),
+            st.one_of(st.floats(), st.integers(max_value=-1), st.integers(min_value=101),
+                      st.text(max_size=3), st.booleans()).map(
+                lambda v: (json.dumps({"target": [1, 1, 1], "max_contacts": v}).encode(),
+                           "view: max_contacts")),
+            BAD_WAIT.map(lambda w: (json.dumps({"target": "robot", "wait_s": w}).encode(),
+                                    "wait_s")),
+            # well formed, but on the ground there is nothing to look from
+            st.just((json.dumps({"target": "robot"}).encode(), "cannot view while loaded")),
+        ]
     if verb == "override":
         options += [
             JSON_VALUES.filter(lambda v: not (isinstance(v, str) and v in FAULT_NAMES)).map(
