@@ -189,3 +189,43 @@ def test_the_choice_is_deterministic() -> None:
     a = choose_viewpoint(g, u, (3.2, 3.2, 1.0), **args)
     b = choose_viewpoint(g, u, np.array([3.2, 3.2, 1.0]), **args)
     assert a == b
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(boxes=boxes_strategy(), corner=st.integers(0, 7),
+       target=st.tuples(st.floats(0.3, 3.7), st.floats(0.3, 3.7), st.floats(0.1, 2.5)),
+       most=st.one_of(st.none(), st.integers(0, 1)), new=st.booleans())
+def test_the_contacts_a_viewpoint_claims_are_a_stack_prefix_that_sees_it(
+    boxes: list[Box], corner: int, target: tuple[float, float, float], most: int | None,
+    new: bool,
+) -> None:
+    """With the tether wrapped on a corner of the first box: the claimed contacts ``k`` are
+    the first ``k`` of the stack, and the last of them sees the viewpoint past every box
+    within the tether length (exact geometry); never more than ``max_contacts``."""
+    g, u = room(boxes)
+    b = boxes[0]
+    c = tuple((b.max_m if corner >> ax & 1 else b.min_m)[ax] for ax in range(3))
+    stack = [REEL, c]
+    choice = choose_viewpoint(g, u, target, standoff_m=1.2, position_m=(2.0, 0.5, 1.5),
+                              contacts_m=stack, vehicle_radius_m=RADIUS,
+                              max_tether_length_m=7.0, max_contacts=most,
+                              allow_new_contact=new)
+    vp = choice.viewpoint
+    if vp is None:
+        return
+    assert most is None or vp.contacts <= most
+    assert not any(seg_crosses_box(vp.point_m, target, x) for x in boxes)
+    if vp.contacts <= 1:
+        top = stack[vp.contacts]
+        assert not any(seg_crosses_box(top, vp.point_m, x) for x in boxes), (top, vp)
+        length = sum(math.dist(p, q) for p, q in zip(stack[:vp.contacts + 1],
+                                                      stack[1:vp.contacts + 1], strict=False))
+        assert length + math.dist(top, vp.point_m) <= 7.0 + 1e-9
+        if vp.contacts == 1:  # the reel does not see it: the contact is needed
+            assert any(seg_crosses_box(REEL, vp.point_m, x) for x in boxes) or (
+                math.dist(REEL, vp.point_m) > 7.0)
+    else:  # a new contact: only with the contact planner, and no stack prefix sees it
+        assert new and vp.contacts == 2
+        reach = (math.dist(REEL, vp.point_m), math.dist(REEL, c) + math.dist(c, vp.point_m))
+        assert all(any(seg_crosses_box(top, vp.point_m, x) for x in boxes) or length > 7.0
+                   for top, length in zip(stack, reach, strict=True))
