@@ -26,11 +26,16 @@ REEL = (0.1, 0.1, 0.05)
 RADIUS = 0.2
 
 
+# a point closer than this to a face lies on it (the voxel walk's plane tolerance, 1e-9 voxel)
+TOUCH_M = 1e-9
+
+
 def seg_crosses_box(a: tuple[float, ...], b: tuple[float, ...], box: Box) -> bool:
-    """Does the segment a-b run through the open box for a positive length? (slab method)"""
+    """Does the segment a-b run through the open box (shrunk by ``TOUCH_M``) for a positive
+    length? (slab method)"""
     t0, t1 = 0.0, 1.0
     for ax in range(3):
-        lo, hi = box.min_m[ax], box.max_m[ax]
+        lo, hi = box.min_m[ax] + TOUCH_M, box.max_m[ax] - TOUCH_M
         d = b[ax] - a[ax]
         if d == 0.0:
             if not lo < a[ax] < hi:
