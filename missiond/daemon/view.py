@@ -136,6 +136,8 @@ class Viewing:
         return choice
 
     def begin(self, spec: ViewSpec, viewpoint_m: Point, now_s: float) -> None:
+        if spec.target_m != (self.spec.target_m if self.spec else None):
+            self._track.clear()  # another target: its motion is not the old one's
         self.spec, self.viewpoint_m = spec, viewpoint_m
         self._lost_since_s = None
         self._last_choice_s = now_s
