@@ -98,8 +98,10 @@ def test_view_of_a_point_behind_a_pillar_flies_round_it_and_looks_at_it(
                                               "executing or paused"), r
         assert c.cmd("plan", {"wait_s": PLAN_WAIT_S}, timeout_s=PLAN_WAIT_S + 10)["ok"]
         assert c.cmd("start")["ok"]
+        # at the route's start: from there the pillar hides the target
         wait_status(c, lambda s: s["state"] == "executing" and s["position"] is not None
-                    and s["position"][2] > 0.9, 60.0, "airborne, flying the mission")
+                    and s["position"][2] > 0.9 and s["position"][0] > 2.2, 60.0,
+                    "airborne, at the start of the mission's route")
         assert c.cmd("pause")["ok"]  # on_complete land: the mission's end would land
         for args, words in (
             ({}, "view: missing target"),
