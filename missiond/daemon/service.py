@@ -65,6 +65,7 @@ from missiond.daemon.telemetry import (
     telemetry_sample,
 )
 from missiond.daemon.view import Viewing
+from missiond.daemon.warmup import KernelWarmUp, warm_up
 from missiond.executor.config import ExecutorConfig, plan_fit_problem
 from missiond.executor.core import ExecutorCore
 from missiond.executor.loop import Steering
@@ -125,6 +126,7 @@ class Daemon:
             events=self.events, feed=self.feed, airborne=self._note_take_off_point)
         self.view = Viewing()  # the ``view`` verb's target, viewpoint and camera
         self.api = Api(self, self.life.ready)
+        self.kernels = KernelWarmUp(state="pending" if cfg.plan_warm_up else "off")
         self.ros2: Ros2Node | None = None  # with ros2.enabled, once the bus is open
 
     # ================================================================ lifecycle
@@ -153,6 +155,9 @@ class Daemon:
                 sinks.append(self.ros2.publish)
             self.tasks.spawn(telemetry_loop(sinks, self.telemetry, self.cfg.telemetry_rate_hz),
                              "telemetry")
+            if self.cfg.plan_warm_up:
+                self.tasks.spawn(warm_up(self.planner, self.kernels, self._on_the_ground),
+                                 "kernel warm-up")
             self.life.ready.set()
             self.systemd.notifier.ready(self._status_line())
             log.info("ready: %s, state dir %s", self._status_line(), self.journal.journal.dir)
@@ -581,9 +586,14 @@ class Daemon:
 
     # ================================================================ telemetry, commands
 
+    def _on_the_ground(self) -> bool:
+        """Not flying (the kernel warm-up runs only then)."""
+        return not self.flight.airborne
+
     def telemetry(self) -> dict[str, Any]:
         sample = telemetry_sample(self.cfg.id, self.flight, self.monitor.active)
         sample["view"] = self.view.telemetry()
+        sample["kernels"] = self.kernels.summary()
         return sample
 
     def tether_origin(self) -> Point:
