@@ -118,6 +118,8 @@ def choose_viewpoint(
     los_margin_m: float = 0.2,
     ahead_m: Sequence[Sequence[float]] = (),
     roomy: OccupancyGrid | None = None,
+    avoid_m: Sequence[Sequence[float]] = (),
+    avoid_radius_m: float = 0.3,
     pitch_limits_rad: tuple[float, float] = PITCH_LIMITS_RAD,
     candidates: int = DEFAULT_CANDIDATES,
 ) -> ViewChoice:
@@ -128,6 +130,8 @@ def choose_viewpoint(
     expected next; candidates that see those points too rank first among equal contacts.
     ``roomy``: the map inflated by more than ``uav_free`` is; candidates free in it rank
     first of all among equal contacts (a gust near an obstacle is a collision).
+    ``avoid_m``: viewpoints no flight could be planned to; candidates within
+    ``avoid_radius_m`` of one are dropped.
     Deterministic: the same inputs give the same viewpoint."""
     stack = np.asarray(contacts_m, dtype=np.float64).reshape(-1, 3)
     if len(stack) == 0:
@@ -136,7 +140,7 @@ def choose_viewpoint(
     pts = sphere_points(target, standoff_m, candidates)
     n_cur = len(stack) - 1
     counts = {"placement": 0, "line of sight": 0, "gimbal pitch": 0, "flight": 0,
-              "tether": 0, "max_contacts": 0}
+              "tether": 0, "max_contacts": 0, "a failed flight": 0}
 
     keep = np.array([target_problem(uav_free, p, reel_m=stack[0],
                                     vehicle_radius_m=vehicle_radius_m,
@@ -181,6 +185,12 @@ def choose_viewpoint(
         within = contacts[idx] <= max_contacts
         counts["max_contacts"] = int((~within).sum())
         idx = idx[within]
+    for q in np.asarray(avoid_m, dtype=np.float64).reshape(-1, 3):
+        if not len(idx):
+            break
+        far = np.linalg.norm(pts[idx] - q, axis=1) > avoid_radius_m
+        counts["a failed flight"] += int((~far).sum())
+        idx = idx[far]
 
     dropped = ", ".join(f"{v} by {k}" for k, v in counts.items() if v)
     head = f"{candidates} candidates at {standoff_m:g} m"

@@ -377,9 +377,12 @@ class Api:
             ctl.events.publish({"kind": "view", "action": "chosen", "of": spec.of,
                                 "target": looked_at, "viewpoint": list(vp.point_m),
                                 "contacts": vp.contacts, "detail": choice.detail})
-            return await ctl.planner.reply("view", wait_s, self._reason, target=looked_at,
-                                           viewpoint=list(vp.point_m), contacts=vp.contacts,
-                                           flight_m=round(vp.flight_m, 3))
+            reply = await ctl.planner.reply("view", wait_s, self._reason, target=looked_at,
+                                            viewpoint=list(vp.point_m), contacts=vp.contacts,
+                                            flight_m=round(vp.flight_m, 3))
+            if not reply["ok"]:  # the operator is told it failed: no view goes on behind that
+                ctl.view.end(ctl, reply["error"])
+            return reply
 
         return act
 

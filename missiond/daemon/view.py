@@ -100,6 +100,7 @@ class Viewing:
         self.ahead_m: Point | None = None  # where a moving target is heading
         self._ahead_seen = True  # the viewpoint was chosen seeing ahead (else: none did)
         self._roomy: tuple[object, OccupancyGrid] | None = None  # per mission
+        self.failed_m: list[Point] = []  # viewpoints no flight was planned to (this view)
 
     @property
     def active(self) -> bool:
@@ -129,7 +130,7 @@ class Viewing:
             vehicle_radius_m=mission.vehicle_radius_m,
             max_tether_length_m=mission.max_tether_length_m, max_contacts=spec.max_contacts,
             allow_new_contact=mission.planner.kind == "contact", ahead_m=ahead,
-            roomy=self._roomy[1]))
+            roomy=self._roomy[1], avoid_m=self.failed_m))
         vp = choice.viewpoint
         self._ahead_seen = vp is None or all(
             line_of_sight(mission.obstacles, vp.point_m, q) for q in ahead)
@@ -138,6 +139,7 @@ class Viewing:
     def begin(self, spec: ViewSpec, viewpoint_m: Point, now_s: float) -> None:
         if spec.target_m != (self.spec.target_m if self.spec else None):
             self._track.clear()  # another target: its motion is not the old one's
+            self.failed_m.clear()
         self.spec, self.viewpoint_m = spec, viewpoint_m
         self._lost_since_s = None
         self._last_choice_s = now_s
@@ -150,12 +152,16 @@ class Viewing:
         self.spec = self.viewpoint_m = self.target_m = self.ahead_m = None
         self.line_of_sight = self.camera_error_deg = None
         self._track.clear()
+        self.failed_m.clear()
 
     def on_event(self, host: ViewHost, event: evt.Event) -> None:
         """Called with every event fed to the state machine: the commands that end a view."""
         if self.spec is None:
             return
-        if isinstance(event, evt.GotoRequested) and not event.reason.startswith(VIEW_REASON):
+        if (isinstance(event, evt.PlanFailed) and event.purpose is evt.PlanPurpose.GOTO
+                and self.viewpoint_m is not None):
+            self.failed_m.append(self.viewpoint_m)  # choose another next time
+        elif isinstance(event, evt.GotoRequested) and not event.reason.startswith(VIEW_REASON):
             self.end(host, event.reason)
         elif isinstance(event, _ENDS_VIEW):
             self.end(host, event.reason)

@@ -234,3 +234,18 @@ def test_the_contacts_a_viewpoint_claims_are_a_stack_prefix_that_sees_it(
         reach = (math.dist(REEL, vp.point_m), math.dist(REEL, c) + math.dist(c, vp.point_m))
         assert all(any(seg_crosses_box(top, vp.point_m, x) for x in boxes) or length > 7.0
                    for top, length in zip(stack, reach, strict=True))
+
+
+def test_a_viewpoint_no_flight_reached_is_not_chosen_again() -> None:
+    g, u = room([PILLAR])
+    args: dict[str, Any] = dict(standoff_m=1.5, position_m=(1.0, 0.6, 1.2), contacts_m=[REEL],
+                                vehicle_radius_m=RADIUS, max_tether_length_m=8.0)
+    target = (3.2, 3.2, 1.0)
+    first = choose_viewpoint(g, u, target, **args).viewpoint
+    assert first is not None
+    second = choose_viewpoint(g, u, target, avoid_m=[first.point_m], **args)
+    assert second.viewpoint is not None and "a failed flight" in second.detail
+    assert math.dist(first.point_m, second.viewpoint.point_m) > 0.3
+    assert not seg_crosses_box(second.viewpoint.point_m, target, PILLAR)
+    none = choose_viewpoint(g, u, target, avoid_m=[target], avoid_radius_m=2.0, **args)
+    assert none.viewpoint is None and "by a failed flight" in none.detail
