@@ -6,8 +6,9 @@ the view follows a robot with; the robot's own position input (the moving reel) 
 elsewhere, so here a subclass feeds that accessor a scripted drive round the pillar, and only
 the target moves (the simulated tether stays on the mission's reel). Every status sample
 during the drive is checked with exact segment-vs-box geometry on the mission's box, from
-the position the daemon estimates to the target it reports, independently of the daemon's
-own line of sight; it must hold for at least 90 % of the samples.
+the position the daemon estimates and from the simulated world's true position to the
+target it reports, independently of the daemon's own line of sight; both must hold for at
+least 90 % of the samples.
 """
 
 from __future__ import annotations
@@ -65,7 +66,7 @@ def test_view_of_the_robot_keeps_it_in_sight_while_it_drives(tmp_path: Path) -> 
     cfg = with_overrides(parse_config(json.dumps({
         "mission": str(tmp_path / "m" / "mission.yaml"),
         "missions_dir": str(tmp_path / "m"),
-        "vehicle": {"settings": {"time_scale": 4.0}},
+        "vehicle": {"settings": {"time_scale": 3.0}},
         # the measurement ends in the air: the landing on stop is not what this is about
         "failsafe": {"on_complete": "hold", "on_sigterm": "hold"},
     }), "test"), listen=[endpoint], state_dir=str(tmp_path / "state"))
@@ -88,11 +89,14 @@ def test_view_of_the_robot_keeps_it_in_sight_while_it_drives(tmp_path: Path) -> 
                 assert r["ok"] and r["target"] == pytest.approx(list(ROUTE[0])), r
                 wait(c, lambda s: s["view"] is not None and s["view"]["line_of_sight"]
                      and s["state"] == "paused", 60.0)
+                world = daemon.flight.vehicle.world  # type: ignore[union-attr]
                 daemon.drive_started = time.monotonic()
                 end = daemon.drive_started + route_m / SPEED_M_S
                 while time.monotonic() < end:
                     s = c.cmd("status", timeout_s=5.0)
                     assert s["ok"] and s["view"] is not None, s
+                    # the simulated world's true position, read beside the status
+                    s["true_position"] = [float(v) for v in world.uav_m]
                     samples.append(s)
                     time.sleep(0.1)  # the sampling interval of the measurement
         except BaseException as exc:  # reported by the test body
@@ -116,17 +120,22 @@ def test_view_of_the_robot_keeps_it_in_sight_while_it_drives(tmp_path: Path) -> 
     assert moved > 2.0  # the target the daemon looked at is the driving robot
     seen = [s["position"] is not None and not seg_crosses_box(
         tuple(s["position"]), tuple(s["view"]["target"]), PILLAR) for s in samples]
+    truly = [not seg_crosses_box(tuple(s["true_position"]), tuple(s["view"]["target"]), PILLAR)
+             for s in samples]
     flagged = [bool(s["view"]["line_of_sight"]) for s in samples]
     held = sum(seen) / len(seen)
+    held_true = sum(truly) / len(truly)
     agree = sum(a == b for a, b in zip(seen, flagged, strict=True)) / len(seen)
     camera = sorted(s["view"]["camera_error_deg"] for s in samples
                     if s["view"]["camera_error_deg"] is not None)
     viewpoints = {tuple(s["view"]["viewpoint"]) for s in samples}
     print(json.dumps({"samples": len(samples), "line_of_sight_held": round(held, 3),
+                      "line_of_sight_held_true": round(held_true, 3),
                       "daemon_agrees": round(agree, 3), "viewpoints": len(viewpoints),
                       "camera_error_deg_median": camera[len(camera) // 2],
                       "camera_error_deg_p90": camera[int(0.9 * len(camera))]}))
     assert held >= 0.9, (held, len(samples))
+    assert held_true >= 0.9, (held_true, len(samples))
     assert agree >= 0.95, agree
     assert len(viewpoints) >= 2  # it moved to keep the robot in sight
     assert camera[len(camera) // 2] < 10.0
