@@ -18,7 +18,7 @@ from planners.grid import FloatArray, IntArray
 from planners.knn import knn_earlier
 from planners.plan import PlanningProblem, PlanStatus, StopFlag, fmt_point
 from planners.roadmap import Roadmap, connected_components, csr_rows, search_to_goal
-from planners.validity import MotionValidator
+from planners.validity import MotionValidator, canonical_motions, motion_pieces
 
 
 def sample_states(
@@ -168,17 +168,28 @@ def shortcut(
 
 def densify(path_m: FloatArray, step_m: float) -> tuple[FloatArray, IntArray]:
     """Insert points so no step exceeds ``step_m``; returns the points and, for each input
-    vertex, its index in the output (so goals can be found again)."""
+    vertex, its index in the output (so goals can be found again).
+
+    Each segment is cut as ``planners.validity`` samples a motion's straight-tether fan
+    (``canonical_motions``, ``motion_pieces``: from its lexicographically smaller end, in
+    the same arithmetic), so a validator made with ``waypoint_spacing_m=step_m`` has walked
+    the straight tether to every point put here, whichever way the segment is flown."""
     path = np.asarray(path_m, dtype=np.float64)
     if len(path) < 2:
         return path.copy(), np.arange(len(path), dtype=np.int64)
+    lo, hi = canonical_motions(path[:-1], path[1:])
+    pieces_of = motion_pieces(lo, hi, step_m)
     pieces = [path[:1]]
     vertex_index = [0]
     count = 1
-    for a, b in zip(path[:-1], path[1:], strict=True):
-        n = max(int(np.ceil(np.linalg.norm(b - a) / step_m)), 1)
-        t = (np.arange(1, n + 1) / n)[:, None]
-        pieces.append(a + (b - a) * t)
+    for s, (a, lo_s, hi_s) in enumerate(zip(path[:-1], lo, hi, strict=True)):
+        n = int(pieces_of[s])
+        if np.array_equal(lo_s, a):
+            t = (np.arange(1, n + 1) / n)[:, None]
+            pieces.append(lo_s + (hi_s - lo_s) * t)
+        else:  # flown from its larger end: the same points, in reverse
+            t = (np.arange(n - 1, -1, -1) / n)[:, None]
+            pieces.append(lo_s + (hi_s - lo_s) * t)
         count += n
         vertex_index.append(count - 1)
     return np.concatenate(pieces), np.asarray(vertex_index, dtype=np.int64)

@@ -206,8 +206,10 @@ def plan_return(problem: ReturnProblem, should_stop: StopFlag | None = None) -> 
 
     # 3. land: the straight tether's sweep and the UAV must stay clear
     inflated = uav_space(g, problem.vehicle_radius_m)
+    # (its fan walks the straight tether to every landing waypoint densified below)
     validator = GridMotionValidator(inflated, fan_obstacles=g,
-                                    fan_origin_m=np.asarray(reel, dtype=np.float64))
+                                    fan_origin_m=np.asarray(reel, dtype=np.float64),
+                                    waypoint_spacing_m=spacing)
     home = as_point(flown[0])
     landing = problem.landing_m
     why = _landing_problem(landing, g, inflated, reel)

@@ -46,7 +46,10 @@ def plan_raycast(problem: PlanningProblem, should_stop: StopFlag | None = None) 
     reach = straight_reachable(g, ~inflated.occupied, reel, problem.max_tether_length_m)
     timings["raycast_s"] = time.perf_counter() - t
     cspace = g.with_occupied(~reach, name=f"{g.name}+reduced")
-    validator = GridMotionValidator(cspace, fan_obstacles=g, fan_origin_m=reel)
+    # the fan of every motion walks the straight tether to each waypoint the path will be
+    # densified into (and more, half a voxel apart): no waypoint falls between two rays
+    validator = GridMotionValidator(cspace, fan_obstacles=g, fan_origin_m=reel,
+                                    waypoint_spacing_m=problem.settings.waypoint_spacing_m)
     rng = np.random.default_rng(problem.settings.seed)
     status, detail, dense, goal_idx = multi_leg_path(validator, problem, rng, stop, timings)
     if dense is None:

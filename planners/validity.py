@@ -43,7 +43,11 @@ class GridMotionValidator:
     """States are valid in free voxels of ``cspace``; motions when the exact voxel walk crosses
     no occupied voxel interior of ``cspace``. Optionally every state along a motion must also
     see ``fan_origin_m`` through ``fan_obstacles`` (the straight-tether sweep of the ray-casting
-    planner), checked with a fan of exact rays spaced ``fan_step_m`` apart.
+    planner), checked with a fan of exact rays spaced at most ``fan_step_m`` apart (half a
+    voxel by default). With ``waypoint_spacing_m`` set, the rays of a motion include every
+    point ``planners.prm.densify`` puts on it at that spacing (either way along it): a plan
+    densified from checked motions has only waypoints whose straight tether was walked, not
+    waypoints that fall between two rays of the fan.
 
     A short motion whose voxel bounding box is free, or a motion covered by a chain of
     clearance balls (lower bounds on the distance to the nearest occupied voxel, from a
@@ -59,6 +63,7 @@ class GridMotionValidator:
     fan_obstacles: OccupancyGrid | None = None
     fan_origin_m: FloatArray | None = None
     fan_step_m: float = 0.0
+    waypoint_spacing_m: float = 0.0
     clearance_shortcut: bool = True
     _cache: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
 
@@ -157,10 +162,16 @@ class GridMotionValidator:
         assert self.fan_obstacles is not None and self.fan_origin_m is not None
         fo = self.fan_obstacles
         step = self.fan_step_m if self.fan_step_m > 0 else float(np.min(fo.resolution_m)) / 2
+        spacing, per_spacing = step, 1
+        if self.waypoint_spacing_m > 0:
+            # every waypoint ``planners.prm.densify`` puts on the motion is one of the rays
+            spacing = self.waypoint_spacing_m
+            per_spacing = max(int(np.ceil(spacing / step)), 1)
         reel = np.ascontiguousarray(self.fan_origin_m, dtype=np.float64)
+        args = (fo.occupied, fo.origin_m, fo.resolution_m, reel, a, b, spacing, per_spacing)
         if small_map(fo.occupied.size):
-            return ~fan_rays_blocked(fo.occupied, fo.origin_m, fo.resolution_m, reel, a, b, step)
-        return ~_fan_blocked(fo.occupied, fo.origin_m, fo.resolution_m, reel, a, b, step)
+            return ~fan_rays_blocked(*args)
+        return ~_fan_blocked(*args)
 
 
 def states_free(
@@ -379,46 +390,77 @@ def _fan_blocked(
     reel: FloatArray,
     a: FloatArray,
     b: FloatArray,
-    step_m: float,
+    spacing_m: float,
+    per_spacing: int,
 ) -> npt.NDArray[np.bool_]:
-    """True where some point of motion a-b (both ends included, at most ``step_m`` apart)
-    is hidden from the reel (exact walk reel -> point)."""
+    """True where some point of motion a-b is hidden from the reel (exact walk reel ->
+    point). The points: both ends and the points cutting the motion, walked from its
+    lexicographically smaller end (``canonical_motions``), into ``per_spacing`` times
+    ``motion_pieces`` equal pieces."""
     n = a.shape[0]
     out = np.zeros(n, dtype=np.bool_)
     ur0 = (reel[0] - origin[0]) / res[0]
     ur1 = (reel[1] - origin[1]) / res[1]
     ur2 = (reel[2] - origin[2]) / res[2]
     for s in range(n):  # serial: batches are small and the plan path starts no threads
-        d0 = b[s, 0] - a[s, 0]
-        d1 = b[s, 1] - a[s, 1]
-        d2 = b[s, 2] - a[s, 2]
-        count = max(int(np.ceil(np.sqrt(d0 * d0 + d1 * d1 + d2 * d2) / step_m)), 1)
+        lo0, lo1, lo2 = a[s, 0], a[s, 1], a[s, 2]
+        hi0, hi1, hi2 = b[s, 0], b[s, 1], b[s, 2]
+        if (hi0 < lo0 or (hi0 == lo0 and (hi1 < lo1 or (hi1 == lo1 and hi2 < lo2)))):
+            lo0, hi0 = hi0, lo0
+            lo1, hi1 = hi1, lo1
+            lo2, hi2 = hi2, lo2
+        d0 = hi0 - lo0
+        d1 = hi1 - lo1
+        d2 = hi2 - lo2
+        length = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        count = max(int(np.ceil(length / spacing_m)), 1) * per_spacing
         for q in range(count + 1):
             f = q / count
-            u0 = (a[s, 0] + d0 * f - origin[0]) / res[0]
-            u1 = (a[s, 1] + d1 * f - origin[1]) / res[1]
-            u2 = (a[s, 2] + d2 * f - origin[2]) / res[2]
+            u0 = (lo0 + d0 * f - origin[0]) / res[0]
+            u1 = (lo1 + d1 * f - origin[1]) / res[1]
+            u2 = (lo2 + d2 * f - origin[2]) / res[2]
             if walk_hits(occ, ur0, ur1, ur2, u0, u1, u2):
                 out[s] = True
                 break
     return out
 
 
+def canonical_motions(a: FloatArray, b: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Each motion's endpoints with the lexicographically smaller one first (the order
+    ``planners.collision.walk_hits`` walks in): a motion and its reverse are sampled at the
+    same points, so a path flown either way along a checked motion meets only checked
+    points."""
+    swap = (b[:, 0] < a[:, 0]) | (
+        (b[:, 0] == a[:, 0]) & ((b[:, 1] < a[:, 1]) | ((b[:, 1] == a[:, 1]) & (b[:, 2] < a[:, 2])))
+    )
+    lo = np.where(swap[:, None], b, a)
+    hi = np.where(swap[:, None], a, b)
+    return lo, hi
+
+
+def motion_pieces(lo: FloatArray, hi: FloatArray, spacing_m: float) -> npt.NDArray[np.int64]:
+    """How many equal pieces of at most ``spacing_m`` each canonical motion lo-hi is cut
+    into (at least one), in the arithmetic of ``_fan_blocked``."""
+    d = hi - lo
+    length = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])
+    return np.maximum(np.ceil(length / spacing_m).astype(np.int64), 1)
+
+
 def fan_rays_blocked(
     occ: BoolArray, origin: FloatArray, res: FloatArray, reel: FloatArray,
-    a: FloatArray, b: FloatArray, step_m: float,
+    a: FloatArray, b: FloatArray, spacing_m: float, per_spacing: int,
 ) -> BoolArray:
     """``_fan_blocked``'s answer with its rays put to ``walks_hit`` as one batch: the same
-    points of each motion (``count + 1`` of them, ``count`` from its length and ``step_m``)
-    and the same reel -> point walks, in the same arithmetic (a small map)."""
-    d = b - a
-    length = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])
-    count = np.maximum(np.ceil(length / step_m).astype(np.int64), 1)
+    points of each motion and the same reel -> point walks, in the same arithmetic (a small
+    map)."""
+    lo, hi = canonical_motions(a, b)
+    d = hi - lo
+    count = motion_pieces(lo, hi, spacing_m) * per_spacing
     motion = np.repeat(np.arange(len(a)), count + 1)
     first = np.cumsum(count + 1) - (count + 1)
     q = np.arange(len(motion)) - first[motion]
     f = (q / count[motion])[:, None]
-    ub = np.ascontiguousarray((a[motion] + d[motion] * f - origin) / res)
+    ub = np.ascontiguousarray((lo[motion] + d[motion] * f - origin) / res)
     ua = np.ascontiguousarray(np.broadcast_to((reel - origin) / res, ub.shape))
     hit = walks_hit(occ, ua, ub)
     out = np.zeros(len(a), dtype=np.bool_)

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, given, note, settings
+from hypothesis import HealthCheck, assume, example, given, note, settings
 from hypothesis import strategies as st
 
 from planners.collision import segment_is_free
@@ -150,10 +150,25 @@ PROPERTY_SETTINGS = settings(
 )
 
 
+# Found by the property below (raycast): a motion's straight-tether fan, sampled every half
+# voxel, missed a 5 cm sliver behind the corner of the second box, and the path was
+# densified (every 0.1 m) into a waypoint in that sliver: the outbound plan had a waypoint
+# the reel did not see, and the return retracing it refused its own plan.
+_CORNER_SLIVER_SCENE = (
+    grid_from_boxes(
+        bounds_min_m=BOUNDS[0], bounds_max_m=BOUNDS[1], resolution_m=RES, name="random",
+        boxes=[Box((0.5, 1.0, 0.0), (0.75, 1.25, 0.5)), Box((1.0, 0.5, 0.0), (1.25, 0.75, 0.75))],
+    ),
+    ((2.625, 0.625, 1.65625), (1.0, 2.0, 1.0)),
+    117,
+)
+
+
 @pytest.mark.parametrize("kind", ["contact", "raycast"])
 @PROPERTY_SETTINGS
 @given(scene=st.one_of(scenes(), shadowed_scenes()), cut_frac=st.floats(0.0, 1.0),
        toward=st.floats(0.0, 0.5))
+@example(scene=_CORNER_SLIVER_SCENE, cut_frac=1.0, toward=0.0)
 def test_return_retraces_with_outbound_stacks_and_lands_above_the_reel(
     kind: str, scene, cut_frac: float, toward: float
 ) -> None:
@@ -162,6 +177,8 @@ def test_return_retraces_with_outbound_stacks_and_lands_above_the_reel(
     assume(result.ok)
     plan = result.plan
     assert plan is not None
+    # the outbound plan is itself valid: what the return retraces is a checked tether
+    assert check_plan(plan, grid, REEL, MAX_LENGTH) is None
     cut = int(round(cut_frac * (len(plan.waypoints_m) - 1)))
     rp = _return_problem(grid, plan, cut, toward)
     ret = plan_return(rp)
@@ -354,3 +371,15 @@ def test_flown_path_joins_a_mission_and_a_goto_plan(studio) -> None:
     assert ret.ok, ret.detail
     assert ret.plan.contacts_relaxed >= 1
     assert flown_path([(plan, 0)])[0].shape == (0, 3)
+
+
+def test_straight_plan_past_a_box_corner_has_every_waypoint_in_the_reels_sight() -> None:
+    """The outbound plan of the corner-sliver scene: every waypoint's straight tether is free
+    (the raycast planner's fan walks the tether to each waypoint it densifies into), and so
+    the full return retraces it."""
+    grid, goals, seed = _CORNER_SLIVER_SCENE
+    result = _plan(grid, goals, seed, "raycast")
+    assert result.ok, result.detail
+    assert check_plan(result.plan, grid, REEL, MAX_LENGTH) is None
+    ret = plan_return(_return_problem(grid, result.plan, len(result.plan.waypoints_m) - 1, 0.0))
+    assert ret.ok, ret.detail

@@ -17,8 +17,10 @@ from scipy import sparse
 from scipy.spatial import cKDTree
 
 from planners import jit
+from planners.collision import segments_are_free
 from planners.grid import OccupancyGrid
 from planners.knn import _knn_earlier_serial, knn_earlier_brute
+from planners.prm import densify
 from planners.raycast import _reachable_rays, _reachable_walk_serial, straight_reachable
 from planners.roadmap import (
     Roadmap,
@@ -97,8 +99,32 @@ def test_fan_rays_are_the_fan_kernel(seed: int) -> None:
     a, b = random_points(rng, g, 40), random_points(rng, g, 40)
     reel = random_points(rng, g, 1)[0]
     step = float(rng.uniform(0.05, 0.6))
-    args = (g.occupied, g.origin_m, g.resolution_m, reel, a, b, step)
+    args = (g.occupied, g.origin_m, g.resolution_m, reel, a, b, step, int(rng.integers(1, 4)))
     assert np.array_equal(fan_rays_blocked(*args), _fan_blocked(*args))
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=SEEDS, small=st.booleans())
+def test_a_fan_checked_motion_densifies_into_waypoints_the_reel_sees(
+    seed: int, small: bool
+) -> None:
+    """With ``waypoint_spacing_m``, a motion whose straight-tether fan is clear has every
+    waypoint ``densify`` makes of it at that spacing, flown either way, in the reel's sight
+    (exact walk), on both the numpy and the kernel form."""
+    rng = np.random.default_rng(seed)
+    g = random_grid(rng)
+    reel = random_points(rng, g, 1)[0]
+    spacing = float(rng.uniform(0.03, 0.5))
+    v = GridMotionValidator(g, fan_obstacles=g, fan_origin_m=reel,
+                            fan_step_m=float(rng.choice([0.0, 0.05, 0.2])),
+                            waypoint_spacing_m=spacing)
+    a, b = random_points(rng, g, 40), random_points(rng, g, 40)
+    with forms(small=small):
+        clear = v._fan_clear(a, b)
+    for p, q in zip(a[clear], b[clear], strict=True):
+        for path in (np.stack([p, q]), np.stack([q, p])):
+            dense, _ = densify(path, spacing)
+            assert segments_are_free(g, np.broadcast_to(reel, dense.shape), dense).all()
 
 
 @settings(max_examples=60, deadline=None)
