@@ -125,16 +125,23 @@ def test_a_ros2_robot_reads_pose_and_state_and_lands_the_uav_through_the_daemons
             assert trigger(robot, "/uav/land", 1) == \
                 (False, f"{refused['state']}: {refused['error']}")
 
-            # the robot's reel pose reaches the daemon (kept and logged, nothing moves on it)
+            # the robot's reel pose reaches the daemon's reel input: the tether's origin moves
+            # (a pose in another frame is refused, naming it)
             reel = robot.declare_publisher(ros_key("/robot/reel_pose", POSE))
             # (zenoh 1.10's stub says matching_status is a bool; it is an object)
             wait_for(lambda: reel.matching_status.matching,  # type: ignore[attr-defined]
                      GRAPH_TIMEOUT_S,
                      "the daemon's reel pose subscription")
-            reel.put(pose_stamped(0.1, 0.2, 0.0),
+            reel.put(pose_stamped(0.3, 0.2, 0.0, frame="odom", stamp_s=int(time.time())),
                      attachment=wire.encode_attachment(1, time.time_ns(), bytes(16)))
-            wait_log(d, "ros2: reel pose on /robot/reel_pose: (0.100, 0.200, 0.000) m in 'map'",
+            wait_log(d, "frame_id 'odom' is not 'map'", GRAPH_TIMEOUT_S)
+            reel.put(pose_stamped(0.1, 0.2, 0.0, stamp_s=int(time.time())),
+                     attachment=wire.encode_attachment(2, time.time_ns(), bytes(16)))
+            wait_log(d, "reel: first position from the ground robot: (0.10, 0.20, 0.00) m",
                      GRAPH_TIMEOUT_S)
+            moved = wait_status(c, lambda s: s.get("tether_origin") == [0.1, 0.2, 0.0],
+                                GRAPH_TIMEOUT_S, "the reel pose as the tether's origin")
+            assert moved["contacts"][0] == [0.1, 0.2, 0.0]
             reel.undeclare()
 
             # the JSON face plans and starts; the plan appears on the latched /uav/path

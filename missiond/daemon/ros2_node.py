@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from missiond.config import DaemonConfig
+from missiond.wire.contract import ReelSample
 from missiond.wire.daemon_bus import DaemonBus
 from planners.plan import Plan
 
@@ -25,6 +26,10 @@ log = logging.getLogger("missiond.daemon")
 DIAGNOSTICS_PERIOD_S = 1.0
 # a ROS 2 service call in, the daemon's JSON reply out (``Api.answer``), on the event loop
 VerbAnswer = Callable[[str, dict[str, Any]], Awaitable[dict[str, Any]]]
+# the reel input's entry (``ReelFollower.sample``): a sample, or why it was refused
+ReelFeed = Callable[["ReelSample | str"], None]
+# the frame the reel pose must be in (the map's: the daemon does no transforms)
+REEL_FRAME = "map"
 _NO_PLAN_SENT = object()  # nothing on <ns>/path yet: the first sample sends the plan or none
 
 
@@ -45,8 +50,10 @@ class Ros2Node:
     sent on the transient-local ``<ns>/path`` when it is another object than last time."""
 
     def __init__(self, face: Ros2Face, plan: Callable[[], Plan | None],
-                 diagnostics_period_s: float = DIAGNOSTICS_PERIOD_S) -> None:
+                 diagnostics_period_s: float = DIAGNOSTICS_PERIOD_S,
+                 on_reel: ReelFeed | None = None) -> None:
         self.face = face
+        self._on_reel = on_reel
         self._plan = plan
         self._plan_sent: object = _NO_PLAN_SENT
         self._diagnostics_period_s = diagnostics_period_s
@@ -70,30 +77,40 @@ class Ros2Node:
 
     def on_reel_pose(self, stamp_unix_s: float, position_m: tuple[float, float, float],
                      frame_id: str) -> None:
-        """Keep the latest reel pose (the daemon has no reel input yet: nothing moves on it);
-        the first one is logged."""
+        """The robot's reel pose: kept, and handed to the reel input as the JSON key's
+        samples are (the same checks: inside the map, fresh, in order); a pose in another
+        frame than the map's is refused. The first one is logged."""
         first = self.reel_pose is None
         self.reel_pose = ReelPose(stamp_unix_s, position_m, frame_id, time.monotonic())
         (log.info if first else log.debug)(
-            "ros2: reel pose on %s: (%.3f, %.3f, %.3f) m in %r (kept; no reel input yet)",
+            "ros2: reel pose on %s: (%.3f, %.3f, %.3f) m in %r",
             self.reel_pose_topic, *position_m, frame_id)
+        if self._on_reel is None:
+            return
+        if frame_id != REEL_FRAME:
+            self._on_reel(f"reel pose on {self.reel_pose_topic}: frame_id '{frame_id[:40]}' "
+                          f"is not '{REEL_FRAME}' (send the reel's position in the map frame)")
+            return
+        self._on_reel(ReelSample(position_m, stamp_unix_s))
 
     def close(self) -> None:
         self.face.close()
 
 
 def open_node(cfg: DaemonConfig, bus: DaemonBus, answer: VerbAnswer,
-              plan: Callable[[], Plan | None]) -> Ros2Node | None:
+              plan: Callable[[], Plan | None], on_reel: ReelFeed | None = None
+              ) -> Ros2Node | None:
     """The ROS 2 node on ``bus``'s open session when ``cfg.ros2.enabled`` (else None): its
     topics declared, its services answered by ``answer`` (the daemon's command dispatch), the
-    reel pose topic subscribed if one is configured. Call on the event loop."""
+    reel pose topic subscribed if one is configured (its poses fed to ``on_reel``, the
+    reel input). Call on the event loop."""
     if not cfg.ros2.enabled:
         return None
     from missiond.ros2 import Ros2Face  # rosbags' typestore: paid only with the face on
 
     r = cfg.ros2
     face = Ros2Face(bus.session, r.domain_id, cfg.ros2_namespace, writer=bus.writer)
-    node = Ros2Node(face, plan)
+    node = Ros2Node(face, plan, on_reel=on_reel)
     face.serve(answer)
     if r.reel_pose_topic:
         node.reel_pose_topic = face.subscribe_pose(r.reel_pose_topic, node.on_reel_pose)

@@ -191,7 +191,8 @@ class Daemon:
         journal.lock()  # one daemon per state dir (StateDirError names the holder)
         await asyncio.to_thread(journal.check_writable)  # else refuse: nothing could restore
         self.bus.open()
-        self.ros2 = open_node(self.cfg, self.bus, self._on_ros2_call, lambda: self.flight.plan)
+        self.ros2 = open_node(self.cfg, self.bus, self._on_ros2_call, lambda: self.flight.plan,
+                              on_reel=self._on_reel)
         lifecycle.warn_if_unauthenticated(self.cfg)
         restored = read_journal(journal)
         for line in journal.problems:

@@ -272,10 +272,11 @@ def test_path_is_transient_local_a_late_subscriber_gets_the_plan() -> None:
 TRIGGER_REQUEST = b"\x00\x01\x00\x00\x00"  # CDR LE header, then the empty struct's one uint8
 
 
-def goto_request(x: float, y: float, z: float, frame: str = "map") -> bytes:
+def goto_request(x: float, y: float, z: float, frame: str = "map",
+                 stamp_s: int = 1797174080) -> bytes:
     """A missiond_msgs/srv/GoTo request (a PoseStamped goal) in CDR, written out by hand."""
     name = frame.encode() + b"\x00"
-    body = struct.pack("<iII", 1797174080, 5, len(name)) + name
+    body = struct.pack("<iII", stamp_s, 5, len(name)) + name
     body += b"\x00" * (-len(body) % 8)  # align the float64s (offsets from after the header)
     body += struct.pack("<7d", x, y, z, 0.0, 0.0, 0.0, 1.0)
     return b"\x00\x01\x00\x00" + body
@@ -372,9 +373,10 @@ def test_bad_names_are_refused() -> None:
             raise AssertionError((ns, node, domain))
 
 
-def pose_stamped(x: float, y: float, z: float, frame: str = "map") -> bytes:
+def pose_stamped(x: float, y: float, z: float, frame: str = "map",
+                 stamp_s: int = 1797174080) -> bytes:
     """A geometry_msgs/msg/PoseStamped in CDR, written out by hand (the GoTo request's layout)."""
-    return goto_request(x, y, z, frame)
+    return goto_request(x, y, z, frame, stamp_s)
 
 
 def test_the_robots_reel_pose_reaches_the_loop_and_the_subscription_is_in_the_graph() -> None:
