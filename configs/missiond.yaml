@@ -49,6 +49,9 @@ control:
   # Each mission's acceptance_radius (mission YAML, default 0.4 m) is the executor's waypoint
   # acceptance radius, for the mission's plan and its goto and return plans alike
   sag_compensation: true
+  # missiond (default) or lab: the lab's executor that flew the paper's trials (its gains,
+  # control law and waypoint rules, the mission's acceptance radius; docs/lab-executor.md)
+  executor: missiond
 
 # "" -> $STATE_DIRECTORY (systemd StateDirectory=) or ~/.local/state/missiond
 state_dir: ""

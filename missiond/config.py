@@ -27,6 +27,7 @@ from missiond.daemon.failsafe import (
     Fault,
     FaultPolicy,
 )
+from missiond.executor.config import EXECUTORS
 from missiond.limits import MAX_TEXT_FILE_BYTES
 from missiond.ros2.wire import WireError, check_namespace, check_topic_name
 from missiond.safefile import read_bounded_text
@@ -134,6 +135,8 @@ class DaemonConfig:
     plan_warm_up: bool = True
     # the executor corrects the tether angles for catenary sag (control.sag_compensation)
     sag_compensation: bool = True
+    # which executor flies (control.executor): missiond's, or the lab's that flew the paper
+    executor: str = "missiond"
     failsafe: FailsafeConfig = field(default_factory=FailsafeConfig)
     ros2: Ros2Config = field(default_factory=Ros2Config)
     source: str = "<defaults>"
@@ -242,7 +245,7 @@ def _parse(f: Fields, source: str) -> DaemonConfig:
     tel = f.sub("telemetry", {})
     tel.reject_unknown(("rate_hz",))
     ctl = f.sub("control", {})
-    ctl.reject_unknown(("rate_hz", "sag_compensation"))
+    ctl.reject_unknown(("rate_hz", "sag_compensation", "executor"))
     pl = f.sub("planner", {})
     pl.reject_unknown(("seed", "reply_wait_s", "warm_up"))
     seed = pl.raw("seed", None)
@@ -264,6 +267,7 @@ def _parse(f: Fields, source: str) -> DaemonConfig:
         plan_reply_wait_s=pl.number("reply_wait_s", 5.0, nonneg=True),
         plan_warm_up=pl.boolean("warm_up", True),
         sag_compensation=ctl.boolean("sag_compensation", True),
+        executor=ctl.string("executor", "missiond", choices=EXECUTORS),
         failsafe=failsafe,
         ros2=_ros2(f.sub("ros2", {}), vid),
         source=source,

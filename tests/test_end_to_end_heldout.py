@@ -54,3 +54,31 @@ def test_the_daemon_flies_a_held_out_mission_clean_and_lands(
     rows = truth_log.read_text().splitlines()[1:]
     assert any(r.split(",")[4] for r in rows), "the tether never wrapped"
     assert rows[-1].split(",")[4] == "", "landed with the tether wrapped"
+
+
+@pytest.mark.slow
+def test_the_daemon_flies_the_bundled_mission_with_the_labs_executor(
+        daemon: Callable[..., DaemonProcess], tmp_path: Path) -> None:
+    """``control.executor: lab``: the lab's executor (its control law and waypoint rules)
+    flies the bundled mission through the daemon, clean by the simulated world's truth."""
+    from missiond.mission import default_mission_path, load_mission
+
+    mission = load_mission(default_mission_path())
+    truth_log = tmp_path / "truth.csv"
+    cfg = tmp_path / "missiond.yaml"
+    cfg.write_text("autostart: true\n"
+                   "control:\n  executor: lab\n"
+                   "vehicle:\n  backend: sim\n  settings:\n    time_scale: 4\n"
+                   f"    truth_log_path: {truth_log}\n")
+    d = daemon(extra_args=["--config", str(cfg)])
+    with d.client() as c:
+        s = wait_status(c, lambda s: s["state"] in ("landed", "failed"), 240, "landed")
+        assert s["state"] == "landed", s
+    boxes = [(b.min_m, b.max_m) for b in mission.obstacles.boxes]  # the map file's own boxes
+    body = truth.check_run_log(truth_log.read_text(), boxes, (-1e9,) * 3, (1e9,) * 3,
+                               mission.vehicle_radius_m, mission.tether_origin_m)
+    assert int(body["rows"]) > 100  # type: ignore[call-overload]
+    assert body["collision_rows"] == 0
+    assert body["sphere_violations"] == 0, body["first_violation"]
+    assert float(body["max_tether_penetration_m"]) <= 0.005  # type: ignore[arg-type]
+

@@ -69,6 +69,7 @@ from missiond.daemon.telemetry import (
 from missiond.daemon.view import Viewing
 from missiond.daemon.warmup import KernelWarmUp, warm_up
 from missiond.executor.config import ExecutorConfig, plan_fit_problem
+from missiond.executor.config import executor_config as named_executor_config
 from missiond.executor.core import ExecutorCore
 from missiond.executor.loop import Steering
 from missiond.mission import Mission, default_mission_path, load_mission
@@ -92,10 +93,17 @@ GIL_SWITCH_INTERVAL_S = 0.001
 def executor_config(cfg: DaemonConfig, mission: Mission | None = None) -> ExecutorConfig:
     """The executor's parameters: the control rate, the sag setting, the failsafe policy's
     stale, stuck and waypoint-timeout thresholds (one set for the executor and the monitor)
-    and the loaded mission's acceptance radius (also for goto and return plans)."""
-    ex = ExecutorConfig(control_rate_hz=max(10.0, cfg.control_rate_hz),
-                        sag_compensation=cfg.sag_compensation,
-                        thresholds=cfg.failsafe.policy.thresholds)
+    and the loaded mission's acceptance radius (also for goto and return plans). With
+    ``control.executor: lab``, the lab's executor as it flew the paper (its gains, control
+    law and waypoint rules, no sag correction; ``missiond fly --executor lab``) at the
+    daemon's control rate with the mission's acceptance radius, as ``fly`` flies it; the
+    failsafe monitor keeps its own thresholds."""
+    rate_hz = max(10.0, cfg.control_rate_hz)
+    if cfg.executor == "lab":
+        ex = named_executor_config("lab", control_rate_hz=rate_hz)
+    else:
+        ex = ExecutorConfig(control_rate_hz=rate_hz, sag_compensation=cfg.sag_compensation,
+                            thresholds=cfg.failsafe.policy.thresholds)
     if mission is None:
         return ex
     return replace(ex, acceptance_radius_m=mission.acceptance_radius_m,

@@ -112,3 +112,20 @@ def test_the_executor_flies_with_the_missions_acceptance_radius_and_the_sag_sett
             ex = d.executor_config()
             assert ex.acceptance_radius_m == radius and ex.final_acceptance_radius_m == radius
             assert ex.sag_compensation is sag
+
+
+def test_control_executor_lab_flies_with_the_labs_executor(mission: Mission) -> None:
+    from missiond.daemon.service import executor_config
+
+    assert parse_config("id: uav\n", "m.yaml").executor == "missiond"
+    lab = parse_config("control:\n  executor: lab\n  rate_hz: 25\n", "m.yaml")
+    ex = executor_config(lab, mission)
+    # the lab's control law and rules (no sag correction), the mission's radius (as fly)
+    assert ex.control_law == "lab" and ex.acceptance_radius_m == mission.acceptance_radius_m
+    assert ex.sag_compensation is False and ex.control_rate_hz == 25.0
+    ours = executor_config(parse_config("id: uav\n", "m.yaml"), mission)
+    assert ours.control_law != "lab"
+    assert ours.acceptance_radius_m == mission.acceptance_radius_m
+    with pytest.raises(ConfigError, match=r"control\.executor.*'px4'"):
+        parse_config("control:\n  executor: px4\n", "m.yaml")
+    assert parse_config(EXAMPLE.read_text(), str(EXAMPLE)).executor == "missiond"
