@@ -12,6 +12,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import time
 from collections.abc import Callable, Coroutine
 from dataclasses import dataclass, field
 from typing import Any
@@ -19,7 +20,9 @@ from typing import Any
 from hal.vehicle import Vehicle
 from missiond.backends import make_vehicle
 from missiond.config import DaemonConfig, VehicleConfig
-from missiond.daemon.flight import Point
+from missiond.daemon import events as evt
+from missiond.daemon.events import Phase, PlanPurpose
+from missiond.daemon.flight import Flight, Point
 from missiond.mission import Mission
 from missiond.wire.session import daemon_session_config
 from missiond.zenoh_configs import unauthenticated_warning
@@ -136,3 +139,36 @@ def warn_if_unauthenticated(cfg: DaemonConfig) -> str | None:
 
 
 __all__ = ["Life", "Tasks", "VehicleFactory", "Vehicles", "closing", "warn_if_unauthenticated"]
+
+
+# SIGTERM while flying with on_sigterm=land: the retrace to a straight tether gets this long
+# (a retrace that stalls, or takes longer, lands at once), so that retrace and landing fit
+# systemd's TimeoutStopSec (90 s)
+SIGTERM_RETRACE_S = 20.0
+
+
+async def await_landing(flight: Flight, feed: Callable[[evt.Event], object], reason: str,
+                        land_s: float) -> None:
+    """Wait (bounded) until the vehicle is down before exiting: the retrace to a straight
+    tether gets ``SIGTERM_RETRACE_S`` (a retrace that stalls, or takes longer, lands at
+    once), the landing itself ``land_s``."""
+    retrace_until = time.monotonic() + SIGTERM_RETRACE_S
+    land_deadline: float | None = None
+    while flight.airborne:
+        now = time.monotonic()
+        st = flight.state
+        if st.phase in (Phase.LANDING, Phase.ABORTING):
+            if land_deadline is None:
+                land_deadline = now + land_s
+            elif now > land_deadline:
+                log.error("stop: vehicle not landed within %.0f s; exiting holding", land_s)
+                return
+        else:
+            retracing = st.phase is Phase.RETURNING or (
+                st.phase is Phase.FAILSAFE and st.planning is PlanPurpose.RETURN)
+            if not retracing or now > retrace_until:
+                why = (f"no retrace within {SIGTERM_RETRACE_S:g} s" if retracing
+                       else f"the retrace stopped ({st.phase.value})")
+                feed(evt.LandRequested(f"{reason}: {why}; landing before exit",
+                                       emergency=True))
+        await asyncio.sleep(0.05)  # the vehicle's state, polled: nothing signals it

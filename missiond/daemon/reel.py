@@ -24,7 +24,7 @@ import asyncio
 import logging
 import math
 import time
-from collections.abc import Callable, Coroutine
+from collections.abc import Callable, Coroutine, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -41,6 +41,7 @@ from missiond.daemon.senses import Senses
 from missiond.executor.core import ExecutorCore
 from missiond.mission import Mission
 from missiond.wire.contract import ReelSample
+from missiond.wire.robot import ReelRobot, robot_endpoints
 from planners.grid import OccupancyGrid
 from planners.kinematics import static_tether_length_m
 from planners.plan import Plan, fmt_point
@@ -350,3 +351,22 @@ class ReelFollower:
 __all__ = ["FUTURE_S", "RECHECK_M", "RECHECK_S", "STALE_S", "VELOCITY_STALE_S",
            "ReelChecks", "ReelFollower", "ReelInput", "at_origin", "reel_tether_problem",
            "reel_verdict"]
+
+
+def scripted_robot(vehicle_id: str, listen: Sequence[str], connect: Sequence[str],
+                   vehicle: Callable[[], Vehicle | None]) -> ReelRobot | None:
+    """With the in-process simulated vehicle and a ``reel_path``: its scripted ground robot,
+    a peer of its own that puts the simulated reel on ``missiond/<id>/reel`` (the daemon
+    learns of the motion only from the wire, as from a real robot); else None."""
+    world = getattr(vehicle(), "world", None)  # the simulator's ground truth, sim only
+    if world is None or not world.config.reel_path:
+        return None
+
+    def position() -> Point | None:
+        w = getattr(vehicle(), "world", None)
+        return pt(w.reel_m) if w is not None else None
+
+    robot = ReelRobot(vehicle_id, position, connect=robot_endpoints(listen, connect))
+    log.info("reel: the simulated ground robot drives a reel_path of %d waypoint(s)",
+             len(world.config.reel_path))
+    return robot

@@ -49,9 +49,16 @@ from missiond.daemon.failsafe import (
 from missiond.daemon.flight import Flight, Point, plan_record, pt, usable
 from missiond.daemon.flown import FlownPath
 from missiond.daemon.journal import Journal, JournalWriter, MissionRecord, Progress
-from missiond.daemon.lifecycle import Life, Tasks, VehicleFactory, Vehicles, closing
+from missiond.daemon.lifecycle import (
+    Life,
+    Tasks,
+    VehicleFactory,
+    Vehicles,
+    await_landing,
+    closing,
+)
 from missiond.daemon.planning import PlanJob, Planner, join_detail
-from missiond.daemon.reel import ReelFollower
+from missiond.daemon.reel import ReelFollower, scripted_robot
 from missiond.daemon.restore import read_journal, vehicle_down_problem
 from missiond.daemon.ros2_node import Ros2Node, open_node
 from missiond.daemon.sdnotify import Notifier
@@ -74,7 +81,7 @@ from missiond.executor.core import ExecutorCore
 from missiond.executor.loop import Steering
 from missiond.mission import Mission, default_mission_path, load_mission
 from missiond.wire.daemon_bus import Command, DaemonBus
-from missiond.wire.robot import ReelRobot, robot_endpoints
+from missiond.wire.robot import ReelRobot
 from planners.grid import box_edges
 from planners.plan import Plan, PlanResult, fmt_point
 
@@ -82,9 +89,6 @@ log = logging.getLogger("missiond.daemon")
 
 # rates below this (m/s, rad/s) do not count as commanded motion for stuck-sensor detection
 _MOTION_EPS = 0.02
-# on SIGTERM with on_sigterm: land, the retrace to a straight tether gets this long (then it
-# lands at once), so that retrace and landing fit systemd's TimeoutStopSec (90 s)
-SIGTERM_RETRACE_S = 20.0
 # How long a thread running Python code (the planner's glue, Zenoh callbacks) keeps the GIL
 # before the control loop may take it: Python's default 5 ms is a tenth of a 20 Hz period.
 GIL_SWITCH_INTERVAL_S = 0.001
@@ -243,37 +247,12 @@ class Daemon:
         if landing:
             if phase not in (Phase.LANDING, Phase.ABORTING):
                 self.feed(evt.LandRequested(f"{reason}: landing before exit"))
-            await self._await_landing_before_exit()
+            await await_landing(self.flight, self.feed, self.life.reason,
+                                self.cfg.vehicle.land_timeout_s + 5.0)
         elif phase in evt.AIRBORNE:
             log.warning("stop: exiting while %s; vehicle holds (on_sigterm=hold), journal "
                         "resumes on restart", phase.value)
             await self.actions.call("hold", self.flight.connected().hold())
-
-    async def _await_landing_before_exit(self) -> None:
-        """Wait (bounded) until the vehicle is down: the retrace to a straight tether gets
-        ``SIGTERM_RETRACE_S`` (a retrace that stalls, or takes longer, lands at once), the
-        landing itself ``land_timeout_s`` + 5 s."""
-        retrace_until = time.monotonic() + SIGTERM_RETRACE_S
-        land_deadline: float | None = None
-        land_s = self.cfg.vehicle.land_timeout_s + 5.0
-        while self.flight.airborne:
-            now = time.monotonic()
-            st = self.flight.state
-            if st.phase in (Phase.LANDING, Phase.ABORTING):
-                if land_deadline is None:
-                    land_deadline = now + land_s
-                elif now > land_deadline:
-                    log.error("stop: vehicle not landed within %.0f s; exiting holding", land_s)
-                    return
-            else:
-                retracing = st.phase is Phase.RETURNING or (
-                    st.phase is Phase.FAILSAFE and st.planning is PlanPurpose.RETURN)
-                if not retracing or now > retrace_until:
-                    why = (f"no retrace within {SIGTERM_RETRACE_S:g} s" if retracing
-                           else f"the retrace stopped ({st.phase.value})")
-                    self.feed(evt.LandRequested(f"{self.life.reason}: {why}; landing before "
-                                               "exit", emergency=True))
-            await asyncio.sleep(0.05)
 
     def _final_progress(self) -> None:
         if self.life.ready.is_set():  # a failed start-up must not overwrite the journal it read
@@ -662,22 +641,8 @@ class Daemon:
         self.reel.sample(got)  # the bus is built before the follower: a hop
 
     def _start_robot(self) -> None:
-        """With the simulated vehicle and a ``reel_path``: its scripted ground robot, a peer
-        of its own that puts the simulated reel on ``missiond/<id>/reel`` (the daemon learns
-        of the motion only from the wire, as from a real robot)."""
-        world = getattr(self.flight.vehicle, "world", None)
-        if world is None or not world.config.reel_path:
-            return
-
-        def position() -> Point | None:
-            w = getattr(self.flight.vehicle, "world", None)
-            return pt(w.reel_m) if w is not None else None
-
-        z = self.cfg.zenoh
-        self.robot = ReelRobot(self.cfg.id, position,
-                               connect=robot_endpoints(z.listen, z.connect))
-        log.info("reel: the simulated ground robot drives a reel_path of %d waypoint(s)",
-                 len(world.config.reel_path))
+        self.robot = scripted_robot(self.cfg.id, self.cfg.zenoh.listen, self.cfg.zenoh.connect,
+                                    lambda: self.flight.vehicle)
 
     def _close_robot(self) -> None:
         if self.robot is not None:
