@@ -329,23 +329,6 @@ def inflate(grid: OccupancyGrid, radius_m: float, *, whole_voxel: bool = False
     return grid.with_occupied(out, name=name)
 
 
-def voxel_boxes(grid: OccupancyGrid, max_boxes: int = 50_000) -> tuple[Box, ...] | None:
-    """The occupied voxels of ``grid`` as disjoint boxes whose union is exactly them (the
-    reachability sweep's greedy decomposition, compiled: grow along z, then y, then x), for
-    what needs faces and edges of a voxel-only map (the simulated world). None when more than
-    ``max_boxes`` would be needed."""
-    from planners.raycast import occupied_boxes  # raycast imports this module
-
-    cells = occupied_boxes(grid.occupied)
-    if len(cells) > max_boxes:
-        return None
-    res = np.asarray(grid.resolution_m, dtype=np.float64)
-    origin = np.asarray(grid.origin_m, dtype=np.float64)
-    lo = origin + res * cells[:, 0::2]
-    hi = origin + res * cells[:, 1::2]
-    return tuple(Box(_triple(a), _triple(b)) for a, b in zip(lo, hi, strict=True))
-
-
 def box_edges(boxes: tuple[Box, ...] | list[Box]) -> tuple[FloatArray, FloatArray]:
     """The 12 edges of every box as two (n, 3) arrays of end points."""
     starts: list[list[float]] = []

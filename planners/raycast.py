@@ -14,7 +14,7 @@ import numpy as np
 import numpy.typing as npt
 
 from planners.collision import walk_hits, walks_hit
-from planners.grid import BoolArray, FloatArray, OccupancyGrid
+from planners.grid import BoolArray, Box, FloatArray, OccupancyGrid
 from planners.jit import serial_and_parallel, small_map, threads_pay
 
 # Box faces are moved by this many voxels to get a set of rays surely clear of a box (grown
@@ -459,3 +459,20 @@ def straight_reachable(
     sweep = _reachable_sweep_serial if occ.size < PARALLEL_MIN_VOXELS else _reachable_sweep
     out: BoolArray = sweep(occ, free, origin, res, reel, length, boxes, bin_start, members)
     return out
+
+
+def voxel_boxes(grid: OccupancyGrid, max_boxes: int = 50_000) -> tuple[Box, ...] | None:
+    """The occupied voxels of ``grid`` as disjoint boxes whose union is exactly them (the
+    reachability sweep's greedy decomposition, ``occupied_boxes``: grow along z, then y, then
+    x), for what needs faces and edges of a voxel-only map (the simulated world). None when
+    more than ``max_boxes`` would be needed."""
+    cells = occupied_boxes(grid.occupied)
+    if len(cells) > max_boxes:
+        return None
+    res = np.asarray(grid.resolution_m, dtype=np.float64)
+    origin = np.asarray(grid.origin_m, dtype=np.float64)
+    lo = origin + res * cells[:, 0::2]
+    hi = origin + res * cells[:, 1::2]
+    return tuple(Box((float(a[0]), float(a[1]), float(a[2])),
+                     (float(b[0]), float(b[1]), float(b[2])))
+                 for a, b in zip(lo, hi, strict=True))
