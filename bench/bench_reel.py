@@ -10,9 +10,12 @@ starting there; the UAV-free space is cached per map, as in the daemon) and the 
 contacts, as a ``REPLAN`` job), whatever the verdict, so the figure is the worst case: a
 replan every time. Per stage and in all (check + replan): median, p90, max, and the verdicts.
 
-    .venv/bin/python bench/bench_reel.py [--positions 20] [--json]
+    .venv/bin/python bench/bench_reel.py [--positions 20] [--map studio|building] [--json]
 
-Target (issue 15): replanning after a reel move answers within 1 s on the paper's studio.
+``--map building``: the same on the generated office floor (``bench/building.py``) at
+0.078 m, 16 M voxels (640 x 640 x 38), tether 80 m, three goals in rooms hidden from the reel
+(``bench_scale.py``'s), 10 000 PRM samples. Target (issue 15): replanning after a reel move
+answers within 1 s on the paper's studio and within 3 s on a 16 M-voxel map.
 The daemon adds its hand-offs to this (a reel sample reaches the loop in well under a
 control period; the check waits at most ``reel.RECHECK_S``).
 """
@@ -39,15 +42,37 @@ from missiond.daemon.flight import pt  # noqa: E402
 from missiond.daemon.planning import plan_goto, remaining_goals  # noqa: E402
 from missiond.daemon.reel import reel_verdict  # noqa: E402
 from missiond.daemon.remap import FlightNow  # noqa: E402
-from missiond.mission import default_mission_path, load_mission, plan_mission  # noqa: E402
+from missiond.mission import (  # noqa: E402
+    Mission,
+    default_mission_path,
+    load_mission,
+    plan_mission,
+)
 from planners.grid import uav_space  # noqa: E402
 
 # where the robot drove the reel from its corner (metres, map frame): along each wall
 OFFSETS = ((0.5, 0.0, 0.0), (0.0, 0.5, 0.0), (1.0, 0.0, 0.0), (0.0, 1.0, 0.0))
 
 
-def in_process(positions: int) -> dict[str, Any]:
-    mission = load_mission(default_mission_path())
+def building_mission() -> Mission:
+    """The office floor at 16 M voxels as a mission (the contact planner, 10 000 samples)."""
+    sys.path.insert(0, str(REPO / "bench"))
+    from bench_scale import GOALS_M, RADIUS_M, START_M, TETHER_M, _free_near
+    from building import BUILDING_REEL_M, building, resolution_for
+
+    studio = load_mission(default_mission_path())
+    grid = building(resolution_for(16e6))
+    inflated = uav_space(grid, RADIUS_M)
+    return replace(
+        studio, name="building-16M", obstacles=grid,
+        tether_origin_m=pt(BUILDING_REEL_M), max_tether_length_m=TETHER_M,
+        vehicle_radius_m=RADIUS_M, start_m=pt(_free_near(inflated, START_M)),
+        goals_m=tuple(pt(_free_near(inflated, q)) for q in GOALS_M),
+        planner=replace(studio.planner, samples=10_000), map_digest="", reel_path=())
+
+
+def in_process(positions: int, mission: Mission | None = None) -> dict[str, Any]:
+    mission = mission or load_mission(default_mission_path())
     plan = plan_mission(mission, seed=0).plan
     assert plan is not None
     free = uav_space(mission.obstacles, mission.vehicle_radius_m)  # cached by the daemon
@@ -86,11 +111,15 @@ def in_process(positions: int) -> dict[str, Any]:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--positions", type=int, default=20, help="positions along the plan")
+    ap.add_argument("--map", choices=("studio", "building"), default="studio",
+                    help="the paper's studio, or the 16 M-voxel office floor")
     ap.add_argument("--json", action="store_true", help="print the figures as JSON")
     args = ap.parse_args()
     figures: dict[str, Any] = {"load_average": [round(v, 2) for v in os.getloadavg()]}
-    in_process(2)  # warm-up: imports, compiled kernels
-    figures["in_process"] = in_process(args.positions)
+    mission = building_mission() if args.map == "building" else None
+    in_process(2, mission)  # warm-up: imports, compiled kernels
+    figures["map"] = args.map
+    figures["in_process"] = in_process(args.positions, mission)
     if args.json:
         print(json.dumps(figures))
     else:

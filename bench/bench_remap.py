@@ -43,7 +43,13 @@ from missiond.daemon.events import PlanPurpose  # noqa: E402
 from missiond.daemon.flight import pt  # noqa: E402
 from missiond.daemon.planning import plan_goto, remaining_goals  # noqa: E402
 from missiond.daemon.remap import FlightNow, map_verdict, read_map  # noqa: E402
-from missiond.mission import data_dir, default_mission_path, load_mission, plan_mission  # noqa: E402
+from missiond.mission import (  # noqa: E402
+    Mission,
+    data_dir,
+    default_mission_path,
+    load_mission,
+    plan_mission,
+)
 from missiond.wire.client import Client  # noqa: E402
 from planners.grid import OccupancyGrid, uav_space  # noqa: E402
 
@@ -61,8 +67,36 @@ def identity(grid: OccupancyGrid) -> OccupancyGrid:
     return grid
 
 
-def in_process(positions: int) -> dict[str, Any]:
-    mission = load_mission(default_mission_path())
+# the 16 M-voxel office floor: a cabinet dropped in the y corridor (x 25 m) on the way north
+# to the first goal, leaving a 1.3 m gap at its east wall (``--map building``)
+CABINET = ((23.8, 18.0, 0.0), (24.9, 19.0, 3.0))
+
+
+def building_update(tmp: Path) -> tuple[Mission, str, str]:
+    """The floor as a mission (``bench_reel.building_mission``) and a robot's new map of it,
+    the floor with ``CABINET``, as an ``.npz`` in ``tmp``: (mission, map kind, value)."""
+    from bench.bench_reel import building_mission
+    from planners.grid import Box, grid_from_boxes
+
+    sys.path.insert(0, str(REPO / "bench"))
+    from building import FLOOR_M, building_boxes, resolution_for
+
+    mission = building_mission()
+    grid = grid_from_boxes(bounds_min_m=(0, 0, 0), bounds_max_m=FLOOR_M,
+                           resolution_m=resolution_for(16e6),
+                           boxes=[*building_boxes(), Box(*CABINET)], name="building-cabinet")
+    path = tmp / "building-cabinet.npz"
+    np.savez_compressed(path, occupancy=grid.occupied, origin=grid.origin_m,
+                        resolution=grid.resolution_m)
+    return mission, "path", str(path)
+
+
+def in_process(positions: int, update: tuple[Mission, str, str] | None = None,
+               legs: int = 33) -> dict[str, Any]:
+    if update is None:
+        mission, kind, value = load_mission(default_mission_path()), "yaml", WALL_MAP
+    else:
+        mission, kind, value = update
     plan = plan_mission(mission, seed=0).plan
     assert plan is not None
     n = len(plan.waypoints_m)
@@ -70,11 +104,11 @@ def in_process(positions: int) -> dict[str, Any]:
                                       "total": []}
     verdicts: dict[str, int] = {}
     replanned = 0
-    base = str(data_dir())
+    base = str(data_dir()) if kind == "yaml" else str(Path(value).parent)
     # the first leg and the one to the second goal: where the wall lies across what remains
-    for k in np.linspace(1, min(n - 1, 33), positions).round().astype(int).tolist():
+    for k in np.linspace(1, min(n - 1, legs), positions).round().astype(int).tolist():
         t0 = time.perf_counter()
-        new = read_map("yaml", WALL_MAP, base, [base])
+        new = read_map(kind, value, base, [base])
         t1 = time.perf_counter()
         updated = replace(mission, obstacles=new.grid, map_digest=new.digest)
         free = uav_space(new.grid, mission.vehicle_radius_m)
@@ -156,11 +190,21 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--positions", type=int, default=20, help="in-process map updates")
     ap.add_argument("--flights", type=int, default=3, help="flights through the daemon (0: none)")
+    ap.add_argument("--map", choices=("studio", "building"), default="studio",
+                    help="the paper's studio, or the 16 M-voxel office floor (in process only)")
     ap.add_argument("--json", action="store_true", help="print the figures as JSON")
     args = ap.parse_args()
-    figures: dict[str, Any] = {"load_average": [round(v, 2) for v in os.getloadavg()]}
-    in_process(3)  # warm-up: imports, compiled kernels
-    figures["in_process"] = in_process(args.positions)
+    figures: dict[str, Any] = {"load_average": [round(v, 2) for v in os.getloadavg()],
+                               "map": args.map}
+    if args.map == "building":
+        with tempfile.TemporaryDirectory(prefix="bench-remap-") as tmp:
+            update = building_update(Path(tmp))
+            in_process(1, update, legs=200)  # warm-up
+            figures["in_process"] = in_process(args.positions, update, legs=200)
+        args.flights = 0
+    else:
+        in_process(3)  # warm-up: imports, compiled kernels
+        figures["in_process"] = in_process(args.positions)
     if args.flights > 0:
         figures["daemon"] = through_daemon(args.flights)
     if args.json:

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from planners.boxes import occupied_boxes
 from planners.errors import InputError
 
 FloatArray = npt.NDArray[np.float64]
@@ -272,6 +273,26 @@ def offset_boxes(offsets: IntArray) -> list[tuple[int, int, int]]:
     return sorted(keep)
 
 
+# A voxel map merged into at most this many boxes is inflated by growing them (slice writes,
+# a few per box and offset box), more by dilating its voxels (O(voxels) per pass).
+MAX_GROWN_BOXES = 20_000
+
+
+def _grow_boxes(out: BoolArray, ranges: list[tuple[IntArray, IntArray]],
+                offsets: list[tuple[int, int, int]], dims: IntArray) -> BoolArray:
+    """Set, in ``out``, every voxel of every box (voxel index ranges [lo, hi)) grown by each
+    offset box (Minkowski sums of boxes are boxes); returns ``out``."""
+    for lo, hi in ranges:
+        if np.any(hi <= lo):
+            continue
+        for a, b, h in offsets:
+            g = np.asarray((a, b, h), dtype=np.int64)
+            l2 = np.maximum(lo - g, 0)
+            h2 = np.minimum(hi + g, dims)
+            out[l2[0] : h2[0], l2[1] : h2[1], l2[2] : h2[2]] = True
+    return out
+
+
 def inflate(grid: OccupancyGrid, radius_m: float, *, whole_voxel: bool = False
             ) -> OccupancyGrid:
     """The UAV configuration-space grid: a voxel is UAV-free only when its centre (with
@@ -296,24 +317,24 @@ def inflate(grid: OccupancyGrid, radius_m: float, *, whole_voxel: bool = False
     boxes = offset_boxes(inflation_offsets(grid.resolution_m, radius_m,
                                            whole_voxel=whole_voxel))
     shape = grid.shape
+    dims = np.asarray(shape, dtype=np.int64)
     if grid.boxes:
-        dims = np.asarray(shape, dtype=np.int64)
         ranges = [box_voxel_range(b, grid.origin_m, grid.resolution_m, shape) for b in grid.boxes]
         # the boxes rasterised straight into the output (every grown box holds its box), so
         # the check that they are still the map costs no second grid
         out = _rasterise(ranges, shape)
         if _slabs_equal(out, grid.occupied):
-            for lo, hi in ranges:
-                if np.any(hi <= lo):
-                    continue
-                for a, b, h in boxes:
-                    g = np.asarray((a, b, h), dtype=np.int64)
-                    l2 = np.maximum(lo - g, 0)
-                    h2 = np.minimum(hi + g, dims)
-                    out[l2[0] : h2[0], l2[1] : h2[1], l2[2] : h2[2]] = True
-            return grid.with_occupied(out, name=name)
+            return grid.with_occupied(_grow_boxes(out, ranges, boxes, dims), name=name)
         out[...] = False  # the map was edited after rasterising: dilate its voxels
     else:
+        # a voxel map (a robot's .npz or .bt): its voxels merged into boxes (compiled, exact
+        # union) are grown the same way while they are few; dilated voxel by voxel otherwise
+        cells = occupied_boxes(grid.occupied)
+        if len(cells) <= MAX_GROWN_BOXES:
+            c = cells.astype(np.int64)
+            ranges = [(c[r, 0::2], c[r, 1::2]) for r in range(len(c))]
+            out = grid.occupied.copy()
+            return grid.with_occupied(_grow_boxes(out, ranges, boxes, dims), name=name)
         out = np.zeros(shape, dtype=np.bool_)
     from scipy import ndimage  # 0.27 s to import; only maps that are not a union of boxes
 
@@ -327,6 +348,23 @@ def inflate(grid: OccupancyGrid, radius_m: float, *, whole_voxel: bool = False
             cache[(a, b)] = xy
         out |= ndimage.maximum_filter1d(xy, 2 * h + 1, axis=2, mode="constant").astype(bool)
     return grid.with_occupied(out, name=name)
+
+
+def voxel_boxes(grid: OccupancyGrid, max_boxes: int = 50_000) -> tuple[Box, ...] | None:
+    """The occupied voxels of ``grid`` as disjoint boxes whose union is exactly them (the
+    reachability sweep's greedy decomposition, ``occupied_boxes``: grow along z, then y, then
+    x), for what needs faces and edges of a voxel-only map (the simulated world). None when
+    more than ``max_boxes`` would be needed."""
+    cells = occupied_boxes(grid.occupied)
+    if len(cells) > max_boxes:
+        return None
+    res = np.asarray(grid.resolution_m, dtype=np.float64)
+    origin = np.asarray(grid.origin_m, dtype=np.float64)
+    lo = origin + res * cells[:, 0::2]
+    hi = origin + res * cells[:, 1::2]
+    return tuple(Box((float(a[0]), float(a[1]), float(a[2])),
+                     (float(b[0]), float(b[1]), float(b[2])))
+                 for a, b in zip(lo, hi, strict=True))
 
 
 def box_edges(boxes: tuple[Box, ...] | list[Box]) -> tuple[FloatArray, FloatArray]:

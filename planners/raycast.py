@@ -7,14 +7,13 @@ is allowed; crossing its interior or leaving the grid is not).
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
-
 import numba
 import numpy as np
 import numpy.typing as npt
 
+from planners.boxes import occupied_boxes
 from planners.collision import walk_hits, walks_hit
-from planners.grid import BoolArray, Box, FloatArray, OccupancyGrid
+from planners.grid import BoolArray, FloatArray, OccupancyGrid
 from planners.jit import serial_and_parallel, small_map, threads_pay
 
 # Box faces are moved by this many voxels to get a set of rays surely clear of a box (grown
@@ -30,83 +29,6 @@ PARALLEL_MIN_VOXELS = 1 << 20
 # Voxel-walk step cost relative to one candidate (box, column) interval test, for choosing
 # between the box sweep and the plain walk (measured on the warehouse, order of magnitude).
 _WALK_STEP_COST = 0.15
-
-
-@numba.njit(cache=True, nogil=True)
-def _decompose_boxes(occ: BoolArray) -> npt.NDArray[np.int32]:
-    """Occupied voxels as disjoint voxel-aligned boxes (greedy: grow along k, then j, then
-    i); rows are ``i0, i1, j0, j1, k0, k1`` half-open. Their union is exactly ``occ``."""
-    n0, n1, n2 = occ.shape
-    left = occ.copy()  # occupied and not yet in a box
-    cap = 256
-    out = np.empty((cap, 6), dtype=np.int32)
-    nb = 0
-    for i in range(n0):
-        for j in range(n1):
-            any_left = False
-            for k in range(n2):
-                any_left |= left[i, j, k]
-            if not any_left:
-                continue
-            for k in range(n2):
-                if not left[i, j, k]:
-                    continue
-                k1 = k + 1
-                while k1 < n2 and left[i, j, k1]:
-                    k1 += 1
-                j1 = j + 1
-                while j1 < n1:
-                    ok = True
-                    for kk in range(k, k1):
-                        ok &= left[i, j1, kk]
-                    if not ok:
-                        break
-                    j1 += 1
-                i1 = i + 1
-                while i1 < n0:
-                    ok = True
-                    for jj in range(j, j1):
-                        for kk in range(k, k1):
-                            ok &= left[i1, jj, kk]
-                    if not ok:
-                        break
-                    i1 += 1
-                for ii in range(i, i1):
-                    for jj in range(j, j1):
-                        for kk in range(k, k1):
-                            left[ii, jj, kk] = False
-                if nb == cap:
-                    grown = np.empty((2 * cap, 6), dtype=np.int32)
-                    for r in range(cap):  # a loop: a slice copy compiles numba's
-                        for c in range(6):  # shape-error formatting (~3 s of a cold start)
-                            grown[r, c] = out[r, c]
-                    out = grown
-                    cap *= 2
-                out[nb, 0] = i
-                out[nb, 1] = i1
-                out[nb, 2] = j
-                out[nb, 3] = j1
-                out[nb, 4] = k
-                out[nb, 5] = k1
-                nb += 1
-    return out[:nb].copy()
-
-
-def occupied_boxes(occ: BoolArray, *, threads: int = 2) -> npt.NDArray[np.int32]:
-    """``_decompose_boxes`` over ``threads`` slabs along i at once (the kernel releases the
-    GIL); boxes are cut at slab borders, their union is still exactly ``occ``."""
-    n0 = occ.shape[0]
-    parts = max(1, min(threads, n0 // 16))
-    if parts == 1 or occ.size < 1 << 20:
-        return _decompose_boxes(occ)
-    cuts = np.linspace(0, n0, parts + 1).astype(np.int64)
-
-    slabs = [occ[cuts[s] : cuts[s + 1]] for s in range(parts)]
-    with ThreadPoolExecutor(parts) as pool:
-        pieces = list(pool.map(_decompose_boxes, slabs))
-    for s, piece in enumerate(pieces):
-        piece[:, 0:2] += cuts[s]
-    return np.concatenate(pieces)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -460,19 +382,3 @@ def straight_reachable(
     out: BoolArray = sweep(occ, free, origin, res, reel, length, boxes, bin_start, members)
     return out
 
-
-def voxel_boxes(grid: OccupancyGrid, max_boxes: int = 50_000) -> tuple[Box, ...] | None:
-    """The occupied voxels of ``grid`` as disjoint boxes whose union is exactly them (the
-    reachability sweep's greedy decomposition, ``occupied_boxes``: grow along z, then y, then
-    x), for what needs faces and edges of a voxel-only map (the simulated world). None when
-    more than ``max_boxes`` would be needed."""
-    cells = occupied_boxes(grid.occupied)
-    if len(cells) > max_boxes:
-        return None
-    res = np.asarray(grid.resolution_m, dtype=np.float64)
-    origin = np.asarray(grid.origin_m, dtype=np.float64)
-    lo = origin + res * cells[:, 0::2]
-    hi = origin + res * cells[:, 1::2]
-    return tuple(Box((float(a[0]), float(a[1]), float(a[2])),
-                     (float(b[0]), float(b[1]), float(b[2])))
-                 for a, b in zip(lo, hi, strict=True))

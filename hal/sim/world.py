@@ -44,11 +44,10 @@ from hal.sim.geometry import boxes_array, polyline_penetration_m, sphere_hit
 from hal.sim.tether import PhysicalTether
 from hal.types import Health, TetherRates, TetherReading, TetherSetpoint
 from planners.catenary import NOMINAL_TENSION_N, NOMINAL_WEIGHT_N_PER_M
-from planners.grid import Box, OccupancyGrid
+from planners.grid import Box, OccupancyGrid, voxel_boxes
 from planners.kinematics import (
     wrap_angle_rad,
 )
-from planners.raycast import voxel_boxes
 
 FloatArray = npt.NDArray[np.float64]
 Point = tuple[float, float, float]

@@ -26,8 +26,7 @@ from missiond.daemon.senses import Senses
 from missiond.daemon.telemetry import Events
 from missiond.mission import Mission
 from planners.errors import InputError
-from planners.grid import Box, OccupancyGrid
-from planners.raycast import voxel_boxes
+from planners.grid import Box, OccupancyGrid, voxel_boxes
 
 log = logging.getLogger("missiond.daemon")
 

@@ -258,7 +258,7 @@ def test_missiond_cmd_map_sends_a_file_that_exists_here_as_an_absolute_path(tmp_
 
 @pytest.mark.parametrize("seed", range(5))
 def test_voxel_boxes_cover_exactly_the_occupied_voxels(seed) -> None:
-    from planners.raycast import voxel_boxes
+    from planners.grid import voxel_boxes
 
     rng = np.random.default_rng(seed)
     occ = rng.random((9, 7, 6)) < [0.1, 0.5, 0.9][seed % 3]
@@ -274,7 +274,7 @@ def test_voxel_boxes_cover_exactly_the_occupied_voxels(seed) -> None:
 
 
 def test_a_voxel_only_map_is_solid_for_the_simulated_world() -> None:
-    from planners.raycast import voxel_boxes
+    from planners.grid import voxel_boxes
 
     cfg = SimConfig(tether_origin_m=(0.05, 0.05, 0.05), start_m=(1.0, 2.4, 1.0), sag=False)
     world = SimWorld(studio(STUDIO_BOX), config=cfg)
@@ -288,7 +288,7 @@ def test_a_voxel_only_map_is_solid_for_the_simulated_world() -> None:
 
 
 def test_voxel_boxes_of_a_big_map_cut_at_thread_slabs_still_cover_it_exactly() -> None:
-    from planners.raycast import voxel_boxes
+    from planners.grid import voxel_boxes
 
     rng = np.random.default_rng(7)
     occ = np.zeros((128, 96, 96), dtype=bool)  # > 2**20 voxels: decomposed in two slabs

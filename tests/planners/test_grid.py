@@ -71,13 +71,23 @@ def _inflate_brute(occ: np.ndarray, res: np.ndarray, radius: float) -> np.ndarra
     radius=st.floats(0.0, 0.8),
 )
 def test_inflation_matches_the_distance_definition(seed, res, radius) -> None:
+    """A voxel map: merged into boxes and grown (few boxes), or dilated voxel by voxel (the
+    fallback for many): both the distance definition."""
+    from planners import grid as grid_module
+
     rng = np.random.default_rng(seed)
     shape = tuple(rng.integers(2, 8, size=3))
     occ = rng.random(shape) < 0.08
     r = np.asarray(res)
     g = OccupancyGrid(occ, np.zeros(3), r)
-    got = inflate(g, radius).occupied
-    assert np.array_equal(got, _inflate_brute(occ, r, radius) | occ)
+    want = _inflate_brute(occ, r, radius) | occ
+    assert np.array_equal(inflate(g, radius).occupied, want)
+    limit = grid_module.MAX_GROWN_BOXES
+    try:
+        grid_module.MAX_GROWN_BOXES = -1  # every voxel map dilated
+        assert np.array_equal(inflate(g, radius).occupied, want)
+    finally:
+        grid_module.MAX_GROWN_BOXES = limit
 
 
 def test_zero_radius_inflation_is_the_map_itself() -> None:
