@@ -10,15 +10,20 @@ the parameters the logs identify to minimise the stated distance
     sum over logs of  ((sim - log) / log)^2  of the duration and of the estimate's path length
                     + 0.25 ((sim - log) / max(log, 0.5 s))^2  of the p95 time per waypoint
 
-(Nelder-Mead on the logarithms of the parameters, bounded). An aborted log (the operator
-stopped it before its last target) is replayed for as long as it was flown: the simulated
-vehicle flies the targets the log reached and hovers at the last until the operator's stop, so
-its duration is the operator's and only its path and waypoint times say something.
+(Nelder-Mead on the logarithms of the parameters, bounded). A log the operator stopped before
+its last target is judged as a flight of the targets it reached, up to the row that took up
+the next (``log_flight``).
 
-Measured directly from the logs rather than fitted (``LOG_SENSING``): telemetry about once a
-second, angles in 0.01 rad steps, 0.00406 m per encoder count (the 2018 build's scale; a later
-build of the lab recalibrated it to 0.00285 m, so the logs' lengths may read 1.42x long: the
-fit is in the logs' units). No I/O here: the commands read the logs and write the file.
+Measured directly from the logs rather than fitted (``LOG_SENSING``, ``LabLink``): the length
+and the angles arrive as separate messages, each about once a second and half a second apart
+(no log row ever changes both), so the estimate moves twice a second, one part at a time;
+angles in 0.01 rad steps; 0.00406 m per encoder count (the 2018 build's scale; a later build
+of the lab recalibrated it to 0.00285 m, so the logs' lengths may read 1.42x long: the fit is
+in the logs' units).
+
+Both sides are judged alike: a replay writes the rows the lab's logger would have (one per
+message and one per target taken up, stamped to the whole second) and both row lists go
+through ``rows_metrics``. No I/O here: the commands read the logs and write the file.
 """
 
 from __future__ import annotations
@@ -34,6 +39,7 @@ import numpy as np
 
 from hal.sim.scenes import LAB_STUDIO_REEL_M, LAB_STUDIO_SHAFT
 from hal.sim.world import SimConfig, SimWorld
+from hal.types import TetherReading
 from missiond.executor.config import lab_executor_config
 from missiond.executor.core import ExecutorCore
 from missiond.executor.loop import Steering
@@ -44,9 +50,10 @@ from planners.errors import InputError
 from planners.kinematics import world_from_lab
 from planners.plan import Plan
 
-# What the logs show of the 2018 vehicle's sensing (not fitted).
+# What the logs show of the 2018 vehicle's sensing (not fitted). The world samples twice a
+# second; ``LabLink`` passes on the length of one sample and the angles of the next.
 LOG_SENSING: dict[str, float] = {
-    "sensor_rate_hz": 1.0,
+    "sensor_rate_hz": 2.0,
     "angle_quantum_rad": 0.01,
     "encoder_tick_m": 0.00406,
 }
@@ -60,10 +67,13 @@ FIT_PARAMETERS: dict[str, tuple[float, float, float]] = {
     "angle_noise_rad": (0.01, 0.001, 0.05),
 }
 WAYPOINT_WEIGHT = 0.25
-# The fitted world's other settings: the lab's straight-tether estimate sees no sag model; the
-# studio's shaft is the only obstacle; the map's bounds are not walls for a replay.
+# The fitted world's other settings: the studio's shaft is the only obstacle; the map's bounds
+# are not walls for a replay. The body is small: the logged estimates pass within 0.18 m
+# (190140) and even inside (192547) the shaft as modelled and those flights went on, so a
+# replay that ended at a 0.15 m body's touch (193007's did, at 16 s of 77) would judge the
+# model of the shaft, not the vehicle.
 REPLAY_BASE = SimConfig(tether_origin_m=tuple(float(v) for v in world_from_lab(LAB_STUDIO_REEL_M)),  # type: ignore[arg-type]
-                        vehicle_radius_m=0.15, reel_length_m=12.0,
+                        vehicle_radius_m=0.05, reel_length_m=12.0,
                         **LOG_SENSING)  # type: ignore[arg-type]
 
 
@@ -96,18 +106,24 @@ class LogFlight:
     start_m: tuple[float, float, float]
     acceptance_radius_m: float
     logged: FlightMetrics
+    start_phase_s: float = 0.0  # where in its one-second stamp the first row fell
+    tail_s: float = 0.0  # of a stopped log, the time after its last target: not judged
 
 
 def row_times_s(rows: Sequence[LogRow]) -> np.ndarray:
+    """Seconds since the first row of a log (``spread_times_s`` of its stamps)."""
+    return spread_times_s([_stamp_s(r.stamp) for r in rows])
+
+
+def spread_times_s(stamps_s: Sequence[float]) -> np.ndarray:
     """Seconds since the first row; rows sharing a one-second stamp are spread evenly over it
-    (the executor logged at a steady loop rate)."""
-    stamps = [r.stamp for r in rows]
-    secs = np.asarray([_stamp_s(s) for s in stamps], dtype=np.float64)
-    out = np.empty(len(rows))
+    (the logs' stamps have a resolution of one second)."""
+    secs = np.asarray(stamps_s, dtype=np.float64)
+    out = np.empty(len(secs))
     i = 0
-    while i < len(rows):
+    while i < len(secs):
         j = i
-        while j < len(rows) and stamps[j] == stamps[i]:
+        while j < len(secs) and secs[j] == secs[i]:
             j += 1
         out[i:j] = secs[i] + np.arange(j - i) / (j - i)
         i = j
@@ -140,10 +156,35 @@ def metrics_of(times_s: np.ndarray, estimates_m: np.ndarray, target_starts_s: Se
     )
 
 
+def rows_metrics(stamps_s: Sequence[float], estimates_m: np.ndarray, targets: Sequence[int],
+                 distances_m: np.ndarray, completed: bool) -> FlightMetrics:
+    """``metrics_of`` a list of logger rows (whole-second stamps, the estimate, the index of
+    the row's target, its distance): the same for a log and for a replay."""
+    times = spread_times_s(stamps_s)
+    starts = [float(times[0])] + [float(times[i]) for i in range(1, len(targets))
+                                  if targets[i] != targets[i - 1]]
+    return metrics_of(times, estimates_m, starts, distances_m, completed)
+
+
+def flight_start(readings: Sequence[LogRow]) -> int:
+    """Where a log's flight is judged from: the first row whose angles arrived after its first
+    length (the angles before it may be the vehicle's on its pad: 184356's read an elevation of
+    -0.62 rad and put the first estimate 1.3 m from the next)."""
+    for i in range(1, len(readings)):
+        if readings[i].tether_lab[1:] != readings[i - 1].tether_lab[1:]:
+            return i
+    return 0
+
+
 def log_flight(rows: Sequence[LogRow], *, name: str = "log") -> LogFlight:
-    """The log's own target sequence and contact column as a plan (world frame), where it
-    started, and its metrics. A log completed when its last row is flagged reached."""
+    """The log's own target sequence and contact column as a plan (world frame), from
+    ``flight_start`` on, where it started, and its metrics. A log completed when its last row
+    is flagged reached; one that did not (the operator stopped it) is judged up to the row
+    that took up its last target, as a flight of the targets it reached: what came after (a
+    stall above a target too low to reach, a tether caught on the shaft the executor did not
+    know of) says nothing a replay of those targets could reproduce (``tail_s``)."""
     readings = [r for r in rows if r.tether_lab[0] > 0.0]  # the first rows precede telemetry
+    readings = readings[flight_start(readings):]
     if len(readings) < 2:
         raise ValueError(f"{name}: fewer than two rows with a tether reading")
     targets: list[tuple[float, float, float]] = []
@@ -154,19 +195,32 @@ def log_flight(rows: Sequence[LogRow], *, name: str = "log") -> LogFlight:
             targets.append(r.target_lab)
             tops.append(r.contact_lab)
         index.append(len(targets) - 1)
+    tail_s = 0.0
+    if not readings[-1].reached:
+        if len(targets) < 2:
+            raise ValueError(f"{name}: stopped before reaching its first target")
+        last = index.index(len(targets) - 1)  # the row that took up the last target
+        times = row_times_s(readings)
+        tail_s = float(times[-1] - times[last])
+        readings, index = readings[:last + 1], index[:last + 1]
+        index[-1] -= 1  # that row reached the one before: the judged flight ends there
+        targets, tops = targets[:-1], tops[:-1]
     reel = tuple(float(v) for v in world_from_lab(LAB_STUDIO_REEL_M))
     wps = np.asarray([world_from_lab(t) for t in targets], dtype=np.float64)
     top_w = np.asarray([world_from_lab(c) for c in tops], dtype=np.float64)
     plan = plan_from_top_contacts(wps, top_w, reel)  # type: ignore[arg-type]
-    times = row_times_s(readings)
     est = np.asarray([world_from_lab(r.position_lab) for r in readings], dtype=np.float64)
-    starts = [float(times[0])] + [float(times[i]) for i in range(1, len(index))
-                                  if index[i] != index[i - 1]]
-    logged = metrics_of(times, est, starts, np.asarray([r.distance_m for r in readings]),
-                        completed=readings[-1].reached)
+    stamps = [_stamp_s(r.stamp) for r in readings]
+    logged = rows_metrics(stamps, est, index, np.asarray([r.distance_m for r in readings]),
+                          completed=True)
+    # where in its second the flight started: messages come twice a second, so a first
+    # second with one message started half-way through it
+    messages = 1 + sum(1 for a, b in zip(readings, readings[1:], strict=False)
+                       if b.stamp == readings[0].stamp and b.tether_lab != a.tether_lab)
     start = tuple(float(v) for v in est[0])
     return LogFlight(name=name, plan=plan, start_m=start,  # type: ignore[arg-type]
-                     acceptance_radius_m=readings[0].acceptance_m, logged=logged)
+                     acceptance_radius_m=readings[0].acceptance_m, logged=logged,
+                     start_phase_s=0.5 * max(0, 2 - messages), tail_s=tail_s)
 
 
 def read_log_flights(paths: list[str]) -> list[LogFlight]:
@@ -187,50 +241,77 @@ def sim_config(params: dict[str, float], base: SimConfig = REPLAY_BASE) -> SimCo
     return replace(base, **params)  # type: ignore[arg-type]
 
 
+class LabLink:
+    """The 2018 telemetry as the executor saw it: the world's samples (``sensor_rate_hz`` 2)
+    alternate between carrying the length and carrying the angles; the other part stays at
+    its last value. The first reading carries both (the executor waited for both)."""
+
+    def __init__(self) -> None:
+        self.last: TetherReading | None = None
+        self.messages = 0
+
+    def receive(self, sample: TetherReading) -> TetherReading:
+        last = self.last
+        if last is None:
+            out = sample
+        elif self.messages % 2 == 1:  # a length message
+            out = replace(last, t_s=sample.t_s, tether_length_m=sample.tether_length_m,
+                          health=sample.health)
+        else:  # an angles message
+            out = replace(sample, tether_length_m=last.tether_length_m)
+        self.messages += 1
+        self.last = out
+        return out
+
+
 def replay(flight: LogFlight, params: dict[str, float], *, seed: int = 0) -> FlightMetrics:
-    """Fly the log's targets with the lab's executor in the world ``params`` describe; one
-    sample per fresh sensor reading, as the log has. A log that did not complete is flown for
-    as long as it was."""
+    """Fly the log's targets with the lab's executor in the world ``params`` describe, the
+    telemetry through ``LabLink``, until it reaches the last (or collides, or flies five times
+    as long as the log); judged by the rows the lab's logger would have written."""
     cfg = replace(sim_config(params), start_m=flight.start_m)
     world = SimWorld(None, config=cfg, seed=seed, boxes=(LAB_STUDIO_SHAFT,))
     core = ExecutorCore(flight.plan, lab_executor_config(
         acceptance_radius_m=flight.acceptance_radius_m,
         final_acceptance_radius_m=flight.acceptance_radius_m))
-    return asyncio.run(_replay(world, core, flight.logged))
+    return asyncio.run(_replay(world, core, flight))
 
 
-async def _replay(world: SimWorld, core: ExecutorCore, logged: FlightMetrics) -> FlightMetrics:
+async def _replay(world: SimWorld, core: ExecutorCore, flight: LogFlight) -> FlightMetrics:
+    logged = flight.logged
     steering = Steering(WorldControls(world), core)
+    link = LabLink()
     dt = 1.0 / core.config.control_rate_hz
-    limit = logged.duration_s if not logged.completed else max(600.0, 5.0 * logged.duration_s)
-    latest = None
-    times: list[float] = []
-    est: list[np.ndarray] = []
-    dist: list[float] = []
+    limit = max(600.0, 5.0 * logged.duration_s)
+    latest: TetherReading | None = None
     # the executor waits for its first reading, as the lab's did: time runs from there
     while latest is None:
         fresh = world.step(dt)
-        latest = fresh[-1] if fresh else None
+        latest = link.receive(fresh[-1]) if fresh else None
     t0 = world.t_s
-    aborted = not logged.completed
-    while not world.collided and world.t_s - t0 <= limit:
-        if core.done and not aborted:
-            break
-        # an aborted log's vehicle was still up until the operator stopped it: hover there
+    stamps: list[float] = []
+    est: list[np.ndarray] = []
+    targets: list[int] = []
+    dist: list[float] = []
+    new_message = True
+    while not world.collided and not core.done and world.t_s - t0 <= limit:
+        before = core.index
         await steering.step(latest, world.t_s)
-        t_now = world.t_s - t0
-        p_now = core.estimate_m.copy()  # the estimate, as the lab logged it
-        fresh = world.step(dt)
-        if fresh:  # one sample per reading, as in the log: the last estimate before it
-            latest = fresh[-1]
-            times.append(t_now)
-            est.append(p_now)
-            dist.append(float(np.linalg.norm(p_now - core.waypoints[core.index])))
-    if len(times) < 2:
-        times, est, dist = [0.0, 0.0], [core.estimate_m] * 2, [0.0, 0.0]
-    starts = [0.0] + [t - t0 for _, t in core.reached[:-1]]
-    return metrics_of(np.asarray(times), np.asarray(est), starts, np.asarray(dist),
-                      completed=core.state.value == "completed")
+        if new_message:  # the logger's rows: the message's, then one per target taken up
+            stamp = math.floor(world.t_s - t0 + flight.start_phase_s)
+            p_now = core.estimate_m.copy()
+            for i in range(before, core.index + 1):
+                stamps.append(stamp)
+                est.append(p_now)
+                targets.append(i)
+                dist.append(float(np.linalg.norm(p_now - core.waypoints[i])))
+        new_message = False
+        for sample in world.step(dt):
+            latest = link.receive(sample)
+            new_message = True
+    if len(stamps) < 2:
+        stamps, est, targets, dist = [0.0, 0.0], [core.estimate_m] * 2, [0, 0], [0.0, 0.0]
+    return rows_metrics(stamps, np.asarray(est), targets, np.asarray(dist),
+                        completed=core.state.value == "completed")
 
 
 def compare(flight: LogFlight, params: dict[str, float]) -> dict[str, Any]:
@@ -242,6 +323,7 @@ def compare(flight: LogFlight, params: dict[str, float]) -> dict[str, Any]:
         "simulated": sim.to_dict(),
         "duration_error": round(sim.duration_s / log.duration_s - 1.0, 4),
         "path_error": round(sim.estimate_path_m / log.estimate_path_m - 1.0, 4),
+        "logged_tail_s": round(flight.tail_s, 2),
     }
 
 
