@@ -67,6 +67,7 @@ FIT_PARAMETERS: dict[str, tuple[float, float, float]] = {
     "angle_noise_rad": (0.01, 0.001, 0.05),
 }
 WAYPOINT_WEIGHT = 0.25
+REPLAY_SEEDS = 3  # simulated flights per replay, averaged (``replay``)
 # The fitted world's other settings: the studio's shaft is the only obstacle; the map's bounds
 # are not walls for a replay. The body is small: the logged estimates pass within 0.18 m
 # (190140) and even inside (192547) the shaft as modelled and those flights went on, so a
@@ -264,7 +265,28 @@ class LabLink:
         return out
 
 
-def replay(flight: LogFlight, params: dict[str, float], *, seed: int = 0) -> FlightMetrics:
+def replay(flight: LogFlight, params: dict[str, float], *, seed: int = 0,
+           seeds: int = REPLAY_SEEDS) -> FlightMetrics:
+    """The mean metrics of ``seeds`` replays (``replay_once``, seeds ``seed`` on): one
+    simulated flight of a log's targets varies by 6-10 % in duration and estimate path from
+    seed to seed, as much as the lab's own flights of one plan did, so one replay against one
+    log would judge chance as much as the parameters."""
+    runs = [replay_once(flight, params, seed=seed + k) for k in range(max(1, seeds))]
+    if len(runs) == 1:
+        return runs[0]
+
+    def mean(name: str) -> float:
+        return float(np.mean([getattr(m, name) for m in runs]))
+
+    return FlightMetrics(
+        duration_s=mean("duration_s"), estimate_path_m=mean("estimate_path_m"),
+        waypoint_time_mean_s=mean("waypoint_time_mean_s"),
+        waypoint_time_p95_s=mean("waypoint_time_p95_s"),
+        mean_distance_to_target_m=mean("mean_distance_to_target_m"),
+        waypoints=round(mean("waypoints")), completed=all(m.completed for m in runs))
+
+
+def replay_once(flight: LogFlight, params: dict[str, float], *, seed: int = 0) -> FlightMetrics:
     """Fly the log's targets with the lab's executor in the world ``params`` describe, the
     telemetry through ``LabLink``, until it reaches the last (or collides, or flies five times
     as long as the log); judged by the rows the lab's logger would have written."""
@@ -396,10 +418,16 @@ PARAMS_VERSION = 1
 
 
 def params_yaml(result: FitResult, *, logs: Sequence[str], held_out: dict[str, Any],
-                fitted_on: dict[str, Any], date: str) -> str:
+                fitted_on: dict[str, Any], date: str, command: str = "",
+                folds: int = 1) -> str:
     """The parameters file ``missiond calibrate`` writes: the fitted vehicle, the sensing the
-    logs show, and where both came from."""
+    logs show, and where both came from (with each log's errors fitted and held out, first
+    in one line each so that a reader sees them without the details below)."""
     import yaml
+
+    def errors(table: dict[str, Any]) -> dict[str, str]:
+        return {name: f"duration {r['duration_error']:+.1%}, estimate path "
+                      f"{r['path_error']:+.1%}" for name, r in table.items()}
 
     doc = {
         "version": PARAMS_VERSION,
@@ -411,9 +439,21 @@ def params_yaml(result: FitResult, *, logs: Sequence[str], held_out: dict[str, A
             "distance": "sum over logs of the squared relative errors of duration and estimate "
                         f"path length, plus {WAYPOINT_WEIGHT} x that of the p95 time per waypoint",
             "units": "the logs' (0.00406 m per encoder count, the 2018 build's scale)",
+            "telemetry": "the world samples at sensing.sensor_rate_hz; the replay "
+                         "(missiond.calibration.LabLink) passes the length of one sample and "
+                         "the angles of the next, as the 2018 link sent them; hal.sim.world "
+                         "alone delivers both in every sample",
+            "held_out_protocol": f"{folds} folds, log i in fold i mod {folds}; each fold's "
+                                 "logs replayed with the parameters fitted on the other folds; "
+                                 "the vehicle below is fitted on all the logs",
+            "replay": f"each simulated figure the mean of {REPLAY_SEEDS} seeds (0-"
+                      f"{REPLAY_SEEDS - 1}) of the simulated world",
+            "command": command,
             "fitted": date,
             "evaluations": result.evaluations,
             "objective": round(result.objective, 5),
+            "errors_fit": errors(fitted_on),
+            "errors_held_out": errors(held_out),
         },
         "vehicle": dict(result.params),
         "sensing": dict(LOG_SENSING),

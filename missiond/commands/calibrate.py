@@ -35,6 +35,12 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.set_defaults(func=run)
 
 
+def command_line(args: argparse.Namespace) -> str:
+    """The command that reproduces this calibration."""
+    return (f"missiond calibrate {' '.join(args.logs)} -o {args.output} --folds {args.folds} "
+            f"--max-evals {args.max_evals}")
+
+
 def rounded(params: dict[str, float]) -> dict[str, float]:
     return {k: round(float(v), 5) for k, v in params.items()}
 
@@ -58,6 +64,7 @@ def run(args: argparse.Namespace) -> int:
                 held_out[f.name] = {**compare(f, fold_params),
                                     "fitted_on": [t.name for t in train],
                                     "params": fold_params}
+    held_out = dict(sorted(held_out.items()))
     final = fit(flights, max_evals=args.max_evals)
     final = replace(final, params=rounded(final.params))  # what the file holds is what is judged
     fitted_on = {f.name: compare(f, final.params) for f in flights}
@@ -65,7 +72,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         out.write_text(params_yaml(final, logs=args.logs, held_out=held_out,
                                    fitted_on=fitted_on,
-                                   date=datetime.date.today().isoformat()))
+                                   date=datetime.date.today().isoformat(),
+                                   command=command_line(args), folds=folds))
     except OSError as exc:
         raise InputError(f"{out}: cannot write: {exc.strerror}") from None
     report = {"params": final.params, "objective": final.objective,

@@ -90,6 +90,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--trials", type=int, default=6, help="trials per set (default 6)")
     p.add_argument("--attempts", type=int, default=8,
                    help="planner re-draws per trial to get the set's contact pattern")
+    p.add_argument("--vehicle", metavar="PARAMS.yaml",
+                   help="fly the simulated vehicle of a calibration (missiond calibrate; e.g. "
+                   "configs/sim-fotokite.yaml): its vehicle section, at the world's 10 Hz "
+                   "sensing, as missiond fly --vehicle (default: the world's own vehicle)")
     p.set_defaults(func=run)
 
 
@@ -142,6 +146,14 @@ def run(args: argparse.Namespace) -> int:
             source = "project"
         except ImportError:
             source = "lab"
+    sim = None
+    if args.vehicle:
+        from hal.sim.world import SimConfig
+        from missiond.calibration import load_params, sim_config
+        from missiond.mission import read_text_file
+
+        sim = sim_config(load_params(read_text_file(args.vehicle, "vehicle parameters"),
+                                     source=args.vehicle, sections=("vehicle",)), SimConfig())
     studio = load_map(str(data_dir() / "studio-map.yaml"))
     lab_plans: dict[int, Plan] = {}
     if source == "lab":
@@ -185,7 +197,7 @@ def run(args: argparse.Namespace) -> int:
                 cfg = ExecutorConfig(acceptance_radius_m=mission.acceptance_radius_m,
                                      final_acceptance_radius_m=mission.acceptance_radius_m,
                                      **opts)
-                s = summarize(simulate_plan(plan, studio, seed=seed, executor=cfg,
+                s = summarize(simulate_plan(plan, studio, seed=seed, executor=cfg, sim=sim,
                                             reel_length_m=mission.max_tether_length_m,
                                             vehicle_radius_m=mission.vehicle_radius_m))
                 variants[vname] = {k: s[k] for k in VARIANT_FIELDS}
@@ -241,6 +253,7 @@ def run(args: argparse.Namespace) -> int:
     out = {
         "experiment": "paper",
         "plans": source,
+        "vehicle": args.vehicle or "the simulated world's own",
         "trials": trials,
         "sets": sets,
         "cross_track_by_contacts_m": per_contacts,
@@ -261,7 +274,7 @@ def _print_table(out: dict[str, Any]) -> None:
     sets = out["sets"]
     print(f"missiond experiment paper: {len(out['trials'])} trials in the simulated studio, "
           f"plans from {'the lab' if out['plans'] == 'lab' else 'the project planners'} "
-          f"({out['wall_s']:.1f} s wall)")
+          f"({out['wall_s']:.1f} s wall); vehicle: {out['vehicle']}")
     print()
     print("Mean cross-track error (m), true position vs planned path")
     head = f"{'trial':<6}" + "".join(f"{sets[k]['name']:>28}" for k in ("1", "2", "3"))
