@@ -17,250 +17,299 @@ provenance:
   distance: sum over logs of the squared relative errors of duration and estimate path length, plus 0.25
     x that of the p95 time per waypoint
   units: the logs' (0.00406 m per encoder count, the 2018 build's scale)
-  fitted: '2026-12-17'
+  telemetry: the world samples at sensing.sensor_rate_hz; the replay (missiond.calibration.LabLink) passes
+    the length of one sample and the angles of the next, as the 2018 link sent them; hal.sim.world alone
+    delivers both in every sample
+  held_out_protocol: 2 folds, log i in fold i mod 2; each fold's logs replayed with the parameters fitted
+    on the other folds; the vehicle below is fitted on all the logs
+  replay: each simulated figure the mean of 3 seeds (0-2) of the simulated world
+  command: missiond calibrate tests/data/fotokite-iros2018/logs/20180208183103.txt tests/data/fotokite-iros2018/logs/20180208184356.txt
+    tests/data/fotokite-iros2018/logs/20180208185804.txt tests/data/fotokite-iros2018/logs/20180208190140.txt
+    tests/data/fotokite-iros2018/logs/20180208190525.txt tests/data/fotokite-iros2018/logs/20180208191030.txt
+    tests/data/fotokite-iros2018/logs/20180208191449.txt tests/data/fotokite-iros2018/logs/20180208192547.txt
+    tests/data/fotokite-iros2018/logs/20180208193007.txt tests/data/fotokite-iros2018/logs/20180208193507.txt
+    tests/data/fotokite-iros2018/logs/20180208200116.txt -o configs/sim-fotokite.yaml --folds 2 --max-evals
+    40
+  fitted: '2026-12-22'
   evaluations: 40
-  objective: 4.07943
+  objective: 0.9181
+  errors_fit:
+    '20180208183103': duration -7.1%, estimate path +0.3%
+    '20180208184356': duration -8.3%, estimate path -9.9%
+    '20180208185804': duration +1.3%, estimate path +7.3%
+    '20180208190140': duration +17.8%, estimate path -2.2%
+    '20180208190525': duration +3.3%, estimate path +8.2%
+    '20180208191030': duration +11.4%, estimate path +14.1%
+    '20180208191449': duration -2.2%, estimate path +5.8%
+    '20180208192547': duration -11.7%, estimate path -12.2%
+    '20180208193007': duration -4.0%, estimate path -22.0%
+    '20180208193507': duration -15.8%, estimate path -19.6%
+    '20180208200116': duration +13.3%, estimate path -12.2%
+  errors_held_out:
+    '20180208183103': duration -2.9%, estimate path +5.0%
+    '20180208184356': duration -6.1%, estimate path -11.5%
+    '20180208185804': duration +0.0%, estimate path +9.0%
+    '20180208190140': duration +52.1%, estimate path +12.2%
+    '20180208190525': duration +4.8%, estimate path +7.4%
+    '20180208191030': duration +6.7%, estimate path +9.3%
+    '20180208191449': duration +2.1%, estimate path +5.3%
+    '20180208192547': duration -14.7%, estimate path -18.1%
+    '20180208193007': duration +5.6%, estimate path -7.5%
+    '20180208193507': duration -13.4%, estimate path -26.8%
+    '20180208200116': duration +28.1%, estimate path +1.1%
 vehicle:
-  reel_speed_max_m_s: 0.1345
-  response_time_s: 1.06274
-  wobble_std_m: 0.03963
-  wobble_time_s: 1.73164
-  sensor_delay_s: 0.54445
-  angle_noise_rad: 0.01571
+  reel_speed_max_m_s: 0.09503
+  response_time_s: 0.83641
+  wobble_std_m: 0.05069
+  wobble_time_s: 2.05639
+  sensor_delay_s: 0.48734
+  angle_noise_rad: 0.01545
 sensing:
-  sensor_rate_hz: 1.0
+  sensor_rate_hz: 2.0
   angle_quantum_rad: 0.01
   encoder_tick_m: 0.00406
 fit:
   '20180208183103':
     logged:
       duration_s: 83.9286
-      estimate_path_m: 15.1869
-      waypoint_time_mean_s: 0.1849
-      waypoint_time_p95_s: 0.5594
-      mean_distance_to_target_m: 0.3776
-      waypoints: 454
+      estimate_path_m: 14.5004
+      waypoint_time_mean_s: 0.1907
+      waypoint_time_p95_s: 0.5675
+      mean_distance_to_target_m: 0.3797
+      waypoints: 440
       completed: true
     simulated:
-      duration_s: 79.0
-      estimate_path_m: 12.7835
-      waypoint_time_mean_s: 0.1761
-      waypoint_time_p95_s: 1.0
-      mean_distance_to_target_m: 0.4884
-      waypoints: 454
+      duration_s: 77.9355
+      estimate_path_m: 14.55
+      waypoint_time_mean_s: 0.1777
+      waypoint_time_p95_s: 0.5201
+      mean_distance_to_target_m: 0.3797
+      waypoints: 439
       completed: true
-    duration_error: -0.0587
-    path_error: -0.1583
+    duration_error: -0.0714
+    path_error: 0.0034
+    logged_tail_s: 0.0
   '20180208184356':
     logged:
-      duration_s: 77.9333
-      estimate_path_m: 16.1973
-      waypoint_time_mean_s: 0.1717
-      waypoint_time_p95_s: 0.6783
-      mean_distance_to_target_m: 0.3708
+      duration_s: 76.9333
+      estimate_path_m: 14.8836
+      waypoint_time_mean_s: 0.1695
+      waypoint_time_p95_s: 0.6558
+      mean_distance_to_target_m: 0.3692
       waypoints: 454
       completed: true
     simulated:
-      duration_s: 70.0
-      estimate_path_m: 11.5083
-      waypoint_time_mean_s: 0.1563
-      waypoint_time_p95_s: 1.0
-      mean_distance_to_target_m: 0.4789
+      duration_s: 70.5818
+      estimate_path_m: 13.4136
+      waypoint_time_mean_s: 0.1555
+      waypoint_time_p95_s: 0.4417
+      mean_distance_to_target_m: 0.3757
       waypoints: 454
       completed: true
-    duration_error: -0.1018
-    path_error: -0.2895
+    duration_error: -0.0826
+    path_error: -0.0988
+    logged_tail_s: 0.0
   '20180208185804':
     logged:
       duration_s: 74.9231
-      estimate_path_m: 13.245
-      waypoint_time_mean_s: 0.165
-      waypoint_time_p95_s: 0.5482
-      mean_distance_to_target_m: 0.3671
-      waypoints: 454
+      estimate_path_m: 13.1084
+      waypoint_time_mean_s: 0.1966
+      waypoint_time_p95_s: 0.5833
+      mean_distance_to_target_m: 0.3813
+      waypoints: 381
       completed: true
     simulated:
-      duration_s: 85.0
-      estimate_path_m: 12.7899
-      waypoint_time_mean_s: 0.1893
-      waypoint_time_p95_s: 1.0
-      mean_distance_to_target_m: 0.4712
-      waypoints: 454
+      duration_s: 75.881
+      estimate_path_m: 14.0689
+      waypoint_time_mean_s: 0.2001
+      waypoint_time_p95_s: 0.6104
+      mean_distance_to_target_m: 0.3838
+      waypoints: 379
       completed: true
-    duration_error: 0.1345
-    path_error: -0.0344
+    duration_error: 0.0128
+    path_error: 0.0733
+    logged_tail_s: 0.0
   '20180208190140':
     logged:
-      duration_s: 82.0
-      estimate_path_m: 19.0559
-      waypoint_time_mean_s: 0.385
-      waypoint_time_p95_s: 0.7221
-      mean_distance_to_target_m: 0.2323
-      waypoints: 213
-      completed: false
-    simulated:
-      duration_s: 81.0
-      estimate_path_m: 11.1203
-      waypoint_time_mean_s: 0.3847
-      waypoint_time_p95_s: 1.0
-      mean_distance_to_target_m: 0.2778
-      waypoints: 213
+      duration_s: 56.9091
+      estimate_path_m: 11.3154
+      waypoint_time_mean_s: 0.2684
+      waypoint_time_p95_s: 0.4251
+      mean_distance_to_target_m: 0.1945
+      waypoints: 212
       completed: true
-    duration_error: -0.0122
-    path_error: -0.4164
+    simulated:
+      duration_s: 67.0583
+      estimate_path_m: 11.0705
+      waypoint_time_mean_s: 0.3163
+      waypoint_time_p95_s: 1.1467
+      mean_distance_to_target_m: 0.2001
+      waypoints: 212
+      completed: true
+    duration_error: 0.1783
+    path_error: -0.0216
+    logged_tail_s: 25.17
   '20180208190525':
     logged:
-      duration_s: 70.9375
-      estimate_path_m: 12.9987
-      waypoint_time_mean_s: 0.1562
-      waypoint_time_p95_s: 0.5
-      mean_distance_to_target_m: 0.3688
-      waypoints: 454
+      duration_s: 69.9375
+      estimate_path_m: 12.9105
+      waypoint_time_mean_s: 0.186
+      waypoint_time_p95_s: 0.6488
+      mean_distance_to_target_m: 0.3794
+      waypoints: 376
       completed: true
     simulated:
-      duration_s: 68.0
-      estimate_path_m: 10.9726
-      waypoint_time_mean_s: 0.1519
-      waypoint_time_p95_s: 1.0
-      mean_distance_to_target_m: 0.467
-      waypoints: 454
+      duration_s: 72.2732
+      estimate_path_m: 13.9721
+      waypoint_time_mean_s: 0.1929
+      waypoint_time_p95_s: 0.5494
+      mean_distance_to_target_m: 0.3827
+      waypoints: 375
       completed: true
-    duration_error: -0.0414
-    path_error: -0.1559
+    duration_error: 0.0334
+    path_error: 0.0822
+    logged_tail_s: 0.0
   '20180208191030':
     logged:
-      duration_s: 71.8571
-      estimate_path_m: 13.3362
-      waypoint_time_mean_s: 0.1583
-      waypoint_time_p95_s: 0.4038
-      mean_distance_to_target_m: 0.3791
-      waypoints: 454
+      duration_s: 70.8571
+      estimate_path_m: 12.906
+      waypoint_time_mean_s: 0.1817
+      waypoint_time_p95_s: 0.4404
+      mean_distance_to_target_m: 0.3839
+      waypoints: 390
       completed: true
     simulated:
-      duration_s: 83.0
-      estimate_path_m: 12.8912
-      waypoint_time_mean_s: 0.1849
-      waypoint_time_p95_s: 1.0
-      mean_distance_to_target_m: 0.4823
-      waypoints: 454
+      duration_s: 78.9138
+      estimate_path_m: 14.7191
+      waypoint_time_mean_s: 0.2032
+      waypoint_time_p95_s: 0.5787
+      mean_distance_to_target_m: 0.386
+      waypoints: 388
       completed: true
-    duration_error: 0.1551
-    path_error: -0.0334
+    duration_error: 0.1137
+    path_error: 0.1405
+    logged_tail_s: 0.0
   '20180208191449':
     logged:
       duration_s: 76.9444
-      estimate_path_m: 13.9291
+      estimate_path_m: 13.8908
       waypoint_time_mean_s: 0.1695
       waypoint_time_p95_s: 0.5
-      mean_distance_to_target_m: 0.3664
+      mean_distance_to_target_m: 0.3662
       waypoints: 454
       completed: true
     simulated:
-      duration_s: 63.0
-      estimate_path_m: 10.0367
-      waypoint_time_mean_s: 0.1409
-      waypoint_time_p95_s: 1.0
-      mean_distance_to_target_m: 0.4459
-      waypoints: 454
+      duration_s: 75.2394
+      estimate_path_m: 14.6902
+      waypoint_time_mean_s: 0.1664
+      waypoint_time_p95_s: 0.5249
+      mean_distance_to_target_m: 0.3732
+      waypoints: 452
       completed: true
-    duration_error: -0.1812
-    path_error: -0.2794
+    duration_error: -0.0222
+    path_error: 0.0576
+    logged_tail_s: 0.0
   '20180208192547':
     logged:
-      duration_s: 29.0
-      estimate_path_m: 8.0133
-      waypoint_time_mean_s: 0.1429
-      waypoint_time_p95_s: 0.2085
-      mean_distance_to_target_m: 0.3587
-      waypoints: 203
-      completed: false
+      duration_s: 20.875
+      estimate_path_m: 3.9014
+      waypoint_time_mean_s: 0.1033
+      waypoint_time_p95_s: 0.1843
+      mean_distance_to_target_m: 0.3326
+      waypoints: 202
+      completed: true
     simulated:
-      duration_s: 28.0
-      estimate_path_m: 4.4321
-      waypoint_time_mean_s: 0.1462
-      waypoint_time_p95_s: 1.0
-      mean_distance_to_target_m: 0.4563
-      waypoints: 198
-      completed: false
-    duration_error: -0.0345
-    path_error: -0.4469
+      duration_s: 18.4333
+      estimate_path_m: 3.4253
+      waypoint_time_mean_s: 0.0913
+      waypoint_time_p95_s: 0.2691
+      mean_distance_to_target_m: 0.3373
+      waypoints: 202
+      completed: true
+    duration_error: -0.117
+    path_error: -0.122
+    logged_tail_s: 8.22
   '20180208193007':
     logged:
-      duration_s: 77.9524
-      estimate_path_m: 20.4294
-      waypoint_time_mean_s: 0.1581
-      waypoint_time_p95_s: 0.2886
-      mean_distance_to_target_m: 0.3774
-      waypoints: 493
+      duration_s: 76.9524
+      estimate_path_m: 19.9576
+      waypoint_time_mean_s: 0.1895
+      waypoint_time_p95_s: 0.3333
+      mean_distance_to_target_m: 0.3918
+      waypoints: 406
       completed: true
     simulated:
-      duration_s: 83.0
-      estimate_path_m: 14.8672
-      waypoint_time_mean_s: 0.1703
-      waypoint_time_p95_s: 1.0
-      mean_distance_to_target_m: 0.5456
-      waypoints: 493
+      duration_s: 73.9154
+      estimate_path_m: 15.5675
+      waypoint_time_mean_s: 0.1821
+      waypoint_time_p95_s: 0.4773
+      mean_distance_to_target_m: 0.4032
+      waypoints: 406
       completed: true
-    duration_error: 0.0648
-    path_error: -0.2723
+    duration_error: -0.0395
+    path_error: -0.22
+    logged_tail_s: 0.0
   '20180208193507':
     logged:
-      duration_s: 59.0
-      estimate_path_m: 13.3067
-      waypoint_time_mean_s: 0.25
-      waypoint_time_p95_s: 0.3646
-      mean_distance_to_target_m: 0.4177
-      waypoints: 236
-      completed: false
-    simulated:
-      duration_s: 58.0
-      estimate_path_m: 5.5231
-      waypoint_time_mean_s: 0.2498
-      waypoint_time_p95_s: 1.0
-      mean_distance_to_target_m: 0.4521
-      waypoints: 236
+      duration_s: 31.75
+      estimate_path_m: 6.4401
+      waypoint_time_mean_s: 0.1351
+      waypoint_time_p95_s: 0.3375
+      mean_distance_to_target_m: 0.3643
+      waypoints: 235
       completed: true
-    duration_error: -0.0169
-    path_error: -0.5849
+    simulated:
+      duration_s: 26.725
+      estimate_path_m: 5.1757
+      waypoint_time_mean_s: 0.1137
+      waypoint_time_p95_s: 0.3432
+      mean_distance_to_target_m: 0.3513
+      waypoints: 235
+      completed: true
+    duration_error: -0.1583
+    path_error: -0.1963
+    logged_tail_s: 26.25
   '20180208200116':
     logged:
-      duration_s: 48.0
-      estimate_path_m: 13.7703
-      waypoint_time_mean_s: 0.8571
-      waypoint_time_p95_s: 3.6083
-      mean_distance_to_target_m: 0.7176
-      waypoints: 56
-      completed: false
-    simulated:
-      duration_s: 47.0
-      estimate_path_m: 8.3488
-      waypoint_time_mean_s: 0.8562
-      waypoint_time_p95_s: 2.25
-      mean_distance_to_target_m: 0.9274
-      waypoints: 56
+      duration_s: 40.5
+      estimate_path_m: 10.787
+      waypoint_time_mean_s: 0.7364
+      waypoint_time_p95_s: 3.0267
+      mean_distance_to_target_m: 0.6626
+      waypoints: 55
       completed: true
-    duration_error: -0.0208
-    path_error: -0.3937
+    simulated:
+      duration_s: 45.8889
+      estimate_path_m: 9.4699
+      waypoint_time_mean_s: 0.8343
+      waypoint_time_p95_s: 1.8597
+      mean_distance_to_target_m: 0.7719
+      waypoints: 55
+      completed: true
+    duration_error: 0.1331
+    path_error: -0.1221
+    logged_tail_s: 6.67
 held_out:
   '20180208183103':
     logged:
       duration_s: 83.9286
-      estimate_path_m: 15.1869
-      waypoint_time_mean_s: 0.1849
-      waypoint_time_p95_s: 0.5594
-      mean_distance_to_target_m: 0.3776
-      waypoints: 454
+      estimate_path_m: 14.5004
+      waypoint_time_mean_s: 0.1907
+      waypoint_time_p95_s: 0.5675
+      mean_distance_to_target_m: 0.3797
+      waypoints: 440
       completed: true
     simulated:
-      duration_s: 99.0
-      estimate_path_m: 25.7885
-      waypoint_time_mean_s: 0.2202
-      waypoint_time_p95_s: 1.0
-      mean_distance_to_target_m: 0.5238
-      waypoints: 454
+      duration_s: 81.4595
+      estimate_path_m: 15.2313
+      waypoint_time_mean_s: 0.1854
+      waypoint_time_p95_s: 0.546
+      mean_distance_to_target_m: 0.3774
+      waypoints: 439
       completed: true
-    duration_error: 0.1796
-    path_error: 0.6981
+    duration_error: -0.0294
+    path_error: 0.0504
+    logged_tail_s: 0.0
     fitted_on:
     - '20180208184356'
     - '20180208190140'
@@ -268,161 +317,32 @@ held_out:
     - '20180208192547'
     - '20180208193507'
     params: &id001
-      reel_speed_max_m_s: 0.15
-      response_time_s: 0.8
-      wobble_std_m: 0.12
-      wobble_time_s: 1.5
-      sensor_delay_s: 0.4
-      angle_noise_rad: 0.01
-  '20180208185804':
-    logged:
-      duration_s: 74.9231
-      estimate_path_m: 13.245
-      waypoint_time_mean_s: 0.165
-      waypoint_time_p95_s: 0.5482
-      mean_distance_to_target_m: 0.3671
-      waypoints: 454
-      completed: true
-    simulated:
-      duration_s: 61.0
-      estimate_path_m: 16.3199
-      waypoint_time_mean_s: 0.1365
-      waypoint_time_p95_s: 1.0
-      mean_distance_to_target_m: 0.5174
-      waypoints: 454
-      completed: true
-    duration_error: -0.1858
-    path_error: 0.2322
-    fitted_on:
-    - '20180208184356'
-    - '20180208190140'
-    - '20180208191030'
-    - '20180208192547'
-    - '20180208193507'
-    params: *id001
-  '20180208190525':
-    logged:
-      duration_s: 70.9375
-      estimate_path_m: 12.9987
-      waypoint_time_mean_s: 0.1562
-      waypoint_time_p95_s: 0.5
-      mean_distance_to_target_m: 0.3688
-      waypoints: 454
-      completed: true
-    simulated:
-      duration_s: 52.0
-      estimate_path_m: 14.8529
-      waypoint_time_mean_s: 0.1166
-      waypoint_time_p95_s: 1.0
-      mean_distance_to_target_m: 0.5047
-      waypoints: 454
-      completed: true
-    duration_error: -0.267
-    path_error: 0.1426
-    fitted_on:
-    - '20180208184356'
-    - '20180208190140'
-    - '20180208191030'
-    - '20180208192547'
-    - '20180208193507'
-    params: *id001
-  '20180208191449':
-    logged:
-      duration_s: 76.9444
-      estimate_path_m: 13.9291
-      waypoint_time_mean_s: 0.1695
-      waypoint_time_p95_s: 0.5
-      mean_distance_to_target_m: 0.3664
-      waypoints: 454
-      completed: true
-    simulated:
-      duration_s: 60.0
-      estimate_path_m: 16.8873
-      waypoint_time_mean_s: 0.1343
-      waypoint_time_p95_s: 1.0
-      mean_distance_to_target_m: 0.4886
-      waypoints: 454
-      completed: true
-    duration_error: -0.2202
-    path_error: 0.2124
-    fitted_on:
-    - '20180208184356'
-    - '20180208190140'
-    - '20180208191030'
-    - '20180208192547'
-    - '20180208193507'
-    params: *id001
-  '20180208193007':
-    logged:
-      duration_s: 77.9524
-      estimate_path_m: 20.4294
-      waypoint_time_mean_s: 0.1581
-      waypoint_time_p95_s: 0.2886
-      mean_distance_to_target_m: 0.3774
-      waypoints: 493
-      completed: true
-    simulated:
-      duration_s: 26.0
-      estimate_path_m: 7.2531
-      waypoint_time_mean_s: 0.1242
-      waypoint_time_p95_s: 0.0
-      mean_distance_to_target_m: 0.6649
-      waypoints: 217
-      completed: false
-    duration_error: -0.6665
-    path_error: -0.645
-    fitted_on:
-    - '20180208184356'
-    - '20180208190140'
-    - '20180208191030'
-    - '20180208192547'
-    - '20180208193507'
-    params: *id001
-  '20180208200116':
-    logged:
-      duration_s: 48.0
-      estimate_path_m: 13.7703
-      waypoint_time_mean_s: 0.8571
-      waypoint_time_p95_s: 3.6083
-      mean_distance_to_target_m: 0.7176
-      waypoints: 56
-      completed: false
-    simulated:
-      duration_s: 47.0
-      estimate_path_m: 12.2563
-      waypoint_time_mean_s: 0.8562
-      waypoint_time_p95_s: 4.0
-      mean_distance_to_target_m: 0.9485
-      waypoints: 56
-      completed: true
-    duration_error: -0.0208
-    path_error: -0.1099
-    fitted_on:
-    - '20180208184356'
-    - '20180208190140'
-    - '20180208191030'
-    - '20180208192547'
-    - '20180208193507'
-    params: *id001
+      reel_speed_max_m_s: 0.08252
+      response_time_s: 0.80076
+      wobble_std_m: 0.06066
+      wobble_time_s: 1.797
+      sensor_delay_s: 0.66808
+      angle_noise_rad: 0.01569
   '20180208184356':
     logged:
-      duration_s: 77.9333
-      estimate_path_m: 16.1973
-      waypoint_time_mean_s: 0.1717
-      waypoint_time_p95_s: 0.6783
-      mean_distance_to_target_m: 0.3708
+      duration_s: 76.9333
+      estimate_path_m: 14.8836
+      waypoint_time_mean_s: 0.1695
+      waypoint_time_p95_s: 0.6558
+      mean_distance_to_target_m: 0.3692
       waypoints: 454
       completed: true
     simulated:
-      duration_s: 69.0
-      estimate_path_m: 13.7822
-      waypoint_time_mean_s: 0.1541
-      waypoint_time_p95_s: 1.0
-      mean_distance_to_target_m: 0.4692
-      waypoints: 454
+      duration_s: 72.2654
+      estimate_path_m: 13.176
+      waypoint_time_mean_s: 0.1597
+      waypoint_time_p95_s: 0.4456
+      mean_distance_to_target_m: 0.3801
+      waypoints: 452
       completed: true
-    duration_error: -0.1146
-    path_error: -0.1491
+    duration_error: -0.0607
+    path_error: -0.1147
+    logged_tail_s: 0.0
     fitted_on:
     - '20180208183103'
     - '20180208185804'
@@ -431,31 +351,59 @@ held_out:
     - '20180208193007'
     - '20180208200116'
     params: &id002
-      reel_speed_max_m_s: 0.20412
-      response_time_s: 1.08863
-      wobble_std_m: 0.04762
-      wobble_time_s: 0.81004
-      sensor_delay_s: 0.56236
-      angle_noise_rad: 0.01361
+      reel_speed_max_m_s: 0.12517
+      response_time_s: 1.50272
+      wobble_std_m: 0.04138
+      wobble_time_s: 2.62429
+      sensor_delay_s: 0.64704
+      angle_noise_rad: 0.00844
+  '20180208185804':
+    logged:
+      duration_s: 74.9231
+      estimate_path_m: 13.1084
+      waypoint_time_mean_s: 0.1966
+      waypoint_time_p95_s: 0.5833
+      mean_distance_to_target_m: 0.3813
+      waypoints: 381
+      completed: true
+    simulated:
+      duration_s: 74.9361
+      estimate_path_m: 14.2877
+      waypoint_time_mean_s: 0.1974
+      waypoint_time_p95_s: 0.5585
+      mean_distance_to_target_m: 0.3849
+      waypoints: 380
+      completed: true
+    duration_error: 0.0002
+    path_error: 0.09
+    logged_tail_s: 0.0
+    fitted_on:
+    - '20180208184356'
+    - '20180208190140'
+    - '20180208191030'
+    - '20180208192547'
+    - '20180208193507'
+    params: *id001
   '20180208190140':
     logged:
-      duration_s: 82.0
-      estimate_path_m: 19.0559
-      waypoint_time_mean_s: 0.385
-      waypoint_time_p95_s: 0.7221
-      mean_distance_to_target_m: 0.2323
-      waypoints: 213
-      completed: false
+      duration_s: 56.9091
+      estimate_path_m: 11.3154
+      waypoint_time_mean_s: 0.2684
+      waypoint_time_p95_s: 0.4251
+      mean_distance_to_target_m: 0.1945
+      waypoints: 212
+      completed: true
     simulated:
-      duration_s: 81.0
-      estimate_path_m: 14.4261
-      waypoint_time_mean_s: 0.5613
-      waypoint_time_p95_s: 4.75
-      mean_distance_to_target_m: 0.3133
-      waypoints: 146
-      completed: false
-    duration_error: -0.0122
-    path_error: -0.243
+      duration_s: 86.5444
+      estimate_path_m: 12.6933
+      waypoint_time_mean_s: 0.4082
+      waypoint_time_p95_s: 1.5859
+      mean_distance_to_target_m: 0.2099
+      waypoints: 212
+      completed: true
+    duration_error: 0.5207
+    path_error: 0.1218
+    logged_tail_s: 25.17
     fitted_on:
     - '20180208183103'
     - '20180208185804'
@@ -464,25 +412,53 @@ held_out:
     - '20180208193007'
     - '20180208200116'
     params: *id002
+  '20180208190525':
+    logged:
+      duration_s: 69.9375
+      estimate_path_m: 12.9105
+      waypoint_time_mean_s: 0.186
+      waypoint_time_p95_s: 0.6488
+      mean_distance_to_target_m: 0.3794
+      waypoints: 376
+      completed: true
+    simulated:
+      duration_s: 73.2637
+      estimate_path_m: 13.8644
+      waypoint_time_mean_s: 0.1959
+      waypoint_time_p95_s: 0.5611
+      mean_distance_to_target_m: 0.3872
+      waypoints: 374
+      completed: true
+    duration_error: 0.0476
+    path_error: 0.0739
+    logged_tail_s: 0.0
+    fitted_on:
+    - '20180208184356'
+    - '20180208190140'
+    - '20180208191030'
+    - '20180208192547'
+    - '20180208193507'
+    params: *id001
   '20180208191030':
     logged:
-      duration_s: 71.8571
-      estimate_path_m: 13.3362
-      waypoint_time_mean_s: 0.1583
-      waypoint_time_p95_s: 0.4038
-      mean_distance_to_target_m: 0.3791
-      waypoints: 454
+      duration_s: 70.8571
+      estimate_path_m: 12.906
+      waypoint_time_mean_s: 0.1817
+      waypoint_time_p95_s: 0.4404
+      mean_distance_to_target_m: 0.3839
+      waypoints: 390
       completed: true
     simulated:
-      duration_s: 77.0
-      estimate_path_m: 15.2513
-      waypoint_time_mean_s: 0.1717
-      waypoint_time_p95_s: 1.0
-      mean_distance_to_target_m: 0.4946
-      waypoints: 454
+      duration_s: 75.5936
+      estimate_path_m: 14.102
+      waypoint_time_mean_s: 0.1945
+      waypoint_time_p95_s: 0.4983
+      mean_distance_to_target_m: 0.3853
+      waypoints: 389
       completed: true
-    duration_error: 0.0716
-    path_error: 0.1436
+    duration_error: 0.0668
+    path_error: 0.0927
+    logged_tail_s: 0.0
     fitted_on:
     - '20180208183103'
     - '20180208185804'
@@ -491,25 +467,53 @@ held_out:
     - '20180208193007'
     - '20180208200116'
     params: *id002
+  '20180208191449':
+    logged:
+      duration_s: 76.9444
+      estimate_path_m: 13.8908
+      waypoint_time_mean_s: 0.1695
+      waypoint_time_p95_s: 0.5
+      mean_distance_to_target_m: 0.3662
+      waypoints: 454
+      completed: true
+    simulated:
+      duration_s: 78.5818
+      estimate_path_m: 14.625
+      waypoint_time_mean_s: 0.1738
+      waypoint_time_p95_s: 0.6317
+      mean_distance_to_target_m: 0.3768
+      waypoints: 452
+      completed: true
+    duration_error: 0.0213
+    path_error: 0.0529
+    logged_tail_s: 0.0
+    fitted_on:
+    - '20180208184356'
+    - '20180208190140'
+    - '20180208191030'
+    - '20180208192547'
+    - '20180208193507'
+    params: *id001
   '20180208192547':
     logged:
-      duration_s: 29.0
-      estimate_path_m: 8.0133
-      waypoint_time_mean_s: 0.1429
-      waypoint_time_p95_s: 0.2085
-      mean_distance_to_target_m: 0.3587
-      waypoints: 203
-      completed: false
+      duration_s: 20.875
+      estimate_path_m: 3.9014
+      waypoint_time_mean_s: 0.1033
+      waypoint_time_p95_s: 0.1843
+      mean_distance_to_target_m: 0.3326
+      waypoints: 202
+      completed: true
     simulated:
-      duration_s: 27.0
-      estimate_path_m: 5.1839
-      waypoint_time_mean_s: 0.1527
-      waypoint_time_p95_s: 1.0
-      mean_distance_to_target_m: 0.4612
-      waypoints: 183
-      completed: false
-    duration_error: -0.069
-    path_error: -0.3531
+      duration_s: 17.813
+      estimate_path_m: 3.1957
+      waypoint_time_mean_s: 0.0882
+      waypoint_time_p95_s: 0.2593
+      mean_distance_to_target_m: 0.3403
+      waypoints: 202
+      completed: true
+    duration_error: -0.1467
+    path_error: -0.1809
+    logged_tail_s: 8.22
     fitted_on:
     - '20180208183103'
     - '20180208185804'
@@ -518,25 +522,53 @@ held_out:
     - '20180208193007'
     - '20180208200116'
     params: *id002
+  '20180208193007':
+    logged:
+      duration_s: 76.9524
+      estimate_path_m: 19.9576
+      waypoint_time_mean_s: 0.1895
+      waypoint_time_p95_s: 0.3333
+      mean_distance_to_target_m: 0.3918
+      waypoints: 406
+      completed: true
+    simulated:
+      duration_s: 81.2872
+      estimate_path_m: 18.4619
+      waypoint_time_mean_s: 0.2002
+      waypoint_time_p95_s: 0.566
+      mean_distance_to_target_m: 0.3969
+      waypoints: 406
+      completed: true
+    duration_error: 0.0563
+    path_error: -0.0749
+    logged_tail_s: 0.0
+    fitted_on:
+    - '20180208184356'
+    - '20180208190140'
+    - '20180208191030'
+    - '20180208192547'
+    - '20180208193507'
+    params: *id001
   '20180208193507':
     logged:
-      duration_s: 59.0
-      estimate_path_m: 13.3067
-      waypoint_time_mean_s: 0.25
-      waypoint_time_p95_s: 0.3646
-      mean_distance_to_target_m: 0.4177
-      waypoints: 236
-      completed: false
+      duration_s: 31.75
+      estimate_path_m: 6.4401
+      waypoint_time_mean_s: 0.1351
+      waypoint_time_p95_s: 0.3375
+      mean_distance_to_target_m: 0.3643
+      waypoints: 235
+      completed: true
     simulated:
-      duration_s: 25.0
-      estimate_path_m: 5.0942
+      duration_s: 27.491
+      estimate_path_m: 4.7122
       waypoint_time_mean_s: 0.1224
-      waypoint_time_p95_s: 0.0
-      mean_distance_to_target_m: 0.5997
-      waypoints: 212
+      waypoint_time_p95_s: 0.407
+      mean_distance_to_target_m: 0.3641
+      waypoints: 224
       completed: false
-    duration_error: -0.5763
-    path_error: -0.6172
+    duration_error: -0.1341
+    path_error: -0.2683
+    logged_tail_s: 26.25
     fitted_on:
     - '20180208183103'
     - '20180208185804'
@@ -545,3 +577,30 @@ held_out:
     - '20180208193007'
     - '20180208200116'
     params: *id002
+  '20180208200116':
+    logged:
+      duration_s: 40.5
+      estimate_path_m: 10.787
+      waypoint_time_mean_s: 0.7364
+      waypoint_time_p95_s: 3.0267
+      mean_distance_to_target_m: 0.6626
+      waypoints: 55
+      completed: true
+    simulated:
+      duration_s: 51.8889
+      estimate_path_m: 10.9068
+      waypoint_time_mean_s: 0.9434
+      waypoint_time_p95_s: 2.2191
+      mean_distance_to_target_m: 0.8016
+      waypoints: 55
+      completed: true
+    duration_error: 0.2812
+    path_error: 0.0111
+    logged_tail_s: 6.67
+    fitted_on:
+    - '20180208184356'
+    - '20180208190140'
+    - '20180208191030'
+    - '20180208192547'
+    - '20180208193507'
+    params: *id001

@@ -368,8 +368,11 @@ class FitResult:
 
 
 def fit(flights: Sequence[LogFlight], *, max_evals: int = 60,
-        start: dict[str, float] | None = None, seed: int = 0) -> FitResult:
-    """Nelder-Mead on the log of each ``FIT_PARAMETERS`` entry (clipped to its bounds)."""
+        start: dict[str, float] | None = None, seed: int = 0,
+        seeds: int = REPLAY_SEEDS) -> FitResult:
+    """Nelder-Mead on the log of each ``FIT_PARAMETERS`` entry (clipped to its bounds), each
+    log replayed with ``seeds`` seeds from ``seed`` (the same ones at every point: the
+    distance changes with the parameters only)."""
     from scipy.optimize import minimize
 
     names = list(FIT_PARAMETERS)
@@ -388,7 +391,8 @@ def fit(flights: Sequence[LogFlight], *, max_evals: int = 60,
         key = tuple(np.round(x, 6))
         if key not in cache:
             p = params_of(x)
-            per = {f.name: distance(f.logged, replay(f, p, seed=seed)) for f in flights}
+            per = {f.name: distance(f.logged, replay(f, p, seed=seed, seeds=seeds))
+                   for f in flights}
             cache[key] = (sum(per.values()), per)
         return cache[key][0]
 

@@ -22,7 +22,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         help="fit the simulated Fotokite to the lab's flight logs",
         description="Replay each log's own targets and contact stack in the simulated studio "
         "with the lab's executor and fit the vehicle's parameters (reel speed, response time, "
-        "wobble, telemetry delay, lowest elevation) to the logged durations, estimate path "
+        "wobble, telemetry delay, angle noise) to the logged durations, estimate path "
         "lengths and times per waypoint; write them with their provenance.",
     )
     p.add_argument("logs", nargs="+", metavar="LOG.txt")

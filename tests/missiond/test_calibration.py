@@ -59,29 +59,82 @@ def test_the_lab_executor_skips_waypoints_below_half_a_radian_of_elevation() -> 
     assert [i for i, _ in core.reached] == [0]
 
 
-def test_a_log_becomes_its_own_target_plan_and_metrics() -> None:
-    text = (LOGS / "20180208192547.txt").read_text()
-    rows = parse_lab_log(text, source="log")
-    flight = calibration.log_flight(rows, name="192547")
-    # recomputed here from the raw columns: distinct consecutive targets, the estimate's path
-    cells = [ln.split() for ln in text.splitlines() if ln.split()]
+def _fresh_rows(name: str) -> list[list[str]]:
+    """The log's rows from where its flight is judged, recomputed from the raw columns: rows
+    with a length (column 11), from the first whose angles (12, 13) changed after that."""
+    cells = [ln.split() for ln in (LOGS / name).read_text().splitlines() if ln.split()]
     fresh = [c for c in cells if float(c[10]) > 0.0]
-    targets = []
-    for c in fresh:
+    start = next(i for i in range(1, len(fresh)) if fresh[i][11:13] != fresh[i - 1][11:13])
+    return fresh[start:]
+
+
+def _distinct_targets(rows: list[list[str]]) -> list[tuple[float, ...]]:
+    targets: list[tuple[float, ...]] = []
+    for c in rows:
         t = tuple(float(v) for v in c[1:4])
         if not targets or targets[-1] != t:
             targets.append(t)
-    assert len(flight.plan.waypoints_m) == len(targets)
-    est = np.asarray([[float(v) for v in c[4:7]] for c in fresh])
-    path = float(np.sum(np.linalg.norm(np.diff(est, axis=0), axis=1)))
-    assert flight.logged.estimate_path_m == pytest.approx(path)  # a rotation keeps lengths
+    return targets
+
+
+def _stamp_span_s(rows: list[list[str]]) -> float:
     import datetime
 
-    stamps = [datetime.datetime.strptime(c[0], "%Y%m%d%H%M%S") for c in fresh]
-    span_s = (stamps[-1] - stamps[0]).total_seconds()
-    assert flight.logged.duration_s == pytest.approx(span_s, abs=1.0)  # 1 s stamps
-    assert flight.logged.completed is False  # the operator stopped it
+    stamps = [datetime.datetime.strptime(c[0], "%Y%m%d%H%M%S") for c in rows]
+    return (stamps[-1] - stamps[0]).total_seconds()
+
+
+def test_no_log_row_changes_the_length_and_the_angles_at_once() -> None:
+    # what LabLink rests on: the 2018 link sent the length and the angles as separate messages
+    for log in sorted(LOGS.glob("*.txt")):
+        rows = [r for r in parse_lab_log(log.read_text()) if r.tether_lab[0] > 0.0]
+        pairs = list(zip(rows[:-1], rows[1:], strict=True))
+        length = sum(1 for a, b in pairs if a.tether_lab[0] != b.tether_lab[0])
+        angles = sum(1 for a, b in pairs if a.tether_lab[1:] != b.tether_lab[1:])
+        both = sum(1 for a, b in pairs
+                   if a.tether_lab[0] != b.tether_lab[0] and a.tether_lab[1:] != b.tether_lab[1:])
+        assert both == 0, log.name
+        seconds = len({r.stamp for r in rows})
+        assert 0.5 * seconds < angles <= 1.1 * seconds, log.name  # about once a second
+        assert length <= 1.1 * seconds, log.name
+
+
+def test_the_lab_link_passes_on_the_length_and_the_angles_by_turns() -> None:
+    link = calibration.LabLink()
+    out = [link.receive(TetherReading(0.5 * k, 1.0 + k, 0.1 * k, -0.1 * k)) for k in range(5)]
+    assert (out[0].tether_length_m, out[0].elevation_rad) == (1.0, 0.0)  # the first: both
+    assert out[1].tether_length_m == 2.0 and out[1].elevation_rad == 0.0  # length only
+    assert out[2].tether_length_m == 2.0 and out[2].elevation_rad == pytest.approx(0.2)
+    assert out[3].tether_length_m == 4.0 and out[3].azimuth_rad == pytest.approx(-0.2)
+    assert [r.t_s for r in out] == [0.0, 0.5, 1.0, 1.5, 2.0]
+
+
+def test_a_completed_log_becomes_its_own_target_plan_and_metrics() -> None:
+    name = "20180208191449.txt"
+    flight = calibration.log_flight(parse_lab_log((LOGS / name).read_text()), name=name)
+    rows = _fresh_rows(name)
+    assert len(flight.plan.waypoints_m) == len(_distinct_targets(rows))
+    est = np.asarray([[float(v) for v in c[4:7]] for c in rows])
+    path = float(np.sum(np.linalg.norm(np.diff(est, axis=0), axis=1)))
+    assert flight.logged.estimate_path_m == pytest.approx(path)  # a rotation keeps lengths
+    assert flight.logged.duration_s == pytest.approx(_stamp_span_s(rows), abs=1.0)  # 1 s stamps
+    assert flight.logged.completed and flight.tail_s == 0.0
     assert flight.acceptance_radius_m == pytest.approx(0.4)
+
+
+def test_a_stopped_log_is_judged_as_the_flight_of_the_targets_it_reached() -> None:
+    name = "20180208192547.txt"  # the operator stopped it after 29 s
+    flight = calibration.log_flight(parse_lab_log((LOGS / name).read_text()), name=name)
+    rows = _fresh_rows(name)
+    targets = _distinct_targets(rows)
+    assert len(flight.plan.waypoints_m) == len(targets) - 1  # the last was never reached
+    last = next(i for i, c in enumerate(rows) if tuple(float(v) for v in c[1:4]) == targets[-1])
+    judged = rows[:last + 1]
+    est = np.asarray([[float(v) for v in c[4:7]] for c in judged])
+    path = float(np.sum(np.linalg.norm(np.diff(est, axis=0), axis=1)))
+    assert flight.logged.estimate_path_m == pytest.approx(path)
+    assert flight.logged.duration_s + flight.tail_s == pytest.approx(_stamp_span_s(rows), abs=1.0)
+    assert flight.tail_s > 1.0
 
 
 def test_replay_log_simulate_compares_the_log_with_the_calibrated_world(capsys) -> None:
@@ -92,6 +145,15 @@ def test_replay_log_simulate_compares_the_log_with_the_calibrated_world(capsys) 
     assert fields <= set(out["logged"]) and fields <= set(out["simulated"])
     assert all(math.isfinite(out["simulated"][k]) and out["simulated"][k] >= 0 for k in fields)
     assert out["params"].endswith("sim-fotokite.yaml")
+    # the logged side is the log's own figures; the errors are the two sides' ratio
+    flight = calibration.read_log_flights([log])[0]
+    assert out["logged"]["duration_s"] == pytest.approx(flight.logged.duration_s, abs=1e-3)
+    assert out["logged"]["estimate_path_m"] == pytest.approx(flight.logged.estimate_path_m,
+                                                             abs=1e-3)
+    assert out["duration_error"] == pytest.approx(
+        out["simulated"]["duration_s"] / out["logged"]["duration_s"] - 1.0, abs=1e-3)
+    assert out["path_error"] == pytest.approx(
+        out["simulated"]["estimate_path_m"] / out["logged"]["estimate_path_m"] - 1.0, abs=1e-3)
     # deterministic: the same log and parameters fly the same
     assert main(["replay-log", log, "--simulate", "--json"]) == 0
     again = json.loads(capsys.readouterr().out)
@@ -125,3 +187,69 @@ def test_a_bad_parameters_file_is_one_line_naming_the_field(tmp_path: Path) -> N
     with pytest.raises(InputError, match=r"vehicle\.reel_speed_max_m_s: expected a number"):
         calibration.load_params("vehicle: {reel_speed_max_m_s: fast}\nsensing: {}\n",
                                 source="p.yaml")
+
+
+SHIPPED = Path(__file__).resolve().parents[2] / "configs" / "sim-fotokite.yaml"
+DURATION_BOUND = 0.15  # issue 18: simulated duration within 15 % of the logged one
+PATH_BOUND = 0.20      # and the estimate's path length within 20 %
+
+
+def _within_bounds(r: dict) -> bool:
+    return abs(r["duration_error"]) <= DURATION_BOUND and abs(r["path_error"]) <= PATH_BOUND
+
+
+def test_the_fit_lowers_its_distance_from_perturbed_starts() -> None:
+    # the shortest flight, one seed a replay: a fit small enough for the suite
+    flights = [calibration.log_flight(parse_lab_log((LOGS / n).read_text()), name=n)
+               for n in SHORT[:1]]
+    for factor in (2.5, 0.5):  # every parameter scaled up, then down, within its bounds
+        start = {k: min(hi, max(lo, v * factor))
+                 for k, (v, lo, hi) in calibration.FIT_PARAMETERS.items()}
+        at_start = sum(calibration.distance(f.logged, calibration.replay(f, start, seeds=1))
+                       for f in flights)
+        res = calibration.fit(flights, max_evals=16, start=start, seeds=1)
+        assert res.evaluations <= 16
+        assert res.objective < 0.9 * at_start, (factor, at_start, res.objective)
+        assert res.params != start
+        assert res.objective == pytest.approx(sum(res.per_log.values()))
+
+
+# Where the shipped calibration misses issue 18's bounds (docs/lab-executor.md says why); every
+# other log must stay within them, so a worse vehicle fails here.
+KNOWN_MISSES_FIT = {"20180208190140", "20180208193007", "20180208193507"}
+KNOWN_MISSES_HELD_OUT = {"20180208190140", "20180208193507", "20180208200116"}
+
+
+@pytest.mark.slow
+def test_the_shipped_parameters_replay_the_bundled_logs_within_the_bounds() -> None:
+    import yaml
+
+    doc = yaml.safe_load(SHIPPED.read_text())
+    params = calibration.load_params(SHIPPED.read_text(), source=str(SHIPPED))
+    logs = sorted(LOGS.glob("*.txt"))
+    flights = calibration.read_log_flights([str(p) for p in logs])
+    misses = set()
+    for f in flights:
+        r = calibration.compare(f, params)
+        assert r["simulated"] == doc["fit"][f.name]["simulated"], f.name  # as recorded
+        if not _within_bounds(r):
+            misses.add(f.name)
+    assert misses <= KNOWN_MISSES_FIT, misses - KNOWN_MISSES_FIT
+
+
+@pytest.mark.slow
+def test_every_log_is_held_out_once_and_replays_as_recorded() -> None:
+    import yaml
+
+    doc = yaml.safe_load(SHIPPED.read_text())
+    names = {p.stem for p in LOGS.glob("*.txt")}
+    assert set(doc["held_out"]) == names
+    misses = set()
+    for name, rec in doc["held_out"].items():
+        assert name not in rec["fitted_on"]
+        flight = calibration.read_log_flights([str(LOGS / f"{name}.txt")])[0]
+        r = calibration.compare(flight, rec["params"])
+        assert r["simulated"] == rec["simulated"], name  # the file's figures reproduce
+        if not _within_bounds(r):
+            misses.add(name)
+    assert misses <= KNOWN_MISSES_HELD_OUT, misses - KNOWN_MISSES_HELD_OUT
