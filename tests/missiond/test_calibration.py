@@ -253,3 +253,12 @@ def test_every_log_is_held_out_once_and_replays_as_recorded() -> None:
         if not _within_bounds(r):
             misses.add(name)
     assert misses <= KNOWN_MISSES_HELD_OUT, misses - KNOWN_MISSES_HELD_OUT
+
+
+def test_experiment_paper_takes_a_calibrations_vehicle_and_names_a_bad_field(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bad = tmp_path / "v.yaml"
+    bad.write_text("vehicle:\n  reel_speed_max_m_s: fast\n")
+    assert main(["experiment", "paper", "--vehicle", str(bad), "--trials", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "v.yaml:2: vehicle.reel_speed_max_m_s: expected a number" in err
