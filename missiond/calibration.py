@@ -1,10 +1,11 @@
 """The simulated Fotokite fitted to the lab's real flights (``tests/data/fotokite-iros2018/logs``).
 
-A log holds, one row per sensor reading, the target the lab's executor flew to, its position
-estimate, the tether reading and the top contact. ``log_plan`` turns the log's own target
-sequence and contact column into a plan; ``replay`` flies it with the lab's executor
-(``missiond.executor.config.lab_executor_config``) in the simulated studio with given vehicle
-parameters, so that a simulated and a logged flight differ only in the vehicle. ``fit`` tunes
+A log holds, one row per telemetry message and per target taken up, the target the lab's
+executor flew to, its position estimate, the tether reading and the top contact.
+``log_flight`` turns the log's own target sequence and contact column into a plan;
+``replay`` flies it with the lab's executor (``missiond.executor.config.lab_executor_config``)
+in the simulated studio with given vehicle parameters, so that a simulated and a logged
+flight differ only in the vehicle. ``fit`` tunes
 the parameters the logs identify to minimise the stated distance
 
     sum over logs of  ((sim - log) / log)^2  of the duration and of the estimate's path length

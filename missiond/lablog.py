@@ -1,4 +1,5 @@
-"""The lab's flight logs (``oredions/Fotokite`` executor, 2018): one row per executor loop.
+"""The lab's flight logs (``oredions/Fotokite`` executor, 2018): one row per change, a telemetry
+message (the length or the angles, never both) or a target taken up.
 
 Space separated, executor frame y-up; columns 2-4 the target, 5-7 the estimated position,
 11-13 the tether reading (r incl. static length, theta, phi_lab), 14-16 the top contact point
