@@ -22,7 +22,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         help="fit the simulated Fotokite to the lab's flight logs",
         description="Replay each log's own targets and contact stack in the simulated studio "
         "with the lab's executor and fit the vehicle's parameters (reel speed, response time, "
-        "wobble, telemetry delay, lowest elevation) to the logged durations, estimate path "
+        "wobble, telemetry delay, angle noise) to the logged durations, estimate path "
         "lengths and times per waypoint; write them with their provenance.",
     )
     p.add_argument("logs", nargs="+", metavar="LOG.txt")
@@ -33,6 +33,12 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    help="simulated flights of all fitted logs per fit (default 60)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(func=run)
+
+
+def command_line(args: argparse.Namespace) -> str:
+    """The command that reproduces this calibration."""
+    return (f"missiond calibrate {' '.join(args.logs)} -o {args.output} --folds {args.folds} "
+            f"--max-evals {args.max_evals}")
 
 
 def rounded(params: dict[str, float]) -> dict[str, float]:
@@ -58,6 +64,7 @@ def run(args: argparse.Namespace) -> int:
                 held_out[f.name] = {**compare(f, fold_params),
                                     "fitted_on": [t.name for t in train],
                                     "params": fold_params}
+    held_out = dict(sorted(held_out.items()))
     final = fit(flights, max_evals=args.max_evals)
     final = replace(final, params=rounded(final.params))  # what the file holds is what is judged
     fitted_on = {f.name: compare(f, final.params) for f in flights}
@@ -65,7 +72,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         out.write_text(params_yaml(final, logs=args.logs, held_out=held_out,
                                    fitted_on=fitted_on,
-                                   date=datetime.date.today().isoformat()))
+                                   date=datetime.date.today().isoformat(),
+                                   command=command_line(args), folds=folds))
     except OSError as exc:
         raise InputError(f"{out}: cannot write: {exc.strerror}") from None
     report = {"params": final.params, "objective": final.objective,
