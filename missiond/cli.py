@@ -31,6 +31,7 @@ COMMAND_MODULES = (
     "dashboard",   # missiond dashboard
     "router",      # missiond router (a fleet's Zenoh router)
     "plot",        # missiond plot
+    "demo",        # missiond demo robot
     "install_service",  # missiond install-service [--stdout | -o PATH]
 )
 

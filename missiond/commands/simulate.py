@@ -43,6 +43,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    "reel on missiond/<id>/reel through a Zenoh peer connected here (the "
                    "daemon's endpoint, e.g. tcp/127.0.0.1:7447)")
     p.add_argument("--id", default="uav", help="vehicle id of the reel key (default uav)")
+    p.add_argument("--truth-log", metavar="CSV", help="append the simulated world's truth "
+                   "(true position and contacts, collision, reel) to this CSV at every step")
     p.set_defaults(func=run)
 
 
@@ -73,7 +75,8 @@ def run(args: argparse.Namespace) -> int:
         tether_origin_m=mission.tether_origin_m,
         reel_length_m=mission.max_tether_length_m,
         seed=args.seed,
-        sim_config=SimConfig(reel_path=mission.reel_path),
+        sim_config=SimConfig(reel_path=mission.reel_path,
+                             truth_log_path=args.truth_log or ""),
     )
     peer: FotokitePeer | MavlinkPeer
     if args.protocol == "fotokite":
@@ -116,6 +119,7 @@ def run(args: argparse.Namespace) -> int:
             peer.raise_if_failed()
     finally:
         peer.stop()
+        model.world.close()
         if robot is not None:
             robot.close()
     return 0

@@ -1,0 +1,435 @@
+"""The ground-robot demo (``missiond demo robot``): the daemon, the simulated vehicle peer and
+a scripted robot, each as it would run for real, over Zenoh on loopback.
+
+* ``missiond simulate fotokite`` (a subprocess) is the world: a 7.26 x 5.28 m yard with a
+  pillar and a partition wall, and the ground robot's reel, which stands until
+  ``DRIVE_AT_S`` simulated seconds after the take-off and then drives 3 m west; its robot puts
+  the reel on ``missiond/<id>/reel`` from a Zenoh peer of its own.
+* ``missiond run`` (a subprocess) flies through the Fotokite driver. Its mission's map has the
+  pillar only: the wall is what the robot's sensors find.
+* This process is the robot's mission script, a Zenoh client: plan, start, send the map with
+  the wall while the UAV heads for the first goal (the rest of the plan crosses it: the daemon
+  replans), look at a point behind the pillar (``view``), then at the robot (``view robot``)
+  while it drives, land. Telemetry and events are recorded throughout.
+
+Every child runs in a process group of its own, and every group is ended (SIGTERM, then
+SIGKILL) on the way out, whatever the way out: done, failed, Ctrl-C or SIGTERM.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import json
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+from planners.errors import MissiondError
+
+Point = tuple[float, float, float]
+Box = tuple[Point, Point]
+
+VEHICLE_ID = "uav"
+RESOLUTION = (0.33, 0.33, 0.297)
+BOUNDS: Box = ((0.0, 0.0, 0.0), (7.26, 5.28, 2.97))
+PILLAR: Box = ((3.3, 1.98, 0.0), (3.96, 2.97, 2.97))
+# the partition the robot finds: north of the pillar's west, floor to 2.08 m
+WALL: Box = ((1.32, 4.29, 0.0), (1.65, 5.28, 2.079))
+REEL: Point = (3.1, 0.5, 0.05)
+REEL_END: Point = (0.1, 0.5, 0.05)   # 3 m west
+# simulated seconds after the take-off: the script asks for the view of the robot ~75 s
+# (~40 s with --short) into the flight; the margin covers planning on a busy machine
+DRIVE_AT_S = 90.0
+DRIVE_AT_SHORT_S = 55.0
+DRIVE_S = 15.0                       # 0.2 m/s
+START: Point = (2.4, 3.3, 1.2)
+GOALS: tuple[Point, ...] = ((2.4, 4.8, 1.8), (0.8, 4.6, 1.5))   # the wall lies between them
+BEHIND_PILLAR: Point = (4.6, 1.2, 0.8)   # hidden by the pillar from the second goal
+STANDOFF_M = 1.5
+PLAN_WAIT_S = 60.0
+
+
+# ------------------------------------------------------------------ the files it flies
+
+
+def box_map(name: str, boxes: Sequence[Box]) -> dict[str, Any]:
+    return {"name": name, "resolution": list(RESOLUTION),
+            "bounds": {"min": list(BOUNDS[0]), "max": list(BOUNDS[1])},
+            "obstacles": [{"box": {"min": list(lo), "max": list(hi)}} for lo, hi in boxes]}
+
+
+def mission_text(map_file: str, *, drive_at_s: float | None) -> str:
+    text = f"""name: ground-robot
+map: {map_file}
+tether: {{origin: {list(REEL)}, max_length: 9.0}}
+vehicle: {{radius: 0.2}}
+start: {list(START)}
+goals: {json.dumps([list(g) for g in GOALS])}
+acceptance_radius: 0.3
+planner: {{kind: raycast, samples: 400, seed: 0}}
+"""
+    if drive_at_s is not None:
+        text += (f"reel_path: [{{t: {drive_at_s}, position: {list(REEL)}}}, "
+                 f"{{t: {drive_at_s + DRIVE_S}, position: {list(REEL_END)}}}]\n")
+    return text
+
+
+def write_files(d: Path, *, short: bool = False) -> dict[str, Path]:
+    """The daemon's mission (pillar only), the world's (pillar, wall, reel path), its config."""
+    (d / "missions").mkdir(parents=True, exist_ok=True)
+    (d / "missions" / "yard.yaml").write_text(json.dumps(box_map("yard", [PILLAR])))
+    (d / "missions" / "mission.yaml").write_text(mission_text("yard.yaml", drive_at_s=None))
+    (d / "world").mkdir(exist_ok=True)
+    (d / "world" / "yard-as-built.yaml").write_text(
+        json.dumps(box_map("yard-as-built", [PILLAR, WALL])))
+    (d / "world" / "world.yaml").write_text(
+        mission_text("yard-as-built.yaml",
+                     drive_at_s=DRIVE_AT_SHORT_S if short else DRIVE_AT_S))
+    (d / "missiond.yaml").write_text(json.dumps({
+        "mission": str(d / "missions" / "mission.yaml"),
+        "missions_dir": str(d / "missions"),
+        # the script lands when it is done; the last goal and a stop hold
+        "failsafe": {"on_complete": "hold", "on_sigterm": "hold"},
+    }))
+    return {"daemon_config": d / "missiond.yaml", "world": d / "world" / "world.yaml"}
+
+
+# ------------------------------------------------------------------ processes
+
+
+def missiond_argv() -> list[str]:
+    """This interpreter running the CLI (the installed console script need not be on PATH)."""
+    return [sys.executable, "-m", "missiond.cli"]
+
+
+def free_endpoint() -> str:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+
+
+class Children:
+    """Child processes, each the leader of its own process group; ``close`` ends every group
+    (SIGTERM, a grace period, then SIGKILL)."""
+
+    def __init__(self) -> None:
+        self.procs: list[subprocess.Popen[bytes]] = []
+
+    def start(self, argv: list[str], log_path: Path, *, stdout_pipe: bool = False
+              ) -> subprocess.Popen[bytes]:
+        log = log_path.open("wb")
+        try:
+            p = subprocess.Popen(argv, stdout=subprocess.PIPE if stdout_pipe else log,
+                                 stderr=log, stdin=subprocess.DEVNULL, start_new_session=True)
+        finally:
+            log.close()
+        self.procs.append(p)
+        return p
+
+    def close(self, grace_s: float = 10.0) -> None:
+        for p in reversed(self.procs):
+            if p.poll() is None:
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(p.pid, signal.SIGTERM)
+        deadline = time.monotonic() + grace_s
+        for p in reversed(self.procs):
+            try:
+                p.wait(max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                pass
+            # the group too: a grandchild must not outlive the demo
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.killpg(p.pid, signal.SIGKILL)
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                p.wait(5.0)
+            if p.stdout is not None:
+                p.stdout.close()
+
+
+def read_url(p: subprocess.Popen[bytes], timeout_s: float) -> str:
+    """The first stdout line of ``missiond simulate``: the URL the driver connects to."""
+    import select
+
+    assert p.stdout is not None
+    ready, _, _ = select.select([p.stdout], [], [], timeout_s)
+    line = p.stdout.readline().decode().strip() if ready else ""
+    if not line:
+        raise MissiondError(f"missiond simulate printed no URL within {timeout_s:g} s "
+                            f"(exit status {p.poll()})")
+    return line
+
+
+# ------------------------------------------------------------------ the robot's script
+
+
+class Recorder:
+    """Telemetry samples and events, in arrival order (Zenoh threads add, the script reads)."""
+
+    def __init__(self) -> None:
+        self.telemetry: list[dict[str, Any]] = []
+        self.events: list[dict[str, Any]] = []
+        self.step = "start"
+        self._lock = threading.Lock()
+
+    def add_telemetry(self, s: dict[str, Any]) -> None:
+        keep = {k: s.get(k) for k in ("t", "state", "position", "tether_origin", "contacts",
+                                      "view", "waypoint_index")}
+        keep["step"] = self.step
+        with self._lock:
+            self.telemetry.append(keep)
+
+    def add_event(self, e: dict[str, Any]) -> None:
+        with self._lock:
+            self.events.append(e)
+
+    def events_where(self, pred: Callable[[dict[str, Any]], bool]) -> list[dict[str, Any]]:
+        with self._lock:
+            return [e for e in self.events if pred(e)]
+
+
+def wait_for(c: Any, pred: Callable[[dict[str, Any]], bool], timeout_s: float,
+             what: str) -> dict[str, Any]:
+    deadline = time.monotonic() + timeout_s
+    last: dict[str, Any] = {}
+    while time.monotonic() < deadline:
+        try:
+            last = c.cmd("status", timeout_s=5.0)
+        except TimeoutError:
+            continue
+        if last.get("ok") and pred(last):
+            return last
+        if last.get("state") == "failed":
+            break
+        time.sleep(0.1)  # status polling interval
+    brief = {k: last.get(k) for k in ("state", "reason", "waypoint_index", "position",
+                                      "tether_origin", "view", "failsafe")}
+    raise MissiondError(f"demo: waiting for {what}: gave up; last status {json.dumps(brief)}")
+
+
+def must(reply: dict[str, Any], what: str) -> dict[str, Any]:
+    if not reply.get("ok"):
+        raise MissiondError(f"demo: {what}: {reply.get('error')}")
+    return reply
+
+
+def say(text: str) -> None:
+    print(f"  {text}", file=sys.stderr, flush=True)
+
+
+def hovering(s: dict[str, Any]) -> bool:
+    return s["state"] == "paused" and "last waypoint reached" in s["reason"] \
+        and s["planning"] is None
+
+
+def robot_script(c: Any, rec: Recorder, *, short: bool) -> None:
+    """The ground robot's mission (module docstring)."""
+    rec.step = "mission"
+    r = must(c.cmd("plan", {"wait_s": PLAN_WAIT_S}, timeout_s=PLAN_WAIT_S + 10), "plan")
+    say(f"planned: {r['reason']}")
+    must(c.cmd("start"), "start")
+    wait_for(c, lambda s: s["state"] == "executing", 60.0, "the take-off")
+    say("taken off")
+    # on its way to the first goal, past the pillar: the rest of the plan crosses the wall
+    wait_for(c, lambda s: s["position"] is not None and s["position"][1] > 3.0, 60.0,
+             "the way to the first goal")
+    r = must(c.cmd("map", {"yaml": json.dumps(box_map("yard+wall", [PILLAR, WALL])),
+                           "wait_s": 30}, timeout_s=40), "map")
+    say(f"map with the wall sent: verdict {r['verdict']} ({r['detail'][:90]})")
+    wait_for(c, hovering, 120.0, "the last goal")
+    say("at the last goal, holding")
+    if not short:
+        rec.step = "view point"
+        r = must(c.cmd("view", {"target": list(BEHIND_PILLAR), "standoff_m": STANDOFF_M,
+                                "wait_s": 30}, timeout_s=40), "view point")
+        say(f"view {BEHIND_PILLAR} (behind the pillar): viewpoint {r['viewpoint']}")
+        wait_for(c, lambda s: hovering(s) and s["view"] is not None
+                 and s["view"]["line_of_sight"], 90.0, "the viewpoint")
+        say("at the viewpoint, the target in sight")
+    rec.step = "view robot"
+    r = must(c.cmd("view", {"target": "robot", "standoff_m": STANDOFF_M, "wait_s": 30},
+                   timeout_s=40), "view robot")
+    say(f"view robot: viewpoint {r['viewpoint']}; waiting for the robot to drive")
+    wait_for(c, lambda s: math.dist(s["tether_origin"], REEL_END) < 0.02, 150.0,
+             "the robot's drive")
+    time.sleep(2.0)  # the view settles on the robot where it stopped
+    rec.step = "landing"
+    must(c.cmd("land"), "land")
+    say("robot stopped; landing")
+    wait_for(c, lambda s: s["state"] == "landed", 90.0, "the landing")
+    rec.step = "landed"
+
+
+# ------------------------------------------------------------------ summary
+
+
+def truth_rows(path: Path) -> list[dict[str, str]]:
+    if not path.exists():
+        return []
+    with path.open() as fh:
+        return list(csv.DictReader(fh))
+
+
+def summarize(rec: dict[str, Any]) -> dict[str, Any]:
+    """The figures the demo prints, from what it recorded (``record``)."""
+    causes: dict[str, int] = {}
+    for e in rec["events"]:
+        if e.get("kind") == "replanned":
+            causes[e["cause"]] = causes.get(e["cause"], 0) + 1
+    views = [e for e in rec["events"] if e.get("kind") == "view"
+             and e.get("action") in ("chosen", "rechosen")]
+    watching = [s for s in rec["telemetry"] if s.get("view") is not None
+                and s["view"].get("line_of_sight") is not None]
+    of_robot = [s for s in watching if s["view"].get("of") == "robot"]
+    reel = [p for p in (s.get("tether_origin") for s in rec["telemetry"]) if p]
+    return {
+        "replans": causes,
+        "viewpoints": len(views),
+        "line_of_sight": round(sum(bool(s["view"]["line_of_sight"]) for s in watching)
+                               / len(watching), 3) if watching else None,
+        "line_of_sight_robot": round(sum(bool(s["view"]["line_of_sight"]) for s in of_robot)
+                                     / len(of_robot), 3) if of_robot else None,
+        "reel_moved_m": round(math.dist(reel[0], reel[-1]), 2) if reel else 0.0,
+        "max_contacts": max((len(s.get("contacts") or [1]) - 1 for s in rec["telemetry"]),
+                            default=0),
+        "reel_motion_unsafe": sum(e.get("kind") == "reel_motion_unsafe"
+                                  for e in rec["events"]),
+        "truth_samples": rec.get("truth_samples", 0),
+        "collisions": rec.get("collisions", 0),
+        "landed": rec.get("landed", False),
+    }
+
+
+def record(rec: Recorder, truth: list[dict[str, str]], landed: bool) -> dict[str, Any]:
+    """Everything the plot needs, JSON-ready (``missiond.ui.plots.ground_robot_figure``)."""
+    return {
+        "bounds": [list(BOUNDS[0]), list(BOUNDS[1])],
+        "obstacles": [[list(lo), list(hi)] for lo, hi in (PILLAR,)],
+        "added": [[list(lo), list(hi)] for lo, hi in (WALL,)],
+        "telemetry": rec.telemetry, "events": rec.events,
+        # the world's true path, every 10th step; the judgement from every step
+        "truth": [{k: float(r[k]) for k in ("t_s", "true_x", "true_y", "true_z", "reel_x",
+                                            "reel_y", "reel_z")} for r in truth[::10]],
+        "truth_samples": len(truth),
+        "collisions": sum(r["collision"] != "0" for r in truth),
+        "landed": landed,
+    }
+
+
+# ------------------------------------------------------------------ the demo
+
+
+@contextlib.contextmanager
+def terminate_as_interrupt() -> Iterator[None]:
+    """SIGTERM to the demo ends it as Ctrl-C does (its children are cleaned up)."""
+
+    def raise_interrupt(signum: int, frame: FrameType | None) -> None:
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGTERM, raise_interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+def run_robot_demo(out: str, *, time_scale: float = 3.0, short: bool = False,
+                   as_json: bool = False) -> int:
+    from missiond.wire.client import Client
+    from missiond.wire.contract import events_key, telemetry_key
+
+    out_dir = Path(out)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    work = Path(tempfile.mkdtemp(prefix="missiond-demo-"))
+    files = write_files(work, short=short)
+    truth_path = out_dir / "truth.csv"
+    truth_path.unlink(missing_ok=True)
+    endpoint = free_endpoint()
+    children = Children()
+    rec = Recorder()
+    landed = False
+    failure: str | None = None
+    t0 = time.monotonic()
+    with terminate_as_interrupt():
+        try:
+            say(f"world: missiond simulate fotokite (time scale {time_scale:g}), the robot "
+                f"on {endpoint}")
+            peer = children.start(
+                [*missiond_argv(), "simulate", "fotokite", "--listen", "tcp://127.0.0.1:0",
+                 "--mission", str(files["world"]), "--time-scale", str(time_scale),
+                 "--reel-connect", endpoint, "--id", VEHICLE_ID,
+                 "--truth-log", str(truth_path)],
+                out_dir / "simulate.log", stdout_pipe=True)
+            url = read_url(peer, 60.0)
+            say(f"daemon: missiond run --backend fotokite --vehicle-url {url}")
+            children.start(
+                [*missiond_argv(), "run", "--config", str(files["daemon_config"]),
+                 "--id", VEHICLE_ID, "--listen", endpoint, "--state-dir",
+                 str(work / "state"), "--backend", "fotokite", "--vehicle-url", url],
+                out_dir / "daemon.log")
+            with Client(VEHICLE_ID, connect=[endpoint], retry_connect=True) as c:
+                if not c.wait_for_daemon(60.0):
+                    raise MissiondError("demo: the daemon did not come up within 60 s "
+                                        f"(see {out_dir / 'daemon.log'})")
+                c.subscribe(telemetry_key(VEHICLE_ID), rec.add_telemetry)
+                c.subscribe(events_key(VEHICLE_ID), rec.add_event)
+                robot_script(c, rec, short=short)
+                landed = True
+        except MissiondError as exc:
+            failure = str(exc)
+        finally:
+            children.close()
+    wall_s = time.monotonic() - t0
+    data = record(rec, truth_rows(truth_path), landed)
+    (out_dir / "flight.json").write_text(json.dumps(data))
+    summary = summarize(data)
+    summary["wall_s"] = round(wall_s, 1)
+    png = out_dir / "ground-robot.png"
+    if rec.telemetry:
+        from missiond.ui import plots
+
+        plots.save(plots.ground_robot_figure(data), png)
+        summary["plot"] = str(png)
+    if failure:
+        summary["failure"] = failure
+    if as_json:
+        print(json.dumps(summary))
+    else:
+        print_summary(summary)
+    ok = failure is None and landed and summary["collisions"] == 0 \
+        and summary["truth_samples"] > 0
+    return 0 if ok else 1
+
+
+def print_summary(s: dict[str, Any]) -> None:
+    replans = ", ".join(f"{k} {v}" for k, v in sorted(s["replans"].items())) or "none"
+    lines = [
+        f"replans by cause: {replans}",
+        f"viewpoints chosen: {s['viewpoints']}",
+        f"line of sight while viewing: {fraction(s['line_of_sight'])} "
+        f"(of the robot: {fraction(s['line_of_sight_robot'])})",
+        f"reel moved: {s['reel_moved_m']} m; most contacts: {s['max_contacts']}; "
+        f"reel_motion_unsafe: {s['reel_motion_unsafe']}",
+        f"collisions (simulated world's truth, {s['truth_samples']} samples): "
+        f"{s['collisions']}",
+        f"landed: {'yes' if s['landed'] else 'no'}; wall time {s['wall_s']} s",
+    ]
+    if "plot" in s:
+        lines.append(f"plot: {s['plot']}")
+    if "failure" in s:
+        lines.append(f"FAILED: {s['failure']}")
+    print("\n".join(lines))
+
+
+def fraction(v: float | None) -> str:
+    return "n/a" if v is None else f"{100 * v:.0f} %"
