@@ -48,9 +48,10 @@ PILLAR: Box = ((3.3, 1.98, 0.0), (3.96, 2.97, 2.97))
 WALL: Box = ((1.32, 4.29, 0.0), (1.65, 5.28, 2.079))
 REEL: Point = (3.1, 0.5, 0.05)
 REEL_END: Point = (0.1, 0.5, 0.05)   # 3 m west
-# simulated seconds after the take-off: the script asks for the view of the robot ~75 s
-# (~40 s with --short) into the flight; the margin covers planning on a busy machine
-DRIVE_AT_S = 90.0
+# simulated seconds after the take-off: the script asks for the view of the robot ~55 s
+# (~43 s with --short) into the flight on a warm machine; a first run compiling the view's
+# kernels takes longer, and its robot starts to drive while the view begins
+DRIVE_AT_S = 70.0
 DRIVE_AT_SHORT_S = 55.0
 DRIVE_S = 15.0                       # 0.2 m/s
 START: Point = (2.4, 3.3, 1.2)
@@ -227,6 +228,10 @@ def say(text: str) -> None:
     print(f"  {text}", file=sys.stderr, flush=True)
 
 
+def rounded(p: Sequence[float]) -> str:
+    return "(" + ", ".join(f"{v:.2f}" for v in p) + ")"
+
+
 def hovering(s: dict[str, Any]) -> bool:
     return s["state"] == "paused" and "last waypoint reached" in s["reason"] \
         and s["planning"] is None
@@ -236,7 +241,7 @@ def robot_script(c: Any, rec: Recorder, *, short: bool) -> None:
     """The ground robot's mission (module docstring)."""
     rec.step = "mission"
     r = must(c.cmd("plan", {"wait_s": PLAN_WAIT_S}, timeout_s=PLAN_WAIT_S + 10), "plan")
-    say(f"planned: {r['reason']}")
+    say(f"planned: {r['reason'].rstrip('; ')}")
     must(c.cmd("start"), "start")
     wait_for(c, lambda s: s["state"] == "executing", 60.0, "the take-off")
     say("taken off")
@@ -245,21 +250,21 @@ def robot_script(c: Any, rec: Recorder, *, short: bool) -> None:
              "the way to the first goal")
     r = must(c.cmd("map", {"yaml": json.dumps(box_map("yard+wall", [PILLAR, WALL])),
                            "wait_s": 30}, timeout_s=40), "map")
-    say(f"map with the wall sent: verdict {r['verdict']} ({r['detail'][:90]})")
+    say(f"map with the wall sent: verdict {r['verdict']} ({r['detail'][:160]})")
     wait_for(c, hovering, 120.0, "the last goal")
     say("at the last goal, holding")
     if not short:
         rec.step = "view point"
         r = must(c.cmd("view", {"target": list(BEHIND_PILLAR), "standoff_m": STANDOFF_M,
                                 "wait_s": 30}, timeout_s=40), "view point")
-        say(f"view {BEHIND_PILLAR} (behind the pillar): viewpoint {r['viewpoint']}")
+        say(f"view {BEHIND_PILLAR} (behind the pillar): viewpoint {rounded(r['viewpoint'])}")
         wait_for(c, lambda s: hovering(s) and s["view"] is not None
                  and s["view"]["line_of_sight"], 90.0, "the viewpoint")
         say("at the viewpoint, the target in sight")
     rec.step = "view robot"
     r = must(c.cmd("view", {"target": "robot", "standoff_m": STANDOFF_M, "wait_s": 30},
                    timeout_s=40), "view robot")
-    say(f"view robot: viewpoint {r['viewpoint']}; waiting for the robot to drive")
+    say(f"view robot: viewpoint {rounded(r['viewpoint'])}; the robot drives 3 m west")
     wait_for(c, lambda s: math.dist(s["tether_origin"], REEL_END) < 0.02, 150.0,
              "the robot's drive")
     time.sleep(2.0)  # the view settles on the robot where it stopped

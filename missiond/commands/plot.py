@@ -1,4 +1,5 @@
-"""`missiond plot plan|run|reach ... -o OUT.png|.svg`: pictures of plans, flights, reach."""
+"""`missiond plot plan|run|reach|robot ... -o OUT.png|.svg`: pictures of plans, flights,
+reach, a flight beside a ground robot."""
 
 from __future__ import annotations
 
@@ -30,6 +31,11 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     pz.add_argument("--heights", default="0.5,1.5",
                     help="slice heights in metres, comma separated (default 0.5,1.5)")
     _figure_output(pz, title=False)
+
+    pg = kinds.add_parser("robot", help="a flight beside a ground robot: reel and UAV paths, "
+                          "contacts, viewpoints (the flight.json of 'missiond demo robot')")
+    pg.add_argument("flight", metavar="FLIGHT.json", help="flight.json from 'missiond demo robot'")
+    _figure_output(pg, title=True)
 
 
 def _figure_output(kind: argparse.ArgumentParser, *, title: bool) -> None:
@@ -95,6 +101,17 @@ def run(args: argparse.Namespace) -> int:
                                  f"{result.detail}")
             plan = result.plan
         fig = plots.run_figure(log, plan=plan, mission=flown_in, title=args.title)
+    elif args.kind == "robot":
+        import json
+
+        try:
+            with open(args.flight, encoding="utf-8") as fh:
+                flight = json.load(fh)
+        except (OSError, ValueError) as exc:
+            raise InputError(f"{args.flight}: cannot read the flight ({exc})") from None
+        if not isinstance(flight, dict) or "bounds" not in flight:
+            raise InputError(f"{args.flight}: not a flight.json of 'missiond demo robot'")
+        fig = plots.ground_robot_figure(flight, title=args.title)
     else:
         mission = load_mission(args.mission)
         heights = _numbers(args.heights, "--heights")
