@@ -23,11 +23,11 @@ import csv
 import json
 import math
 import os
+import shutil
 import signal
 import socket
 import subprocess
 import sys
-import tempfile
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -355,7 +355,9 @@ def run_robot_demo(out: str, *, time_scale: float = 3.0, short: bool = False,
 
     out_dir = Path(out)
     out_dir.mkdir(parents=True, exist_ok=True)
-    work = Path(tempfile.mkdtemp(prefix="missiond-demo-"))
+    # the files it flies and the daemon's state: a fresh journal every run
+    work = out_dir / "run"
+    shutil.rmtree(work, ignore_errors=True)
     files = write_files(work, short=short)
     truth_path = out_dir / "truth.csv"
     truth_path.unlink(missing_ok=True)
