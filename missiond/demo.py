@@ -180,6 +180,7 @@ class Recorder:
     def __init__(self) -> None:
         self.telemetry: list[dict[str, Any]] = []
         self.events: list[dict[str, Any]] = []
+        self.replies: list[dict[str, Any]] = []  # the script's commands, answered
         self.step = "start"
         self._lock = threading.Lock()
 
@@ -218,7 +219,11 @@ def wait_for(c: Any, pred: Callable[[dict[str, Any]], bool], timeout_s: float,
     raise MissiondError(f"demo: waiting for {what}: gave up; last status {json.dumps(brief)}")
 
 
-def must(reply: dict[str, Any], what: str) -> dict[str, Any]:
+def command(c: Any, rec: Recorder, what: str, verb: str, args: dict[str, Any] | None = None,
+            *, timeout_s: float = 10.0) -> dict[str, Any]:
+    """Send ``verb``, record the reply; a refusal ends the demo with the daemon's reason."""
+    reply: dict[str, Any] = c.cmd(verb, args, timeout_s=timeout_s)
+    rec.replies.append({"verb": verb, "reply": reply})
     if not reply.get("ok"):
         raise MissiondError(f"demo: {what}: {reply.get('error')}")
     return reply
@@ -240,36 +245,36 @@ def hovering(s: dict[str, Any]) -> bool:
 def robot_script(c: Any, rec: Recorder, *, short: bool) -> None:
     """The ground robot's mission (module docstring)."""
     rec.step = "mission"
-    r = must(c.cmd("plan", {"wait_s": PLAN_WAIT_S}, timeout_s=PLAN_WAIT_S + 10), "plan")
+    r = command(c, rec, "plan", "plan", {"wait_s": PLAN_WAIT_S}, timeout_s=PLAN_WAIT_S + 10)
     say(f"planned: {r['reason'].rstrip('; ')}")
-    must(c.cmd("start"), "start")
+    command(c, rec, "start", "start")
     wait_for(c, lambda s: s["state"] == "executing", 60.0, "the take-off")
     say("taken off")
     # on its way to the first goal, past the pillar: the rest of the plan crosses the wall
     wait_for(c, lambda s: s["position"] is not None and s["position"][1] > 3.0, 60.0,
              "the way to the first goal")
-    r = must(c.cmd("map", {"yaml": json.dumps(box_map("yard+wall", [PILLAR, WALL])),
-                           "wait_s": 30}, timeout_s=40), "map")
+    r = command(c, rec, "map", "map", {"yaml": json.dumps(box_map("yard+wall", [PILLAR, WALL])),
+                                       "wait_s": 30}, timeout_s=40)
     say(f"map with the wall sent: verdict {r['verdict']} ({r['detail'][:160]})")
     wait_for(c, hovering, 120.0, "the last goal")
     say("at the last goal, holding")
     if not short:
         rec.step = "view point"
-        r = must(c.cmd("view", {"target": list(BEHIND_PILLAR), "standoff_m": STANDOFF_M,
-                                "wait_s": 30}, timeout_s=40), "view point")
+        r = command(c, rec, "view point", "view", {
+            "target": list(BEHIND_PILLAR), "standoff_m": STANDOFF_M, "wait_s": 30}, timeout_s=40)
         say(f"view {BEHIND_PILLAR} (behind the pillar): viewpoint {rounded(r['viewpoint'])}")
         wait_for(c, lambda s: hovering(s) and s["view"] is not None
                  and s["view"]["line_of_sight"], 90.0, "the viewpoint")
         say("at the viewpoint, the target in sight")
     rec.step = "view robot"
-    r = must(c.cmd("view", {"target": "robot", "standoff_m": STANDOFF_M, "wait_s": 30},
-                   timeout_s=40), "view robot")
+    r = command(c, rec, "view robot", "view",
+                {"target": "robot", "standoff_m": STANDOFF_M, "wait_s": 30}, timeout_s=40)
     say(f"view robot: viewpoint {rounded(r['viewpoint'])}; the robot drives 3 m west")
     wait_for(c, lambda s: math.dist(s["tether_origin"], REEL_END) < 0.02, 150.0,
              "the robot's drive")
     time.sleep(2.0)  # the view settles on the robot where it stopped
     rec.step = "landing"
-    must(c.cmd("land"), "land")
+    command(c, rec, "land", "land")
     say("robot stopped; landing")
     wait_for(c, lambda s: s["state"] == "landed", 90.0, "the landing")
     rec.step = "landed"
@@ -321,7 +326,7 @@ def record(rec: Recorder, truth: list[dict[str, str]], landed: bool) -> dict[str
         "bounds": [list(BOUNDS[0]), list(BOUNDS[1])],
         "obstacles": [[list(lo), list(hi)] for lo, hi in (PILLAR,)],
         "added": [[list(lo), list(hi)] for lo, hi in (WALL,)],
-        "telemetry": rec.telemetry, "events": rec.events,
+        "telemetry": rec.telemetry, "events": rec.events, "replies": rec.replies,
         # the world's true path, every 10th step; the judgement from every step
         "truth": [{k: float(r[k]) for k in ("t_s", "true_x", "true_y", "true_z", "reel_x",
                                             "reel_y", "reel_z")} for r in truth[::10]],
