@@ -7,10 +7,12 @@ a scripted robot, each as it would run for real, over Zenoh on loopback.
   the reel on ``missiond/<id>/reel`` from a Zenoh peer of its own.
 * ``missiond run`` (a subprocess) flies through the Fotokite driver. Its mission's map has the
   pillar only: the wall is what the robot's sensors find.
-* This process is the robot's mission script, a Zenoh client: plan, start, send the map with
-  the wall while the UAV heads for the first goal (the rest of the plan crosses it: the daemon
-  replans), look at a point behind the pillar (``view``), then at the robot (``view robot``)
-  while it drives, land. Telemetry and events are recorded throughout.
+* This process is the robot's mission script, a Zenoh client: plan (contact planning: the
+  first goal hides behind the pillar from the reel, the tether wraps its edge and relaxes),
+  start, send the map with the wall while the UAV heads for the first goal (the rest of the
+  plan crosses it: the daemon replans), look at a point behind the pillar (``view``), then at
+  the robot (``view robot``) while it drives, land. Telemetry, events and the daemon's
+  replies are recorded throughout.
 
 Every child runs in a process group of its own, and every group is ended (SIGTERM, then
 SIGKILL) on the way out, whatever the way out: done, failed, Ctrl-C or SIGTERM.
@@ -48,14 +50,16 @@ PILLAR: Box = ((3.3, 1.98, 0.0), (3.96, 2.97, 2.97))
 WALL: Box = ((1.32, 4.29, 0.0), (1.65, 5.28, 2.079))
 REEL: Point = (3.1, 0.5, 0.05)
 REEL_END: Point = (0.1, 0.5, 0.05)   # 3 m west
-# simulated seconds after the take-off: the script asks for the view of the robot ~55 s
-# (~43 s with --short) into the flight on a warm machine; a first run compiling the view's
-# kernels takes longer, and its robot starts to drive while the view begins
-DRIVE_AT_S = 70.0
+# simulated seconds after the take-off: the script asks for the view of the robot ~71 s
+# (~40 s with --short) into the flight; planning slower than that (a first run compiles the
+# kernels) finds the robot driving when the view begins
+DRIVE_AT_S = 80.0
 DRIVE_AT_SHORT_S = 55.0
 DRIVE_S = 15.0                       # 0.2 m/s
 START: Point = (2.4, 3.3, 1.2)
-GOALS: tuple[Point, ...] = ((2.4, 4.8, 1.8), (0.8, 4.6, 1.5))   # the wall lies between them
+# the first hidden from the reel by the pillar (the tether wraps its edge, then relaxes); the
+# wall the robot finds lies between the second and the third
+GOALS: tuple[Point, ...] = ((3.6, 4.2, 1.5), (2.4, 4.8, 1.8), (0.8, 4.6, 1.5))
 BEHIND_PILLAR: Point = (4.6, 1.2, 0.8)   # hidden by the pillar from the second goal
 STANDOFF_M = 1.5
 PLAN_WAIT_S = 60.0
@@ -78,7 +82,7 @@ vehicle: {{radius: 0.2}}
 start: {list(START)}
 goals: {json.dumps([list(g) for g in GOALS])}
 acceptance_radius: 0.3
-planner: {{kind: raycast, samples: 400, seed: 0}}
+planner: {{kind: contact, samples: 400, seed: 0}}
 """
     if drive_at_s is not None:
         text += (f"reel_path: [{{t: {drive_at_s}, position: {list(REEL)}}}, "

@@ -83,8 +83,16 @@ def test_the_ground_robot_plot_draws_the_recorded_flight(flight: dict[str, Any],
                            [[v[i], v[j]] for v in vps])]
         assert len(tri) == 1, [np.asarray(c.get_offsets()).tolist() for c in ax.collections]
     labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    # the contact the tether formed on the pillar's edge, where the daemon reported it
+    pushed = [e["contacts"][-1] for e in flight["events"]
+              if e["kind"] == "contact" and e["action"] == "push"]
+    assert pushed
+    for ax, (i, j) in ((top, (0, 1)), (side, (0, 2))):
+        xs = [np.asarray(c.get_offsets()) for c in ax.collections]
+        assert any(len(o) == len(pushed) and np.allclose(o, [[p[i], p[j]] for p in pushed],
+                                                         atol=0.06) for o in xs), xs
     for want_label in ("reel path (robot)", "UAV path (estimated)", "viewpoint",
-                       "view target", "wall (map update)", "replanned (map)"):
+                       "view target", "wall (map update)", "replanned (map)", "tether contact"):
         assert want_label in labels, labels
     out = save(fig, tmp_path / "ground-robot.png")
     assert_real_png(Path(out))

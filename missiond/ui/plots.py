@@ -553,6 +553,7 @@ REEL_PATH = "#000000"
 VIEWPOINT = "#1f77b4"
 TARGET = "#ff7f0e"
 REPLAN = "#8c564b"
+TRUE_PATH = "#7f7f7f"
 
 
 def _flight_points(samples: Sequence[dict[str, Any]], key: str) -> FloatArray:
@@ -626,8 +627,7 @@ def ground_robot_figure(flight: dict[str, Any], *, title: str | None = None) -> 
                                    box_hi[j] - box_lo[j], facecolor="none", hatch="////",
                                    edgecolor=OBSTACLE, linewidth=1.2, zorder=1))
         if len(true_path):
-            ax.plot(true_path[:, i], true_path[:, j], color=FLOWN, linewidth=0.7,
-                    linestyle=":", zorder=3)
+            ax.plot(true_path[:, i], true_path[:, j], color=TRUE_PATH, linewidth=0.8, zorder=3)
         if len(uav):
             ax.plot(uav[:, i], uav[:, j], color=FLOWN, linewidth=1.6, zorder=4)
         if len(reel):
@@ -666,10 +666,10 @@ def ground_robot_figure(flight: dict[str, Any], *, title: str | None = None) -> 
         Patch(facecolor="none", edgecolor=OBSTACLE, hatch="////", label="wall (map update)"),
         Line2D([], [], color=REEL_PATH, linewidth=2.4, label="reel path (robot)"),
         Line2D([], [], color=FLOWN, linewidth=1.6, label="UAV path (estimated)"),
-        *([Line2D([], [], color=FLOWN, linewidth=0.7, linestyle=":",
+        *([Line2D([], [], color=TRUE_PATH, linewidth=0.8,
                   label="UAV path (simulated truth)")] if len(true_path) else []),
-        Line2D([], [], marker="X", color=CONTACT, linestyle="none", markersize=8,
-               label="tether contact"),
+        *([Line2D([], [], marker="X", color=CONTACT, linestyle="none", markersize=8,
+                  label="tether contact")] if len(contacts) else []),
         Line2D([], [], marker="^", color=VIEWPOINT, linestyle="none", markersize=8,
                label="viewpoint"),
         Line2D([], [], marker="*", color=TARGET, linestyle="none", markersize=11,
