@@ -401,7 +401,7 @@ def run_robot_demo(out: str, *, time_scale: float = 3.0, short: bool = False,
                 c.subscribe(events_key(VEHICLE_ID), rec.add_event)
                 robot_script(c, rec, short=short)
                 landed = True
-        except MissiondError as exc:
+        except (MissiondError, TimeoutError) as exc:  # TimeoutError: a command unanswered
             failure = str(exc)
         finally:
             children.close()
