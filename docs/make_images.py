@@ -16,6 +16,8 @@ the lab's own 2018 plan for the same experiment (``tests/data/fotokite-iros2018`
 ``OUT/dashboard.svg`` is one frame of ``missiond dashboard`` (80 x 24) drawn by its renderer
 from telemetry and events recorded off a real ``missiond run`` flying the bundled
 studio-relaxation mission (``RECORDED`` below), so it needs no daemon to regenerate.
+``OUT/ground-robot.png`` is ``missiond plot robot`` of a flight ``missiond demo robot``
+recorded (``ROBOT_FLIGHT``; run the demo again and copy its ``flight.json`` to change it).
 Everything is seeded (the missions' planner seeds, fly's world seed 0), so the pictures only
 change when the planners, the executor or the plots do.
 """
@@ -38,6 +40,8 @@ MISSIONS = ("raycast", "relaxation", "two-contacts")
 LAB_PLANS = {"raycast": "raycasting.txt", "relaxation": "relaxation.txt",
              "two-contacts": "two-contact-points.txt"}
 LAB_DIR = REPO / "tests" / "data" / "fotokite-iros2018" / "waypoints"
+# a flight of `missiond demo robot --out DIR` (DIR/flight.json, every 4th telemetry sample)
+ROBOT_FLIGHT = REPO / "tests" / "data" / "ground-robot-flight.json"
 REACH_HEIGHTS = "0.5,1.5"
 
 
@@ -147,6 +151,9 @@ def make_images(out_dir: Path, configs: Path = REPO / "configs",
               "-o", str(reach_png))
     written.append(reach_png)
     written.append(dashboard_svg(out_dir / "dashboard.svg"))
+    robot_png = out_dir / "ground-robot.png"
+    _missiond("plot", "robot", str(ROBOT_FLIGHT), "-o", str(robot_png))
+    written.append(robot_png)
     return written
 
 

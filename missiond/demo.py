@@ -291,7 +291,8 @@ def truth_rows(path: Path) -> list[dict[str, str]]:
     if not path.exists():
         return []
     with path.open() as fh:
-        return list(csv.DictReader(fh))
+        # a world stopped mid-write leaves its last line short: only whole rows count
+        return [r for r in csv.DictReader(fh) if None not in r.values() and None not in r]
 
 
 def summarize(rec: dict[str, Any]) -> dict[str, Any]:
@@ -404,7 +405,14 @@ def run_robot_demo(out: str, *, time_scale: float = 3.0, short: bool = False,
         except (MissiondError, TimeoutError) as exc:  # TimeoutError: a command unanswered
             failure = str(exc)
         finally:
-            children.close()
+            # a second Ctrl-C must not cut the cleanup short
+            old_int = signal.signal(signal.SIGINT, signal.SIG_IGN)
+            old_term = signal.signal(signal.SIGTERM, signal.SIG_IGN)
+            try:
+                children.close()
+            finally:
+                signal.signal(signal.SIGINT, old_int)
+                signal.signal(signal.SIGTERM, old_term)
     wall_s = time.monotonic() - t0
     data = record(rec, truth_rows(truth_path), landed)
     (out_dir / "flight.json").write_text(json.dumps(data))

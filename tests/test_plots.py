@@ -57,7 +57,7 @@ def test_the_studio_missions_pictures_are_generated(images: list[Path]) -> None:
     assert names == sorted(
         [f"{kind}-studio-{m}.png" for kind in ("plan", "run", "lab")
          for m in ("raycast", "relaxation", "two-contacts")]
-        + ["reach-studio.png", "dashboard.svg"]
+        + ["reach-studio.png", "dashboard.svg", "ground-robot.png"]
     )
     for p in images:
         if p.suffix == ".png":
