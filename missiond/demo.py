@@ -124,9 +124,20 @@ def free_endpoint() -> str:
         return f"tcp/127.0.0.1:{s.getsockname()[1]}"
 
 
+def _end_with_parent() -> None:
+    """In the child before exec (Linux): SIGTERM when the demo dies, even by SIGKILL, which
+    leaves it no chance to clean up."""
+    import ctypes
+
+    pr_set_pdeathsig = 1
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.prctl(pr_set_pdeathsig, signal.SIGTERM, 0, 0, 0)
+
+
 class Children:
-    """Child processes, each the leader of its own process group; ``close`` ends every group
-    (SIGTERM, a grace period, then SIGKILL)."""
+    """Child processes, each the leader of its own process group and sent SIGTERM by the
+    kernel if the demo dies; ``close`` ends every group (SIGTERM, a grace period, then
+    SIGKILL)."""
 
     def __init__(self) -> None:
         self.procs: list[subprocess.Popen[bytes]] = []
@@ -136,7 +147,8 @@ class Children:
         log = log_path.open("wb")
         try:
             p = subprocess.Popen(argv, stdout=subprocess.PIPE if stdout_pipe else log,
-                                 stderr=log, stdin=subprocess.DEVNULL, start_new_session=True)
+                                 stderr=log, stdin=subprocess.DEVNULL, start_new_session=True,
+                                 preexec_fn=_end_with_parent)
         finally:
             log.close()
         self.procs.append(p)

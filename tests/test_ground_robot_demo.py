@@ -5,8 +5,8 @@ every 4th telemetry sample kept) and checked against that data: the obstacles, t
 path from where it stood to where the robot stopped, one marker per viewpoint the events
 chose. The demo itself runs end to end in its short form: the real daemon and the real
 ``missiond simulate fotokite`` as subprocesses, the scripted robot over Zenoh on loopback;
-the simulated world's truth log judges collisions. Stopped with Ctrl-C mid-flight it leaves
-no process behind.
+the simulated world's truth log judges collisions. Stopped mid-flight, by Ctrl-C or even by
+SIGKILL, it leaves no process behind.
 """
 
 from __future__ import annotations
@@ -154,11 +154,18 @@ def test_the_short_demo_replans_for_the_map_views_the_robot_and_collides_nowhere
     out = tmp_path / "demo"
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parent.parent)}
     t0 = time.monotonic()
-    r = subprocess.run(demo_argv(out, "--short", "--time-scale", "4", "--json"),
-                       capture_output=True, text=True, timeout=150, env=env)
+    p = subprocess.Popen(demo_argv(out, "--short", "--time-scale", "4", "--json"),
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        # a cold kernel cache compiles first; past this the demo is stopped as by Ctrl-C
+        stdout, stderr = p.communicate(timeout=240)
+    except subprocess.TimeoutExpired:
+        p.send_signal(signal.SIGINT)
+        stdout, stderr = p.communicate(timeout=30)
+        pytest.fail(f"the demo did not finish within 240 s: {stderr[-3000:]}")
     wall_s = time.monotonic() - t0
-    assert r.returncode == 0, (r.stdout, r.stderr[-3000:])
-    summary = json.loads(r.stdout.strip().splitlines()[-1])
+    assert p.returncode == 0, (stdout, stderr[-3000:])
+    summary = json.loads(stdout.strip().splitlines()[-1])
     print(json.dumps({**summary, "test_wall_s": round(wall_s, 1)}))
     assert summary["replans"].get("map", 0) >= 1, summary
     assert summary["viewpoints"] >= 1, summary
@@ -178,7 +185,12 @@ def test_the_short_demo_replans_for_the_map_views_the_robot_and_collides_nowhere
 
 
 @pytest.mark.slow
-def test_ctrl_c_mid_flight_ends_the_demo_and_every_process_it_started(tmp_path: Path) -> None:
+@pytest.mark.parametrize(("sig", "status"), [(signal.SIGINT, 130), (signal.SIGKILL, -9)],
+                         ids=["ctrl-c", "kill-9"])
+def test_stopping_the_demo_mid_flight_ends_every_process_it_started(
+        tmp_path: Path, sig: signal.Signals, status: int) -> None:
+    """Ctrl-C: the demo ends its children's process groups; SIGKILL (no cleanup possible):
+    the kernel signals the children that their parent died."""
     out = tmp_path / "demo"
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parent.parent)}
     p = subprocess.Popen(demo_argv(out, "--short", "--time-scale", "4"),
@@ -195,13 +207,15 @@ def test_ctrl_c_mid_flight_ends_the_demo_and_every_process_it_started(tmp_path: 
         assert "taken off" in seen[-1], "".join(seen)
         children = processes_mentioning(str(out))
         assert len(children) >= 2, children  # the daemon and the simulated vehicle, flying
-        p.send_signal(signal.SIGINT)
-        assert p.wait(30) == 130
+        p.send_signal(sig)
+        assert p.wait(30) == status
     finally:
         if p.poll() is None:
             p.kill()
             p.wait()
-    deadline = time.monotonic() + 5
+    # after Ctrl-C the demo has waited for them; after SIGKILL they stop on their own (the
+    # daemon holds and exits on SIGTERM, the world stops): within seconds
+    deadline = time.monotonic() + 20
     while processes_mentioning(str(out)) and time.monotonic() < deadline:
-        time.sleep(0.1)  # the children's exit is reaped by then; /proc catches up
+        time.sleep(0.1)  # polling /proc
     assert not processes_mentioning(str(out)), processes_mentioning(str(out))
