@@ -59,7 +59,7 @@ DRIVE_S = 15.0                       # 0.2 m/s
 START: Point = (2.4, 3.3, 1.2)
 # the first hidden from the reel by the pillar (the tether wraps its edge, then relaxes); the
 # wall the robot finds lies between the second and the third
-GOALS: tuple[Point, ...] = ((3.6, 4.2, 1.5), (2.4, 4.8, 1.8), (0.8, 4.6, 1.5))
+GOALS: tuple[Point, ...] = ((3.6, 4.2, 1.5), (2.4, 4.8, 1.8), (0.5, 4.8, 1.5))
 BEHIND_PILLAR: Point = (4.6, 1.2, 0.8)   # hidden by the pillar from the second goal
 STANDOFF_M = 1.5
 PLAN_WAIT_S = 60.0
@@ -216,11 +216,37 @@ class Recorder:
             return [e for e in self.events if pred(e)]
 
 
+TRUTH_LOG: list[Path] = []  # the world's truth log, once the demo names it
+
+
+def world_collision() -> str | None:
+    """The last whole row of the world's truth log, if it records a collision: a vehicle
+    protocol does not report one, so the script would wait on a vehicle that cannot move."""
+    if not TRUTH_LOG:
+        return None
+    try:
+        with TRUTH_LOG[0].open("rb") as fh:
+            fh.seek(0, os.SEEK_END)
+            fh.seek(max(0, fh.tell() - 400))
+            lines = fh.read().decode(errors="replace").splitlines()
+    except OSError:
+        return None
+    for line in reversed(lines[1:-1] if len(lines) > 2 else []):
+        cells = line.split(",")
+        if len(cells) == 9:
+            return line if cells[5] != "0" else None
+    return None
+
+
 def wait_for(c: Any, pred: Callable[[dict[str, Any]], bool], timeout_s: float,
              what: str) -> dict[str, Any]:
     deadline = time.monotonic() + timeout_s
     last: dict[str, Any] = {}
     while time.monotonic() < deadline:
+        hit = world_collision()
+        if hit is not None:
+            raise MissiondError(f"demo: waiting for {what}: the simulated world recorded a "
+                                f"collision (truth log: {hit})")
         try:
             last = c.cmd("status", timeout_s=5.0)
         except TimeoutError:
@@ -383,6 +409,7 @@ def run_robot_demo(out: str, *, time_scale: float = 3.0, short: bool = False,
     files = write_files(work, short=short)
     truth_path = out_dir / "truth.csv"
     truth_path.unlink(missing_ok=True)
+    TRUTH_LOG[:] = [truth_path]
     endpoint = free_endpoint()
     children = Children()
     rec = Recorder()

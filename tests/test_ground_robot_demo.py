@@ -154,7 +154,7 @@ def test_the_short_demo_replans_for_the_map_views_the_robot_and_collides_nowhere
     out = tmp_path / "demo"
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parent.parent)}
     t0 = time.monotonic()
-    p = subprocess.Popen(demo_argv(out, "--short", "--time-scale", "4", "--json"),
+    p = subprocess.Popen(demo_argv(out, "--short", "--time-scale", "3", "--json"),
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     try:
         # a cold kernel cache compiles first; past this the demo is stopped as by Ctrl-C
