@@ -187,7 +187,7 @@ def map_verdict(now: FlightNow, mission: Mission, uav_free: OccupancyGrid
                        first_index=first)
     what = f"the plan's waypoints {first}-{n - 1}" if first else "the plan"
     if why is not None:
-        return MapVerdict.REPLAN, f"{what} no longer clear it: {why}"
+        return MapVerdict.REPLAN, f"{what} no longer clears it: {why}"
     return MapVerdict.CLEAR, f"{what} clear it"
 
 

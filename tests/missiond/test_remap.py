@@ -161,7 +161,7 @@ def test_the_verdict_checks_what_remains_of_the_plan_and_names_its_waypoints(tmp
     ground = FlightNow(False, plan, PlanPurpose.MISSION, 0, None, ())
     assert map_verdict(ground, m, uav_space(m.obstacles, 0.1))[0] is MapVerdict.CLEAR
     verdict, why = map_verdict(ground, walled, uav_space(wall, 0.1))
-    assert verdict is MapVerdict.REPLAN and why.startswith("the plan no longer clear it: ")
+    assert verdict is MapVerdict.REPLAN and why.startswith("the plan no longer clears it: ")
     flying = FlightNow(True, plan, PlanPurpose.MISSION, 3, (2.4, 1.2, 1.2), reel)
     verdict, why = map_verdict(flying, walled, uav_space(wall, 0.1))
     assert verdict is MapVerdict.REPLAN and why.startswith("the plan's waypoints 2-7 no longer")
