@@ -243,6 +243,7 @@ def wait_for(c: Any, pred: Callable[[dict[str, Any]], bool], timeout_s: float,
     deadline = time.monotonic() + timeout_s
     last: dict[str, Any] = {}
     while time.monotonic() < deadline:
+        check_interrupted()
         hit = world_collision()
         if hit is not None:
             raise MissiondError(f"demo: waiting for {what}: the simulated world recorded a "
@@ -264,7 +265,11 @@ def wait_for(c: Any, pred: Callable[[dict[str, Any]], bool], timeout_s: float,
 def command(c: Any, rec: Recorder, what: str, verb: str, args: dict[str, Any] | None = None,
             *, timeout_s: float = 10.0) -> dict[str, Any]:
     """Send ``verb``, record the reply; a refusal ends the demo with the daemon's reason."""
-    reply: dict[str, Any] = c.cmd(verb, args, timeout_s=timeout_s)
+    check_interrupted()
+    try:
+        reply: dict[str, Any] = c.cmd(verb, args, timeout_s=timeout_s)
+    finally:
+        check_interrupted()
     rec.replies.append({"verb": verb, "reply": reply})
     if not reply.get("ok"):
         raise MissiondError(f"demo: {what}: {reply.get('error')}")
@@ -382,18 +387,33 @@ def record(rec: Recorder, truth: list[dict[str, str]], landed: bool) -> dict[str
 # ------------------------------------------------------------------ the demo
 
 
+# set by Ctrl-C or SIGTERM: a KeyboardInterrupt raised while Zenoh waits for a reply can be
+# lost there (the reply iterator just ends, which reads as a timeout), so the waits look too
+INTERRUPTED = threading.Event()
+
+
 @contextlib.contextmanager
 def terminate_as_interrupt() -> Iterator[None]:
-    """SIGTERM to the demo ends it as Ctrl-C does (its children are cleaned up)."""
+    """Ctrl-C and SIGTERM end the demo (its children are cleaned up), even when the
+    interrupt lands inside a Zenoh wait (``INTERRUPTED``)."""
+    INTERRUPTED.clear()
 
     def raise_interrupt(signum: int, frame: FrameType | None) -> None:
+        INTERRUPTED.set()
         raise KeyboardInterrupt
 
-    old = signal.signal(signal.SIGTERM, raise_interrupt)
+    old_term = signal.signal(signal.SIGTERM, raise_interrupt)
+    old_int = signal.signal(signal.SIGINT, raise_interrupt)
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, old)
+        signal.signal(signal.SIGTERM, old_term)
+        signal.signal(signal.SIGINT, old_int)
+
+
+def check_interrupted() -> None:
+    if INTERRUPTED.is_set():
+        raise KeyboardInterrupt
 
 
 def run_robot_demo(out: str, *, time_scale: float = 3.0, short: bool = False,

@@ -123,9 +123,10 @@ def test_dashboard_follows_a_mission_pauses_on_keys_and_survives_a_daemon_restar
             term.keys("p")
             term.wait(lambda s: "pause? y/n" in s, 5, "the pause confirmation")
             term.keys("y")
-            s = term.wait(lambda s: state_of(s) == "PAUSED", 10, "state PAUSED")
+            # the reply and the telemetry are two streams: either may be drawn first
+            s = term.wait(lambda s: state_of(s) == "PAUSED" and "pause: ok" in s, 10,
+                          "state PAUSED and the reply")
             states.append("PAUSED")
-            assert "pause: ok" in s
             m = WAYPOINT.search(s)
             paused_at = int(m.group(1)) if m else -1
             time.sleep(1.0)  # hold paused for a while: the waypoint must not advance

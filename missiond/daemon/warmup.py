@@ -37,8 +37,9 @@ _IDLE_POLL_S = 0.25
 
 @dataclass(slots=True)
 class KernelWarmUp:
-    """How far the warm-up is: ``pending`` (not started), ``compiling``, ``ready``,
-    ``off`` (disabled) or ``failed`` (a step raised: the kernels compile on first use)."""
+    """How far the warm-up is: ``pending`` (waiting for the daemon to be idle), ``compiling``
+    (a step runs), ``ready``, ``off`` (disabled) or ``failed`` (a step raised: the kernels
+    compile on first use)."""
 
     state: str = "pending"
     done: int = 0
@@ -78,9 +79,10 @@ async def warm_up(planner: Planner, progress: KernelWarmUp, idle: Callable[[], b
     try:
         steps = await asyncio.to_thread(bundled_steps)
         progress.total = len(steps)
-        progress.state = "compiling"
         for what, step in steps:
+            progress.state = "pending"  # waiting for the daemon to be idle
             await until_idle(lambda: idle() and planner.job is None, IDLE_BEFORE_STEP_S)
+            progress.state = "compiling"
             s0 = time.monotonic()
             await planner.run_in_thread(step)
             progress.seconds[what] = time.monotonic() - s0
