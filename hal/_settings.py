@@ -12,8 +12,8 @@ def field_kinds(cls: Any) -> dict[str, type]:
     return {f.name: (int if f.type in (int, "int") else float) for f in fields(cls)}
 
 
-# settings that must be > 0 (a length): reel_length_m, the reel's capacity
-POSITIVE = frozenset({"reel_length_m"})
+# settings that must be > 0: reel_length_m, the reel's capacity; time_scale, a pace
+POSITIVE = frozenset({"reel_length_m", "time_scale"})
 
 
 def setting_number(backend: str, key: str, value: Any, kind: type) -> Any:

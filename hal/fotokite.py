@@ -103,6 +103,10 @@ class FotokiteSettings:
     motor_stop_interval_s: float = 0.05
     # the reel's capacity (the ground station does not report it): inf, unknown
     reel_length_m: float = math.inf
+    # how much faster than the wall clock the station's world runs: 1 for a real one; a
+    # simulated station's ``--time-scale`` (``missiond simulate fotokite``). Its rates are per
+    # second of that world, while a ground robot stamps its reel samples in Unix time
+    time_scale: float = 1.0
 
 
 def settings_from_mapping(values: Mapping[str, Any]) -> FotokiteSettings:
@@ -284,15 +288,20 @@ class FotokiteVehicle:
     @carries_arguments
     async def command_rates(self, rates: TetherRates) -> None:
         """Send one ``Pos`` now: rates clamped to the lab's limits; the reel rate becomes a
-        length step in counts over the time since the previous rate command."""
+        length step in counts over the time since the previous rate command, in the
+        station's seconds (``time_scale`` of them per wall-clock second: the rates are per
+        second of the station's world, and a station X times faster takes X times the step
+        in a command, as many as it would over the same world time at its own pace)."""
         self._require_flying("command_rates")
         self._target = None
         self._phase = FlightPhase.FLYING
         now = asyncio.get_running_loop().time()
-        dt = self.reel.interval_s(now)
+        scale = self.settings.time_scale
+        dt = self.reel.interval_s(now) * scale
         await self._send_rates(
             rates.elevation_rate_rad_s, rates.azimuth_rate_rad_s, rates.length_rate_m_s * dt,
             call="command_rates",
+            max_counts=max(1, round(self.settings.max_length_step_counts * scale)),
         )
 
     def readings(self) -> AsyncIterator[TetherReading]:
@@ -315,6 +324,12 @@ class FotokiteVehicle:
     def reel_length_m(self) -> float:
         """The ``reel_length_m`` setting (``math.inf``: unknown)."""
         return self.settings.reel_length_m
+
+    @property
+    def time_scale(self) -> float:
+        """The ``time_scale`` setting: seconds of the station's world per wall-clock second
+        (1 on hardware), as the in-process simulated vehicle's ``time_scale``."""
+        return self.settings.time_scale
 
     @carries_arguments
     async def hold(self) -> None:
@@ -465,12 +480,14 @@ class FotokiteVehicle:
                            reason=str(exc)) from exc
 
     async def _send_rates(
-        self, elevation_rate: float, azimuth_rate: float, length_delta_m: float, *, call: str
+        self, elevation_rate: float, azimuth_rate: float, length_delta_m: float, *, call: str,
+        max_counts: int | None = None,
     ) -> None:
         s = self.settings
         er = max(-s.max_elevation_rate_rad_s, min(s.max_elevation_rate_rad_s, elevation_rate))
         ar = max(-s.max_azimuth_rate_rad_s, min(s.max_azimuth_rate_rad_s, azimuth_rate))
-        step = self.reel.step(length_delta_m, self.cal.m_per_tick, s.max_length_step_counts)
+        step = self.reel.step(length_delta_m, self.cal.m_per_tick,
+                              s.max_length_step_counts if max_counts is None else max_counts)
         if not (math.isfinite(er) and math.isfinite(ar)):
             raise VehicleRejected(f"non-finite rate command ({elevation_rate}, {azimuth_rate})",
                                   call=call, reason="non-finite rate")

@@ -427,11 +427,13 @@ def run_robot_demo(out: str, *, time_scale: float = 3.0, short: bool = False,
                  "--truth-log", str(truth_path)],
                 out_dir / "simulate.log", stdout_pipe=True)
             url = read_url(peer, 60.0)
-            say(f"daemon: missiond run --backend fotokite --vehicle-url {url}")
-            children.start(
+            say(f"daemon: missiond run --backend fotokite --vehicle-url {url} "
+                f"--time-scale {time_scale:g}")
+            children.start(  # the station's pace: the reel's feed-forward is scaled by it
                 [*missiond_argv(), "run", "--config", str(files["daemon_config"]),
                  "--id", VEHICLE_ID, "--listen", endpoint, "--state-dir",
-                 str(work / "state"), "--backend", "fotokite", "--vehicle-url", url],
+                 str(work / "state"), "--backend", "fotokite", "--vehicle-url", url,
+                 "--time-scale", str(time_scale)],
                 out_dir / "daemon.log")
             with Client(VEHICLE_ID, connect=[endpoint], retry_connect=True) as c:
                 if not c.wait_for_daemon(60.0):

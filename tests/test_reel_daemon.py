@@ -268,7 +268,8 @@ def test_missiond_simulate_drives_the_mission_reel_path_and_the_daemon_follows_o
     peer = subprocess.Popen(
         [*missiond_argv(), "simulate", "fotokite", "--listen", "tcp://127.0.0.1:0",
          "--mission", str(tmp_path / "m" / "mission.yaml"), "--time-scale", "3",
-         "--reel-connect", d.endpoint, "--id", d.vehicle_id],
+         "--reel-connect", d.endpoint, "--id", d.vehicle_id,
+         "--truth-log", str(tmp_path / "truth.csv")],
         stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
     try:
         assert peer.stdout is not None
@@ -278,7 +279,9 @@ def test_missiond_simulate_drives_the_mission_reel_path_and_the_daemon_follows_o
         cfg = tmp_path / "missiond.yaml"
         cfg.write_text(json.dumps({"mission": str(tmp_path / "m" / "mission.yaml"),
                                    "failsafe": {"on_complete": "hold"}}))
-        d.extra_args = ["--backend", "fotokite", "--vehicle-url", url, "--config", str(cfg)]
+        # the station's pace: the reel's velocity is fed forward per second of its world
+        d.extra_args = ["--backend", "fotokite", "--vehicle-url", url, "--config", str(cfg),
+                        "--time-scale", "3"]
         d.start()
         with d.client() as c:
             assert c.cmd("plan", {"wait_s": PLAN_WAIT_S}, timeout_s=PLAN_WAIT_S + 10)["ok"]
@@ -303,6 +306,15 @@ def test_missiond_simulate_drives_the_mission_reel_path_and_the_daemon_follows_o
     finally:
         peer.terminate()
         assert peer.wait(15) == 0
+    with (tmp_path / "truth.csv").open() as fh:  # and truly: the world's truth log
+        rows = list(csv.DictReader(fh))
+    assert rows and all(r["collision"] == "0" for r in rows)
+    still = [r for r in rows if math.dist(point(r, "reel_"), REEL) <= 0.01]
+    moving = [r for r in rows if math.dist(point(r, "reel_"), REEL) > 0.01]
+    assert still and moving, (len(still), len(moving))
+    held = point(still[-1], "true_")
+    true_worst = max(math.dist(point(r, "true_"), held) for r in moving)
+    assert true_worst < RADIUS_M, true_worst
 
 
 # paused at the start, north-west of the pillar; the goal further north. From the reel driven

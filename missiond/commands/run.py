@@ -35,7 +35,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--backend", metavar="NAME", help="vehicle backend (default sim)")
     p.add_argument("--vehicle-url", metavar="URL", help="vehicle backend URL / device")
     p.add_argument("--time-scale", type=float, metavar="X",
-                   help="sim backend: run the simulated world X times faster than real time")
+                   help="sim backend: run the simulated world X times faster than real time; "
+                   "fotokite backend: the simulated ground station runs X times faster "
+                   "(its --time-scale; the reel's feed-forward is scaled by it)")
     p.add_argument("--rate", type=float, metavar="HZ", help="telemetry rate (default 20 Hz)")
     p.set_defaults(func=run)
 

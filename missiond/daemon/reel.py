@@ -233,6 +233,20 @@ def reel_verdict(now: FlightNow, mission: Mission, uav_free: OccupancyGrid
 
 # ---------------------------------------------------------------- the daemon's side (loop)
 
+def vehicle_time_scale(vehicle: object) -> float:
+    """Seconds of the vehicle's world per wall-clock second: the in-process simulated
+    vehicle's ``time_scale``, a Fotokite driver's ``time_scale`` setting (a simulated ground
+    station's ``--time-scale``, which ``missiond run --time-scale`` sets too), 1 for any
+    other (hardware). The ground robot's reel velocity is per Unix second; fed forward
+    unscaled to a world that runs X times faster it is X times too fast, and the vehicle is
+    carried the other way (against the reel's motion)."""
+    scale = getattr(vehicle, "time_scale", None)
+    if isinstance(scale, int | float) and not isinstance(scale, bool) and math.isfinite(
+            scale) and scale > 0:
+        return float(scale)
+    return 1.0
+
+
 Feed = Callable[[evt.Event], tuple[evt.Effect, ...]]
 Spawn = Callable[[Coroutine[Any, Any, Any], str], "asyncio.Task[Any]"]
 VehicleCall = Callable[[str, Coroutine[Any, Any, None]], Coroutine[Any, Any, None]]
@@ -268,10 +282,10 @@ class ReelFollower:
 
     def velocity(self) -> Point:
         """The reel's velocity in the vehicle's time: the robot's (Unix) seconds, over the
-        simulated vehicle's ``time_scale`` (its world runs that much faster; rates are per
-        second of its own time)."""
+        vehicle's ``time_scale`` (``vehicle_time_scale``: a simulated world runs that much
+        faster, and the rates the vehicle takes are per second of its own time)."""
         v = self.input.velocity_now(time.time())
-        scale = float(getattr(self.flight.vehicle, "time_scale", 1.0) or 1.0)
+        scale = vehicle_time_scale(self.flight.vehicle)
         return (v[0] / scale, v[1] / scale, v[2] / scale)
 
     def start_there(self, core: ExecutorCore) -> None:
@@ -350,7 +364,7 @@ class ReelFollower:
 
 __all__ = ["FUTURE_S", "RECHECK_M", "RECHECK_S", "STALE_S", "VELOCITY_STALE_S",
            "ReelChecks", "ReelFollower", "ReelInput", "at_origin", "reel_tether_problem",
-           "reel_verdict"]
+           "reel_verdict", "vehicle_time_scale"]
 
 
 def scripted_robot(vehicle_id: str, listen: Sequence[str], connect: Sequence[str],

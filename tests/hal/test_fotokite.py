@@ -83,6 +83,11 @@ def test_settings_come_from_a_flat_mapping_and_unknown_names_are_refused() -> No
     with pytest.raises(ValueError, match="max_length_step_counts: expected an integer"):
         settings_from_mapping({"max_length_step_counts": 2.5})
     assert settings_from_mapping({"max_length_step_counts": 3}).max_length_step_counts == 3
+    assert settings_from_mapping({}).time_scale == 1.0  # a real ground station's pace
+    assert FotokiteVehicle("tcp://127.0.0.1:1", settings_from_mapping(
+        {"time_scale": 4})).time_scale == 4.0
+    with pytest.raises(ValueError, match="time_scale: expected a number > 0, got 0"):
+        settings_from_mapping({"time_scale": 0})
 
 
 def test_the_reel_length_is_a_setting_unknown_by_default_and_positive_when_given() -> None:
@@ -162,6 +167,41 @@ def test_rate_commands_are_clamped_to_the_labs_limits(peer: FotokitePeer) -> Non
     run(v, main())
     for clamped in (fp.pos(0.25, -0.2, 10), fp.yaw(-0.4), fp.Command("Gimbal", (0.3, -0.1))):
         assert peer.wait_until(lambda c=clamped: c in peer.received, 2.0), peer.received[-5:]
+
+
+@pytest.mark.parametrize("told", [2.0, 1.0])
+def test_a_reel_rate_pays_out_per_second_of_the_stations_world_at_its_time_scale(
+    peer: FotokitePeer, told: float,
+) -> None:
+    """The peer's world runs 2x the wall clock; a reel rate is per second of that world.
+    Told the station's ``time_scale``, 0.15 m/s for 1 s of wall time (2 s of the station's)
+    pays out 0.3 m; not told, the steps are half as long and it pays out half that."""
+    v = vehicle(peer, time_scale=told)
+    grown: list[float] = []
+
+    async def main() -> None:
+        await v.connect(timeout_s=5.0)
+        await v.take_off(timeout_s=15.0)
+        loop = asyncio.get_running_loop()
+        await v.command_rates(TetherRates(0.0, 0.0, 0.0))
+        await asyncio.sleep(0.3)
+        r0 = v.latest()
+        assert r0 is not None
+        await v.command_rates(TetherRates(0.0, 0.0, 0.0))  # the steps count from here
+        t0 = loop.time()
+        while loop.time() - t0 < 1.0:
+            await v.command_rates(TetherRates(0.15, 0.0, 0.0))
+            await asyncio.sleep(0.05)  # the daemon's 20 Hz control rate
+        for _ in range(6):  # the peer's reel reaches its target
+            await v.command_rates(TetherRates(0.0, 0.0, 0.0))
+            await asyncio.sleep(0.05)
+        r1 = v.latest()
+        assert r1 is not None
+        grown.append(r1.tether_length_m - r0.tether_length_m)
+
+    run(v, main())
+    want = 0.15 * 2.0 * told / 2.0
+    assert abs(grown[0] - want) < 0.25 * want, (grown, want)
 
 
 def test_flag_bits_surface_as_health(peer: FotokitePeer) -> None:
