@@ -367,8 +367,13 @@ def voxel_boxes(grid: OccupancyGrid, max_boxes: int = 50_000) -> tuple[Box, ...]
                  for a, b in zip(lo, hi, strict=True))
 
 
+EDGES_PER_BOX = 12
+
+
 def box_edges(boxes: tuple[Box, ...] | list[Box]) -> tuple[FloatArray, FloatArray]:
-    """The 12 edges of every box as two (n, 3) arrays of end points."""
+    """The 12 edges of every box as two (n, 3) arrays of end points: box ``i``'s are rows
+    ``12 i`` to ``12 i + 11`` (``EDGES_PER_BOX``), so a reader can tell which side of an edge
+    is solid (its box's middle is the mean of its edges' mid-points)."""
     starts: list[list[float]] = []
     ends: list[list[float]] = []
     for b in boxes:

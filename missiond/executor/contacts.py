@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from planners.grid import EDGES_PER_BOX
 from planners.segments import nearest_segment_point
 
 FloatArray = npt.NDArray[np.float64]
@@ -49,7 +50,8 @@ class StackChange:
 
 
 class ContactTracker:
-    """The estimated contact stack over a map's box edges (``edges_m``: two (n, 3) arrays)."""
+    """The estimated contact stack over a map's box edges (``edges_m``: two (n, 3) arrays,
+    as ``planners.grid.box_edges`` writes them: twelve per box, in turn)."""
 
     def __init__(self, reel_m: Point, edges_m: tuple[FloatArray, FloatArray],
                  *, release_sin: float = RELEASE_SIN, snap_m: float = 0.05) -> None:
@@ -59,6 +61,10 @@ class ContactTracker:
         d = self.e1 - self.e0
         n = np.linalg.norm(d, axis=1, keepdims=True)
         self.dir = d / np.where(n > 0.0, n, 1.0)
+        # each edge's box: a crossing wraps the edge only when the string would run through it
+        boxes = _edge_boxes(self.e0, self.e1)
+        self.box_lo: FloatArray | None = boxes[0] if boxes is not None else None
+        self.box_hi: FloatArray | None = boxes[1] if boxes is not None else None
         self.lo = np.minimum(self.e0, self.e1)
         self.hi = np.maximum(self.e0, self.e1)
         self.release_sin = release_sin
@@ -231,6 +237,8 @@ class ContactTracker:
             t = b / a
             if k == released and t < 1e-6:
                 continue
+            if not self._wraps(k, c, u, p1):
+                continue
             if t < best_t:
                 best_k, best_t, best_u = k, t, u
         if best_k < 0:
@@ -239,6 +247,49 @@ class ContactTracker:
         return best_k, best_t, q
 
 
+
+    def _wraps(self, k: int, c: FloatArray, u: float, p1: FloatArray) -> bool:
+        """Whether the string from ``c``, swept to ``p1`` across edge ``k`` at fraction ``u``
+        along it, wraps the edge: it reaches the edge clear of the edge's box and, straight,
+        would run through that box now (a sweep out of the box's shadow, or across an edge on
+        the box's far side, does neither)."""
+        if self.box_lo is None or self.box_hi is None:
+            return True
+        lo, hi = self.box_lo[k], self.box_hi[k]
+        q = self.e0[k] + u * (self.e1[k] - self.e0[k])
+        return _enters(c, p1, lo, hi) and not _enters(c, q, lo, hi)
+
+
+def _edge_boxes(e0: FloatArray, e1: FloatArray) -> tuple[FloatArray, FloatArray] | None:
+    """Per edge, the (min, max) corners of its box (``box_edges``' layout: twelve edges per
+    box, in turn); None when the edges are not in that layout (then every crossing counts)."""
+    n = len(e0)
+    if n == 0 or n % EDGES_PER_BOX:
+        return None
+    ends = np.concatenate((e0.reshape(-1, EDGES_PER_BOX, 3), e1.reshape(-1, EDGES_PER_BOX, 3)),
+                          axis=1)
+    lo = np.repeat(ends.min(axis=1), EDGES_PER_BOX, axis=0)
+    hi = np.repeat(ends.max(axis=1), EDGES_PER_BOX, axis=0)
+    return lo, hi
+
+
+def _enters(a: FloatArray, b: FloatArray, lo: FloatArray, hi: FloatArray,
+            inset_m: float = 1e-9) -> bool:
+    """Does segment a-b pass through the box's interior (shrunk by ``inset_m``: a string on a
+    face or an edge does not)? The slab test."""
+    t0, t1 = 0.0, 1.0
+    for i in range(3):
+        lo_i, hi_i = float(lo[i]) + inset_m, float(hi[i]) - inset_m
+        a_i, d_i = float(a[i]), float(b[i] - a[i])
+        if abs(d_i) < 1e-15:
+            if not lo_i < a_i < hi_i:
+                return False
+            continue
+        u0, u1 = (lo_i - a_i) / d_i, (hi_i - a_i) / d_i
+        t0, t1 = max(t0, min(u0, u1)), min(t1, max(u0, u1))
+        if t0 >= t1:
+            return False
+    return True
 
 
 def _bend(a: FloatArray, b: FloatArray, p: FloatArray, e: FloatArray) -> float:
