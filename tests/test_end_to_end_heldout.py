@@ -60,14 +60,17 @@ def test_the_daemon_flies_a_held_out_mission_clean_and_lands(
 def test_the_daemon_flies_the_bundled_mission_with_the_labs_executor(
         daemon: Callable[..., DaemonProcess], tmp_path: Path) -> None:
     """``control.executor: lab``: the lab's executor (its control law and waypoint rules)
-    flies the bundled mission through the daemon, clean by the simulated world's truth."""
+    flies the bundled mission through the daemon, clean by the simulated world's truth.
+    The world runs 4x faster and the loop with it (80 Hz: the daemon's 20 Hz in the world's
+    time): at 20 Hz wall the lab's bang-bang reel ran 5 Hz of world time, a quarter of the
+    rate it has on a real station, and on a loaded machine overshot into the shaft."""
     from missiond.mission import default_mission_path, load_mission
 
     mission = load_mission(default_mission_path())
     truth_log = tmp_path / "truth.csv"
     cfg = tmp_path / "missiond.yaml"
     cfg.write_text("autostart: true\n"
-                   "control:\n  executor: lab\n"
+                   "control:\n  executor: lab\n  rate_hz: 80\n"
                    "vehicle:\n  backend: sim\n  settings:\n    time_scale: 4\n"
                    f"    truth_log_path: {truth_log}\n")
     d = daemon(extra_args=["--config", str(cfg)])
