@@ -218,4 +218,6 @@ def test_stopping_the_demo_mid_flight_ends_every_process_it_started(
     deadline = time.monotonic() + 20
     while processes_mentioning(str(out)) and time.monotonic() < deadline:
         time.sleep(0.1)  # polling /proc
-    assert not processes_mentioning(str(out)), processes_mentioning(str(out))
+    left = processes_mentioning(str(out))
+    logs = {f.name: f.read_text(errors="replace")[-2000:] for f in sorted(out.rglob("*.log"))}
+    assert not left, (left, logs)

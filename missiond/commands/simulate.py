@@ -118,8 +118,29 @@ def run(args: argparse.Namespace) -> int:
         while not stop.wait(0.2):
             peer.raise_if_failed()
     finally:
+        _exit_if_stuck(CLOSE_GRACE_S)
         peer.stop()
         model.world.close()
         if robot is not None:
             robot.close()
     return 0
+
+
+# Told to stop, the peer closes its transport, the world's truth log and the robot's Zenoh
+# session; past this it exits anyway (a session whose other end died mid-close must not keep
+# a simulated vehicle alive, e.g. after the demo that started it was killed)
+CLOSE_GRACE_S = 10.0
+
+
+def _exit_if_stuck(grace_s: float) -> None:
+    import os
+    import threading
+
+    def give_up() -> None:
+        print(f"missiond simulate: closing took over {grace_s:g} s; exiting without it",
+              file=sys.stderr, flush=True)
+        os._exit(1)
+
+    timer = threading.Timer(grace_s, give_up)
+    timer.daemon = True
+    timer.start()
