@@ -311,6 +311,9 @@ def test_kernels_compiling_is_shown_until_ready() -> None:
     m = model_with(telemetry(state="loaded",
                              kernels={"state": "compiling", "done": 2, "total": 6}))
     assert "compiling planner kernels (2/6)" in screen(m.snapshot(100.1))
+    m.on_telemetry(telemetry(state="loaded",
+                             kernels={"state": "loading", "done": 5, "total": 6}), 100.2)
+    assert "loading planner kernels (5/6)" in screen(m.snapshot(100.3))
     m.on_telemetry(telemetry(state="loaded", kernels={"state": "ready", "done": 6, "total": 6}),
-                   100.2)
-    assert "compiling planner kernels" not in screen(m.snapshot(100.3))
+                   100.4)
+    assert "planner kernels" not in screen(m.snapshot(100.5))

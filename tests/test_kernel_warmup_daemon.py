@@ -1,5 +1,6 @@
-"""The daemon compiles the planner kernels while idle after start-up: from an empty kernel
-cache (a fresh install) its telemetry goes ``compiling`` -> ``ready``, the cache then holds
+"""The daemon compiles the planner kernels after start-up in a child process, then loads them
+while idle: from an empty kernel cache (a fresh install) its telemetry goes ``compiling``
+(the child) -> ``ready``, the cache then holds
 both planners' kernels, and a first plan of each bundled studio mission afterwards adds no
 cache entry (it compiled nothing: everything it calls was compiled ahead). With
 ``planner.warm_up: false`` there is no warm-up."""
@@ -52,7 +53,7 @@ def test_a_fresh_install_compiles_while_idle_and_the_first_plans_compile_nothing
             r = c.cmd("plan", timeout_s=60.0)
             assert r["ok"] and r["planning"] is False, r
         assert cache_entries(cache) == compiled  # the plans compiled nothing new
-    assert "planner kernels ready" in d.log()
+    assert "planner kernels ready" in d.log() and "compiled in a child process" in d.log()
 
 
 def test_warm_up_off_compiles_nothing_until_asked(

@@ -61,7 +61,7 @@ class ContactTracker:
         d = self.e1 - self.e0
         n = np.linalg.norm(d, axis=1, keepdims=True)
         self.dir = d / np.where(n > 0.0, n, 1.0)
-        # each edge's box: a crossing wraps the edge only when the string would run through it
+        # each edge's box: a crossing wraps the edge only when the string turns towards it
         boxes = _edge_boxes(self.e0, self.e1)
         self.box_lo: FloatArray | None = boxes[0] if boxes is not None else None
         self.box_hi: FloatArray | None = boxes[1] if boxes is not None else None
@@ -237,7 +237,7 @@ class ContactTracker:
             t = b / a
             if k == released and t < 1e-6:
                 continue
-            if not self._wraps(k, c, u, p1):
+            if not self._wraps(k, c, u, p0, p1):
                 continue
             if t < best_t:
                 best_k, best_t, best_u = k, t, u
@@ -248,16 +248,38 @@ class ContactTracker:
 
 
 
-    def _wraps(self, k: int, c: FloatArray, u: float, p1: FloatArray) -> bool:
-        """Whether the string from ``c``, swept to ``p1`` across edge ``k`` at fraction ``u``
-        along it, wraps the edge: it reaches the edge clear of the edge's box and, straight,
-        would run through that box now (a sweep out of the box's shadow, or across an edge on
-        the box's far side, does neither)."""
+    def _wraps(self, k: int, c: FloatArray, u: float, p0: FloatArray, p1: FloatArray
+               ) -> bool:
+        """Whether the string from ``c``, swept from ``p0`` to ``p1`` across edge ``k`` at
+        fraction ``u`` along it, wraps the edge. Across the edge its box is a wedge between
+        two faces (outward normals ``n1``, ``n2``); a taut string wraps it only reaching the
+        edge clear of the box, past its silhouette (not heading into the wedge, as past an
+        edge whose two faces it sees), and turning towards the wedge. An estimate leaving the
+        box's shadow turns away from it; an edge on the box's far side is reached through
+        it."""
         if self.box_lo is None or self.box_hi is None:
             return True
         lo, hi = self.box_lo[k], self.box_hi[k]
         q = self.e0[k] + u * (self.e1[k] - self.e0[k])
-        return _enters(c, p1, lo, hi) and not _enters(c, q, lo, hi)
+        if _enters(c, q, lo, hi):
+            return False
+        e = self.dir[k]
+        axis = int(np.argmax(np.abs(e)))
+        r = q - c
+        wedge = np.zeros(3)  # into the box, between its two faces at the edge: -(n1 + n2)
+        faces_seen = 0
+        for o in range(3):
+            if o == axis:
+                continue
+            n = 1.0 if abs(q[o] - hi[o]) < abs(q[o] - lo[o]) else -1.0  # the face's normal
+            wedge[o] = -n
+            if r[o] * n < 0.0:  # the string comes at this face from outside it
+                faces_seen += 1
+        if faces_seen == 2:
+            return False  # it sees both faces: past the edge it heads into the box
+        sweep = float(np.dot(np.cross(r, p1 - p0), e))
+        towards = float(np.dot(np.cross(r, wedge), e))
+        return sweep * towards > 0.0
 
 
 def _edge_boxes(e0: FloatArray, e1: FloatArray) -> tuple[FloatArray, FloatArray] | None:

@@ -136,8 +136,8 @@ def _state(snap: Snapshot, tel: Mapping[str, Any]) -> RenderableType:
         if planning:
             line1.append(f" planning ({planning})... ", style="bold black on cyan")
         kernels = tel.get("kernels")
-        if isinstance(kernels, dict) and kernels.get("state") == "compiling":
-            line1.append(f" compiling planner kernels ({kernels.get('done', 0)}/"
+        if isinstance(kernels, dict) and kernels.get("state") in ("compiling", "loading"):
+            line1.append(f" {kernels['state']} planner kernels ({kernels.get('done', 0)}/"
                          f"{kernels.get('total', '?')})... ", style="black on cyan")
         reason = tel.get("reason")
         if reason:
