@@ -16,8 +16,10 @@ until ``pred`` holds (the end-to-end tests' one way to wait for a state).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import select
 import signal
 import socket
 import subprocess
@@ -219,3 +221,33 @@ def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]) ->
     outcome = yield
     rep = outcome.get_result()  # type: ignore[attr-defined]
     setattr(item, "rep_" + rep.when, rep)
+
+
+@contextlib.contextmanager
+def fotokite_peer_daemon(d: DaemonProcess, mission: Path, time_scale: float,
+                         truth_log: Path) -> Iterator[subprocess.Popen[bytes]]:
+    """``missiond simulate fotokite`` of ``mission`` at ``time_scale`` (its scripted robot
+    driving the mission's ``reel_path`` to ``d``, the world's truth in ``truth_log``), then
+    the daemon ``d`` (made with ``start=False``) started on it with the Fotokite backend, told
+    the station's pace (the reel's velocity is fed forward per second of its world) and
+    holding at the end of the mission. The peer is ended after the block and must exit 0."""
+    peer = subprocess.Popen(
+        [*missiond_argv(), "simulate", "fotokite", "--listen", "tcp://127.0.0.1:0",
+         "--mission", str(mission), "--time-scale", f"{time_scale:g}",
+         "--reel-connect", d.endpoint, "--id", d.vehicle_id, "--truth-log", str(truth_log)],
+        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
+    try:
+        assert peer.stdout is not None
+        ready, _, _ = select.select([peer.stdout], [], [], 60.0)
+        assert ready, "missiond simulate printed no URL within 60 s"
+        url = peer.stdout.readline().decode().strip()
+        cfg = mission.parent / "missiond.yaml"
+        cfg.write_text(json.dumps({"mission": str(mission),
+                                   "failsafe": {"on_complete": "hold"}}))
+        d.extra_args = ["--backend", "fotokite", "--vehicle-url", url, "--config", str(cfg),
+                        "--time-scale", f"{time_scale:g}"]
+        d.start()
+        yield peer
+    finally:
+        peer.terminate()
+        assert peer.wait(15) == 0

@@ -20,8 +20,6 @@ from __future__ import annotations
 import csv
 import json
 import math
-import select
-import subprocess
 import threading
 import time
 from collections.abc import Callable
@@ -32,7 +30,7 @@ import pytest
 
 from missiond.wire.client import Client
 from missiond.wire.contract import events_key, reel_key
-from tests.conftest import DaemonProcess, Status, missiond_argv, wait_status
+from tests.conftest import DaemonProcess, Status, fotokite_peer_daemon, wait_status
 from tests.truth import polyline_penetration_m
 
 # 7.26 x 5.28 x 2.97 m, a pillar in the middle; the reel starts south of it
@@ -265,24 +263,7 @@ def test_missiond_simulate_drives_the_mission_reel_path_and_the_daemon_follows_o
                        f"{{t: {still_s + 8.0}, position: {list(end)}}}]\n")
     (tmp_path / "m" / "mission.yaml").write_text(text)
     d = daemon(start=False)
-    peer = subprocess.Popen(
-        [*missiond_argv(), "simulate", "fotokite", "--listen", "tcp://127.0.0.1:0",
-         "--mission", str(tmp_path / "m" / "mission.yaml"), "--time-scale", "3",
-         "--reel-connect", d.endpoint, "--id", d.vehicle_id,
-         "--truth-log", str(tmp_path / "truth.csv")],
-        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
-    try:
-        assert peer.stdout is not None
-        ready, _, _ = select.select([peer.stdout], [], [], 60.0)
-        assert ready, "missiond simulate printed no URL within 60 s"
-        url = peer.stdout.readline().decode().strip()
-        cfg = tmp_path / "missiond.yaml"
-        cfg.write_text(json.dumps({"mission": str(tmp_path / "m" / "mission.yaml"),
-                                   "failsafe": {"on_complete": "hold"}}))
-        # the station's pace: the reel's velocity is fed forward per second of its world
-        d.extra_args = ["--backend", "fotokite", "--vehicle-url", url, "--config", str(cfg),
-                        "--time-scale", "3"]
-        d.start()
+    with fotokite_peer_daemon(d, tmp_path / "m" / "mission.yaml", 3.0, tmp_path / "truth.csv"):
         with d.client() as c:
             assert c.cmd("plan", {"wait_s": PLAN_WAIT_S}, timeout_s=PLAN_WAIT_S + 10)["ok"]
             assert c.cmd("start")["ok"]
@@ -303,9 +284,6 @@ def test_missiond_simulate_drives_the_mission_reel_path_and_the_daemon_follows_o
             assert s["reel"]["refused"] == 0 and s["reel"]["checks"] >= 3, s["reel"]
             assert worst < RADIUS_M, worst  # the daemon's estimate held the hover
         d.kill()  # the hover ends here: landing on SIGTERM is not under test
-    finally:
-        peer.terminate()
-        assert peer.wait(15) == 0
     with (tmp_path / "truth.csv").open() as fh:  # and truly: the world's truth log
         rows = list(csv.DictReader(fh))
     assert rows and all(r["collision"] == "0" for r in rows)

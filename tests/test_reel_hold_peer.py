@@ -15,8 +15,6 @@ from __future__ import annotations
 import csv
 import json
 import math
-import select
-import subprocess
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -24,7 +22,7 @@ from typing import Any
 
 import pytest
 
-from tests.conftest import DaemonProcess, missiond_argv, wait_status
+from tests.conftest import DaemonProcess, fotokite_peer_daemon, wait_status
 
 # 7.26 x 5.28 x 2.97 m; a wall along the east side (x 6.27 to 7.26)
 ROOM = {"name": "yard", "resolution": [0.33, 0.33, 0.297],
@@ -69,22 +67,7 @@ def hold_while_the_reel_drives(daemon: Callable[..., DaemonProcess], tmp_path: P
     (tmp_path / "m" / "mission.yaml").write_text(MISSION)
     truth = tmp_path / "truth.csv"
     d = daemon(start=False)
-    peer = subprocess.Popen(
-        [*missiond_argv(), "simulate", "fotokite", "--listen", "tcp://127.0.0.1:0",
-         "--mission", str(tmp_path / "m" / "mission.yaml"), "--time-scale", str(time_scale),
-         "--reel-connect", d.endpoint, "--id", d.vehicle_id, "--truth-log", str(truth)],
-        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
-    try:
-        assert peer.stdout is not None
-        ready, _, _ = select.select([peer.stdout], [], [], 60.0)
-        assert ready, "missiond simulate printed no URL within 60 s"
-        url = peer.stdout.readline().decode().strip()
-        cfg = tmp_path / "missiond.yaml"
-        cfg.write_text(json.dumps({"mission": str(tmp_path / "m" / "mission.yaml"),
-                                   "failsafe": {"on_complete": "hold"}}))
-        d.extra_args = ["--backend", "fotokite", "--vehicle-url", url, "--config", str(cfg),
-                        "--time-scale", str(time_scale)]
-        d.start()
+    with fotokite_peer_daemon(d, tmp_path / "m" / "mission.yaml", time_scale, truth):
         with d.client() as c:
             assert c.cmd("plan", {"wait_s": PLAN_WAIT_S}, timeout_s=PLAN_WAIT_S + 10)["ok"]
             assert c.cmd("start")["ok"]
@@ -97,9 +80,6 @@ def hold_while_the_reel_drives(daemon: Callable[..., DaemonProcess], tmp_path: P
             time.sleep(2.0 / time_scale)  # the vehicle settles after the robot stopped
             final = c.cmd("status")
         d.kill()  # the hover ends here: landing on SIGTERM is not under test
-    finally:
-        peer.terminate()
-        assert peer.wait(15) == 0
     with truth.open() as fh:
         rows = list(csv.DictReader(fh))
     # where the vehicle truly hovered: the last sample before the reel moved
