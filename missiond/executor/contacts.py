@@ -246,8 +246,6 @@ class ContactTracker:
         q = self.e0[best_k] + best_u * (self.e1[best_k] - self.e0[best_k])
         return best_k, best_t, q
 
-
-
     def _wraps(self, k: int, c: FloatArray, u: float, p0: FloatArray, p1: FloatArray
                ) -> bool:
         """Whether the string from ``c``, swept from ``p0`` to ``p1`` across edge ``k`` at
