@@ -30,7 +30,10 @@ from missiond.wire.client import Client
 from tests.conftest import free_endpoint
 from tests.test_view_daemon import MISSION, PILLAR, ROOM, seg_crosses_box
 
-SPEED_M_S = 0.2
+# a robot's crawl in wall time (the world runs 3x faster); at 0.2 m/s a loaded CI machine
+# held the robot in sight 88 % of the drive once (94-98 % here, loaded or not): the
+# viewpoint follows the robot after it has moved, each move a plan and a flight
+SPEED_M_S = 0.15
 # on the floor round two sides of the pillar: the view must move to keep it in sight
 ROUTE = ((0.6, 2.8, 0.3), (2.8, 2.8, 0.3), (2.8, 0.7, 0.3))
 
