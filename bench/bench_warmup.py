@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
 VID = "bench"
 
 
@@ -36,7 +37,6 @@ def free_endpoint() -> str:
 
 def run_tree(tree: Path, timeout_s: float) -> dict[str, Any]:
     """One cold start of ``tree``'s daemon: loop figures over its warm-up and after it."""
-    sys.path.insert(0, str(ROOT))
     from missiond.wire.client import Client
 
     work = Path(tempfile.mkdtemp(prefix="bench-warmup-"))

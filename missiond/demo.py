@@ -369,7 +369,7 @@ def summarize(rec: dict[str, Any]) -> dict[str, Any]:
 
 
 def record(rec: Recorder, truth: list[dict[str, str]], landed: bool) -> dict[str, Any]:
-    """Everything the plot needs, JSON-ready (``missiond.ui.plots.ground_robot_figure``)."""
+    """Everything the plot needs, JSON-ready (``missiond.ui.robot_plot.ground_robot_figure``)."""
     return {
         "bounds": [list(BOUNDS[0]), list(BOUNDS[1])],
         "obstacles": [[list(lo), list(hi)] for lo, hi in (PILLAR,)],
@@ -481,9 +481,9 @@ def run_robot_demo(out: str, *, time_scale: float = 3.0, short: bool = False,
     summary["wall_s"] = round(wall_s, 1)
     png = out_dir / "ground-robot.png"
     if rec.telemetry:
-        from missiond.ui import plots
+        from missiond.ui import plots, robot_plot
 
-        plots.save(plots.ground_robot_figure(data), png)
+        plots.save(robot_plot.ground_robot_figure(data), png)
         summary["plot"] = str(png)
     if failure:
         summary["failure"] = failure

@@ -26,7 +26,8 @@ import pytest
 
 from missiond.cli import main
 from missiond.demo import PILLAR, REEL, REEL_END, WALL
-from missiond.ui.plots import ground_robot_figure, save
+from missiond.ui.plots import save
+from missiond.ui.robot_plot import ground_robot_figure
 from tests.test_plots import assert_real_png
 
 FLIGHT = Path(__file__).resolve().parent / "data" / "ground-robot-flight.json"

@@ -111,7 +111,9 @@ def run(args: argparse.Namespace) -> int:
             raise InputError(f"{args.flight}: cannot read the flight ({exc})") from None
         if not isinstance(flight, dict) or "bounds" not in flight:
             raise InputError(f"{args.flight}: not a flight.json of 'missiond demo robot'")
-        fig = plots.ground_robot_figure(flight, title=args.title)
+        from missiond.ui.robot_plot import ground_robot_figure
+
+        fig = ground_robot_figure(flight, title=args.title)
     else:
         mission = load_mission(args.mission)
         heights = _numbers(args.heights, "--heights")

@@ -36,7 +36,7 @@ from missiond.daemon import events as evt
 from missiond.daemon.events import MapVerdict, Phase, PlanPurpose
 from missiond.daemon.flight import Flight, Point, pt
 from missiond.daemon.planning import Planner
-from missiond.daemon.remap import FlightNow, flight_now
+from missiond.daemon.remap import FlightNow, flight_now, plan_ahead
 from missiond.daemon.senses import Senses
 from missiond.executor.core import ExecutorCore
 from missiond.mission import Mission
@@ -216,11 +216,8 @@ def reel_verdict(now: FlightNow, mission: Mission, uav_free: OccupancyGrid
     if now.purpose is PlanPurpose.RETURN:
         return MapVerdict.CLEAR, "the return retraces the flown path (not rechecked)"
     n = len(plan.waypoints_m)
-    first = min(max(0, now.index - 1), n - 1) if now.airborne else 0
-    rest = at_origin(Plan(waypoints_m=plan.waypoints_m[first:],
-                          contact_stacks=plan.contact_stacks[first:],
-                          goal_indices=tuple(i - first for i in plan.goal_indices
-                                             if i >= first)), origin)
+    first, ahead = plan_ahead(now, plan)
+    rest = at_origin(ahead, origin)
     why = plan_problem(rest, mission.obstacles, vehicle_radius_m=mission.vehicle_radius_m,
                        max_tether_length_m=mission.max_tether_length_m, uav_free=uav_free,
                        first_index=first)

@@ -160,6 +160,15 @@ def tether_problem(grid: OccupancyGrid, now: FlightNow) -> str | None:
     return None
 
 
+def plan_ahead(now: FlightNow, plan: Plan) -> tuple[int, Plan]:
+    """What remains of ``plan`` to check: from the waypoint before the one being flown to
+    (the leg under way too) when airborne, all of it on the ground; with its first index."""
+    first = min(max(0, now.index - 1), len(plan.waypoints_m) - 1) if now.airborne else 0
+    return first, Plan(waypoints_m=plan.waypoints_m[first:],
+                       contact_stacks=plan.contact_stacks[first:],
+                       goal_indices=tuple(i - first for i in plan.goal_indices if i >= first))
+
+
 def map_verdict(now: FlightNow, mission: Mission, uav_free: OccupancyGrid
                 ) -> tuple[MapVerdict, str]:
     """What the new map (``mission.obstacles``, its UAV-free space ``uav_free``) means for the
@@ -179,9 +188,7 @@ def map_verdict(now: FlightNow, mission: Mission, uav_free: OccupancyGrid
     if now.purpose is PlanPurpose.RETURN:
         return MapVerdict.CLEAR, "the return retraces the flown path (not rechecked)"
     n = len(plan.waypoints_m)
-    first = min(max(0, now.index - 1), n - 1) if now.airborne else 0
-    rest = Plan(waypoints_m=plan.waypoints_m[first:], contact_stacks=plan.contact_stacks[first:],
-                goal_indices=tuple(i - first for i in plan.goal_indices if i >= first))
+    first, rest = plan_ahead(now, plan)
     why = plan_problem(rest, grid, vehicle_radius_m=mission.vehicle_radius_m,
                        max_tether_length_m=mission.max_tether_length_m, uav_free=uav_free,
                        first_index=first)
@@ -259,4 +266,4 @@ async def replace_map(flight: Flight, planner: Planner, actions: VehicleActions,
 
 
 __all__ = ["MAP_SOURCES", "FlightNow", "NewMap", "decode_b64", "flight_now", "map_verdict",
-           "read_map", "reel_problem", "replace_map", "tether_problem"]
+           "plan_ahead", "read_map", "reel_problem", "replace_map", "tether_problem"]

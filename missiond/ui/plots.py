@@ -293,7 +293,7 @@ def _contacts_of(plan: Plan) -> FloatArray:
 # ------------------------------------------------------------------------ figures
 
 
-def _new_figure(width_in: float, height_in: float) -> Figure:
+def new_figure(width_in: float, height_in: float) -> Figure:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -321,7 +321,7 @@ def plan_figure(
     layers = map_layers(mission.obstacles, mission.vehicle_radius_m)
     reach = _straight(layers, mission)
     g = layers.grid
-    fig = _new_figure(12.0, 5.6)
+    fig = new_figure(12.0, 5.6)
     ax3 = fig.add_subplot(1, 2, 1, projection="3d")
     ax2 = fig.add_subplot(1, 2, 2)
     _draw_voxels(ax3, g, layers.obstacles, OBSTACLE, 0.55, "#7f1d1d")
@@ -417,7 +417,7 @@ def run_figure(
     flown = true if true is not None else est
     assert flown is not None  # parse_run_log guarantees one of them
     depth = run["stack_depth"].astype(int) if run.has("stack_depth") else np.zeros(len(t), int)
-    fig = _new_figure(12.0, 5.2)
+    fig = new_figure(12.0, 5.2)
     gs = fig.add_gridspec(2, 2, width_ratios=(1.0, 1.5), height_ratios=(1.0, 1.0))
     ax_top = fig.add_subplot(gs[:, 0])
     ax_ct = fig.add_subplot(gs[0, 1])
@@ -511,7 +511,7 @@ def reach_figure(mission: Mission, heights_m: Sequence[float]) -> Figure:
     straight = _straight(layers, mission)
     contact = _contact(layers, mission)
     cols = 2 if contact is not None else 1
-    fig = _new_figure(4.4 * cols + 0.4, 3.9 * len(ks) + 0.7)
+    fig = new_figure(4.4 * cols + 0.4, 3.9 * len(ks) + 0.7)
     lo, hi = g.origin_m, g.max_m
     extent = (lo[0], hi[0], lo[1], hi[1])
     n_free = max(1, int(layers.uav_free.sum()))
@@ -546,142 +546,6 @@ def reach_figure(mission: Mission, heights_m: Sequence[float]) -> Figure:
         Patch(facecolor=OBSTACLE, label="obstacle"),
         Patch(facecolor="black", label="reel (x-y)"),
     ], loc="outside lower center", ncol=5, fontsize=8, frameon=False)
-    return fig
-
-
-REEL_PATH = "#000000"
-VIEWPOINT = "#1f77b4"
-TARGET = "#ff7f0e"
-REPLAN = "#8c564b"
-TRUE_PATH = "#7f7f7f"
-
-
-def _flight_points(samples: Sequence[dict[str, Any]], key: str) -> FloatArray:
-    pts = [s[key] for s in samples if s.get(key) is not None]
-    return np.asarray(pts, dtype=np.float64).reshape(-1, 3)
-
-
-def _distinct(points: Sequence[Sequence[float]], tol_m: float = 0.05) -> FloatArray:
-    out: list[Sequence[float]] = []
-    for p in points:
-        if all(math.dist(p, q) > tol_m for q in out):
-            out.append(p)
-    return np.asarray(out, dtype=np.float64).reshape(-1, 3)
-
-
-def _position_at(samples: Sequence[dict[str, Any]], t: float) -> list[float] | None:
-    """The estimated position of the first sample at or after ``t`` (Unix s)."""
-    for s in samples:
-        if s.get("t") is not None and s["t"] >= t and s.get("position") is not None:
-            return list(s["position"])
-    return None
-
-
-def _count(n: int, what: str) -> str:
-    return f"{n} {what}{'' if n == 1 else 's'}"
-
-
-def ground_robot_figure(flight: dict[str, Any], *, title: str | None = None) -> Figure:
-    """A flight beside a ground robot (``missiond demo robot``'s ``flight.json``): top view
-    (x-y) and side view (x-z) of the obstacles (and those a ``map`` added mid-flight), the
-    reel's path as the robot drove, the UAV's path (estimated; the simulated world's true
-    path thin when recorded), the contact points, each viewpoint chosen and its target, and
-    where a replan started.
-
-    ``flight``: ``bounds`` [[x, y, z], [x, y, z]], ``obstacles`` and ``added`` (lists of
-    [min, max] boxes), ``telemetry`` (samples with ``t``, ``position``, ``tether_origin``,
-    ``contacts``), ``events`` (as published; ``view`` and ``replanned`` are drawn) and
-    optionally ``truth`` (rows with ``true_x`` .. ``true_z``)."""
-    from matplotlib.lines import Line2D
-    from matplotlib.patches import Patch, Rectangle
-
-    lo, hi = (np.asarray(b, dtype=np.float64) for b in flight["bounds"])
-    tel = flight.get("telemetry", [])
-    events = flight.get("events", [])
-    uav = _flight_points(tel, "position")
-    reel = _flight_points(tel, "tether_origin")
-    contacts = _distinct([c for s in tel for c in (s.get("contacts") or [])[1:]])
-    views = [e for e in events if e.get("kind") == "view"
-             and e.get("action") in ("chosen", "rechosen") and e.get("viewpoint")]
-    viewpoints = _distinct([e["viewpoint"] for e in views], 0.01)
-    targets = _distinct([e["target"] for e in views if e.get("target")], 0.3)
-    replans = [(e.get("cause", "?"), _position_at(tel, float(e["t"]))) for e in events
-               if e.get("kind") == "replanned"]
-    truth = flight.get("truth") or []
-    true_path = np.asarray([[r["true_x"], r["true_y"], r["true_z"]] for r in truth],
-                           dtype=np.float64).reshape(-1, 3)
-
-    fig = _new_figure(11.0, 5.6)
-    span = hi - lo
-    gs = fig.add_gridspec(1, 2, width_ratios=(float(span[1]), float(span[2]) * 1.6))
-    ax_top = fig.add_subplot(gs[0, 0])
-    ax_side = fig.add_subplot(gs[0, 1])
-    for ax, (i, j), name in ((ax_top, (0, 1), "top view (x-y)"),
-                             (ax_side, (0, 2), "side view (x-z)")):
-        for box_lo, box_hi in flight.get("obstacles", []):
-            ax.add_patch(Rectangle((box_lo[i], box_lo[j]), box_hi[i] - box_lo[i],
-                                   box_hi[j] - box_lo[j], facecolor=OBSTACLE, alpha=0.8,
-                                   edgecolor=OBSTACLE, zorder=1))
-        for box_lo, box_hi in flight.get("added", []):
-            ax.add_patch(Rectangle((box_lo[i], box_lo[j]), box_hi[i] - box_lo[i],
-                                   box_hi[j] - box_lo[j], facecolor="none", hatch="////",
-                                   edgecolor=OBSTACLE, linewidth=1.2, zorder=1))
-        if len(true_path):
-            ax.plot(true_path[:, i], true_path[:, j], color=TRUE_PATH, linewidth=0.8, zorder=3)
-        if len(uav):
-            ax.plot(uav[:, i], uav[:, j], color=FLOWN, linewidth=1.6, zorder=4)
-        if len(reel):
-            ax.plot(reel[:, i], reel[:, j], color=REEL_PATH, linewidth=2.4, zorder=4)
-            ax.scatter([reel[0, i]], [reel[0, j]], s=50, marker="s", color=REEL_PATH, zorder=6)
-            ax.scatter([reel[-1, i]], [reel[-1, j]], s=50, marker="s", facecolor="white",
-                       edgecolors=REEL_PATH, linewidths=1.5, zorder=6)
-        if len(contacts):
-            ax.scatter(contacts[:, i], contacts[:, j], s=60, marker="X", color=CONTACT,
-                       edgecolors="white", zorder=7)
-        for e in views:
-            vp, tg = e["viewpoint"], e.get("target")
-            if tg:
-                ax.plot([vp[i], tg[i]], [vp[j], tg[j]], color=VIEWPOINT,
-                        linewidth=0.6, linestyle="--", zorder=5)
-        if len(viewpoints):
-            ax.scatter(viewpoints[:, i], viewpoints[:, j], s=55, marker="^", color=VIEWPOINT,
-                       edgecolors="white", zorder=7)
-        if len(targets):
-            ax.scatter(targets[:, i], targets[:, j], s=110, marker="*", color=TARGET,
-                       edgecolors="black", linewidths=0.5, zorder=7)
-        for _cause, at in replans:
-            if at is not None:
-                ax.scatter([at[i]], [at[j]], s=70, marker="o", facecolor="none",
-                           edgecolors=REPLAN, linewidths=1.8, zorder=8)
-        ax.set_xlim(lo[i], hi[i])
-        ax.set_ylim(lo[j], hi[j])
-        ax.set_aspect("equal")
-        ax.set_xlabel("x (m)")
-        ax.set_ylabel("y (m)" if j == 1 else "z (m)")
-        ax.grid(True, color="#dddddd", linewidth=0.5, zorder=0)
-        ax.set_title(name, fontsize=9)
-    causes = sorted({c for c, _ in replans})
-    handles = [
-        Patch(facecolor=OBSTACLE, alpha=0.8, label="obstacle (mission map)"),
-        Patch(facecolor="none", edgecolor=OBSTACLE, hatch="////", label="wall (map update)"),
-        Line2D([], [], color=REEL_PATH, linewidth=2.4, label="reel path (robot)"),
-        Line2D([], [], color=FLOWN, linewidth=1.6, label="UAV path (estimated)"),
-        *([Line2D([], [], color=TRUE_PATH, linewidth=0.8,
-                  label="UAV path (simulated truth)")] if len(true_path) else []),
-        *([Line2D([], [], marker="X", color=CONTACT, linestyle="none", markersize=8,
-                  label="tether contact")] if len(contacts) else []),
-        Line2D([], [], marker="^", color=VIEWPOINT, linestyle="none", markersize=8,
-               label="viewpoint"),
-        Line2D([], [], marker="*", color=TARGET, linestyle="none", markersize=11,
-               markeredgecolor="black", label="view target"),
-        *([Line2D([], [], marker="o", color=REPLAN, markerfacecolor="none", linestyle="none",
-                  markersize=8, label=f"replanned ({', '.join(causes)})")] if replans else []),
-    ]
-    fig.legend(handles=handles, loc="outside lower center", ncol=5, fontsize=8,
-               frameon=False)
-    fig.suptitle(title or f"a flight beside a ground robot: {_count(len(views), 'viewpoint')}, "
-                 f"{_count(len(replans), 'replan')}, {_count(len(contacts), 'contact')}",
-                 fontsize=11)
     return fig
 
 
