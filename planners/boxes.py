@@ -10,14 +10,15 @@ from __future__ import annotations
 
 from concurrent.futures import ThreadPoolExecutor
 
-import numba
 import numpy as np
 import numpy.typing as npt
+
+from planners.jit import kernel
 
 BoolArray = npt.NDArray[np.bool_]
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel(nogil=True)
 def _decompose_boxes(occ: BoolArray) -> npt.NDArray[np.int32]:
     """Occupied voxels as disjoint voxel-aligned boxes (greedy: grow along k, then j, then
     i); rows are ``i0, i1, j0, j1, k0, k1`` half-open. Their union is exactly ``occ``."""

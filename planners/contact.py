@@ -58,8 +58,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from planners.collision import segment_blocked, segment_is_free
-from planners.confined import is_obstacle_confined, sweep_first_block
+from planners.collision import segment_is_free
+from planners.confined import ContactQuestions, contact_questions
 from planners.grid import BoolArray, FloatArray, OccupancyGrid
 from planners.kinematics import Point, as_point, polyline_length_m, static_tether_length_m
 from planners.plan import (
@@ -120,6 +120,7 @@ def walk_contacts(
     occ = obstacles.occupied
     origin = obstacles.origin_m
     res = obstacles.resolution_m
+    ask = contact_questions(occ)
     wps_u = np.ascontiguousarray((np.asarray(waypoints_m, dtype=np.float64) - origin) / res)
     stack_u: list[FloatArray] = [
         np.ascontiguousarray((np.asarray(c, dtype=np.float64) - origin) / res)
@@ -140,15 +141,15 @@ def walk_contacts(
             relaxed_now = False
             if relaxation == "paper" and len(stack_u) > 1:
                 cur, last = stack_u[-1], stack_u[-2]
-                if not segment_blocked(occ, last, w):
+                if not ask.blocked(occ, last, w):
                     walk.confined_checks += 1
-                    if not is_obstacle_confined(occ, cur, last, w):
+                    if not ask.confined(occ, cur, last, w):
                         stack_u.pop()
                         stack_w.pop()
                         walk.relaxed += 1
                         relaxed_now = changed = True
-            if not relaxed_now and segment_blocked(occ, stack_u[-1], w):
-                why = _wrap(occ, origin, res, stack_u, stack_w, prev, w, walk)
+            if not relaxed_now and ask.blocked(occ, stack_u[-1], w):
+                why = _wrap(ask, occ, origin, res, stack_u, stack_w, prev, w, walk)
                 if why:
                     walk.failure = f"waypoint {n} {fmt_point(as_point(waypoints_m[n]))} m: {why}"
                     walk.failed_at = n
@@ -157,10 +158,10 @@ def walk_contacts(
             if relaxation == "taut":
                 while len(stack_u) > 1:
                     cur, last = stack_u[-1], stack_u[-2]
-                    if segment_blocked(occ, last, w):
+                    if ask.blocked(occ, last, w):
                         break
                     walk.sweeps += 1
-                    t, _ = sweep_first_block(occ, last, cur, w)
+                    t, _ = ask.sweep(occ, last, cur, w)
                     if t >= 0.0:
                         break
                     stack_u.pop()
@@ -175,6 +176,7 @@ def walk_contacts(
 
 
 def _wrap(
+    ask: ContactQuestions,
     occ: BoolArray,
     origin: FloatArray,
     res: FloatArray,
@@ -190,14 +192,14 @@ def _wrap(
     for _ in range(MAX_WRAPS_PER_STEP):
         pivot = stack_u[-1]
         walk.sweeps += 1
-        t, x = sweep_first_block(occ, pivot, a, w)
+        t, x = ask.sweep(occ, pivot, a, w)
         if t < 0.0:
             return ""  # the sweep is free: the pivot sees w after all
         if not np.all(np.isfinite(x)):
             return f"no wrap point found sweeping from contact {fmt_point(stack_w[-1])} m"
         a_new = a + t * (w - a)
-        if np.max(np.abs(x - pivot)) < 1e-9 or segment_blocked(occ, pivot, x) or (
-            segment_blocked(occ, x, a_new)
+        if np.max(np.abs(x - pivot)) < 1e-9 or ask.blocked(occ, pivot, x) or (
+            ask.blocked(occ, x, a_new)
         ):
             return (
                 f"wrap point {fmt_point(as_point(origin + x * res))} m from contact "
@@ -206,7 +208,7 @@ def _wrap(
         stack_u.append(x)
         stack_w.append(as_point(origin + x * res))
         walk.formed += 1
-        if not segment_blocked(occ, x, w):
+        if not ask.blocked(occ, x, w):
             return ""
         a = a_new
     return f"more than {MAX_WRAPS_PER_STEP} contacts needed in one step"

@@ -17,15 +17,19 @@ and search are numpy (``SMALL_ROADMAP_NODES``). A first plan there compiles a ha
 kernels instead of forty; the box sweep, the clearance shortcuts, the bucketed neighbour
 search and their parallel forms compile on the first map that needs them. Each numpy form
 gives its kernel's answer, bit for bit (``tests/planners/test_small_maps.py``).
+
+Numba itself is imported on the first call of a kernel, not when a module defining one is
+imported (``kernel``): importing numba and loading its first cached kernel cost a fresh
+process ~0.7 s, and the small-map forms the studio plans with need neither.
 """
 
 from __future__ import annotations
 
+import functools
+import sys
 import types
 from collections.abc import Callable
-from typing import Any
-
-import numba
+from typing import Any, TypeVar
 
 # Work (voxel-walk steps, node visits, ...) below which one thread is as fast as two: a
 # parallel region costs ~10 us to start and, on a busy 2-core machine, can wait milliseconds
@@ -39,9 +43,97 @@ SMALL_MAP_VOXELS = 1 << 16
 SMALL_ROADMAP_NODES = 1500
 
 
+F = TypeVar("F", bound=Callable[..., Any])
+
+# ``prange`` in a kernel body: ``range`` until numba is imported, then ``numba.prange``
+# (every kernel module's binding is replaced with it before any kernel compiles).
+prange = range
+
+# Packages whose modules may hold kernels or names bound to them.
+_OUR_PACKAGES = ("planners", "hal", "missiond", "bench", "tests")
+
+
+class LazyKernel:
+    """A ``numba.njit(cache=True, ...)`` kernel whose dispatcher is made on first use.
+
+    Numba resolves a kernel's callees from its module's globals when it compiles, so on the
+    first use every lazy kernel gets its dispatcher at once and every module name bound to a
+    lazy kernel (or to the ``prange`` placeholder) is rebound to the real thing
+    (``_materialise``); from then on compiled code only ever sees dispatchers. Called from
+    Python before that, or through a name bound elsewhere, it forwards to its dispatcher.
+    """
+
+    def __init__(self, py_func: Callable[..., Any], options: dict[str, Any]) -> None:
+        self.py_func = py_func
+        self.options = options
+        self._dispatcher: Any = None
+        functools.update_wrapper(self, py_func)
+        _pending.append(self)
+
+    @property
+    def dispatcher(self) -> Any:
+        if self._dispatcher is None:
+            _materialise()
+        return self._dispatcher
+
+    def __call__(self, *args: Any) -> Any:
+        return self.dispatcher(*args)
+
+    def __getattr__(self, name: str) -> Any:  # signatures, stats, ... of the dispatcher
+        if name.startswith("__") or name in ("py_func", "options", "_dispatcher"):
+            raise AttributeError(name)
+        return getattr(self.dispatcher, name)
+
+
+_pending: list[LazyKernel] = []
+_numba: Any = None
+
+
+def numba_module() -> Any:
+    """numba, imported now if it was not (and every lazy kernel made ready to compile)."""
+    if _numba is None:
+        _materialise()
+    return _numba
+
+
+def _materialise() -> None:
+    global _numba, prange
+    import numba
+
+    _numba = numba
+    prange = numba.prange
+    made = {}
+    for lazy in _pending:
+        if lazy._dispatcher is None:
+            lazy._dispatcher = numba.njit(cache=True, **lazy.options)(lazy.py_func)
+        made[id(lazy)] = lazy._dispatcher
+    _pending.clear()
+    for name, module in list(sys.modules.items()):
+        if module is None or name.split(".", 1)[0] not in _OUR_PACKAGES:
+            continue
+        namespace = vars(module)
+        for attr, value in list(namespace.items()):
+            if isinstance(value, LazyKernel):
+                namespace[attr] = value.dispatcher if value._dispatcher is not None else value
+            elif value is range and attr == "prange":
+                namespace[attr] = numba.prange
+
+
+def kernel(**options: Any) -> Callable[[F], F]:
+    """``numba.njit(cache=True, **options)``, made when first used (``LazyKernel``); once
+    numba is imported, the dispatcher at once."""
+
+    def wrap(py_func: F) -> F:
+        if _numba is not None:
+            return _numba.njit(cache=True, **options)(py_func)  # type: ignore[no-any-return]
+        return LazyKernel(py_func, options)  # type: ignore[return-value]
+
+    return wrap
+
+
 def serial_and_parallel(py_func: Callable[..., Any]) -> tuple[Any, Any]:
     """(serial, parallel) cached ``njit`` dispatchers of one ``prange`` body."""
-    serial = numba.njit(cache=True, nogil=True)(py_func)
+    serial = kernel(nogil=True)(py_func)
     twin = types.FunctionType(py_func.__code__, py_func.__globals__,
                               py_func.__name__ + "_parallel", py_func.__defaults__,
                               py_func.__closure__)
@@ -49,7 +141,7 @@ def serial_and_parallel(py_func: Callable[..., Any]) -> tuple[Any, Any]:
     twin.__module__ = py_func.__module__
     twin.__doc__ = py_func.__doc__
     twin.__annotations__ = dict(py_func.__annotations__)
-    parallel = numba.njit(cache=True, nogil=True, parallel=True)(twin)
+    parallel = kernel(nogil=True, parallel=True)(twin)
     return serial, parallel
 
 
@@ -80,4 +172,9 @@ def small_roadmap(nodes: int) -> bool:
 def threads_pay(work: float, min_work: float = PARALLEL_MIN_WORK) -> bool:
     """True when ``work`` (at least ``min_work``) is worth a parallel region on this
     process's numba threads."""
-    return work >= min_work and numba.get_num_threads() > 1
+    return work >= min_work and num_threads() > 1
+
+
+def num_threads() -> int:
+    """numba's thread count for parallel kernels (imports numba)."""
+    return int(numba_module().get_num_threads())

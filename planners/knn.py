@@ -4,15 +4,14 @@ rule), from uniform-grid buckets, and a space-filling order of the nodes (numba 
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
 from planners import jit
 from planners.grid import FloatArray, IntArray
-from planners.jit import serial_and_parallel, threads_pay
+from planners.jit import kernel, prange, serial_and_parallel, threads_pay
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@kernel(nogil=True, inline="always")
 def _gap(dc: int, offset: float, width: float) -> float:
     """Distance along one axis from a point (``offset`` into its cell) to the cell ``dc``
     cells away."""
@@ -23,7 +22,7 @@ def _gap(dc: int, offset: float, width: float) -> float:
     return 0.0
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@kernel(nogil=True, inline="always")
 def _insert(
     bd: FloatArray, bj: IntArray, row: int, have: int, k: int, d: float, j: int
 ) -> int:
@@ -40,7 +39,7 @@ def _insert(
     return have + 1 if have < k else have
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel(nogil=True)
 def _knn_buckets(
     nodes: FloatArray, count: int, per_cell: float
 ) -> tuple[FloatArray, FloatArray, IntArray, IntArray, IntArray, IntArray, FloatArray]:
@@ -84,7 +83,7 @@ def _knn_buckets(
     return lo, cell_w, g, cell, start, items, xyz
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel(nogil=True)
 def _earlier_node(
     i: int, nodes: FloatArray, k: int,
     lo: FloatArray, cell_w: FloatArray, g: IntArray, cell: IntArray, start: IntArray,
@@ -162,7 +161,7 @@ def _knn_earlier(nodes: FloatArray, k: int, per_cell: float = 3.0) -> tuple[IntA
     while first < n:
         last = min(2 * first, n)
         lo, cell_w, g, cell, start, items, xyz = _knn_buckets(nodes, last, per_cell)
-        for i in numba.prange(first, last):
+        for i in prange(first, last):
             _earlier_node(i, nodes, k, lo, cell_w, g, cell, start, items, xyz, early, early_d)
         first = last
     for i in range(n):

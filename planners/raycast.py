@@ -7,14 +7,13 @@ is allowed; crossing its interior or leaving the grid is not).
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 import numpy.typing as npt
 
 from planners.boxes import occupied_boxes
-from planners.collision import walk_hits, walks_hit
+from planners.collision import walk_hits, walks_hit_numpy
 from planners.grid import BoolArray, FloatArray, OccupancyGrid
-from planners.jit import serial_and_parallel, small_map, threads_pay
+from planners.jit import kernel, num_threads, prange, serial_and_parallel, small_map, threads_pay
 
 # Box faces are moved by this many voxels to get a set of rays surely clear of a box (grown
 # box) and one surely blocked by it (shrunk box); rays in between are walked exactly. It is far
@@ -31,7 +30,7 @@ PARALLEL_MIN_VOXELS = 1 << 20
 _WALK_STEP_COST = 0.15
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel(nogil=True)
 def _angle_bins(
     boxes: npt.NDArray[np.int32], ur0: float, ur1: float, n_bins: int
 ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int32]]:
@@ -84,7 +83,7 @@ def _angle_bins(
     return counts, members
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@kernel(nogil=True, inline="always")
 def _z_span(
     rx: float, ry: float, rz: float, dx: float, dy: float,
     x0: float, x1: float, y0: float, y1: float, z0: float, z1: float,
@@ -134,7 +133,7 @@ def _z_span(
     return True, min(min(v0, v1), min(v2, v3)), max(max(v0, v1), max(v2, v3))
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@kernel(nogil=True, inline="always")
 def _k_range(zmin: float, zmax: float, n2: int) -> tuple[int, int]:
     """Half-open range of k whose centre k + 0.5 lies in the open interval (zmin, zmax)."""
     lo = max(zmin - 0.5, -1.0)
@@ -144,7 +143,7 @@ def _k_range(zmin: float, zmax: float, n2: int) -> tuple[int, int]:
     return max(k0, 0), min(k1, n2)
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel(nogil=True)
 def _sweep_row(
     i: int,
     occ: BoolArray,
@@ -243,7 +242,7 @@ def _reachable_sweep_kernel(
 ) -> BoolArray:
     """The column sweep, rows of the grid shared among threads (on one in its serial form)."""
     out = np.zeros(occ.shape, dtype=np.bool_)
-    for i in numba.prange(occ.shape[0]):
+    for i in prange(occ.shape[0]):
         _sweep_row(i, occ, uav_free, origin, res, reel, max_length_m, boxes, bin_start,
                    bin_members, out)
     return out
@@ -267,7 +266,7 @@ def _reachable_kernel(
     ur1 = (reel[1] - origin[1]) / res[1]
     ur2 = (reel[2] - origin[2]) / res[2]
     max2 = max_length_m * max_length_m
-    for i in numba.prange(n0):
+    for i in prange(n0):
         for j in range(n1):
             for k in range(n2):
                 if not uav_free[i, j, k]:
@@ -303,7 +302,7 @@ def _reachable_rays(
     occ: BoolArray, uav_free: BoolArray, origin: FloatArray, res: FloatArray,
     reel: FloatArray, max_length_m: float,
 ) -> BoolArray:
-    """``_reachable_kernel``'s answer from its rays put to ``walks_hit`` as one batch: the
+    """``_reachable_kernel``'s answer from its rays put to ``walks_hit_numpy`` as one batch: the
     same voxels, the same length test and the same walk endpoints, in the same arithmetic."""
     i, j, k = np.nonzero(uav_free)
     dx = (i + 0.5) * res[0] + origin[0] - reel[0]
@@ -314,7 +313,7 @@ def _reachable_rays(
     ur = (reel - origin) / res
     ua = np.ascontiguousarray(np.broadcast_to(ur, (len(i), 3)))
     ub = np.ascontiguousarray(np.stack([i + 0.5, j + 0.5, k + 0.5], axis=1))
-    seen = ~walks_hit(occ, ua, ub)
+    seen = ~walks_hit_numpy(occ, ua, ub)
     out = np.zeros(occ.shape, dtype=np.bool_)
     out[i[seen], j[seen], k[seen]] = True
     return out
@@ -369,7 +368,7 @@ def straight_reachable(
         raise ValueError(f"method: unknown '{method}'; expected auto, boxes or walk")
     if method == "walk" or not inside or (method == "auto" and small_map(occ.size)):
         return _reachable_walk(occ, free, origin, res, reel, length)
-    boxes = occupied_boxes(occ, threads=numba.get_num_threads())
+    boxes = occupied_boxes(occ, threads=num_threads())
     bin_start, members = _angle_bins(boxes, float(u_reel[0]), float(u_reel[1]), _ANGLE_BINS)
     if method == "auto":
         n0, n1, n2 = occ.shape

@@ -33,11 +33,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-import numba
 import numpy as np
 from scipy import ndimage
 
 from planners.grid import BoolArray, FloatArray, IntArray, OccupancyGrid
+from planners.jit import kernel, prange
 from planners.raycast import straight_reachable
 
 # the 26-neighbour metric's worst overestimate of a straight distance
@@ -66,7 +66,7 @@ def _offsets(res: FloatArray, shape: tuple[int, int, int]) -> tuple[IntArray, Fl
 _DIRS = [(sx, sy, sz) for sx in (1, -1) for sy in (1, -1) for sz in (1, -1)]
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel(nogil=True)
 def _sweep(
     flat: FloatArray, todo: BoolArray, shape: IntArray, offs: IntArray, wts: FloatArray,
     sx: int, sy: int, sz: int,
@@ -98,7 +98,7 @@ def _sweep(
     return changed
 
 
-@numba.njit(cache=True, parallel=True)
+@kernel(parallel=True)
 def _violators(
     flat: FloatArray, todo: BoolArray, shape: IntArray, offs: IntArray, wts: FloatArray
 ) -> IntArray:
@@ -113,7 +113,7 @@ def _violators(
             starts = np.zeros(n0 + 1, dtype=np.int64)
             starts[1:] = np.cumsum(counts)
             out = np.empty(starts[n0], dtype=np.int64)
-        for ii in numba.prange(n0):
+        for ii in prange(n0):
             i = ii + 1
             m = 0
             for j in range(1, n1 + 1):
@@ -136,7 +136,7 @@ def _violators(
     return out
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel(nogil=True)
 def _repair(
     flat: FloatArray, todo: BoolArray, offs: IntArray, wts: FloatArray, seeds: IntArray
 ) -> int:

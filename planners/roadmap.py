@@ -13,12 +13,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-import numba
 import numpy as np
 import numpy.typing as npt
 
 from planners import jit
 from planners.grid import FloatArray, IntArray
+from planners.jit import kernel
 
 if TYPE_CHECKING:
     from scipy import sparse
@@ -81,7 +81,7 @@ class Roadmap:
         return out
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel(nogil=True)
 def _symmetric_csr(
     n: int, indptr: IntArray, indices: IntArray, data: FloatArray
 ) -> tuple[IntArray, IntArray, FloatArray]:
@@ -108,7 +108,7 @@ def _symmetric_csr(
     return degree, out_idx, out_w
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@kernel(nogil=True, inline="always")
 def _heap_swap(heap: IntArray, pos: IntArray, a: int, b: int) -> None:
     va = heap[a]
     vb = heap[b]
@@ -118,7 +118,7 @@ def _heap_swap(heap: IntArray, pos: IntArray, a: int, b: int) -> None:
     pos[va] = b
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@kernel(nogil=True, inline="always")
 def _queue(heap: IntArray, pos: IntArray, dist: FloatArray, v: int, size: int) -> int:
     """Queue node v in the indexed heap, or move it up after its distance dropped; returns the
     heap's new size."""
@@ -133,7 +133,7 @@ def _queue(heap: IntArray, pos: IntArray, dist: FloatArray, v: int, size: int) -
     return size
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel(nogil=True)
 def dijkstra_to_goal(
     indptr: IntArray, indices: IntArray, weights: FloatArray,
     start_nodes: IntArray, start_d: FloatArray, goal_d: FloatArray,
@@ -284,7 +284,7 @@ def components_by_labels(n: int, rows: IntArray, cols: IntArray) -> IntArray:
     return out
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel(nogil=True)
 def _union_find_components(n: int, rows: IntArray, cols: IntArray) -> IntArray:
     """Connected-component labels 0, 1, ... in order of each component's first node
     (union-find with path halving)."""

@@ -12,13 +12,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
-import numba
 import numpy as np
 import numpy.typing as npt
 
-from planners.collision import segments_hit, walk_hits, walks_hit
+from planners.collision import segments_hit, walk_hits, walks_hit_numpy
 from planners.grid import BoolArray, FloatArray, IntArray, OccupancyGrid
-from planners.jit import small_map, threads_pay
+from planners.jit import kernel, num_threads, prange, small_map, threads_pay
 from planners.knn import spatial_order
 
 
@@ -152,7 +151,7 @@ class GridMotionValidator:
         args = (g.occupied, g.origin_m, g.resolution_m, clear, cells_per_m, g.max_m, nodes,
                 np.ascontiguousarray(neighbours, dtype=np.int64), order, hit)
         if parallel:
-            _roadmap_runs_parallel(*args, numba.get_num_threads())
+            _roadmap_runs_parallel(*args, num_threads())
         else:
             _roadmap_runs(*args, 0, 1)
         out: BoolArray = ~hit
@@ -216,7 +215,7 @@ def clearance_map(grid: OccupancyGrid) -> tuple[FloatArray, FloatArray]:
     return np.ascontiguousarray(clear), cell_m
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@kernel(nogil=True, inline="always")
 def _clearance_at(
     clear: FloatArray, cells_per_m: FloatArray, origin: FloatArray, top: FloatArray,
     p0: float, p1: float, p2: float,
@@ -239,7 +238,7 @@ def _clearance_at(
 SHORT_MOTION_BOX_VOXELS = 27
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel(nogil=True)
 def _motion_hits(
     occ: npt.NDArray[np.bool_],
     origin: FloatArray,
@@ -310,7 +309,7 @@ def _motion_hits(
     return walk_hits(occ, ua0, ua1, ua2, ub0, ub1, ub2)
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel(nogil=True)
 def _motions_hit(
     occ: npt.NDArray[np.bool_],
     origin: FloatArray,
@@ -332,7 +331,7 @@ def _motions_hit(
     return out
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel(nogil=True)
 def _roadmap_runs(
     occ: npt.NDArray[np.bool_], origin: FloatArray, res: FloatArray, clear: FloatArray,
     cells_per_m: FloatArray, top: FloatArray, nodes: FloatArray, neighbours: IntArray,
@@ -355,7 +354,7 @@ def _roadmap_runs(
                                              nodes[j, 0], nodes[j, 1], nodes[j, 2])
 
 
-@numba.njit(cache=True, nogil=True, parallel=True)
+@kernel(nogil=True, parallel=True)
 def _roadmap_runs_parallel(
     occ: npt.NDArray[np.bool_], origin: FloatArray, res: FloatArray, clear: FloatArray,
     cells_per_m: FloatArray, top: FloatArray, nodes: FloatArray, neighbours: IntArray,
@@ -363,7 +362,7 @@ def _roadmap_runs_parallel(
 ) -> None:
     """``_roadmap_runs`` over every run, the runs dealt out to threads in turn (clutter is
     not spread evenly, so halves of the map would not balance)."""
-    for t in numba.prange(threads):
+    for t in prange(threads):
         _roadmap_runs(occ, origin, res, clear, cells_per_m, top, nodes, neighbours, order, hit,
                       t, threads)
 
@@ -382,7 +381,7 @@ PARALLEL_MIN_MOTIONS = 4096
 ROADMAP_PARALLEL_MIN_WORK = 1 << 18
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel(nogil=True)
 def _fan_blocked(
     occ: npt.NDArray[np.bool_],
     origin: FloatArray,
@@ -450,7 +449,7 @@ def fan_rays_blocked(
     occ: BoolArray, origin: FloatArray, res: FloatArray, reel: FloatArray,
     a: FloatArray, b: FloatArray, spacing_m: float, per_spacing: int,
 ) -> BoolArray:
-    """``_fan_blocked``'s answer with its rays put to ``walks_hit`` as one batch: the same
+    """``_fan_blocked``'s answer with its rays put to ``walks_hit_numpy`` as one batch: the same
     points of each motion and the same reel -> point walks, in the same arithmetic (a small
     map)."""
     lo, hi = canonical_motions(a, b)
@@ -462,7 +461,7 @@ def fan_rays_blocked(
     f = (q / count[motion])[:, None]
     ub = np.ascontiguousarray((lo[motion] + d[motion] * f - origin) / res)
     ua = np.ascontiguousarray(np.broadcast_to((reel - origin) / res, ub.shape))
-    hit = walks_hit(occ, ua, ub)
+    hit = walks_hit_numpy(occ, ua, ub)
     out = np.zeros(len(a), dtype=np.bool_)
     out[motion[hit]] = True
     return out

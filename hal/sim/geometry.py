@@ -7,11 +7,11 @@ with an implementation of their own (``tests/truth.py``), not with this one.
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 import numpy.typing as npt
 
 from planners.grid import Box
+from planners.jit import kernel
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -25,7 +25,7 @@ def boxes_array(boxes: tuple[Box, ...] | list[Box]) -> tuple[FloatArray, FloatAr
     return lo, hi
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel(nogil=True)
 def sphere_hit(p: FloatArray, radius_m: float, lo: FloatArray, hi: FloatArray) -> int:
     """Index of the first box the closed ball (p, radius) reaches into, or -1 (touching at
     exactly the radius is not a hit)."""
@@ -44,7 +44,7 @@ def sphere_hit(p: FloatArray, radius_m: float, lo: FloatArray, hi: FloatArray) -
     return -1
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel(nogil=True)
 def _depth(q: FloatArray, lo: FloatArray, hi: FloatArray, i: int) -> float:
     d = 1e300
     for a in range(3):
@@ -52,7 +52,7 @@ def _depth(q: FloatArray, lo: FloatArray, hi: FloatArray, i: int) -> float:
     return d
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel(nogil=True)
 def polyline_penetration_m(pts: FloatArray, lo: FloatArray, hi: FloatArray) -> float:
     """Deepest any point of the polyline lies inside a box (distance to the box surface; 0
     when it only touches or misses). Per segment and box: slab-clip, then a ternary search

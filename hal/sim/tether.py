@@ -23,11 +23,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
-import numba
 import numpy as np
 import numpy.typing as npt
 
 from planners.grid import Box, box_edges
+from planners.jit import kernel
 from planners.segments import nearest_segment_point
 
 FloatArray = npt.NDArray[np.float64]
@@ -38,7 +38,7 @@ _A_EPS = 1e-7
 _T_START = 1e-6
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel(nogil=True)
 def _first_edge_crossing(
     c: FloatArray, p0: FloatArray, p1: FloatArray, e0: FloatArray, e1: FloatArray, skip: int,
     skip2: int, released: int,
