@@ -27,6 +27,8 @@ Distance approximation, and its error
   studio (3.3 m room, 8 m tether) the margin is never approached.
 All loops are numba (the visibility kernel runs in parallel; the shortest paths use fast
 sweeping to an exactly checked fixpoint), with no Python per voxel: grids of 16 M voxels are fine.
+A small map (``planners.jit.small_map``) solves the same equations in numpy, a pass over
+all voxels at a time, and grows the start's component by dilation: no compiler, no scipy.
 """
 
 from __future__ import annotations
@@ -34,10 +36,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from scipy import ndimage
 
 from planners.grid import BoolArray, FloatArray, IntArray, OccupancyGrid
-from planners.jit import kernel, prange
+from planners.jit import kernel, prange, small_map
 from planners.raycast import straight_reachable
 
 # the 26-neighbour metric's worst overestimate of a straight distance
@@ -200,6 +201,10 @@ def geodesic_sweeps(
     flat = np.pad(dist, 1, constant_values=np.inf).ravel()
     ftodo = np.pad(todo, 1, constant_values=False).ravel()
     offs, wts = _offsets(res, (int(shape[0]), int(shape[1]), int(shape[2])))
+    if small_map(dist.size):
+        updates = _relax_numpy(flat, ftodo, offs, wts)
+        out = flat.reshape(tuple(int(v) + 2 for v in shape))[1:-1, 1:-1, 1:-1]
+        return np.ascontiguousarray(out), updates
     for s, (sx, sy, sz) in enumerate(_DIRS):
         _sweep(flat, ftodo, shape, offs[s], wts[s], sx, sy, sz)
     # parallel even on small maps: measured, its serial form compiles 0.7 s slower
@@ -207,6 +212,48 @@ def geodesic_sweeps(
     updates = int(_repair(flat, ftodo, offs, wts, seeds)) if seeds.size else 0
     out = flat.reshape(tuple(int(v) + 2 for v in shape))[1:-1, 1:-1, 1:-1]
     return np.ascontiguousarray(out), updates
+
+
+def _relax_numpy(flat: FloatArray, todo: BoolArray, offs: IntArray, wts: FloatArray) -> int:
+    """Bellman's equations solved in numpy (a small map): every ``todo`` voxel takes the best
+    of its 26 neighbours, all at once, until none improves any. The fixed point is the
+    graph's shortest-path distances; the kernels reach it within their repair tolerance
+    (1e-12 per voxel). Returns the number of voxel updates."""
+    cells = np.flatnonzero(todo)
+    moves = [(int(offs[r, e]), float(wts[r, e])) for r in (0, 7) for e in range(13)]
+    updates = 0
+    while cells.size:
+        best = flat[cells]
+        for off, w in moves:
+            np.minimum(best, flat[cells + off] + w, out=best)
+        better = best < flat[cells]
+        if not better.any():
+            break
+        flat[cells[better]] = best[better]
+        updates += int(better.sum())
+    return updates
+
+
+def _component_numpy(free: BoolArray, start: tuple[int, ...]) -> BoolArray:
+    """The 26-connected component of ``free`` holding ``start``, grown a voxel ring at a
+    time (a small map; ``ndimage.label``'s component otherwise)."""
+    comp = np.zeros(free.shape, dtype=np.bool_)
+    comp[start] = True
+    while True:
+        grown = comp.copy()
+        for ax in range(3):  # the 3 x 3 x 3 cube is three 3-voxel lines
+            lo = [slice(None)] * 3
+            hi = [slice(None)] * 3
+            lo[ax] = slice(None, -1)
+            hi[ax] = slice(1, None)
+            step = grown.copy()
+            step[tuple(lo)] |= grown[tuple(hi)]
+            step[tuple(hi)] |= grown[tuple(lo)]
+            grown = step
+        grown &= free
+        if np.array_equal(grown, comp):
+            return comp
+        comp = grown
 
 
 def tether_distance_m(
@@ -254,7 +301,12 @@ def contact_reachable(
     s_idx = obstacles.voxel_of(start)
     if not free_uav[s_idx]:
         return out
-    labels, _ = ndimage.label(free_uav, structure=np.ones((3, 3, 3), dtype=np.bool_))
-    component = labels == labels[s_idx]
+    if small_map(free_uav.size):
+        component = _component_numpy(free_uav, s_idx)
+    else:
+        from scipy import ndimage
+
+        labels, _ = ndimage.label(free_uav, structure=np.ones((3, 3, 3), dtype=np.bool_))
+        component = labels == labels[s_idx]
     dist = tether_distance_m(obstacles, tether_origin_m, max_tether_length_m)
     return np.asarray(component & (dist <= max_tether_length_m))

@@ -7,10 +7,12 @@ import heapq
 import itertools
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from missiond.mission import data_dir, load_mission
+from planners import jit
 from planners.grid import Box, grid_from_boxes, inflate
 from planners.raycast import straight_reachable
 from planners.reach_contact import NEIGHBOUR_METRIC_RATIO, contact_reachable, tether_distance_m
@@ -146,9 +148,12 @@ def test_adding_an_obstacle_never_grows_the_reachable_space(boxes, extra, length
     assert not np.any(r2 & ~r1)
 
 
+@pytest.mark.parametrize("small", [True, False], ids=["numpy", "kernels"])
 @settings(max_examples=20, deadline=None)
 @given(seed=st.integers(0, 10_000), aniso=st.sampled_from([(0.1, 0.1, 0.1), (0.1, 0.2, 0.15)]))
-def test_fast_sweeping_equals_dijkstra_on_the_26_neighbour_graph(seed: int, aniso) -> None:  # type: ignore[no-untyped-def]
+def test_fast_sweeping_equals_dijkstra_on_the_26_neighbour_graph(  # type: ignore[no-untyped-def]
+    small: bool, seed: int, aniso
+) -> None:
     from scipy import sparse
     from scipy.sparse import csgraph
 
@@ -161,7 +166,9 @@ def test_fast_sweeping_equals_dijkstra_on_the_26_neighbour_graph(seed: int, anis
     dist = np.where(seeds, rng.uniform(0.0, 2.0, shape), np.inf)
     todo = free & ~seeds
     res = np.asarray(aniso)
-    got, _ = geodesic_sweeps(dist.copy(), todo, res)
+    with pytest.MonkeyPatch.context() as mp:  # the small map's numpy form, or the kernels
+        mp.setattr(jit, "SMALL_MAP_VOXELS", 1 << 62 if small else -1)
+        got, _ = geodesic_sweeps(dist.copy(), todo, res)
     n = free.size
     ids = np.arange(n).reshape(shape)
     rows, cols, wts = [], [], []
