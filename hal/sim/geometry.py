@@ -1,8 +1,10 @@
 """Exact geometry of the world's obstacle boxes for the simulator's own physics checks: the UAV
 sphere against the boxes, and how deep the tether polyline reaches into them.
 
-Compiled (numba, cached) because it runs every physics step. The tests check the simulator
-with an implementation of their own (``tests/truth.py``), not with this one.
+Compiled (numba, cached) because it runs every physics step; small scenes
+(``SMALL_SCENE_BOXES``) take numpy forms that give the kernels' answers bit for bit, so a fresh
+process flying one never imports numba. The tests check the simulator with an implementation
+of their own (``tests/truth.py``), not with this one.
 """
 
 from __future__ import annotations
@@ -14,6 +16,16 @@ from planners.grid import Box
 from planners.jit import kernel
 
 FloatArray = npt.NDArray[np.float64]
+
+# Scenes of at most this many boxes take the numpy forms: those cost tens of microseconds a
+# call whatever the size, a kernel ~1 us, but loading numba costs a fresh process ~0.8 s, and
+# small scenes (the bundled studio has one box) are what a fresh ``missiond fly`` meets.
+SMALL_SCENE_BOXES = 64
+
+
+def small_scene(n_boxes: int) -> bool:
+    """True when a scene of ``n_boxes`` boxes takes the numpy forms (``SMALL_SCENE_BOXES``)."""
+    return n_boxes <= SMALL_SCENE_BOXES
 
 
 def boxes_array(boxes: tuple[Box, ...] | list[Box]) -> tuple[FloatArray, FloatArray]:
@@ -98,3 +110,77 @@ def polyline_penetration_m(pts: FloatArray, lo: FloatArray, hi: FloatArray) -> f
                 q[ax] = a[ax] + 0.5 * (x0 + x1) * (b[ax] - a[ax])
             best = max(best, _depth(q, lo, hi, i))
     return best
+
+
+# ---------------------------------------------------------------- numpy forms (small scenes)
+#
+# The kernels' arithmetic, element-wise over boxes (and segment-box pairs), in the kernels'
+# order: each value is the same IEEE operation on the same operands, so the answers are the
+# same bits. ``min``/``max`` as the kernels (Python's) take them: a later value only replaces
+# the running one when strictly smaller/greater (``np.where`` on that comparison).
+
+
+def sphere_hit_numpy(p: FloatArray, radius_m: float, lo: FloatArray, hi: FloatArray) -> int:
+    """``sphere_hit`` without numba (small scenes): every box at once, the first hit wins."""
+    if lo.shape[0] == 0:
+        return -1
+    g = np.where(p < lo, lo - p, np.where(p > hi, p - hi, 0.0))
+    sq = g * g
+    # the kernel adds nothing on an axis p is within; adding +0.0 to a sum >= +0 is exact
+    d2 = sq[:, 0] + sq[:, 1] + sq[:, 2]
+    hits = np.flatnonzero(d2 < radius_m * radius_m - 1e-12)
+    return int(hits[0]) if hits.size else -1
+
+
+def _depths_numpy(q: FloatArray, lo: FloatArray, hi: FloatArray) -> FloatArray:
+    """``_depth`` of each point of ``q`` (..., 3) in its box: the kernel's running ``min``
+    skips NaN and starts at 1e300, as ``fmin`` from 1e300 does (the same value; only the
+    sign of a zero may differ, which no comparison or positive maximum sees)."""
+    return np.fmin.reduce(np.fmin(q - lo, hi - q), axis=-1, initial=1e300)  # type: ignore[no-any-return]
+
+
+def polyline_penetration_m_numpy(pts: FloatArray, lo: FloatArray, hi: FloatArray) -> float:
+    """``polyline_penetration_m`` without numba (small scenes): the slab clip over every
+    (segment, box) pair at once, then the 60 ternary-search steps over the pairs left."""
+    if pts.shape[0] < 2 or lo.shape[0] == 0:
+        return 0.0
+    a = pts[:-1]
+    d = pts[1:] - a                                      # (s, 3): b - a, as the kernel
+    flat = np.abs(d) < 1e-15
+    a3, lo3, hi3 = a[:, None, :], lo[None, :, :], hi[None, :, :]
+    # a flat axis outside the open slab rejects the pair (the kernel's break)
+    ok = ~np.any(flat[:, None, :] & ((a3 <= lo3) | (a3 >= hi3)), axis=2)
+    den = np.where(flat, 1.0, d)[:, None, :]           # flat axes: never used
+    u0 = (lo3 - a3) / den
+    u1 = (hi3 - a3) / den
+    swap = u0 > u1
+    u_near = np.where(swap, u1, u0)
+    u_far = np.where(swap, u0, u1)
+    t0 = np.zeros(ok.shape)
+    t1 = np.ones(ok.shape)
+    for ax in range(3):
+        live = ~flat[:, None, ax]
+        v = u_near[..., ax]
+        t0 = np.where(live & (v > t0), v, t0)          # max(t0, u0)
+        v = u_far[..., ax]
+        t1 = np.where(live & (v < t1), v, t1)          # min(t1, u1)
+    seg, box = np.nonzero(ok & ~(t1 <= t0))
+    if seg.size == 0:
+        return 0.0
+    x0, x1 = t0[seg, box], t1[seg, box]
+    pa, pd, plo, phi = a[seg], d[seg], lo[box], hi[box]
+    pa2, pd2, plo2, phi2 = pa[:, None, :], pd[:, None, :], plo[:, None, :], phi[:, None, :]
+    m = np.empty((seg.size, 2))                         # m1, m2 of each pair
+    for _ in range(60):
+        third = (x1 - x0) / 3.0
+        np.add(x0, third, out=m[:, 0])
+        np.subtract(x1, third, out=m[:, 1])
+        f = _depths_numpy(pa2 + m[:, :, None] * pd2, plo2, phi2)
+        left = f[:, 0] < f[:, 1]
+        x0 = np.where(left, m[:, 0], x0)
+        x1 = np.where(left, x1, m[:, 1])
+    depth = _depths_numpy(pa + (0.5 * (x0 + x1))[:, None] * pd, plo, phi)
+    # the kernel's running max from 0.0 keeps the largest depth above 0 (one value, whichever
+    # pair reaches it first), else 0.0
+    deepest = float(depth.max())
+    return deepest if deepest > 0.0 else 0.0

@@ -86,6 +86,7 @@ class Client:
         if payload is not None:
             kwargs["payload"] = payload
             kwargs["encoding"] = zenoh.Encoding.APPLICATION_JSON
+        asked = time.monotonic()
         replies = self.session.get(cmd_key(vid, verb), **kwargs)
         for r in replies:
             if r.ok is not None:
@@ -98,7 +99,11 @@ class Client:
                 if text == "Timeout":  # zenoh's own answer when the query deadline passes
                     break
                 return error(f"zenoh error reply: {text}")
-        raise TimeoutError(f"{cmd_key(vid, verb)}: no reply within {timeout_s:g} s; "
+        waited_s = time.monotonic() - asked
+        # zenoh ends a query at once when nothing on the network serves its key
+        why = (f"no reply within {timeout_s:g} s" if waited_s >= 0.9 * timeout_s
+               else f"no reply (nothing serves it; asked for {waited_s:.1f} s)")
+        raise TimeoutError(f"{cmd_key(vid, verb)}: {why}; "
                            "is missiond running with this id and endpoint?")
 
     def cmd(self, verb: str, args: dict[str, Any] | None = None, *,
