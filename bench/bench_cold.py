@@ -4,9 +4,12 @@ Run from the project root: ``.venv/bin/python bench/bench_cold.py`` (``--rounds 
 ``--ref TREE`` to time another checkout's code beside this one, ``--skip-kernels``).
 
 Prints
+- whether the first ``plan`` of each studio mission imports numba at all (a small map
+  plans in numpy forms: ``planners/jit.py``), and how long it takes;
 - a per-kernel table: the compile time of each numba kernel (self time, the kernels it
-  compiles inline excluded) on the first ``plan`` of each studio mission, in one process
-  with an empty cache;
+  compiles inline excluded) on the first ``plan`` of each studio mission with the kernels
+  (``jit.use_kernels_for_small_maps(True)``: what the daemon's warm-up compiles, and what a
+  map over ``jit.SMALL_MAP_VOXELS`` voxels compiles), in one process with an empty cache;
 - the wall time of fresh processes: the first ``missiond plan`` of the studio with an empty
   numba cache (cold), then ``plan``, ``reach``, ``fly`` and ``cmd status`` with that cache
   filled (warm), each against ``python -c 'import numpy'`` measured in the same rounds, and
@@ -37,10 +40,18 @@ CLI = "import sys; from missiond.cli import main; sys.exit(main(sys.argv[1:]))"
 
 
 def kernel_table(missions: list[str]) -> None:
-    """Child process: plan each mission with an empty cache, timing each kernel's compile."""
-    from numba.core import dispatcher
-
+    """Child process: plan each mission in the small-map forms, then with the kernels and an
+    empty cache, timing each kernel's compile."""
     from missiond.mission import load_mission, plan_mission
+    from planners import jit
+
+    for name in missions:
+        t0 = time.perf_counter()
+        result = plan_mission(load_mission(str(ROOT / "configs" / f"{name}.yaml")))
+        print(f"  {name}: {result.status.value} in {time.perf_counter() - t0:.2f} s "
+              f"(small-map forms; numba imported: {'numba' in sys.modules})", flush=True)
+    jit.use_kernels_for_small_maps(True)
+    from numba.core import dispatcher
 
     spent: dict[str, list[float]] = {}  # kernel -> [self s, inclusive s, signatures]
     stack: list[float] = []  # inclusive time of the kernels compiled inside the current one
@@ -78,7 +89,7 @@ def kernel_table(missions: list[str]) -> None:
         t0 = time.perf_counter()
         result = plan_mission(load_mission(str(ROOT / "configs" / f"{name}.yaml")))
         print(f"  {name}: {result.status.value} in {time.perf_counter() - t0:.2f} s "
-              "(first plan in this process)", flush=True)
+              "(kernels, first plan with them in this process)", flush=True)
     total = sum(r[0] for r in spent.values())
     print(f"\n  {'kernel (CPU s of compiling)':<44} {'calls':>5} {'self s':>7} {'incl s':>7}")
     for name, (self_s, incl_s, sigs) in sorted(spent.items(), key=lambda kv: -kv[1][0]):

@@ -10,17 +10,18 @@ outputs; no reduction runs across threads). Numba names a cache entry after the 
 qualified name, not its flags, so the parallel twin is a copy of the function under its own
 name and each form has its own cache entry: a small map compiles and loads the serial one only.
 
-Small maps (``SMALL_MAP_VOXELS``, the bundled studio has 1 000 voxels) go further: every
-segment question is one batch for ``planners.collision.walks_hit`` (states, motions, fans and
-reachability rays as endpoint arrays built in numpy), and the roadmap's neighbour lists, graph
-and search are numpy (``SMALL_ROADMAP_NODES``). A first plan there compiles a handful of
-kernels instead of forty; the box sweep, the clearance shortcuts, the bucketed neighbour
-search and their parallel forms compile on the first map that needs them. Each numpy form
-gives its kernel's answer, bit for bit (``tests/planners/test_small_maps.py``).
-
-Numba itself is imported on the first call of a kernel, not when a module defining one is
-imported (``kernel``): importing numba and loading its first cached kernel cost a fresh
-process ~0.7 s, and the small-map forms the studio plans with need neither.
+Small maps (``SMALL_MAP_VOXELS``, the bundled studio has 1 000 voxels) need no compiler at
+all: every segment question about one (states, motions, fans and reachability rays) is one
+batch for ``planners.collision.walks_hit_numpy``, the contact walk asks its three questions in
+numpy (``planners.confined.contact_questions``), the reachable space relaxes its distances in
+numpy, and the roadmap's neighbour lists, graph and search are numpy
+(``SMALL_ROADMAP_NODES``). Each numpy form gives its kernel's answer bit for bit (the tests
+beside each), but for the reachable space's tether distances: numpy relaxes them to the
+exact fixed point, which the kernels reach within their 1e-12 repair tolerance. The kernels
+compile on the first map that needs them. Numba itself is imported
+on the first call of a kernel, not when a module defining one is imported (``kernel``):
+importing numba and loading its first cached kernel cost a fresh process ~0.7 s, more than a
+whole plan of the studio.
 """
 
 from __future__ import annotations

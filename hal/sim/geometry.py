@@ -136,7 +136,8 @@ def _depths_numpy(q: FloatArray, lo: FloatArray, hi: FloatArray) -> FloatArray:
     """``_depth`` of each point of ``q`` (..., 3) in its box: the kernel's running ``min``
     skips NaN and starts at 1e300, as ``fmin`` from 1e300 does (the same value; only the
     sign of a zero may differ, which no comparison or positive maximum sees)."""
-    return np.fmin.reduce(np.fmin(q - lo, hi - q), axis=-1, initial=1e300)  # type: ignore[no-any-return]
+    depth: FloatArray = np.fmin.reduce(np.fmin(q - lo, hi - q), axis=-1, initial=1e300)
+    return depth
 
 
 def polyline_penetration_m_numpy(pts: FloatArray, lo: FloatArray, hi: FloatArray) -> float:

@@ -26,7 +26,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 import numpy.typing as npt
 
-from planners.grid import Box, box_edges
+from hal.sim.geometry import small_scene
+from planners.grid import EDGES_PER_BOX, Box, box_edges
 from planners.jit import kernel
 from planners.segments import nearest_segment_point
 
@@ -95,6 +96,52 @@ def _first_edge_crossing(
     return best, best_t, best_u
 
 
+def first_edge_crossing_numpy(
+    c: FloatArray, p0: FloatArray, p1: FloatArray, e0: FloatArray, e1: FloatArray, skip: int,
+    skip2: int, released: int,
+) -> tuple[int, float, float]:
+    """``_first_edge_crossing`` without numba (small scenes, ``SMALL_SCENE_BOXES``): every
+    edge at once, the kernel's expressions in its order (the same bits), and the first edge
+    with the strictly smallest t, as the kernel's scan keeps."""
+    n = e0.shape[0]
+    if n == 0:
+        return -1, 2.0, 0.0
+    cx, cy, cz = c.tolist()
+    p0x, p0y, p0z = p0.tolist()
+    p1x, p1y, p1z = p1.tolist()
+    v1x, v1y, v1z = p0x - cx, p0y - cy, p0z - cz
+    v2x, v2y, v2z = p1x - p0x, p1y - p0y, p1z - p0z
+    v3 = -(e1 - e0)
+    r = e0 - c
+    v3x, v3y, v3z = v3[:, 0], v3[:, 1], v3[:, 2]
+    rx, ry, rz = r[:, 0], r[:, 1], r[:, 2]
+    # the 2x2 minors the kernel writes more than once (the same operands, the same value)
+    m23 = v2y * v3z - v2z * v3y
+    m13 = v1y * v3z - v1z * v3y
+    m12 = v1y * v2z - v1z * v2y
+    mr3 = ry * v3z - rz * v3y
+    m1r = v1y * rz - v1z * ry
+    det = v1x * m23 - v2x * m13 + v3x * m12
+    live = ~(np.abs(det) < 1e-14)
+    for k in (skip, skip2):
+        if 0 <= k < n:
+            live[k] = False
+    den = np.where(live, det, 1.0)
+    a = (rx * m23 - v2x * mr3 + v3x * (ry * v2z - rz * v2y)) / den
+    b = (v1x * mr3 - rx * m13 + v3x * m1r) / den
+    u = (v1x * (v2y * rz - v2z * ry) - v2x * m1r + rx * m12) / den
+    live &= ~((a <= _A_EPS) | (a > 1.0) | (u < 0.0) | (u > 1.0) | (b < 0.0) | (b > a))
+    t = b / np.where(live, a, 1.0)
+    if 0 <= released < n and t[released] < _T_START:
+        live[released] = False
+    # NaN never wins in the kernel (t < best_t is false); the candidates' t lie in [0, 1]
+    t_best = np.where(live & (t < 2.0), t, np.inf)
+    i = int(np.argmin(t_best))
+    if not t_best[i] < 2.0:
+        return -1, 2.0, 0.0
+    return i, float(t[i]), float(u[i])
+
+
 # Release when the string bends back around its edge by more than this (sine of the angle).
 RELEASE_SIN = 0.01
 _SWEEP_GUARD = 64
@@ -130,6 +177,8 @@ class PhysicalTether:
 
     def _set_edges(self, boxes: tuple[Box, ...] | list[Box]) -> None:
         self.edge_start_m, self.edge_end_m = box_edges(boxes)
+        # the numpy crossing for small scenes (no numba in a fresh process), decided here once
+        self._small = small_scene(len(self.edge_start_m) // EDGES_PER_BOX)
         d = self.edge_end_m - self.edge_start_m
         n = np.linalg.norm(d, axis=1, keepdims=True) if len(d) else np.ones((0, 1))
         self._edge_dir = d / np.where(n > 0.0, n, 1.0)
@@ -237,6 +286,7 @@ class PhysicalTether:
         rev.reel_m = np.asarray(reel_m, dtype=np.float64).copy()
         rev.edge_start_m, rev.edge_end_m = self.edge_start_m, self.edge_end_m
         rev._edge_dir, rev._edge_len = self._edge_dir, self._edge_len
+        rev._small = self._small
         rev.wraps = [replace(w, sign=-w.sign) for w in reversed(self.wraps)]
         rev.uav_m = np.asarray(uav_m, dtype=np.float64).copy()
         rev.formed = rev.relaxed = rev.slips_refused = rev.guard_hits = 0
@@ -256,7 +306,8 @@ class PhysicalTether:
             top = self.top_m()
             n = len(self.wraps) - 1
             # the top's own edge passes through the fixed end; every other edge counts
-            idx, t, u = _first_edge_crossing(
+            crossing = first_edge_crossing_numpy if self._small else _first_edge_crossing
+            idx, t, u = crossing(
                 top, start, end_m, self.edge_start_m, self.edge_end_m,
                 self._edge_of(n), -1, released,
             )
@@ -329,8 +380,9 @@ class PhysicalTether:
         old = w.point_m
         prev = self._below(n)
         nxt = self.wraps[n + 1].point_m if n + 1 < len(self.wraps) else self.uav_m
+        crossing = first_edge_crossing_numpy if self._small else _first_edge_crossing
         for anchor, other in ((prev, n - 1), (nxt, n + 1)):
-            idx, _, _ = _first_edge_crossing(
+            idx, _, _ = crossing(
                 anchor, old, new_m, self.edge_start_m, self.edge_end_m,
                 w.edge_index, self._edge_of(other), -1,
             )

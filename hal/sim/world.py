@@ -40,7 +40,14 @@ import numpy as np
 import numpy.typing as npt
 
 from hal.sim.catenary import span_seen
-from hal.sim.geometry import boxes_array, polyline_penetration_m, sphere_hit
+from hal.sim.geometry import (
+    boxes_array,
+    polyline_penetration_m,
+    polyline_penetration_m_numpy,
+    small_scene,
+    sphere_hit,
+    sphere_hit_numpy,
+)
 from hal.sim.tether import PhysicalTether
 from hal.types import Health, TetherRates, TetherReading, TetherSetpoint
 from planners.catenary import NOMINAL_TENSION_N, NOMINAL_WEIGHT_N_PER_M
@@ -159,13 +166,15 @@ def reel_along(path: tuple[tuple[float, float, float, float], ...], start_m: Flo
 
 class _SimMap:
     """What the world collides with: the obstacle boxes and the map's bounds (where its
-    knowledge ends; none without a grid), and the floor a landed UAV rests on."""
+    knowledge ends; none without a grid), and the floor a landed UAV rests on. A small scene
+    (``hal.sim.geometry.SMALL_SCENE_BOXES``) is checked with numpy, not numba."""
 
-    __slots__ = ("boxes_hi_m", "boxes_lo_m", "bounds_m", "floor_z_m", "grid")
+    __slots__ = ("boxes_hi_m", "boxes_lo_m", "bounds_m", "floor_z_m", "grid", "small")
 
     def __init__(self, grid: OccupancyGrid | None, obstacle_boxes: tuple[Box, ...]) -> None:
         self.grid = grid
         self.boxes_lo_m, self.boxes_hi_m = boxes_array(obstacle_boxes)
+        self.small = small_scene(len(obstacle_boxes))
         self.bounds_m: tuple[FloatArray, FloatArray] | None = None
         if grid is not None:
             self.bounds_m = (np.asarray(grid.origin_m, dtype=np.float64),
@@ -185,7 +194,8 @@ class _SimMap:
                     return (f"collision at t={t_s:.2f} s: the UAV left the map "
                             f"({axis} = {p[i]:.3f} m, map {lo[i]:g}..{hi[i]:g} m, body "
                             f"radius {r:g} m)")
-        k = sphere_hit(p, radius_m, self.boxes_lo_m, self.boxes_hi_m)
+        hit = sphere_hit_numpy if self.small else sphere_hit
+        k = hit(p, radius_m, self.boxes_lo_m, self.boxes_hi_m)
         if k >= 0:
             return (f"collision at t={t_s:.2f} s: the UAV body (radius "
                     f"{radius_m:g} m) at ({p[0]:.3f}, {p[1]:.3f}, "
@@ -556,8 +566,9 @@ class SimWorld:
         else:
             arc, el = math.hypot(d, z), math.atan2(z, d)
         self._sag_excess_m = max(0.0, arc - math.hypot(d, z))
-        pen = polyline_penetration_m(self.tether.polyline_m(), self.map.boxes_lo_m,
-                                     self.map.boxes_hi_m)
+        penetration = (polyline_penetration_m_numpy if self.map.small
+                       else polyline_penetration_m)
+        pen = penetration(self.tether.polyline_m(), self.map.boxes_lo_m, self.map.boxes_hi_m)
         self.max_tether_penetration_m = max(self.max_tether_penetration_m, pen)
         if cfg.truth_log_path:
             self._log_truth()
