@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import functools
 import sys
+import threading
 import types
 from collections.abc import Callable
 from typing import Any, TypeVar
@@ -88,6 +89,8 @@ class LazyKernel:
 
 _pending: list[LazyKernel] = []
 _numba: Any = None
+# Two threads may call their first kernels at once (the daemon's planner and control loop).
+_materialise_lock = threading.Lock()
 
 
 def numba_module() -> Any:
@@ -101,14 +104,18 @@ def _materialise() -> None:
     global _numba, prange
     import numba
 
-    _numba = numba
-    prange = numba.prange
-    made = {}
-    for lazy in _pending:
-        if lazy._dispatcher is None:
-            lazy._dispatcher = numba.njit(cache=True, **lazy.options)(lazy.py_func)
-        made[id(lazy)] = lazy._dispatcher
-    _pending.clear()
+    with _materialise_lock:  # ``kernel`` takes it too: no lazy kernel is made meanwhile
+        for lazy in _pending:
+            if lazy._dispatcher is None:
+                lazy._dispatcher = numba.njit(cache=True, **lazy.options)(lazy.py_func)
+        _pending.clear()
+        prange = numba.prange
+        _numba = numba
+        _rebind_everywhere(numba)
+
+
+def _rebind_everywhere(numba: Any) -> None:
+    """Every module name bound to a lazy kernel or the ``prange`` placeholder, rebound."""
     for name, module in list(sys.modules.items()):
         if module is None or name.split(".", 1)[0] not in _OUR_PACKAGES:
             continue
@@ -125,9 +132,10 @@ def kernel(**options: Any) -> Callable[[F], F]:
     numba is imported, the dispatcher at once."""
 
     def wrap(py_func: F) -> F:
-        if _numba is not None:
-            return _numba.njit(cache=True, **options)(py_func)  # type: ignore[no-any-return]
-        return LazyKernel(py_func, options)  # type: ignore[return-value]
+        with _materialise_lock:
+            if _numba is not None:
+                return _numba.njit(cache=True, **options)(py_func)  # type: ignore[no-any-return]
+            return LazyKernel(py_func, options)  # type: ignore[return-value]
 
     return wrap
 
