@@ -11,9 +11,10 @@ Prints
   (``jit.use_kernels_for_small_maps(True)``: what the daemon's warm-up compiles, and what a
   map over ``jit.SMALL_MAP_VOXELS`` voxels compiles), in one process with an empty cache;
 - the wall time of fresh processes: the first ``missiond plan`` of the studio with an empty
-  numba cache (cold), then ``plan``, ``reach``, ``fly`` and ``cmd status`` with that cache
-  filled (warm), each against ``python -c 'import numpy'`` measured in the same rounds, and
-  against the ``--ref`` tree's code when given. Rounds alternate the trees; min and median.
+  numba cache (cold), then ``plan``, ``reach``, ``fly`` and ``cmd status`` (of a daemon
+  this tree runs beside, and with no daemon to answer) with that cache filled (warm), each
+  against ``python -c 'import numpy'`` measured in the same rounds, and against the
+  ``--ref`` tree's code when given. Rounds alternate the trees; min and median.
 
 Every cold run gets its own fresh ``NUMBA_CACHE_DIR``; nothing is read from ``~/.cache``.
 """
@@ -115,6 +116,9 @@ def run_s(tree: Path, args: list[str], cache: str, code: str = CLI) -> float:
     return took
 
 
+DAEMON_ENDPOINT = "tcp/127.0.0.1:17461"
+
+
 def commands(out_dir: str) -> dict[str, list[str]]:
     mission = "configs/studio-raycast.yaml"
     return {
@@ -122,14 +126,36 @@ def commands(out_dir: str) -> dict[str, list[str]]:
         "plan contact": ["plan", "configs/studio-relaxation.yaml"],
         "reach": ["reach", mission, "--json"],
         "fly": ["fly", mission],
-        "cmd status": ["cmd", "status", "--timeout", "0.2"],
+        "fly contact": ["fly"],
+        "cmd status": ["cmd", "--connect", DAEMON_ENDPOINT, "status"],
+        "cmd status, no daemon": ["cmd", "--connect", "tcp/127.0.0.1:17462", "--timeout", "0.2",
+                                  "status"],
         "--help": ["--help"],
     }
+
+
+def start_daemon(state_dir: str) -> subprocess.Popen[bytes]:
+    """This tree's daemon on the studio, for ``cmd status`` to ask (it answers at once)."""
+    proc = subprocess.Popen(
+        [sys.executable, "-c", CLI, "run", "--state-dir", state_dir, "--listen",
+         DAEMON_ENDPOINT], cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)),
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        probe = subprocess.run([sys.executable, "-c", CLI, "cmd", "--connect", DAEMON_ENDPOINT,
+                                "--timeout", "1", "status"], cwd=ROOT, capture_output=True,
+                               env=dict(os.environ, PYTHONPATH=str(ROOT)))
+        if probe.returncode == 0:
+            return proc
+        time.sleep(0.5)
+    proc.kill()
+    raise RuntimeError("the daemon for `cmd status` did not answer within 60 s")
 
 
 def wall_times(trees: dict[str, Path], rounds: int) -> None:
     times: dict[tuple[str, str], list[float]] = {}
     tmp = tempfile.mkdtemp(prefix="bench-cold-")
+    daemon = start_daemon(os.path.join(tmp, "daemon-state"))
     try:
         for r in range(rounds):
             for label, tree in (trees.items() if r % 2 == 0 else reversed(trees.items())):
@@ -150,6 +176,8 @@ def wall_times(trees: dict[str, Path], rounds: int) -> None:
                 shutil.rmtree(cache, ignore_errors=True)
             print(f"  round {r + 1}/{rounds} done", flush=True)
     finally:
+        daemon.terminate()
+        daemon.wait(timeout=60)
         shutil.rmtree(tmp, ignore_errors=True)
     labels = list(trees)
     ref = labels[-1]
