@@ -20,8 +20,9 @@ provenance:
   telemetry: the world samples at sensing.sensor_rate_hz; the replay (missiond.calibration.LabLink) passes
     the length of one sample and the angles of the next, as the 2018 link sent them; hal.sim.world alone
     delivers both in every sample
-  held_out_protocol: 2 folds, log i in fold i mod 2; each fold's logs replayed with the parameters fitted
-    on the other folds; the vehicle below is fitted on all the logs
+  held_out_protocol: 2 folds, the logs dealt in turn plan by plan (missiond.calibration.deal_folds); each
+    fold's logs replayed with the parameters fitted on the other folds; the vehicle below is fitted on
+    all the logs
   replay: each simulated figure the mean of 3 seeds (0-2) of the simulated world
   command: missiond calibrate tests/data/fotokite-iros2018/logs/20180208183103.txt tests/data/fotokite-iros2018/logs/20180208184356.txt
     tests/data/fotokite-iros2018/logs/20180208185804.txt tests/data/fotokite-iros2018/logs/20180208190140.txt
@@ -46,17 +47,17 @@ provenance:
     '20180208193507': duration -15.8%, estimate path -19.6%
     '20180208200116': duration +13.3%, estimate path -12.2%
   errors_held_out:
-    '20180208183103': duration -2.9%, estimate path +5.0%
-    '20180208184356': duration -6.1%, estimate path -11.5%
-    '20180208185804': duration +0.0%, estimate path +9.0%
-    '20180208190140': duration +52.1%, estimate path +12.2%
-    '20180208190525': duration +4.8%, estimate path +7.4%
-    '20180208191030': duration +6.7%, estimate path +9.3%
-    '20180208191449': duration +2.1%, estimate path +5.3%
-    '20180208192547': duration -14.7%, estimate path -18.1%
-    '20180208193007': duration +5.6%, estimate path -7.5%
-    '20180208193507': duration -13.4%, estimate path -26.8%
-    '20180208200116': duration +28.1%, estimate path +1.1%
+    '20180208183103': duration -1.2%, estimate path +4.7%
+    '20180208184356': duration -7.4%, estimate path -8.0%
+    '20180208185804': duration +4.9%, estimate path +15.6%
+    '20180208190140': duration +39.6%, estimate path +23.6%
+    '20180208190525': duration +5.7%, estimate path +11.3%
+    '20180208191030': duration +5.3%, estimate path +9.8%
+    '20180208191449': duration -1.7%, estimate path +1.5%
+    '20180208192547': duration -11.5%, estimate path -12.8%
+    '20180208193007': duration +3.4%, estimate path -10.8%
+    '20180208193507': duration -5.9%, estimate path -10.7%
+    '20180208200116': duration +33.1%, estimate path +4.7%
 vehicle:
   reel_speed_max_m_s: 0.09503
   response_time_s: 0.83641
@@ -300,29 +301,29 @@ held_out:
       waypoints: 440
       completed: true
     simulated:
-      duration_s: 81.4595
-      estimate_path_m: 15.2313
-      waypoint_time_mean_s: 0.1854
-      waypoint_time_p95_s: 0.546
-      mean_distance_to_target_m: 0.3774
-      waypoints: 439
+      duration_s: 82.9244
+      estimate_path_m: 15.1877
+      waypoint_time_mean_s: 0.1893
+      waypoint_time_p95_s: 0.5012
+      mean_distance_to_target_m: 0.3836
+      waypoints: 438
       completed: true
-    duration_error: -0.0294
-    path_error: 0.0504
+    duration_error: -0.012
+    path_error: 0.0474
     logged_tail_s: 0.0
     fitted_on:
     - '20180208184356'
-    - '20180208190140'
-    - '20180208191030'
+    - '20180208190525'
+    - '20180208191449'
     - '20180208192547'
-    - '20180208193507'
-    params: &id001
-      reel_speed_max_m_s: 0.08252
-      response_time_s: 0.80076
-      wobble_std_m: 0.06066
-      wobble_time_s: 1.797
-      sensor_delay_s: 0.66808
-      angle_noise_rad: 0.01569
+    - '20180208193007'
+    params:
+      reel_speed_max_m_s: 0.08101
+      response_time_s: 1.01506
+      wobble_std_m: 0.06708
+      wobble_time_s: 1.84555
+      sensor_delay_s: 0.5646
+      angle_noise_rad: 0.01181
   '20180208184356':
     logged:
       duration_s: 76.9333
@@ -333,30 +334,30 @@ held_out:
       waypoints: 454
       completed: true
     simulated:
-      duration_s: 72.2654
-      estimate_path_m: 13.176
-      waypoint_time_mean_s: 0.1597
-      waypoint_time_p95_s: 0.4456
-      mean_distance_to_target_m: 0.3801
-      waypoints: 452
+      duration_s: 71.2531
+      estimate_path_m: 13.698
+      waypoint_time_mean_s: 0.1573
+      waypoint_time_p95_s: 0.4575
+      mean_distance_to_target_m: 0.3768
+      waypoints: 453
       completed: true
-    duration_error: -0.0607
-    path_error: -0.1147
+    duration_error: -0.0738
+    path_error: -0.0797
     logged_tail_s: 0.0
     fitted_on:
     - '20180208183103'
     - '20180208185804'
-    - '20180208190525'
-    - '20180208191449'
-    - '20180208193007'
+    - '20180208190140'
+    - '20180208191030'
+    - '20180208193507'
     - '20180208200116'
-    params: &id002
-      reel_speed_max_m_s: 0.12517
-      response_time_s: 1.50272
-      wobble_std_m: 0.04138
-      wobble_time_s: 2.62429
-      sensor_delay_s: 0.64704
-      angle_noise_rad: 0.00844
+    params:
+      reel_speed_max_m_s: 0.09369
+      response_time_s: 0.97305
+      wobble_std_m: 0.04932
+      wobble_time_s: 2.16837
+      sensor_delay_s: 0.38048
+      angle_noise_rad: 0.01873
   '20180208185804':
     logged:
       duration_s: 74.9231
@@ -367,23 +368,29 @@ held_out:
       waypoints: 381
       completed: true
     simulated:
-      duration_s: 74.9361
-      estimate_path_m: 14.2877
-      waypoint_time_mean_s: 0.1974
-      waypoint_time_p95_s: 0.5585
-      mean_distance_to_target_m: 0.3849
-      waypoints: 380
+      duration_s: 78.5648
+      estimate_path_m: 15.1562
+      waypoint_time_mean_s: 0.2071
+      waypoint_time_p95_s: 0.6524
+      mean_distance_to_target_m: 0.3857
+      waypoints: 379
       completed: true
-    duration_error: 0.0002
-    path_error: 0.09
+    duration_error: 0.0486
+    path_error: 0.1562
     logged_tail_s: 0.0
     fitted_on:
     - '20180208184356'
-    - '20180208190140'
-    - '20180208191030'
+    - '20180208190525'
+    - '20180208191449'
     - '20180208192547'
-    - '20180208193507'
-    params: *id001
+    - '20180208193007'
+    params:
+      reel_speed_max_m_s: 0.08101
+      response_time_s: 1.01506
+      wobble_std_m: 0.06708
+      wobble_time_s: 1.84555
+      sensor_delay_s: 0.5646
+      angle_noise_rad: 0.01181
   '20180208190140':
     logged:
       duration_s: 56.9091
@@ -394,24 +401,29 @@ held_out:
       waypoints: 212
       completed: true
     simulated:
-      duration_s: 86.5444
-      estimate_path_m: 12.6933
-      waypoint_time_mean_s: 0.4082
-      waypoint_time_p95_s: 1.5859
-      mean_distance_to_target_m: 0.2099
+      duration_s: 79.4524
+      estimate_path_m: 13.9838
+      waypoint_time_mean_s: 0.3748
+      waypoint_time_p95_s: 1.7233
+      mean_distance_to_target_m: 0.2067
       waypoints: 212
       completed: true
-    duration_error: 0.5207
-    path_error: 0.1218
+    duration_error: 0.3961
+    path_error: 0.2358
     logged_tail_s: 25.17
     fitted_on:
-    - '20180208183103'
-    - '20180208185804'
+    - '20180208184356'
     - '20180208190525'
     - '20180208191449'
+    - '20180208192547'
     - '20180208193007'
-    - '20180208200116'
-    params: *id002
+    params:
+      reel_speed_max_m_s: 0.08101
+      response_time_s: 1.01506
+      wobble_std_m: 0.06708
+      wobble_time_s: 1.84555
+      sensor_delay_s: 0.5646
+      angle_noise_rad: 0.01181
   '20180208190525':
     logged:
       duration_s: 69.9375
@@ -422,23 +434,30 @@ held_out:
       waypoints: 376
       completed: true
     simulated:
-      duration_s: 73.2637
-      estimate_path_m: 13.8644
-      waypoint_time_mean_s: 0.1959
-      waypoint_time_p95_s: 0.5611
-      mean_distance_to_target_m: 0.3872
-      waypoints: 374
+      duration_s: 73.941
+      estimate_path_m: 14.375
+      waypoint_time_mean_s: 0.197
+      waypoint_time_p95_s: 0.561
+      mean_distance_to_target_m: 0.3841
+      waypoints: 375
       completed: true
-    duration_error: 0.0476
-    path_error: 0.0739
+    duration_error: 0.0572
+    path_error: 0.1134
     logged_tail_s: 0.0
     fitted_on:
-    - '20180208184356'
+    - '20180208183103'
+    - '20180208185804'
     - '20180208190140'
     - '20180208191030'
-    - '20180208192547'
     - '20180208193507'
-    params: *id001
+    - '20180208200116'
+    params:
+      reel_speed_max_m_s: 0.09369
+      response_time_s: 0.97305
+      wobble_std_m: 0.04932
+      wobble_time_s: 2.16837
+      sensor_delay_s: 0.38048
+      angle_noise_rad: 0.01873
   '20180208191030':
     logged:
       duration_s: 70.8571
@@ -449,24 +468,29 @@ held_out:
       waypoints: 390
       completed: true
     simulated:
-      duration_s: 75.5936
-      estimate_path_m: 14.102
-      waypoint_time_mean_s: 0.1945
-      waypoint_time_p95_s: 0.4983
-      mean_distance_to_target_m: 0.3853
-      waypoints: 389
+      duration_s: 74.5964
+      estimate_path_m: 14.1664
+      waypoint_time_mean_s: 0.1914
+      waypoint_time_p95_s: 0.5675
+      mean_distance_to_target_m: 0.3836
+      waypoints: 390
       completed: true
-    duration_error: 0.0668
-    path_error: 0.0927
+    duration_error: 0.0528
+    path_error: 0.0977
     logged_tail_s: 0.0
     fitted_on:
-    - '20180208183103'
-    - '20180208185804'
+    - '20180208184356'
     - '20180208190525'
     - '20180208191449'
+    - '20180208192547'
     - '20180208193007'
-    - '20180208200116'
-    params: *id002
+    params:
+      reel_speed_max_m_s: 0.08101
+      response_time_s: 1.01506
+      wobble_std_m: 0.06708
+      wobble_time_s: 1.84555
+      sensor_delay_s: 0.5646
+      angle_noise_rad: 0.01181
   '20180208191449':
     logged:
       duration_s: 76.9444
@@ -477,23 +501,30 @@ held_out:
       waypoints: 454
       completed: true
     simulated:
-      duration_s: 78.5818
-      estimate_path_m: 14.625
-      waypoint_time_mean_s: 0.1738
-      waypoint_time_p95_s: 0.6317
-      mean_distance_to_target_m: 0.3768
-      waypoints: 452
+      duration_s: 75.6089
+      estimate_path_m: 14.1027
+      waypoint_time_mean_s: 0.167
+      waypoint_time_p95_s: 0.5518
+      mean_distance_to_target_m: 0.3748
+      waypoints: 453
       completed: true
-    duration_error: 0.0213
-    path_error: 0.0529
+    duration_error: -0.0174
+    path_error: 0.0153
     logged_tail_s: 0.0
     fitted_on:
-    - '20180208184356'
+    - '20180208183103'
+    - '20180208185804'
     - '20180208190140'
     - '20180208191030'
-    - '20180208192547'
     - '20180208193507'
-    params: *id001
+    - '20180208200116'
+    params:
+      reel_speed_max_m_s: 0.09369
+      response_time_s: 0.97305
+      wobble_std_m: 0.04932
+      wobble_time_s: 2.16837
+      sensor_delay_s: 0.38048
+      angle_noise_rad: 0.01873
   '20180208192547':
     logged:
       duration_s: 20.875
@@ -504,24 +535,30 @@ held_out:
       waypoints: 202
       completed: true
     simulated:
-      duration_s: 17.813
-      estimate_path_m: 3.1957
-      waypoint_time_mean_s: 0.0882
-      waypoint_time_p95_s: 0.2593
-      mean_distance_to_target_m: 0.3403
+      duration_s: 18.4663
+      estimate_path_m: 3.3999
+      waypoint_time_mean_s: 0.0914
+      waypoint_time_p95_s: 0.2654
+      mean_distance_to_target_m: 0.3385
       waypoints: 202
       completed: true
-    duration_error: -0.1467
-    path_error: -0.1809
+    duration_error: -0.1154
+    path_error: -0.1285
     logged_tail_s: 8.22
     fitted_on:
     - '20180208183103'
     - '20180208185804'
-    - '20180208190525'
-    - '20180208191449'
-    - '20180208193007'
+    - '20180208190140'
+    - '20180208191030'
+    - '20180208193507'
     - '20180208200116'
-    params: *id002
+    params:
+      reel_speed_max_m_s: 0.09369
+      response_time_s: 0.97305
+      wobble_std_m: 0.04932
+      wobble_time_s: 2.16837
+      sensor_delay_s: 0.38048
+      angle_noise_rad: 0.01873
   '20180208193007':
     logged:
       duration_s: 76.9524
@@ -532,23 +569,30 @@ held_out:
       waypoints: 406
       completed: true
     simulated:
-      duration_s: 81.2872
-      estimate_path_m: 18.4619
-      waypoint_time_mean_s: 0.2002
-      waypoint_time_p95_s: 0.566
-      mean_distance_to_target_m: 0.3969
+      duration_s: 79.6029
+      estimate_path_m: 17.8006
+      waypoint_time_mean_s: 0.1961
+      waypoint_time_p95_s: 0.4741
+      mean_distance_to_target_m: 0.4021
       waypoints: 406
       completed: true
-    duration_error: 0.0563
-    path_error: -0.0749
+    duration_error: 0.0344
+    path_error: -0.1081
     logged_tail_s: 0.0
     fitted_on:
-    - '20180208184356'
+    - '20180208183103'
+    - '20180208185804'
     - '20180208190140'
     - '20180208191030'
-    - '20180208192547'
     - '20180208193507'
-    params: *id001
+    - '20180208200116'
+    params:
+      reel_speed_max_m_s: 0.09369
+      response_time_s: 0.97305
+      wobble_std_m: 0.04932
+      wobble_time_s: 2.16837
+      sensor_delay_s: 0.38048
+      angle_noise_rad: 0.01873
   '20180208193507':
     logged:
       duration_s: 31.75
@@ -559,24 +603,29 @@ held_out:
       waypoints: 235
       completed: true
     simulated:
-      duration_s: 27.491
-      estimate_path_m: 4.7122
-      waypoint_time_mean_s: 0.1224
-      waypoint_time_p95_s: 0.407
-      mean_distance_to_target_m: 0.3641
-      waypoints: 224
-      completed: false
-    duration_error: -0.1341
-    path_error: -0.2683
+      duration_s: 29.875
+      estimate_path_m: 5.7504
+      waypoint_time_mean_s: 0.1271
+      waypoint_time_p95_s: 0.4136
+      mean_distance_to_target_m: 0.3531
+      waypoints: 235
+      completed: true
+    duration_error: -0.0591
+    path_error: -0.1071
     logged_tail_s: 26.25
     fitted_on:
-    - '20180208183103'
-    - '20180208185804'
+    - '20180208184356'
     - '20180208190525'
     - '20180208191449'
+    - '20180208192547'
     - '20180208193007'
-    - '20180208200116'
-    params: *id002
+    params:
+      reel_speed_max_m_s: 0.08101
+      response_time_s: 1.01506
+      wobble_std_m: 0.06708
+      wobble_time_s: 1.84555
+      sensor_delay_s: 0.5646
+      angle_noise_rad: 0.01181
   '20180208200116':
     logged:
       duration_s: 40.5
@@ -587,20 +636,26 @@ held_out:
       waypoints: 55
       completed: true
     simulated:
-      duration_s: 51.8889
-      estimate_path_m: 10.9068
-      waypoint_time_mean_s: 0.9434
-      waypoint_time_p95_s: 2.2191
-      mean_distance_to_target_m: 0.8016
+      duration_s: 53.8889
+      estimate_path_m: 11.2964
+      waypoint_time_mean_s: 0.9798
+      waypoint_time_p95_s: 2.1422
+      mean_distance_to_target_m: 0.8008
       waypoints: 55
       completed: true
-    duration_error: 0.2812
-    path_error: 0.0111
+    duration_error: 0.3306
+    path_error: 0.0472
     logged_tail_s: 6.67
     fitted_on:
     - '20180208184356'
-    - '20180208190140'
-    - '20180208191030'
+    - '20180208190525'
+    - '20180208191449'
     - '20180208192547'
-    - '20180208193507'
-    params: *id001
+    - '20180208193007'
+    params:
+      reel_speed_max_m_s: 0.08101
+      response_time_s: 1.01506
+      wobble_std_m: 0.06708
+      wobble_time_s: 1.84555
+      sensor_delay_s: 0.5646
+      angle_noise_rad: 0.01181

@@ -417,6 +417,40 @@ def _simplex(x0: np.ndarray) -> np.ndarray:
     return np.asarray(pts)
 
 
+# Logs whose first this many targets agree were flown from one plan (the lab flew some plans
+# several times, and stopped some flights early: their targets are a prefix of the plan's).
+SAME_PLAN_TARGETS = 50
+
+
+def plan_groups(flights: Sequence[LogFlight]) -> list[list[int]]:
+    """Indices of the logs flown from one plan, in name order; a group per plan."""
+    groups: list[list[int]] = []
+    for i, f in enumerate(flights):
+        w = np.asarray(f.plan.waypoints_m)
+        for g in groups:
+            v = np.asarray(flights[g[0]].plan.waypoints_m)
+            n = min(len(w), len(v), SAME_PLAN_TARGETS)
+            if n and np.all(np.abs(w[:n] - v[:n]) <= 1e-6):
+                g.append(i)
+                break
+        else:
+            groups.append([i])
+    return groups
+
+
+def deal_folds(flights: Sequence[LogFlight], folds: int) -> list[int]:
+    """The fold of each log: the logs dealt in turn, plan by plan, so that the flights of one
+    plan fall into different folds and each is judged by parameters fitted on another
+    flight of its plan where there is one."""
+    out = [0] * len(flights)
+    turn = 0
+    for group in plan_groups(flights):
+        for i in group:
+            out[i] = turn % folds
+            turn += 1
+    return out
+
+
 # ---------------------------------------------------------------- the parameters file
 
 PARAMS_VERSION = 1
@@ -448,9 +482,10 @@ def params_yaml(result: FitResult, *, logs: Sequence[str], held_out: dict[str, A
                          "(missiond.calibration.LabLink) passes the length of one sample and "
                          "the angles of the next, as the 2018 link sent them; hal.sim.world "
                          "alone delivers both in every sample",
-            "held_out_protocol": f"{folds} folds, log i in fold i mod {folds}; each fold's "
-                                 "logs replayed with the parameters fitted on the other folds; "
-                                 "the vehicle below is fitted on all the logs",
+            "held_out_protocol": f"{folds} folds, the logs dealt in turn plan by plan "
+                                 "(missiond.calibration.deal_folds); each fold's logs replayed "
+                                 "with the parameters fitted on the other folds; the vehicle "
+                                 "below is fitted on all the logs",
             "replay": f"each simulated figure the mean of {REPLAY_SEEDS} seeds (0-"
                       f"{REPLAY_SEEDS - 1}) of the simulated world",
             "command": command,

@@ -48,8 +48,9 @@ def warm_up_steps(problems: Sequence[PlanningProblem]) -> list[WarmUpStep]:
 
 def kernel_form_steps(problems: Sequence[PlanningProblem]) -> list[WarmUpStep]:
     """``warm_up_steps`` run with the kernels for small maps (``jit.use_kernels_for_small_maps``)
-    and switched back after each, so that a job between two of them uses the numpy forms it
-    was compiled for; after the last, small maps stay on the kernels (all compiled now)."""
+    and switched back after each, so that a job between two of them uses the numpy forms
+    (which need no compiling); after the last, small maps stay on the kernels (all compiled
+    now)."""
     from planners import jit
 
     steps = warm_up_steps(problems)

@@ -1,9 +1,10 @@
 """`missiond calibrate LOG... -o PARAMS.yaml`: fit the simulated Fotokite to the lab's flight logs
 (``missiond.calibration``) and report the fit per log, fitted and held out.
 
-Held out: the logs are dealt into ``--folds`` folds (default 2); each fold's logs are judged
-with the parameters fitted on the other folds. The file gets the parameters fitted on all the
-logs, with the per-log figures of both as its provenance.
+Held out: the logs are dealt into ``--folds`` folds (default 2) in turn, plan by plan, so that
+flights of one plan fall into different folds (``missiond.calibration.deal_folds``); each
+fold's logs are judged with the parameters fitted on the other folds. The file gets the
+parameters fitted on all the logs, with the per-log figures of both as its provenance.
 """
 
 from __future__ import annotations
@@ -46,7 +47,7 @@ def rounded(params: dict[str, float]) -> dict[str, float]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from missiond.calibration import compare, fit, params_yaml, read_log_flights
+    from missiond.calibration import compare, deal_folds, fit, params_yaml, read_log_flights
     from planners.errors import InputError
 
     if args.folds < 1 or args.max_evals < 1:
@@ -55,9 +56,10 @@ def run(args: argparse.Namespace) -> int:
     folds = min(args.folds, len(flights))
     held_out: dict[str, Any] = {}
     if folds > 1:
+        fold_of = deal_folds(flights, folds)
         for k in range(folds):
-            train = [f for i, f in enumerate(flights) if i % folds != k]
-            test = [f for i, f in enumerate(flights) if i % folds == k]
+            train = [f for i, f in enumerate(flights) if fold_of[i] != k]
+            test = [f for i, f in enumerate(flights) if fold_of[i] == k]
             res = fit(train, max_evals=args.max_evals)
             fold_params = rounded(res.params)
             for f in test:

@@ -3,9 +3,9 @@
 A fresh install (or an upgrade that changed ``planners/``) has no compiled kernels: the first
 plan would wait seconds on numba's compiler. At start-up the daemon starts a child process at
 the lowest CPU priority (``python -m missiond.daemon.warmup``) that plans the bundled studio's
-missions with both planners (``planners.warmup.warm_up_steps``), in the numpy forms a first
-plan uses and in the kernels small maps are planned with later, and so fills the on-disk
-kernel cache. Compiling holds the interpreter lock for seconds at a time (numba's passes and
+missions with both planners in the kernels (``planners.warmup.kernel_form_steps``; until
+they are ready, small maps are planned in numpy and compile nothing), and so fills the
+on-disk kernel cache. Compiling holds the interpreter lock for seconds at a time (numba's passes and
 LLVM): in the daemon's own process it would stall the control loop, in a flight that starts
 meanwhile too; in a child it only takes a core the daemon leaves idle, and a plan the daemon
 makes meanwhile (a return in flight) finds what the child has compiled. Then the daemon runs
@@ -33,7 +33,7 @@ from typing import Any
 
 from missiond.daemon.planning import Planner
 from missiond.mission import data_dir, load_mission
-from planners.warmup import WarmUpStep, kernel_form_steps, warm_up_steps
+from planners.warmup import WarmUpStep, kernel_form_steps
 
 log = logging.getLogger("missiond.daemon")
 
@@ -62,9 +62,9 @@ class KernelWarmUp:
 
 def bundled_steps() -> list[WarmUpStep]:
     """The warm-up steps for the bundled studio missions (reads them: a worker thread): the
-    forms a first plan uses, then the kernels a small map is planned with from then on."""
+    kernels a small map is planned with from then on (its numpy forms compile nothing)."""
     problems = [load_mission(data_dir() / name).problem() for name in WARM_UP_MISSIONS]
-    return warm_up_steps(problems) + kernel_form_steps(problems)
+    return kernel_form_steps(problems)
 
 
 async def until_idle(idle: Callable[[], bool], for_s: float) -> None:

@@ -217,7 +217,7 @@ def test_the_fit_lowers_its_distance_from_perturbed_starts() -> None:
 # Where the shipped calibration misses issue 18's bounds (docs/lab-executor.md says why); every
 # other log must stay within them, so a worse vehicle fails here.
 KNOWN_MISSES_FIT = {"20180208190140", "20180208193007", "20180208193507"}
-KNOWN_MISSES_HELD_OUT = {"20180208190140", "20180208193507", "20180208200116"}
+KNOWN_MISSES_HELD_OUT = {"20180208190140", "20180208200116"}
 
 
 @pytest.mark.slow
@@ -262,3 +262,20 @@ def test_experiment_paper_takes_a_calibrations_vehicle_and_names_a_bad_field(
     assert main(["experiment", "paper", "--vehicle", str(bad), "--trials", "1"]) == 2
     err = capsys.readouterr().err
     assert "v.yaml:2: vehicle.reel_speed_max_m_s: expected a number" in err
+
+
+def test_the_folds_deal_the_flights_of_one_plan_apart() -> None:
+    """The lab flew some plans more than once (and stopped some flights early: a prefix of
+    the plan's targets); a held-out fold then still has another flight of its plan fitted."""
+    logs = sorted(LOGS.glob("*.txt"))
+    flights = calibration.read_log_flights([str(p) for p in logs])
+    groups = calibration.plan_groups(flights)
+    names = [[flights[i].name for i in g] for g in groups]
+    assert ["20180208184356", "20180208190140", "20180208191449"] in names
+    assert ["20180208192547", "20180208193507"] in names
+    assert sorted(i for g in groups for i in g) == list(range(len(flights)))
+    fold = calibration.deal_folds(flights, 2)
+    for g in groups:
+        if len(g) > 1:
+            assert len({fold[i] for i in g}) == 2, [flights[i].name for i in g]
+    assert abs(fold.count(0) - fold.count(1)) <= 1
