@@ -43,6 +43,7 @@ from planners.collision import (
     last_exit,
     last_exits_numpy,
     segment_blocked,
+    walks_hit,
     walks_hit_numpy,
 )
 from planners.grid import BoolArray, FloatArray, IntArray
@@ -652,17 +653,34 @@ def segment_blocked_numpy(occ: BoolArray, a: FloatArray, b: FloatArray) -> bool:
     return bool(walks_hit_numpy(occ, a, b)[0])
 
 
+def segments_blocked_from(occ: BoolArray, a: FloatArray, bs: FloatArray) -> BoolArray:
+    """``segment_blocked`` from one point to each row of ``bs``, one batch for the kernel
+    (``walks_hit`` walks each row as ``segment_blocked`` does)."""
+    ua = np.ascontiguousarray(np.broadcast_to(a, bs.shape))
+    out: BoolArray = walks_hit(occ, ua, np.ascontiguousarray(bs))
+    return out
+
+
+def segments_blocked_from_numpy(occ: BoolArray, a: FloatArray, bs: FloatArray) -> BoolArray:
+    """``segments_blocked_from`` in numpy."""
+    return walks_hit_numpy(occ, np.broadcast_to(a, bs.shape), bs)
+
+
 class ContactQuestions(NamedTuple):
-    """The contact walk's three questions, as kernels or as their numpy forms."""
+    """The contact walk's questions, as kernels or as their numpy forms."""
 
     blocked: Callable[[BoolArray, FloatArray, FloatArray], bool]
     confined: Callable[[BoolArray, FloatArray, FloatArray, FloatArray], bool]
     sweep: Callable[[BoolArray, FloatArray, FloatArray, FloatArray], tuple[float, FloatArray]]
+    blocked_from: Callable[[BoolArray, FloatArray, FloatArray], BoolArray]
 
 
-KERNEL_QUESTIONS = ContactQuestions(segment_blocked, is_obstacle_confined, sweep_first_block)
+KERNEL_QUESTIONS = ContactQuestions(
+    segment_blocked, is_obstacle_confined, sweep_first_block, segments_blocked_from
+)
 NUMPY_QUESTIONS = ContactQuestions(
-    segment_blocked_numpy, is_obstacle_confined_numpy, sweep_first_block_numpy
+    segment_blocked_numpy, is_obstacle_confined_numpy, sweep_first_block_numpy,
+    segments_blocked_from_numpy,
 )
 
 

@@ -98,6 +98,33 @@ class ContactWalk:
     sweeps: int = 0
 
 
+# Waypoints ahead whose sight from a tether point ``_Sight`` walks in one batch.
+_SIGHT_WINDOW = 32
+
+
+class _Sight:
+    """Whether the straight tether from a point to each waypoint ahead is blocked, asked a
+    window of waypoints at a time: one batch of walks where the walk asks one per waypoint
+    (the same walks, so the same answers; a window of a numpy batch costs what one walk
+    does). The point is a stack entry, known by identity: a pushed contact is a new one."""
+
+    def __init__(self, ask: ContactQuestions, occ: BoolArray, wps_u: FloatArray) -> None:
+        self._ask = ask
+        self._occ = occ
+        self._wps = wps_u
+        self._point: FloatArray | None = None
+        self._lo = self._hi = 0
+        self._blocked = np.zeros(0, dtype=np.bool_)
+
+    def blocked(self, point: FloatArray, n: int) -> bool:
+        """``ask.blocked(occ, point, wps_u[n])``."""
+        if point is not self._point or not self._lo <= n < self._hi:
+            self._point = point
+            self._lo, self._hi = n, min(n + _SIGHT_WINDOW, len(self._wps))
+            self._blocked = self._ask.blocked_from(self._occ, point, self._wps[n:self._hi])
+        return bool(self._blocked[n - self._lo])
+
+
 def walk_contacts(
     obstacles: OccupancyGrid,
     waypoints_m: FloatArray,
@@ -127,6 +154,8 @@ def walk_contacts(
         for c in initial_stack_m
     ]
     stack_w: list[Point] = [as_point(c) for c in initial_stack_m]
+    top_sight = _Sight(ask, occ, wps_u)  # from the top contact
+    below_sight = _Sight(ask, occ, wps_u)  # from the one below it
     walk = ContactWalk()
     current: tuple[Point, ...] = tuple(stack_w)
     prev: FloatArray | None = None
@@ -141,14 +170,14 @@ def walk_contacts(
             relaxed_now = False
             if relaxation == "paper" and len(stack_u) > 1:
                 cur, last = stack_u[-1], stack_u[-2]
-                if not ask.blocked(occ, last, w):
+                if not below_sight.blocked(last, n):
                     walk.confined_checks += 1
                     if not ask.confined(occ, cur, last, w):
                         stack_u.pop()
                         stack_w.pop()
                         walk.relaxed += 1
                         relaxed_now = changed = True
-            if not relaxed_now and ask.blocked(occ, stack_u[-1], w):
+            if not relaxed_now and top_sight.blocked(stack_u[-1], n):
                 why = _wrap(ask, occ, origin, res, stack_u, stack_w, prev, w, walk)
                 if why:
                     walk.failure = f"waypoint {n} {fmt_point(as_point(waypoints_m[n]))} m: {why}"
