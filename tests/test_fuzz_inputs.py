@@ -27,6 +27,7 @@ from hypothesis import strategies as st
 
 from missiond.config import parse_config
 from missiond.mission import load_mission_text, parse_yaml_map
+from missiond.yamlio import load_yaml
 from planners.errors import InputError
 
 REPO = Path(__file__).resolve().parent.parent
@@ -152,9 +153,11 @@ def wrong_type_for(value: Any) -> st.SearchStrategy[Any]:
 
 
 def _yaml_number(s: str) -> bool:
+    """Would this text, dumped as a plain scalar, come back a number? Asked of missiond's own
+    loader: it reads YAML 1.2 floats (``1E1``) that PyYAML's dumper leaves unquoted."""
     try:
-        return isinstance(yaml.safe_load(s), int | float)
-    except yaml.YAMLError:
+        return isinstance(load_yaml(s, "probe"), int | float)
+    except InputError:
         return False
 
 
