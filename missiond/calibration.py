@@ -423,14 +423,16 @@ SAME_PLAN_TARGETS = 50
 
 
 def plan_groups(flights: Sequence[LogFlight]) -> list[list[int]]:
-    """Indices of the logs flown from one plan, in name order; a group per plan."""
+    """Indices of the logs flown from one plan, in the order given; a group per plan. A log
+    of fewer than ``SAME_PLAN_TARGETS`` targets is a group of its own (its few targets do not
+    say which plan it flew), so the grouping does not depend on the order of the logs."""
     groups: list[list[int]] = []
+    n = SAME_PLAN_TARGETS
     for i, f in enumerate(flights):
         w = np.asarray(f.plan.waypoints_m)
         for g in groups:
             v = np.asarray(flights[g[0]].plan.waypoints_m)
-            n = min(len(w), len(v), SAME_PLAN_TARGETS)
-            if n and np.all(np.abs(w[:n] - v[:n]) <= 1e-6):
+            if len(w) >= n and len(v) >= n and np.all(np.abs(w[:n] - v[:n]) <= 1e-6):
                 g.append(i)
                 break
         else:

@@ -304,7 +304,7 @@ def last_exit(occ: BoolArray, a: FloatArray, b: FloatArray) -> float:
 
 def _first_crossings(u: FloatArray, d: FloatArray) -> tuple[FloatArray, FloatArray]:
     """``_first_crossing`` of each element."""
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # IEEE, as the kernel
         up = (np.floor(u) + 1.0 - u) / d
         down = (np.ceil(u) - 1.0 - u) / d
         step = 1.0 / d

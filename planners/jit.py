@@ -105,16 +105,21 @@ def _materialise() -> None:
     import numba
 
     with _materialise_lock:  # ``kernel`` takes it too: no lazy kernel is made meanwhile
-        for lazy in _pending:
-            if lazy._dispatcher is None:
-                lazy._dispatcher = numba.njit(cache=True, **lazy.options)(lazy.py_func)
-        _pending.clear()
+        made = {id(lazy): numba.njit(cache=True, **lazy.options)(lazy.py_func)
+                for lazy in _pending if lazy._dispatcher is None}
         prange = numba.prange
+        _rebind_everywhere(numba, made)
+        # only now may another thread reach a dispatcher (``LazyKernel.dispatcher`` does not
+        # wait for the lock once it is set): every name it compiles against is rebound, and
+        # a kernel compiled against ``range`` would be cached as its serial form for good
+        for lazy in _pending:
+            if id(lazy) in made:
+                lazy._dispatcher = made[id(lazy)]
+        _pending.clear()
         _numba = numba
-        _rebind_everywhere(numba)
 
 
-def _rebind_everywhere(numba: Any) -> None:
+def _rebind_everywhere(numba: Any, made: dict[int, Any]) -> None:
     """Every module name bound to a lazy kernel or the ``prange`` placeholder, rebound."""
     for name, module in list(sys.modules.items()):
         if module is None or name.split(".", 1)[0] not in _OUR_PACKAGES:
@@ -122,7 +127,9 @@ def _rebind_everywhere(numba: Any) -> None:
         namespace = vars(module)
         for attr, value in list(namespace.items()):
             if isinstance(value, LazyKernel):
-                namespace[attr] = value.dispatcher if value._dispatcher is not None else value
+                real = made.get(id(value), value._dispatcher)
+                if real is not None:
+                    namespace[attr] = real
             elif value is range and attr == "prange":
                 namespace[attr] = numba.prange
 
@@ -157,7 +164,10 @@ def serial_and_parallel(py_func: Callable[..., Any]) -> tuple[Any, Any]:
 # A long-running process (the daemon) that has compiled the kernels anyway plans small maps
 # with them too: the numpy forms save compiling, not time (a warm studio replan takes ~60 ms
 # with them, ~13 ms with the kernels: the brute-force neighbour lists are n^2). Both forms
-# give the same answer, so switching changes no plan.
+# give the same answer, so switching changes no plan, with one exception: the geodesic
+# distances (``planners.reach_contact.geodesic_sweeps``: the reachable space and the view's
+# flight distances) agree to ~1e-12, the kernels' repair tolerance, so a reach count at the
+# tether's length or a tie between two viewpoints may come out either way.
 _kernels_for_small = False
 
 

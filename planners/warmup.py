@@ -59,8 +59,11 @@ def kernel_form_steps(problems: Sequence[PlanningProblem]) -> list[WarmUpStep]:
         jit.use_kernels_for_small_maps(True)
         try:
             step()
-        finally:
-            jit.use_kernels_for_small_maps(last)
+        except BaseException:
+            # a failed step leaves kernels uncompiled: small maps stay on the numpy forms
+            jit.use_kernels_for_small_maps(False)
+            raise
+        jit.use_kernels_for_small_maps(last)
 
     return [(f"{what} (kernels)", partial(with_kernels, step, n == len(steps) - 1))
             for n, (what, step) in enumerate(steps)]
