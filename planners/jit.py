@@ -93,6 +93,11 @@ _numba: Any = None
 _materialise_lock = threading.Lock()
 
 
+def numba_imported() -> bool:
+    """True once a kernel has been called in this process (numba is imported then)."""
+    return _numba is not None
+
+
 def numba_module() -> Any:
     """numba, imported now if it was not (and every lazy kernel made ready to compile)."""
     if _numba is None:

@@ -13,19 +13,28 @@ import numpy as np
 import numpy.typing as npt
 
 from planners.grid import Box
-from planners.jit import kernel
+from planners.jit import kernel, numba_imported
 
 FloatArray = npt.NDArray[np.float64]
 
-# Scenes of at most this many boxes take the numpy forms: those cost tens of microseconds a
-# call whatever the size, a kernel ~1 us, but loading numba costs a fresh process ~0.8 s, and
+# Scenes of at most this many boxes may take the numpy forms: those cost tens of microseconds
+# a call whatever the size, a kernel ~1 us, but loading numba costs a fresh process ~0.8 s, and
 # small scenes (the bundled studio has one box) are what a fresh ``missiond fly`` meets.
 SMALL_SCENE_BOXES = 64
 
 
-def small_scene(n_boxes: int) -> bool:
-    """True when a scene of ``n_boxes`` boxes takes the numpy forms (``SMALL_SCENE_BOXES``)."""
-    return n_boxes <= SMALL_SCENE_BOXES
+def small_scene(n_boxes: int, *, before: bool | None = None) -> bool:
+    """True when a scene of ``n_boxes`` boxes takes the numpy forms: it is small
+    (``SMALL_SCENE_BOXES``) and numba is not loaded in this process yet (where it is, the
+    kernels cost a few milliseconds to load and save tens of microseconds a step: a process
+    flying many flights, the tests). A scene replacing one (``before``: its choice) keeps
+    that choice while it stays small: a world never switches to the kernels in mid-run, where
+    loading them would stall the loop that steps it."""
+    if n_boxes > SMALL_SCENE_BOXES:
+        return False
+    if before is not None:
+        return before
+    return not numba_imported()
 
 
 def boxes_array(boxes: tuple[Box, ...] | list[Box]) -> tuple[FloatArray, FloatArray]:

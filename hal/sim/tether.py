@@ -175,10 +175,10 @@ class PhysicalTether:
         self._released = -1  # edge released in the previous step
         self._released_reel = -1  # the same at the reel end (``move_reel``)
 
-    def _set_edges(self, boxes: tuple[Box, ...] | list[Box]) -> None:
+    def _set_edges(self, boxes: tuple[Box, ...] | list[Box], before: bool | None = None) -> None:
         self.edge_start_m, self.edge_end_m = box_edges(boxes)
-        # the numpy crossing for small scenes (no numba in a fresh process), decided here once
-        self._small = small_scene(len(self.edge_start_m) // EDGES_PER_BOX)
+        # the numpy crossing for small scenes (no numba in a fresh process), decided here
+        self._small = small_scene(len(self.edge_start_m) // EDGES_PER_BOX, before=before)
         d = self.edge_end_m - self.edge_start_m
         n = np.linalg.norm(d, axis=1, keepdims=True) if len(d) else np.ones((0, 1))
         self._edge_dir = d / np.where(n > 0.0, n, 1.0)
@@ -190,7 +190,7 @@ class PhysicalTether:
         boxes' edges from now on. A wrap stays where an edge of the new boxes passes through
         its point (within ``snap_m``); one with none is released, as what it bent around is
         gone. Returns the number released."""
-        self._set_edges(boxes)
+        self._set_edges(boxes, before=self._small)
         kept: list[WrapPoint] = []
         for w in self.wraps:
             near = nearest_segment_point(w.point_m, self.edge_start_m, self.edge_end_m, snap_m)

@@ -171,10 +171,11 @@ class _SimMap:
 
     __slots__ = ("boxes_hi_m", "boxes_lo_m", "bounds_m", "floor_z_m", "grid", "small")
 
-    def __init__(self, grid: OccupancyGrid | None, obstacle_boxes: tuple[Box, ...]) -> None:
+    def __init__(self, grid: OccupancyGrid | None, obstacle_boxes: tuple[Box, ...],
+                 before: bool | None = None) -> None:
         self.grid = grid
         self.boxes_lo_m, self.boxes_hi_m = boxes_array(obstacle_boxes)
-        self.small = small_scene(len(obstacle_boxes))
+        self.small = small_scene(len(obstacle_boxes), before=before)
         self.bounds_m: tuple[FloatArray, FloatArray] | None = None
         if grid is not None:
             self.bounds_m = (np.asarray(grid.origin_m, dtype=np.float64),
@@ -508,7 +509,7 @@ class SimWorld:
         (what they bent around is gone: ``PhysicalTether.replace_boxes``). A body the new map
         puts inside an obstacle or out of its bounds is a collision at once."""
         obstacle_boxes = world_boxes(grid, boxes)
-        self.map = _SimMap(grid, obstacle_boxes)
+        self.map = _SimMap(grid, obstacle_boxes, before=self.map.small)
         self.tether.replace_boxes(obstacle_boxes)
         if self.collision is not None:
             return

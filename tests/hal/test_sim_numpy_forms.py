@@ -13,6 +13,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+import hal.sim.geometry as geometry_mod
 import hal.sim.tether as tether_mod
 import hal.sim.world as world_mod
 from hal.sim.geometry import (
@@ -303,6 +304,9 @@ START = SimConfig(tether_origin_m=(0.0, 2.0, 0.5), start_m=(2.5, 2.0, 1.5))
 
 
 def test_a_small_scene_never_runs_a_kernel(monkeypatch: pytest.MonkeyPatch) -> None:
+    """In a process that has not loaded numba (a fresh ``missiond fly``), and through a
+    map update that keeps the scene small."""
+    monkeypatch.setattr(geometry_mod, "numba_imported", lambda: False)
     monkeypatch.setattr(world_mod, "sphere_hit", refuse)
     monkeypatch.setattr(world_mod, "polyline_penetration_m", refuse)
     monkeypatch.setattr(tether_mod, "_first_edge_crossing", refuse)
@@ -323,6 +327,20 @@ def test_a_scene_made_large_runs_the_kernels(monkeypatch: pytest.MonkeyPatch) ->
     monkeypatch.setattr(tether_mod, "first_edge_crossing_numpy", refuse)
     fly_around(w)
     assert w.tether.formed >= 1 and w.readings_taken > 0
+
+
+def test_a_process_with_numba_flies_small_scenes_on_the_kernels_and_never_switches(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(geometry_mod, "numba_imported", lambda: True)
+    w = SimWorld(boxes=(SHAFT,), config=START, seed=1)
+    assert not w.map.small and not w.tether._small
+    monkeypatch.setattr(geometry_mod, "numba_imported", lambda: False)
+    w.replace_map(None, boxes=(SHAFT, *FAR[:3]))
+    assert not w.map.small and not w.tether._small  # kept: no switch in mid-run
+    fresh = SimWorld(boxes=(SHAFT,), config=START, seed=1)
+    monkeypatch.setattr(geometry_mod, "numba_imported", lambda: True)
+    fresh.replace_map(None, boxes=(SHAFT, *FAR[:3]))
+    assert fresh.map.small and fresh.tether._small  # the numpy forms kept, numba or not
 
 
 def test_a_flight_is_the_same_whichever_forms_ran() -> None:
