@@ -59,7 +59,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from planners.collision import segment_is_free
-from planners.confined import ContactQuestions, contact_questions
+from planners.confined_numpy import ContactQuestions, contact_questions
 from planners.grid import BoolArray, FloatArray, OccupancyGrid
 from planners.kinematics import Point, as_point, polyline_length_m, static_tether_length_m
 from planners.plan import (

@@ -13,7 +13,7 @@ name and each form has its own cache entry: a small map compiles and loads the s
 Small maps (``SMALL_MAP_VOXELS``, the bundled studio has 1 000 voxels) need no compiler at
 all: every segment question about one (states, motions, fans and reachability rays) is one
 batch for ``planners.collision.walks_hit_numpy``, the contact walk asks its three questions in
-numpy (``planners.confined.contact_questions``), the reachable space relaxes its distances in
+numpy (``planners.confined_numpy.contact_questions``), the reachable space relaxes its distances in
 numpy, and the roadmap's neighbour lists, graph and search are numpy
 (``SMALL_ROADMAP_NODES``). Each numpy form gives its kernel's answer bit for bit (the tests
 beside each), but for the reachable space's tether distances: numpy relaxes them to the

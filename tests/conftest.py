@@ -36,6 +36,18 @@ if TYPE_CHECKING:
 
 REPO = Path(__file__).resolve().parent.parent
 
+
+@contextlib.contextmanager
+def small_map_forms(small: bool) -> Iterator[None]:
+    """Every map and roadmap small (the numpy forms, ``planners.jit``) or none (the
+    kernels): the checks that both forms give one answer run each input through each."""
+    from planners import jit
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(jit, "SMALL_MAP_VOXELS", 1 << 62 if small else -1)
+        mp.setattr(jit, "SMALL_ROADMAP_NODES", 1 << 62 if small else -1)
+        yield
+
 Status = dict[str, Any]
 # the status fields a timed-out wait reports
 STATUS_BRIEF_KEYS = ("state", "reason", "waypoint_index", "waypoint_count", "planning",

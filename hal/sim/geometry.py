@@ -26,7 +26,7 @@ SMALL_SCENE_BOXES = 64
 def small_scene(n_boxes: int, *, before: bool | None = None) -> bool:
     """True when a scene of ``n_boxes`` boxes takes the numpy forms: it is small
     (``SMALL_SCENE_BOXES``) and numba is not loaded in this process yet (where it is, the
-    kernels cost a few milliseconds to load and save tens of microseconds a step: a process
+    three kernels load from the cache in ~11 ms and save tens of microseconds a step: a process
     flying many flights, the tests). A scene replacing one (``before``: its choice) keeps
     that choice while it stays small: a world never switches to the kernels in mid-run, where
     loading them would stall the loop that steps it."""

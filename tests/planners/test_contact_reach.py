@@ -12,10 +12,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from missiond.mission import data_dir, load_mission
-from planners import jit
 from planners.grid import Box, grid_from_boxes, inflate
 from planners.raycast import straight_reachable
 from planners.reach_contact import NEIGHBOUR_METRIC_RATIO, contact_reachable, tether_distance_m
+from tests.conftest import small_map_forms
 
 
 def _pillar(res: float = 0.25):  # type: ignore[no-untyped-def]
@@ -166,8 +166,7 @@ def test_fast_sweeping_equals_dijkstra_on_the_26_neighbour_graph(  # type: ignor
     dist = np.where(seeds, rng.uniform(0.0, 2.0, shape), np.inf)
     todo = free & ~seeds
     res = np.asarray(aniso)
-    with pytest.MonkeyPatch.context() as mp:  # the small map's numpy form, or the kernels
-        mp.setattr(jit, "SMALL_MAP_VOXELS", 1 << 62 if small else -1)
+    with small_map_forms(small):  # the small map's numpy form, or the kernels
         got, _ = geodesic_sweeps(dist.copy(), todo, res)
     n = free.size
     ids = np.arange(n).reshape(shape)

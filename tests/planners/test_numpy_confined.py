@@ -1,4 +1,4 @@
-"""The numpy forms of the contact planner's two questions (``planners.confined``:
+"""The numpy forms of the contact planner's two questions (``planners.confined_numpy``:
 ``sweep_first_block_numpy``, ``is_obstacle_confined_numpy``) give the kernels' answers bit
 for bit, on random grids and triangles whose corners often sit where the planner puts them:
 on voxel edges (two whole coordinates) and on the lattice."""
@@ -9,12 +9,10 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planners.confined import (
-    is_obstacle_confined,
+from planners.confined import is_obstacle_confined, sweep_events, sweep_first_block
+from planners.confined_numpy import (
     is_obstacle_confined_numpy,
-    sweep_events,
     sweep_events_numpy,
-    sweep_first_block,
     sweep_first_block_numpy,
 )
 

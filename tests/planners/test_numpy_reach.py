@@ -5,22 +5,15 @@ their repair tolerance, and the reachable voxels are the kernels' on random maps
 from __future__ import annotations
 
 import numpy as np
-import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import ndimage
 
-from planners import jit
 from planners.grid import OccupancyGrid, inflate
 from planners.reach_contact import _component_numpy, contact_reachable, tether_distance_m
+from tests.conftest import small_map_forms
 
 SEEDS = st.integers(0, 2**32 - 1)
-
-
-def forms(small: bool) -> pytest.MonkeyPatch:
-    mp = pytest.MonkeyPatch()
-    mp.setattr(jit, "SMALL_MAP_VOXELS", 1 << 62 if small else -1)
-    return mp
 
 
 def random_room(rng: np.random.Generator) -> OccupancyGrid:
@@ -53,12 +46,9 @@ def test_small_map_distances_and_reach_are_the_kernels(seed: int) -> None:
     start = rng.uniform(0.0, 1.0, 3) * (g.max_m - g.origin_m)
     out = {}
     for small in (True, False):
-        mp = forms(small)
-        try:
+        with small_map_forms(small):
             dist = tether_distance_m(g, reel, 1e9)  # every distance, before the cut
             reach = contact_reachable(g, uav_free, reel, length, start)
-        finally:
-            mp.undo()
         out[small] = (dist, reach)
     (d_np, r_np), (d_k, r_k) = out[True], out[False]
     assert np.array_equal(np.isinf(d_np), np.isinf(d_k))
@@ -77,10 +67,7 @@ def test_the_studio_reach_in_numpy_is_the_kernels() -> None:
     mission = load_mission(data_dir() / "studio-relaxation.yaml")
     answers = []
     for small in (True, False):
-        mp = forms(small)
-        try:
+        with small_map_forms(small):
             answers.append(reachability(mission.problem()))
-        finally:
-            mp.undo()
     assert answers[0] == answers[1]
     assert answers[0]["contact_reachable"] > answers[0]["straight_reachable"] > 0

@@ -1,11 +1,10 @@
-"""Small maps and roadmaps take numpy forms around one walk kernel (``planners.jit``): each
+"""Small maps and roadmaps take numpy forms (``planners.jit``): each
 gives its kernel's answer bit for bit, on random inputs, and a whole plan is the same plan
 whichever forms ran (the thresholds are moved so that each input runs each form)."""
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -16,7 +15,6 @@ from hypothesis import strategies as st
 from scipy import sparse
 from scipy.spatial import cKDTree
 
-from planners import jit
 from planners.collision import segments_are_free
 from planners.grid import OccupancyGrid
 from planners.knn import _knn_earlier_serial, knn_earlier_brute
@@ -30,24 +28,18 @@ from planners.roadmap import (
     relax_to_goal,
 )
 from planners.validity import GridMotionValidator, _fan_blocked, fan_rays_blocked, states_free
+from tests.conftest import small_map_forms
 
 REPO = Path(__file__).resolve().parents[2]
 SEEDS = st.integers(0, 2**32 - 1)
 
 
-@contextmanager
-def forms(small: bool) -> Iterator[None]:
-    """Every input small (numpy forms) or none (the kernels)."""
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(jit, "SMALL_MAP_VOXELS", 1 << 62 if small else -1)
-        mp.setattr(jit, "SMALL_ROADMAP_NODES", 1 << 62 if small else -1)
-        yield
 
 
 def both(fn: Callable[[], Any]) -> tuple[Any, Any]:
-    with forms(small=True):
+    with small_map_forms(small=True):
         small = fn()
-    with forms(small=False):
+    with small_map_forms(small=False):
         kernels = fn()
     return small, kernels
 
@@ -119,7 +111,7 @@ def test_a_fan_checked_motion_densifies_into_waypoints_the_reel_sees(
                             fan_step_m=float(rng.choice([0.0, 0.05, 0.2])),
                             waypoint_spacing_m=spacing)
     a, b = random_points(rng, g, 40), random_points(rng, g, 40)
-    with forms(small=small):
+    with small_map_forms(small=small):
         clear = v._fan_clear(a, b)
     for p, q in zip(a[clear], b[clear], strict=True):
         for path in (np.stack([p, q]), np.stack([q, p])):
