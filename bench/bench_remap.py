@@ -51,7 +51,7 @@ from missiond.mission import (  # noqa: E402
     plan_mission,
 )
 from missiond.wire.client import Client  # noqa: E402
-from planners.grid import OccupancyGrid, uav_space  # noqa: E402
+from planners.grid import CSpace, uav_space  # noqa: E402
 
 WALL = "{min: [1.98, 2.31, 0.0], max: [3.3, 2.64, 2.97]}"
 WALL_MAP = f"""name: studio-wall
@@ -63,7 +63,7 @@ obstacles:
 """
 
 
-def identity(grid: OccupancyGrid) -> OccupancyGrid:
+def identity(grid: CSpace) -> CSpace:
     return grid
 
 

@@ -10,11 +10,12 @@ is symmetric by construction: both endpoint orders walk the same canonical direc
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import numpy.typing as npt
 
+from planners.bits import Occupancy, grid_shape, is_packed, voxel, voxels
 from planners.grid import BoolArray, FloatArray, IntArray, OccupancyGrid
 from planners.jit import kernel, prange, small_map
 
@@ -38,10 +39,10 @@ def _first_crossing(u: float, d: float) -> tuple[float, float]:
 
 
 @kernel(nogil=True)
-def _inside_solid(occ: BoolArray, m0: float, m1: float, m2: float) -> bool:
+def _inside_solid(occ: Occupancy, m0: float, m1: float, m2: float) -> bool:
     """True when every voxel around a point lying on voxel boundary planes is an occupied
     voxel of the grid (2 voxels on a face, 4 on an edge, 8 at a corner)."""
-    n0, n1, n2 = occ.shape
+    n0, n1, n2 = grid_shape(occ)
     r0 = np.floor(m0 + 0.5)
     r1 = np.floor(m1 + 0.5)
     r2 = np.floor(m2 + 0.5)
@@ -59,17 +60,17 @@ def _inside_solid(occ: BoolArray, m0: float, m1: float, m2: float) -> bool:
     for i in range(i0, i1 + 1):
         for j in range(j0, j1 + 1):
             for k in range(k0, k1 + 1):
-                if not occ[i, j, k]:
+                if not voxel(occ, i, j, k):
                     return False
     return True
 
 
 @kernel(nogil=True)
-def _piece_hits(occ: BoolArray, m0: float, m1: float, m2: float) -> bool:
+def _piece_hits(occ: Occupancy, m0: float, m1: float, m2: float) -> bool:
     """Is the piece of a walk whose midpoint is m (voxel coordinates) blocked: inside an
     occupied voxel or outside the grid, or, on a boundary plane, outside the grid or inside the
     obstacle (``_inside_solid``)? The general test of every walk's piece."""
-    n0, n1, n2 = occ.shape
+    n0, n1, n2 = grid_shape(occ)
     on_plane = (
         abs(m0 - np.floor(m0 + 0.5)) < PLANE_EPS
         or abs(m1 - np.floor(m1 + 0.5)) < PLANE_EPS
@@ -81,7 +82,7 @@ def _piece_hits(occ: BoolArray, m0: float, m1: float, m2: float) -> bool:
         k = int(np.floor(m2))
         if i < 0 or j < 0 or k < 0 or i >= n0 or j >= n1 or k >= n2:
             return True
-        return bool(occ[i, j, k])
+        return voxel(occ, i, j, k)
     # on a boundary plane: outside the grid still counts, touching faces does not
     if m0 < -PLANE_EPS or m1 < -PLANE_EPS or m2 < -PLANE_EPS:
         return True
@@ -94,7 +95,7 @@ def _piece_hits(occ: BoolArray, m0: float, m1: float, m2: float) -> bool:
 
 @kernel(nogil=True)
 def walk_hits(
-    occ: BoolArray,
+    occ: Occupancy,
     ua0: float, ua1: float, ua2: float,
     ub0: float, ub1: float, ub2: float,
 ) -> bool:
@@ -113,7 +114,7 @@ def walk_hits(
         ua0, ub0 = ub0, ua0
         ua1, ub1 = ub1, ua1
         ua2, ub2 = ub2, ua2
-    n0, n1, n2 = occ.shape
+    n0, n1, n2 = grid_shape(occ)
     d0 = ub0 - ua0
     d1 = ub1 - ua1
     d2 = ub2 - ua2
@@ -154,7 +155,7 @@ def walk_hits(
             if clear_of_planes:
                 if i < 0 or j < 0 or k < 0 or i >= n0 or j >= n1 or k >= n2:
                     return True
-                if occ[i, j, k]:
+                if voxel(occ, i, j, k):
                     return True
             else:
                 tm = 0.5 * (t + t1)
@@ -175,7 +176,7 @@ def walk_hits(
 
 @kernel(nogil=True)
 def segment_hits_voxels(
-    occ: BoolArray, origin: FloatArray, res: FloatArray, a: FloatArray, b: FloatArray
+    occ: Occupancy, origin: FloatArray, res: FloatArray, a: FloatArray, b: FloatArray
 ) -> bool:
     """World-metre segment a-b against the grid (see module docstring for semantics)."""
     return walk_hits(
@@ -187,7 +188,7 @@ def segment_hits_voxels(
 
 @kernel(parallel=True, nogil=True)
 def segments_hit_voxels(
-    occ: BoolArray, origin: FloatArray, res: FloatArray, a: FloatArray, b: FloatArray
+    occ: Occupancy, origin: FloatArray, res: FloatArray, a: FloatArray, b: FloatArray
 ) -> BoolArray:
     """Batch form: ``a`` and ``b`` are (n, 3) world-metre endpoints; True where blocked."""
     n = a.shape[0]
@@ -198,7 +199,7 @@ def segments_hit_voxels(
 
 
 @kernel(nogil=True)
-def walks_hit(occ: BoolArray, ua: FloatArray, ub: FloatArray) -> BoolArray:
+def walks_hit(occ: Occupancy, ua: FloatArray, ub: FloatArray) -> BoolArray:
     """``walk_hits`` of each row of ``ua`` and ``ub`` ((n, 3) endpoints in voxel
     coordinates), on one thread; True where blocked. The one walk kernel a small map needs:
     every segment question about one (states, motions, fans, reachability) is put to it as
@@ -222,12 +223,14 @@ PARALLEL_MIN_SEGMENTS = 20_000
 
 
 def segments_hit(
-    occ: BoolArray, origin: FloatArray, res: FloatArray, a: FloatArray, b: FloatArray
+    occ: Occupancy, origin: FloatArray, res: FloatArray, a: FloatArray, b: FloatArray
 ) -> BoolArray:
     """``segments_hit_voxels``, run on one thread (``walks_hit``) for small batches, in
     numpy on a small map (``planners.jit.small_map``)."""
-    if small_map(occ.size):
-        return walks_hit_numpy(occ, to_voxel(a, origin, res), to_voxel(b, origin, res))
+    if small_map(voxels(occ)):
+        assert not is_packed(occ), "a small map is never packed (PACKED_MIN_VOXELS)"
+        return walks_hit_numpy(cast(BoolArray, occ), to_voxel(a, origin, res),
+                               to_voxel(b, origin, res))
     if a.shape[0] < PARALLEL_MIN_SEGMENTS:
         return walks_hit(occ, to_voxel(a, origin, res), to_voxel(b, origin, res))
     return segments_hit_voxels(occ, origin, res, a, b)
@@ -257,14 +260,14 @@ def segments_are_free(
 
 
 @kernel(nogil=True)
-def segment_blocked(occ: BoolArray, a: FloatArray, b: FloatArray) -> bool:
+def segment_blocked(occ: Occupancy, a: FloatArray, b: FloatArray) -> bool:
     """True when the voxel-coordinate segment a-b crosses an occupied voxel interior or leaves
     the grid: the exact walk (endpoints canonicalised for symmetry)."""
     return walk_hits(occ, a[0], a[1], a[2], b[0], b[1], b[2])
 
 
 @kernel(nogil=True)
-def last_exit(occ: BoolArray, a: FloatArray, b: FloatArray) -> float:
+def last_exit(occ: Occupancy, a: FloatArray, b: FloatArray) -> float:
     """Largest parameter t in [0, 1] at which a + t (b - a) leaves an occupied interior (or the
     grid); -1 when the segment is free. Same pieces and rule as ``segment_blocked``
     (``_piece_hits``), walked in the given direction to the end."""
@@ -315,7 +318,7 @@ def _first_crossings(u: FloatArray, d: FloatArray) -> tuple[FloatArray, FloatArr
 
 def _occupied_at(occ: BoolArray, i: IntArray, j: IntArray, k: IntArray) -> BoolArray:
     """occ[i, j, k] where the index is in the grid, True (blocked) where it is not."""
-    n0, n1, n2 = occ.shape
+    n0, n1, n2 = grid_shape(occ)
     inside = (i >= 0) & (j >= 0) & (k >= 0) & (i < n0) & (j < n1) & (k < n2)
     flat = np.where(inside, (i * n1 + j) * n2 + k, 0)
     hit: BoolArray = occ.reshape(-1)[flat]
@@ -324,7 +327,7 @@ def _occupied_at(occ: BoolArray, i: IntArray, j: IntArray, k: IntArray) -> BoolA
 
 def _pieces_hit(occ: BoolArray, m0: FloatArray, m1: FloatArray, m2: FloatArray) -> BoolArray:
     """``_piece_hits`` of each midpoint."""
-    n0, n1, n2 = occ.shape
+    n0, n1, n2 = grid_shape(occ)
     r0 = np.floor(m0 + 0.5)
     r1 = np.floor(m1 + 0.5)
     r2 = np.floor(m2 + 0.5)

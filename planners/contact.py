@@ -346,7 +346,7 @@ def plan_contact(problem: PlanningProblem, should_stop: StopFlag | None = None) 
     )
     timings["total_s"] = time.perf_counter() - t_all
     stats = {
-        "uav_free_voxels": inflated.occupied.size - int(np.count_nonzero(inflated.occupied)),
+        "uav_free_voxels": inflated.voxel_count - inflated.occupied_count(),
         "path_length_m": round(polyline_length_m(dense), 4),
         "relaxation": s.relaxation,
         "max_contact_depth": plan.max_contact_depth(),

@@ -14,6 +14,20 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from planners.bits import (
+    Bits,
+    bits_of,
+    count_occupied,
+    grid_shape_of,
+    pack,
+    pack_rows,
+    slabs,
+    unpack,
+    unpack_rows,
+    voxel,
+    words_of,
+    words_per_row,
+)
 from planners.boxes import occupied_boxes
 from planners.errors import InputError
 
@@ -38,25 +52,22 @@ class Box:
     max_m: tuple[float, float, float]
 
 
-@dataclass(frozen=True, slots=True, eq=False)
-class OccupancyGrid:
-    """A boolean occupancy grid; ``occupied[i, j, k]`` is True for an obstacle voxel.
+class _GridFrame:
+    """Where a grid's voxels lie (origin, per-axis resolution, shape) and the questions that
+    need nothing else; the occupancy layout is the subclass's."""
 
-    ``boxes`` keeps the obstacle boxes the grid was rasterised from, when known, so that
-    geometry (contact points, tether wrapping) can use exact faces; voxel-only maps (dense
-    ``.npz``) have ``boxes == ()`` and their occupied voxels are the obstacles.
-    """
-
-    occupied: BoolArray
+    __slots__ = ()
     origin_m: FloatArray
     resolution_m: FloatArray
-    name: str = "map"
-    boxes: tuple[Box, ...] = ()
 
     @property
     def shape(self) -> tuple[int, int, int]:
-        s = self.occupied.shape
-        return (int(s[0]), int(s[1]), int(s[2]))
+        raise NotImplementedError
+
+    @property
+    def voxel_count(self) -> int:
+        n0, n1, n2 = self.shape
+        return n0 * n1 * n2
 
     @property
     def max_m(self) -> FloatArray:
@@ -90,12 +101,58 @@ class OccupancyGrid:
         i, j, k = (int(v) for v in np.clip(self.world_to_voxel(point_m), 0, top))
         return (i, j, k)
 
+    def voxel_occupied(self, index: tuple[int, int, int]) -> bool:
+        """Is the voxel at ``index`` (inside the grid) occupied?"""
+        raise NotImplementedError
+
     def is_occupied_at(self, point_m: npt.ArrayLike) -> bool:
         """Occupancy of the voxel containing the point; outside the grid counts as occupied."""
         p = np.asarray(point_m, dtype=np.float64)
         if not bool(self.contains(p)):
             return True
-        return bool(self.occupied[self.voxel_of(p)])
+        return self.voxel_occupied(self.voxel_of(p))
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class OccupancyGrid(_GridFrame):
+    """A boolean occupancy grid; ``occupied[i, j, k]`` is True for an obstacle voxel.
+
+    ``boxes`` keeps the obstacle boxes the grid was rasterised from, when known, so that
+    geometry (contact points, tether wrapping) can use exact faces; voxel-only maps (dense
+    ``.npz``) have ``boxes == ()`` and their occupied voxels are the obstacles.
+    """
+
+    occupied: BoolArray
+    origin_m: FloatArray
+    resolution_m: FloatArray
+    name: str = "map"
+    boxes: tuple[Box, ...] = ()
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        s = self.occupied.shape
+        return (int(s[0]), int(s[1]), int(s[2]))
+
+    def voxel_occupied(self, index: tuple[int, int, int]) -> bool:
+        return bool(self.occupied[index])
+
+    def kernel_occupancy(self) -> BoolArray:
+        """The occupancy as the walk kernels take it (``planners.bits.voxel``)."""
+        return self.occupied
+
+    def occupied_block(self, lo: npt.ArrayLike, hi: npt.ArrayLike) -> BoolArray:
+        """``occupied[lo0:hi0, lo1:hi1, lo2:hi2]`` (a view here, a copy when packed)."""
+        a, b = np.asarray(lo, dtype=np.int64), np.asarray(hi, dtype=np.int64)
+        block: BoolArray = self.occupied[a[0]:b[0], a[1]:b[1], a[2]:b[2]]
+        return block
+
+    def occupied_count(self) -> int:
+        return int(np.count_nonzero(self.occupied))
+
+    def free_mask(self) -> BoolArray:
+        """True where a voxel is free (a new ``bool`` grid)."""
+        free: BoolArray = ~self.occupied
+        return free
 
     def digest(self) -> str:
         """Content hash (sha256 over shape, origin, resolution and occupancy)."""
@@ -115,6 +172,55 @@ class OccupancyGrid:
             name=name or self.name,
             boxes=(),
         )
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class PackedGrid(_GridFrame):
+    """An occupancy of one bit per voxel (``planners.bits``): what ``uav_space`` makes of a
+    large map (``PACKED_MIN_VOXELS``). The walk kernels and the validator read the bits;
+    ``occupied`` unpacks the whole grid (1 B per voxel), for code that has no packed form."""
+
+    bits: Bits
+    origin_m: FloatArray
+    resolution_m: FloatArray
+    name: str = "map"
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        return grid_shape_of(self.bits)
+
+    @property
+    def occupied(self) -> BoolArray:
+        return unpack(self.bits)
+
+    def voxel_occupied(self, index: tuple[int, int, int]) -> bool:
+        return voxel(self.bits, *index)
+
+    def kernel_occupancy(self) -> Bits:
+        return self.bits
+
+    def occupied_block(self, lo: npt.ArrayLike, hi: npt.ArrayLike) -> BoolArray:
+        a, b = np.asarray(lo, dtype=np.int64), np.asarray(hi, dtype=np.int64)
+        rows = unpack_rows(words_of(self.bits)[a[0]:b[0], a[1]:b[1]], self.shape[2])
+        block: BoolArray = rows[:, :, a[2]:b[2]]
+        return block
+
+    def occupied_count(self) -> int:
+        return count_occupied(self.bits)
+
+    def free_mask(self) -> BoolArray:
+        free = np.empty(self.shape, dtype=np.bool_)
+        for x0, x1 in slabs(self.shape):
+            free[x0:x1] = ~unpack_rows(words_of(self.bits)[x0:x1], self.shape[2])
+        return free
+
+    def with_occupied(self, occupied: BoolArray, *, name: str | None = None) -> OccupancyGrid:
+        return OccupancyGrid(occupied=occupied, origin_m=self.origin_m,
+                             resolution_m=self.resolution_m, name=name or self.name)
+
+
+# A UAV C-space: packed for large maps (``uav_space``).
+CSpace = OccupancyGrid | PackedGrid
 
 
 def _to_index(u: FloatArray, shape: tuple[int, int, int], offset: float = 0.0,
@@ -402,14 +508,78 @@ CLEARANCE_MARGIN_M = 0.1
 BOUNDS_MARGIN_M = 0.1
 
 
-def uav_space(grid: OccupancyGrid, vehicle_radius_m: float) -> OccupancyGrid:
+# Maps of at least this many voxels get a bit-packed C-space (``PackedGrid``): 1/8 B per
+# voxel instead of 1 B (the 480 M-voxel floor's C-space is 60 MB, not 480 MB). Above
+# ``planners.jit.SMALL_MAP_VOXELS``, whose numpy forms read bool grids.
+PACKED_MIN_VOXELS = 1 << 23
+
+
+def uav_space(grid: OccupancyGrid, vehicle_radius_m: float) -> CSpace:
     """Where the planners may put the UAV centre: a voxel is free only when *every* point of
     it keeps ``vehicle_radius_m + CLEARANCE_MARGIN_M`` from every obstacle voxel (so anywhere
     on a path through free voxels the body clears the obstacles by the margin, not just at
-    voxel centres), and its centre lies ``BOUNDS_MARGIN_M`` inside the map."""
-    inflated = inflate(grid, vehicle_radius_m + CLEARANCE_MARGIN_M, whole_voxel=True)
+    voxel centres), and its centre lies ``BOUNDS_MARGIN_M`` inside the map. Packed
+    (``PackedGrid``) from ``PACKED_MIN_VOXELS`` voxels; the same voxels either way."""
+    radius_m = vehicle_radius_m + CLEARANCE_MARGIN_M
+    if grid.voxel_count >= PACKED_MIN_VOXELS:
+        packed = _packed_box_space(grid, radius_m)
+        if packed is not None:
+            return packed
+    inflated = inflate(grid, radius_m, whole_voxel=True)
     _occupy_map_edges(inflated.occupied, inflated.resolution_m, BOUNDS_MARGIN_M)  # inflate's own
+    if grid.voxel_count >= PACKED_MIN_VOXELS:
+        return PackedGrid(pack(inflated.occupied), grid.origin_m, grid.resolution_m,
+                          inflated.name)
     return inflated
+
+
+def _packed_box_space(grid: OccupancyGrid, radius_m: float) -> PackedGrid | None:
+    """``uav_space`` of a map rasterised from boxes, made a slab at a time straight into
+    bits (``inflate``'s box path and ``_occupy_map_edges`` per slab: no grid-sized bool
+    temporary). None when the map is not its boxes (edited since) or has none: the caller
+    inflates the voxels and packs them."""
+    if not grid.boxes or not math.isfinite(radius_m):
+        return None
+    diagonal_m = float(np.linalg.norm(grid.max_m - grid.origin_m))
+    if not 0.0 < radius_m < diagonal_m:
+        return None
+    shape = grid.shape
+    dims = np.asarray(shape, dtype=np.int64)
+    offsets = np.asarray(offset_boxes(inflation_offsets(grid.resolution_m, radius_m,
+                                                        whole_voxel=True)), dtype=np.int64)
+    ranges = [box_voxel_range(b, grid.origin_m, grid.resolution_m, shape) for b in grid.boxes]
+    lo = np.asarray([r[0] for r in ranges], dtype=np.int64).reshape(-1, 3)
+    hi = np.asarray([r[1] for r in ranges], dtype=np.int64).reshape(-1, 3)
+    solid = np.all(hi > lo, axis=1)
+    # every box grown by every offset box (``_grow_boxes``'s slices), as index ranges
+    glo = np.maximum(lo[solid][:, None, :] - offsets[None, :, :], 0).reshape(-1, 3)
+    ghi = np.minimum(hi[solid][:, None, :] + offsets[None, :, :], dims).reshape(-1, 3)
+    edge = [max(0, min(int(np.ceil(BOUNDS_MARGIN_M / float(grid.resolution_m[a]) - 0.5)),
+                       shape[a])) for a in range(3)]
+    words = np.empty((shape[0], shape[1], words_per_row(shape[2])), dtype=np.uint64)
+    for x0, x1 in slabs(shape):
+        out = np.zeros((x1 - x0, shape[1], shape[2]), dtype=np.bool_)
+        _write_ranges(out, x0, lo, hi)
+        if not np.array_equal(out, grid.occupied[x0:x1]):
+            return None
+        _write_ranges(out, x0, glo, ghi)
+        out[:, : edge[1]] = True
+        out[:, shape[1] - edge[1]:] = True
+        out[:, :, : edge[2]] = True
+        out[:, :, shape[2] - edge[2]:] = True
+        out[: max(0, min(x1, edge[0]) - x0)] = True
+        out[max(0, shape[0] - edge[0] - x0):] = True
+        words[x0:x1] = pack_rows(out)
+    return PackedGrid(bits_of(words, shape[2]), grid.origin_m, grid.resolution_m,
+                      f"{grid.name}+inflated")
+
+
+def _write_ranges(out: BoolArray, x0: int, lo: IntArray, hi: IntArray) -> None:
+    """Set the voxel ranges [lo, hi) that meet the slab ``out`` (first axis from ``x0``)."""
+    x1 = x0 + out.shape[0]
+    meet = (lo[:, 0] < x1) & (hi[:, 0] > x0) & np.all(hi > lo, axis=1)
+    for (a0, a1, a2), (b0, b1, b2) in zip(lo[meet].tolist(), hi[meet].tolist(), strict=True):
+        out[max(a0, x0) - x0 : min(b0, x1) - x0, a1:b1, a2:b2] = True
 
 
 def keep_off_map_edges(inflated: OccupancyGrid, margin_m: float = BOUNDS_MARGIN_M

@@ -89,6 +89,8 @@ class LazyKernel:
 
 _pending: list[LazyKernel] = []
 _numba: Any = None
+# What must be registered with numba before any kernel compiles (``on_numba``).
+_hooks: list[Callable[[Any], None]] = []
 # Two threads may call their first kernels at once (the daemon's planner and control loop).
 _materialise_lock = threading.Lock()
 
@@ -110,6 +112,9 @@ def _materialise() -> None:
     import numba
 
     with _materialise_lock:  # ``kernel`` takes it too: no lazy kernel is made meanwhile
+        if _numba is None:
+            for hook in _hooks:
+                hook(numba)
         made = {id(lazy): numba.njit(cache=True, **lazy.options)(lazy.py_func)
                 for lazy in _pending if lazy._dispatcher is None}
         prange = numba.prange
@@ -137,6 +142,16 @@ def _rebind_everywhere(numba: Any, made: dict[int, Any]) -> None:
                     namespace[attr] = real
             elif value is range and attr == "prange":
                 namespace[attr] = numba.prange
+
+
+def on_numba(hook: Callable[[Any], None]) -> None:
+    """Call ``hook(numba)`` before any kernel compiles (an ``overload`` the kernels use),
+    now if numba is already imported."""
+    with _materialise_lock:
+        if _numba is not None:
+            hook(_numba)
+        else:
+            _hooks.append(hook)
 
 
 def kernel(**options: Any) -> Callable[[F], F]:

@@ -18,7 +18,7 @@ import numpy as np
 import numpy.typing as npt
 
 from planners.collision import segments_are_free
-from planners.grid import CLEARANCE_MARGIN_M, FloatArray, OccupancyGrid, uav_space
+from planners.grid import CLEARANCE_MARGIN_M, CSpace, FloatArray, OccupancyGrid, uav_space
 from planners.plan import Plan, fmt_point
 from planners.problem_check import point_problem
 from planners.validity import GridMotionValidator
@@ -30,7 +30,7 @@ def plan_problem(
     *,
     vehicle_radius_m: float,
     max_tether_length_m: float = math.inf,
-    uav_free: OccupancyGrid | None = None,
+    uav_free: CSpace | None = None,
     first_index: int = 0,
 ) -> str | None:
     """Why ``plan`` cannot be flown in ``obstacles``, or None.
@@ -119,7 +119,7 @@ def _tether_problem(w: FloatArray, stacks: Sequence[Sequence[Sequence[float]]],
 
 
 def target_problem(
-    uav_free: OccupancyGrid,
+    uav_free: CSpace,
     target_m: Sequence[float],
     *,
     reel_m: Sequence[float],
@@ -150,7 +150,7 @@ def target_problem(
                 f"ceiling) of map '{g.name}', within the vehicle radius + "
                 f"{CLEARANCE_MARGIN_M:g} m = {keep:.2f} m")
     idx = g.voxel_of(q)
-    if g.occupied[idx]:
+    if g.voxel_occupied(idx):
         return (f"target {at} m lies in voxel {idx} of map '{g.name}', in an obstacle or "
                 f"within the vehicle radius + {CLEARANCE_MARGIN_M:g} m of one")
     reel = np.asarray(reel_m, dtype=np.float64)

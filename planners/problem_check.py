@@ -12,7 +12,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from planners.grid import BOUNDS_MARGIN_M, CLEARANCE_MARGIN_M, OccupancyGrid, uav_space
+from planners.grid import BOUNDS_MARGIN_M, CLEARANCE_MARGIN_M, CSpace, OccupancyGrid, uav_space
 from planners.kinematics import Point
 from planners.plan import PlanningProblem, PlanResult, PlanStatus, fmt_point
 
@@ -22,7 +22,7 @@ TetherCheck = Callable[[PlanningProblem, str, Point], str | None]
 
 
 def point_problem(
-    name: str, p: Sequence[float], obstacles: OccupancyGrid, inflated: OccupancyGrid
+    name: str, p: Sequence[float], obstacles: OccupancyGrid, inflated: CSpace
 ) -> str | None:
     """Why a start or goal is invalid for the UAV (outside, in an obstacle or its inflation)."""
     q = np.asarray(p, dtype=np.float64)
@@ -33,7 +33,7 @@ def point_problem(
     idx = obstacles.voxel_of(q)
     if obstacles.occupied[idx]:
         return f"{name} {at} m lies in occupied voxel {idx} of map '{obstacles.name}'"
-    if inflated.occupied[idx]:
+    if inflated.voxel_occupied(idx):
         return (
             f"{name} {at} m lies in voxel {idx} of map '{obstacles.name}', "
             f"within the vehicle radius + {CLEARANCE_MARGIN_M:g} m of an obstacle or "
@@ -62,7 +62,7 @@ def check_problem(
     *,
     start_tether: TetherCheck,
     goal_tether: TetherCheck = beyond_tether,
-) -> tuple[OccupancyGrid, PlanResult | None]:
+) -> tuple[CSpace, PlanResult | None]:
     """The map inflated for the UAV (``uav_space``; time in ``timings["inflate_s"]``) and the
     result to return when the problem is invalid, else None: INVALID_START / INVALID_GOAL for
     a start or goal the UAV cannot be at (``point_problem``), INVALID_START when

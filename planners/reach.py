@@ -22,7 +22,7 @@ def reachability(problem: PlanningProblem) -> dict[str, Any]:
     """
     g = problem.obstacles
     inflated = uav_space(g, problem.vehicle_radius_m)
-    uav_free = ~inflated.occupied
+    uav_free = inflated.free_mask()
     reel = np.asarray(problem.tether_origin_m, dtype=np.float64)
     straight = straight_reachable(g, uav_free, reel, problem.max_tether_length_m)
     contact = contact_reachable(

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planners.collision import segments_are_free
-from planners.grid import FloatArray, OccupancyGrid, uav_space
+from planners.grid import CSpace, FloatArray, OccupancyGrid, uav_space
 from planners.kinematics import Point, as_point, polyline_length_m, static_tether_length_m
 from planners.plan import Plan, PlanResult, PlanStatus, StopFlag, fmt_point, never_stop
 from planners.prm import densify
@@ -253,14 +253,14 @@ def plan_return(problem: ReturnProblem, should_stop: StopFlag | None = None) -> 
 
 
 def _landing_problem(
-    landing: Point, g: OccupancyGrid, inflated: OccupancyGrid, reel: Point
+    landing: Point, g: OccupancyGrid, inflated: CSpace, reel: Point
 ) -> str | None:
     q = np.asarray(landing, dtype=np.float64)
     if not bool(g.contains(q)):
         return (f"landing point {fmt_point(landing)} m lies outside the map bounds "
                 f"{fmt_point(as_point(g.origin_m))}-{fmt_point(as_point(g.max_m))}")
     idx = g.voxel_of(q)
-    if inflated.occupied[idx]:
+    if inflated.voxel_occupied(idx):
         return (f"landing point {fmt_point(landing)} m above the reel lies within the vehicle "
                 f"radius of an obstacle (voxel {idx} of map '{g.name}')")
     if not bool(segments_are_free(g, np.asarray([reel]), np.asarray([landing]))[0]):

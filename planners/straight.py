@@ -43,7 +43,7 @@ def plan_raycast(problem: PlanningProblem, should_stop: StopFlag | None = None) 
     if invalid is not None:
         return invalid
     t = time.perf_counter()
-    reach = straight_reachable(g, ~inflated.occupied, reel, problem.max_tether_length_m)
+    reach = straight_reachable(g, inflated.free_mask(), reel, problem.max_tether_length_m)
     timings["raycast_s"] = time.perf_counter() - t
     cspace = g.with_occupied(~reach, name=f"{g.name}+reduced")
     # the fan of every motion walks the straight tether to each waypoint the path will be
@@ -62,7 +62,7 @@ def plan_raycast(problem: PlanningProblem, should_stop: StopFlag | None = None) 
     )
     timings["total_s"] = time.perf_counter() - t_all
     stats = {
-        "uav_free_voxels": inflated.occupied.size - int(np.count_nonzero(inflated.occupied)),
+        "uav_free_voxels": inflated.voxel_count - inflated.occupied_count(),
         "straight_reachable_voxels": int(reach.sum()),
         "path_length_m": round(polyline_length_m(dense), 4),
     }

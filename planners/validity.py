@@ -15,8 +15,9 @@ from typing import Any, Protocol
 import numpy as np
 import numpy.typing as npt
 
+from planners.bits import Occupancy, coarse_any, grid_shape, grid_shape_of, occupied_at, voxel
 from planners.collision import segments_hit, walk_hits, walks_hit_numpy
-from planners.grid import BoolArray, FloatArray, IntArray, OccupancyGrid
+from planners.grid import BoolArray, CSpace, FloatArray, IntArray, OccupancyGrid
 from planners.jit import kernel, num_threads, prange, small_map, threads_pay
 from planners.knn import spatial_order
 
@@ -58,7 +59,7 @@ class GridMotionValidator:
     ``planners.collision.walks_hit``: there the shortcuts save microseconds and their kernels
     cost seconds of compiling."""
 
-    cspace: OccupancyGrid
+    cspace: CSpace
     fan_obstacles: OccupancyGrid | None = None
     fan_origin_m: FloatArray | None = None
     fan_step_m: float = 0.0
@@ -76,7 +77,7 @@ class GridMotionValidator:
     def states_valid(self, points_m: FloatArray) -> npt.NDArray[np.bool_]:
         p = np.ascontiguousarray(np.atleast_2d(points_m), dtype=np.float64)
         g = self.cspace
-        ok = states_free(g.occupied, g.origin_m, g.resolution_m, g.max_m, p)
+        ok = states_free(g.kernel_occupancy(), g.origin_m, g.resolution_m, g.max_m, p)
         if self.fan_obstacles is not None and self.fan_origin_m is not None and ok.any():
             fo = self.fan_obstacles
             reel = np.broadcast_to(self.fan_origin_m, p.shape).copy()
@@ -100,12 +101,13 @@ class GridMotionValidator:
         a = np.ascontiguousarray(np.atleast_2d(a_m), dtype=np.float64)
         b = np.ascontiguousarray(np.atleast_2d(b_m), dtype=np.float64)
         g = self.cspace
-        if self.clearance_shortcut and not small_map(g.occupied.size):
+        occ = g.kernel_occupancy()
+        if self.clearance_shortcut and not small_map(g.voxel_count):
             clear, cells_per_m = self._shortcut_map()
-            ok = ~_motions_hit(g.occupied, g.origin_m, g.resolution_m, clear, cells_per_m,
+            ok = ~_motions_hit(occ, g.origin_m, g.resolution_m, clear, cells_per_m,
                                g.max_m, a, b)
         else:  # the plain walk (one thread for the small batches that come here)
-            ok = ~segments_hit(g.occupied, g.origin_m, g.resolution_m, a, b)
+            ok = ~segments_hit(occ, g.origin_m, g.resolution_m, a, b)
         if self.fan_obstacles is not None and self.fan_origin_m is not None and ok.any():
             ok &= self._fan_clear(a, b)
         return np.asarray(ok)
@@ -115,7 +117,7 @@ class GridMotionValidator:
     ) -> npt.NDArray[np.bool_]:
         nodes = np.ascontiguousarray(nodes_m, dtype=np.float64)
         g = self.cspace
-        if small_map(g.occupied.size):
+        if small_map(g.voxel_count):
             valid = self._roadmap_walks_clear(nodes, neighbours)
         else:
             valid = self._roadmap_motions_clear(nodes, neighbours)
@@ -130,7 +132,7 @@ class GridMotionValidator:
         """The roadmap's motions in the C-space, each walked (one batch; a small map)."""
         rows, slots = np.nonzero(neighbours >= 0)
         g = self.cspace
-        hit = segments_hit(g.occupied, g.origin_m, g.resolution_m,
+        hit = segments_hit(g.kernel_occupancy(), g.origin_m, g.resolution_m,
                            np.ascontiguousarray(nodes[rows]),
                            np.ascontiguousarray(nodes[neighbours[rows, slots]]))
         valid = np.zeros(neighbours.shape, dtype=np.bool_)
@@ -144,12 +146,12 @@ class GridMotionValidator:
         clear, cells_per_m = self._shortcut_map()
         order = spatial_order(nodes)
         # the work: motions times the walk length in voxels a motion takes at most (about)
-        walk_voxels = float(np.cbrt(g.occupied.size))
+        walk_voxels = float(np.cbrt(g.voxel_count))
         parallel = neighbours.size >= PARALLEL_MIN_MOTIONS and threads_pay(
             neighbours.size * walk_voxels, ROADMAP_PARALLEL_MIN_WORK)
         hit = np.ones(neighbours.shape, dtype=np.bool_)
-        args = (g.occupied, g.origin_m, g.resolution_m, clear, cells_per_m, g.max_m, nodes,
-                np.ascontiguousarray(neighbours, dtype=np.int64), order, hit)
+        args = (g.kernel_occupancy(), g.origin_m, g.resolution_m, clear, cells_per_m, g.max_m,
+                nodes, np.ascontiguousarray(neighbours, dtype=np.int64), order, hit)
         if parallel:
             _roadmap_runs_parallel(*args, num_threads())
         else:
@@ -174,7 +176,7 @@ class GridMotionValidator:
 
 
 def states_free(
-    occ: BoolArray, origin: FloatArray, res: FloatArray, top: FloatArray, p: FloatArray,
+    occ: Occupancy, origin: FloatArray, res: FloatArray, top: FloatArray, p: FloatArray,
 ) -> BoolArray:
     """True where a point lies inside the closed bounds [origin, top] in a free voxel (a
     point on an upper bound belongs to the last voxel), as ``OccupancyGrid.contains`` and
@@ -182,8 +184,8 @@ def states_free(
     inside = np.all((origin <= p) & (p <= top), axis=1)
     out = np.zeros(p.shape[0], dtype=np.bool_)
     u = np.floor((p[inside] - origin) / res).astype(np.int64)
-    idx = np.clip(u, 0, np.asarray(occ.shape, dtype=np.int64) - 1)
-    out[inside] = ~occ[idx[:, 0], idx[:, 1], idx[:, 2]]
+    idx = np.clip(u, 0, np.asarray(grid_shape_of(occ), dtype=np.int64) - 1)
+    out[inside] = ~occupied_at(occ, idx[:, 0], idx[:, 1], idx[:, 2])
     return out
 
 
@@ -192,7 +194,7 @@ def states_free(
 CLEARANCE_MAX_CELLS = 300_000
 
 
-def clearance_map(grid: OccupancyGrid) -> tuple[FloatArray, FloatArray]:
+def clearance_map(grid: CSpace) -> tuple[FloatArray, FloatArray]:
     """Lower bounds on the distance (m) from any point of a coarse cell to the nearest
     occupied voxel, and the coarse cell size (m). Cells are blocks of b x b x b voxels, b the
     smallest that keeps the map under ``CLEARANCE_MAX_CELLS`` cells; a point in cell c is at
@@ -200,12 +202,9 @@ def clearance_map(grid: OccupancyGrid) -> tuple[FloatArray, FloatArray]:
     c's centre to the nearest occupied cell's centre."""
     from scipy import ndimage  # a small map never makes one: its import stays off that path
 
-    occ = grid.occupied
-    b = max(1, int(np.ceil((occ.size / CLEARANCE_MAX_CELLS) ** (1.0 / 3.0))))
-    shape = tuple(-(-int(n) // b) for n in occ.shape)
-    coarse = occ  # any() over each block, one axis at a time (no padded copy of the grid)
-    for axis in range(3):
-        coarse = np.logical_or.reduceat(coarse, np.arange(0, occ.shape[axis], b), axis=axis)
+    b = max(1, int(np.ceil((grid.voxel_count / CLEARANCE_MAX_CELLS) ** (1.0 / 3.0))))
+    shape = tuple(-(-int(n) // b) for n in grid.shape)
+    coarse = coarse_any(grid.kernel_occupancy(), b)
     cell_m = np.asarray(grid.resolution_m, dtype=np.float64) * b
     if not coarse.any():
         return np.full(shape, np.inf), cell_m
@@ -240,7 +239,7 @@ SHORT_MOTION_BOX_VOXELS = 27
 
 @kernel(nogil=True)
 def _motion_hits(
-    occ: npt.NDArray[np.bool_],
+    occ: Occupancy,
     origin: FloatArray,
     res: FloatArray,
     clear: FloatArray,
@@ -285,13 +284,14 @@ def _motion_hits(
     j1 = int(np.floor(max(ua1, ub1)))
     k1 = int(np.floor(max(ua2, ub2)))
     box_voxels = (i1 - i0 + 1) * (j1 - j0 + 1) * (k1 - k0 + 1)
-    if (i0 >= 0 and j0 >= 0 and k0 >= 0 and i1 < occ.shape[0] and j1 < occ.shape[1]
-            and k1 < occ.shape[2] and box_voxels <= SHORT_MOTION_BOX_VOXELS):
+    n0, n1, n2 = grid_shape(occ)
+    if (i0 >= 0 and j0 >= 0 and k0 >= 0 and i1 < n0 and j1 < n1
+            and k1 < n2 and box_voxels <= SHORT_MOTION_BOX_VOXELS):
         free = True
         for i in range(i0, i1 + 1):
             for j in range(j0, j1 + 1):
                 for k in range(k0, k1 + 1):
-                    free = free and not occ[i, j, k]
+                    free = free and not voxel(occ, i, j, k)
         if free:
             return False
     min_step = 0.5 * min(res[0], min(res[1], res[2]))
@@ -311,7 +311,7 @@ def _motion_hits(
 
 @kernel(nogil=True)
 def _motions_hit(
-    occ: npt.NDArray[np.bool_],
+    occ: Occupancy,
     origin: FloatArray,
     res: FloatArray,
     clear: FloatArray,
@@ -333,7 +333,7 @@ def _motions_hit(
 
 @kernel(nogil=True)
 def _roadmap_runs(
-    occ: npt.NDArray[np.bool_], origin: FloatArray, res: FloatArray, clear: FloatArray,
+    occ: Occupancy, origin: FloatArray, res: FloatArray, clear: FloatArray,
     cells_per_m: FloatArray, top: FloatArray, nodes: FloatArray, neighbours: IntArray,
     order: IntArray, hit: npt.NDArray[np.bool_], first_run: int, every: int,
 ) -> None:
@@ -356,7 +356,7 @@ def _roadmap_runs(
 
 @kernel(nogil=True, parallel=True)
 def _roadmap_runs_parallel(
-    occ: npt.NDArray[np.bool_], origin: FloatArray, res: FloatArray, clear: FloatArray,
+    occ: Occupancy, origin: FloatArray, res: FloatArray, clear: FloatArray,
     cells_per_m: FloatArray, top: FloatArray, nodes: FloatArray, neighbours: IntArray,
     order: IntArray, hit: npt.NDArray[np.bool_], threads: int,
 ) -> None:

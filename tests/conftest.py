@@ -31,10 +31,18 @@ from typing import TYPE_CHECKING, Any
 
 import pytest
 
+from missiond.cli import KERNEL_CACHE_LOCATORS, _default_cache_dir
+
 if TYPE_CHECKING:
     from missiond.wire.client import Client
 
 REPO = Path(__file__).resolve().parent.parent
+
+# Kernels compiled in the test processes are cached as the CLI caches them
+# (``planners.kernel_cache``): numba's own stamp is the kernel's file alone, so an edit to a
+# function it inlines from another file (``planners.bits.voxel``) would load stale code.
+os.environ.setdefault("NUMBA_CACHE_DIR", _default_cache_dir())
+os.environ.setdefault("NUMBA_CACHE_LOCATOR_CLASSES", KERNEL_CACHE_LOCATORS)
 
 
 @contextlib.contextmanager

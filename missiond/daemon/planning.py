@@ -31,7 +31,7 @@ from missiond.daemon.flown import FlownPath, return_problem
 from missiond.mission import Mission, plan_mission
 from missiond.wire.contract import error, ok
 from planners.errors import InputError
-from planners.grid import OccupancyGrid, uav_space
+from planners.grid import CSpace, OccupancyGrid, uav_space
 from planners.plan import Plan, PlanResult, PlanStatus, fmt_point
 from planners.plan_check import plan_problem
 from planners.retrace import plan_return
@@ -66,7 +66,7 @@ class Planner:
         self._seq = 0
         # finished plans waiting for the state machine's InstallPlan
         self.finished: dict[PlanPurpose, Plan] = {}
-        self._inflated: tuple[tuple[OccupancyGrid, float], OccupancyGrid] | None = None
+        self._inflated: tuple[tuple[OccupancyGrid, float], CSpace] | None = None
 
     def job_for(self, purpose: PlanPurpose, target: Point | None, flight: Flight,
                 flown: FlownPath) -> tuple[PlanJob, Callable[[], PlanResult]]:
@@ -179,7 +179,7 @@ class Planner:
         n = len(res.plan.waypoints_m) if res.plan is not None else 0
         return ok(reason=reason(), planning=False, waypoint_count=n, **extra)
 
-    def inflated_map(self, mission: Mission) -> OccupancyGrid:
+    def inflated_map(self, mission: Mission) -> CSpace:
         """The UAV-free voxels of the mission's map (``planners.grid.uav_space``: obstacles
         inflated by the vehicle radius and the clearance margin, the map's walls counted as
         obstacles), computed once per mission. Any thread (the tuple swap is atomic)."""
@@ -198,7 +198,7 @@ class Planner:
 
 
 def plan_goto(mission: Mission, kwargs: dict[str, Any], fallback_m: Point | None,
-              inflated: Callable[[], OccupancyGrid]) -> PlanResult:
+              inflated: Callable[[], CSpace]) -> PlanResult:
     """Plan a goto from the current position. A position estimate outside the map (near the
     reel in a corner the estimate can lie up to 0.8 m past a wall) is replaced by the nearest
     UAV-free voxel centre to it clamped into the map, and the result's detail says so. If the
@@ -228,7 +228,7 @@ def plan_goto(mission: Mission, kwargs: dict[str, Any], fallback_m: Point | None
 
 
 def flyable_problem(plan: Plan, mission: Mission, purpose: PlanPurpose,
-                    uav_free: OccupancyGrid | None = None) -> str | None:
+                    uav_free: CSpace | None = None) -> str | None:
     """Why the daemon must not fly ``plan`` in ``mission``'s map (``plan_check.plan_problem``:
     every waypoint and motion in the UAV-free space ``uav_free``, the tether clear of
     obstacles and within tether.max_length), or None. A plan from the planner passes by
@@ -270,7 +270,7 @@ def leave_a_core_to_the_loop() -> None:
     numba.set_num_threads(min(numba.get_num_threads(), planner_threads(cores or 1)))
 
 
-def nearest_free_point(inflated: OccupancyGrid, p: Point) -> Point | None:
+def nearest_free_point(inflated: CSpace, p: Point) -> Point | None:
     """The centre of the UAV-free voxel of ``inflated`` nearest to ``p`` clamped into the
     map bounds (None when no voxel is free). Searches boxes of growing half-width around the
     clamped voxel; once one holds a free voxel at distance d, a box of half-width d settles
@@ -284,7 +284,7 @@ def nearest_free_point(inflated: OccupancyGrid, p: Point) -> Point | None:
     def best_in(half: int) -> tuple[float, Point] | None:
         lo = np.maximum(idx - half, 0)
         hi = np.minimum(idx + half + 1, shape)
-        free = np.argwhere(~g.occupied[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]]) + lo
+        free = np.argwhere(~g.occupied_block(lo, hi)) + lo
         if len(free) == 0:
             return None
         centres = g.origin_m + (free + 0.5) * res

@@ -42,7 +42,7 @@ from missiond.executor.core import ExecutorCore
 from missiond.mission import Mission
 from missiond.wire.contract import ReelSample
 from missiond.wire.robot import ReelRobot, robot_endpoints
-from planners.grid import OccupancyGrid
+from planners.grid import CSpace, OccupancyGrid
 from planners.kinematics import static_tether_length_m
 from planners.plan import Plan, fmt_point
 from planners.plan_check import plan_problem
@@ -199,7 +199,7 @@ def reel_tether_problem(now: FlightNow, mission: Mission) -> str | None:
     return None
 
 
-def reel_verdict(now: FlightNow, mission: Mission, uav_free: OccupancyGrid
+def reel_verdict(now: FlightNow, mission: Mission, uav_free: CSpace
                  ) -> tuple[MapVerdict, str]:
     """What the origin ``mission.tether_origin_m`` means for the flight: ``HOLD`` when the
     tether as it is now would be unsafe from it (``reel_tether_problem``), ``REPLAN`` when

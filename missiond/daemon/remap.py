@@ -46,7 +46,7 @@ from missiond.safefile import shown
 from missiond.wire.contract import error, ok
 from missiond.yamlio import content_hidden
 from planners.errors import InputError
-from planners.grid import OccupancyGrid
+from planners.grid import CSpace, OccupancyGrid
 from planners.plan import Plan, fmt_point
 from planners.plan_check import plan_problem
 from planners.tether_checks import (
@@ -169,7 +169,7 @@ def plan_ahead(now: FlightNow, plan: Plan) -> tuple[int, Plan]:
                        goal_indices=tuple(i - first for i in plan.goal_indices if i >= first))
 
 
-def map_verdict(now: FlightNow, mission: Mission, uav_free: OccupancyGrid
+def map_verdict(now: FlightNow, mission: Mission, uav_free: CSpace
                 ) -> tuple[MapVerdict, str]:
     """What the new map (``mission.obstacles``, its UAV-free space ``uav_free``) means for the
     flight: ``HOLD`` when the tether or the vehicle disagree with it (``tether_problem``),
