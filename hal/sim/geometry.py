@@ -2,8 +2,8 @@
 sphere against the boxes, and how deep the tether polyline reaches into them.
 
 Compiled (numba, cached) because it runs every physics step; small scenes
-(``SMALL_SCENE_BOXES``) take numpy forms that give the kernels' answers bit for bit, so a fresh
-process flying one never imports numba. The tests check the simulator with an implementation
+(``SMALL_SCENE_BOXES``) take plain-float forms that give the kernels' answers bit for bit, so a
+fresh process flying one never imports numba. The tests check the simulator with an implementation
 of their own (``tests/truth.py``), not with this one.
 """
 
@@ -17,14 +17,15 @@ from planners.jit import kernel, numba_imported
 
 FloatArray = npt.NDArray[np.float64]
 
-# Scenes of at most this many boxes may take the numpy forms: those cost tens of microseconds
-# a call whatever the size, a kernel ~1 us, but loading numba costs a fresh process ~0.8 s, and
-# small scenes (the bundled studio has one box) are what a fresh ``missiond fly`` meets.
+# Scenes of at most this many boxes may take the plain-float forms: those cost ~1 us a call on
+# one box and ~12 us on 64 (the sphere; numpy forms cost ~15 us whatever the size), a kernel
+# ~1 us, but loading numba costs a fresh process ~0.8 s, and small scenes (the bundled studio
+# has one box) are what a fresh ``missiond fly`` meets.
 SMALL_SCENE_BOXES = 64
 
 
 def small_scene(n_boxes: int, *, before: bool | None = None) -> bool:
-    """True when a scene of ``n_boxes`` boxes takes the numpy forms: it is small
+    """True when a scene of ``n_boxes`` boxes takes the plain-float forms: it is small
     (``SMALL_SCENE_BOXES``) and numba is not loaded in this process yet (where it is, the
     three kernels load from the cache in ~11 ms and save tens of microseconds a step: a process
     flying many flights, the tests). A scene replacing one (``before``: its choice) keeps
@@ -121,76 +122,89 @@ def polyline_penetration_m(pts: FloatArray, lo: FloatArray, hi: FloatArray) -> f
     return best
 
 
-# ---------------------------------------------------------------- numpy forms (small scenes)
+# ---------------------------------------------------------------- plain-float forms (small scenes)
 #
-# The kernels' arithmetic, element-wise over boxes (and segment-box pairs), in the kernels'
-# order: each value is the same IEEE operation on the same operands, so the answers are the
-# same bits. ``min``/``max`` as the kernels (Python's) take them: a later value only replaces
-# the running one when strictly smaller/greater (``np.where`` on that comparison).
+# The kernels' code in plain Python floats: each value is the same IEEE operation on the same
+# operands in the same order, so the answers are the same bits. On a few boxes a Python loop
+# costs a microsecond or two where numpy's per-call overhead costs tens.
 
 
-def sphere_hit_numpy(p: FloatArray, radius_m: float, lo: FloatArray, hi: FloatArray) -> int:
-    """``sphere_hit`` without numba (small scenes): every box at once, the first hit wins."""
-    if lo.shape[0] == 0:
-        return -1
-    g = np.where(p < lo, lo - p, np.where(p > hi, p - hi, 0.0))
-    sq = g * g
-    # the kernel adds nothing on an axis p is within; adding +0.0 to a sum >= +0 is exact
-    d2 = sq[:, 0] + sq[:, 1] + sq[:, 2]
-    hits = np.flatnonzero(d2 < radius_m * radius_m - 1e-12)
-    return int(hits[0]) if hits.size else -1
+def sphere_hit_scalar(p: FloatArray, radius_m: float,
+                      boxes: tuple[tuple[float, float, float, float, float, float], ...]) -> int:
+    """``sphere_hit`` in plain floats (a scene of a few boxes: no numpy call overhead):
+    ``boxes`` as (lo x, y, z, hi x, y, z) rows, the kernel's arithmetic in its order."""
+    x, y, z = p.tolist()
+    r2 = radius_m * radius_m
+    for i, (lx, ly, lz, hx, hy, hz) in enumerate(boxes):
+        d2 = 0.0
+        if x < lx:
+            g = lx - x
+            d2 += g * g
+        elif x > hx:
+            g = x - hx
+            d2 += g * g
+        if y < ly:
+            g = ly - y
+            d2 += g * g
+        elif y > hy:
+            g = y - hy
+            d2 += g * g
+        if z < lz:
+            g = lz - z
+            d2 += g * g
+        elif z > hz:
+            g = z - hz
+            d2 += g * g
+        if d2 < r2 - 1e-12:
+            return i
+    return -1
 
 
-def _depths_numpy(q: FloatArray, lo: FloatArray, hi: FloatArray) -> FloatArray:
-    """``_depth`` of each point of ``q`` (..., 3) in its box: the kernel's running ``min``
-    skips NaN and starts at 1e300, as ``fmin`` from 1e300 does (the same value; only the
-    sign of a zero may differ, which no comparison or positive maximum sees)."""
-    depth: FloatArray = np.fmin.reduce(np.fmin(q - lo, hi - q), axis=-1, initial=1e300)
-    return depth
+def polyline_penetration_m_scalar(
+        pts: FloatArray, boxes: tuple[tuple[float, float, float, float, float, float], ...]
+) -> float:
+    """``polyline_penetration_m`` in plain floats (a scene of a few boxes): ``boxes`` as
+    (lo x, y, z, hi x, y, z) rows, the kernel's arithmetic in its order. A taut string only
+    touches the boxes, so the slab clip rejects every pair and the search never runs."""
+    best = 0.0
+    rows = pts.tolist()
+    for a, b in zip(rows[:-1], rows[1:], strict=True):
+        for box in boxes:
+            lo, hi = box[:3], box[3:]
+            t0, t1 = 0.0, 1.0
+            ok = True
+            for ax in range(3):
+                d = b[ax] - a[ax]
+                if abs(d) < 1e-15:
+                    if a[ax] <= lo[ax] or a[ax] >= hi[ax]:
+                        ok = False
+                        break
+                else:
+                    u0 = (lo[ax] - a[ax]) / d
+                    u1 = (hi[ax] - a[ax]) / d
+                    if u0 > u1:
+                        u0, u1 = u1, u0
+                    t0 = max(t0, u0)
+                    t1 = min(t1, u1)
+            if not ok or t1 <= t0:
+                continue
+            x0, x1 = t0, t1
+            for _ in range(60):
+                m1 = x0 + (x1 - x0) / 3.0
+                m2 = x1 - (x1 - x0) / 3.0
+                f1 = _depth_scalar([a[ax] + m1 * (b[ax] - a[ax]) for ax in range(3)], lo, hi)
+                f2 = _depth_scalar([a[ax] + m2 * (b[ax] - a[ax]) for ax in range(3)], lo, hi)
+                if f1 < f2:
+                    x0 = m1
+                else:
+                    x1 = m2
+            q = [a[ax] + 0.5 * (x0 + x1) * (b[ax] - a[ax]) for ax in range(3)]
+            best = max(best, _depth_scalar(q, lo, hi))
+    return best
 
 
-def polyline_penetration_m_numpy(pts: FloatArray, lo: FloatArray, hi: FloatArray) -> float:
-    """``polyline_penetration_m`` without numba (small scenes): the slab clip over every
-    (segment, box) pair at once, then the 60 ternary-search steps over the pairs left."""
-    if pts.shape[0] < 2 or lo.shape[0] == 0:
-        return 0.0
-    a = pts[:-1]
-    d = pts[1:] - a                                      # (s, 3): b - a, as the kernel
-    flat = np.abs(d) < 1e-15
-    a3, lo3, hi3 = a[:, None, :], lo[None, :, :], hi[None, :, :]
-    # a flat axis outside the open slab rejects the pair (the kernel's break)
-    ok = ~np.any(flat[:, None, :] & ((a3 <= lo3) | (a3 >= hi3)), axis=2)
-    den = np.where(flat, 1.0, d)[:, None, :]           # flat axes: never used
-    u0 = (lo3 - a3) / den
-    u1 = (hi3 - a3) / den
-    swap = u0 > u1
-    u_near = np.where(swap, u1, u0)
-    u_far = np.where(swap, u0, u1)
-    t0 = np.zeros(ok.shape)
-    t1 = np.ones(ok.shape)
-    for ax in range(3):
-        live = ~flat[:, None, ax]
-        v = u_near[..., ax]
-        t0 = np.where(live & (v > t0), v, t0)          # max(t0, u0)
-        v = u_far[..., ax]
-        t1 = np.where(live & (v < t1), v, t1)          # min(t1, u1)
-    seg, box = np.nonzero(ok & ~(t1 <= t0))
-    if seg.size == 0:
-        return 0.0
-    x0, x1 = t0[seg, box], t1[seg, box]
-    pa, pd, plo, phi = a[seg], d[seg], lo[box], hi[box]
-    pa2, pd2, plo2, phi2 = pa[:, None, :], pd[:, None, :], plo[:, None, :], phi[:, None, :]
-    m = np.empty((seg.size, 2))                         # m1, m2 of each pair
-    for _ in range(60):
-        third = (x1 - x0) / 3.0
-        np.add(x0, third, out=m[:, 0])
-        np.subtract(x1, third, out=m[:, 1])
-        f = _depths_numpy(pa2 + m[:, :, None] * pd2, plo2, phi2)
-        left = f[:, 0] < f[:, 1]
-        x0 = np.where(left, m[:, 0], x0)
-        x1 = np.where(left, x1, m[:, 1])
-    depth = _depths_numpy(pa + (0.5 * (x0 + x1))[:, None] * pd, plo, phi)
-    # the kernel's running max from 0.0 keeps the largest depth above 0 (one value, whichever
-    # pair reaches it first), else 0.0
-    deepest = float(depth.max())
-    return deepest if deepest > 0.0 else 0.0
+def _depth_scalar(q: list[float], lo: tuple[float, ...], hi: tuple[float, ...]) -> float:
+    d = 1e300
+    for a in range(3):
+        d = min(d, q[a] - lo[a], hi[a] - q[a])
+    return d

@@ -96,50 +96,124 @@ def _first_edge_crossing(
     return best, best_t, best_u
 
 
-def first_edge_crossing_numpy(
-    c: FloatArray, p0: FloatArray, p1: FloatArray, e0: FloatArray, e1: FloatArray, skip: int,
-    skip2: int, released: int,
+# ---------------------------------------------------------------- plain-float form (small scenes)
+#
+# The kernel's loop in plain Python floats, for a scene of a few boxes: numpy costs ~50 us a
+# call on 12 edges whatever it finds, a Python loop a few microseconds once most edges are
+# skipped unseen. An edge is skipped when its bounding box and the swept triangle's, widened
+# by ``_BOX_MARGIN_M``, are apart on an axis. That is exact, not a heuristic: a crossing the
+# kernel accepts is a point P = c + a v1 + b v2 with 0 <= b <= a <= 1 (a convex combination of
+# c, p0, p1: in the triangle's box) and a point Q = e0 + u (e1 - e0), u in [0, 1] (in the
+# edge's box), |P - Q| being the rounding residual of the kernel's Cramer solve; boxes apart by
+# more than the margin would need a residual above it. For an edge along axis k (all of a box
+# scene's) the solve is the 2 x 2 one across k, whose residual is at most ~3e-15 D^3 / |n_k|
+# (D: the extent of the triangle's and the edges' boxes together, n = v1 x v2); the skip is
+# only taken where |n_k| >= ``_SKIP_COND`` D^3 (+ a D^2 term for tiny scenes), which bounds
+# the residual by ~3e-8 m, 30 times under the margin. A thinner triangle, any edge not along
+# an axis and any non-finite input run the kernel's expressions on every edge.
+_BOX_MARGIN_M = 1e-6
+_SKIP_COND = 1e-7
+
+
+@dataclass(frozen=True, slots=True)
+class EdgeTable:
+    """Edges as plain floats for ``first_edge_crossing_scalar``: per edge its start, the
+    kernel's ``-(e1 - e0)``, its bounding box and its axis (0, 1, 2; -1 when it does not lie
+    along one, which is never skipped), and the bounding box of them all."""
+
+    rows: tuple[tuple[float, float, float, float, float, float, float, float, float, float,
+                      float, float, int], ...]
+    lo: Point
+    hi: Point
+
+
+def edge_table(e0: FloatArray, e1: FloatArray) -> EdgeTable:
+    """``EdgeTable`` of the edges ``e0[i] -> e1[i]`` ((n, 3) arrays)."""
+    rows = []
+    for s, e in zip(e0.tolist(), e1.tolist(), strict=True):
+        d = [e[k] - s[k] for k in range(3)]
+        along = [k for k in range(3) if d[k] != 0.0]
+        axis = along[0] if len(along) == 1 else -1
+        lo = [min(s[k], e[k]) for k in range(3)]
+        hi = [max(s[k], e[k]) for k in range(3)]
+        rows.append((s[0], s[1], s[2], -d[0], -d[1], -d[2], lo[0], lo[1], lo[2], hi[0], hi[1],
+                     hi[2], axis))
+    if not rows:
+        return EdgeTable((), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    lo_all = e0.min(axis=0).tolist(), e1.min(axis=0).tolist()
+    hi_all = e0.max(axis=0).tolist(), e1.max(axis=0).tolist()
+    lo_pt = tuple(min(a, b) for a, b in zip(*lo_all, strict=True))
+    hi_pt = tuple(max(a, b) for a, b in zip(*hi_all, strict=True))
+    return EdgeTable(tuple(rows), (lo_pt[0], lo_pt[1], lo_pt[2]), (hi_pt[0], hi_pt[1], hi_pt[2]))
+
+
+def first_edge_crossing_scalar(
+    c: FloatArray, p0: FloatArray, p1: FloatArray, table: EdgeTable, skip: int, skip2: int,
+    released: int,
 ) -> tuple[int, float, float]:
-    """``_first_edge_crossing`` without numba (small scenes, ``SMALL_SCENE_BOXES``): every
-    edge at once, the kernel's expressions in its order (the same bits), and the first edge
-    with the strictly smallest t, as the kernel's scan keeps."""
-    n = e0.shape[0]
-    if n == 0:
-        return -1, 2.0, 0.0
+    """``_first_edge_crossing`` in plain floats over ``table`` (``edge_table(e0, e1)``): the
+    kernel's expressions in its order (the same bits) on every edge but those whose bounding
+    box the swept triangle's misses (see above: they cannot cross)."""
     cx, cy, cz = c.tolist()
     p0x, p0y, p0z = p0.tolist()
     p1x, p1y, p1z = p1.tolist()
     v1x, v1y, v1z = p0x - cx, p0y - cy, p0z - cz
     v2x, v2y, v2z = p1x - p0x, p1y - p0y, p1z - p0z
-    v3 = -(e1 - e0)
-    r = e0 - c
-    v3x, v3y, v3z = v3[:, 0], v3[:, 1], v3[:, 2]
-    rx, ry, rz = r[:, 0], r[:, 1], r[:, 2]
-    # the 2x2 minors the kernel writes more than once (the same operands, the same value)
-    m23 = v2y * v3z - v2z * v3y
-    m13 = v1y * v3z - v1z * v3y
-    m12 = v1y * v2z - v1z * v2y
-    mr3 = ry * v3z - rz * v3y
-    m1r = v1y * rz - v1z * ry
-    det = v1x * m23 - v2x * m13 + v3x * m12
-    live = ~(np.abs(det) < 1e-14)
-    for k in (skip, skip2):
-        if 0 <= k < n:
-            live[k] = False
-    den = np.where(live, det, 1.0)
-    a = (rx * m23 - v2x * mr3 + v3x * (ry * v2z - rz * v2y)) / den
-    b = (v1x * mr3 - rx * m13 + v3x * m1r) / den
-    u = (v1x * (v2y * rz - v2z * ry) - v2x * m1r + rx * m12) / den
-    live &= ~((a <= _A_EPS) | (a > 1.0) | (u < 0.0) | (u > 1.0) | (b < 0.0) | (b > a))
-    t = b / np.where(live, a, 1.0)
-    if 0 <= released < n and t[released] < _T_START:
-        live[released] = False
-    # NaN never wins in the kernel (t < best_t is false); the candidates' t lie in [0, 1]
-    t_best = np.where(live & (t < 2.0), t, np.inf)
-    i = int(np.argmin(t_best))
-    if not t_best[i] < 2.0:
-        return -1, 2.0, 0.0
-    return i, float(t[i]), float(u[i])
+    m = _BOX_MARGIN_M
+    lox, loy, loz = min(cx, p0x, p1x) - m, min(cy, p0y, p1y) - m, min(cz, p0z, p1z) - m
+    hix, hiy, hiz = max(cx, p0x, p1x) + m, max(cy, p0y, p1y) + m, max(cz, p0z, p1z) + m
+    (alx, aly, alz), (ahx, ahy, ahz) = table.lo, table.hi
+    extent = max(max(hix, ahx) - min(lox, alx), max(hiy, ahy) - min(loy, aly),
+                 max(hiz, ahz) - min(loz, alz))
+    cond = _SKIP_COND * extent * extent * extent + 1e-13 * extent * extent
+    if math.isfinite(cond + cx + cy + cz + p0x + p0y + p0z + p1x + p1y + p1z):
+        thick = (abs(v1y * v2z - v1z * v2y) >= cond, abs(v1z * v2x - v1x * v2z) >= cond,
+                 abs(v1x * v2y - v1y * v2x) >= cond)
+    else:
+        thick = (False, False, False)
+    best = -1
+    best_t = 2.0
+    best_u = 0.0
+    for i, (e0x, e0y, e0z, v3x, v3y, v3z, elx, ely, elz, ehx, ehy, ehz, axis) in enumerate(
+            table.rows):
+        if i == skip or i == skip2:
+            continue
+        if axis >= 0 and thick[axis] and (
+                hix < elx or lox > ehx or hiy < ely or loy > ehy or hiz < elz or loz > ehz):
+            continue
+        rx, ry, rz = e0x - cx, e0y - cy, e0z - cz
+        det = (
+            v1x * (v2y * v3z - v2z * v3y)
+            - v2x * (v1y * v3z - v1z * v3y)
+            + v3x * (v1y * v2z - v1z * v2y)
+        )
+        if abs(det) < 1e-14:
+            continue
+        a = (
+            rx * (v2y * v3z - v2z * v3y)
+            - v2x * (ry * v3z - rz * v3y)
+            + v3x * (ry * v2z - rz * v2y)
+        ) / det
+        b = (
+            v1x * (ry * v3z - rz * v3y)
+            - rx * (v1y * v3z - v1z * v3y)
+            + v3x * (v1y * rz - v1z * ry)
+        ) / det
+        u = (
+            v1x * (v2y * rz - v2z * ry)
+            - v2x * (v1y * rz - v1z * ry)
+            + rx * (v1y * v2z - v1z * v2y)
+        ) / det
+        if a <= _A_EPS or a > 1.0 or u < 0.0 or u > 1.0 or b < 0.0 or b > a:
+            continue
+        t = b / a
+        if i == released and t < _T_START:
+            continue
+        if t < best_t:
+            best_t = t
+            best = i
+            best_u = u
+    return best, best_t, best_u
 
 
 # Release when the string bends back around its edge by more than this (sine of the angle).
@@ -177,8 +251,9 @@ class PhysicalTether:
 
     def _set_edges(self, boxes: tuple[Box, ...] | list[Box], before: bool | None = None) -> None:
         self.edge_start_m, self.edge_end_m = box_edges(boxes)
-        # the numpy crossing for small scenes (no numba in a fresh process), decided here
+        # the plain-float crossing for small scenes (no numba in a fresh process), decided here
         self._small = small_scene(len(self.edge_start_m) // EDGES_PER_BOX, before=before)
+        self._table: EdgeTable | None = None  # made when the plain-float form first runs
         d = self.edge_end_m - self.edge_start_m
         n = np.linalg.norm(d, axis=1, keepdims=True) if len(d) else np.ones((0, 1))
         self._edge_dir = d / np.where(n > 0.0, n, 1.0)
@@ -286,7 +361,7 @@ class PhysicalTether:
         rev.reel_m = np.asarray(reel_m, dtype=np.float64).copy()
         rev.edge_start_m, rev.edge_end_m = self.edge_start_m, self.edge_end_m
         rev._edge_dir, rev._edge_len = self._edge_dir, self._edge_len
-        rev._small = self._small
+        rev._small, rev._table = self._small, self._table
         rev.wraps = [replace(w, sign=-w.sign) for w in reversed(self.wraps)]
         rev.uav_m = np.asarray(uav_m, dtype=np.float64).copy()
         rev.formed = rev.relaxed = rev.slips_refused = rev.guard_hits = 0
@@ -295,6 +370,17 @@ class PhysicalTether:
         rev._static_m = 0.0
         rev._update_static()
         return rev
+
+    def _crossing(self, c: FloatArray, p0: FloatArray, p1: FloatArray, skip: int, skip2: int,
+                  released: int) -> tuple[int, float, float]:
+        """The first edge the triangle (c, p0, p1) sweeps across (``_first_edge_crossing``),
+        in plain floats in a small scene (no numba in a fresh process), else the kernel."""
+        if self._small:
+            if self._table is None:
+                self._table = edge_table(self.edge_start_m, self.edge_end_m)
+            return first_edge_crossing_scalar(c, p0, p1, self._table, skip, skip2, released)
+        return _first_edge_crossing(c, p0, p1, self.edge_start_m, self.edge_end_m, skip, skip2,
+                                    released)
 
     def _sweep(self, start_m: FloatArray, end_m: FloatArray, released: int) -> None:
         """The free segment's far end moves from ``start_m`` to ``end_m`` (the top fixed):
@@ -306,11 +392,7 @@ class PhysicalTether:
             top = self.top_m()
             n = len(self.wraps) - 1
             # the top's own edge passes through the fixed end; every other edge counts
-            crossing = first_edge_crossing_numpy if self._small else _first_edge_crossing
-            idx, t, u = crossing(
-                top, start, end_m, self.edge_start_m, self.edge_end_m,
-                self._edge_of(n), -1, released,
-            )
+            idx, t, u = self._crossing(top, start, end_m, self._edge_of(n), -1, released)
             if idx < 0:
                 return
             q = self.edge_start_m[idx] + u * (self.edge_end_m[idx] - self.edge_start_m[idx])
@@ -380,12 +462,9 @@ class PhysicalTether:
         old = w.point_m
         prev = self._below(n)
         nxt = self.wraps[n + 1].point_m if n + 1 < len(self.wraps) else self.uav_m
-        crossing = first_edge_crossing_numpy if self._small else _first_edge_crossing
         for anchor, other in ((prev, n - 1), (nxt, n + 1)):
-            idx, _, _ = crossing(
-                anchor, old, new_m, self.edge_start_m, self.edge_end_m,
-                w.edge_index, self._edge_of(other), -1,
-            )
+            idx, _, _ = self._crossing(anchor, old, new_m, w.edge_index, self._edge_of(other),
+                                       -1)
             if idx >= 0:
                 return False
         # no bend may flip: this wrap's, and the neighbours' whose segments move

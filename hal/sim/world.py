@@ -43,10 +43,10 @@ from hal.sim.catenary import span_seen
 from hal.sim.geometry import (
     boxes_array,
     polyline_penetration_m,
-    polyline_penetration_m_numpy,
+    polyline_penetration_m_scalar,
     small_scene,
     sphere_hit,
-    sphere_hit_numpy,
+    sphere_hit_scalar,
 )
 from hal.sim.tether import PhysicalTether
 from hal.types import Health, TetherRates, TetherReading, TetherSetpoint
@@ -167,9 +167,10 @@ def reel_along(path: tuple[tuple[float, float, float, float], ...], start_m: Flo
 class _SimMap:
     """What the world collides with: the obstacle boxes and the map's bounds (where its
     knowledge ends; none without a grid), and the floor a landed UAV rests on. A small scene
-    (``hal.sim.geometry.SMALL_SCENE_BOXES``) is checked with numpy, not numba."""
+    (``hal.sim.geometry.SMALL_SCENE_BOXES``) is checked in plain floats, not numba."""
 
-    __slots__ = ("boxes_hi_m", "boxes_lo_m", "bounds_m", "floor_z_m", "grid", "small")
+    __slots__ = ("_bounds", "boxes_hi_m", "boxes_lo_m", "bounds_m", "floor_z_m",
+                 "grid", "rows", "small")
 
     def __init__(self, grid: OccupancyGrid | None, obstacle_boxes: tuple[Box, ...],
                  before: bool | None = None) -> None:
@@ -181,22 +182,31 @@ class _SimMap:
             self.bounds_m = (np.asarray(grid.origin_m, dtype=np.float64),
                              np.asarray(grid.max_m, dtype=np.float64))
         self.floor_z_m = float(self.bounds_m[0][2]) if self.bounds_m is not None else 0.0
+        # plain floats for the checks of every physics step (numpy's per-call overhead
+        # dominates on 3-vectors and a few boxes): (lo x, y, z, hi x, y, z) per box
+        self._bounds = (None if self.bounds_m is None else
+                        (self.bounds_m[0].tolist(), self.bounds_m[1].tolist()))
+        self.rows = tuple(tuple(lo) + tuple(hi) for lo, hi in
+                           zip(self.boxes_lo_m.tolist(), self.boxes_hi_m.tolist(), strict=True))
 
     def collision_at(self, p: FloatArray, radius_m: float, t_s: float) -> str | None:
         """Why a UAV body of ``radius_m`` at p is in collision at ``t_s``, or None."""
-        if self.bounds_m is not None:
+        if self._bounds is not None:
             # the map's bounds are where its knowledge ends, not walls (walls are boxes): the
             # lab's reel sat 3 mm from the studio's corner. Out of the map is the whole body
             # beyond a bound.
-            lo, hi = self.bounds_m
+            lo, hi = self._bounds
             r = radius_m
+            q = p.tolist()
             for i, axis in enumerate("xyz"):
-                if not lo[i] - r <= p[i] <= hi[i] + r:
+                if not lo[i] - r <= q[i] <= hi[i] + r:
                     return (f"collision at t={t_s:.2f} s: the UAV left the map "
-                            f"({axis} = {p[i]:.3f} m, map {lo[i]:g}..{hi[i]:g} m, body "
+                            f"({axis} = {q[i]:.3f} m, map {lo[i]:g}..{hi[i]:g} m, body "
                             f"radius {r:g} m)")
-        hit = sphere_hit_numpy if self.small else sphere_hit
-        k = hit(p, radius_m, self.boxes_lo_m, self.boxes_hi_m)
+        if self.small:
+            k = sphere_hit_scalar(p, radius_m, self.rows)
+        else:
+            k = sphere_hit(p, radius_m, self.boxes_lo_m, self.boxes_hi_m)
         if k >= 0:
             return (f"collision at t={t_s:.2f} s: the UAV body (radius "
                     f"{radius_m:g} m) at ({p[0]:.3f}, {p[1]:.3f}, "
@@ -425,34 +435,38 @@ class SimWorld:
             )
         k = min(1.0, dt / cfg.response_time_s)
         rates = drive.rates
-        cmd = drive.rate_cmd
-        for i, lim in enumerate(
-            (cfg.reel_speed_max_m_s, cfg.elevation_rate_max_rad_s, cfg.azimuth_rate_max_rad_s)
-        ):
-            c = min(lim, max(-lim, float(cmd[i])))
-            rates[i] += (c - rates[i]) * k
+        # plain floats, the same IEEE operations as on the arrays' elements
+        r0, r1, r2 = rates.tolist()
+        c0, c1, c2 = drive.rate_cmd.tolist()
+        lim = cfg.reel_speed_max_m_s
+        r0 += (min(lim, max(-lim, c0)) - r0) * k
+        lim = cfg.elevation_rate_max_rad_s
+        r1 += (min(lim, max(-lim, c1)) - r1) * k
+        lim = cfg.azimuth_rate_max_rad_s
+        r2 += (min(lim, max(-lim, c2)) - r2) * k
+        rates[0], rates[1], rates[2] = r0, r1, r2
         if self.collision is not None:
             return  # crashed: nothing moves any more
-        top = self.tether.top_m().copy()
-        p = self.tether.uav_m
-        dx, dy, dz = float(p[0] - top[0]), float(p[1] - top[1]), float(p[2] - top[2])
+        tx, ty, tz = self.tether.top_m().tolist()
+        px, py, pz = self.tether.uav_m.tolist()
+        dx, dy, dz = px - tx, py - ty, pz - tz
         # a moving reel: the vehicle keeps its tether coordinates about the top contact, as a
         # tethered vehicle holding them does (with a straight tether it rides along with the
         # reel, the executor must steer it back); a wrap forming or going this step leaves it
         # where it is
         if self.config.reel_path and self._reel_path_t0_s is not None:
             straight = not self.tether.wraps
-            r1 = self.reel_path_at(self.t_s + dt)
-            if float(np.max(np.abs(r1 - self.tether.reel_m))) > 0.0:
-                self.tether.move_reel(r1)
+            r1_m = self.reel_path_at(self.t_s + dt)
+            if float(np.max(np.abs(r1_m - self.tether.reel_m))) > 0.0:
+                self.tether.move_reel(r1_m)
                 if straight and not self.tether.wraps:
-                    top = self.tether.top_m().copy()
+                    tx, ty, tz = self.tether.top_m().tolist()
         r = math.sqrt(dx * dx + dy * dy + dz * dz)
         el = math.atan2(dz, math.hypot(dx, dy)) if r > 1e-9 else math.pi / 2
         az = math.atan2(dy, dx) if r > 1e-9 else 0.0
-        r_eff = max(0.05, r + float(rates[0]) * dt)
+        r_eff = max(0.05, r + r0 * dt)
         max_r = cfg.reel_length_m - self.tether.static_length_m() - self._sag_excess_m
-        stop = r_eff >= max_r and float(rates[0]) > 0.0
+        stop = r_eff >= max_r and r0 > 0.0
         if stop:
             r_eff = min(r_eff, max(0.05, max_r))
             rates[0] = 0.0
@@ -460,9 +474,8 @@ class SimWorld:
         if stop and not reel.at_end_stop:
             reel.end_stop_hits += 1
         reel.at_end_stop = stop or (reel.at_end_stop and r_eff >= max_r - 1e-6)
-        el_new = min(cfg.max_elevation_rad, max(cfg.min_elevation_rad,
-                                                el + float(rates[1]) * dt))
-        az_new = az + float(rates[2]) * dt
+        el_new = min(cfg.max_elevation_rad, max(cfg.min_elevation_rad, el + r1 * dt))
+        az_new = az + r2 * dt
         # gusts: Ornstein-Uhlenbeck velocity disturbance
         dist = self.disturbance
         g = dist.gust
@@ -471,24 +484,33 @@ class SimWorld:
             g[:] = 0.0
         elif cfg.gust_std_m_s > 0.0:
             a = dt / cfg.gust_time_s
-            g += -a * g + cfg.gust_std_m_s * math.sqrt(2.0 * a) * self.rng.standard_normal(3)
+            s = cfg.gust_std_m_s * math.sqrt(2.0 * a)
+            n0, n1, n2 = self.rng.standard_normal(3).tolist()
+            g0, g1, g2 = g.tolist()
+            g[0], g[1], g[2] = (g0 + (-a * g0 + s * n0), g1 + (-a * g1 + s * n1),
+                                g2 + (-a * g2 + s * n2))
+        g0, g1, g2 = g.tolist()
         ce = math.cos(el_new)
-        p_new = np.array([top[0] + r_eff * ce * math.cos(az_new) + g[0] * dt,
-                          top[1] + r_eff * ce * math.sin(az_new) + g[1] * dt,
-                          top[2] + r_eff * math.sin(el_new) + g[2] * dt])
+        x = tx + r_eff * ce * math.cos(az_new) + g0 * dt
+        y = ty + r_eff * ce * math.sin(az_new) + g1 * dt
+        z = tz + r_eff * math.sin(el_new) + g2 * dt
         if cfg.wobble_std_m > 0.0 and airborne:
             w = dist.wobble
             a = dt / cfg.wobble_time_s
-            dw = -a * w + cfg.wobble_std_m * math.sqrt(2.0 * a) * self.rng.standard_normal(3)
-            w += dw
-            p_new += dw
+            s = cfg.wobble_std_m * math.sqrt(2.0 * a)
+            n0, n1, n2 = self.rng.standard_normal(3).tolist()
+            w0, w1, w2 = w.tolist()
+            d0, d1, d2 = -a * w0 + s * n0, -a * w1 + s * n1, -a * w2 + s * n2
+            w[0], w[1], w[2] = w0 + d0, w1 + d1, w2 + d2
+            x, y, z = x + d0, y + d1, z + d2
         floor_z_m = self.map.floor_z_m
-        p_new[2] = max(floor_z_m + 0.05, p_new[2])  # resting on the ground is no crash
+        z = max(floor_z_m + 0.05, z)  # resting on the ground is no crash
         # on the ground until it has climbed clear of it; back on it once down at rest height
-        if p_new[2] > floor_z_m + _LIFTED_M:
+        if z > floor_z_m + _LIFTED_M:
             dist.grounded = False
-        elif p_new[2] <= floor_z_m + 0.06:
+        elif z <= floor_z_m + 0.06:
             dist.grounded = True
+        p_new = np.array([x, y, z])
         why = self.map.collision_at(p_new, cfg.vehicle_radius_m, self.t_s)
         if why is not None:
             self.collision = why
@@ -567,9 +589,11 @@ class SimWorld:
         else:
             arc, el = math.hypot(d, z), math.atan2(z, d)
         self._sag_excess_m = max(0.0, arc - math.hypot(d, z))
-        penetration = (polyline_penetration_m_numpy if self.map.small
-                       else polyline_penetration_m)
-        pen = penetration(self.tether.polyline_m(), self.map.boxes_lo_m, self.map.boxes_hi_m)
+        if self.map.small:
+            pen = polyline_penetration_m_scalar(self.tether.polyline_m(), self.map.rows)
+        else:
+            pen = polyline_penetration_m(self.tether.polyline_m(), self.map.boxes_lo_m,
+                                         self.map.boxes_hi_m)
         self.max_tether_penetration_m = max(self.max_tether_penetration_m, pen)
         if cfg.truth_log_path:
             self._log_truth()

@@ -1,8 +1,10 @@
-"""The simulated world's numpy forms (small scenes, no numba in a fresh process) give its
-kernels' answers bit for bit: ``sphere_hit_numpy``, ``polyline_penetration_m_numpy`` and
-``first_edge_crossing_numpy`` on random boxes, with boxes sharing faces and edges, thin and
+"""The simulated world's plain-float forms (small scenes, no numba in a fresh process) give
+its kernels' answers bit for bit: ``sphere_hit_scalar``, ``polyline_penetration_m_scalar`` and
+``first_edge_crossing_scalar`` on random boxes, with boxes sharing faces and edges, thin and
 flat boxes, points on faces, edges and corners, segments along the axes and of zero length;
-and the world takes the numpy forms on a small scene, the kernels on a large one."""
+the crossing's bounding-box skip never changes an answer, on sweeps that reach an edge, stop a
+hair short of it or end on it; and the world takes the plain-float forms on a small scene, the
+kernels on a large one."""
 
 from __future__ import annotations
 
@@ -20,11 +22,11 @@ from hal.sim.geometry import (
     SMALL_SCENE_BOXES,
     boxes_array,
     polyline_penetration_m,
-    polyline_penetration_m_numpy,
+    polyline_penetration_m_scalar,
     sphere_hit,
-    sphere_hit_numpy,
+    sphere_hit_scalar,
 )
-from hal.sim.tether import _first_edge_crossing, first_edge_crossing_numpy
+from hal.sim.tether import _first_edge_crossing, edge_table, first_edge_crossing_scalar
 from hal.sim.world import SimConfig, SimWorld
 from hal.types import TetherSetpoint
 from planners.grid import Box, box_edges
@@ -141,18 +143,25 @@ def random_edges(rng: np.random.Generator, boxes: list[Box]) -> tuple[np.ndarray
     return np.ascontiguousarray(e0), np.ascontiguousarray(e1)
 
 
-def test_the_numpy_forms_answer_an_empty_scene_as_the_kernels() -> None:
+def rows(lo: np.ndarray, hi: np.ndarray) -> tuple[tuple[float, ...], ...]:
+    """The boxes as the world's plain-float forms take them (``_SimMap.rows``)."""
+    return tuple(tuple(a) + tuple(b) for a, b in zip(lo.tolist(), hi.tolist(), strict=True))
+
+
+def test_the_plain_float_forms_answer_an_empty_scene_as_the_kernels() -> None:
     lo, hi = boxes_array([])
     e0, e1 = box_edges([])
     p = np.array([1.0, 2.0, 3.0])
     pts = np.array([[0.0, 0.0, 0.0], [1.0, 1.0, 1.0]])
-    assert sphere_hit_numpy(p, 0.2, lo, hi) == sphere_hit(p, 0.2, lo, hi) == -1
-    assert polyline_penetration_m_numpy(pts, lo, hi) == polyline_penetration_m(pts, lo, hi)
-    assert bits(polyline_penetration_m_numpy(pts, lo, hi)) == bits(0.0)
+    assert sphere_hit_scalar(p, 0.2, rows(lo, hi)) == sphere_hit(p, 0.2, lo, hi) == -1
+    assert (polyline_penetration_m_scalar(pts, rows(lo, hi))
+            == polyline_penetration_m(pts, lo, hi))
+    assert bits(polyline_penetration_m_scalar(pts, rows(lo, hi))) == bits(0.0)
     args = (np.zeros(3), p, p + 1.0, e0, e1, -1, -1, -1)
-    assert first_edge_crossing_numpy(*args) == _first_edge_crossing(*args) == (-1, 2.0, 0.0)
+    assert (first_edge_crossing_scalar(np.zeros(3), p, p + 1.0, edge_table(e0, e1), -1, -1, -1)
+            == _first_edge_crossing(*args) == (-1, 2.0, 0.0))
     one = np.array([[1.0, 1.0, 1.0]])
-    assert polyline_penetration_m_numpy(one, one, one + 1.0) == 0.0
+    assert polyline_penetration_m_scalar(one, rows(one, one + 1.0)) == 0.0
 
 
 def grazing_points(rng: np.random.Generator, boxes: list[Box], r: float, n: int
@@ -179,28 +188,28 @@ def grazing_points(rng: np.random.Generator, boxes: list[Box], r: float, n: int
 
 @EXAMPLES
 @given(seed=SEEDS)
-def test_sphere_hit_numpy_is_the_kernel(seed: int) -> None:
+def test_sphere_hit_scalar_is_the_kernel(seed: int) -> None:
     rng = np.random.default_rng(seed)
     boxes = random_boxes(rng)
     lo, hi = boxes_array(boxes)
     for p in random_points(rng, boxes, 12):
         for r in (0.0, 0.2, float(rng.uniform(0.0, 1.0)), float(rng.choice([0.25, 0.5]))):
-            assert sphere_hit_numpy(p, r, lo, hi) == sphere_hit(p, r, lo, hi), (p, r)
+            assert sphere_hit_scalar(p, r, rows(lo, hi)) == sphere_hit(p, r, lo, hi), (p, r)
     r = float(rng.uniform(0.05, 1.0))
     for p in grazing_points(rng, boxes, r, 24):
-        assert sphere_hit_numpy(p, r, lo, hi) == sphere_hit(p, r, lo, hi), (p, r)
+        assert sphere_hit_scalar(p, r, rows(lo, hi)) == sphere_hit(p, r, lo, hi), (p, r)
 
 
 @EXAMPLES
 @given(seed=SEEDS)
-def test_polyline_penetration_numpy_is_the_kernel(seed: int) -> None:
+def test_polyline_penetration_scalar_is_the_kernel(seed: int) -> None:
     rng = np.random.default_rng(seed)
     boxes = random_boxes(rng)
     lo, hi = boxes_array(boxes)
     for _ in range(12):
         pts = random_polyline(rng, boxes)
         want = polyline_penetration_m(pts, lo, hi)
-        assert bits(polyline_penetration_m_numpy(pts, lo, hi)) == bits(want), pts
+        assert bits(polyline_penetration_m_scalar(pts, rows(lo, hi))) == bits(want), pts
 
 
 def crossing_case(rng: np.random.Generator, e0: np.ndarray, e1: np.ndarray
@@ -243,15 +252,85 @@ def crossing_case(rng: np.random.Generator, e0: np.ndarray, e1: np.ndarray
 
 @EXAMPLES
 @given(seed=SEEDS)
-def test_first_edge_crossing_numpy_is_the_kernel(seed: int) -> None:
+def test_first_edge_crossing_scalar_is_the_kernel(seed: int) -> None:
     rng = np.random.default_rng(seed)
     e0, e1 = random_edges(rng, random_boxes(rng))
+    table = edge_table(e0, e1)
     for _ in range(20):
         c, p0, p1, skip, skip2, released = crossing_case(rng, e0, e1)
         args = (c, p0, p1, e0, e1, skip, skip2, released)
-        i, t, u = first_edge_crossing_numpy(*args)
+        i, t, u = first_edge_crossing_scalar(c, p0, p1, table, skip, skip2, released)
         ki, kt, ku = _first_edge_crossing(*args)
         assert (i, bits(t), bits(u)) == (ki, bits(kt), bits(ku)), args
+
+
+def near_edge_case(rng: np.random.Generator, e0: np.ndarray, e1: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A sweep about an edge's bounding box: the far end passes a point of the edge (at an
+    end, the middle or anywhere) by an offset about the skip's margin (1e-6 m) along an axis
+    or a random direction: past it (a crossing), onto it, or a hair to a micrometre short of
+    it (the boxes a rounding apart, a margin apart or just beyond it)."""
+    k = int(rng.integers(e0.shape[0]))
+    q = e0[k] + float(rng.choice([0.0, 1.0, 0.5, rng.random()])) * (e1[k] - e0[k])
+    c = q + rng.normal(0.0, 1.5, 3)
+    if rng.random() < 0.3:  # the fixed end level with the edge on an axis
+        ax = int(rng.integers(3))
+        c[ax] = q[ax]
+    side = rng.normal(0.0, 1.0, 3)
+    if rng.random() < 0.5:
+        side = np.zeros(3)
+        side[int(rng.integers(3))] = rng.choice([-1.0, 1.0])
+    side /= np.linalg.norm(side)
+    off = float(rng.choice([-1e-3, -2e-6, -1e-6, -5e-7, -hair(rng), 0.0, hair(rng), 5e-7,
+                            1e-6, 2e-6, 1e-3]))
+    end = q + off * side
+    start = end - rng.normal(0.0, 0.05, 3) * float(rng.choice([1.0, 10.0, 1e-3]))
+    if rng.random() < 0.2:  # the sweep along an axis
+        ax = int(rng.integers(3))
+        start = end.copy()
+        start[ax] -= float(rng.normal(0.0, 0.1))
+    if rng.random() < 0.5:
+        start, end = end, start
+    return c, start, end
+
+
+@settings(max_examples=300, deadline=None)
+@given(seed=SEEDS)
+def test_the_crossings_bounding_box_skip_never_changes_an_answer(seed: int) -> None:
+    """The skip (an edge whose bounding box the swept triangle's misses by more than 1e-6 m)
+    against the kernel, which runs every edge: sweeps reaching, ending on and stopping just
+    short of the edges of box scenes, and of scenes with edges at any angle (never skipped)."""
+    rng = np.random.default_rng(seed)
+    boxes = random_boxes(rng) or [Box((1.0, 1.0, 0.0), (1.5, 1.5, 3.0))]
+    e0, e1 = random_edges(rng, boxes)
+    table = edge_table(e0, e1)
+    for _ in range(20):
+        c, p0, p1 = near_edge_case(rng, e0, e1)
+        skip = int(rng.integers(-1, e0.shape[0])) if rng.random() < 0.2 else -1
+        args = (c, p0, p1, e0, e1, skip, -1, -1)
+        i, t, u = first_edge_crossing_scalar(c, p0, p1, table, skip, -1, -1)
+        ki, kt, ku = _first_edge_crossing(*args)
+        assert (i, bits(t), bits(u)) == (ki, bits(kt), bits(ku)), args
+
+
+def test_the_near_edge_sweeps_cross_and_miss() -> None:
+    """The sweeps above meet edges and miss them, often with the boxes within a few
+    micrometres of each other: the property compares more than -1 with -1, and the
+    skip's margin is where the cases are."""
+    crossed = clear = close = 0
+    for seed in range(300):
+        rng = np.random.default_rng(seed)
+        boxes = random_boxes(rng) or [Box((1.0, 1.0, 0.0), (1.5, 1.5, 3.0))]
+        e0, e1 = random_edges(rng, boxes)
+        c, p0, p1 = near_edge_case(rng, e0, e1)
+        if _first_edge_crossing(c, p0, p1, e0, e1, -1, -1, -1)[0] >= 0:
+            crossed += 1
+            continue
+        clear += 1
+        lo, hi = np.minimum.reduce([c, p0, p1]), np.maximum.reduce([c, p0, p1])
+        gap = np.max(np.maximum(np.minimum(e0, e1) - hi, lo - np.maximum(e0, e1)), axis=1)
+        close += int(np.any((gap > 0.0) & (gap < 1e-5)))
+    assert crossed > 60 and clear > 60 and close > 30, (crossed, clear, close)
 
 
 def test_the_properties_see_both_answers() -> None:
@@ -322,9 +401,9 @@ def test_a_small_scene_never_runs_a_kernel(monkeypatch: pytest.MonkeyPatch) -> N
 def test_a_scene_made_large_runs_the_kernels(monkeypatch: pytest.MonkeyPatch) -> None:
     w = SimWorld(boxes=(SHAFT,), config=START, seed=1)
     w.replace_map(None, boxes=(SHAFT, *FAR))
-    monkeypatch.setattr(world_mod, "sphere_hit_numpy", refuse)
-    monkeypatch.setattr(world_mod, "polyline_penetration_m_numpy", refuse)
-    monkeypatch.setattr(tether_mod, "first_edge_crossing_numpy", refuse)
+    monkeypatch.setattr(world_mod, "sphere_hit_scalar", refuse)
+    monkeypatch.setattr(world_mod, "polyline_penetration_m_scalar", refuse)
+    monkeypatch.setattr(tether_mod, "first_edge_crossing_scalar", refuse)
     fly_around(w)
     assert w.tether.formed >= 1 and w.readings_taken > 0
 
@@ -340,7 +419,7 @@ def test_a_process_with_numba_flies_small_scenes_on_the_kernels_and_never_switch
     fresh = SimWorld(boxes=(SHAFT,), config=START, seed=1)
     monkeypatch.setattr(geometry_mod, "numba_imported", lambda: True)
     fresh.replace_map(None, boxes=(SHAFT, *FAR[:3]))
-    assert fresh.map.small and fresh.tether._small  # the numpy forms kept, numba or not
+    assert fresh.map.small and fresh.tether._small  # the plain-float forms kept, numba or not
 
 
 def test_a_flight_is_the_same_whichever_forms_ran() -> None:
