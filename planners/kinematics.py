@@ -72,6 +72,25 @@ def tether_from_cartesian(
     return length, elevation, azimuth
 
 
+def tether_from_cartesian_point(p_m: Sequence[float] | FloatArray,
+                                contact_m: Sequence[float] | FloatArray,
+                                static_tether_length_m: float = 0.0
+                                ) -> tuple[float, float, float]:
+    """``tether_from_cartesian`` of one point, in plain floats (a control step's cost is
+    numpy's per-call overhead): the same operations in its order, so the same bits; the
+    horizontal leg through ``np.hypot`` (``math.hypot`` rounds differently)."""
+    px, py, pz = (float(v) for v in p_m)
+    cx, cy, cz = (float(v) for v in contact_m)
+    dx, dy, dz = px - cx, py - cy, pz - cz
+    r_eff = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if r_eff > _R_MIN_M:
+        horizontal = float(np.hypot(dx, dy))
+        elevation, azimuth = math.atan2(dz, horizontal), math.atan2(dy, dx)
+    else:
+        elevation, azimuth = np.pi / 2, 0.0
+    return float(static_tether_length_m) + r_eff, elevation, azimuth
+
+
 def cartesian_from_tether(
     tether_length_m: npt.ArrayLike,
     elevation_rad: npt.ArrayLike,

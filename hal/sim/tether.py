@@ -125,6 +125,7 @@ class EdgeTable:
                       float, float, int], ...]
     lo: Point
     hi: Point
+    aligned: bool  # every edge lies along an axis (a box scene's do)
 
 
 def edge_table(e0: FloatArray, e1: FloatArray) -> EdgeTable:
@@ -139,12 +140,13 @@ def edge_table(e0: FloatArray, e1: FloatArray) -> EdgeTable:
         rows.append((s[0], s[1], s[2], -d[0], -d[1], -d[2], lo[0], lo[1], lo[2], hi[0], hi[1],
                      hi[2], axis))
     if not rows:
-        return EdgeTable((), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+        return EdgeTable((), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), True)
     lo_all = e0.min(axis=0).tolist(), e1.min(axis=0).tolist()
     hi_all = e0.max(axis=0).tolist(), e1.max(axis=0).tolist()
     lo_pt = tuple(min(a, b) for a, b in zip(*lo_all, strict=True))
     hi_pt = tuple(max(a, b) for a, b in zip(*hi_all, strict=True))
-    return EdgeTable(tuple(rows), (lo_pt[0], lo_pt[1], lo_pt[2]), (hi_pt[0], hi_pt[1], hi_pt[2]))
+    return EdgeTable(tuple(rows), (lo_pt[0], lo_pt[1], lo_pt[2]), (hi_pt[0], hi_pt[1], hi_pt[2]),
+                     all(r[12] >= 0 for r in rows))
 
 
 def first_edge_crossing_scalar(
@@ -171,6 +173,9 @@ def first_edge_crossing_scalar(
                  abs(v1x * v2y - v1y * v2x) >= cond)
     else:
         thick = (False, False, False)
+    if table.aligned and thick[0] and thick[1] and thick[2] and (
+            hix < alx or lox > ahx or hiy < aly or loy > ahy or hiz < alz or loz > ahz):
+        return -1, 2.0, 0.0  # clear of every edge's box: of the box around them all
     best = -1
     best_t = 2.0
     best_u = 0.0

@@ -67,6 +67,11 @@ class ContactTracker:
         self.box_hi: FloatArray | None = boxes[1] if boxes is not None else None
         self.lo = np.minimum(self.e0, self.e1)
         self.hi = np.maximum(self.e0, self.e1)
+        # plain floats for the sweep of every step (numpy's per-call overhead dominates on a
+        # few edges): per edge its start, end and bounding box
+        self._rows = [(*a, *b, *lo, *hi) for a, b, lo, hi in
+                      zip(self.e0.tolist(), self.e1.tolist(), self.lo.tolist(),
+                          self.hi.tolist(), strict=True)]
         self.release_sin = release_sin
         self.snap_m = snap_m
         self.contacts: list[TrackedContact] = []
@@ -206,26 +211,25 @@ class ContactTracker:
         as (edge, sweep fraction, point on the edge)."""
         if len(self.e0) == 0:
             return None
-        tri_lo = np.minimum(np.minimum(c, p0), p1) - 1e-9
-        tri_hi = np.maximum(np.maximum(c, p0), p1) + 1e-9
-        near = np.nonzero(np.all((self.hi >= tri_lo) & (self.lo <= tri_hi), axis=1))[0]
-        if len(near) == 0:
-            return None
+        cx, cy, cz = _floats(c)
+        p0x, p0y, p0z = _floats(p0)
+        p1x, p1y, p1z = _floats(p1)
         # a handful of candidates: scalar Cramer's rule beats numpy's per-call overhead
-        v1x, v1y, v1z = (float(p0[0] - c[0]), float(p0[1] - c[1]), float(p0[2] - c[2]))
-        v2x, v2y, v2z = (float(p1[0] - p0[0]), float(p1[1] - p0[1]), float(p1[2] - p0[2]))
+        v1x, v1y, v1z = p0x - cx, p0y - cy, p0z - cz
+        v2x, v2y, v2z = p1x - p0x, p1y - p0y, p1z - p0z
         best_k, best_t, best_u = -1, 2.0, 0.0
-        for k in near.tolist():
+        rows = self._rows
+        for k in self._near_edges(c, p0, p1):
+            a0x, a0y, a0z, a1x, a1y, a1z = rows[k][:6]
             if k == skip:
                 continue
-            a0, a1 = self.e0[k], self.e1[k]
-            v3x, v3y, v3z = (float(a0[0] - a1[0]), float(a0[1] - a1[1]), float(a0[2] - a1[2]))
-            rx, ry, rz = float(a0[0] - c[0]), float(a0[1] - c[1]), float(a0[2] - c[2])
-            cx, cy, cz = (v2y * v3z - v2z * v3y, v2z * v3x - v2x * v3z, v2x * v3y - v2y * v3x)
-            det = v1x * cx + v1y * cy + v1z * cz
+            v3x, v3y, v3z = a0x - a1x, a0y - a1y, a0z - a1z
+            rx, ry, rz = a0x - cx, a0y - cy, a0z - cz
+            cx_, cy_, cz_ = (v2y * v3z - v2z * v3y, v2z * v3x - v2x * v3z, v2x * v3y - v2y * v3x)
+            det = v1x * cx_ + v1y * cy_ + v1z * cz_
             if abs(det) < 1e-14:
                 continue
-            a = (rx * cx + ry * cy + rz * cz) / det
+            a = (rx * cx_ + ry * cy_ + rz * cz_) / det
             if not 1e-7 < a <= 1.0:
                 continue
             b = (v1x * (ry * v3z - rz * v3y) + v1y * (rz * v3x - rx * v3z)
@@ -245,6 +249,24 @@ class ContactTracker:
             return None
         q = self.e0[best_k] + best_u * (self.e1[best_k] - self.e0[best_k])
         return best_k, best_t, q
+
+    def _near_edges(self, c: FloatArray, p0: FloatArray, p1: FloatArray) -> list[int]:
+        """The edges whose bounding box meets the triangle's (c, p0, p1), widened by 1e-9 m,
+        in order; none when a coordinate is NaN (numpy's minimum and maximum keep it, and no
+        comparison with it holds)."""
+        cx, cy, cz = _floats(c)
+        p0x, p0y, p0z = _floats(p0)
+        p1x, p1y, p1z = _floats(p1)
+        if math.isnan(cx + cy + cz + p0x + p0y + p0z + p1x + p1y + p1z) and any(
+                math.isnan(v) for v in (cx, cy, cz, p0x, p0y, p0z, p1x, p1y, p1z)):
+            return []
+        lox, loy, loz = (min(cx, p0x, p1x) - 1e-9, min(cy, p0y, p1y) - 1e-9,
+                         min(cz, p0z, p1z) - 1e-9)
+        hix, hiy, hiz = (max(cx, p0x, p1x) + 1e-9, max(cy, p0y, p1y) + 1e-9,
+                         max(cz, p0z, p1z) + 1e-9)
+        return [k for k, (*_, elx, ely, elz, ehx, ehy, ehz) in enumerate(self._rows)
+                if ehx >= lox and ehy >= loy and ehz >= loz and elx <= hix and ely <= hiy
+                and elz <= hiz]
 
     def _wraps(self, k: int, c: FloatArray, u: float, p0: FloatArray, p1: FloatArray
                ) -> bool:
@@ -313,13 +335,24 @@ def _enters(a: FloatArray, b: FloatArray, lo: FloatArray, hi: FloatArray,
 
 
 def _bend(a: FloatArray, b: FloatArray, p: FloatArray, e: FloatArray) -> float:
-    """Sine of the string's turn at b around edge direction e (0 when degenerate)."""
-    u = b - a
-    v = p - b
-    den = math.sqrt(float(np.dot(u, u)) * float(np.dot(v, v)))
+    """Sine of the string's turn at b around edge direction e (0 when degenerate). In plain
+    floats: numpy's ``cross`` and ``dot`` of 3-vectors, term by term in their order (the
+    dot's sum from +0.0, as BLAS keeps it: a zero bend is +0.0)."""
+    ax, ay, az = _floats(a)
+    bx, by, bz = _floats(b)
+    px, py, pz = _floats(p)
+    ex, ey, ez = _floats(e)
+    ux, uy, uz = bx - ax, by - ay, bz - az
+    vx, vy, vz = px - bx, py - by, pz - bz
+    den = math.sqrt((ux * ux + uy * uy + uz * uz) * (vx * vx + vy * vy + vz * vz))
     if den <= 1e-15:
         return 0.0
-    return float(np.dot(np.cross(u, v), e)) / den
+    return (0.0 + (uy * vz - uz * vy) * ex + (uz * vx - ux * vz) * ey
+            + (ux * vy - uy * vx) * ez) / den
+
+
+def _floats(v: FloatArray | Point) -> list[float]:
+    return v.tolist() if isinstance(v, np.ndarray) else [float(x) for x in v]
 
 
 def _pt(q: FloatArray) -> Point:

@@ -25,7 +25,12 @@ from missiond.executor.control import ControlLaw
 from missiond.executor.estimate import StackEvent, TetherEstimate
 from missiond.executor.path import PathTracker, cross_track_m
 from missiond.executor.sensing import ReadingFilter, health_names, health_text
-from planners.kinematics import Point, tether_from_cartesian, wrap_angle_rad
+from planners.kinematics import (
+    Point,
+    tether_from_cartesian,
+    tether_from_cartesian_point,
+    wrap_angle_rad,
+)
 from planners.plan import Plan
 
 FloatArray = npt.NDArray[np.float64]
@@ -250,8 +255,7 @@ class ExecutorCore:
         position = self.tether.position_m
         top = self.stack[-1]
         static_m = self.static_length_m
-        length_t, el_t, az_t = tether_from_cartesian(target_m, top, static_m)
-        target = (float(length_t), float(el_t), float(az_t))
+        target = tether_from_cartesian_point(target_m, top, static_m)
         self.setpoint = target
         # the estimate in the same tether coordinates (chord about the top contact)
         rel = position - np.asarray(top, dtype=np.float64)
