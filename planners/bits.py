@@ -51,6 +51,25 @@ def bits_of(words: WordArray, nz: int) -> Bits:
     return view
 
 
+def zeros(shape: tuple[int, int, int]) -> Bits:
+    """An empty packed grid the kernels may write (``set_voxel``, ``clear_voxel``)."""
+    words = np.zeros((shape[0], shape[1], words_per_row(shape[2])), dtype=np.uint64)
+    view = np.lib.stride_tricks.as_strided(
+        words, shape=(*words.shape, int(shape[2])), strides=(*words.strides, 0),
+        writeable=True)
+    return view
+
+
+def invert(bits: Bits) -> Bits:
+    """The complement (padding bits kept zero)."""
+    nx, ny, nz = grid_shape_of(bits)
+    words = ~words_of(bits)
+    tail = nz % 64
+    if tail:
+        words[:, :, -1] &= np.uint64((1 << tail) - 1)
+    return bits_of(words, nz)
+
+
 def words_of(bits: Occupancy) -> WordArray:
     """The (nx, ny, words) words of ``Bits``."""
     words: WordArray = bits[:, :, :, 0]  # type: ignore[assignment]
@@ -170,6 +189,22 @@ def voxel(occ: Any, i: int, j: int, k: int) -> bool:
     return bool(occ[i, j, k])
 
 
+def set_voxel(out: Any, i: int, j: int, k: int) -> None:
+    """Mark voxel (i, j, k) of a ``bool`` grid or writeable ``Bits`` (``zeros``)."""
+    if is_packed(out):
+        out[i, j, k >> 6, 0] |= np.uint64(1 << (k & 63))
+    else:
+        out[i, j, k] = True
+
+
+def clear_voxel(out: Any, i: int, j: int, k: int) -> None:
+    """Clear voxel (i, j, k) of a ``bool`` grid or writeable ``Bits``."""
+    if is_packed(out):
+        out[i, j, k >> 6, 0] &= ~np.uint64(1 << (k & 63))
+    else:
+        out[i, j, k] = False
+
+
 def grid_shape(occ: Any) -> tuple[int, int, int]:
     """``grid_shape_of`` for kernels (compiled per layout)."""
     return grid_shape_of(occ)
@@ -189,6 +224,28 @@ def _install(numba: Any) -> None:
             w = occ[i, j, k >> 6, 0]
             return (w >> np.uint64(k & 63)) & np.uint64(1) != np.uint64(0)
         return read_bit
+
+    @overload(set_voxel, inline="always")
+    def _set_voxel(out: Any, i: Any, j: Any, k: Any) -> Any:
+        if out.ndim == 3:
+            def set_bool(out: Any, i: Any, j: Any, k: Any) -> None:
+                out[i, j, k] = True
+            return set_bool
+
+        def set_bit(out: Any, i: Any, j: Any, k: Any) -> None:
+            out[i, j, k >> 6, 0] |= np.uint64(1) << np.uint64(k & 63)
+        return set_bit
+
+    @overload(clear_voxel, inline="always")
+    def _clear_voxel(out: Any, i: Any, j: Any, k: Any) -> Any:
+        if out.ndim == 3:
+            def clear_bool(out: Any, i: Any, j: Any, k: Any) -> None:
+                out[i, j, k] = False
+            return clear_bool
+
+        def clear_bit(out: Any, i: Any, j: Any, k: Any) -> None:
+            out[i, j, k >> 6, 0] &= ~(np.uint64(1) << np.uint64(k & 63))
+        return clear_bit
 
     @overload(grid_shape, inline="always")
     def _grid_shape(occ: Any) -> Any:

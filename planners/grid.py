@@ -514,6 +514,11 @@ BOUNDS_MARGIN_M = 0.1
 PACKED_MIN_VOXELS = 1 << 23
 
 
+def packs(voxels: int) -> bool:
+    """True when a C-space of ``voxels`` voxels is packed (``PACKED_MIN_VOXELS``)."""
+    return voxels >= PACKED_MIN_VOXELS
+
+
 def uav_space(grid: OccupancyGrid, vehicle_radius_m: float) -> CSpace:
     """Where the planners may put the UAV centre: a voxel is free only when *every* point of
     it keeps ``vehicle_radius_m + CLEARANCE_MARGIN_M`` from every obstacle voxel (so anywhere
@@ -521,13 +526,13 @@ def uav_space(grid: OccupancyGrid, vehicle_radius_m: float) -> CSpace:
     voxel centres), and its centre lies ``BOUNDS_MARGIN_M`` inside the map. Packed
     (``PackedGrid``) from ``PACKED_MIN_VOXELS`` voxels; the same voxels either way."""
     radius_m = vehicle_radius_m + CLEARANCE_MARGIN_M
-    if grid.voxel_count >= PACKED_MIN_VOXELS:
+    if packs(grid.voxel_count):
         packed = _packed_box_space(grid, radius_m)
         if packed is not None:
             return packed
     inflated = inflate(grid, radius_m, whole_voxel=True)
     _occupy_map_edges(inflated.occupied, inflated.resolution_m, BOUNDS_MARGIN_M)  # inflate's own
-    if grid.voxel_count >= PACKED_MIN_VOXELS:
+    if packs(grid.voxel_count):
         return PackedGrid(pack(inflated.occupied), grid.origin_m, grid.resolution_m,
                           inflated.name)
     return inflated

@@ -7,9 +7,21 @@ is allowed; crossing its interior or leaving the grid is not).
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 import numpy.typing as npt
 
+from planners.bits import (
+    Bits,
+    Occupancy,
+    count_occupied,
+    grid_shape_of,
+    is_packed,
+    set_voxel,
+    voxel,
+    zeros,
+)
 from planners.boxes import occupied_boxes
 from planners.collision import walk_hits, walks_hit_numpy
 from planners.grid import BoolArray, FloatArray, OccupancyGrid
@@ -147,7 +159,7 @@ def _k_range(zmin: float, zmax: float, n2: int) -> tuple[int, int]:
 def _sweep_row(
     i: int,
     occ: BoolArray,
-    uav_free: BoolArray,
+    uav_free: Occupancy,
     origin: FloatArray,
     res: FloatArray,
     reel: FloatArray,
@@ -155,7 +167,7 @@ def _sweep_row(
     boxes: npt.NDArray[np.int32],
     bin_start: npt.NDArray[np.int64],
     bin_members: npt.NDArray[np.int32],
-    out: BoolArray,
+    out: Occupancy,
 ) -> None:
     """Exact reachability column by column: every box's shadow on a column of voxel centres
     is one interval (``_z_span``); centres inside the shrunk box's interval are blocked,
@@ -178,7 +190,7 @@ def _sweep_row(
             continue
         any_free = False
         for k in range(n2):
-            if uav_free[i, j, k]:
+            if voxel(uav_free, i, j, k):
                 any_free = True
                 break
         if not any_free:
@@ -220,18 +232,18 @@ def _sweep_row(
                 if state[k] == 0:
                     state[k] = 1
         for k in range(n2):
-            if state[k] == 2 or not uav_free[i, j, k]:
+            if state[k] == 2 or not voxel(uav_free, i, j, k):
                 continue
             wz = (k + 0.5) * res[2] + origin[2] - reel[2]
             if h2 + wz * wz > max2:
                 continue
             if state[k] == 0 or not walk_hits(occ, rx, ry, rz, i + 0.5, j + 0.5, k + 0.5):
-                out[i, j, k] = True
+                set_voxel(out, i, j, k)
 
 
 def _reachable_sweep_kernel(
     occ: BoolArray,
-    uav_free: BoolArray,
+    uav_free: Occupancy,
     origin: FloatArray,
     res: FloatArray,
     reel: FloatArray,
@@ -239,13 +251,13 @@ def _reachable_sweep_kernel(
     boxes: npt.NDArray[np.int32],
     bin_start: npt.NDArray[np.int64],
     bin_members: npt.NDArray[np.int32],
-) -> BoolArray:
-    """The column sweep, rows of the grid shared among threads (on one in its serial form)."""
-    out = np.zeros(occ.shape, dtype=np.bool_)
+    out: Occupancy,
+) -> None:
+    """The column sweep into ``out`` (all clear), rows of the grid shared among threads (on
+    one in its serial form): a row's voxels (and words) are its thread's alone."""
     for i in prange(occ.shape[0]):
         _sweep_row(i, occ, uav_free, origin, res, reel, max_length_m, boxes, bin_start,
                    bin_members, out)
-    return out
 
 
 _reachable_sweep_serial, _reachable_sweep = serial_and_parallel(_reachable_sweep_kernel)
@@ -253,15 +265,16 @@ _reachable_sweep_serial, _reachable_sweep = serial_and_parallel(_reachable_sweep
 
 def _reachable_kernel(
     occ: BoolArray,
-    uav_free: BoolArray,
+    uav_free: Occupancy,
     origin: FloatArray,
     res: FloatArray,
     reel: FloatArray,
     max_length_m: float,
-) -> BoolArray:
-    """Reference: one exact walk per UAV-free voxel within the tether length."""
+    out: Occupancy,
+) -> None:
+    """Reference: one exact walk per UAV-free voxel within the tether length, into ``out``
+    (all clear)."""
     n0, n1, n2 = occ.shape
-    out = np.zeros((n0, n1, n2), dtype=np.bool_)
     ur0 = (reel[0] - origin[0]) / res[0]
     ur1 = (reel[1] - origin[1]) / res[1]
     ur2 = (reel[2] - origin[2]) / res[2]
@@ -269,7 +282,7 @@ def _reachable_kernel(
     for i in prange(n0):
         for j in range(n1):
             for k in range(n2):
-                if not uav_free[i, j, k]:
+                if not voxel(uav_free, i, j, k):
                     continue
                 dx = (i + 0.5) * res[0] + origin[0] - reel[0]
                 dy = (j + 0.5) * res[1] + origin[1] - reel[1]
@@ -277,25 +290,35 @@ def _reachable_kernel(
                 if dx * dx + dy * dy + dz * dz > max2:
                     continue
                 if not walk_hits(occ, ur0, ur1, ur2, i + 0.5, j + 0.5, k + 0.5):
-                    out[i, j, k] = True
-    return out
+                    set_voxel(out, i, j, k)
 
 
 _reachable_walk_serial, _reachable_walk_parallel = serial_and_parallel(_reachable_kernel)
 
 
 def _reachable_walk(
-    occ: BoolArray, uav_free: BoolArray, origin: FloatArray, res: FloatArray,
+    occ: BoolArray, uav_free: Occupancy, origin: FloatArray, res: FloatArray,
     reel: FloatArray, max_length_m: float,
-) -> BoolArray:
+) -> Occupancy:
     """``_reachable_kernel`` on one thread where the walks (voxels times their length in
-    voxels, about) are too few for threads to pay; on a small map, its rays in one batch."""
+    voxels, about) are too few for threads to pay; on a small map, its rays in one batch.
+    The answer in ``uav_free``'s layout (bool or ``Bits``)."""
     if small_map(occ.size):
-        return _reachable_rays(occ, uav_free, origin, res, reel, max_length_m)
+        assert not is_packed(uav_free), "a small map is never packed (PACKED_MIN_VOXELS)"
+        return _reachable_rays(occ, cast(BoolArray, uav_free), origin, res, reel,
+                               max_length_m)
     walks = occ.size * float(np.cbrt(occ.size))
     kernel = _reachable_walk_parallel if threads_pay(walks) else _reachable_walk_serial
-    out: BoolArray = kernel(occ, uav_free, origin, res, reel, max_length_m)
+    out = _empty_like(uav_free)
+    kernel(occ, uav_free, origin, res, reel, max_length_m, out)
     return out
+
+
+def _empty_like(uav_free: Occupancy) -> Occupancy:
+    """An all-clear answer in ``uav_free``'s layout."""
+    if is_packed(uav_free):
+        return zeros(grid_shape_of(uav_free))
+    return np.zeros(uav_free.shape, dtype=np.bool_)
 
 
 def _reachable_rays(
@@ -327,7 +350,7 @@ def straight_reachable_walk(
 ) -> BoolArray:
     """``straight_reachable`` by one exact voxel walk per voxel (the brute-force reference)."""
     reel = np.ascontiguousarray(tether_origin_m, dtype=np.float64)
-    return _reachable_walk(
+    out = _reachable_walk(
         np.ascontiguousarray(obstacles.occupied, dtype=np.bool_),
         np.ascontiguousarray(uav_free, dtype=np.bool_),
         np.ascontiguousarray(obstacles.origin_m, dtype=np.float64),
@@ -335,6 +358,7 @@ def straight_reachable_walk(
         reel,
         float(max_tether_length_m),
     )
+    return cast(BoolArray, out)
 
 
 def straight_reachable(
@@ -354,10 +378,33 @@ def straight_reachable(
     graze a box; ``"walk"`` walks every voxel; ``"auto"`` estimates both costs and picks one.
     A reel outside the grid always walks (every segment then leaves the grid: blocked).
     """
-    occ = np.ascontiguousarray(obstacles.occupied, dtype=np.bool_)
     free = np.ascontiguousarray(uav_free, dtype=np.bool_)
-    if free.shape != occ.shape:
-        raise ValueError(f"uav_free has shape {free.shape}, the map {occ.shape}")
+    out = _straight_reachable(obstacles, free, tether_origin_m, max_tether_length_m, method)
+    return cast(BoolArray, out)
+
+
+def straight_reachable_bits(
+    obstacles: OccupancyGrid,
+    uav_free: Bits,
+    tether_origin_m: npt.ArrayLike,
+    max_tether_length_m: float,
+    *,
+    method: str = "auto",
+) -> Bits:
+    """``straight_reachable`` with the UAV-free space and the answer packed
+    (``planners.bits``): 1/8 B per voxel each, for a large map."""
+    out = _straight_reachable(obstacles, uav_free, tether_origin_m, max_tether_length_m,
+                              method)
+    return cast(Bits, out)
+
+
+def _straight_reachable(
+    obstacles: OccupancyGrid, free: Occupancy, tether_origin_m: npt.ArrayLike,
+    max_tether_length_m: float, method: str,
+) -> Occupancy:
+    occ = np.ascontiguousarray(obstacles.occupied, dtype=np.bool_)
+    if grid_shape_of(free) != occ.shape:
+        raise ValueError(f"uav_free has shape {grid_shape_of(free)}, the map {occ.shape}")
     origin = np.ascontiguousarray(obstacles.origin_m, dtype=np.float64)
     res = np.ascontiguousarray(obstacles.resolution_m, dtype=np.float64)
     reel = np.ascontiguousarray(tether_origin_m, dtype=np.float64)
@@ -374,10 +421,12 @@ def straight_reachable(
         n0, n1, n2 = occ.shape
         columns_per_bin = n0 * n1 / _ANGLE_BINS
         sweep_cost = len(members) * columns_per_bin + occ.size * 0.05
-        walk_cost = int(np.count_nonzero(free)) * (n0 + n1 + n2) / 3 * _WALK_STEP_COST
+        free_voxels = (count_occupied(cast(Bits, free)) if is_packed(free)
+                       else int(np.count_nonzero(free)))
+        walk_cost = free_voxels * (n0 + n1 + n2) / 3 * _WALK_STEP_COST
         if walk_cost < sweep_cost:
             return _reachable_walk(occ, free, origin, res, reel, length)
     sweep = _reachable_sweep_serial if occ.size < PARALLEL_MIN_VOXELS else _reachable_sweep
-    out: BoolArray = sweep(occ, free, origin, res, reel, length, boxes, bin_start, members)
+    out = _empty_like(free)
+    sweep(occ, free, origin, res, reel, length, boxes, bin_start, members, out)
     return out
-

@@ -11,7 +11,9 @@ import time
 
 import numpy as np
 
+from planners.bits import count_occupied, invert
 from planners.collision import segment_is_free
+from planners.grid import CSpace, FloatArray, OccupancyGrid, PackedGrid
 from planners.kinematics import Point, as_point, polyline_length_m
 from planners.plan import (
     Plan,
@@ -24,7 +26,7 @@ from planners.plan import (
 )
 from planners.prm import multi_leg_path
 from planners.problem_check import beyond_tether, check_problem
-from planners.raycast import straight_reachable
+from planners.raycast import straight_reachable, straight_reachable_bits
 from planners.validity import GridMotionValidator
 
 
@@ -43,9 +45,8 @@ def plan_raycast(problem: PlanningProblem, should_stop: StopFlag | None = None) 
     if invalid is not None:
         return invalid
     t = time.perf_counter()
-    reach = straight_reachable(g, inflated.free_mask(), reel, problem.max_tether_length_m)
+    cspace, reachable_voxels = reduced_space(g, inflated, reel, problem.max_tether_length_m)
     timings["raycast_s"] = time.perf_counter() - t
-    cspace = g.with_occupied(~reach, name=f"{g.name}+reduced")
     # the fan of every motion walks the straight tether to each waypoint the path will be
     # densified into (and more, half a voxel apart): no waypoint falls between two rays
     validator = GridMotionValidator(cspace, fan_obstacles=g, fan_origin_m=reel,
@@ -63,10 +64,25 @@ def plan_raycast(problem: PlanningProblem, should_stop: StopFlag | None = None) 
     timings["total_s"] = time.perf_counter() - t_all
     stats = {
         "uav_free_voxels": inflated.voxel_count - inflated.occupied_count(),
-        "straight_reachable_voxels": int(reach.sum()),
+        "straight_reachable_voxels": reachable_voxels,
         "path_length_m": round(polyline_length_m(dense), 4),
     }
     return PlanResult(PlanStatus.EXACT, "", plan, timings_s=timings, stats=stats)
+
+
+def reduced_space(g: OccupancyGrid, uav_space: CSpace, reel: FloatArray, max_tether_m: float
+                  ) -> tuple[CSpace, int]:
+    """The PRM's C-space, occupied wherever the UAV may not be or the straight tether does
+    not reach (``straight_reachable``), and how many voxels it reaches. Packed when the
+    UAV's C-space is (``PackedGrid``): the free space, the reach and the result at 1/8 B per
+    voxel each."""
+    name = f"{g.name}+reduced"
+    if isinstance(uav_space, PackedGrid):
+        reach_bits = straight_reachable_bits(g, invert(uav_space.bits), reel, max_tether_m)
+        reduced = PackedGrid(invert(reach_bits), g.origin_m, g.resolution_m, name)
+        return reduced, count_occupied(reach_bits)
+    reach = straight_reachable(g, uav_space.free_mask(), reel, max_tether_m)
+    return g.with_occupied(~reach, name=name), int(np.count_nonzero(reach))
 
 
 def straight_tether_problem(problem: PlanningProblem, name: str, p: Point) -> str | None:

@@ -18,7 +18,7 @@ import numpy.typing as npt
 from planners.bits import Occupancy, coarse_any, grid_shape, grid_shape_of, occupied_at, voxel
 from planners.collision import segments_hit, walk_hits, walks_hit_numpy
 from planners.grid import BoolArray, CSpace, FloatArray, IntArray, OccupancyGrid
-from planners.jit import kernel, num_threads, prange, small_map, threads_pay
+from planners.jit import kernel, num_threads, prange, serial_and_parallel, small_map, threads_pay
 from planners.knn import spatial_order
 
 
@@ -172,7 +172,13 @@ class GridMotionValidator:
         args = (fo.occupied, fo.origin_m, fo.resolution_m, reel, a, b, spacing, per_spacing)
         if small_map(fo.occupied.size):
             return ~fan_rays_blocked(*args)
-        return ~_fan_blocked(*args)
+        # the work: the rays (``motion_pieces`` + 1 per motion, times per_spacing) times a
+        # walk's length in voxels, about
+        length_m = float(np.sum(np.sqrt(np.sum((b - a) ** 2, axis=1))))
+        rays = (length_m / spacing + 2 * len(a)) * per_spacing
+        parallel = threads_pay(rays * float(np.cbrt(fo.occupied.size)), FAN_PARALLEL_MIN_WORK)
+        blocked: BoolArray = (_fan_blocked_parallel if parallel else _fan_blocked)(*args)
+        return ~blocked
 
 
 def states_free(
@@ -367,6 +373,9 @@ def _roadmap_runs_parallel(
                       t, threads)
 
 
+# Fan work (rays times walk voxels, about) from which the fans run on every thread.
+FAN_PARALLEL_MIN_WORK = 1 << 26
+
 # Nodes a thread takes at a time in ``_roadmap_runs_parallel``: enough for the walks to stay
 # in nearby voxels, few enough to balance threads on uneven clutter.
 ROADMAP_CHUNK = 64
@@ -381,8 +390,7 @@ PARALLEL_MIN_MOTIONS = 4096
 ROADMAP_PARALLEL_MIN_WORK = 1 << 18
 
 
-@kernel(nogil=True)
-def _fan_blocked(
+def _fan_blocked_kernel(
     occ: npt.NDArray[np.bool_],
     origin: FloatArray,
     res: FloatArray,
@@ -401,7 +409,7 @@ def _fan_blocked(
     ur0 = (reel[0] - origin[0]) / res[0]
     ur1 = (reel[1] - origin[1]) / res[1]
     ur2 = (reel[2] - origin[2]) / res[2]
-    for s in range(n):  # serial: batches are small and the plan path starts no threads
+    for s in prange(n):  # each motion's answer is its own: threads share nothing
         lo0, lo1, lo2 = a[s, 0], a[s, 1], a[s, 2]
         hi0, hi1, hi2 = b[s, 0], b[s, 1], b[s, 2]
         if (hi0 < lo0 or (hi0 == lo0 and (hi1 < lo1 or (hi1 == lo1 and hi2 < lo2)))):
@@ -422,6 +430,12 @@ def _fan_blocked(
                 out[s] = True
                 break
     return out
+
+
+# A query's batches take the serial form; a straight-tether roadmap's (every candidate edge,
+# each a fan of walks from the reel) the parallel one where the walks pay for the threads:
+# 480 M voxels, 10 000 nodes: ~28 s of fans on one thread.
+_fan_blocked, _fan_blocked_parallel = serial_and_parallel(_fan_blocked_kernel)
 
 
 def canonical_motions(a: FloatArray, b: FloatArray) -> tuple[FloatArray, FloatArray]:

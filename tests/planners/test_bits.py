@@ -13,9 +13,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planners import bits, grid, validity
+from planners import bits, grid, raycast, validity
+from planners.boxes import occupied_boxes
 from planners.collision import last_exit, segment_blocked, walks_hit
 from planners.grid import Box, OccupancyGrid, PackedGrid, grid_from_boxes, uav_space
+from planners.raycast import straight_reachable, straight_reachable_bits
 from planners.validity import GridMotionValidator, clearance_map
 from tests.conftest import small_map_forms
 from tests.planners.test_numpy_walk import pairs
@@ -166,3 +168,33 @@ def test_a_plan_on_a_packed_cspace_is_the_plan_on_bools(name: str) -> None:
     assert np.array_equal(got.plan.waypoints_m, want.plan.waypoints_m)
     assert got.plan.contact_stacks == want.plan.contact_stacks
     assert got.stats == want.stats
+
+
+@settings(max_examples=40, deadline=None)
+@given(case=box_maps(), seed=SEEDS, method=st.sampled_from(["boxes", "walk"]),
+       parallel=st.booleans())
+def test_straight_reachability_on_bits_is_the_bool_answer(
+        case: tuple[OccupancyGrid, float], seed: int, method: str, parallel: bool) -> None:
+    g, radius = case
+    rng = np.random.default_rng(seed)
+    reel = rng.uniform(g.origin_m, g.max_m)
+    length = float(rng.uniform(0.5, 4.0))
+    with small_map_forms(False), pytest.MonkeyPatch.context() as mp:
+        mp.setattr(raycast, "PARALLEL_MIN_VOXELS", 0 if parallel else 1 << 62)
+        free = uav_space(g, radius).free_mask()
+        want = straight_reachable(g, free, reel, length, method=method)
+        with packed_cspace():
+            got = straight_reachable_bits(g, bits.pack(free), reel, length, method=method)
+    assert np.array_equal(bits.unpack(got), want)
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=SEEDS)
+def test_the_box_decomposition_on_a_packed_scratch_is_the_same(seed: int) -> None:
+    occ = random_grid(np.random.default_rng(seed))
+    want = occupied_boxes(occ)
+    with packed_cspace():
+        got = occupied_boxes(occ)
+    assert np.array_equal(got, want)
+    assert bits.count_occupied(bits.pack(occ)) == int(
+        np.sum(np.prod(want[:, 1::2] - want[:, 0::2], axis=1)))

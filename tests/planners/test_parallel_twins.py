@@ -18,6 +18,7 @@ from planners.grid import OccupancyGrid
 from planners.knn import knn_earlier
 from planners.raycast import straight_reachable_walk
 from planners.validity import GridMotionValidator
+from tests.conftest import small_map_forms
 
 
 @contextmanager
@@ -29,6 +30,7 @@ def forced(parallel: bool) -> Iterator[None]:
         mp.setattr(validity, "PARALLEL_MIN_MOTIONS", at)
         mp.setattr(validity, "ROADMAP_PARALLEL_MIN_WORK", at)
         mp.setattr(raycast, "PARALLEL_MIN_VOXELS", at)
+        mp.setattr(validity, "FAN_PARALLEL_MIN_WORK", at)
         # the modules' own binding of ``jit.threads_pay`` (its default threshold is bound)
         mp.setattr(knn, "threads_pay", _threads_pay_at(at))
         mp.setattr(validity, "threads_pay", _threads_pay_at(at))
@@ -43,9 +45,11 @@ def _threads_pay_at(at: int) -> Callable[..., bool]:
 
 
 def both(fn: Callable[[], Any]) -> tuple[Any, Any]:
-    with forced(parallel=False):
+    """``fn``'s answer from the serial and from the parallel kernels (never the small-map
+    numpy forms: these maps are small)."""
+    with small_map_forms(False), forced(parallel=False):
         serial = fn()
-    with forced(parallel=True):
+    with small_map_forms(False), forced(parallel=True):
         parallel = fn()
     return serial, parallel
 
@@ -88,3 +92,16 @@ def test_reachable_walk_serial_equals_parallel(shape: tuple[int, int, int]) -> N
     free = ~grid.occupied
     s, p = both(lambda: straight_reachable_walk(grid, free, (0.05, 0.05, 0.05), 3.0))
     assert np.array_equal(s, p)
+
+
+@pytest.mark.parametrize("shape", [(10, 10, 10), (30, 24, 20)])
+def test_fan_serial_equals_parallel(shape: tuple[int, int, int]) -> None:
+    grid = random_grid(4, shape, 0.04)
+    rng = np.random.default_rng(5)
+    a = rng.random((300, 3)) * np.asarray(shape) * 0.1
+    b = a + rng.normal(0.0, 0.3, size=a.shape)
+    v = GridMotionValidator(grid, fan_obstacles=grid,
+                            fan_origin_m=np.asarray((0.05, 0.05, 0.05)),
+                            waypoint_spacing_m=0.1)
+    s, p = both(lambda: v.motions_valid(a, b))
+    assert np.array_equal(s, p) and s.any() and not s.all()

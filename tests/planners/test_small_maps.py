@@ -69,7 +69,9 @@ def test_reachability_rays_are_the_walk_kernel(seed: int) -> None:
     reel = random_points(rng, g, 1)[0]
     length = float(rng.uniform(0.1, 6.0))
     args = (g.occupied, free, g.origin_m, g.resolution_m, reel, length)
-    assert np.array_equal(_reachable_rays(*args), _reachable_walk_serial(*args))
+    walked = np.zeros(g.shape, dtype=np.bool_)
+    _reachable_walk_serial(*args, walked)
+    assert np.array_equal(_reachable_rays(*args), walked)
 
 
 @settings(max_examples=30, deadline=None)
