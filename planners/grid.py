@@ -19,6 +19,7 @@ from planners.bits import (
     bits_of,
     count_occupied,
     grid_shape_of,
+    occupied_at,
     pack,
     pack_rows,
     slabs,
@@ -136,6 +137,11 @@ class OccupancyGrid(_GridFrame):
     def voxel_occupied(self, index: tuple[int, int, int]) -> bool:
         return bool(self.occupied[index])
 
+    def voxels_occupied(self, index: IntArray) -> BoolArray:
+        """``occupied`` at each row of (n, 3) voxel indices inside the grid."""
+        hit: BoolArray = self.occupied[index[:, 0], index[:, 1], index[:, 2]]
+        return hit
+
     def kernel_occupancy(self) -> BoolArray:
         """The occupancy as the walk kernels take it (``planners.bits.voxel``)."""
         return self.occupied
@@ -195,6 +201,9 @@ class PackedGrid(_GridFrame):
 
     def voxel_occupied(self, index: tuple[int, int, int]) -> bool:
         return voxel(self.bits, *index)
+
+    def voxels_occupied(self, index: IntArray) -> BoolArray:
+        return occupied_at(self.bits, index[:, 0], index[:, 1], index[:, 2])
 
     def kernel_occupancy(self) -> Bits:
         return self.bits

@@ -29,7 +29,7 @@ import numpy as np
 import numpy.typing as npt
 
 from planners.collision import segments_are_free
-from planners.grid import FloatArray, OccupancyGrid
+from planners.grid import CSpace, FloatArray, OccupancyGrid
 from planners.kinematics import static_tether_length_m
 from planners.plan_check import target_problem
 from planners.reach_contact import geodesic_sweeps
@@ -88,7 +88,7 @@ def pitch_to(eye_m: npt.ArrayLike, target_m: npt.ArrayLike) -> float:
     return math.atan2(float(d[2]), math.hypot(float(d[0]), float(d[1])))
 
 
-def flight_distances_m(uav_free: OccupancyGrid, start_m: Sequence[float]) -> FloatArray:
+def flight_distances_m(uav_free: CSpace, start_m: Sequence[float]) -> FloatArray:
     """Shortest 26-neighbour flight (m) from the start's voxel to every UAV-free voxel
     centre (inf: not connected). The start voxel seeds the sweep even if a gust put the
     estimate in the margin."""
@@ -97,7 +97,7 @@ def flight_distances_m(uav_free: OccupancyGrid, start_m: Sequence[float]) -> Flo
     start = np.clip(np.asarray(start_m, dtype=np.float64), g.origin_m, g.max_m - 1e-9)
     s = g.voxel_of(start)
     dist[s] = float(np.linalg.norm(g.voxel_centre(np.asarray(s)) - start))
-    todo = np.ascontiguousarray(~g.occupied)
+    todo = g.free_mask()
     todo[s] = False
     out, _ = geodesic_sweeps(dist, todo, np.asarray(g.resolution_m, dtype=np.float64))
     return np.asarray(out, dtype=np.float64)
@@ -105,7 +105,7 @@ def flight_distances_m(uav_free: OccupancyGrid, start_m: Sequence[float]) -> Flo
 
 def choose_viewpoint(
     obstacles: OccupancyGrid,
-    uav_free: OccupancyGrid,
+    uav_free: CSpace,
     target_m: npt.ArrayLike,
     *,
     standoff_m: float,
@@ -117,7 +117,7 @@ def choose_viewpoint(
     allow_new_contact: bool = False,
     los_margin_m: float = 0.2,
     ahead_m: Sequence[Sequence[float]] = (),
-    roomy: OccupancyGrid | None = None,
+    roomy: CSpace | None = None,
     avoid_m: Sequence[Sequence[float]] = (),
     avoid_radius_m: float = 0.3,
     pitch_limits_rad: tuple[float, float] = PITCH_LIMITS_RAD,
@@ -204,7 +204,7 @@ def choose_viewpoint(
     spacious = np.ones(len(idx), dtype=np.bool_)
     if roomy is not None:
         rv = roomy.world_to_voxel(pts[idx])
-        spacious = ~roomy.occupied[rv[:, 0], rv[:, 1], rv[:, 2]]
+        spacious = ~roomy.voxels_occupied(rv)
     here = np.asarray(position_m, dtype=np.float64)
     on_way = np.ones(len(idx), dtype=np.bool_)
     for f in (0.25, 0.5, 0.75):

@@ -33,7 +33,7 @@ from missiond.daemon.flight import Flight, Point, pt
 from missiond.daemon.lifecycle import Tasks
 from missiond.daemon.planning import Planner
 from missiond.daemon.telemetry import Events
-from planners.grid import OccupancyGrid, uav_space
+from planners.grid import CSpace, uav_space
 from planners.viewpoint import ViewChoice, choose_viewpoint, line_of_sight
 
 log = logging.getLogger("missiond.daemon")
@@ -99,7 +99,7 @@ class Viewing:
         self._track: collections.deque[tuple[float, Point]] = collections.deque(maxlen=64)
         self.ahead_m: Point | None = None  # where a moving target is heading
         self._ahead_seen = True  # the viewpoint was chosen seeing ahead (else: none did)
-        self._roomy: tuple[object, OccupancyGrid] | None = None  # per mission
+        self._roomy: tuple[object, CSpace] | None = None  # per mission
         self.failed_m: list[Point] = []  # viewpoints no flight was planned to (this view)
 
     @property

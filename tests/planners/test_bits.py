@@ -198,3 +198,18 @@ def test_the_box_decomposition_on_a_packed_scratch_is_the_same(seed: int) -> Non
     assert np.array_equal(got, want)
     assert bits.count_occupied(bits.pack(occ)) == int(
         np.sum(np.prod(want[:, 1::2] - want[:, 0::2], axis=1)))
+
+
+def test_a_viewpoint_from_a_packed_uav_space_is_the_same() -> None:
+    from planners.viewpoint import choose_viewpoint
+    from tests.planners.test_viewpoint import PILLAR, RADIUS, REEL, room
+
+    g, u = room([PILLAR])
+    args = dict(standoff_m=1.5, position_m=(1.0, 0.6, 1.2), contacts_m=[REEL],
+                vehicle_radius_m=RADIUS, max_tether_length_m=8.0)
+    want = choose_viewpoint(g, u, (3.2, 3.2, 1.0), roomy=uav_space(g, RADIUS + 0.2), **args)
+    with packed_cspace():
+        pu, roomy = uav_space(g, RADIUS), uav_space(g, RADIUS + 0.2)
+        assert isinstance(pu, PackedGrid) and isinstance(roomy, PackedGrid)
+        got = choose_viewpoint(g, pu, (3.2, 3.2, 1.0), roomy=roomy, **args)
+    assert want.viewpoint is not None and got == want
