@@ -5,9 +5,11 @@ the C-space is 60 MB. Bit ``k & 63`` of word ``words[i, j, k >> 6]`` is voxel (i
 (rows padded with zero bits to whole 64-bit words); ``shape`` is the grid's true shape, so
 a kernel's bounds checks are the ones it makes on a ``bool`` grid.
 
-Kernels read a voxel with ``voxel(occ, i, j, k)``, which numba compiles to ``occ[i, j, k]``
-for a ``bool`` grid and to the bit read for ``Bits`` (an ``overload``): one kernel body, a
-specialisation per layout, the same answer. Small maps (``planners.jit.SMALL_MAP_VOXELS``)
+Kernels read a voxel with ``voxel(occ, i, j, k)`` (and ``grid_shape``, ``set_voxel``,
+``clear_voxel``), which numba compiles to ``occ[i, j, k]`` for a ``bool`` grid and to the
+bit operation for ``Bits`` (an ``overload`` each, told apart by the array's rank): one kernel
+body, a specialisation per layout, the same answer. A kernel writing bits in parallel gives
+each thread whole rows (a word is never shared). Small maps (``planners.jit.SMALL_MAP_VOXELS``)
 are never packed: their numpy forms read ``bool`` grids.
 """
 
