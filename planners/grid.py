@@ -31,6 +31,7 @@ from planners.bits import (
 )
 from planners.boxes import occupied_boxes
 from planners.errors import InputError
+from planners.jit import small_map
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -523,9 +524,20 @@ BOUNDS_MARGIN_M = 0.1
 PACKED_MIN_VOXELS = 1 << 23
 
 
+_packed_for_all = False
+
+
+def pack_every_cspace(on: bool) -> None:
+    """Pack every C-space the kernels read, small ones too (the warm-up compiles the packed
+    forms on the studio: ``planners.warmup``); a map on the numpy forms stays bool. Set it
+    only from the thread that plans, between plans."""
+    global _packed_for_all
+    _packed_for_all = bool(on)
+
+
 def packs(voxels: int) -> bool:
     """True when a C-space of ``voxels`` voxels is packed (``PACKED_MIN_VOXELS``)."""
-    return voxels >= PACKED_MIN_VOXELS
+    return voxels >= PACKED_MIN_VOXELS or (_packed_for_all and not small_map(voxels))
 
 
 def uav_space(grid: OccupancyGrid, vehicle_radius_m: float) -> CSpace:

@@ -53,7 +53,7 @@ def kernel_form_steps(problems: Sequence[PlanningProblem]) -> list[WarmUpStep]:
     now)."""
     from planners import jit
 
-    steps = warm_up_steps(problems)
+    steps = warm_up_steps(problems) + packed_steps(problems)
 
     def with_kernels(step: Callable[[], object], last: bool) -> None:
         jit.use_kernels_for_small_maps(True)
@@ -67,6 +67,30 @@ def kernel_form_steps(problems: Sequence[PlanningProblem]) -> list[WarmUpStep]:
 
     return [(f"{what} (kernels)", partial(with_kernels, step, n == len(steps) - 1))
             for n, (what, step) in enumerate(steps)]
+
+
+def packed_steps(problems: Sequence[PlanningProblem]) -> list[WarmUpStep]:
+    """Each problem planned with both planners on a packed C-space (``grid.PackedGrid``,
+    ``grid.pack_every_cspace``): the forms of the walk and validator kernels a large map's
+    plan reads bits with. Packing is switched off again after each step."""
+    from planners import grid
+    from planners.contact import plan_contact
+    from planners.straight import plan_raycast
+
+    def packed(plan: Callable[[PlanningProblem], object], p: PlanningProblem) -> None:
+        grid.pack_every_cspace(True)
+        try:
+            plan(p)
+        finally:
+            grid.pack_every_cspace(False)
+
+    steps: list[WarmUpStep] = []
+    for n, problem in enumerate(problems):
+        for kind, plan in (("raycast", plan_raycast), ("contact", plan_contact)):
+            p = replace(problem, settings=replace(problem.settings, kind=kind))
+            steps.append((f"problem {n}: {kind} plan, packed C-space",
+                          partial(packed, plan, p)))
+    return steps
 
 
 def compile_kernels(

@@ -42,7 +42,7 @@ def test_a_fresh_install_compiles_while_idle_and_the_first_plans_compile_nothing
         final = wait_status(c, ready, WARM_UP_S, "kernels ready")
         kernels = final["kernels"]
         # 2 missions x (2 planners + reach), in the kernels (the numpy forms compile nothing)
-        assert kernels["done"] == kernels["total"] == 6
+        assert kernels["done"] == kernels["total"] == 10  # 6 bool C-space steps, 4 packed
         assert "compiling" in seen  # it worked in the background, the daemon answering
         compiled = cache_entries(cache)
         for kernel in ("walks_hit", "sweep_first_block", "is_obstacle_confined"):

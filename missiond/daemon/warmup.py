@@ -4,7 +4,8 @@ A fresh install (or an upgrade that changed ``planners/``) has no compiled kerne
 plan would wait seconds on numba's compiler. At start-up the daemon starts a child process at
 the lowest CPU priority (``python -m missiond.daemon.warmup``) that plans the bundled studio's
 missions with both planners in the kernels (``planners.warmup.kernel_form_steps``; until
-they are ready, small maps are planned in numpy and compile nothing), and so fills the
+they are ready, small maps are planned in numpy and compile nothing), the plans once more on
+a packed C-space (the forms a large map's plan reads bits with), and so fills the
 on-disk kernel cache. Compiling holds the interpreter lock for seconds at a time (numba's passes and
 LLVM): in the daemon's own process it would stall the control loop, in a flight that starts
 meanwhile too; in a child it only takes a core the daemon leaves idle, and a plan the daemon

@@ -40,3 +40,43 @@ def test_a_failed_last_step_leaves_small_maps_on_the_numpy_forms(
     with pytest.raises(RuntimeError):
         step()
     assert jit.small_map(1000)  # still the numpy forms
+
+
+def test_the_packed_steps_plan_on_bits_and_switch_packing_off(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The warm-up's packed steps compile the bit-reading kernels on the studio (their
+    validators hold a ``PackedGrid``), and leave C-spaces unpacked after each step, failed
+    or not."""
+    from missiond.mission import data_dir, load_mission
+    from planners import grid, validity, warmup
+    from tests.conftest import small_map_forms
+
+    seen: list[str] = []
+    motions_valid = validity.GridMotionValidator.motions_valid
+
+    def spy(self: validity.GridMotionValidator, a: object, b: object) -> object:
+        seen.append(type(self.cspace).__name__)
+        return motions_valid(self, a, b)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(validity.GridMotionValidator, "motions_valid", spy)
+    problem = load_mission(data_dir() / "studio-relaxation.yaml").problem()
+    steps = warmup.packed_steps([problem])
+    assert [what for what, _ in steps] == ["problem 0: raycast plan, packed C-space",
+                                          "problem 0: contact plan, packed C-space"]
+    with small_map_forms(False):
+        for _, step in steps:
+            step()
+            assert not grid.packs(problem.obstacles.voxel_count)
+    assert "PackedGrid" in seen
+
+    def boom(p: object) -> None:
+        assert grid.packs(1 << 20)  # packing is on inside the step
+        raise RuntimeError("compiler gone")
+
+    import planners.contact as contact
+    monkeypatch.setattr(contact, "plan_contact", boom)
+    with small_map_forms(False):
+        _, step = warmup.packed_steps([problem])[1]
+        with pytest.raises(RuntimeError):
+            step()
+    assert not grid.packs(1 << 20)
