@@ -106,8 +106,8 @@ def summarize(flight: Flight) -> dict[str, Any]:
     ct = flight.cross_track_m
     depths = np.asarray([s.depth for s in flight.result.samples], dtype=np.int64)
     per_depth = {
-        int(d): round(float(ct[depths == d].mean()), 4) for d in np.unique(depths)
-    } if len(ct) else {}
+        d: round(float(ct[depths == d].mean()), 4) for d in sorted(set(depths.tolist()))
+    } if len(ct) else {}  # not np.unique: its first call imports numpy.ma (10 ms of a fly)
     world = flight.world
     return {
         "completed": flight.result.completed,
