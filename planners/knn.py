@@ -202,11 +202,16 @@ def knn_earlier_brute(nodes: FloatArray, k: int) -> tuple[IntArray, FloatArray]:
     if n < 2 or k < 1:
         return early, early_d
     x, y, z = nodes[:, 0], nodes[:, 1], nodes[:, 2]
-    ex = x[None, :] - x[:, None]
-    ey = y[None, :] - y[:, None]
-    ez = z[None, :] - z[:, None]
-    d2 = ex * ex + ey * ey + ez * ez
-    d2[~np.tri(n, k=-1, dtype=np.bool_)] = np.inf  # only earlier nodes
+    # ex * ex + ey * ey + ez * ez in that order, in place: two n x n arrays, not six
+    d2 = np.subtract(x[None, :], x[:, None])
+    d2 *= d2
+    e = np.subtract(y[None, :], y[:, None])
+    e *= e
+    d2 += e
+    np.subtract(z[None, :], z[:, None], out=e)
+    e *= e
+    d2 += e
+    np.copyto(d2, np.inf, where=~np.tri(n, k=-1, dtype=np.bool_))  # only earlier nodes
     m = min(k, n - 1)
     kth = np.partition(d2, m - 1, axis=1)[:, m - 1]
     rows, cols = np.nonzero(d2 <= kth[:, None])  # the m nearest, and any tied with the m-th
