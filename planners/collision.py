@@ -227,8 +227,7 @@ def segments_hit(
 ) -> BoolArray:
     """``segments_hit_voxels``, run on one thread (``walks_hit``) for small batches, in
     numpy on a small map (``planners.jit.small_map``)."""
-    if small_map(voxels(occ)):
-        assert not is_packed(occ), "a small map is never packed (PACKED_MIN_VOXELS)"
+    if small_map(voxels(occ)) and not is_packed(occ):  # the numpy forms read bool grids
         return walks_hit_numpy(cast(BoolArray, occ), to_voxel(a, origin, res),
                                to_voxel(b, origin, res))
     if a.shape[0] < PARALLEL_MIN_SEGMENTS:

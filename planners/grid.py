@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -524,20 +525,23 @@ BOUNDS_MARGIN_M = 0.1
 PACKED_MIN_VOXELS = 1 << 23
 
 
-_packed_for_all = False
+# Per thread: the daemon asks for C-spaces from more than its planner thread
+# (``Planner.inflated_map``), and only the warm-up's own plans are to be packed.
+_packing = threading.local()
 
 
 def pack_every_cspace(on: bool) -> None:
-    """Pack every C-space the kernels read, small ones too (the warm-up compiles the packed
-    forms on the studio: ``planners.warmup``); a map on the numpy forms stays bool. Set it
-    only from the thread that plans, between plans."""
-    global _packed_for_all
-    _packed_for_all = bool(on)
+    """Pack every C-space the kernels read that this thread makes, small ones too (the
+    warm-up compiles the packed forms on the studio: ``planners.warmup``); a map on the numpy
+    forms stays bool."""
+    _packing.every = bool(on)
 
 
 def packs(voxels: int) -> bool:
     """True when a C-space of ``voxels`` voxels is packed (``PACKED_MIN_VOXELS``)."""
-    return voxels >= PACKED_MIN_VOXELS or (_packed_for_all and not small_map(voxels))
+    if voxels >= PACKED_MIN_VOXELS:
+        return True
+    return bool(getattr(_packing, "every", False)) and not small_map(voxels)
 
 
 def uav_space(grid: OccupancyGrid, vehicle_radius_m: float) -> CSpace:

@@ -303,8 +303,7 @@ def _reachable_walk(
     """``_reachable_kernel`` on one thread where the walks (voxels times their length in
     voxels, about) are too few for threads to pay; on a small map, its rays in one batch.
     The answer in ``uav_free``'s layout (bool or ``Bits``)."""
-    if small_map(occ.size):
-        assert not is_packed(uav_free), "a small map is never packed (PACKED_MIN_VOXELS)"
+    if small_map(occ.size) and not is_packed(uav_free):  # the numpy forms read bool grids
         return _reachable_rays(occ, cast(BoolArray, uav_free), origin, res, reel,
                                max_length_m)
     walks = occ.size * float(np.cbrt(occ.size))

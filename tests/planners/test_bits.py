@@ -213,3 +213,38 @@ def test_a_viewpoint_from_a_packed_uav_space_is_the_same() -> None:
         assert isinstance(pu, PackedGrid) and isinstance(roomy, PackedGrid)
         got = choose_viewpoint(g, pu, (3.2, 3.2, 1.0), roomy=roomy, **args)
     assert want.viewpoint is not None and got == want
+
+
+def test_packing_every_cspace_is_the_calling_threads_alone() -> None:
+    """The warm-up packs its own plans' C-spaces; a C-space another thread asks for
+    meanwhile (the daemon's ``inflated_map`` from a command's thread) stays bool."""
+    import threading
+
+    from missiond.mission import data_dir, load_mission
+
+    g = load_mission(data_dir() / "studio-relaxation.yaml").obstacles
+    other: list[object] = []
+    with small_map_forms(False):
+        grid.pack_every_cspace(True)
+        try:
+            mine = uav_space(g, 0.2)
+            t = threading.Thread(target=lambda: other.append(uav_space(g, 0.2)))
+            t.start()
+            t.join()
+        finally:
+            grid.pack_every_cspace(False)
+    assert isinstance(mine, PackedGrid) and isinstance(other[0], OccupancyGrid)
+    assert np.array_equal(mine.occupied, other[0].occupied)
+
+
+def test_a_small_packed_cspace_on_the_numpy_forms_is_walked_by_the_kernel() -> None:
+    """A packed C-space that reaches a small map's numpy forms (made while the kernels were
+    on) is answered by the kernel walk, not refused."""
+    rng = np.random.default_rng(3)
+    occ = random_grid(rng)
+    a, b = pairs(rng, occ.shape, 50)
+    from planners.collision import segments_hit
+
+    with small_map_forms(True):
+        got = segments_hit(bits.pack(occ), np.zeros(3), np.ones(3), a, b)
+    assert np.array_equal(got, walks_hit(occ, a, b))
