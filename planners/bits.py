@@ -9,8 +9,9 @@ Kernels read a voxel with ``voxel(occ, i, j, k)`` (and ``grid_shape``, ``set_vox
 ``clear_voxel``), which numba compiles to ``occ[i, j, k]`` for a ``bool`` grid and to the
 bit operation for ``Bits`` (an ``overload`` each, told apart by the array's rank): one kernel
 body, a specialisation per layout, the same answer. A kernel writing bits in parallel gives
-each thread whole rows (a word is never shared). Small maps (``planners.jit.SMALL_MAP_VOXELS``)
-are never packed: their numpy forms read ``bool`` grids.
+each thread whole rows (a word is never shared). A small map (``planners.jit.SMALL_MAP_VOXELS``)
+is packed only by the warm-up, with the kernels on (``planners.grid.pack_every_cspace``):
+the numpy forms read ``bool`` grids.
 """
 
 from __future__ import annotations

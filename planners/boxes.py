@@ -94,7 +94,7 @@ def _scratch(occ: BoolArray) -> Occupancy:
     (1/8 B per voxel, ``planners.grid.packs``)."""
     from planners.grid import packs  # planners.grid imports this module
 
-    if not packs(occ.size):
+    if not packs(occ.shape):
         return occ.copy()
     left = zeros((int(occ.shape[0]), int(occ.shape[1]), int(occ.shape[2])))
     for x0, x1 in slabs(grid_shape_of(left)):

@@ -537,8 +537,13 @@ def pack_every_cspace(on: bool) -> None:
     _packing.every = bool(on)
 
 
-def packs(voxels: int) -> bool:
-    """True when a C-space of ``voxels`` voxels is packed (``PACKED_MIN_VOXELS``)."""
+def packs(shape: tuple[int, ...]) -> bool:
+    """True when a C-space of this shape is packed (``PACKED_MIN_VOXELS``). A grid one voxel
+    thick never is: numpy calls its stride-0 view C-contiguous, so its kernels would be
+    another specialisation, compiled on first use (and it is small anyway)."""
+    if len(shape) != 3 or int(shape[2]) < 2:
+        return False
+    voxels = int(shape[0]) * int(shape[1]) * int(shape[2])
     if voxels >= PACKED_MIN_VOXELS:
         return True
     return bool(getattr(_packing, "every", False)) and not small_map(voxels)
@@ -551,13 +556,13 @@ def uav_space(grid: OccupancyGrid, vehicle_radius_m: float) -> CSpace:
     voxel centres), and its centre lies ``BOUNDS_MARGIN_M`` inside the map. Packed
     (``PackedGrid``) from ``PACKED_MIN_VOXELS`` voxels; the same voxels either way."""
     radius_m = vehicle_radius_m + CLEARANCE_MARGIN_M
-    if packs(grid.voxel_count):
+    if packs(grid.shape):
         packed = _packed_box_space(grid, radius_m)
         if packed is not None:
             return packed
     inflated = inflate(grid, radius_m, whole_voxel=True)
     _occupy_map_edges(inflated.occupied, inflated.resolution_m, BOUNDS_MARGIN_M)  # inflate's own
-    if packs(grid.voxel_count):
+    if packs(grid.shape):
         return PackedGrid(pack(inflated.occupied), grid.origin_m, grid.resolution_m,
                           inflated.name)
     return inflated

@@ -248,3 +248,10 @@ def test_a_small_packed_cspace_on_the_numpy_forms_is_walked_by_the_kernel() -> N
     with small_map_forms(True):
         got = segments_hit(bits.pack(occ), np.zeros(3), np.ones(3), a, b)
     assert np.array_equal(got, walks_hit(occ, a, b))
+
+
+def test_a_grid_one_voxel_thick_is_never_packed() -> None:
+    """Its stride-0 view would be C-contiguous: another kernel specialisation, unwarmed."""
+    assert bits.pack(np.zeros((3, 4, 1), dtype=np.bool_)).flags["C_CONTIGUOUS"]
+    assert not bits.pack(np.zeros((3, 4, 2), dtype=np.bool_)).flags["C_CONTIGUOUS"]
+    assert not grid.packs((4096, 4096, 1)) and grid.packs((4096, 4096, 2))

@@ -66,11 +66,11 @@ def test_the_packed_steps_plan_on_bits_and_switch_packing_off(
     with small_map_forms(False):
         for _, step in steps:
             step()
-            assert not grid.packs(problem.obstacles.voxel_count)
+            assert not grid.packs(problem.obstacles.shape)
     assert "PackedGrid" in seen
 
     def boom(p: object) -> None:
-        assert grid.packs(1 << 20)  # packing is on inside the step
+        assert grid.packs((128, 128, 64))  # packing is on inside the step
         raise RuntimeError("compiler gone")
 
     import planners.contact as contact
@@ -79,4 +79,4 @@ def test_the_packed_steps_plan_on_bits_and_switch_packing_off(
         _, step = warmup.packed_steps([problem])[1]
         with pytest.raises(RuntimeError):
             step()
-    assert not grid.packs(1 << 20)
+    assert not grid.packs((128, 128, 64))
