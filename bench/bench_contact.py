@@ -26,7 +26,7 @@ from scenes import WAREHOUSE_REEL_M, warehouse  # noqa: E402
 from missiond.mission import data_dir, load_mission  # noqa: E402
 from planners.collision import segment_is_free  # noqa: E402
 from planners.contact import plan_contact  # noqa: E402
-from planners.grid import inflate  # noqa: E402
+from planners.inflation import inflate  # noqa: E402
 from planners.plan import PlannerSettings, PlanningProblem, PlanResult  # noqa: E402
 from planners.raycast import straight_reachable  # noqa: E402
 from planners.reach_contact import contact_reachable  # noqa: E402
@@ -210,7 +210,7 @@ def warehouse_bench(runs: int) -> None:
         t0 = time.perf_counter()
         inflate(g, 0.3)
         ts.append(time.perf_counter() - t0)
-    print(f"  planners.grid.inflate(0.3 m): {1000 * statistics.median(ts):.0f} ms")
+    print(f"  planners.inflation.inflate(0.3 m): {1000 * statistics.median(ts):.0f} ms")
     print()
 
 

@@ -34,7 +34,8 @@ from bench.scenes import (  # noqa: E402
     warehouse,
 )
 from planners.collision import segments_hit_voxels  # noqa: E402
-from planners.grid import OccupancyGrid, inflate  # noqa: E402
+from planners.grid import OccupancyGrid  # noqa: E402
+from planners.inflation import inflate  # noqa: E402
 from planners.kinematics import polyline_length_m  # noqa: E402
 from planners.prm import build_roadmap, query_path  # noqa: E402
 from planners.raycast import straight_reachable, straight_reachable_walk  # noqa: E402

@@ -48,7 +48,7 @@ from missiond.mission import (  # noqa: E402
     load_mission,
     plan_mission,
 )
-from planners.grid import uav_space  # noqa: E402
+from planners.inflation import uav_space  # noqa: E402
 
 # where the robot drove the reel from its corner (metres, map frame): along each wall
 OFFSETS = ((0.5, 0.0, 0.0), (0.0, 0.5, 0.0), (1.0, 0.0, 0.0), (0.0, 1.0, 0.0))

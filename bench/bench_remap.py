@@ -51,7 +51,8 @@ from missiond.mission import (  # noqa: E402
     plan_mission,
 )
 from missiond.wire.client import Client  # noqa: E402
-from planners.grid import CSpace, uav_space  # noqa: E402
+from planners.grid import CSpace  # noqa: E402
+from planners.inflation import uav_space  # noqa: E402
 
 WALL = "{min: [1.98, 2.31, 0.0], max: [3.3, 2.64, 2.97]}"
 WALL_MAP = f"""name: studio-wall

@@ -40,7 +40,8 @@ from building import BUILDING_REEL_M, building, resolution_for, voxel_count  # n
 
 from planners.bits import count_occupied, invert, words_of  # noqa: E402
 from planners.contact import plan_contact  # noqa: E402
-from planners.grid import CSpace, OccupancyGrid, PackedGrid, uav_space  # noqa: E402
+from planners.grid import CSpace, OccupancyGrid, PackedGrid  # noqa: E402
+from planners.inflation import uav_space  # noqa: E402
 from planners.plan import PlannerSettings, PlanningProblem  # noqa: E402
 from planners.prm import build_roadmap, query_path  # noqa: E402
 from planners.raycast import straight_reachable, straight_reachable_bits  # noqa: E402

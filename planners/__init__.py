@@ -1,7 +1,8 @@
 """The pure planning core: maps, geometry, both planners and their plans. No I/O, no clock.
 
 A room per job (``docs/architecture.md`` draws them):
-- the map: ``grid`` (occupancy, boxes, inflation), ``boxes`` (voxels merged into boxes),
+- the map: ``grid`` (occupancy, rasterisation, box edges), ``inflation`` (the UAV's
+  C-space: inflation and margins), ``boxes`` (voxels merged into boxes),
   ``bits`` (one bit per voxel: a large map's C-space, read by the same kernels);
 - segment and tether geometry: ``collision`` (the exact voxel walk and its numpy form),
   ``confined`` (the contact walk's sweep and ObstacleConfined kernels), ``confined_numpy``

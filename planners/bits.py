@@ -10,7 +10,7 @@ Kernels read a voxel with ``voxel(occ, i, j, k)`` (and ``grid_shape``, ``set_vox
 bit operation for ``Bits`` (an ``overload`` each, told apart by the array's rank): one kernel
 body, a specialisation per layout, the same answer. A kernel writing bits in parallel gives
 each thread whole rows (a word is never shared). A small map (``planners.jit.SMALL_MAP_VOXELS``)
-is packed only by the warm-up, with the kernels on (``planners.grid.pack_every_cspace``):
+is packed only by the warm-up, with the kernels on (``planners.inflation.pack_every_cspace``):
 the numpy forms read ``bool`` grids.
 """
 

@@ -91,8 +91,8 @@ def _decompose_boxes(left: Occupancy) -> npt.NDArray[np.int32]:
 
 def _scratch(occ: BoolArray) -> Occupancy:
     """What ``_decompose_boxes`` clears as it goes: a copy of ``occ``, packed on a large map
-    (1/8 B per voxel, ``planners.grid.packs``)."""
-    from planners.grid import packs  # planners.grid imports this module
+    (1/8 B per voxel, ``planners.inflation.packs``)."""
+    from planners.inflation import packs  # planners.inflation imports this module
 
     if not packs(occ.shape):
         return occ.copy()

@@ -317,7 +317,7 @@ def _first_crossings(u: FloatArray, d: FloatArray) -> tuple[FloatArray, FloatArr
 
 def _occupied_at(occ: BoolArray, i: IntArray, j: IntArray, k: IntArray) -> BoolArray:
     """occ[i, j, k] where the index is in the grid, True (blocked) where it is not."""
-    n0, n1, n2 = grid_shape(occ)
+    n0, n1, n2 = occ.shape
     inside = (i >= 0) & (j >= 0) & (k >= 0) & (i < n0) & (j < n1) & (k < n2)
     flat = np.where(inside, (i * n1 + j) * n2 + k, 0)
     hit: BoolArray = occ.reshape(-1)[flat]
@@ -326,7 +326,7 @@ def _occupied_at(occ: BoolArray, i: IntArray, j: IntArray, k: IntArray) -> BoolA
 
 def _pieces_hit(occ: BoolArray, m0: FloatArray, m1: FloatArray, m2: FloatArray) -> BoolArray:
     """``_piece_hits`` of each midpoint."""
-    n0, n1, n2 = grid_shape(occ)
+    n0, n1, n2 = occ.shape
     r0 = np.floor(m0 + 0.5)
     r1 = np.floor(m1 + 0.5)
     r2 = np.floor(m2 + 0.5)

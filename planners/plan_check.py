@@ -2,7 +2,7 @@
 the journal or a command, and a commanded target (``goto``), against the map.
 
 A planner's plan is valid by construction; a plan from elsewhere is not, so before it is flown
-its every waypoint must lie in the UAV-free space (``planners.grid.uav_space``: the obstacles
+its every waypoint must lie in the UAV-free space (``planners.inflation.uav_space``: the obstacles
 inflated by the vehicle radius + ``CLEARANCE_MARGIN_M``), every motion between two waypoints
 must stay in it (the motion validator), and at every waypoint the tether, reel -> contacts ->
 UAV, must cross no obstacle. Each function returns a one-line reason naming the waypoint (or
@@ -18,7 +18,8 @@ import numpy as np
 import numpy.typing as npt
 
 from planners.collision import segments_are_free
-from planners.grid import CLEARANCE_MARGIN_M, CSpace, FloatArray, OccupancyGrid, uav_space
+from planners.grid import CSpace, FloatArray, OccupancyGrid
+from planners.inflation import CLEARANCE_MARGIN_M, uav_space
 from planners.plan import Plan, fmt_point
 from planners.problem_check import point_problem
 from planners.validity import GridMotionValidator

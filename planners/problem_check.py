@@ -12,7 +12,8 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from planners.grid import BOUNDS_MARGIN_M, CLEARANCE_MARGIN_M, CSpace, OccupancyGrid, uav_space
+from planners.grid import CSpace, OccupancyGrid
+from planners.inflation import BOUNDS_MARGIN_M, CLEARANCE_MARGIN_M, uav_space
 from planners.kinematics import Point
 from planners.plan import PlanningProblem, PlanResult, PlanStatus, fmt_point
 

@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from planners.grid import uav_space
+from planners.inflation import uav_space
 from planners.plan import PlanningProblem
 from planners.raycast import straight_reachable
 from planners.reach_contact import contact_reachable

@@ -32,7 +32,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from planners.collision import segments_are_free
-from planners.grid import CSpace, FloatArray, OccupancyGrid, uav_space
+from planners.grid import CSpace, FloatArray, OccupancyGrid
+from planners.inflation import uav_space
 from planners.kinematics import Point, as_point, polyline_length_m, static_tether_length_m
 from planners.plan import Plan, PlanResult, PlanStatus, StopFlag, fmt_point, never_stop
 from planners.prm import densify

@@ -70,19 +70,19 @@ def kernel_form_steps(problems: Sequence[PlanningProblem]) -> list[WarmUpStep]:
 
 
 def packed_steps(problems: Sequence[PlanningProblem]) -> list[WarmUpStep]:
-    """Each problem planned with both planners on a packed C-space (``grid.PackedGrid``,
-    ``grid.pack_every_cspace``): the forms of the walk and validator kernels a large map's
+    """Each problem planned with both planners on a packed C-space (``planners.grid.PackedGrid``,
+    ``inflation.pack_every_cspace``): the forms of the walk and validator kernels a large map's
     plan reads bits with. Packing is switched off again after each step."""
-    from planners import grid
+    from planners import inflation
     from planners.contact import plan_contact
     from planners.straight import plan_raycast
 
     def packed(plan: Callable[[PlanningProblem], object], p: PlanningProblem) -> None:
-        grid.pack_every_cspace(True)
+        inflation.pack_every_cspace(True)
         try:
             plan(p)
         finally:
-            grid.pack_every_cspace(False)
+            inflation.pack_every_cspace(False)
 
     steps: list[WarmUpStep] = []
     for n, problem in enumerate(problems):

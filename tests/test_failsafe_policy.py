@@ -26,7 +26,8 @@ from missiond.daemon.failsafe import (
 )
 from missiond.yamlio import load_yaml
 from planners.errors import InputError
-from planners.grid import Box, grid_from_boxes, inflate, uav_space
+from planners.grid import Box, grid_from_boxes
+from planners.inflation import inflate, uav_space
 from planners.plan_check import target_problem
 from planners.tether_checks import stack_disagreement_m, tether_penetration_m
 

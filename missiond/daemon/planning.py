@@ -31,7 +31,8 @@ from missiond.daemon.flown import FlownPath, return_problem
 from missiond.mission import Mission, plan_mission
 from missiond.wire.contract import error, ok
 from planners.errors import InputError
-from planners.grid import CSpace, OccupancyGrid, uav_space
+from planners.grid import CSpace, OccupancyGrid
+from planners.inflation import uav_space
 from planners.plan import Plan, PlanResult, PlanStatus, fmt_point
 from planners.plan_check import plan_problem
 from planners.retrace import plan_return
@@ -180,7 +181,7 @@ class Planner:
         return ok(reason=reason(), planning=False, waypoint_count=n, **extra)
 
     def inflated_map(self, mission: Mission) -> CSpace:
-        """The UAV-free voxels of the mission's map (``planners.grid.uav_space``: obstacles
+        """The UAV-free voxels of the mission's map (``planners.inflation.uav_space``: obstacles
         inflated by the vehicle radius and the clearance margin, the map's walls counted as
         obstacles), computed once per mission. Any thread (the tuple swap is atomic)."""
         cached = self._inflated

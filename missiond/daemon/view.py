@@ -33,7 +33,8 @@ from missiond.daemon.flight import Flight, Point, pt
 from missiond.daemon.lifecycle import Tasks
 from missiond.daemon.planning import Planner
 from missiond.daemon.telemetry import Events
-from planners.grid import CSpace, uav_space
+from planners.grid import CSpace
+from planners.inflation import uav_space
 from planners.viewpoint import ViewChoice, choose_viewpoint, line_of_sight
 
 log = logging.getLogger("missiond.daemon")

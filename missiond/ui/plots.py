@@ -33,7 +33,8 @@ import numpy.typing as npt
 
 from missiond.safefile import write_atomically
 from planners.errors import InputError
-from planners.grid import FloatArray, OccupancyGrid, inflate
+from planners.grid import FloatArray, OccupancyGrid
+from planners.inflation import inflate
 from planners.plan import CSV_HEADER, Plan
 
 if TYPE_CHECKING:

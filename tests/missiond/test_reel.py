@@ -27,7 +27,8 @@ from missiond.executor.core import ExecutorCore
 from missiond.mission import Mission, load_mission_text, parse_reel_path
 from missiond.wire.contract import MAX_REEL_PAYLOAD, ReelSample, parse_reel
 from planners.errors import InputError
-from planners.grid import Box, grid_from_boxes, uav_space
+from planners.grid import Box, grid_from_boxes
+from planners.inflation import uav_space
 from planners.kinematics import tether_from_cartesian
 from planners.plan import Plan
 

@@ -19,7 +19,8 @@ from missiond.daemon.planning import remaining_goals
 from missiond.daemon.remap import FlightNow, decode_b64, map_verdict, read_map, reel_problem
 from missiond.mission import load_mission_text, map_digest, save_npz_map
 from planners.errors import InputError
-from planners.grid import Box, grid_from_boxes, uav_space
+from planners.grid import Box, grid_from_boxes
+from planners.inflation import uav_space
 from planners.plan import Plan
 from planners.tether_checks import contact_surface_problem
 

@@ -13,10 +13,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planners import bits, grid, raycast, validity
+from planners import bits, inflation, raycast, validity
 from planners.boxes import occupied_boxes
 from planners.collision import last_exit, segment_blocked, walks_hit
-from planners.grid import Box, OccupancyGrid, PackedGrid, grid_from_boxes, uav_space
+from planners.grid import Box, OccupancyGrid, PackedGrid, grid_from_boxes
+from planners.inflation import uav_space
 from planners.raycast import straight_reachable, straight_reachable_bits
 from planners.validity import GridMotionValidator, clearance_map
 from tests.conftest import small_map_forms
@@ -30,7 +31,7 @@ def packed_cspace(slab_voxels: int | None = None) -> Iterator[None]:
     """Every C-space packed (and the kernels, not the numpy forms, for every map); with
     ``slab_voxels``, slabs that small (so a small map is made in many slabs)."""
     with pytest.MonkeyPatch.context() as mp, small_map_forms(False):
-        mp.setattr(grid, "PACKED_MIN_VOXELS", 1)
+        mp.setattr(inflation, "PACKED_MIN_VOXELS", 1)
         if slab_voxels is not None:
             mp.setattr(bits, "SLAB_VOXELS", slab_voxels)
         yield
@@ -225,14 +226,14 @@ def test_packing_every_cspace_is_the_calling_threads_alone() -> None:
     g = load_mission(data_dir() / "studio-relaxation.yaml").obstacles
     other: list[object] = []
     with small_map_forms(False):
-        grid.pack_every_cspace(True)
+        inflation.pack_every_cspace(True)
         try:
             mine = uav_space(g, 0.2)
             t = threading.Thread(target=lambda: other.append(uav_space(g, 0.2)))
             t.start()
             t.join()
         finally:
-            grid.pack_every_cspace(False)
+            inflation.pack_every_cspace(False)
     assert isinstance(mine, PackedGrid) and isinstance(other[0], OccupancyGrid)
     assert np.array_equal(mine.occupied, other[0].occupied)
 
@@ -254,4 +255,4 @@ def test_a_grid_one_voxel_thick_is_never_packed() -> None:
     """Its stride-0 view would be C-contiguous: another kernel specialisation, unwarmed."""
     assert bits.pack(np.zeros((3, 4, 1), dtype=np.bool_)).flags["C_CONTIGUOUS"]
     assert not bits.pack(np.zeros((3, 4, 2), dtype=np.bool_)).flags["C_CONTIGUOUS"]
-    assert not grid.packs((4096, 4096, 1)) and grid.packs((4096, 4096, 2))
+    assert not inflation.packs((4096, 4096, 1)) and inflation.packs((4096, 4096, 2))

@@ -15,15 +15,8 @@ from scipy import ndimage
 from planners.collision import segment_blocked
 from planners.confined import is_obstacle_confined, sweep_first_block
 from planners.contact import plan_contact, walk_contacts
-from planners.grid import (
-    Box,
-    OccupancyGrid,
-    grid_from_boxes,
-    inflate,
-    inflation_offsets,
-    offset_boxes,
-    uav_space,
-)
+from planners.grid import Box, OccupancyGrid, grid_from_boxes
+from planners.inflation import inflate, inflation_offsets, offset_boxes, uav_space
 from planners.plan import PlannerSettings, PlanningProblem, PlanStatus
 from planners.straight import plan_raycast
 

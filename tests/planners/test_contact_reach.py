@@ -12,7 +12,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from missiond.mission import data_dir, load_mission
-from planners.grid import Box, grid_from_boxes, inflate
+from planners.grid import Box, grid_from_boxes
+from planners.inflation import inflate
 from planners.raycast import straight_reachable
 from planners.reach_contact import NEIGHBOUR_METRIC_RATIO, contact_reachable, tether_distance_m
 from tests.conftest import small_map_forms

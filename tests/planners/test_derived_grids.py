@@ -7,10 +7,10 @@ import numpy as np
 from scipy import ndimage
 
 from bench.building import BUILDING_REEL_M, building
-from planners.grid import (
+from planners.grid import OccupancyGrid
+from planners.inflation import (
     BOUNDS_MARGIN_M,
     CLEARANCE_MARGIN_M,
-    OccupancyGrid,
     inflate,
     keep_off_map_edges,
     uav_space,

@@ -6,7 +6,8 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planners.grid import Box, OccupancyGrid, grid_from_boxes, inflate
+from planners.grid import Box, OccupancyGrid, grid_from_boxes
+from planners.inflation import inflate
 
 # decimal resolutions, as a YAML file gives them
 RESOLUTIONS = st.sampled_from([0.05, 0.1, 0.2, 0.25, 0.297, 0.3, 0.33, 0.7, 0.123])
@@ -73,7 +74,7 @@ def _inflate_brute(occ: np.ndarray, res: np.ndarray, radius: float) -> np.ndarra
 def test_inflation_matches_the_distance_definition(seed, res, radius) -> None:
     """A voxel map: merged into boxes and grown (few boxes), or dilated voxel by voxel (the
     fallback for many): both the distance definition."""
-    from planners import grid as grid_module
+    from planners import inflation as inflation_module
 
     rng = np.random.default_rng(seed)
     shape = tuple(rng.integers(2, 8, size=3))
@@ -82,12 +83,12 @@ def test_inflation_matches_the_distance_definition(seed, res, radius) -> None:
     g = OccupancyGrid(occ, np.zeros(3), r)
     want = _inflate_brute(occ, r, radius) | occ
     assert np.array_equal(inflate(g, radius).occupied, want)
-    limit = grid_module.MAX_GROWN_BOXES
+    limit = inflation_module.MAX_GROWN_BOXES
     try:
-        grid_module.MAX_GROWN_BOXES = -1  # every voxel map dilated
+        inflation_module.MAX_GROWN_BOXES = -1  # every voxel map dilated
         assert np.array_equal(inflate(g, radius).occupied, want)
     finally:
-        grid_module.MAX_GROWN_BOXES = limit
+        inflation_module.MAX_GROWN_BOXES = limit
 
 
 def test_zero_radius_inflation_is_the_map_itself() -> None:

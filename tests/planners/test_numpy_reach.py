@@ -9,7 +9,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import ndimage
 
-from planners.grid import OccupancyGrid, inflate
+from planners.grid import OccupancyGrid
+from planners.inflation import inflate
 from planners.reach_contact import _component_numpy, contact_reachable, tether_distance_m
 from tests.conftest import small_map_forms
 

@@ -12,7 +12,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from planners.errors import InputError
-from planners.grid import Box, OccupancyGrid, box_voxel_range, grid_from_boxes, inflate, uav_space
+from planners.grid import Box, OccupancyGrid, box_voxel_range, grid_from_boxes
+from planners.inflation import inflate, uav_space
 from planners.plan import Plan, parse_legacy
 from planners.plan_check import plan_problem, target_problem
 

@@ -13,7 +13,8 @@ from hypothesis import strategies as st
 
 from planners.collision import segment_is_free
 from planners.contact import plan_contact
-from planners.grid import Box, OccupancyGrid, grid_from_boxes, inflate
+from planners.grid import Box, OccupancyGrid, grid_from_boxes
+from planners.inflation import inflate
 from planners.kinematics import Point
 from planners.plan import Plan, PlannerSettings, PlanningProblem, PlanStatus
 from planners.retrace import ReturnProblem, check_plan, flown_path, plan_return, stacks_equal

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planners.grid import inflate
+from planners.inflation import inflate
 from planners.plan import PlanStatus, parse_plan_csv, plan_to_csv
 from planners.straight import plan_raycast
 from tests.planners.refs import segment_blocked_ref

@@ -17,7 +17,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from planners.grid import Box, OccupancyGrid, grid_from_boxes, uav_space
+from planners.grid import Box, OccupancyGrid, grid_from_boxes
+from planners.inflation import uav_space
 from planners.viewpoint import PITCH_LIMITS_RAD, choose_viewpoint, line_of_sight
 
 RES = 0.25

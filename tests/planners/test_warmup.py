@@ -48,7 +48,7 @@ def test_the_packed_steps_plan_on_bits_and_switch_packing_off(
     validators hold a ``PackedGrid``), and leave C-spaces unpacked after each step, failed
     or not."""
     from missiond.mission import data_dir, load_mission
-    from planners import grid, validity, warmup
+    from planners import inflation, validity, warmup
     from tests.conftest import small_map_forms
 
     seen: list[str] = []
@@ -66,11 +66,11 @@ def test_the_packed_steps_plan_on_bits_and_switch_packing_off(
     with small_map_forms(False):
         for _, step in steps:
             step()
-            assert not grid.packs(problem.obstacles.shape)
+            assert not inflation.packs(problem.obstacles.shape)
     assert "PackedGrid" in seen
 
     def boom(p: object) -> None:
-        assert grid.packs((128, 128, 64))  # packing is on inside the step
+        assert inflation.packs((128, 128, 64))  # packing is on inside the step
         raise RuntimeError("compiler gone")
 
     import planners.contact as contact
@@ -79,4 +79,4 @@ def test_the_packed_steps_plan_on_bits_and_switch_packing_off(
         _, step = warmup.packed_steps([problem])[1]
         with pytest.raises(RuntimeError):
             step()
-    assert not grid.packs((128, 128, 64))
+    assert not inflation.packs((128, 128, 64))
